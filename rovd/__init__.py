@@ -1,0 +1,13 @@
+"""rovd: model-based dynamic positioning of fully actuated underwater vehicles.
+
+Implements the decoupled per-DOF plant model and the six trajectory-tracking controllers of
+Smallwood & Whitcomb, "Model-Based Dynamic Positioning of Underwater Robotic Vehicles: Theory and
+Experiment", IEEE J. Oceanic Eng. 29(1), 2004. SI units and radians everywhere inside.
+"""
+
+DOFS: tuple[str, ...] = ("x1", "x2", "x3", "x4")
+"""The controlled degrees of freedom of Table I: surge, sway, heave, yaw."""
+
+DOF_NAMES: dict[str, str] = {"x1": "surge", "x2": "sway", "x3": "heave", "x4": "yaw"}
+
+__all__ = ["DOFS", "DOF_NAMES"]

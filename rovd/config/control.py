@@ -1,0 +1,54 @@
+"""Controller selection and gains per DOF (paper §III, Tables IV, VI, VII)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BeforeValidator, Field
+
+from ._base import Finite, NonNegative, Positive, StrictModel
+from .vehicle import DofName
+
+CONTROLLERS: tuple[str, ...] = ("PD", "EL", "NL", "AEL", "ANL", "EANL")
+
+_ALIASES = {"εANL": "EANL", "ϵANL": "EANL", "EPSANL": "EANL", "E-ANL": "EANL"}
+
+
+def _controller_name(value: object) -> object:
+    if isinstance(value, str):
+        v = value.strip()
+        return _ALIASES.get(v, _ALIASES.get(v.upper(), v.upper()))
+    return value
+
+
+ControllerName = Annotated[
+    Literal["PD", "EL", "NL", "AEL", "ANL", "EANL"], BeforeValidator(_controller_name)
+]
+"""One of the six controllers; ``εANL`` may be written ``EANL`` (case-insensitive)."""
+
+Gamma = tuple[NonNegative, NonNegative, NonNegative, NonNegative]
+
+
+class DofControl(StrictModel):
+    """The controller of one DOF and its gains.
+
+    kp [N/m | N m/rad], kd [N s/m | N m s/rad] of eq. (8); gamma = diag(Γ) of eqs. (23)/(29)/(32)
+    for ``[m, d_q, d_l, b]`` (γ_i >= 0, eq. 33; a zero freezes that estimate); eps = ε of eq. (32)
+    [1/s], used by εANL only; psi0 = initial adaptive estimates ``[m, d_q, d_l, b]`` in the units of
+    the vehicle model; tau_limit = symmetric force/torque limit [N | N m], none by default.
+    """
+
+    controller: ControllerName = "PD"
+    kp: Positive
+    kd: Positive
+    gamma: Gamma = (0.0, 0.0, 0.0, 0.0)
+    eps: NonNegative = 0.0
+    psi0: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.0, 0.0)
+    tau_limit: Positive | None = None
+
+
+class ControlConfig(StrictModel):
+    """The control loop: rate [Hz] and one controller per DOF."""
+
+    rate_hz: Annotated[Positive, Field(le=5000)] = 100.0
+    dof: dict[DofName, DofControl]

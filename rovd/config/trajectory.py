@@ -1,0 +1,38 @@
+"""Reference trajectories per DOF (paper Tables IV, VI, VIII)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from ._base import Finite, NonNegative, Positive, StrictModel
+
+
+class SinusoidSpec(StrictModel):
+    """``x_d = offset + amplitude*cos(omega*t + phase)``: amplitude [m | rad], omega [rad/s]."""
+
+    kind: Literal["sinusoid"]
+    amplitude: NonNegative
+    omega: Positive
+    offset: Finite = 0.0
+    phase: Finite = 0.0
+
+
+class HoldSpec(StrictModel):
+    """Hold a setpoint [m | rad]; without one, hold the position the DOF has when it starts."""
+
+    kind: Literal["hold"]
+    setpoint: Finite | None = None
+
+
+class MoveSpec(StrictModel):
+    """Smooth move from the current state to ``target`` within ``v_max`` and ``a_max``, then hold."""
+
+    kind: Literal["move"]
+    target: Finite
+    v_max: Positive
+    a_max: Positive
+
+
+TrajectorySpec = Annotated[SinusoidSpec | HoldSpec | MoveSpec, Field(discriminator="kind")]
