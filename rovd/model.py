@@ -102,17 +102,16 @@ def rk4_step(lp: Lumped, x: Array, v: Array, tau: Array, h: float) -> tuple[Arra
     of x1/x2 with heading is the bench's job (``hil``). Returns new ``(x, v)``.
     """
     c = lp.alpha * tau + lp.nu  # the part of eq. (5) that is constant over the step
-
-    def f(u: Array) -> Array:
-        return c + u * (lp.beta * np.abs(u) + lp.mu)
-
-    k1 = f(v)
-    v2 = v + 0.5 * h * k1
-    k2 = f(v2)
-    v3 = v + 0.5 * h * k2
-    k3 = f(v3)
-    v4 = v + h * k3
-    k4 = f(v4)
-    x_new = x + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
-    v_new = v + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    beta, mu, hh = lp.beta, lp.mu, 0.5 * h
+    k1 = c + v * (beta * np.abs(v) + mu)
+    u = v + hh * k1
+    k2 = c + u * (beta * np.abs(u) + mu)
+    u = v + hh * k2
+    k3 = c + u * (beta * np.abs(u) + mu)
+    u = v + h * k3
+    k4 = c + u * (beta * np.abs(u) + mu)
+    # Position: the RK4 weights applied to the stage velocities v, v + h/2 k1, v + h/2 k2,
+    # v + h k3 collapse to x + h v + h^2/6 (k1 + k2 + k3).
+    x_new = x + h * v + (h * h / 6.0) * (k1 + k2 + k3)
+    v_new = v + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
     return x_new, v_new

@@ -27,7 +27,10 @@ class HoldSpec(StrictModel):
 
 
 class MoveSpec(StrictModel):
-    """Smooth move from the current state to ``target`` within ``v_max`` and ``a_max``, then hold."""
+    """Smooth move from the current state to ``target`` [m | rad], then hold.
+
+    v_max [m/s | rad/s] and a_max [m/s^2 | rad/s^2] bound the reference's speed and acceleration.
+    """
 
     kind: Literal["move"]
     target: Finite

@@ -1,0 +1,26 @@
+"""The ``rovd`` command line: one subcommand per job."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import sim_cli
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rovd", description="Model-based dynamic positioning for underwater vehicles."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim_cli.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,181 @@
+"""The six trajectory-tracking controllers of §III, one vectorized implementation.
+
+All six share one structure per DOF i (the PD and fixed laws are special cases):
+
+    tau = Psi^T X(t) + kp*dx + kd*dv,          X = [a_d, s|s|, v_d, 1],  Psi = [m, d_q, d_l, b]
+    dPsi/dt = Gamma X (dv + eps_eff*dx)          (adaptive laws only)
+
+with ``dx = x_d - x_p`` and ``dv = v_d - v_p`` (eq. 9) and
+
+======  =====================  ========================  ==========================
+law     Psi                    s (drag regressor)        adaptation
+======  =====================  ========================  ==========================
+PD      0                      --                        --                    (8)
+EL      model (Table III)      v_p                       --                    (11)
+NL      model                  v_d                       --                    (13)
+AEL     estimate               v_p                       eps_eff = 0      (18)+(23)
+ANL     estimate               v_d                       eps_eff = 0      (25)+(29)
+εANL    estimate               v_d                       eps_eff = eps    (25)+(32)
+======  =====================  ========================  ==========================
+
+Arrays broadcast over leading axes: ``(4,)`` for one vehicle, ``(N, 4)`` for a batch of trials.
+The controller holds its own state (the estimates Psi-hat); time enters only as the ``dt`` of
+each step, measured by the caller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+class Law(IntEnum):
+    """Controller laws of §III; the value is the code stored per DOF."""
+
+    PD = 0
+    EL = 1
+    NL = 2
+    AEL = 3
+    ANL = 4
+    EANL = 5
+
+    @classmethod
+    def parse(cls, name: str) -> Law:
+        key = name.strip().upper().replace("Ε", "E").replace("ϵ", "E")
+        if key in ("ΕANL", "EPSANL"):
+            key = "EANL"
+        try:
+            return cls[key]
+        except KeyError:
+            raise ValueError(f"unknown controller {name!r}; expected one of {LAW_NAMES}") from None
+
+    @property
+    def label(self) -> str:
+        return "εANL" if self is Law.EANL else self.name
+
+
+LAW_NAMES: tuple[str, ...] = tuple(law.name for law in Law)
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One step's result; every term of tau is kept for telemetry (all arrays shaped like x_p).
+
+    tau = tau_ff + tau_p + tau_d, with tau_ff = Psi^T X the model feedforward (zero for PD),
+    tau_p = kp*dx, tau_d = kd*dv. ``valid`` is False where an input was not finite; there tau is
+    zero and the estimates were left untouched.
+    """
+
+    tau: Array
+    tau_ff: Array
+    tau_p: Array
+    tau_d: Array
+    dx: Array
+    dv: Array
+    valid: NDArray[np.bool_]
+
+
+class TrackingController:
+    """PD, EL, NL, AEL, ANL and εANL (eqs. 8, 11, 13, 18+23, 25+29, 25+32), chosen per DOF.
+
+    Args:
+        law: a ``Law`` (or its int code) per DOF, shape broadcastable to the state.
+        kp, kd: PD gains (> 0), per DOF.
+        gamma: diag(Γ) per DOF, shape ``(..., 4)`` for ``[m, d_q, d_l, b]`` (γ_i >= 0, eq. 33).
+        eps: ε of eq. (32) per DOF; only εANL uses it (ε = 0 gives exactly ANL).
+        model_psi: ``[m, d_q, d_l, b]`` of the fixed laws EL and NL, shape ``(..., 4)``.
+        psi0: initial estimates of the adaptive laws, shape ``(..., 4)``.
+    """
+
+    def __init__(
+        self,
+        law: ArrayLike,
+        kp: ArrayLike,
+        kd: ArrayLike,
+        gamma: ArrayLike,
+        eps: ArrayLike,
+        model_psi: ArrayLike,
+        psi0: ArrayLike | None = None,
+    ):
+        law_arr = np.asarray(law, dtype=np.int64)
+        if np.any((law_arr < 0) | (law_arr > max(Law))):
+            raise ValueError("law codes must be Law values")
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = np.asarray(kd, dtype=float)
+        self.gamma = np.asarray(gamma, dtype=float)
+        eps_arr = np.asarray(eps, dtype=float)
+        model = np.asarray(model_psi, dtype=float)
+        if np.any(self.kp <= 0) or np.any(self.kd <= 0):
+            raise ValueError("kp and kd must be > 0 (eq. 8)")
+        if np.any(self.gamma < 0) or np.any(eps_arr < 0):
+            raise ValueError("gamma and eps must be >= 0 (eq. 33)")
+        shape = np.broadcast_shapes(law_arr.shape, self.kp.shape, self.kd.shape, eps_arr.shape)
+        self.law = np.broadcast_to(law_arr, shape).copy()
+        self.exact = np.isin(self.law, (Law.EL, Law.AEL))
+        self.adaptive = np.isin(self.law, (Law.AEL, Law.ANL, Law.EANL))
+        self.eps_eff = np.where(self.law == Law.EANL, eps_arr, 0.0)
+        self.eps = np.broadcast_to(eps_arr, shape).copy()
+        fixed = np.isin(self.law, (Law.EL, Law.NL))[..., None]
+        init = np.zeros((*shape, 4)) if psi0 is None else np.asarray(psi0, dtype=float)
+        psi = np.where(fixed, model, 0.0) + np.where(self.adaptive[..., None], init, 0.0)
+        self.psi = np.array(np.broadcast_to(psi, (*shape, 4)))
+        self._gamma_eff = np.broadcast_to(self.gamma, self.psi.shape) * self.adaptive[..., None]
+        self._any_adaptive = bool(self.adaptive.any())
+        self._exact_f = self.exact.astype(float)
+        self._regressor = np.ones((*shape, 4))  # X of eqs. (21)/(27); last entry stays 1
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.law.shape
+
+    def step(
+        self,
+        x_d: Array,
+        v_d: Array,
+        a_d: Array,
+        x_p: Array,
+        v_p: Array,
+        dt: float,
+        freeze: NDArray[np.bool_] | None = None,
+    ) -> ControlOutput:
+        """One control step at the measured state.
+
+        The estimates are first integrated over ``dt`` (the actual time since the previous
+        step) with this step's regressor and error (forward Euler of eq. 23/29/32), then tau is
+        computed with them. Where ``freeze`` is True (saturated actuator, stale input) the
+        estimates are held.
+
+        Args:
+            x_d, v_d, a_d: reference position, velocity, acceleration (eq. 9).
+            x_p, v_p: measured position and body velocity, positions already in the frame of
+                the velocities (the daemon rotates x1/x2 errors with heading).
+            dt: seconds since the previous step (>= 0).
+        """
+        dx = x_d - x_p
+        dv = v_d - v_p
+        s = v_d + self._exact_f * (v_p - v_d)
+        X = self._regressor
+        X[..., 0] = a_d
+        np.multiply(s, np.abs(s), out=X[..., 1])
+        X[..., 2] = v_d
+        # A non-finite input makes this sum non-finite (inf - inf included).
+        valid = np.isfinite(dx + dv + a_d)
+        hold = ~valid if freeze is None else ~valid | freeze
+        if dt > 0 and self._any_adaptive:
+            w = dt * (dv + self.eps_eff * dx)
+            update = self._gamma_eff * X * w[..., None]
+            if hold.any():
+                update[hold] = 0.0
+            self.psi += update
+        tau_ff = np.vecdot(self.psi, X)
+        tau_p = self.kp * dx
+        tau_d = self.kd * dv
+        tau = tau_ff + tau_p + tau_d
+        if not valid.all():
+            tau[~valid] = 0.0
+        return ControlOutput(tau, tau_ff, tau_p, tau_d, dx, dv, valid)

@@ -1,0 +1,70 @@
+"""Build the pure objects (plant, controllers, references) from validated configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .config import DofControl, DofModel, HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
+from .controllers import Law, TrackingController
+from .model import PlantParams
+from .trajectory import Hold, Move, PerDof, Reference, Sinusoid
+
+
+def plant_from_models(models: Sequence[DofModel]) -> PlantParams:
+    """Physical parameters ``(n_dof,)`` from one validated ``DofModel`` per DOF."""
+    return PlantParams.from_rows([m.psi for m in models])
+
+
+def controller_from_config(
+    controls: Sequence[DofControl],
+    models: Sequence[DofModel],
+    laws: Sequence[Law] | None = None,
+) -> TrackingController:
+    """A controller over ``len(laws)`` trials x ``len(controls)`` DOFs.
+
+    Without ``laws`` it is one vehicle (shape ``(n_dof,)``) with each DOF's configured law; with
+    ``laws`` every trial runs one law on all DOFs (shape ``(n_laws, n_dof)``), which is how
+    ``rovd sim --controller all`` compares the six laws in one vectorized run.
+    """
+    kp = np.array([c.kp for c in controls])
+    kd = np.array([c.kd for c in controls])
+    gamma = np.array([c.gamma for c in controls])
+    eps = np.array([c.eps for c in controls])
+    psi0 = np.array([c.psi0 for c in controls])
+    model = np.array([m.psi for m in models])
+    if laws is None:
+        law = np.array([Law.parse(c.controller) for c in controls])
+    else:
+        law = np.array([[int(lw)] * len(controls) for lw in laws])
+    return TrackingController(law, kp, kd, gamma, eps, model, psi0)
+
+
+def reference_from_specs(
+    specs: Sequence[TrajectorySpec], x0: Sequence[float], t0: float = 0.0
+) -> Reference:
+    """A reference for ``len(specs)`` DOFs starting at ``t0`` from positions ``x0``.
+
+    All-sinusoid sets become one vectorized ``Sinusoid``; otherwise one reference per DOF. A
+    hold without a setpoint and a move start from ``x0`` (bumpless).
+    """
+    if all(isinstance(s, SinusoidSpec) for s in specs):
+        return Sinusoid(
+            amplitude=np.array([s.amplitude for s in specs]),
+            omega=np.array([s.omega for s in specs]),
+            offset=np.array([s.offset for s in specs]),
+            phase=np.array([s.phase for s in specs]),
+            t0=t0,
+        )
+    refs: list[Reference] = []
+    for spec, x in zip(specs, x0, strict=True):
+        if isinstance(spec, SinusoidSpec):
+            refs.append(Sinusoid(spec.amplitude, spec.omega, spec.offset, spec.phase, t0))
+        elif isinstance(spec, HoldSpec):
+            refs.append(Hold(x if spec.setpoint is None else spec.setpoint))
+        elif isinstance(spec, MoveSpec):
+            refs.append(Move(x, spec.target, spec.v_max, spec.a_max, t0=t0))
+        else:  # pragma: no cover - the config union is closed
+            raise TypeError(f"unknown trajectory {spec!r}")
+    return PerDof(refs)

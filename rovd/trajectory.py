@@ -1,0 +1,151 @@
+"""Reference trajectories ``(x_d, v_d, a_d)`` per DOF (paper §III-G, §V; Tables IV, VI, VIII).
+
+Each reference is a pure function of time. Parameters may be arrays, so one object can drive a
+vehicle's four DOFs or a batch of trials. ``v_d`` and ``a_d`` are exact derivatives of ``x_d``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+class Ref(NamedTuple):
+    """Desired position [m | rad], velocity [m/s | rad/s] and acceleration at one time."""
+
+    x: Array
+    v: Array
+    a: Array
+
+
+class Reference(Protocol):
+    def sample(self, t: float) -> Ref: ...
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    """The paper's ``x_d = offset + A cos(omega (t - t0) + phase)``, with exact derivatives.
+
+    ``v_d = -A omega sin(.)``, ``a_d = -A omega^2 cos(.)``. Table VI: x1 A = 0.5 m,
+    omega = 0.3925 rad/s (16 s period).
+    """
+
+    amplitude: ArrayLike
+    omega: ArrayLike
+    offset: ArrayLike = 0.0
+    phase: ArrayLike = 0.0
+    t0: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "omega", "offset", "phase"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
+        object.__setattr__(self, "_aw", -self.amplitude * self.omega)
+        object.__setattr__(self, "_aw2", -self.amplitude * self.omega**2)
+
+    def sample(self, t: float) -> Ref:
+        th = self.omega * (t - self.t0) + self.phase
+        c = np.cos(th)
+        return Ref(self.offset + self.amplitude * c, self._aw * np.sin(th), self._aw2 * c)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Station keeping at a setpoint: ``x_d = setpoint``, ``v_d = a_d = 0``."""
+
+    setpoint: ArrayLike
+
+    def sample(self, t: float) -> Ref:
+        x = np.asarray(self.setpoint, dtype=float)
+        z = np.zeros_like(x)
+        return Ref(x, z, z)
+
+
+def _quintic(x0: float, v0: float, a0: float, x1: float, T: float) -> tuple[float, ...]:
+    """Coefficients c0..c5 of the quintic from (x0, v0, a0) at 0 to (x1, 0, 0) at T."""
+    d = x1 - x0
+    c3 = (20 * d - (12 * v0) * T - 3 * a0 * T * T) / (2 * T**3)
+    c4 = (-30 * d + (16 * v0) * T + 3 * a0 * T * T) / (2 * T**4)
+    c5 = (12 * d - (6 * v0) * T - a0 * T * T) / (2 * T**5)
+    return (x0, v0, a0 / 2, c3, c4, c5)
+
+
+def _peaks(c: Sequence[float], T: float, n: int = 257) -> tuple[float, float]:
+    s = np.linspace(0.0, T, n)
+    v = c[1] + 2 * c[2] * s + 3 * c[3] * s**2 + 4 * c[4] * s**3 + 5 * c[5] * s**4
+    a = 2 * c[2] + 6 * c[3] * s + 12 * c[4] * s**2 + 20 * c[5] * s**3
+    return float(np.max(np.abs(v))), float(np.max(np.abs(a)))
+
+
+class Move:
+    """A smooth point-to-point move of one DOF, then a hold at the target.
+
+    A quintic from the current state ``(x0, v0, a0)`` at ``t0`` to ``(target, 0, 0)``, so
+    ``x_d, v_d, a_d`` are continuous at both ends (bumpless: it starts from where the vehicle
+    is and how it moves). The duration is the shortest that keeps ``|v_d| <= v_max`` and
+    ``|a_d| <= a_max``, found by growing from the rest-to-rest bound in 2 % steps; if the start
+    already exceeds a limit, the start value is the bound.
+    """
+
+    def __init__(
+        self,
+        x0: float,
+        target: float,
+        v_max: float,
+        a_max: float,
+        t0: float = 0.0,
+        v0: float = 0.0,
+        a0: float = 0.0,
+    ):
+        if not (v_max > 0 and a_max > 0):
+            raise ValueError("v_max and a_max must be > 0")
+        for name, val in (("x0", x0), ("target", target), ("v0", v0), ("a0", a0), ("t0", t0)):
+            if not math.isfinite(val):
+                raise ValueError(f"{name} must be finite")
+        self.t0, self.target = t0, target
+        v_lim, a_lim = max(v_max, abs(v0)), max(a_max, abs(a0))
+        d = abs(target - x0)
+        # Rest-to-rest quintic peaks: v = 15/8 d/T, a = 10/sqrt(3) d/T^2; start from there.
+        T = max(15 / 8 * d / v_lim, math.sqrt(10 / math.sqrt(3) * d / a_lim), 1e-3)
+        T = max(T, 2 * abs(v0) / a_lim, 1e-3)
+        for _ in range(200):
+            c = _quintic(x0, v0, a0, target, T)
+            vp, ap = _peaks(c, T)
+            if vp <= v_lim * (1 + 1e-9) and ap <= a_lim * (1 + 1e-9):
+                break
+            T *= 1.02
+        self.duration = T
+        self.coeffs = c
+
+    def sample(self, t: float) -> Ref:
+        s = min(max(t - self.t0, 0.0), self.duration)
+        c = self.coeffs
+        x = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+        v = c[1] + s * (2 * c[2] + s * (3 * c[3] + s * (4 * c[4] + s * 5 * c[5])))
+        a = 2 * c[2] + s * (6 * c[3] + s * (12 * c[4] + s * 20 * c[5]))
+        if t - self.t0 >= self.duration:
+            x, v, a = self.target, 0.0, 0.0
+        return Ref(
+            np.asarray(x, dtype=float), np.asarray(v, dtype=float), np.asarray(a, dtype=float)
+        )
+
+
+class PerDof:
+    """One scalar reference per DOF, sampled together into arrays of shape ``(n_dof,)``."""
+
+    def __init__(self, refs: Sequence[Reference]):
+        self.refs = list(refs)
+
+    def sample(self, t: float) -> Ref:
+        parts = [r.sample(t) for r in self.refs]
+        return Ref(
+            np.array([float(p.x) for p in parts]),
+            np.array([float(p.v) for p in parts]),
+            np.array([float(p.a) for p in parts]),
+        )
