@@ -89,8 +89,10 @@ class Move:
     A quintic from the current state ``(x0, v0, a0)`` at ``t0`` to ``(target, 0, 0)``, so
     ``x_d, v_d, a_d`` are continuous at both ends (bumpless: it starts from where the vehicle
     is and how it moves). The duration is the shortest that keeps ``|v_d| <= v_max`` and
-    ``|a_d| <= a_max``, found by growing from the rest-to-rest bound in 2 % steps; if the start
-    already exceeds a limit, the start value is the bound.
+    ``|a_d| <= a_max`` (to 5 %, scanned around the rest-to-rest value); if the start already
+    exceeds a limit, the start value is the bound. From rest (the usual bumpless start, ``v0`` and
+    ``a0`` of the vehicle zero or small) a duration always exists; from some moving starts none
+    does, and then ``feasible`` is False and the duration with the least excess is used.
     """
 
     def __init__(
@@ -111,17 +113,26 @@ class Move:
         self.t0, self.target = t0, target
         v_lim, a_lim = max(v_max, abs(v0)), max(a_max, abs(a0))
         d = abs(target - x0)
-        # Rest-to-rest quintic peaks: v = 15/8 d/T, a = 10/sqrt(3) d/T^2; start from there.
-        T = max(15 / 8 * d / v_lim, math.sqrt(10 / math.sqrt(3) * d / a_lim), 1e-3)
-        T = max(T, 2 * abs(v0) / a_lim, 1e-3)
-        for _ in range(200):
-            c = _quintic(x0, v0, a0, target, T)
-            vp, ap = _peaks(c, T)
-            if vp <= v_lim * (1 + 1e-9) and ap <= a_lim * (1 + 1e-9):
+        # Rest-to-rest quintic peaks are v = 15/8 d/T and a = 10/sqrt(3) d/T^2; with a nonzero
+        # start the peaks are not monotone in T, so scan durations around that guess.
+        guess = max(
+            15 / 8 * d / v_lim, math.sqrt(10 / math.sqrt(3) * d / a_lim), 2 * abs(v0) / a_lim
+        )
+        guess = max(guess, 1e-2)
+        best: tuple[float, float] | None = None
+        for T in guess * np.geomspace(0.05, 50.0, 241):
+            vp, ap = _peaks(_quintic(x0, v0, a0, target, T), T)
+            excess = max(vp / v_lim, ap / a_lim)
+            if excess <= 1 + 1e-9:
+                best = (float(T), excess)
                 break
-            T *= 1.02
-        self.duration = T
-        self.coeffs = c
+            if best is None or excess < best[1]:
+                best = (float(T), excess)
+        assert best is not None
+        self.duration = best[0]
+        self.feasible = best[1] <= 1 + 1e-9
+        """False if no duration keeps both limits from this start (then the least excess)."""
+        self.coeffs = _quintic(x0, v0, a0, target, self.duration)
 
     def sample(self, t: float) -> Ref:
         s = min(max(t - self.t0, 0.0), self.duration)
