@@ -147,6 +147,16 @@ class Move:
         )
 
 
+class Chain:
+    """``first`` until ``switch_t``, then ``second``: e.g. a bumpless approach, then a sinusoid."""
+
+    def __init__(self, first: Reference, second: Reference, switch_t: float):
+        self.first, self.second, self.switch_t = first, second, switch_t
+
+    def sample(self, t: float) -> Ref:
+        return (self.first if t < self.switch_t else self.second).sample(t)
+
+
 class PerDof:
     """One scalar reference per DOF, sampled together into arrays of shape ``(n_dof,)``."""
 

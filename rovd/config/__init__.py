@@ -5,6 +5,7 @@ Every field says its unit; every bad value is refused with the file and the fiel
 
 from ._base import ConfigError, deep_merge, read_toml
 from .control import CONTROLLERS, ControlConfig, DofControl
+from .daemon import DaemonConfig, RealtimeConfig, RunLogConfig
 from .root import RovdConfig, load_config
 from .sim import InitialState, SimConfig
 from .trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
@@ -14,13 +15,16 @@ __all__ = [
     "CONTROLLERS",
     "ConfigError",
     "ControlConfig",
+    "DaemonConfig",
     "DofControl",
     "DofModel",
     "DofName",
     "HoldSpec",
     "InitialState",
     "MoveSpec",
+    "RealtimeConfig",
     "RovdConfig",
+    "RunLogConfig",
     "SimConfig",
     "SinusoidSpec",
     "TrajectorySpec",

@@ -10,6 +10,7 @@ from pydantic import ValidationError, model_validator
 
 from ._base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
 from .control import ControlConfig, DofControl
+from .daemon import DaemonConfig
 from .sim import SimConfig
 from .trajectory import TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
@@ -24,6 +25,7 @@ class RovdConfig(StrictModel):
     control: ControlConfig
     trajectory: dict[DofName, TrajectorySpec] = {}
     sim: SimConfig = SimConfig()
+    daemon: DaemonConfig = DaemonConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> RovdConfig:

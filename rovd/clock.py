@@ -1,0 +1,177 @@
+"""Clocks for the control loop: absolute-deadline wall clock (timerfd) and a lock-step clock.
+
+The loop asks a clock for the next tick and gets ``Tick(index, deadline, now, missed)``. Time is
+``time.monotonic()`` seconds (CLOCK_MONOTONIC, shared by every process on the machine, so the
+bench and the daemon can compare stamps).
+
+Why timerfd: asyncio rounds every selector timeout up to a whole millisecond, so any loop built
+on ``asyncio.sleep`` wakes 0-1 ms late and, with relative sleeps, drifts. A periodic timerfd armed
+on CLOCK_MONOTONIC with an absolute first expiry wakes on the grid ``t0 + k*period`` and counts
+expirations the process slept through (REALTIME_NOTES.md).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ctypes
+import ctypes.util
+import math
+import os
+import struct
+import time
+from dataclasses import dataclass
+
+CLOCK_MONOTONIC = 1
+TFD_TIMER_ABSTIME = 1
+TFD_NONBLOCK = os.O_NONBLOCK
+TFD_CLOEXEC = os.O_CLOEXEC
+
+
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """One wake-up: ``index`` on the grid, its ``deadline`` and the actual wake time ``now`` [s].
+
+    ``missed`` counts whole periods that passed without a wake-up before this one (overrun).
+    """
+
+    index: int
+    deadline: float
+    now: float
+    missed: int
+
+    @property
+    def lateness(self) -> float:
+        return self.now - self.deadline
+
+
+class _timespec(ctypes.Structure):
+    _fields_ = (("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long))
+
+
+class _itimerspec(ctypes.Structure):
+    _fields_ = (("it_interval", _timespec), ("it_value", _timespec))
+
+
+def _ts(seconds: float) -> _timespec:
+    sec = math.floor(seconds)
+    return _timespec(sec, round((seconds - sec) * 1e9))
+
+
+_libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
+def _timerfd_create() -> int:
+    fd = _libc.timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC)
+    if fd < 0:
+        err = ctypes.get_errno()
+        raise OSError(err, f"timerfd_create: {os.strerror(err)}")
+    return fd
+
+
+def _timerfd_settime_abs(fd: int, first: float, period: float) -> None:
+    spec = _itimerspec(_ts(period), _ts(first))
+    if _libc.timerfd_settime(fd, TFD_TIMER_ABSTIME, ctypes.byref(spec), None) != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
+
+
+class TimerfdClock:
+    """Periodic absolute wake-ups on ``start + k*period`` through a timerfd in the asyncio loop.
+
+    Drift-free by construction: the kernel keeps the grid; a late wake-up does not shift later
+    deadlines. When several expirations are read at once, the ticks in between are *skipped*
+    (not replayed) and reported as ``missed``: the loop's policy for a very late tick.
+    """
+
+    def __init__(self, period: float, start: float | None = None):
+        if not period > 0:
+            raise ValueError("period must be > 0")
+        self.period = period
+        self.start = (time.monotonic() + period) if start is None else start
+        self._fd = _timerfd_create()
+        _timerfd_settime_abs(self._fd, self.start, period)
+        self._index = -1
+        self._pending = 0
+        self._waiter: asyncio.Future[int] | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+
+    def _on_readable(self) -> None:
+        try:
+            (count,) = struct.unpack("Q", os.read(self._fd, 8))
+        except BlockingIOError:
+            return
+        if self._waiter is not None and not self._waiter.done():
+            self._waiter.set_result(count)
+        else:
+            self._pending += count
+
+    async def next_tick(self) -> Tick:
+        """Wait for the next grid point; never returns before its deadline."""
+        loop = asyncio.get_running_loop()
+        if self._loop is None:
+            self._loop = loop
+            loop.add_reader(self._fd, self._on_readable)
+        if self._pending:
+            count, self._pending = self._pending, 0
+        else:
+            self._waiter = loop.create_future()
+            count = await self._waiter
+            self._waiter = None
+        now = time.monotonic()
+        self._index += count
+        deadline = self.start + self._index * self.period
+        return Tick(self._index, deadline, now, count - 1)
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            if self._loop is not None and not self._loop.is_closed():
+                self._loop.remove_reader(self._fd)
+            os.close(self._fd)
+            self._fd = -1
+
+
+class SleepClock:
+    """The naive baseline: ``await asyncio.sleep(period)`` after each tick. It drifts.
+
+    Kept only for the loop benchmark, to show what the timerfd clock buys.
+    """
+
+    def __init__(self, period: float, start: float | None = None):
+        self.period = period
+        self.start = time.monotonic() if start is None else start
+        self._index = -1
+
+    async def next_tick(self) -> Tick:
+        if self._index >= 0:
+            await asyncio.sleep(self.period)
+        self._index += 1
+        now = time.monotonic()
+        return Tick(self._index, self.start + self._index * self.period, now, 0)
+
+    def close(self) -> None:
+        pass
+
+
+class LockstepClock:
+    """Simulated time advanced by its driver (the bench or a test), not by the wall clock.
+
+    ``next_tick`` returns at once with ``now == deadline``; the driver calls it as fast as the
+    plant can be stepped, so an experiment runs faster than real time through the same loop code.
+    """
+
+    def __init__(self, period: float, start: float = 0.0):
+        self.period = period
+        self.start = start
+        self._index = -1
+
+    @property
+    def now(self) -> float:
+        return self.start + max(self._index, 0) * self.period
+
+    async def next_tick(self) -> Tick:
+        self._index += 1
+        t = self.start + self._index * self.period
+        return Tick(self._index, t, t, 0)
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,64 @@
+"""The daemon's loop, failsafes, real-time options and run log."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from ._base import Positive, StrictModel
+from .vehicle import DofName
+
+
+class RealtimeConfig(StrictModel):
+    """Real-time options; each one the OS refuses is reported in status and the daemon goes on.
+
+    sched_fifo_priority: SCHED_FIFO priority 1-99 (none = normal scheduling); mlockall: lock
+    current and future pages; gc_freeze: ``gc.freeze()`` after start-up so the start-up heap is
+    never scanned again; cpu_affinity: CPUs the daemon may run on (none = all).
+    """
+
+    sched_fifo_priority: Annotated[int, Field(ge=1, le=99)] | None = None
+    mlockall: bool = False
+    gc_freeze: bool = True
+    cpu_affinity: list[Annotated[int, Field(ge=0)]] | None = None
+
+
+class RunLogConfig(StrictModel):
+    """Per-tick CSV run log: ``path`` (none = no log), every ``decimation``-th tick, flushed at
+    least every ``flush_interval_s`` [s] so a crash loses at most that much."""
+
+    path: str | None = None
+    decimation: Annotated[int, Field(ge=1)] = 1
+    flush_interval_s: Positive = 0.5
+
+
+class DaemonConfig(StrictModel):
+    """``rovd run``: failsafe bounds, start-up behaviour, real-time options, run log.
+
+    overrun_limit_s [s]: a tick later than this past its deadline (or ``missed`` ticks worth as
+    much) trips the failsafe; stale_action: what a DOF whose sensor is stale gets ("zero": it is
+    disabled, zero force, its adaptation frozen; the other DOFs go on); depends_on: the sensors
+    each DOF's state comes from; position_sensors: when all of these are stale every amplifier
+    gets zero current; enable_on_start: DOFs enabled once every sensor they need is fresh
+    (thrusters stay off otherwise until an operator enables them); run_for_s: stop after this
+    long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s, rad/s^2]: limits
+    of the bumpless approach from the current state to a trajectory's start.
+    """
+
+    overrun_limit_s: Positive = 0.05
+    stale_action: Literal["zero"] = "zero"
+    depends_on: dict[DofName, list[str]] = {
+        "x1": ["sharps", "ln200"],  # position, and heading to rotate it into the body frame
+        "x2": ["sharps", "ln200"],
+        "x3": ["paro"],
+        "x4": ["ln200"],
+    }
+    position_sensors: list[str] = ["sharps", "paro"]
+    enable_on_start: list[DofName] = []
+    start_timeout_s: Positive = 10.0
+    run_for_s: Positive | None = None
+    move_v_max: tuple[Positive, Positive, Positive, Positive] = (0.2, 0.2, 0.1, 0.3)
+    move_a_max: tuple[Positive, Positive, Positive, Positive] = (0.1, 0.1, 0.05, 0.2)
+    realtime: RealtimeConfig = RealtimeConfig()
+    log: RunLogConfig = RunLogConfig()

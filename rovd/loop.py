@@ -1,0 +1,261 @@
+"""One tick of the control loop, without I/O: state -> reference -> controllers -> allocation.
+
+``ControlCore`` owns the operating mode, the per-DOF enables, the references and the failsafes;
+the asyncio daemon (``rovd.daemon``) feeds it the estimator's state and the amplifiers' health
+and sends what it returns. The same object runs against the bench in real time or lock-step.
+
+Modes (thrusters get zero current in every mode but ACTIVE):
+
+- ``off``: nothing enabled (the start state: thrusters off until enabled);
+- ``active``: at least one DOF enabled and tracking;
+- ``fault``: a failsafe tripped; latched until ``reset()``; the reason is kept.
+
+Failsafes, checked every tick in this order:
+
+1. an amplifier lost, or a loop overrun past ``daemon.overrun_limit_s`` -> fault;
+2. every position sensor (``daemon.position_sensors``) stale -> fault;
+3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
+   disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on;
+4. a non-finite force or current anywhere -> fault; NaN never reaches an amplifier.
+
+Adaptation is frozen in a DOF that is disabled, invalid or was saturated on the previous tick.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import DOFS
+from .config import HoldSpec, MoveSpec, RovdConfig, SinusoidSpec, TrajectorySpec
+from .controllers import ControlOutput, Law, TrackingController
+from .factory import controller_from_config
+from .trajectory import Chain, Hold, Move, Reference, Sinusoid
+
+Array = NDArray[np.float64]
+
+
+class Mode(StrEnum):
+    OFF = "off"
+    ACTIVE = "active"
+    FAULT = "fault"
+
+
+class State(Protocol):
+    """What the core needs of the estimator's ``VehicleState``."""
+
+    x: Array  # world positions [x1, x2, x3, psi] [m, m, m, rad]
+    v: Array  # body velocities [m/s, m/s, m/s, rad/s]
+    valid: NDArray[np.bool_]
+    x_dot: Array  # world-frame rates of x
+
+
+class Allocating(Protocol):
+    n: int
+
+    def allocate(self, tau: Array): ...
+
+
+def wrap(angle: float | Array) -> float | Array:
+    """Angle into [-pi, pi)."""
+    return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class TickResult:
+    """What one tick decided: the currents to send and everything telemetry needs."""
+
+    t: float
+    mode: Mode
+    reason: str
+    enabled: NDArray[np.bool_]
+    currents: Array
+    tau: Array
+    x_d: Array
+    v_d: Array
+    dx_body: Array
+    control: ControlOutput
+    saturated: NDArray[np.bool_]
+    psi: Array
+
+
+class ControlCore:
+    """The loop's decisions for one vehicle (four DOFs), from a validated config."""
+
+    def __init__(self, cfg: RovdConfig, allocator: Allocating):
+        self.cfg = cfg
+        self.allocator = allocator
+        self.controller = self._make_controller()
+        self.enabled = np.zeros(4, dtype=bool)
+        self.refs: list[Reference | None] = [None] * 4
+        self.mode = Mode.OFF
+        self.reason = "not enabled"
+        self.saturated = np.zeros(4, dtype=bool)
+        self.zero_currents = np.zeros(allocator.n)
+        self.events: list[str] = []  # one line per failsafe or mode change, for the log
+
+    def _make_controller(self) -> TrackingController:
+        cfg = self.cfg
+        return controller_from_config(
+            [cfg.control.dof[d] for d in DOFS],  # type: ignore[index]
+            [cfg.vehicle.model[d] for d in DOFS],  # type: ignore[index]
+        )
+
+    @property
+    def laws(self) -> list[Law]:
+        return [Law(int(v)) for v in self.controller.law]
+
+    # ---- operator actions ---------------------------------------------------------------
+
+    def enable(self, dofs: Iterable[str], state: State, now: float) -> None:
+        """Enable DOFs; each reference starts from the DOF's current state (bumpless).
+
+        Raises:
+            RuntimeError: in fault mode (``reset()`` first), or a DOF's state is invalid.
+        """
+        if self.mode is Mode.FAULT:
+            raise RuntimeError(f"in fault ({self.reason}); reset first")
+        idx = [DOFS.index(d) for d in dofs]
+        bad = [DOFS[i] for i in idx if not bool(state.valid[i])]
+        if bad:
+            raise RuntimeError(f"cannot enable {', '.join(bad)}: state not valid (sensor stale)")
+        for i in idx:
+            if not self.enabled[i]:
+                self.refs[i] = self._bumpless_reference(i, state, now)
+                self.enabled[i] = True
+        if self.enabled.any():
+            self._set_mode(Mode.ACTIVE, "enabled " + ",".join(DOFS[i] for i in idx))
+
+    def disable(self, dofs: Iterable[str] | None = None, reason: str = "disabled") -> None:
+        idx = range(4) if dofs is None else [DOFS.index(d) for d in dofs]
+        for i in idx:
+            self.enabled[i] = False
+            self.refs[i] = None
+        if not self.enabled.any() and self.mode is Mode.ACTIVE:
+            self._set_mode(Mode.OFF, reason)
+
+    def fault(self, reason: str) -> None:
+        """Trip the failsafe: everything disabled, zero current, ``reason`` kept until reset."""
+        self.enabled[:] = False
+        self.refs = [None] * 4
+        if self.mode is not Mode.FAULT:
+            self._set_mode(Mode.FAULT, reason)
+
+    def reset(self) -> None:
+        if self.mode is Mode.FAULT:
+            self._set_mode(Mode.OFF, "reset")
+
+    def _set_mode(self, mode: Mode, reason: str) -> None:
+        self.mode, self.reason = mode, reason
+        self.events.append(f"{mode.value}: {reason}")
+
+    # ---- references ---------------------------------------------------------------------
+
+    def _spec(self, i: int) -> TrajectorySpec:
+        spec = self.cfg.trajectory.get(DOFS[i])  # type: ignore[call-overload]
+        return HoldSpec(kind="hold") if spec is None else spec
+
+    def _bumpless_reference(self, i: int, state: State, now: float) -> Reference:
+        x0 = float(state.x[i])
+        v0 = float(state.x_dot[i]) if math.isfinite(float(state.x_dot[i])) else 0.0
+        vmax = self.cfg.daemon.move_v_max[i]
+        amax = self.cfg.daemon.move_a_max[i]
+        spec = self._spec(i)
+
+        def approach(target: float) -> Move:
+            if i == 3:  # the nearest equivalent heading
+                target = x0 + float(wrap(target - x0))
+            return Move(x0, target, vmax, amax, t0=now, v0=float(np.clip(v0, -vmax, vmax)))
+
+        if isinstance(spec, HoldSpec):
+            return Hold(x0) if spec.setpoint is None else approach(spec.setpoint)
+        if isinstance(spec, MoveSpec):
+            return approach(spec.target)
+        assert isinstance(spec, SinusoidSpec)
+        start = spec.offset + spec.amplitude * math.cos(spec.phase)
+        mv = approach(start)
+        t1 = now + mv.duration
+        offset = spec.offset + (mv.target - start)  # keep the heading's winding from approach
+        return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
+
+    # ---- the tick -----------------------------------------------------------------------
+
+    def step(
+        self,
+        now: float,
+        dt: float,
+        state: State,
+        stale_sensors: Sequence[str] = (),
+        lost_amplifiers: Sequence[int] = (),
+        lateness: float = 0.0,
+    ) -> TickResult:
+        """Decide this tick's currents from the state at ``now``; ``dt`` is the time since the
+        previous tick (the controllers integrate their estimates over it)."""
+        d = self.cfg.daemon
+        if lost_amplifiers:
+            self.fault(f"amplifier lost: node(s) {', '.join(map(str, lost_amplifiers))}")
+        elif lateness > d.overrun_limit_s:
+            self.fault(f"loop overrun: tick {lateness * 1e3:.1f} ms late")
+        elif self.mode is Mode.ACTIVE and all(s in stale_sensors for s in d.position_sensors):
+            self.fault("all position sensors stale: " + ", ".join(d.position_sensors))
+        if self.mode is Mode.ACTIVE:
+            for i in np.flatnonzero(self.enabled & ~np.asarray(state.valid, dtype=bool)):
+                dof = DOFS[i]
+                why = [s for s in d.depends_on.get(dof, []) if s in stale_sensors] or ["invalid"]
+                self.disable([dof], f"{dof} disabled: {', '.join(why)} stale")
+                self.events.append(f"{dof} disabled: {', '.join(why)} stale")
+
+        x = np.asarray(state.x, dtype=float)
+        x_d = x.copy()
+        v_d = np.zeros(4)
+        a_d = np.zeros(4)
+        for i in np.flatnonzero(self.enabled):
+            r = self.refs[i].sample(now)  # type: ignore[union-attr]
+            x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
+        dx = x_d - x
+        dx[3] = float(wrap(dx[3]))
+        # World -> body (Table I): x1/x2 errors and reference rates rotate with the heading.
+        c, s = math.cos(x[3]), math.sin(x[3])
+        dxb = np.array([c * dx[0] + s * dx[1], -s * dx[0] + c * dx[1], dx[2], dx[3]])
+        vdb = np.array([c * v_d[0] + s * v_d[1], -s * v_d[0] + c * v_d[1], v_d[2], v_d[3]])
+        adb = np.array([c * a_d[0] + s * a_d[1], -s * a_d[0] + c * a_d[1], a_d[2], a_d[3]])
+        v = np.asarray(state.v, dtype=float)
+        freeze = ~self.enabled | self.saturated | ~np.asarray(state.valid, dtype=bool)
+        out = self.controller.step(dxb, vdb, adb, np.zeros(4), v, dt, freeze)
+        tau = np.where(self.enabled, out.tau, 0.0)
+        currents = self.zero_currents
+        saturated = np.zeros(4, dtype=bool)
+        if self.mode is Mode.ACTIVE:
+            if not np.all(np.isfinite(tau)):
+                self.fault("non-finite force: " + np.array2string(tau))
+            else:
+                alloc = self.allocator.allocate(tau)
+                if np.all(np.isfinite(alloc.currents)):
+                    currents = alloc.currents
+                    saturated = np.asarray(alloc.saturated, dtype=bool) & self.enabled
+                else:
+                    self.fault("non-finite current from allocation")
+        if self.mode is not Mode.ACTIVE:
+            currents = self.zero_currents
+            tau = np.zeros(4)
+        self.saturated = saturated
+        return TickResult(
+            now,
+            self.mode,
+            self.reason,
+            self.enabled.copy(),
+            currents,
+            tau,
+            x_d,
+            v_d,
+            dxb,
+            out,
+            saturated,
+            self.controller.psi.copy(),
+        )
