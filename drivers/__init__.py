@@ -1,0 +1,36 @@
+"""Hardware I/O behind small interfaces: serial sensor drivers and their protocol encoders.
+
+Nothing here imports ``rovd``. Drivers are looked up lazily by name through :data:`SENSORS`
+(name → (module, class)), so a missing optional dependency only matters for the sensor asking
+for it.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from .measurement import Measurement, SensorHealth
+
+SENSORS: dict[str, tuple[str, str]] = {
+    "sharps": ("drivers.sharps", "SharpsDriver"),
+    "paro": ("drivers.paro", "ParoDriver"),
+    "kvh": ("drivers.kvh", "KvhDriver"),
+    "ln200": ("drivers.ln200", "Ln200Driver"),
+}
+"""Sensor name → (module, driver class)."""
+
+
+def sensor_driver_class(name: str) -> type:
+    """The driver class registered under ``name``.
+
+    Raises:
+        KeyError: no sensor of that name; the message lists the known ones.
+    """
+    try:
+        module, cls = SENSORS[name]
+    except KeyError:
+        raise KeyError(f"unknown sensor {name!r}; known: {', '.join(SENSORS)}") from None
+    return getattr(importlib.import_module(module), cls)
+
+
+__all__ = ["SENSORS", "Measurement", "SensorHealth", "sensor_driver_class"]

@@ -1,0 +1,357 @@
+"""The shared serial sensor driver: port handling, reconnects, health, staleness.
+
+Subclasses implement only the byte-level protocol (``_decode``) and, where the device needs it,
+a start-up exchange (``startup``). Everything else lives here once: the monotonic time stamps, the
+health counters, the staleness rule (``is_stale``, one timeout per driver, set from config), the
+non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8).
+
+Reading never blocks the asyncio loop: ports with a file descriptor (devices, ``/dev/pts/N``) are
+watched with ``loop.add_reader``; ports without one (``loop://``, ``socket://``) are read by a
+small thread that hands the bytes to the loop with ``call_soon_threadsafe``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import os
+import re
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+from .measurement import Measurement, SensorHealth
+
+log = logging.getLogger(__name__)
+
+_OPEN_ERRORS: tuple[type[BaseException], ...]
+try:  # pyserial is a dependency of the daemon, but the pure decoders must import without it.
+    import serial
+
+    _OPEN_ERRORS = (serial.SerialException, OSError, ValueError)
+except ImportError:  # pragma: no cover - exercised only on a machine without pyserial
+    serial = None  # type: ignore[assignment]
+    _OPEN_ERRORS = (OSError, ValueError)
+
+
+class PortLost(Exception):
+    """The port went away while reading (device unplugged, pty closed); the driver reconnects."""
+
+
+class SerialSensorDriver:
+    """Base of every serial sensor driver.
+
+    Args:
+        url: a pyserial URL: a device (``/dev/ttyUSB0``), a pseudo-terminal (``/dev/pts/3``),
+            ``loop://``, ``socket://host:port``.
+        baudrate: line speed [baud]; the class default when omitted.
+        stale_after_s: the sensor is stale when no frame was accepted for this long [s].
+        reconnect_delay_s: pause between attempts to reopen a lost or absent port [s].
+
+    Attributes:
+        health: counters (frames accepted/rejected by reason, reconnects, last good time).
+        latest: the last accepted measurement, or None.
+        skipped_bytes: bytes outside any frame (line noise, other talkers), not counting CR/LF.
+        port: the open pyserial object while ``run`` is connected, else None.
+    """
+
+    name: ClassVar[str] = "sensor"
+    default_baudrate: ClassVar[int] = 9600
+    default_stale_after_s: ClassVar[float] = 1.0
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        baudrate: int | None = None,
+        stale_after_s: float | None = None,
+        reconnect_delay_s: float = 0.5,
+    ) -> None:
+        self.url = url
+        self.baudrate = int(baudrate if baudrate is not None else self.default_baudrate)
+        self.stale_after_s = float(
+            stale_after_s if stale_after_s is not None else self.default_stale_after_s
+        )
+        self.reconnect_delay_s = float(reconnect_delay_s)
+        self.health = SensorHealth()
+        self.latest: Measurement | None = None
+        self.skipped_bytes = 0
+        self.port: Any = None
+        self.last_error: str | None = None
+        self._closing = False
+
+    # ---- byte level -----------------------------------------------------------------------
+
+    def feed(self, data: bytes, t: float) -> list[Measurement]:
+        """Decode ``data`` that arrived at monotonic time ``t`` [s]; never raises.
+
+        Returns the frames completed by these bytes, each stamped with the arrival time of its
+        first byte (``t`` of the chunk in which its start token arrived). Updates ``health`` and
+        ``latest``. Partial frames are kept for the next call, up to the protocol's buffer cap.
+        """
+        try:
+            out = self._decode(bytes(data), float(t))
+        except Exception:  # a decoder bug must not take the daemon down: count it, resync
+            log.exception("%s: decoder error, buffer dropped", self.name)
+            self.health.reject("internal")
+            self._reset_decoder()
+            return []
+        for m in out:
+            self.health.accept(m.t)
+            self.latest = m
+        return out
+
+    def _decode(self, data: bytes, t: float) -> list[Measurement]:
+        raise NotImplementedError
+
+    def _reset_decoder(self) -> None:
+        """Forget any partial frame (after an error or a reconnect)."""
+
+    def is_stale(self, now: float) -> bool:
+        """True when no frame was accepted within ``stale_after_s`` before ``now`` [s]."""
+        return self.health.age(now) > self.stale_after_s
+
+    # ---- port level -----------------------------------------------------------------------
+
+    def startup(self, port: Any) -> bytes:
+        """Put the device into streaming mode; blocking, runs in a worker thread.
+
+        Returns any bytes read during the exchange that should still be decoded. The default
+        does nothing (devices that stream on power-up).
+        """
+        return b""
+
+    def _open(self) -> Any:
+        if serial is None:  # pragma: no cover
+            raise OSError("pyserial is not installed")
+        port = serial.serial_for_url(
+            self.url, baudrate=self.baudrate, timeout=0.1, do_not_open=True
+        )
+        port.open()
+        return port
+
+    async def run(self, on_measurement: Callable[[Measurement], None]) -> None:
+        """Read the port forever, calling ``on_measurement`` for every accepted frame.
+
+        Opens the port (retrying every ``reconnect_delay_s`` while it is absent), runs the
+        device start-up, reads without blocking the loop, and reopens the port when it is lost;
+        ``health.reconnects`` counts the reopenings after a loss. Cancel the task to stop; an
+        exception raised by ``on_measurement`` ends ``run`` with that exception.
+        """
+        loop = asyncio.get_running_loop()
+        lost_before = False
+        self._closing = False
+        while not self._closing:
+            try:
+                port = await loop.run_in_executor(None, self._open)
+            except _OPEN_ERRORS as e:
+                self.last_error = f"open {self.url}: {e}"
+                await asyncio.sleep(self.reconnect_delay_s)
+                continue
+            self.port = port
+            if lost_before:
+                self.health.reconnects += 1
+            self._reset_decoder()
+            try:
+                leftover = await loop.run_in_executor(None, self.startup, port)
+                if leftover:
+                    self._deliver(leftover, time.monotonic(), on_measurement)
+                await self._read_until_lost(loop, port, on_measurement)
+            except (PortLost, *_OPEN_ERRORS) as e:
+                self.last_error = f"{self.url}: {e}"
+                log.warning("%s: port lost (%s), reconnecting", self.name, e)
+                lost_before = True
+            finally:
+                self.port = None
+                with contextlib.suppress(Exception):
+                    port.close()
+            if not self._closing:
+                await asyncio.sleep(self.reconnect_delay_s)
+
+    def _deliver(
+        self, data: bytes, t: float, on_measurement: Callable[[Measurement], None]
+    ) -> None:
+        for m in self.feed(data, t):
+            on_measurement(m)
+
+    async def _read_until_lost(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        port: Any,
+        on_measurement: Callable[[Measurement], None],
+    ) -> None:
+        done: asyncio.Future[None] = loop.create_future()
+
+        def finish(exc: BaseException) -> None:
+            if not done.done():
+                done.set_exception(exc)
+
+        try:
+            fd = port.fileno()
+        except Exception:
+            fd = None
+        if fd is not None:
+
+            def readable() -> None:
+                t = time.monotonic()
+                try:
+                    data = os.read(fd, 65536)
+                except BlockingIOError:
+                    return
+                except OSError as e:  # EIO when the far end of a pty closes, ENXIO on unplug
+                    loop.remove_reader(fd)
+                    finish(PortLost(str(e)))
+                    return
+                if not data:
+                    loop.remove_reader(fd)
+                    finish(PortLost("end of file"))
+                    return
+                try:
+                    self._deliver(data, t, on_measurement)
+                except Exception as e:  # the consumer's error ends run() with it
+                    loop.remove_reader(fd)
+                    finish(e)
+
+            loop.add_reader(fd, readable)
+            try:
+                await done
+            finally:
+                loop.remove_reader(fd)
+            return
+
+        stop = threading.Event()
+
+        def on_data(data: bytes, t: float) -> None:
+            if done.done():
+                return
+            try:
+                self._deliver(data, t, on_measurement)
+            except Exception as e:
+                finish(e)
+
+        def reader() -> None:
+            while not stop.is_set():
+                try:
+                    data = port.read(max(1, port.in_waiting))
+                except Exception as e:
+                    loop.call_soon_threadsafe(finish, PortLost(str(e)))
+                    return
+                if data:
+                    loop.call_soon_threadsafe(on_data, data, time.monotonic())
+
+        thread = threading.Thread(target=reader, name=f"{self.name}-reader", daemon=True)
+        thread.start()
+        try:
+            await done
+        finally:
+            stop.set()
+
+    def write(self, data: bytes) -> None:
+        """Write ``data`` to the open port (start-up commands); no-op when not connected."""
+        if self.port is not None:
+            self.port.write(data)
+
+    def close(self) -> None:
+        """Stop reconnecting and close the port; safe to call more than once."""
+        self._closing = True
+        port, self.port = self.port, None
+        if port is not None:
+            with contextlib.suppress(Exception):
+                port.close()
+
+
+class LineFramer:
+    """Cut an ASCII byte stream into frames that begin with a start byte and end at CR or LF.
+
+    Bytes before a start byte are skipped; a start byte inside a frame cuts the partial frame
+    off (counted ``framing``); a frame longer than ``max_len`` is dropped (counted
+    ``overflow``) and the framer hunts for the next start byte. Each frame carries the arrival
+    time of the chunk in which its start byte arrived.
+    """
+
+    def __init__(self, starts: bytes, max_len: int, health: SensorHealth) -> None:
+        esc = re.escape(starts.decode("latin-1"))
+        self._hunt = re.compile(f"[{esc}]".encode("latin-1"))
+        self._stop = re.compile(f"[{esc}\r\n]".encode("latin-1"))
+        self._max = max_len
+        self._health = health
+        self._buf = bytearray()
+        self._t = 0.0
+        self._in_frame = False
+        self.skipped = 0
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._in_frame = False
+
+    def _skip(self, segment: bytes) -> None:
+        self.skipped += len(segment) - segment.count(b"\r") - segment.count(b"\n")
+
+    def push(self, data: bytes, t: float) -> list[tuple[bytes, float]]:
+        frames: list[tuple[bytes, float]] = []
+        i, n = 0, len(data)
+        while i < n:
+            if not self._in_frame:
+                m = self._hunt.search(data, i)
+                if m is None:
+                    self._skip(data[i:])
+                    break
+                self._skip(data[i : m.start()])
+                self._buf = bytearray(data[m.start() : m.start() + 1])
+                self._t = t
+                self._in_frame = True
+                i = m.start() + 1
+                continue
+            m = self._stop.search(data, i)
+            end = n if m is None else m.start()
+            if len(self._buf) + (end - i) > self._max:
+                self._health.reject("overflow")
+                self.reset()
+                i = end if m is not None else n
+                continue
+            self._buf += data[i:end]
+            if m is None:
+                break
+            if data[end] in (13, 10):
+                frames.append((bytes(self._buf), self._t))
+                self._in_frame = False
+                i = end + 1
+            else:  # a new start byte: the frame in progress was cut short
+                self._health.reject("framing")
+                self._in_frame = False
+                i = end
+        return frames
+
+
+def nmea_checksum(body: bytes) -> int:
+    """XOR of the bytes between ``$`` and ``*`` (NMEA 0183)."""
+    c = 0
+    for b in body:
+        c ^= b
+    return c
+
+
+def split_nmea(frame: bytes, *, require_checksum: bool = True) -> tuple[list[str] | None, str]:
+    """Check an NMEA frame ``$BODY*hh`` (CR/LF already removed); return (fields, reason).
+
+    ``fields`` is the comma-split body (``fields[0]`` is the address, e.g. ``HCHDT``) or None,
+    with ``reason`` ``checksum`` or ``framing``. Only printable ASCII is accepted in the body.
+    """
+    if len(frame) < 2 or frame[0] != 0x24:  # '$'
+        return None, "framing"
+    star = frame.rfind(b"*")
+    if star == -1:
+        if require_checksum:
+            return None, "checksum"
+        body = frame[1:]
+    else:
+        body, tail = frame[1:star], frame[star + 1 :]
+        if len(tail) != 2 or not all(c in b"0123456789ABCDEFabcdef" for c in tail):
+            return None, "checksum"
+        if int(tail, 16) != nmea_checksum(body):
+            return None, "checksum"
+    if not body or any(c < 0x20 or c > 0x7E or c == 0x2A for c in body):
+        return None, "framing"
+    return body.decode("ascii").split(","), ""

@@ -1,0 +1,147 @@
+"""SHARPS acoustic XYZ position (paper Table V: 5 mm, 10 Hz) as a ``$PSIMSSB`` sentence.
+
+There is no public SHARPS wire format (HARDWARE_PROTOCOLS.md §4); the project reads the
+Kongsberg-style NMEA-0183 sentence
+
+    $PSIMSSB,<time>,<name>,<A|V>,<err>,<C|P|U>,<H|N|E>,<M|F|P>,<x>,<y>,<depth>,<acc>,<add>,...*hh
+
+Field 1 ``hhmmss.ss`` fix time, 2 transponder, 3 ``A`` ok / ``V`` bad, 4 error code, 5 coordinate
+system (``C`` Cartesian), 6 orientation (``N`` north-up, ``E`` east-up, ``H`` heading-up), 7
+``M`` measured / ``F`` filtered / ``P`` predicted, 8 x [m], 9 y [m], 10 depth [m], 11 expected
+accuracy [m], 12… additional fields (accepted and ignored).
+
+Mapping to the world frame of the paper (x1, x2 world, z = depth, positive down): with ``N``
+the sentence's x is x1 and y is x2; with ``E`` (x east, y north) they are swapped. ``H``
+(vehicle-relative) and non-Cartesian fixes are refused (``framing``). Status ``V``, an error code
+or a fix type not in ``accept_fix_types`` is refused (``status``); empty x/y/depth (``field``);
+values beyond ``max_abs_xy_m`` / ``depth_range_m`` (``range``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .measurement import Measurement
+from .serial_base import LineFramer, SerialSensorDriver, nmea_checksum, split_nmea
+
+MAX_SENTENCE = 164
+"""Longest sentence kept [bytes]; NMEA allows 82, ``$PSIMSSB`` with long add-info exceeds it."""
+
+
+def _num(s: str) -> float | None:
+    try:
+        v = float(s)
+    except ValueError:
+        return None
+    return v if math.isfinite(v) else None
+
+
+class SharpsDriver(SerialSensorDriver):
+    """Decoder of ``$PSIMSSB`` position fixes; values ``x, y, z`` [m] world, ``accuracy`` [m].
+
+    Options: ``require_checksum`` (default True; some bridges omit ``*hh``), ``accept_fix_types``
+    (default ``"MF"``: measured and filtered, not predicted), ``max_abs_xy_m`` [m],
+    ``depth_range_m`` (min, max) [m].
+    """
+
+    name = "sharps"
+    default_baudrate = 9600
+    default_stale_after_s = 0.5  # 5 missed 10 Hz fixes
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        baudrate: int | None = None,
+        stale_after_s: float | None = None,
+        reconnect_delay_s: float = 0.5,
+        require_checksum: bool = True,
+        accept_fix_types: str = "MF",
+        max_abs_xy_m: float = 10_000.0,
+        depth_range_m: tuple[float, float] = (-20.0, 12_000.0),
+    ) -> None:
+        super().__init__(
+            url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
+        )
+        self.require_checksum = require_checksum
+        self.accept_fix_types = accept_fix_types
+        self.max_abs_xy_m = float(max_abs_xy_m)
+        self.depth_range_m = (float(depth_range_m[0]), float(depth_range_m[1]))
+        self._framer = LineFramer(b"$", MAX_SENTENCE, self.health)
+
+    def _reset_decoder(self) -> None:
+        self._framer.reset()
+
+    def _decode(self, data: bytes, t: float) -> list[Measurement]:
+        out = []
+        before = self._framer.skipped
+        for frame, t0 in self._framer.push(data, t):
+            m = self.parse(frame, t0)
+            if m is not None:
+                out.append(m)
+        self.skipped_bytes += self._framer.skipped - before
+        return out
+
+    def parse(self, frame: bytes, t: float) -> Measurement | None:
+        """Decode one sentence without CR/LF; None (and a counted reason) when refused."""
+        fields, reason = split_nmea(frame, require_checksum=self.require_checksum)
+        if fields is None:
+            self.health.reject(reason)
+            return None
+        if fields[0] != "PSIMSSB":
+            self.health.reject("framing")  # another sentence on the line: not a position fix
+            return None
+        if len(fields) < 12:
+            self.health.reject("framing")
+            return None
+        status, err, coord, orient, kind = fields[3], fields[4], fields[5], fields[6], fields[7]
+        if coord != "C" or orient not in ("N", "E"):
+            self.health.reject("framing")
+            return None
+        fix_ok = len(kind) == 1 and kind in self.accept_fix_types
+        if status != "A" or err.strip() not in ("", "0") or not fix_ok:
+            self.health.reject("status")
+            return None
+        a, b, z = _num(fields[8]), _num(fields[9]), _num(fields[10])
+        if a is None or b is None or z is None:
+            self.health.reject("field")
+            return None
+        x, y = (a, b) if orient == "N" else (b, a)
+        lo, hi = self.depth_range_m
+        if abs(x) > self.max_abs_xy_m or abs(y) > self.max_abs_xy_m or not lo <= z <= hi:
+            self.health.reject("range")
+            return None
+        values = {"x": x, "y": y, "z": z}
+        acc = _num(fields[11])
+        if acc is not None:
+            values["accuracy"] = acc
+        return Measurement(t=t, sensor=self.name, values=values)
+
+
+def encode_psimssb(
+    x: float,
+    y: float,
+    z: float,
+    *,
+    t: float = 0.0,
+    transponder: str = "B01",
+    status: str = "A",
+    fix_type: str = "M",
+    accuracy: float = 0.005,
+    checksum: bool = True,
+) -> bytes:
+    """One ``$PSIMSSB`` sentence, north-up Cartesian, with CR LF.
+
+    x, y: world position [m] (x1, x2); z: depth [m], positive down; t: time of day of the fix
+    [s since midnight], written ``hhmmss.sss``; accuracy [m]. Positions are written to 1 mm.
+    """
+    t = t % 86400.0
+    hh, rem = divmod(t, 3600.0)
+    mm, ss = divmod(rem, 60.0)
+    stamp = f"{int(hh):02d}{int(mm):02d}{ss:06.3f}"
+    body = (
+        f"PSIMSSB,{stamp},{transponder},{status},,C,N,{fix_type},"
+        f"{x:.3f},{y:.3f},{z:.3f},{accuracy:.3f},N,,"
+    ).encode("ascii")
+    tail = f"*{nmea_checksum(body):02X}".encode() if checksum else b""
+    return b"$" + body + tail + b"\r\n"
