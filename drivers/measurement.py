@@ -1,4 +1,4 @@
-"""The measurement types every sensor driver produces (DESIGN.md, "Interfaces at the hardware seam").
+"""The measurement types every sensor driver produces (DESIGN.md, hardware seam).
 
 A driver turns bytes into :class:`Measurement` objects stamped with the monotonic time at which
 the first byte of the frame arrived, and keeps a :class:`SensorHealth` record. Drivers never

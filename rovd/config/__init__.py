@@ -5,7 +5,16 @@ Every field says its unit; every bad value is refused with the file and the fiel
 
 from ._base import ConfigError, deep_merge, read_toml
 from .control import CONTROLLERS, ControlConfig, DofControl
+from .estimation import DepthFilterConfig, EstimationConfig, GyroResetConfig, KalmanDofConfig
 from .root import RovdConfig, load_config
+from .sensors import (
+    KvhSensor,
+    Ln200Sensor,
+    ParoSensor,
+    SensorPort,
+    SensorsConfig,
+    SharpsSensor,
+)
 from .sim import InitialState, SimConfig
 from .trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
@@ -14,13 +23,23 @@ __all__ = [
     "CONTROLLERS",
     "ConfigError",
     "ControlConfig",
+    "DepthFilterConfig",
     "DofControl",
     "DofModel",
     "DofName",
+    "EstimationConfig",
+    "GyroResetConfig",
     "HoldSpec",
     "InitialState",
+    "KalmanDofConfig",
+    "KvhSensor",
+    "Ln200Sensor",
     "MoveSpec",
+    "ParoSensor",
     "RovdConfig",
+    "SensorPort",
+    "SensorsConfig",
+    "SharpsSensor",
     "SimConfig",
     "SinusoidSpec",
     "TrajectorySpec",

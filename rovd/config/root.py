@@ -10,6 +10,8 @@ from pydantic import ValidationError, model_validator
 
 from ._base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
 from .control import ControlConfig, DofControl
+from .estimation import EstimationConfig
+from .sensors import SensorsConfig
 from .sim import SimConfig
 from .trajectory import TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
@@ -18,12 +20,15 @@ _ALL = ("x1", "x2", "x3", "x4")
 
 
 class RovdConfig(StrictModel):
-    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation."""
+    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, sensors,
+    estimation."""
 
     vehicle: VehicleConfig
     control: ControlConfig
     trajectory: dict[DofName, TrajectorySpec] = {}
     sim: SimConfig = SimConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    estimation: EstimationConfig = EstimationConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> RovdConfig:

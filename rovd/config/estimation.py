@@ -1,0 +1,88 @@
+"""State estimation settings (paper §IV-A): depth filter, gyro-drift reset, velocity filters."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from ._base import Finite, NonNegative, Positive, StrictModel
+from .vehicle import DofName
+
+
+class DepthFilterConfig(StrictModel):
+    """The 2nd-order low-pass Butterworth on raw depth (§IV-A: 1 Hz at the sensor's 8 Hz):
+    ``cutoff_hz`` [Hz], ``sample_rate_hz`` [Hz] (the sensor's), ``compensate_lag`` (feed the
+    velocity filter each filtered sample at its arrival time minus the filter's DC group delay),
+    ``max_gap_s`` [s] (a longer gap restarts the filter at the next sample)."""
+
+    cutoff_hz: Positive = 1.0
+    sample_rate_hz: Positive = 8.0
+    compensate_lag: bool = True
+    max_gap_s: Positive = 1.0
+
+    @model_validator(mode="after")
+    def _nyquist(self) -> DepthFilterConfig:
+        if self.cutoff_hz >= self.sample_rate_hz / 2:
+            raise ValueError("cutoff_hz must be below half of sample_rate_hz (Nyquist)")
+        return self
+
+
+class GyroResetConfig(StrictModel):
+    """Gyro-drift reset of the LN-200 heading (§IV-A): every ``interval_s`` [s] the offset is
+    re-referenced to the mean of (reference − gyro) over the last ``window_s`` [s] and slewed to
+    the new value over ``blend_s`` [s]; the reference is the KVH heading, or the fixed
+    ``baseline_heading`` [rad] when set. ``min_samples`` reference samples are needed for a
+    reset."""
+
+    enabled: bool = True
+    interval_s: Positive = 60.0
+    window_s: Positive = 10.0
+    blend_s: Positive = 10.0
+    baseline_heading: Finite | None = None
+    min_samples: Annotated[int, Field(ge=1)] = 20
+
+
+class KalmanDofConfig(StrictModel):
+    """Per-DOF velocity filter (constant velocity, white acceleration): ``accel_psd`` = spectral
+    density q of the acceleration noise [m²/s³ | rad²/s³], ``meas_sigma`` = measurement standard
+    deviation [m | rad], ``gate_sigma`` = innovation gate in standard deviations (fixes outside
+    are outliers), ``max_rejects`` consecutive outliers before the filter restarts at the fix."""
+
+    accel_psd: Positive
+    meas_sigma: Positive
+    gate_sigma: Positive = 5.0
+    max_rejects: Annotated[int, Field(ge=1)] = 5
+
+
+def _default_kalman() -> dict[str, KalmanDofConfig]:
+    # Table V precisions: SHARPS 5 mm, depth 7 mm (before the 1 Hz filter), LN-200 0.01 deg.
+    return {
+        "x1": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.005),
+        "x2": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.005),
+        "x3": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.007),
+        "x4": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.000175),
+    }
+
+
+class EstimationConfig(StrictModel):
+    """Where each DOF comes from and how it is filtered.
+
+    ``depth_source``: ``paro`` (filtered depth) or ``sharps`` (the fix's z); ``heading_source``:
+    ``ln200`` (integrated gyro with drift reset) or ``kvh`` (compass alone); ``sharps_latency_s``
+    [s]: age of a SHARPS fix when its first byte arrives (acoustic travel and processing).
+    """
+
+    depth_source: Literal["paro", "sharps"] = "paro"
+    heading_source: Literal["ln200", "kvh"] = "ln200"
+    sharps_latency_s: NonNegative = 0.0
+    depth_filter: DepthFilterConfig = DepthFilterConfig()
+    gyro_reset: GyroResetConfig = GyroResetConfig()
+    kalman: dict[DofName, KalmanDofConfig] = Field(default_factory=_default_kalman)
+
+    @model_validator(mode="after")
+    def _all_dofs(self) -> EstimationConfig:
+        defaults = _default_kalman()
+        merged = {d: self.kalman.get(d, defaults[d]) for d in ("x1", "x2", "x3", "x4")}
+        object.__setattr__(self, "kalman", merged)
+        return self

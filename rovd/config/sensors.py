@@ -1,0 +1,124 @@
+"""The serial sensors of paper Table V: port, line speed, staleness and protocol options.
+
+Each ``[sensors.<name>]`` table configures one driver in ``drivers/``; ``driver_kwargs()`` is
+what the driver's constructor takes. ``stale_after_s`` is the one staleness timeout for that
+sensor: the drivers' ``is_stale`` and the estimator's validity flags both use it.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, model_validator
+
+from ._base import Finite, Positive, StrictModel
+
+Baud = Annotated[int, Field(gt=0, le=4_000_000, description="line speed [baud]")]
+
+
+class SensorPort(StrictModel):
+    """Common settings: ``port`` (pyserial URL: a device, ``/dev/pts/N``, ``loop://``,
+    ``socket://host:port``), ``baudrate`` [baud], ``stale_after_s`` [s] (no accepted frame for
+    this long = stale, the DOFs it feeds are invalid), ``reconnect_delay_s`` [s] between attempts
+    to reopen a lost port, ``enabled`` (the daemon opens it)."""
+
+    port: str
+    baudrate: Baud
+    stale_after_s: Positive
+    reconnect_delay_s: Positive = 0.5
+    enabled: bool = True
+
+    def driver_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the driver class (everything but ``port`` and ``enabled``)."""
+        return self.model_dump(exclude={"port", "enabled"})
+
+
+def _ordered_range(r: tuple[float, float], what: str) -> None:
+    if r[0] >= r[1]:
+        raise ValueError(f"{what} must be (min, max) with min < max")
+
+
+class SharpsSensor(SensorPort):
+    """SHARPS ``$PSIMSSB`` position (10 Hz): ``require_checksum``; ``accept_fix_types`` letters
+    of field 7 (M measured, F filtered, P predicted); ``max_abs_xy_m`` [m] and
+    ``depth_range_m`` (min, max) [m] range checks."""
+
+    port: str = "/dev/ttyS0"
+    baudrate: Baud = 9600
+    stale_after_s: Positive = 0.5  # 5 missed 10 Hz fixes
+    require_checksum: bool = True
+    accept_fix_types: Annotated[str, Field(pattern=r"^[MFP]{1,3}$")] = "MF"
+    max_abs_xy_m: Positive = 10_000.0
+    depth_range_m: tuple[Finite, Finite] = (-20.0, 12_000.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> SharpsSensor:
+        _ordered_range(self.depth_range_m, "depth_range_m")
+        return self
+
+
+class ParoSensor(SensorPort):
+    """Paroscientific Digiquartz (8 Hz, P4): unit ``address`` 1–98, ``host`` 0–98, pressure
+    ``unit`` (UN code 1–8; 2 = hPa), ``water_density`` [kg/m³], ``gravity`` [m/s²],
+    ``atmosphere_pa`` [Pa] (tare), ``depth_range_m`` (min, max) [m], ``integration`` (PR value
+    written at start-up, none = leave the unit's), ``reply_timeout_s`` [s]."""
+
+    port: str = "/dev/ttyS1"
+    baudrate: Baud = 9600
+    stale_after_s: Positive = 0.375  # 3 missed 8 Hz samples
+    address: Annotated[int, Field(ge=1, le=98)] = 1
+    host: Annotated[int, Field(ge=0, le=98)] = 0
+    unit: Annotated[int, Field(ge=1, le=8)] = 2
+    water_density: Annotated[Finite, Field(ge=900.0, le=1100.0)] = 1025.0
+    gravity: Annotated[Finite, Field(ge=9.7, le=9.9)] = 9.80665
+    atmosphere_pa: Annotated[Finite, Field(ge=50_000.0, le=120_000.0)] = 101_325.0
+    depth_range_m: tuple[Finite, Finite] = (-10.0, 1000.0)
+    integration: Annotated[int, Field(ge=1, le=65535)] | None = None
+    reply_timeout_s: Positive = 1.0
+
+    @model_validator(mode="after")
+    def _check(self) -> ParoSensor:
+        _ordered_range(self.depth_range_m, "depth_range_m")
+        return self
+
+
+class KvhSensor(SensorPort):
+    """KVH gyro-compass (20 Hz): ``sentences`` accepted NMEA heading types, ``attitude``
+    accepts ``%pitch,roll,azimuth`` frames."""
+
+    port: str = "/dev/ttyS2"
+    baudrate: Baud = 9600
+    stale_after_s: Positive = 0.25  # 5 missed 20 Hz frames
+    sentences: tuple[Literal["HDT", "HDM", "HDG"], ...] = ("HDT", "HDM")
+    attitude: bool = True
+
+
+class Ln200Sensor(SensorPort):
+    """LN-200 through the converter frame of ``drivers/ln200.py`` (20 Hz):
+    ``initial_heading`` [rad], ``heading_sign`` (+1 or −1), ``max_bridge_frames``."""
+
+    port: str = "/dev/ttyS3"
+    baudrate: Baud = 115200
+    stale_after_s: Positive = 0.25
+    initial_heading: Finite = 0.0
+    heading_sign: Literal[1, -1] = 1
+    max_bridge_frames: Annotated[int, Field(ge=0, le=100)] = 5
+
+
+class SensorsConfig(StrictModel):
+    """All four sensors of Table V; ``[sensors.<name>]`` overrides the defaults."""
+
+    sharps: SharpsSensor = SharpsSensor()
+    paro: ParoSensor = ParoSensor()
+    kvh: KvhSensor = KvhSensor()
+    ln200: Ln200Sensor = Ln200Sensor()
+
+    def get(self, name: str) -> SensorPort:
+        """The settings of sensor ``name``; KeyError lists the known names."""
+        if name not in type(self).model_fields:
+            raise KeyError(f"unknown sensor {name!r}; known: {', '.join(type(self).model_fields)}")
+        return getattr(self, name)
+
+    def stale_after(self) -> dict[str, float]:
+        """Sensor name → staleness timeout [s], for the estimator."""
+        return {n: getattr(self, n).stale_after_s for n in type(self).model_fields}

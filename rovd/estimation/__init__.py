@@ -1,0 +1,37 @@
+"""State estimation (paper §IV): pure code over floats and small arrays, no I/O, no clocks.
+
+* :mod:`.butterworth`: 2nd-order low-pass Butterworth (bilinear transform) and the depth filter;
+* :mod:`.gyro_reset`: step-free re-referencing of the drifting LN-200 heading;
+* :mod:`.velocity`: per-DOF Kalman velocity filter with outlier gating;
+* :mod:`.frames`: world ↔ body with heading (Table I);
+* :mod:`.estimator`: :class:`Estimator`, measurements → :class:`VehicleState`.
+"""
+
+from .butterworth import Butterworth2, DepthFilter, butter2_lowpass
+from .estimator import Estimator, VehicleState
+from .frames import (
+    body_to_world,
+    body_to_world_velocity,
+    position_error_body,
+    world_to_body,
+    world_to_body_velocity,
+    wrap_angle,
+)
+from .gyro_reset import GyroDriftReset
+from .velocity import KalmanVelocity
+
+__all__ = [
+    "Butterworth2",
+    "DepthFilter",
+    "Estimator",
+    "GyroDriftReset",
+    "KalmanVelocity",
+    "VehicleState",
+    "body_to_world",
+    "body_to_world_velocity",
+    "butter2_lowpass",
+    "position_error_body",
+    "world_to_body",
+    "world_to_body_velocity",
+    "wrap_angle",
+]

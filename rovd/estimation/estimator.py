@@ -1,0 +1,232 @@
+"""The estimator: latest measurements in, vehicle state out (paper §IV, Table V; DESIGN.md).
+
+Sources per DOF (``EstimationConfig``):
+
+* x1, x2 (world): SHARPS x, y, each through a :class:`KalmanVelocity` with outlier gating, at
+  the fix time (arrival minus ``sharps_latency_s``).
+* x3 (world, down): Paroscientific depth through the §IV-A :class:`DepthFilter`; the filtered
+  value goes to the x3 Kalman filter stamped at its arrival time minus the filter's DC group
+  delay, so position and velocity at the control tick are not late by the filter's ≈ 0.22 s lag.
+  The filter's smaller output noise is used as the fix variance (``σ² · Σh²``). With
+  ``depth_source = "sharps"`` the fix's z is used raw.
+* x4: the LN-200 integrated heading through its Kalman filter (velocity = yaw rate), plus the
+  :class:`GyroDriftReset` offset re-referenced to the KVH heading (or a fixed baseline). The
+  offset is added after the filter, so its slew never shows up as a yaw rate. With
+  ``heading_source = "kvh"`` the compass heading (unwrapped) is filtered directly.
+
+Body velocities are the world rates rotated with the estimated heading (:mod:`.frames`). A DOF
+is valid when its filter has started, its source sensor is not stale (``stale_after_s`` of the
+sensor's config, the same timeout the drivers use) and, for x1/x2, the heading is valid too; the
+LN-200 heading becomes valid at the first alignment to the reference. Heading x4 is continuous
+(not wrapped), so controllers should wrap heading errors (``frames.position_error_body``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.measurement import Measurement
+
+from ..config.estimation import EstimationConfig
+from .butterworth import DepthFilter
+from .frames import world_to_body
+from .gyro_reset import GyroDriftReset, wrap
+from .velocity import KalmanVelocity
+
+if TYPE_CHECKING:
+    from ..config import RovdConfig
+
+_DOFS = ("x1", "x2", "x3", "x4")
+_DEFAULT_STALE = {"sharps": 0.5, "paro": 0.375, "kvh": 0.25, "ln200": 0.25}
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """The estimate at time ``t`` [s].
+
+    x: world positions ``[x1, x2, x3, ψ]`` [m, m, m, rad]; v: body velocities ``[u, v, w, r]``
+    [m/s, m/s, m/s, rad/s]; x_dot: world rates; valid: per-DOF usable for control; age: per DOF,
+    seconds since the newest measurement behind it (inf if none); pitch, roll [rad] from the
+    KVH (NaN if never seen); heading_offset: the gyro-reset offset [rad] included in x4.
+    """
+
+    t: float
+    x: NDArray[np.float64]
+    v: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+    age: NDArray[np.float64]
+    x_dot: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
+    pitch: float = math.nan
+    roll: float = math.nan
+    heading_offset: float = 0.0
+
+    @property
+    def all_valid(self) -> bool:
+        """Every DOF is valid."""
+        return bool(self.valid.all())
+
+
+class Estimator:
+    """Turns the latest measurement of each sensor into a :class:`VehicleState`.
+
+    Args:
+        config: estimation settings (defaults: the JHUROV set-up of §IV).
+        stale_after: sensor name → staleness timeout [s] (``SensorsConfig.stale_after()``).
+    """
+
+    def __init__(
+        self,
+        config: EstimationConfig | None = None,
+        stale_after: Mapping[str, float] | None = None,
+    ) -> None:
+        self.config = cfg = config if config is not None else EstimationConfig()
+        self.stale_after = {**_DEFAULT_STALE, **(stale_after or {})}
+        df = cfg.depth_filter
+        self.depth_filter = DepthFilter(df.cutoff_hz, df.sample_rate_hz, df.max_gap_s)
+        self.kf: dict[str, KalmanVelocity] = {}
+        for dof in _DOFS:
+            k = cfg.kalman[dof]
+            sigma = k.meas_sigma
+            if dof == "x3" and cfg.depth_source == "paro":
+                sigma *= math.sqrt(self.depth_filter.filter.noise_gain())
+            self.kf[dof] = KalmanVelocity(
+                k.accel_psd, sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
+            )
+        gr = cfg.gyro_reset
+        self.gyro_reset: GyroDriftReset | None = None
+        if cfg.heading_source == "ln200" and gr.enabled:
+            self.gyro_reset = GyroDriftReset(gr.interval_s, gr.window_s, gr.blend_s, gr.min_samples)
+        self._baseline = gr.baseline_heading
+        self._last_t: dict[str, float] = {}
+        self._source_t: dict[str, float] = {}
+        self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
+        self.pitch = math.nan
+        self.roll = math.nan
+
+    @classmethod
+    def from_config(cls, cfg: RovdConfig) -> Estimator:
+        """The estimator of a daemon config (estimation settings, sensor staleness)."""
+        return cls(cfg.estimation, cfg.sensors.stale_after())
+
+    # ---- input --------------------------------------------------------------------------
+
+    def update(self, measurements: Mapping[str, Measurement | None], now: float) -> VehicleState:
+        """Take each sensor's latest measurement (new ones only) and return the state at ``now``."""
+        for name, m in measurements.items():
+            if m is None:
+                continue
+            last = self._last_t.get(name)
+            if last is None or m.t > last:
+                self.ingest(m)
+        return self.state(now)
+
+    def ingest(self, m: Measurement) -> None:
+        """Process one measurement (each exactly once, in arrival order per sensor)."""
+        self._last_t[m.sensor] = m.t
+        handler = getattr(self, f"_ingest_{m.sensor}", None)
+        if handler is not None:
+            handler(m)
+
+    def _ingest_sharps(self, m: Measurement) -> None:
+        t = m.t - self.config.sharps_latency_s
+        vals = m.values
+        ok1 = "x" in vals and self.kf["x1"].update(t, vals["x"])
+        ok2 = "y" in vals and self.kf["x2"].update(t, vals["y"])
+        if ok1 or ok2:
+            self._source_t["x1"] = self._source_t["x2"] = m.t
+        if (
+            self.config.depth_source == "sharps"
+            and "z" in vals
+            and self.kf["x3"].update(t, vals["z"])
+        ):
+            self._source_t["x3"] = m.t
+
+    def _ingest_paro(self, m: Measurement) -> None:
+        if self.config.depth_source != "paro" or "depth" not in m.values:
+            return
+        depth = m.values["depth"]
+        if not math.isfinite(depth):
+            return
+        filtered = self.depth_filter.update(m.t, depth)
+        t = m.t - self.depth_filter.lag_s if self.config.depth_filter.compensate_lag else m.t
+        if self.kf["x3"].update(t, filtered):
+            self._source_t["x3"] = m.t
+
+    def _ingest_kvh(self, m: Measurement) -> None:
+        vals = m.values
+        self.pitch = vals.get("pitch", self.pitch)
+        self.roll = vals.get("roll", self.roll)
+        if "heading" not in vals or not math.isfinite(vals["heading"]):
+            return
+        h = vals["heading"]
+        if self._kvh_heading is None:
+            self._kvh_heading = wrap(h)
+        else:
+            self._kvh_heading += wrap(h - self._kvh_heading)
+        if self.config.heading_source == "kvh":
+            if self.kf["x4"].update(m.t, self._kvh_heading):
+                self._source_t["x4"] = m.t
+        elif self.gyro_reset is not None and self._baseline is None and self.kf["x4"].initialized:
+            gyro_at_t, _ = self.kf["x4"].predict(m.t)
+            self.gyro_reset.add_reference(m.t, h, gyro_at_t)
+
+    def _ingest_ln200(self, m: Measurement) -> None:
+        if self.config.heading_source != "ln200" or "heading" not in m.values:
+            return
+        h = m.values["heading"]
+        if self.kf["x4"].update(m.t, h):
+            self._source_t["x4"] = m.t
+            if self.gyro_reset is not None and self._baseline is not None:
+                self.gyro_reset.add_reference(m.t, self._baseline, h)
+
+    # ---- output -------------------------------------------------------------------------
+
+    def _source(self, dof: str) -> str:
+        cfg = self.config
+        if dof in ("x1", "x2"):
+            return "sharps"
+        if dof == "x3":
+            return cfg.depth_source
+        return cfg.heading_source
+
+    def state(self, now: float) -> VehicleState:
+        """The state at ``now`` [s], every filter extrapolated to it (no filter is changed)."""
+        x = np.zeros(4)
+        xd = np.zeros(4)
+        valid = np.zeros(4, dtype=bool)
+        age = np.full(4, math.inf)
+        for i, dof in enumerate(_DOFS):
+            kf = self.kf[dof]
+            if kf.initialized:
+                x[i], xd[i] = kf.predict(now)
+            ts = self._source_t.get(dof)
+            if ts is not None:
+                age[i] = now - ts
+            valid[i] = kf.initialized and age[i] <= self.stale_after[self._source(dof)]
+        offset = 0.0
+        if self.gyro_reset is not None:
+            offset = self.gyro_reset.offset(now)
+            x[3] += offset
+            valid[3] = valid[3] and self.gyro_reset.aligned
+        u, v = world_to_body(xd[0], xd[1], x[3])
+        vb = np.array([u, v, xd[2], xd[3]])
+        finite = np.isfinite(x) & np.isfinite(vb)
+        valid &= finite
+        valid[:2] &= valid[3]
+        return VehicleState(
+            t=now,
+            x=x,
+            v=vb,
+            valid=valid,
+            age=age,
+            x_dot=xd,
+            pitch=self.pitch,
+            roll=self.roll,
+            heading_offset=offset,
+        )

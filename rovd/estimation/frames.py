@@ -1,0 +1,57 @@
+"""World ↔ body frames with heading (paper §I-A, Table I).
+
+Positions x1, x2, x3 are in the world (inertial) frame — x1 north, x2 east, x3 depth (down) —
+and x4 is the heading ψ, measured from x1 towards x2 (clockwise seen from above). Velocities are
+in the body frame: surge u along the bow, sway v to starboard, heave w down, yaw rate r. The
+vehicle is passively stable in roll and pitch (§IV), so the rotation is about the vertical only:
+
+    [u, v] = R(ψ)ᵀ [ẋ1, ẋ2],   R(ψ) = [[cos ψ, −sin ψ], [sin ψ, cos ψ]],   w = ẋ3,   r = ẋ4.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+
+def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
+    """Angles [rad] wrapped into [−π, π)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def world_to_body(dx1: float, dx2: float, psi: float) -> tuple[float, float]:
+    """Horizontal world-frame vector (x1, x2) → body (surge, sway) at heading ψ [rad]."""
+    c, s = math.cos(psi), math.sin(psi)
+    return c * dx1 + s * dx2, -s * dx1 + c * dx2
+
+
+def body_to_world(u: float, v: float, psi: float) -> tuple[float, float]:
+    """Body (surge, sway) → world (x1, x2) at heading ψ [rad]."""
+    c, s = math.cos(psi), math.sin(psi)
+    return c * u - s * v, s * u + c * v
+
+
+def world_to_body_velocity(x_dot: ArrayLike, psi: float) -> NDArray[np.float64]:
+    """World rates ``[ẋ1, ẋ2, ẋ3, ẋ4]`` → body velocities ``[u, v, w, r]`` (Table I)."""
+    xd = np.asarray(x_dot, dtype=float)
+    u, v = world_to_body(float(xd[0]), float(xd[1]), psi)
+    return np.array([u, v, xd[2], xd[3]])
+
+
+def body_to_world_velocity(v_body: ArrayLike, psi: float) -> NDArray[np.float64]:
+    """Body velocities ``[u, v, w, r]`` → world rates ``[ẋ1, ẋ2, ẋ3, ẋ4]``."""
+    vb = np.asarray(v_body, dtype=float)
+    a, b = body_to_world(float(vb[0]), float(vb[1]), psi)
+    return np.array([a, b, vb[2], vb[3]])
+
+
+def position_error_body(x_d: ArrayLike, x_p: ArrayLike) -> NDArray[np.float64]:
+    """``Δx = x_d − x_p`` with the x1/x2 part rotated into the body frame at ψ = x_p[3] and the
+    heading error wrapped into [−π, π) (DESIGN.md: position errors reach the controller in the
+    body frame)."""
+    d = np.asarray(x_d, dtype=float) - np.asarray(x_p, dtype=float)
+    psi = float(np.asarray(x_p, dtype=float)[3])
+    e1, e2 = world_to_body(float(d[0]), float(d[1]), psi)
+    return np.array([e1, e2, d[2], float(wrap_angle(d[3]))])
