@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from . import sim_cli
+from .probe import add_probe_parser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -14,6 +15,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     sim_cli.add_parser(sub)
+    add_probe_parser(sub)
     return parser
 
 

@@ -1,0 +1,138 @@
+"""``rovd probe SENSOR``: open one sensor with its configured driver and show what it sends.
+
+For bringing a vehicle up one sensor at a time: readings are printed as they arrive (angles in
+degrees for people), then the rate, frames accepted and rejected by reason, and the last values.
+``--json`` prints one object instead: ``sensor, port, duration_s, accepted, rejected,
+reconnects, skipped_bytes, rate_hz, last`` (``last``: the last measurement's values in SI units
+and radians, or null), ``stale`` and ``last_error``. Exit status 0 when at least one frame was
+accepted, 1 when none was, 2 on a configuration error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from drivers import SENSORS, Measurement, sensor_driver_class
+
+from .config import ConfigError, SensorsConfig, load_config
+
+DEFAULT_CONFIG = "config/jhurov.toml"
+_ANGLES = ("heading", "pitch", "roll", "rate", "dtheta_z")
+
+
+def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``probe`` subcommand (``func=run_probe``)."""
+    p = subparsers.add_parser(
+        "probe",
+        help="read one sensor and report what arrives",
+        description="Open one sensor with its configured driver, print readings as they "
+        "arrive, then the rate, frames accepted/rejected and the last values.",
+    )
+    p.add_argument("sensor", choices=sorted(SENSORS), help="which sensor driver")
+    p.add_argument("--port", help="pyserial URL (device, /dev/pts/N, loop://); default: config")
+    p.add_argument("--baudrate", type=int, help="line speed [baud]; default: config")
+    p.add_argument(
+        "--config",
+        help=f"config file for the sensor settings (default: {DEFAULT_CONFIG} if present)",
+    )
+    p.add_argument("--duration", type=float, default=10.0, help="seconds to listen (default 10)")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object")
+    p.set_defaults(func=run_probe)
+    return p
+
+
+def _sensors_config(path: str | None) -> SensorsConfig:
+    if path is None:
+        if not Path(DEFAULT_CONFIG).exists():
+            return SensorsConfig()
+        path = DEFAULT_CONFIG
+    return load_config(path).sensors
+
+
+def _fmt(values: dict[str, float]) -> str:
+    parts = []
+    for k, v in values.items():
+        if k in _ANGLES:
+            unit = "deg/s" if k == "rate" else "deg"
+            parts.append(f"{k}={math.degrees(v):.3f} {unit}")
+        elif k == "pressure":
+            parts.append(f"{k}={v:.1f} Pa")
+        else:
+            parts.append(f"{k}={v:.4f} m")
+    return "  ".join(parts)
+
+
+async def _listen(driver: Any, duration: float, on_measurement: Any) -> None:
+    task = asyncio.create_task(driver.run(on_measurement))
+    try:
+        done, _ = await asyncio.wait({task}, timeout=max(duration, 0.0))
+        if task in done:
+            task.result()
+    finally:
+        driver.close()
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
+def run_probe(args: argparse.Namespace) -> int:
+    """Run ``rovd probe`` with parsed arguments; returns the exit status."""
+    try:
+        sensors = _sensors_config(args.config)
+    except ConfigError as e:
+        print(e, file=sys.stderr)
+        return 2
+    settings = sensors.get(args.sensor)
+    kwargs = settings.driver_kwargs()
+    if args.baudrate is not None:
+        kwargs["baudrate"] = args.baudrate
+    url = args.port or settings.port
+    driver = sensor_driver_class(args.sensor)(url, **kwargs)
+    arrivals: list[float] = []
+    t_start = time.monotonic()
+
+    def on_measurement(m: Measurement) -> None:
+        arrivals.append(m.t)
+        if not args.json:
+            print(f"{m.t - t_start:8.3f} s  {_fmt(m.values)}", flush=True)
+
+    if not args.json:
+        print(f"probing {args.sensor} on {url} for {args.duration:g} s", flush=True)
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(_listen(driver, args.duration, on_measurement))
+    h = driver.health
+    n = len(arrivals)
+    span = arrivals[-1] - arrivals[0] if n >= 2 else 0.0
+    rate = (n - 1) / span if span > 0 else 0.0
+    last = driver.latest
+    summary = {
+        "sensor": args.sensor,
+        "port": url,
+        "duration_s": args.duration,
+        "accepted": h.accepted,
+        "rejected": dict(sorted(h.rejected.items())),
+        "reconnects": h.reconnects,
+        "skipped_bytes": driver.skipped_bytes,
+        "rate_hz": rate,
+        "last": dict(last.values) if last is not None else None,
+        "stale": driver.is_stale(time.monotonic()),
+        "last_error": driver.last_error,
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        rejected = ", ".join(f"{k} {v}" for k, v in summary["rejected"].items()) or "none"
+        print(f"accepted {h.accepted}, rejected: {rejected}, reconnects {h.reconnects}")
+        print(f"rate {rate:.2f} Hz")
+        print(f"last: {_fmt(last.values) if last is not None else 'no frame'}")
+        if driver.last_error:
+            print(f"last error: {driver.last_error}")
+    return 0 if h.accepted else 1
