@@ -7,11 +7,13 @@ from ._base import ConfigError, deep_merge, read_toml
 from .control import CONTROLLERS, ControlConfig, DofControl
 from .root import RovdConfig, load_config
 from .sim import InitialState, SimConfig
+from .thrusters import CanBusConfig, ThrusterConfig, ThrustersConfig, configuration_column
 from .trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
 
 __all__ = [
     "CONTROLLERS",
+    "CanBusConfig",
     "ConfigError",
     "ControlConfig",
     "DofControl",
@@ -23,8 +25,11 @@ __all__ = [
     "RovdConfig",
     "SimConfig",
     "SinusoidSpec",
+    "ThrusterConfig",
+    "ThrustersConfig",
     "TrajectorySpec",
     "VehicleConfig",
+    "configuration_column",
     "deep_merge",
     "load_config",
     "read_toml",

@@ -11,6 +11,7 @@ from pydantic import ValidationError, model_validator
 from ._base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
 from .control import ControlConfig, DofControl
 from .sim import SimConfig
+from .thrusters import ThrustersConfig
 from .trajectory import TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
 
@@ -18,12 +19,13 @@ _ALL = ("x1", "x2", "x3", "x4")
 
 
 class RovdConfig(StrictModel):
-    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation."""
+    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, thrusters."""
 
     vehicle: VehicleConfig
     control: ControlConfig
     trajectory: dict[DofName, TrajectorySpec] = {}
     sim: SimConfig = SimConfig()
+    thrusters: ThrustersConfig = ThrustersConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> RovdConfig:

@@ -1,0 +1,183 @@
+"""Thrust allocation: τ (x1–x4) → thruster forces → amplifier currents (paper §IV, §V-F).
+
+The controllers of §III each command one DOF's force or moment; together they form the body
+wrench ``τ = [τ1 τ2 τ3 τ4]`` (surge, sway, heave, yaw). With ``B`` the 4 × n configuration
+matrix (column j = the wrench of 1 N from thruster j), allocation solves ``B f = τ`` with the
+weighted minimum-norm solution
+
+    f = W⁻¹ Bᵀ (B W⁻¹ Bᵀ)⁻¹ τ = B⁺_W τ,
+
+then maps each force to a current with the static thrust model of §IV, ``i_c = f / k_t`` (with
+``k_t`` forward or reverse by the sign of ``f``), clipped to the amplifier's current limit.
+
+Saturation (§V-F: the stability proofs assume the thrusters deliver what the law asks; when
+they cannot, the loop must know). Each thruster can push ``f_min ≤ f ≤ f_max`` (asymmetric).
+
+- ``scale``: the whole wrench is shrunk by one factor ``s ∈ [0, 1]``, the largest that keeps
+  every thruster within its limits, so ``τ_delivered = s τ`` keeps the commanded direction.
+- ``priority``: DOFs are served in a configured order. Because ``B B⁺_W = I``, column k of
+  ``B⁺_W`` produces DOF k alone, so each DOF gets its own factor ``s_k`` (the largest that fits
+  in the thrust left over by the DOFs before it) and ``τ_delivered,k = s_k τ_k`` exactly.
+
+A DOF is flagged saturated when it receives less than commanded (``s_k < 1`` and ``τ_k ≠ 0``):
+the controllers use the flags for anti-windup and to freeze adaptation (§V-F found the adaptive
+controllers suffer most from saturation).
+
+A non-finite τ (NaN, ±inf) never reaches a current: :meth:`Allocator.allocate` returns zero
+forces and currents, ``valid=False`` and every DOF flagged saturated. Pure: no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rovd.config.thrusters import ThrusterConfig, ThrustersConfig, configuration_column
+
+Array = NDArray[np.float64]
+
+DOF_INDEX = {"x1": 0, "x2": 1, "x3": 2, "x4": 3}
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """The result of one allocation.
+
+    currents (n,) [A]: command to each amplifier, ``|i| ≤ current_limit``; forces (n,) [N]:
+    thrust each thruster is expected to deliver; tau_delivered (4,) [N | N m]: ``B · forces``;
+    saturated (4,) bool: DOF got less than commanded; scale (4,): per-DOF factor
+    ``τ_delivered / τ`` in [0, 1] (1 where τ_k = 0); valid: False when τ was not finite (then
+    every other field is zero / all-saturated).
+    """
+
+    currents: Array
+    forces: Array
+    tau_delivered: Array
+    saturated: NDArray[np.bool_]
+    scale: Array
+    valid: bool = True
+
+
+def configuration_matrix(units: Sequence[ThrusterConfig]) -> Array:
+    """The 4 × n matrix ``B`` with ``τ = B f`` (column j from thruster j's position/direction)."""
+    return np.array([configuration_column(t) for t in units], dtype=float).T
+
+
+def weighted_pinv(b: Array, weights: ArrayLike | None = None) -> Array:
+    """``B⁺_W = W⁻¹ Bᵀ (B W⁻¹ Bᵀ)⁻¹``: the minimum of ``Σ w_j f_j²`` subject to ``B f = τ``.
+
+    Raises:
+        ValueError: ``B`` does not have full row rank (some DOF cannot be produced).
+    """
+    n = b.shape[1]
+    w_inv = np.diag(1.0 / np.asarray(weights if weights is not None else np.ones(n), float))
+    gram = b @ w_inv @ b.T
+    if np.linalg.matrix_rank(gram) < b.shape[0]:
+        raise ValueError("configuration matrix does not have full row rank")
+    return w_inv @ b.T @ np.linalg.inv(gram)
+
+
+def _max_step(base: Array, step: Array, f_min: Array, f_max: Array) -> float:
+    """Largest ``a ∈ [0, 1]`` with ``f_min ≤ base + a·step ≤ f_max`` (``base`` already inside)."""
+    a = 1.0
+    # Steps below 1 µN cannot move a thruster to its limit; ignoring them avoids 1/0 overflow.
+    up = step > 1e-6
+    down = step < -1e-6
+    if up.any():
+        a = min(a, float(np.min((f_max[up] - base[up]) / step[up])))
+    if down.any():
+        a = min(a, float(np.min((f_min[down] - base[down]) / step[down])))
+    return max(a, 0.0)
+
+
+class Allocator:
+    """Maps the four-DOF wrench τ to thruster forces and amplifier currents.
+
+    Built once from :class:`ThrustersConfig`; :meth:`allocate` allocates nothing on the heap
+    beyond a few small numpy arrays and may be called every control tick.
+    """
+
+    def __init__(self, cfg: ThrustersConfig):
+        if not cfg.unit:
+            raise ValueError("no thrusters configured ([[thrusters.unit]] is empty)")
+        self.cfg = cfg
+        self.names = [t.name for t in cfg.unit]
+        self.node_ids = [t.node_id for t in cfg.unit]
+        self.b = configuration_matrix(cfg.unit)
+        self.pinv = weighted_pinv(self.b, cfg.weights)
+        self.f_max = np.array([t.f_max for t in cfg.unit])
+        self.f_min = np.array([t.f_min for t in cfg.unit])
+        self.k_t = np.array([t.k_t for t in cfg.unit])
+        self.k_t_rev = np.array([t.k_t_reverse for t in cfg.unit], dtype=float)
+        self.i_limit = np.array([t.current_limit for t in cfg.unit])
+        self.mode = cfg.saturation
+        self.order = [DOF_INDEX[d] for d in cfg.priority]
+        n = len(cfg.unit)
+        self._zero = Allocation(
+            currents=np.zeros(n),
+            forces=np.zeros(n),
+            tau_delivered=np.zeros(4),
+            saturated=np.ones(4, dtype=bool),
+            scale=np.zeros(4),
+            valid=False,
+        )
+
+    @property
+    def n(self) -> int:
+        """Number of thrusters."""
+        return len(self.names)
+
+    def currents_for(self, forces: ArrayLike) -> Array:
+        """``i_c = f / k_t`` (§IV), forward or reverse ``k_t`` by sign, clipped to the limit [A]."""
+        f = np.asarray(forces, dtype=float)
+        i = np.where(f >= 0.0, f / self.k_t, f / self.k_t_rev)
+        return np.clip(i, -self.i_limit, self.i_limit)
+
+    def forces_for(self, currents: ArrayLike) -> Array:
+        """The inverse thrust model ``f = k_t · i_c`` [N] (what the bench plant applies)."""
+        i = np.asarray(currents, dtype=float)
+        return np.where(i >= 0.0, i * self.k_t, i * self.k_t_rev)
+
+    def allocate(self, tau: ArrayLike) -> Allocation:
+        """Allocate ``tau`` (4,) [N, N, N, N m] to the thrusters.
+
+        Returns an :class:`Allocation`; a non-finite ``tau`` gives the all-zero, ``valid=False``
+        allocation (never a non-finite current).
+
+        Raises:
+            ValueError: ``tau`` does not have shape (4,).
+        """
+        t = np.asarray(tau, dtype=float)
+        if t.shape != (4,):
+            raise ValueError(f"tau must have shape (4,), got {t.shape}")
+        if not np.all(np.isfinite(t)):
+            return self._zero
+        if self.mode == "scale":
+            f = self.pinv @ t
+            s = _max_step(np.zeros(self.n), f, self.f_min, self.f_max)
+            f = s * f
+            scale = np.where(t != 0.0, s, 1.0)
+        else:
+            f = np.zeros(self.n)
+            scale = np.ones(4)
+            for k in self.order:
+                if t[k] == 0.0:
+                    continue
+                step = self.pinv[:, k] * t[k]
+                s = _max_step(f, step, self.f_min, self.f_max)
+                f = f + s * step
+                scale[k] = s
+        # Round-off can leave f a hair outside its box; the current clip below is the hard limit.
+        f = np.clip(f, self.f_min, self.f_max)
+        currents = self.currents_for(f)
+        saturated = (scale < 1.0 - 1e-9) & (t != 0.0)
+        return Allocation(
+            currents=currents,
+            forces=f,
+            tau_delivered=self.b @ f,
+            saturated=saturated,
+            scale=scale,
+        )
