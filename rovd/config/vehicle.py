@@ -36,7 +36,9 @@ class DofModel(StrictModel):
         has_phys = any(v is not None for v in phys)
         has_lump = any(v is not None for v in lump)
         if has_phys and has_lump:
-            raise ValueError("give either m, d_q, d_l, b (physical) or alpha, beta, mu, nu, not both")
+            raise ValueError(
+                "give either m, d_q, d_l, b (physical) or alpha, beta, mu, nu, not both"
+            )
         if has_lump:
             if any(v is None for v in lump):
                 raise ValueError("the lumped form needs all of alpha, beta, mu, nu (Table II)")
