@@ -1,0 +1,29 @@
+"""Pick a thruster backend by its config name (lazy: a backend's module loads only if asked)."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+from .base import BackendParams, ThrusterBackend
+
+BACKENDS: dict[str, tuple[str, str]] = {
+    "cia402": ("drivers.can.cia402", "Cia402Backend"),
+}
+"""Backend name → (module, class); each class takes ``(units, bus, **kwargs)``."""
+
+
+def make_backend(cfg: BackendParams, **kwargs: Any) -> ThrusterBackend:
+    """The backend ``cfg.backend`` for ``cfg.unit`` on ``cfg.can`` (rovd's ThrustersConfig fits).
+
+    ``kwargs`` go to the backend (e.g. ``clock=``). Raises ValueError for an unknown name.
+    """
+    try:
+        module, name = BACKENDS[cfg.backend]
+    except KeyError:
+        raise ValueError(
+            f"unknown thruster backend {cfg.backend!r}; available: {sorted(BACKENDS)}"
+        ) from None
+    cls: Callable[..., ThrusterBackend] = getattr(importlib.import_module(module), name)
+    return cls(cfg.unit, cfg.can, **kwargs)

@@ -1,0 +1,1 @@
+"""The hardware-in-the-loop bench: plant simulator, sensor and amplifier emulators."""
