@@ -17,11 +17,13 @@ from .sensors import (
     SharpsSensor,
 )
 from .sim import InitialState, SimConfig
+from .thrusters import CanBusConfig, ThrusterConfig, ThrustersConfig, configuration_column
 from .trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
 
 __all__ = [
     "CONTROLLERS",
+    "CanBusConfig",
     "ConfigError",
     "ControlConfig",
     "DaemonConfig",
@@ -46,8 +48,11 @@ __all__ = [
     "SharpsSensor",
     "SimConfig",
     "SinusoidSpec",
+    "ThrusterConfig",
+    "ThrustersConfig",
     "TrajectorySpec",
     "VehicleConfig",
+    "configuration_column",
     "deep_merge",
     "load_config",
     "read_toml",

@@ -14,6 +14,7 @@ from .daemon import DaemonConfig
 from .estimation import EstimationConfig
 from .sensors import SensorsConfig
 from .sim import SimConfig
+from .thrusters import ThrustersConfig
 from .trajectory import TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
 
@@ -21,8 +22,8 @@ _ALL = ("x1", "x2", "x3", "x4")
 
 
 class RovdConfig(StrictModel):
-    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, sensors,
-    estimation."""
+    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, daemon,
+    sensors, estimation, thrusters."""
 
     vehicle: VehicleConfig
     control: ControlConfig
@@ -31,6 +32,7 @@ class RovdConfig(StrictModel):
     daemon: DaemonConfig = DaemonConfig()
     sensors: SensorsConfig = SensorsConfig()
     estimation: EstimationConfig = EstimationConfig()
+    thrusters: ThrustersConfig = ThrustersConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> RovdConfig:
