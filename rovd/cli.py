@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import sim_cli
+from . import run_cli, sim_cli
 from .probe import add_probe_parser
 
 
@@ -15,6 +15,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     sim_cli.add_parser(sub)
+    run_cli.add_parser(sub)
     add_probe_parser(sub)
     return parser
 

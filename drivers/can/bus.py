@@ -9,6 +9,8 @@ CAN ids this node transmits: see :class:`DropOwnFrames`.
 
 from __future__ import annotations
 
+import os
+import socket
 from collections.abc import Iterable
 
 import can
@@ -31,8 +33,31 @@ def make_bus(interface: str, channel: str, bitrate: int | None = None) -> can.Bu
     if interface == "virtual":
         return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     if interface == "udp_multicast":
+        check_private_network()
         return can.Bus(interface="udp_multicast", channel=channel, receive_own_messages=False)
     return can.Bus(interface="socketcan", channel=channel, receive_own_messages=False)
+
+
+def check_private_network() -> None:
+    """Refuse udp_multicast unless this process sits in a network namespace with only loopback.
+
+    CAN frames sent as UDP multicast must never reach a real network; a private namespace
+    (``unshare -n``) whose only interface is ``lo`` guarantees that. ``ROVD_ALLOW_MULTICAST=1``
+    overrides the check for someone who has isolated the traffic another way.
+
+    Raises:
+        RuntimeError: naming the interfaces that are present.
+    """
+    if os.environ.get("ROVD_ALLOW_MULTICAST") == "1":
+        return
+    # if_nameindex asks the kernel about this process's namespace (sysfs may show the host's).
+    others = sorted(name for _, name in socket.if_nameindex() if name != "lo")
+    if others:
+        raise RuntimeError(
+            "udp_multicast CAN runs only inside a private network namespace with loopback alone "
+            f"(found {', '.join(others)}); start it under `unshare -n` (see README) or use "
+            "socketcan/vcan0"
+        )
 
 
 def echoes_own_frames(interface: str) -> bool:

@@ -1,0 +1,179 @@
+"""The bench's real-time loop: CAN currents -> thrust -> plant -> sensor bytes on ptys.
+
+One asyncio loop on an absolute timerfd grid at ``rate_hz``: read the current each emulated
+amplifier applies, turn it into thrust (``f = k_t i_c``, optional lag), body wrench ``tau = B f``,
+integrate the plant over the elapsed period, and let every sensor emulator emit what is due.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rovd import DOFS
+from rovd.allocation import Allocator
+from rovd.clock import TimerfdClock
+from rovd.config import RovdConfig
+from rovd.model import PlantParams
+
+from .amplifier import AmplifierEmulator
+from .config import HilConfig
+from .plant import Plant, ThrustLag
+from .sensors import Truth, make_emulators
+
+
+def _toml_value(v: object) -> str:
+    return json.dumps(v)  # strings and numbers are valid TOML when written as JSON
+
+
+class Bench:
+    """Stands in for the vehicle: plant, sensor emulators, amplifier emulators."""
+
+    def __init__(self, cfg: HilConfig, vehicle: RovdConfig):
+        self.cfg = cfg
+        self.vehicle = vehicle
+        self.allocator = Allocator(vehicle.thrusters)
+        rows = [cfg.plant.model.get(d, vehicle.vehicle.model[d]).psi for d in DOFS]  # type: ignore[call-overload]
+        self.plant = Plant(PlantParams.from_rows(rows), eta0=cfg.plant.x0)
+        self.lag = ThrustLag(self.allocator.n, cfg.actuators.lag_s)
+        self.emulators = make_emulators(cfg)
+        self.nodes = self.allocator.node_ids
+        self.amps = AmplifierEmulator(
+            self.nodes,
+            rated_current={t.node_id: t.rated_current for t in vehicle.thrusters.unit},
+            interface=cfg.can.interface,
+            channel=cfg.can.channel,
+        )
+        self.tau = np.zeros(4)
+        self.currents = np.zeros(self.allocator.n)
+        self._stop = asyncio.Event()
+        self.ticks = 0
+        self.missed = 0
+
+    def overlay_toml(self) -> str:
+        """A config overlay that points the daemon at this bench's ports and bus."""
+        lines = ["# written by rov-hil: the bench's ports and CAN bus"]
+        for name, emu in self.emulators.items():
+            lines += [f"[sensors.{name}]", f"port = {_toml_value(emu.port.name)}", ""]
+        lines += [
+            "[thrusters.can]",
+            f"interface = {_toml_value(self.cfg.can.interface)}",
+            f"channel = {_toml_value(self.cfg.can.channel)}",
+            "",
+        ]
+        return "\n".join(lines)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def _apply_faults(self, t: float) -> None:
+        for f in self.cfg.faults:
+            if f.kind == "amplifier_loss" and f.node is not None:
+                self.amps.set_lost(f.node, f.active(t))
+
+    async def run(self, duration: float | None = None, overlay_out: Path | None = None) -> None:
+        loop = asyncio.get_running_loop()
+        self.amps.start()
+        try:
+            for emu in self.emulators.values():
+                loop.add_reader(emu.port.master, emu.service)
+            if overlay_out is not None:
+                overlay_out.write_text(self.overlay_toml())
+            print(
+                json.dumps(
+                    {
+                        "ports": {k: e.port.name for k, e in self.emulators.items()},
+                        "can": self.cfg.can.model_dump(),
+                    }
+                ),
+                flush=True,
+            )
+            await self._loop(duration)
+        finally:
+            for emu in self.emulators.values():
+                loop.remove_reader(emu.port.master)
+            self.amps.stop()
+            for emu in self.emulators.values():
+                emu.port.close()
+
+    async def _loop(self, duration: float | None) -> None:
+        period = 1.0 / self.cfg.rate_hz
+        clock = TimerfdClock(period)
+        t0 = clock.start
+        b = self.allocator.b
+        log = None
+        writer = None
+        if self.cfg.truth_log:
+            log = open(self.cfg.truth_log, "w", newline="")  # noqa: SIM115 - closed below
+            writer = csv.writer(log)
+            writer.writerow(
+                [
+                    "t_mono",
+                    "t",
+                    *[f"eta{i}" for i in range(4)],
+                    *[f"nu{i}" for i in range(4)],
+                    *[f"tau{i}" for i in range(4)],
+                    *[f"i{j}" for j in range(self.allocator.n)],
+                ]
+            )
+        last_flush = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                tick = await clock.next_tick()
+                t = tick.deadline - t0
+                if duration is not None and t >= duration:
+                    break
+                self._apply_faults(t)
+                self.currents = np.array([self.amps.applied_current(n) for n in self.nodes])
+                h = period * (1 + tick.missed)
+                f = self.lag.step(self.allocator.forces_for(self.currents), h)
+                self.tau = b @ f
+                self.plant.step(self.tau, h)
+                self.ticks += 1
+                self.missed += tick.missed
+                truth = Truth(t, self.plant.eta, self.plant.nu)
+                for emu in self.emulators.values():
+                    emu.poll(truth)
+                if writer is not None and self.ticks % 4 == 0:
+                    writer.writerow(
+                        [
+                            f"{tick.deadline:.6f}",
+                            f"{t:.4f}",
+                            *(f"{v:.6f}" for v in self.plant.eta),
+                            *(f"{v:.6f}" for v in self.plant.nu),
+                            *(f"{v:.3f}" for v in self.tau),
+                            *(f"{v:.4f}" for v in self.currents),
+                        ]
+                    )
+                    if tick.now - last_flush > 0.5:
+                        log.flush()  # type: ignore[union-attr]
+                        last_flush = tick.now
+        finally:
+            clock.close()
+            if log is not None:
+                log.close()
+
+
+async def run_bench(bench: Bench, duration: float | None, overlay_out: Path | None) -> int:
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        with contextlib.suppress(NotImplementedError):
+            loop.add_signal_handler(sig, bench.stop)
+    await bench.run(duration, overlay_out)
+    frames = {k: e.frames for k, e in bench.emulators.items()}
+    print(
+        json.dumps(
+            {"stopped": True, "ticks": bench.ticks, "missed": bench.missed, "frames": frames}
+        ),
+        file=sys.stderr,
+        flush=True,
+    )
+    return 0

@@ -1,0 +1,81 @@
+"""``rov-hil run``: the hardware-in-the-loop bench standing in for the vehicle."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from rovd.config import ConfigError, load_config
+
+from .bench import Bench, run_bench
+from .config import load_hil_config
+
+_FAULT = re.compile(
+    r"^(?P<kind>dropout|garbage|frozen|outlier|amplifier_loss):(?P<target>\w+)"
+    r"@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$"
+)
+
+
+def parse_fault(spec: str) -> dict[str, Any]:
+    """``KIND:TARGET@START[+DURATION]``, e.g. ``dropout:sharps@10+5``, ``amplifier_loss:3@20``."""
+    m = _FAULT.match(spec.strip())
+    if m is None:
+        raise ValueError(
+            f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
+            "garbage, frozen, outlier, amplifier_loss; TARGET a sensor or an amplifier node id"
+        )
+    fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
+    if m["dur"]:
+        fault["duration_s"] = float(m["dur"])
+    if m["kind"] == "amplifier_loss":
+        fault["node"] = int(m["target"])
+    else:
+        fault["sensor"] = m["target"]
+    return fault
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rov-hil", description="Hardware-in-the-loop bench for rovd.")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run the plant and the sensor and amplifier emulators")
+    r.add_argument("--config", default="config/hil.toml")
+    r.add_argument("--duration", type=float, help="stop after this many seconds")
+    r.add_argument(
+        "--overlay-out",
+        type=Path,
+        default=Path("out/hil-overlay.toml"),
+        help="where to write the daemon's config overlay (ports, CAN bus)",
+    )
+    r.add_argument("--truth-log", help="CSV of the true state")
+    r.add_argument("--fault", action="append", default=[], help="KIND:TARGET@START[+DURATION]")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        extra: dict[str, Any] = {}
+        if args.fault:
+            extra["faults"] = [parse_fault(f) for f in args.fault]
+        if args.truth_log:
+            extra["truth_log"] = args.truth_log
+        cfg, vehicle_path = load_hil_config(args.config, extra)
+        if args.fault:  # command-line faults add to the file's, not replace them
+            base, _ = load_hil_config(args.config)
+            cfg = cfg.model_copy(update={"faults": [*base.faults, *cfg.faults]})
+        vehicle = load_config(vehicle_path)
+        bench = Bench(cfg, vehicle)
+    except (ConfigError, ValueError) as e:
+        print(f"rov-hil: {e}", file=sys.stderr)
+        return 2
+    if args.overlay_out is not None:
+        args.overlay_out.parent.mkdir(parents=True, exist_ok=True)
+    return asyncio.run(run_bench(bench, args.duration, args.overlay_out))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

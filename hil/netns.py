@@ -1,0 +1,28 @@
+"""Run a command inside a private network namespace whose loopback carries multicast.
+
+python-can's ``udp_multicast`` bus must never reach a real network. ``unshare -n`` (as root)
+gives a fresh namespace with only ``lo``; bringing it up with a multicast route keeps every CAN
+frame of the bench and the daemon on that loopback. Processes started from inside share it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
+
+
+def available() -> tuple[bool, str]:
+    """Whether a private namespace can be made here, and why not."""
+    if os.geteuid() != 0:
+        return False, "needs root for `unshare -n` (or use socketcan on vcan0, see README)"
+    for tool in ("unshare", "ip"):
+        if shutil.which(tool) is None:
+            return False, f"`{tool}` not found (util-linux, iproute2)"
+    return True, ""
+
+
+def wrap(cmd: list[str]) -> list[str]:
+    """``cmd`` prefixed so that it runs in a new private network namespace."""
+    return ["unshare", "-n", "--", "sh", "-c", f'{SETUP} && exec "$@"', "rovd-netns", *cmd]

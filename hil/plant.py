@@ -1,0 +1,67 @@
+"""The bench's vehicle: x, y, z, yaw with eq. (3) per DOF in the body frame and world kinematics.
+
+State: world position ``eta = [x, y, z, psi]`` [m, m, m, rad] (z depth, positive down) and body
+velocity ``nu = [u, v, w, r]``. Dynamics per DOF (paper eq. 5, the same ``rovd.model`` the
+controllers use, with the bench's own parameters), kinematics ``dx/dt = u cos psi - v sin psi``,
+``dy/dt = u sin psi + v cos psi``, ``dz/dt = w``, ``dpsi/dt = r`` (Table I: positions world,
+velocities body). Integrated with RK4, the force held over each step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rovd.model import PlantParams, acceleration
+
+Array = NDArray[np.float64]
+
+
+def _deriv(lp, eta: Array, nu: Array, tau: Array) -> tuple[Array, Array]:
+    c, s = math.cos(eta[3]), math.sin(eta[3])
+    eta_dot = np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], nu[3]])
+    return eta_dot, acceleration(lp, nu, tau)
+
+
+class Plant:
+    """The true vehicle; ``step(tau, h)`` advances it by ``h`` seconds under body force ``tau``."""
+
+    def __init__(self, params: PlantParams, eta0: ArrayLike = (0, 0, 0, 0), nu0: ArrayLike = 0):
+        self.lp = params.lumped()
+        self.eta = np.array(np.broadcast_to(np.asarray(eta0, dtype=float), (4,)))
+        self.nu = np.array(np.broadcast_to(np.asarray(nu0, dtype=float), (4,)))
+        self.t = 0.0
+
+    @property
+    def world_velocity(self) -> Array:
+        c, s = math.cos(self.eta[3]), math.sin(self.eta[3])
+        u, v = self.nu[0], self.nu[1]
+        return np.array([c * u - s * v, s * u + c * v, self.nu[2], self.nu[3]])
+
+    def step(self, tau: ArrayLike, h: float) -> None:
+        tau = np.asarray(tau, dtype=float)
+        e, n = self.eta, self.nu
+        k1e, k1n = _deriv(self.lp, e, n, tau)
+        k2e, k2n = _deriv(self.lp, e + 0.5 * h * k1e, n + 0.5 * h * k1n, tau)
+        k3e, k3n = _deriv(self.lp, e + 0.5 * h * k2e, n + 0.5 * h * k2n, tau)
+        k4e, k4n = _deriv(self.lp, e + h * k3e, n + h * k3n, tau)
+        self.eta = e + (h / 6.0) * (k1e + 2 * k2e + 2 * k3e + k4e)
+        self.nu = n + (h / 6.0) * (k1n + 2 * k2n + 2 * k3n + k4n)
+        self.t += h
+
+
+class ThrustLag:
+    """First-order lag of each thruster's force, ``T df/dt = f_cmd - f`` (``T = 0``: none)."""
+
+    def __init__(self, n: int, lag_s: float):
+        self.f = np.zeros(n)
+        self.lag_s = lag_s
+
+    def step(self, f_cmd: Array, h: float) -> Array:
+        if self.lag_s <= 0:
+            self.f = np.asarray(f_cmd, dtype=float)
+        else:
+            self.f = self.f + (1.0 - math.exp(-h / self.lag_s)) * (f_cmd - self.f)
+        return self.f

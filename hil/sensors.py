@@ -1,0 +1,205 @@
+"""Sensor emulators: the bench's truth as protocol bytes on pseudo-terminals (paper Table V).
+
+Each emulator samples the plant at its own rate, adds the instrument's noise, encodes with the
+encoder that sits beside the daemon's decoder in ``drivers/``, and applies the configured faults
+(dropout, garbage, frozen value, acoustic outliers).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tty
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers import kvh, ln200, paro, sharps
+
+from .config import Fault, HilConfig
+
+
+class PtyPort:
+    """A pseudo-terminal pair: the bench holds the master, the daemon opens ``name``.
+
+    The slave end stays open here too, so the line does not hang up when the daemon closes and
+    reopens it; writes that find the buffer full are dropped and counted, like a UART overrun.
+    """
+
+    def __init__(self) -> None:
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)  # bytes through untouched: no echo, no CR/LF translation
+        os.set_blocking(self.master, False)
+        self.name = os.ttyname(self.slave)
+        self.dropped = 0
+        self.written = 0
+
+    def write(self, data: bytes) -> None:
+        if not data:
+            return
+        try:
+            n = os.write(self.master, data)
+        except (BlockingIOError, OSError):
+            n = 0
+        self.written += n
+        self.dropped += len(data) - n
+
+    def read(self) -> bytes:
+        try:
+            return os.read(self.master, 4096)
+        except (BlockingIOError, OSError):
+            return b""
+
+    def close(self) -> None:
+        for fd in (self.master, self.slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+
+@dataclass
+class Truth:
+    """What the emulators sample: world position/attitude and body velocity at bench time t."""
+
+    t: float
+    eta: np.ndarray  # x, y, z (depth), psi
+    nu: np.ndarray
+
+
+class Emulator:
+    """Base: emits every ``1/rate_hz`` seconds of bench time; faults by kind from the config."""
+
+    name = ""
+
+    def __init__(self, rate_hz: float, faults: list[Fault], rng: np.random.Generator):
+        self.period = 1.0 / rate_hz
+        self.next_t = 0.0
+        self.faults = [f for f in faults if f.sensor == self.name]
+        self.rng = rng
+        self.port = PtyPort()
+        self._frozen: Truth | None = None
+        self._next_garbage = 0.0
+        self.frames = 0
+
+    def _active(self, kind: str, t: float) -> Fault | None:
+        return next((f for f in self.faults if f.kind == kind and f.active(t)), None)
+
+    def encode(self, truth: Truth) -> bytes:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def poll(self, truth: Truth) -> None:
+        """Emit what is due at ``truth.t`` (call on the bench's grid)."""
+        t = truth.t
+        g = self._active("garbage", t)
+        if g is not None and t >= self._next_garbage:
+            self.port.write(bytes(self.rng.integers(0, 256, int(self.rng.integers(1, 40)))))
+            self._next_garbage = t + 1.0 / g.rate_hz
+        if t + 1e-9 < self.next_t:
+            return
+        self.next_t += self.period
+        if self._active("dropout", t) is not None:
+            return
+        if self._active("frozen", t) is not None:
+            if self._frozen is None:
+                self._frozen = truth
+            truth = Truth(t, self._frozen.eta, self._frozen.nu)
+        else:
+            self._frozen = None
+        self.port.write(self.encode(truth))
+        self.frames += 1
+
+    def service(self) -> None:
+        """Answer what the daemon wrote (only the depth sensor talks back)."""
+        self.port.read()
+
+
+class SharpsEmulator(Emulator):
+    name = "sharps"
+
+    def __init__(self, cfg: HilConfig, rng: np.random.Generator):
+        super().__init__(cfg.sensors.sharps.rate_hz, cfg.faults, rng)
+        self.sigma = cfg.sensors.sharps.sigma_m
+
+    def encode(self, truth: Truth) -> bytes:
+        x, y, z = truth.eta[:3] + self.rng.normal(0.0, self.sigma, 3)
+        out = self._active("outlier", truth.t)
+        if out is not None and self.rng.random() < out.probability:
+            x += out.magnitude * self.rng.choice((-1.0, 1.0))
+        return sharps.encode_psimssb(x, y, z, t=truth.t % 86400.0, accuracy=self.sigma)
+
+
+class ParoEmulatorPort(Emulator):
+    """The Digiquartz: answers commands (start-up, units, P4) and streams pressure at 8 Hz."""
+
+    name = "paro"
+
+    def __init__(self, cfg: HilConfig, rng: np.random.Generator):
+        c = cfg.sensors.paro
+        super().__init__(c.rate_hz, cfg.faults, rng)
+        self.cfg = c
+        self.sigma_m = c.sigma_ppm_fs * 1e-6 * c.full_scale_m
+        self._depth = cfg.plant.x0[2]
+        self.device = paro.ParoEmulator(self._pressure)
+
+    def _pressure(self) -> float:
+        depth = self._depth + self.rng.normal(0.0, self.sigma_m)
+        return self.cfg.atmosphere_pa + self.cfg.water_density * self.cfg.gravity * depth
+
+    def encode(self, truth: Truth) -> bytes:
+        self._depth = float(truth.eta[2])
+        return self.device.sample()
+
+    def service(self) -> None:
+        data = self.port.read()
+        if data:
+            self.port.write(self.device.handle(data))
+
+
+class Ln200EmulatorPort(Emulator):
+    """Converter frames of summed delta angles; the heading drifts systematically."""
+
+    name = "ln200"
+
+    def __init__(self, cfg: HilConfig, rng: np.random.Generator):
+        c = cfg.sensors.ln200
+        super().__init__(c.rate_hz, cfg.faults, rng)
+        self.sigma = math.radians(c.sigma_deg)
+        self.drift = math.radians(c.drift_deg_per_min) / 60.0
+        self.sent = 0.0  # angle already sent [rad], so rounding never accumulates
+        self.psi0 = cfg.plant.x0[3]
+        self.seq = 0
+
+    def encode(self, truth: Truth) -> bytes:
+        measured = truth.eta[3] - self.psi0 + self.drift * truth.t + self.rng.normal(0, self.sigma)
+        counts = round((measured - self.sent) / ln200.GYRO_SCALE)
+        dz = counts * ln200.GYRO_SCALE
+        self.sent += dz
+        self.seq += 1
+        return ln200.encode_frame((0.0, 0.0, dz), seq=self.seq)
+
+
+class KvhEmulator(Emulator):
+    """Heading ($HCHDT, 1 deg) and pitch/roll/azimuth (%, 0.1 deg) at 20 Hz."""
+
+    name = "kvh"
+
+    def __init__(self, cfg: HilConfig, rng: np.random.Generator):
+        c = cfg.sensors.kvh
+        super().__init__(c.rate_hz, cfg.faults, rng)
+        self.h_sigma = math.radians(c.heading_sigma_deg)
+        self.a_sigma = math.radians(c.attitude_sigma_deg)
+
+    def encode(self, truth: Truth) -> bytes:
+        heading = float(truth.eta[3]) + self.rng.normal(0.0, self.h_sigma)
+        pitch, roll = self.rng.normal(0.0, self.a_sigma, 2)  # passively stable (§IV)
+        return kvh.encode_hdt(heading) + kvh.encode_attitude(pitch, roll, heading)
+
+
+def make_emulators(cfg: HilConfig) -> dict[str, Emulator]:
+    rng = np.random.default_rng(cfg.seed)
+    return {
+        "sharps": SharpsEmulator(cfg, rng),
+        "paro": ParoEmulatorPort(cfg, rng),
+        "ln200": Ln200EmulatorPort(cfg, rng),
+        "kvh": KvhEmulator(cfg, rng),
+    }

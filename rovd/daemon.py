@@ -1,0 +1,240 @@
+"""``rovd run``: the asyncio daemon on the vehicle computer.
+
+One task per sensor driver keeps each sensor's latest measurement; the control loop wakes on an
+absolute grid (``rovd.clock``) and, per tick, runs
+
+    latest measurements -> estimator -> ControlCore (reference, controllers, failsafes,
+    allocation) -> amplifiers (one setpoint per amplifier, every tick) -> run log
+
+A tick that wakes late is run at once with the measured ``dt``; ticks it slept through are
+skipped, not replayed, and counted (``missed``); one later than ``daemon.overrun_limit_s`` trips
+the failsafe. Every way out (run_for_s, SIGTERM/SIGINT, an exception) zeroes every amplifier
+and logs the reason.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import signal
+import time
+from typing import Any
+
+from drivers import sensor_driver_class
+from drivers.can.factory import make_backend
+
+from . import DOFS
+from .allocation import Allocator
+from .clock import LockstepClock, Tick, TimerfdClock
+from .config import RovdConfig
+from .estimation import Estimator
+from .loop import ControlCore, Mode, TickResult
+from .realtime import apply_realtime, freeze_heap
+from .runlog import RunLog
+
+log = logging.getLogger("rovd")
+
+SENSOR_NAMES = ("sharps", "paro", "kvh", "ln200")
+
+
+class Daemon:
+    """The running controller: drivers, estimator, control core, thruster backend, run log."""
+
+    def __init__(self, cfg: RovdConfig, clock: TimerfdClock | LockstepClock | None = None):
+        self.cfg = cfg
+        self.period = 1.0 / cfg.control.rate_hz
+        self.allocator = Allocator(cfg.thrusters)
+        self.core = ControlCore(cfg, self.allocator)
+        self.estimator = Estimator.from_config(cfg)
+        self.drivers = {}
+        for name in SENSOR_NAMES:
+            s = cfg.sensors.get(name)
+            if s.enabled:
+                self.drivers[name] = sensor_driver_class(name)(s.port, **s.driver_kwargs())
+        self.backend = make_backend(cfg.thrusters)
+        self.clock = clock
+        self.runlog: RunLog | None = None
+        self.realtime: dict[str, str] = {}
+        self.stop_reason: str | None = None
+        self._stop = asyncio.Event()
+        self.ticks = 0
+        self.late_ticks = 0
+        self.missed_ticks = 0
+        self._prev_now: float | None = None
+        self._start_t = 0.0
+        self._enable_pending = list(cfg.daemon.enable_on_start)
+        self.last: TickResult | None = None
+
+    # ---- lifecycle ----------------------------------------------------------------------
+
+    def request_stop(self, reason: str) -> None:
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        self._stop.set()
+
+    def status(self) -> dict[str, Any]:
+        now = time.monotonic()
+        return {
+            "mode": self.core.mode.value,
+            "reason": self.core.reason,
+            "enabled": [DOFS[i] for i in range(4) if self.core.enabled[i]],
+            "controllers": {d: law.label for d, law in zip(DOFS, self.core.laws, strict=True)},
+            "ticks": self.ticks,
+            "late_ticks": self.late_ticks,
+            "missed_ticks": self.missed_ticks,
+            "realtime": self.realtime,
+            "sensors": {
+                n: {
+                    "age_s": d.health.age(now),
+                    "accepted": d.health.accepted,
+                    "rejected": dict(d.health.rejected),
+                    "reconnects": d.health.reconnects,
+                }
+                for n, d in self.drivers.items()
+            },
+            "amplifiers": [vars(s) if hasattr(s, "__dict__") else s for s in self.backend.status()],
+        }
+
+    async def run(self) -> int:
+        """Start everything, run the loop until stopped, zero the thrusters. Exit code."""
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            with contextlib.suppress(NotImplementedError):
+                loop.add_signal_handler(sig, self.request_stop, f"signal {sig.name}")
+        self.realtime = apply_realtime(self.cfg.daemon.realtime)
+        for k, v in self.realtime.items():
+            (log.warning if v.startswith("refused") else log.info)("realtime %s: %s", k, v)
+        tasks = [
+            asyncio.create_task(d.run(lambda m: None), name=f"sensor-{n}")
+            for n, d in self.drivers.items()
+        ]
+        code = 0
+        try:
+            await self.backend.start()
+            log.info("amplifiers enabled, zero current: nodes %s", self.allocator.node_ids)
+            if self.cfg.daemon.log.path:
+                self.runlog = RunLog(
+                    self.cfg.daemon.log.path, self.allocator.n, self.cfg.daemon.log.flush_interval_s
+                )
+            if self.clock is None:
+                self.clock = TimerfdClock(self.period)
+            frozen = freeze_heap(self.cfg.daemon.realtime)
+            if frozen:
+                self.realtime["gc_freeze"] = frozen
+            self._start_t = time.monotonic()
+            log.info("control loop at %.0f Hz", self.cfg.control.rate_hz)
+            await self._loop()
+        except Exception as e:  # every failure ends in zero current and a stated reason
+            log.exception("stopping on exception: %r", e)
+            self.core.fault(f"exception: {e!r}")
+            self.stop_reason = self.stop_reason or f"exception: {e!r}"
+            code = 1
+        finally:
+            await self._shutdown(tasks)
+        log.info("stopped (%s); thrusters at zero current", self.stop_reason or "done")
+        return code
+
+    async def _shutdown(self, tasks: list[asyncio.Task]) -> None:
+        with contextlib.suppress(Exception):
+            self.backend.zero()
+        with contextlib.suppress(Exception):
+            await self.backend.stop()
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        for d in self.drivers.values():
+            with contextlib.suppress(Exception):
+                d.close()
+        if self.clock is not None:
+            self.clock.close()
+        if self.runlog is not None:
+            self.runlog.close()
+
+    # ---- the loop -----------------------------------------------------------------------
+
+    async def _loop(self) -> None:
+        run_for = self.cfg.daemon.run_for_s
+        assert self.clock is not None
+        while not self._stop.is_set():
+            tick = await self.clock.next_tick()
+            if run_for is not None and tick.now - self._start_t >= run_for:
+                self.request_stop(f"run_for_s = {run_for:g} s elapsed")
+                break
+            self.step(tick)
+
+    def _try_enable(self, state: Any, now: float) -> None:
+        want = self._enable_pending
+        idx = [DOFS.index(d) for d in want]
+        if all(bool(state.valid[i]) for i in idx):
+            self.core.enable(want, state, now)
+            log.info("enabled %s (bumpless, from the current state)", ",".join(want))
+            self._enable_pending = []
+        elif now - self._start_t > self.cfg.daemon.start_timeout_s:
+            bad = [DOFS[i] for i in idx if not state.valid[i]]
+            log.error(
+                "not enabling %s: no fresh state after %.0f s",
+                ",".join(bad),
+                self.cfg.daemon.start_timeout_s,
+            )
+            self._enable_pending = []
+
+    def step(self, tick: Tick) -> TickResult:
+        """One tick: the whole path from measurements to amplifier setpoints."""
+        t_wake = time.perf_counter()
+        now = tick.now
+        dt = 0.0 if self._prev_now is None else now - self._prev_now
+        self._prev_now = now
+        latest = {n: d.latest for n, d in self.drivers.items()}
+        state = self.estimator.update(latest, now)
+        stale = [n for n, d in self.drivers.items() if d.is_stale(now)]
+        if self._enable_pending and self.core.mode is not Mode.FAULT:
+            self._try_enable(state, now)
+        lateness = tick.lateness + tick.missed * self.period
+        res = self.core.step(now, dt, state, stale, self.backend.lost(now), lateness)
+        self.backend.send(res.currents)
+        t_sent = time.monotonic()
+        compute = time.perf_counter() - t_wake
+        self.ticks += 1
+        if tick.missed or tick.lateness > self.period:
+            self.late_ticks += 1
+            self.missed_ticks += tick.missed
+        for event in self.core.events:
+            (log.warning if res.mode is not Mode.ACTIVE else log.info)("%s", event)
+        self.core.events.clear()
+        newest = max((m.t for m in latest.values() if m is not None), default=math.nan)
+        if self.runlog is not None and self.ticks % self.cfg.daemon.log.decimation == 0:
+            self._log_row(res, state, tick, compute, (t_sent - newest) * 1e3)
+        self.last = res
+        return res
+
+    def _log_row(self, res: TickResult, state: Any, tick: Tick, compute: float, age_ms: float):
+        out = res.control
+        row: list[object] = [
+            f"{res.t:.6f}",
+            res.mode.value,
+            f"{tick.lateness * 1e6:.1f}",
+            f"{compute * 1e6:.1f}",
+            f"{age_ms:.3f}",
+            tick.missed,
+        ]
+        for i in range(4):
+            row += [
+                int(res.enabled[i]),
+                f"{res.x_d[i]:.6g}",
+                f"{res.v_d[i]:.6g}",
+                f"{state.x[i]:.6g}",
+                f"{state.v[i]:.6g}",
+                f"{out.dx[i]:.6g}",
+                f"{out.dv[i]:.6g}",
+                f"{res.tau[i]:.6g}",
+                f"{out.tau_ff[i]:.6g}",
+                f"{out.tau_p[i]:.6g}",
+                f"{out.tau_d[i]:.6g}",
+                int(res.saturated[i]),
+                *(f"{p:.6g}" for p in res.psi[i]),
+            ]
+        row += [f"{c:.4f}" for c in res.currents]
+        assert self.runlog is not None
+        self.runlog.write(tick.now, row)
