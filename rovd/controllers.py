@@ -179,3 +179,57 @@ class TrackingController:
         if not valid.all():
             tau[~valid] = 0.0
         return ControlOutput(tau, tau_ff, tau_p, tau_d, dx, dv, valid)
+
+    # ---- changes while running (one vehicle: ``index`` is a DOF) ------------------------
+
+    def set_law(self, index: int, law: Law, model_psi: ArrayLike) -> None:
+        """Select the law of one DOF.
+
+        Ψ of a fixed law (EL, NL) becomes ``model_psi``; PD's is 0; an adaptive law keeps the Ψ
+        in use as its starting estimate (so NL -> ANL, or ANL -> εANL, leaves τ continuous).
+        """
+        law = Law(law)
+        self.law[index] = law
+        if law in (Law.EL, Law.NL):
+            self.psi[index] = np.asarray(model_psi, dtype=float)
+        elif law is Law.PD:
+            self.psi[index] = 0.0
+        self._refresh()
+
+    def set_gains(
+        self,
+        index: int,
+        kp: float | None = None,
+        kd: float | None = None,
+        gamma: ArrayLike | None = None,
+        eps: float | None = None,
+    ) -> None:
+        """Set gains of one DOF at once (the caller ramps kp, kd if τ must not jump).
+
+        Raises:
+            ValueError: kp or kd <= 0, or a γ_i or ε < 0 (eqs. 8, 33); nothing is changed.
+        """
+        if (kp is not None and not kp > 0) or (kd is not None and not kd > 0):
+            raise ValueError("kp and kd must be > 0 (eq. 8)")
+        g = None if gamma is None else np.asarray(gamma, dtype=float)
+        if (g is not None and not np.all(g >= 0)) or (eps is not None and not eps >= 0):
+            raise ValueError("gamma and eps must be >= 0 (eq. 33)")
+        if kp is not None:
+            self.kp[index] = kp
+        if kd is not None:
+            self.kd[index] = kd
+        if g is not None:
+            self.gamma = np.array(np.broadcast_to(self.gamma, self.psi.shape))
+            self.gamma[index] = g
+        if eps is not None:
+            self.eps[index] = eps
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """Recompute what __init__ derives from the law, Γ and ε."""
+        self.exact = np.isin(self.law, (Law.EL, Law.AEL))
+        self.adaptive = np.isin(self.law, (Law.AEL, Law.ANL, Law.EANL))
+        self.eps_eff = np.where(self.law == Law.EANL, self.eps, 0.0)
+        self._gamma_eff = np.broadcast_to(self.gamma, self.psi.shape) * self.adaptive[..., None]
+        self._any_adaptive = bool(self.adaptive.any())
+        self._exact_f = self.exact.astype(float)

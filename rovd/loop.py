@@ -259,3 +259,66 @@ class ControlCore:
             saturated,
             self.controller.psi.copy(),
         )
+
+    # ---- operator changes from the command interface (issue 6) ------------------------
+    # Called at a tick boundary, between two steps; each is all-or-nothing.
+
+    def set_law(self, dof: str, law: Law) -> None:
+        """Select the controller of ``dof`` (see ``TrackingController.set_law`` for Ψ)."""
+        i = DOFS.index(dof)
+        self.controller.set_law(i, law, self.cfg.vehicle.model[dof].psi)  # type: ignore[index]
+        self._update_dof_cfg(dof, controller=Law(law).name)
+
+    def set_trajectory(self, dof: str, spec: TrajectorySpec, now: float) -> None:
+        """Give ``dof`` a new trajectory. An enabled DOF moves to it from where its reference is
+        now (position, velocity and acceleration continuous, so τ does not jump); a disabled one
+        starts it when enabled (from its state, as always)."""
+        i = DOFS.index(dof)
+        self.cfg = self.cfg.model_copy(update={"trajectory": {**self.cfg.trajectory, dof: spec}})
+        if self.enabled[i]:
+            r = self.refs[i].sample(now)  # type: ignore[union-attr]
+            self.refs[i] = self._reference_from(i, float(r.x), float(r.v), float(r.a), now)
+
+    def hold_station(self, now: float) -> None:
+        """Every enabled DOF stops smoothly (within the move limits) and holds where it stops."""
+        for i in np.flatnonzero(self.enabled):
+            r = self.refs[i].sample(now)  # type: ignore[union-attr]
+            x, v = float(r.x), float(r.v)
+            a_max = self.cfg.daemon.move_a_max[i]
+            stop = x + v * abs(v) / (2 * a_max)  # where a constant a_max brakes to rest
+            v_max = max(self.cfg.daemon.move_v_max[i], abs(v))
+            self.refs[i] = Move(x, stop, v_max, a_max, t0=now, v0=v, a0=float(r.a))
+
+    def set_psi(self, dof: str, psi: Sequence[float]) -> None:
+        """Set the adaptive estimates Ψ̂ = [m, d_q, d_l, b] of ``dof``."""
+        self.controller.psi[DOFS.index(dof)] = np.asarray(psi, dtype=float)
+
+    def _reference_from(self, i: int, x0: float, v0: float, a0: float, now: float) -> Reference:
+        vmax = max(self.cfg.daemon.move_v_max[i], abs(v0))
+        amax = max(self.cfg.daemon.move_a_max[i], abs(a0))
+        spec = self._spec(i)
+
+        def approach(target: float) -> Move:
+            if i == 3:  # the nearest equivalent heading
+                target = x0 + float(wrap(target - x0))
+            return Move(x0, target, vmax, amax, t0=now, v0=v0, a0=a0)
+
+        if isinstance(spec, HoldSpec):
+            return approach(x0 if spec.setpoint is None else spec.setpoint)
+        if isinstance(spec, MoveSpec):
+            # A move uses its own limits (``approach`` reads vmax, amax when called).
+            vmax, amax = max(spec.v_max, abs(v0)), max(spec.a_max, abs(a0))
+            return approach(spec.target)
+        assert isinstance(spec, SinusoidSpec)
+        start = spec.offset + spec.amplitude * math.cos(spec.phase)
+        mv = approach(start)
+        t1 = now + mv.duration
+        offset = spec.offset + (mv.target - start)
+        return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
+
+    def _update_dof_cfg(self, dof: str, **changes: object) -> None:
+        """Keep ``cfg`` (what ``config`` reports) in step with a change made while running."""
+        dofs = dict(self.cfg.control.dof)
+        dofs[dof] = dofs[dof].model_copy(update=changes)  # type: ignore[index]
+        control = self.cfg.control.model_copy(update={"dof": dofs})
+        self.cfg = self.cfg.model_copy(update={"control": control})

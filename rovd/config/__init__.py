@@ -7,6 +7,7 @@ from ._base import ConfigError, deep_merge, read_toml
 from .control import CONTROLLERS, ControlConfig, DofControl
 from .daemon import DaemonConfig, RealtimeConfig, RunLogConfig
 from .estimation import DepthFilterConfig, EstimationConfig, GyroResetConfig, KalmanDofConfig
+from .ops import CurveConfig, HeartbeatConfig, OpsConfig, is_loopback_endpoint
 from .root import RovdConfig, load_config
 from .sensors import (
     KvhSensor,
@@ -26,6 +27,7 @@ __all__ = [
     "CanBusConfig",
     "ConfigError",
     "ControlConfig",
+    "CurveConfig",
     "DaemonConfig",
     "DepthFilterConfig",
     "DofControl",
@@ -33,12 +35,14 @@ __all__ = [
     "DofName",
     "EstimationConfig",
     "GyroResetConfig",
+    "HeartbeatConfig",
     "HoldSpec",
     "InitialState",
     "KalmanDofConfig",
     "KvhSensor",
     "Ln200Sensor",
     "MoveSpec",
+    "OpsConfig",
     "ParoSensor",
     "RealtimeConfig",
     "RovdConfig",
@@ -54,6 +58,7 @@ __all__ = [
     "VehicleConfig",
     "configuration_column",
     "deep_merge",
+    "is_loopback_endpoint",
     "load_config",
     "read_toml",
 ]

@@ -12,6 +12,7 @@ from ._base import ConfigError, StrictModel, deep_merge, read_toml, validation_p
 from .control import ControlConfig, DofControl
 from .daemon import DaemonConfig
 from .estimation import EstimationConfig
+from .ops import OpsConfig
 from .sensors import SensorsConfig
 from .sim import SimConfig
 from .thrusters import ThrustersConfig
@@ -23,7 +24,7 @@ _ALL = ("x1", "x2", "x3", "x4")
 
 class RovdConfig(StrictModel):
     """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, daemon,
-    sensors, estimation, thrusters."""
+    sensors, estimation, thrusters, operations."""
 
     vehicle: VehicleConfig
     control: ControlConfig
@@ -33,6 +34,7 @@ class RovdConfig(StrictModel):
     sensors: SensorsConfig = SensorsConfig()
     estimation: EstimationConfig = EstimationConfig()
     thrusters: ThrustersConfig = ThrustersConfig()
+    ops: OpsConfig = OpsConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> RovdConfig:

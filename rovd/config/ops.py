@@ -1,0 +1,114 @@
+"""Operations: the command server, telemetry, CURVE authentication, operator link, sd_notify."""
+
+from __future__ import annotations
+
+import ipaddress
+from typing import Annotated, Literal
+from urllib.parse import urlsplit
+
+from pydantic import Field, field_validator, model_validator
+
+from ._base import Positive, StrictModel
+
+Z85Key = Annotated[str, Field(min_length=40, max_length=40, pattern=r"^[0-9A-Za-z.\-:+=^!/*?&<>()\[\]{}@%$#]{40}$")]
+"""A CURVE public key in Z85 text (40 characters), as ``zmq.curve_keypair()`` prints it."""
+
+
+def is_loopback_endpoint(endpoint: str) -> bool:
+    """True for ``ipc://``/``inproc://`` and ``tcp://`` on a loopback address (127.0.0.0/8, ::1,
+    ``localhost``); False for a wildcard (``*``, ``0.0.0.0``) or any other host."""
+    if endpoint.startswith(("ipc://", "inproc://")):
+        return True
+    if not endpoint.startswith("tcp://"):
+        return False
+    host = endpoint[len("tcp://") :].rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # "*", an interface name or a DNS name: not provably loopback
+        return False
+
+
+def _endpoint(value: str) -> str:
+    if not value.startswith(("ipc://", "tcp://", "inproc://")):
+        raise ValueError("must be an ipc://, tcp:// or inproc:// endpoint")
+    if value.startswith("tcp://"):
+        rest = urlsplit(value).netloc or value[len("tcp://") :]
+        if ":" not in rest:
+            raise ValueError("a tcp:// endpoint needs a port, e.g. tcp://127.0.0.1:5570")
+    return value
+
+
+class CurveConfig(StrictModel):
+    """CURVE encryption and authentication of the command and telemetry sockets.
+
+    server_secret_file: a ZeroMQ certificate holding the server's secret key (``*.key_secret``
+    from ``zmq.auth.create_certificates``); client_public_keys: the Z85 public keys admitted (a
+    ZAP handler refuses every other key: CURVE without ZAP would admit any client);
+    handshake_timeout_s [s]: bound on a CURVE handshake (ZeroMQ's default is 30 s).
+    """
+
+    enabled: bool = False
+    server_secret_file: str | None = None
+    client_public_keys: list[Z85Key] = []
+    handshake_timeout_s: Positive = 5.0
+
+    @model_validator(mode="after")
+    def _complete(self) -> CurveConfig:
+        if self.enabled and not self.server_secret_file:
+            raise ValueError("curve.enabled needs server_secret_file")
+        if self.enabled and not self.client_public_keys:
+            raise ValueError("curve.enabled needs at least one entry in client_public_keys")
+        return self
+
+
+class HeartbeatConfig(StrictModel):
+    """Operator link: once an operator has sent a ``heartbeat``, a gap longer than
+    ``timeout_s`` [s] triggers ``action`` once (``hold``: every enabled DOF stops smoothly and
+    holds station; ``disable``: every DOF disabled, zero current). Off when timeout_s is none."""
+
+    timeout_s: Positive | None = None
+    action: Literal["hold", "disable"] = "hold"
+
+
+class OpsConfig(StrictModel):
+    """How operators drive and watch the daemon.
+
+    command_endpoint: the ROUTER socket of JSON requests (``rovctl``); telemetry_endpoint: the
+    PUB socket of per-tick records (none = no telemetry); telemetry_decimation: publish every
+    n-th tick; max_requests_per_tick: requests applied at one tick boundary (the rest wait for
+    the next tick, so a flood never stretches a tick); max_pending: queued requests beyond which
+    new ones are refused ``busy``; gain_ramp_s [s]: kp and kd move linearly to new values over
+    this time so τ does not jump; require_seq: refuse a mutating request without a sequence
+    number; params_file: JSON file of the adaptive estimates Ψ̂ (loaded at start-up if present,
+    written by ``params save``); curve, heartbeat: see their models. A tcp:// endpoint on a
+    non-loopback address is refused unless CURVE is enabled.
+    """
+
+    command_endpoint: str | None = "ipc:///run/rovd/command.sock"
+    telemetry_endpoint: str | None = "ipc:///run/rovd/telemetry.sock"
+    telemetry_decimation: Annotated[int, Field(ge=1)] = 1
+    max_requests_per_tick: Annotated[int, Field(ge=1, le=1000)] = 16
+    max_pending: Annotated[int, Field(ge=1)] = 256
+    gain_ramp_s: Annotated[float, Field(ge=0, le=60)] = 1.0
+    require_seq: bool = False
+    params_file: str | None = None
+    curve: CurveConfig = CurveConfig()
+    heartbeat: HeartbeatConfig = HeartbeatConfig()
+
+    @field_validator("command_endpoint", "telemetry_endpoint")
+    @classmethod
+    def _check_endpoint(cls, v: str | None) -> str | None:
+        return None if v is None else _endpoint(v)
+
+    @model_validator(mode="after")
+    def _curve_off_loopback(self) -> OpsConfig:
+        for name in ("command_endpoint", "telemetry_endpoint"):
+            ep = getattr(self, name)
+            if ep is not None and not is_loopback_endpoint(ep) and not self.curve.enabled:
+                raise ValueError(
+                    f"{name} {ep!r} is reachable off this computer: enable curve (with "
+                    "client_public_keys) or bind to ipc:// or tcp://127.0.0.1"
+                )
+        return self
