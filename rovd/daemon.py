@@ -31,6 +31,7 @@ from .clock import LockstepClock, Tick, TimerfdClock
 from .config import RovdConfig
 from .estimation import Estimator
 from .loop import ControlCore, Mode, TickResult
+from .operations import Operations
 from .realtime import apply_realtime, freeze_heap
 from .runlog import RunLog
 
@@ -66,6 +67,7 @@ class Daemon:
         self._start_t = 0.0
         self._enable_pending = list(cfg.daemon.enable_on_start)
         self.last: TickResult | None = None
+        self.ops: Operations | None = None  # ops hook (issue 6): commands, telemetry, sd_notify
 
     # ---- lifecycle ----------------------------------------------------------------------
 
@@ -118,6 +120,8 @@ class Daemon:
                 self.runlog = RunLog(
                     self.cfg.daemon.log.path, self.allocator.n, self.cfg.daemon.log.flush_interval_s
                 )
+            self.ops = Operations(self, self.cfg)  # ops hook (issue 6)
+            await self.ops.start()  # ops hook (issue 6)
             if self.clock is None:
                 self.clock = TimerfdClock(self.period)
             frozen = freeze_heap(self.cfg.daemon.realtime)
@@ -137,6 +141,8 @@ class Daemon:
         return code
 
     async def _shutdown(self, tasks: list[asyncio.Task]) -> None:
+        if self.ops is not None:  # ops hook (issue 6): STOPPING=1, refuse queued requests
+            self.ops.stopping(self.stop_reason or "done")
         with contextlib.suppress(Exception):
             self.backend.zero()
         with contextlib.suppress(Exception):
@@ -151,6 +157,9 @@ class Daemon:
             self.clock.close()
         if self.runlog is not None:
             self.runlog.close()
+        if self.ops is not None:  # ops hook (issue 6)
+            with contextlib.suppress(Exception):
+                await self.ops.close()
 
     # ---- the loop -----------------------------------------------------------------------
 
@@ -191,6 +200,8 @@ class Daemon:
         stale = [n for n, d in self.drivers.items() if d.is_stale(now)]
         if self._enable_pending and self.core.mode is not Mode.FAULT:
             self._try_enable(state, now)
+        if self.ops is not None:  # ops hook (issue 6): apply queued requests at the boundary
+            self.ops.before_tick(state, now)
         lateness = tick.lateness + tick.missed * self.period
         res = self.core.step(now, dt, state, stale, self.backend.lost(now), lateness)
         self.backend.send(res.currents)
@@ -207,6 +218,8 @@ class Daemon:
         if self.runlog is not None and self.ticks % self.cfg.daemon.log.decimation == 0:
             self._log_row(res, state, tick, compute, (t_sent - newest) * 1e3)
         self.last = res
+        if self.ops is not None:  # ops hook (issue 6): telemetry, sd_notify watchdog
+            self.ops.after_tick(res, state, tick.lateness, tick.missed, compute, stale)
         return res
 
     def _log_row(self, res: TickResult, state: Any, tick: Tick, compute: float, age_ms: float):

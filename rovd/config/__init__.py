@@ -7,7 +7,14 @@ from ._base import ConfigError, deep_merge, read_toml
 from .control import CONTROLLERS, ControlConfig, DofControl
 from .daemon import DaemonConfig, RealtimeConfig, RunLogConfig
 from .estimation import DepthFilterConfig, EstimationConfig, GyroResetConfig, KalmanDofConfig
-from .ops import CurveConfig, HeartbeatConfig, OpsConfig, is_loopback_endpoint
+from .ops import (
+    CurveConfig,
+    HeartbeatConfig,
+    OpsConfig,
+    is_loopback_endpoint,
+    resolve_endpoint,
+    runtime_dir,
+)
 from .root import RovdConfig, load_config
 from .sensors import (
     KvhSensor,
@@ -61,4 +68,6 @@ __all__ = [
     "is_loopback_endpoint",
     "load_config",
     "read_toml",
+    "resolve_endpoint",
+    "runtime_dir",
 ]

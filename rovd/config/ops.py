@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ipaddress
+import os
+from pathlib import Path
 from typing import Annotated, Literal
 from urllib.parse import urlsplit
 
@@ -10,7 +12,8 @@ from pydantic import Field, field_validator, model_validator
 
 from ._base import Positive, StrictModel
 
-Z85Key = Annotated[str, Field(min_length=40, max_length=40, pattern=r"^[0-9A-Za-z.\-:+=^!/*?&<>()\[\]{}@%$#]{40}$")]
+_Z85 = r"^[0-9A-Za-z.\-:+=^!/*?&<>()\[\]{}@%$#]{40}$"  # ZeroMQ's Z85 alphabet (RFC 32)
+Z85Key = Annotated[str, Field(pattern=_Z85)]
 """A CURVE public key in Z85 text (40 characters), as ``zmq.curve_keypair()`` prints it."""
 
 
@@ -83,11 +86,12 @@ class OpsConfig(StrictModel):
     this time so τ does not jump; require_seq: refuse a mutating request without a sequence
     number; params_file: JSON file of the adaptive estimates Ψ̂ (loaded at start-up if present,
     written by ``params save``); curve, heartbeat: see their models. A tcp:// endpoint on a
-    non-loopback address is refused unless CURVE is enabled.
+    non-loopback address is refused unless CURVE is enabled. ``{runtime}`` in an endpoint is
+    the runtime directory (``runtime_dir()``), the same for the daemon and ``rovctl``.
     """
 
-    command_endpoint: str | None = "ipc:///run/rovd/command.sock"
-    telemetry_endpoint: str | None = "ipc:///run/rovd/telemetry.sock"
+    command_endpoint: str | None = "ipc://{runtime}/command.sock"
+    telemetry_endpoint: str | None = "ipc://{runtime}/telemetry.sock"
     telemetry_decimation: Annotated[int, Field(ge=1)] = 1
     max_requests_per_tick: Annotated[int, Field(ge=1, le=1000)] = 16
     max_pending: Annotated[int, Field(ge=1)] = 256
@@ -112,3 +116,24 @@ class OpsConfig(StrictModel):
                     "client_public_keys) or bind to ipc:// or tcp://127.0.0.1"
                 )
         return self
+
+
+def runtime_dir(env: dict[str, str] | None = None) -> Path:
+    """Where the ipc sockets live: systemd's ``$RUNTIME_DIRECTORY`` (``RuntimeDirectory=rovd``),
+    else ``/run/rovd`` if it exists (a client of the service), else ``$XDG_RUNTIME_DIR/rovd``,
+    else ``/tmp/rovd-<uid>``."""
+    env = dict(os.environ) if env is None else env
+    if env.get("RUNTIME_DIRECTORY"):
+        return Path(env["RUNTIME_DIRECTORY"].split(":")[0])
+    if Path("/run/rovd").is_dir():
+        return Path("/run/rovd")
+    if env.get("XDG_RUNTIME_DIR"):
+        return Path(env["XDG_RUNTIME_DIR"]) / "rovd"
+    return Path(f"/tmp/rovd-{os.getuid()}")
+
+
+def resolve_endpoint(endpoint: str, env: dict[str, str] | None = None) -> str:
+    """``endpoint`` with ``{runtime}`` replaced by ``runtime_dir()``."""
+    if "{runtime}" not in endpoint:
+        return endpoint
+    return endpoint.replace("{runtime}", str(runtime_dir(env)))

@@ -1,0 +1,368 @@
+"""Apply validated command requests to the running daemon; no sockets, no clocks.
+
+``CommandHandler.admit(raw)`` validates a request and checks its sequence number (done as the
+request arrives, outside the tick); ``apply(req, state, now)`` makes the change and returns the
+reply (done at a tick boundary, with the tick's state estimate and time [s]); ``tick(now)``
+advances gain ramps and watches the operator heartbeat, once per tick. Every request gets a
+reply; a refused one changes nothing in the control state (its sequence number, once admitted,
+is used up so a replay of it is refused too).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from . import DOFS
+from .command import (
+    READ_ONLY,
+    CommandError,
+    ErrorCode,
+    GainsReq,
+    ParamsReq,
+    Request,
+    error_reply,
+    ok_reply,
+    parse_request,
+)
+from .config import OpsConfig
+from .config._base import Finite
+from .config.vehicle import DofName
+from .controllers import Law
+from .loop import ControlCore, Mode, State
+
+log = logging.getLogger("rovd.command")
+
+
+class Target(Protocol):
+    """What the handler needs of the daemon."""
+
+    core: ControlCore
+
+    def status(self) -> dict[str, Any]: ...
+
+
+class ParamsFile(BaseModel):
+    """``ops.params_file``: saved adaptive estimates Ψ̂ = [m, d_q, d_l, b] per DOF."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    version: int = 1
+    vehicle: str
+    psi: dict[DofName, tuple[Finite, Finite, Finite, Finite]]
+
+
+@dataclass
+class _Ramp:
+    """kp and kd of one DOF moving linearly from (kp0, kd0) at t0 to (kp1, kd1) at t0 + T."""
+
+    t0: float | None  # set at the first tick after the request
+    duration: float
+    kp0: float
+    kp1: float
+    kd0: float
+    kd1: float
+
+
+class CommandHandler:
+    def __init__(self, target: Target, cfg: OpsConfig):
+        self.target = target
+        self.cfg = cfg
+        self.last_seq: dict[str, int] = {}
+        self.ramps: dict[int, _Ramp] = {}
+        self.heartbeat_t: float | None = None
+        self.heartbeat_lost = False
+        self.applied = 0
+        self.refused = 0
+
+    @property
+    def core(self) -> ControlCore:
+        return self.target.core
+
+    # ---- admission (as requests arrive) -------------------------------------------------
+
+    def admit(self, raw: bytes | str) -> Request:  # type: ignore[valid-type]
+        """Validate ``raw`` and check its sequence number.
+
+        Raises:
+            CommandError: see ``rovd.command.parse_request``; missing_seq when
+                ``ops.require_seq`` and a changing request has no ``seq``; stale_seq when
+                ``seq`` is not above the last one admitted from the same ``client``.
+        """
+        req = parse_request(raw)
+        if req.seq is None:
+            if self.cfg.require_seq and req.cmd not in READ_ONLY:
+                raise CommandError(ErrorCode.MISSING_SEQ, "this daemon needs 'seq'", "seq")
+            return req
+        client = req.client or ""
+        last = self.last_seq.get(client)
+        if last is not None and req.seq <= last:
+            raise CommandError(
+                ErrorCode.STALE_SEQ,
+                f"seq {req.seq} is not after {last}, the last from client {client!r}: "
+                "replayed or stale request refused",
+                "seq",
+            )
+        self.last_seq[client] = req.seq
+        return req
+
+    def handle(self, raw: bytes | str, state: State | None, now: float) -> dict[str, Any]:
+        """``admit`` then ``apply``, with any refusal turned into an error reply."""
+        try:
+            req = self.admit(raw)
+        except CommandError as e:
+            self.refused += 1
+            return error_reply(e)
+        return self.apply(req, state, now)
+
+    # ---- application (at a tick boundary) -----------------------------------------------
+
+    def apply(self, req: Any, state: State | None, now: float) -> dict[str, Any]:
+        try:
+            extra = getattr(self, f"_do_{req.cmd}")(req, state, now)
+        except CommandError as e:
+            self.refused += 1
+            log.info("refused %s: %s", req.cmd, e.message)
+            return error_reply(e, req.cmd, req.seq)
+        except Exception as e:  # a bug must not take the loop down; the request is refused
+            self.refused += 1
+            log.exception("internal error applying %s", req.cmd)
+            return error_reply(CommandError(ErrorCode.INTERNAL, repr(e)), req.cmd, req.seq)
+        self.applied += 1
+        if req.cmd not in READ_ONLY and req.cmd not in ("heartbeat", "params"):
+            log.info("applied %s from %s", _summary(req), req.client or "anonymous")
+        return ok_reply(req, {**self.snapshot(), **(extra or {})})
+
+    def snapshot(self) -> dict[str, Any]:
+        """The control state every reply carries."""
+        core, ctl = self.core, self.core.controller
+        return {
+            "mode": core.mode.value,
+            "reason": core.reason,
+            "enabled": [DOFS[i] for i in range(4) if core.enabled[i]],
+            "dof": {
+                d: {
+                    "law": Law(int(ctl.law[i])).label,
+                    "kp": float(ctl.kp[i]),
+                    "kd": float(ctl.kd[i]),
+                    "gamma": np.broadcast_to(ctl.gamma, ctl.psi.shape)[i].tolist(),
+                    "eps": float(np.broadcast_to(ctl.eps, ctl.law.shape)[i]),
+                    "psi": ctl.psi[i].tolist(),
+                    "trajectory": _spec_dump(core, d),
+                    "ramping": i in self.ramps,
+                }
+                for i, d in enumerate(DOFS)
+            },
+        }
+
+    def _do_status(self, req: Any, state: Any, now: float) -> dict[str, Any]:
+        hb = self.cfg.heartbeat
+        return {
+            "daemon": self.target.status(),
+            "commands": {"applied": self.applied, "refused": self.refused},
+            "heartbeat": {
+                "timeout_s": hb.timeout_s,
+                "action": hb.action,
+                "seen": self.heartbeat_t is not None,
+                "lost": self.heartbeat_lost,
+            },
+        }
+
+    def _do_config(self, req: Any, state: Any, now: float) -> dict[str, Any]:
+        return {"config": self.core.cfg.model_dump(mode="json")}
+
+    def _do_enable(self, req: Any, state: State | None, now: float) -> None:
+        if state is None:
+            raise CommandError(ErrorCode.REFUSED, "no state estimate yet", "dofs")
+        try:
+            self.core.enable(req.dofs, state, now)
+        except RuntimeError as e:
+            raise CommandError(ErrorCode.REFUSED, str(e), "dofs") from None
+
+    def _do_disable(self, req: Any, state: Any, now: float) -> None:
+        self.core.disable(req.dofs, "disabled by operator")
+
+    def _do_estop(self, req: Any, state: Any, now: float) -> None:
+        self.core.fault(f"e-stop: {req.reason}")
+
+    def _do_reset(self, req: Any, state: Any, now: float) -> None:
+        self.core.reset()
+
+    def _do_controller(self, req: Any, state: Any, now: float) -> None:
+        law = Law.parse(req.law)
+        for d in req.dofs:
+            self.core.set_law(d, law)
+
+    def _do_gains(self, req: GainsReq, state: Any, now: float) -> None:
+        if req.kp is None and req.kd is None and req.gamma is None and req.eps is None:
+            raise CommandError(ErrorCode.BAD_REQUEST, "give at least one of kp, kd, gamma, eps")
+        i = DOFS.index(req.dof)
+        ctl = self.core.controller
+        ctl.set_gains(i, gamma=req.gamma, eps=req.eps)  # these change dΨ̂/dt, not τ
+        kp1 = float(ctl.kp[i]) if req.kp is None else req.kp
+        kd1 = float(ctl.kd[i]) if req.kd is None else req.kd
+        if self.core.enabled[i] and self.cfg.gain_ramp_s > 0:
+            kp0, kd0 = float(ctl.kp[i]), float(ctl.kd[i])
+            self.ramps[i] = _Ramp(None, self.cfg.gain_ramp_s, kp0, kp1, kd0, kd1)
+        else:  # no force is applied, so no jump to avoid
+            self.ramps.pop(i, None)
+            ctl.set_gains(i, kp=kp1, kd=kd1)
+        changes = {"kp": kp1, "kd": kd1}
+        if req.gamma is not None:
+            changes["gamma"] = tuple(req.gamma)
+        if req.eps is not None:
+            changes["eps"] = req.eps
+        self.core._update_dof_cfg(req.dof, **changes)
+
+    def _do_trajectory(self, req: Any, state: Any, now: float) -> None:
+        self.core.set_trajectory(req.dof, req.spec, now)
+
+    def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
+        if self.heartbeat_lost:
+            log.info("operator heartbeat back")
+        self.heartbeat_t = now
+        self.heartbeat_lost = False
+
+    # ---- params --------------------------------------------------------------------------
+
+    def _do_params(self, req: ParamsReq, state: Any, now: float) -> dict[str, Any] | None:
+        if req.action == "get":
+            return None
+        if req.action == "save":
+            path = self._params_path()
+            self.save_params(path)
+            log.info("saved adaptive estimates to %s", path)
+            return {"params_file": str(path)}
+        if req.action == "load":
+            path = self._params_path()
+            loaded = self.load_params(path)
+            return {"params_file": str(path), "loaded": loaded}
+        dofs = [req.dof] if req.dof is not None else self._adaptive_dofs()
+        if req.action == "set":
+            if req.dof is None:
+                raise CommandError(ErrorCode.BAD_REQUEST, "params set needs 'dof'", "dof")
+            if req.psi is None:
+                raise CommandError(ErrorCode.BAD_REQUEST, "params set needs 'psi'", "psi")
+        for d in dofs:
+            self._check_params_target(d)
+        for d in dofs:
+            i = DOFS.index(d)
+            psi = req.psi if req.action == "set" else self.core.cfg.control.dof[d].psi0  # type: ignore[index]
+            self.core.set_psi(d, psi)  # type: ignore[arg-type]
+            log.info("%s Ψ̂ of %s: %s", req.action, d, list(self.core.controller.psi[i]))
+        return None
+
+    def _adaptive_dofs(self) -> list[str]:
+        return [d for i, d in enumerate(DOFS) if self.core.controller.adaptive[i]]
+
+    def _check_params_target(self, dof: str) -> None:
+        i = DOFS.index(dof)
+        if not self.core.controller.adaptive[i]:
+            law = Law(int(self.core.controller.law[i])).label
+            raise CommandError(
+                ErrorCode.REFUSED,
+                f"{dof} runs {law}, which has no adaptive estimates (AEL, ANL, εANL do)",
+                "dof",
+            )
+        if self.core.enabled[i]:
+            raise CommandError(
+                ErrorCode.REFUSED, f"{dof} is enabled: disable it first (a new Ψ̂ steps τ)", "dof"
+            )
+
+    def _params_path(self) -> Path:
+        if not self.cfg.params_file:
+            raise CommandError(ErrorCode.REFUSED, "no ops.params_file configured", "action")
+        return Path(self.cfg.params_file)
+
+    def save_params(self, path: Path) -> None:
+        """Write every DOF's Ψ̂ to ``path`` atomically (a crash leaves the old file or the new)."""
+        doc = ParamsFile(
+            vehicle=self.core.cfg.vehicle.name,
+            psi={d: tuple(self.core.controller.psi[i].tolist()) for i, d in enumerate(DOFS)},
+        )
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(doc.model_dump_json(indent=2) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    def load_params(self, path: Path) -> list[str]:
+        """Set Ψ̂ of every adaptive, disabled DOF from ``path``; the DOFs set.
+
+        Raises:
+            CommandError: unreadable file, or one that fails validation (nothing is set).
+        """
+        try:
+            doc = ParamsFile.model_validate_json(path.read_bytes())
+        except OSError as e:
+            raise CommandError(ErrorCode.REFUSED, f"{path}: {e.strerror}", "action") from None
+        except ValidationError as e:
+            first = e.errors(include_url=False)[0]
+            where = ".".join(map(str, first["loc"]))
+            raise CommandError(
+                ErrorCode.REFUSED, f"{path}: {where}: {first['msg']}", "action"
+            ) from None
+        if doc.vehicle != self.core.cfg.vehicle.name:
+            log.warning("%s was saved for vehicle %r", path, doc.vehicle)
+        done = []
+        for d, psi in doc.psi.items():
+            i = DOFS.index(d)
+            if self.core.controller.adaptive[i] and not self.core.enabled[i]:
+                self.core.set_psi(d, psi)
+                done.append(d)
+        log.info("loaded Ψ̂ of %s from %s", ",".join(done) or "no DOF", path)
+        return done
+
+    # ---- once per tick -------------------------------------------------------------------
+
+    def tick(self, now: float) -> None:
+        """Advance kp/kd ramps (τ moves continuously) and act on a lost operator heartbeat."""
+        ctl = self.core.controller
+        for i, r in list(self.ramps.items()):
+            if r.t0 is None:
+                r.t0 = now
+            a = min(max((now - r.t0) / r.duration, 0.0), 1.0)
+            ctl.kp[i] = r.kp0 + a * (r.kp1 - r.kp0)
+            ctl.kd[i] = r.kd0 + a * (r.kd1 - r.kd0)
+            if a >= 1.0:
+                del self.ramps[i]
+        hb = self.cfg.heartbeat
+        if (
+            hb.timeout_s is not None
+            and self.heartbeat_t is not None
+            and not self.heartbeat_lost
+            and now - self.heartbeat_t > hb.timeout_s
+        ):
+            self.heartbeat_lost = True
+            gap = now - self.heartbeat_t
+            if self.core.mode is Mode.ACTIVE:
+                if hb.action == "hold":
+                    self.core.hold_station(now)
+                else:
+                    self.core.disable(None, "operator heartbeat lost")
+            log.warning("operator heartbeat lost: none for %.1f s; action %s", gap, hb.action)
+
+
+def _spec_dump(core: ControlCore, dof: str) -> dict[str, Any] | None:
+    spec = core.cfg.trajectory.get(dof)  # type: ignore[call-overload]
+    return None if spec is None else spec.model_dump(mode="json")
+
+
+def _summary(req: Any) -> str:
+    body = req.model_dump(exclude={"cmd", "client", "seq"}, exclude_none=True, mode="json")
+    text = json.dumps(body, separators=(",", ":"))
+    return f"{req.cmd} {text}" if body else req.cmd

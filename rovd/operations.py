@@ -1,0 +1,165 @@
+"""The daemon's operations side: commands, telemetry and sd_notify, hooked into the loop.
+
+``Daemon`` owns one ``Operations``; the hooks are
+
+- ``await start()`` in ``Daemon.run`` once the amplifiers are up: loads saved Ψ̂, binds the
+  command and telemetry sockets (with CURVE if configured);
+- ``before_tick(state, now)`` in ``Daemon.step`` after the state estimate: applies at most
+  ``ops.max_requests_per_tick`` queued requests, advances gain ramps, watches the heartbeat;
+- ``after_tick(...)`` at the end of ``Daemon.step``: telemetry, ``READY=1`` after the first tick,
+  ``STATUS=`` on a mode change, ``WATCHDOG=1`` while the tick is on time;
+- ``stopping(reason)`` and ``await close()`` in the shutdown path.
+
+Validation happens as a request arrives (in the server task, between ticks); the tick only
+applies requests already validated, so a flood costs a tick at most a bounded number of
+cheap applications.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import zmq
+import zmq.asyncio
+
+from .command import READ_ONLY, CommandError, ErrorCode, error_reply
+from .command_handler import CommandHandler, Target
+from .command_server import CommandServer, Curve, prepare_ipc
+from .config import RovdConfig, resolve_endpoint
+from .loop import TickResult
+from .sdnotify import SdNotifier
+from .telemetry import TelemetryPublisher, tick_record
+
+log = logging.getLogger("rovd.ops")
+
+Reply = Callable[[dict[str, Any]], None]
+
+
+class Operations:
+    def __init__(self, daemon: Target, cfg: RovdConfig, notifier: SdNotifier | None = None):
+        self.daemon = daemon
+        self.cfg = cfg
+        self.ops = cfg.ops
+        self.handler = CommandHandler(daemon, cfg.ops)
+        self.notifier = SdNotifier.from_env() if notifier is None else notifier
+        self.queue: deque[tuple[Any, Reply]] = deque()
+        self.ctx: zmq.asyncio.Context | None = None
+        self.curve: Curve | None = None
+        self.server: CommandServer | None = None
+        self.telemetry: TelemetryPublisher | None = None
+        self.ticks = 0
+        self.closing = False
+        self._status: tuple[str, str] | None = None
+        self.overrun_limit_s = cfg.daemon.overrun_limit_s
+        self.period = 1.0 / cfg.control.rate_hz
+
+    # ---- lifecycle -----------------------------------------------------------------------
+
+    async def start(self) -> None:
+        """Load saved estimates, bind the sockets. Raises on a socket that cannot be bound (an
+        operator must be able to e-stop a running vehicle)."""
+        if self.ops.params_file and Path(self.ops.params_file).exists():
+            try:
+                self.handler.load_params(Path(self.ops.params_file))
+            except CommandError as e:
+                log.error("not loading saved estimates: %s", e.message)
+        if self.ops.command_endpoint is None and self.ops.telemetry_endpoint is None:
+            return
+        self.ctx = zmq.asyncio.Context()
+        if self.ops.curve.enabled:
+            self.curve = Curve(self.ctx, self.ops.curve)
+            log.info("CURVE on; %d client key(s) admitted", len(self.ops.curve.client_public_keys))
+        if self.ops.command_endpoint is not None:
+            ep = resolve_endpoint(self.ops.command_endpoint)
+            self.server = CommandServer(self.ctx, ep, self.submit, self.curve)
+            self.server.start()
+        if self.ops.telemetry_endpoint is not None:
+            ep = resolve_endpoint(self.ops.telemetry_endpoint)
+            # A plain (blocking-API) socket on the same context: sent from the tick, NOBLOCK.
+            pub = zmq.Context.shadow(self.ctx.underlying).socket(zmq.PUB)
+            pub.setsockopt(zmq.LINGER, 0)
+            pub.setsockopt(zmq.SNDHWM, 1000)
+            if self.curve is not None:
+                self.curve.secure(pub)
+            prepare_ipc(ep)
+            pub.bind(ep)
+            self.telemetry = TelemetryPublisher(pub, self.ops.telemetry_decimation)
+            log.info("telemetry on %s, every %d tick(s)", ep, self.ops.telemetry_decimation)
+
+    def stopping(self, reason: str) -> None:
+        """The daemon is stopping: tell systemd, refuse what is still queued."""
+        self.closing = True
+        self.notifier.stopping(f"stopping: {reason}")
+        while self.queue:
+            req, reply = self.queue.popleft()
+            reply(error_reply(CommandError(ErrorCode.STOPPING, reason), req.cmd, req.seq))
+
+    async def close(self) -> None:
+        if self.server is not None:
+            await self.server.close()
+        if self.telemetry is not None:
+            self.telemetry.sock.close(linger=0)
+        if self.curve is not None:
+            self.curve.stop()
+        if self.ctx is not None:
+            self.ctx.term()
+
+    # ---- requests ------------------------------------------------------------------------
+
+    def submit(self, raw: bytes, reply: Reply) -> None:
+        """Validate ``raw`` now; answer a read-only request now, queue a change for the next
+        tick boundary; refuse with ``busy`` past ``ops.max_pending``."""
+        try:
+            req = self.handler.admit(raw)
+        except CommandError as e:
+            self.handler.refused += 1
+            reply(error_reply(e))
+            return
+        if req.cmd in READ_ONLY:
+            reply(self.handler.apply(req, None, 0.0))
+        elif self.closing:
+            err = CommandError(ErrorCode.STOPPING, "daemon stopping")
+            reply(error_reply(err, req.cmd, req.seq))
+        elif len(self.queue) >= self.ops.max_pending:
+            msg = f"{len(self.queue)} requests queued; try again"
+            reply(error_reply(CommandError(ErrorCode.BUSY, msg), req.cmd, req.seq))
+        else:
+            self.queue.append((req, reply))
+
+    # ---- the tick hooks -------------------------------------------------------------------
+
+    def before_tick(self, state: Any, now: float) -> None:
+        """At the tick boundary: apply queued requests (bounded), ramps, heartbeat."""
+        for _ in range(min(len(self.queue), self.ops.max_requests_per_tick)):
+            req, reply = self.queue.popleft()
+            reply(self.handler.apply(req, state, now))
+        self.handler.tick(now)
+
+    def after_tick(
+        self,
+        res: TickResult,
+        state: Any,
+        lateness_s: float,
+        missed: int,
+        compute_s: float,
+        stale: Sequence[str],
+    ) -> None:
+        """After the setpoints went out: telemetry, sd_notify status and watchdog."""
+        self.ticks += 1
+        if self.telemetry is not None and self.telemetry.due():
+            rec = tick_record(self.ticks, res, state, stale, lateness_s, compute_s, missed)
+            self.telemetry.publish(rec)
+        status = (res.mode.value, res.reason)
+        if status != self._status:
+            text = f"{res.mode.value}: {res.reason}"
+            if self._status is None:
+                self.notifier.ready(text)
+            else:
+                self.notifier.status(text)
+            self._status = status
+        late = lateness_s + missed * self.period
+        self.notifier.watchdog(healthy=late <= self.overrun_limit_s)
