@@ -230,11 +230,11 @@ def parse_request(raw: bytes | str) -> Request:  # type: ignore[valid-type]
         raise CommandError(ErrorCode.BAD_REQUEST, "a request is a JSON object")
     cmd = doc.get("cmd")
     if cmd is None:
-        raise CommandError(ErrorCode.BAD_REQUEST, "missing 'cmd'", "cmd")
+        raise CommandError(ErrorCode.BAD_REQUEST, "cmd: missing (the command name)", "cmd")
     if cmd not in COMMANDS:
         raise CommandError(
             ErrorCode.UNKNOWN_COMMAND,
-            f"unknown command {cmd!r}; expected one of {', '.join(COMMANDS)}",
+            f"cmd: unknown command {cmd!r}; expected one of {', '.join(COMMANDS)}",
             "cmd",
         )
     try:

@@ -203,7 +203,9 @@ class CommandHandler:
 
     def _do_gains(self, req: GainsReq, state: Any, now: float) -> None:
         if req.kp is None and req.kd is None and req.gamma is None and req.eps is None:
-            raise CommandError(ErrorCode.BAD_REQUEST, "give at least one of kp, kd, gamma, eps")
+            raise CommandError(
+                ErrorCode.BAD_REQUEST, "gains: give at least one of kp, kd, gamma, eps"
+            )
         i = DOFS.index(req.dof)
         ctl = self.core.controller
         ctl.set_gains(i, gamma=req.gamma, eps=req.eps)  # these change dΨ̂/dt, not τ
@@ -248,9 +250,11 @@ class CommandHandler:
         dofs = [req.dof] if req.dof is not None else self._adaptive_dofs()
         if req.action == "set":
             if req.dof is None:
-                raise CommandError(ErrorCode.BAD_REQUEST, "params set needs 'dof'", "dof")
+                raise CommandError(ErrorCode.BAD_REQUEST, "dof: params set needs a DOF", "dof")
             if req.psi is None:
-                raise CommandError(ErrorCode.BAD_REQUEST, "params set needs 'psi'", "psi")
+                raise CommandError(
+                    ErrorCode.BAD_REQUEST, "psi: params set needs [m, d_q, d_l, b]", "psi"
+                )
         for d in dofs:
             self._check_params_target(d)
         for d in dofs:
