@@ -1,0 +1,276 @@
+"""The command server and telemetry over real ZeroMQ sockets (ipc:// in a temp dir), CURVE+ZAP."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+
+import pytest
+import zmq
+import zmq.asyncio
+import zmq.auth
+
+from rovd.loop import Mode
+from rovd.operations import Operations
+from rovd.sdnotify import SdNotifier
+from rovd.telemetry import TOPIC
+
+from .conftest import FakeDaemon, FakeState, make_cfg
+
+WAIT_S = 5.0  # generous bound on a reply that must come; never a timing assertion
+
+
+def ops_for(jhurov_path, tmp_path, **ops) -> tuple[FakeDaemon, Operations]:
+    ops.setdefault("command_endpoint", f"ipc://{tmp_path}/cmd.sock")
+    ops.setdefault("telemetry_endpoint", None)
+    cfg = make_cfg(jhurov_path, **ops)
+    daemon = FakeDaemon(cfg)
+    return daemon, Operations(daemon, cfg, notifier=SdNotifier(None))
+
+
+async def ask(sock: zmq.asyncio.Socket, body: dict | bytes) -> dict:
+    await sock.send(body if isinstance(body, bytes) else json.dumps(body).encode())
+    return json.loads(await asyncio.wait_for(sock.recv(), WAIT_S))
+
+
+async def ticker(ops: Operations, stop: asyncio.Event, state=None) -> None:
+    """A stand-in for the control loop: a tick boundary every millisecond."""
+    t = 0.0
+    state = FakeState() if state is None else state
+    while not stop.is_set():
+        t += 0.01
+        ops.before_tick(state, t)
+        await asyncio.sleep(0.001)
+
+
+def test_requests_over_ipc(jhurov_path, tmp_path):
+    daemon, ops = ops_for(jhurov_path, tmp_path)
+
+    async def main():
+        await ops.start()
+        ctx = zmq.asyncio.Context()
+        c = ctx.socket(zmq.REQ)
+        c.connect(f"ipc://{tmp_path}/cmd.sock")
+        try:
+            r = await ask(c, {"cmd": "status"})  # read-only: answered without a tick
+            assert r["ok"] and r["state"]["mode"] == "off"
+            r = await ask(c, b"{oops")
+            assert r["error"]["code"] == "bad_json"
+            # A change waits for a tick boundary: no tick, no reply yet.
+            await c.send(json.dumps({"cmd": "enable", "dofs": "x1"}).encode())
+            assert await c.poll(100) == 0 and daemon.core.mode is Mode.OFF
+            ops.before_tick(FakeState(), 1.0)
+            r = json.loads(await asyncio.wait_for(c.recv(), WAIT_S))
+            assert r["ok"] and r["state"]["enabled"] == ["x1"]
+            stop = asyncio.Event()
+            t = asyncio.create_task(ticker(ops, stop))
+            r = await ask(c, {"cmd": "estop", "reason": "test"})
+            assert r["state"]["mode"] == "fault"
+            r = await ask(c, {"cmd": "gains", "dof": "x1", "kp": -1})
+            assert r["error"] == {
+                "code": "bad_request",
+                "field": "kp",
+                "message": "kp: Input should be greater than 0 (got -1)",
+            }
+            stop.set()
+            await t
+        finally:
+            c.close(linger=0)
+            ctx.term()
+            ops.stopping("test over")
+            await ops.close()
+
+    asyncio.run(main())
+
+
+def test_flood_is_bounded_busy_and_every_request_answered(jhurov_path, tmp_path):
+    _, ops = ops_for(jhurov_path, tmp_path, max_pending=8, max_requests_per_tick=3)
+
+    async def main():
+        await ops.start()
+        ctx = zmq.asyncio.Context()
+        c = ctx.socket(zmq.DEALER)
+        c.connect(f"ipc://{tmp_path}/cmd.sock")
+        n = 50
+        try:
+            for i in range(n):
+                body = {"cmd": "heartbeat", "client": "flood", "seq": i}
+                await c.send_multipart([b"", json.dumps(body).encode()])
+            # Wait until all have been taken in (every request is answered: busy or later).
+            while ops.server.received < n:
+                await asyncio.sleep(0.005)
+            assert len(ops.queue) == 8
+            ops.before_tick(FakeState(), 1.0)
+            assert len(ops.queue) == 5  # at most max_requests_per_tick applied per tick
+            while ops.queue:
+                ops.before_tick(FakeState(), 1.0)
+            replies = []
+            for _ in range(n):
+                frames = await asyncio.wait_for(c.recv_multipart(), WAIT_S)
+                replies.append(json.loads(frames[-1]))
+            codes = [r["error"]["code"] if not r["ok"] else "ok" for r in replies]
+            assert codes.count("ok") == 8 and codes.count("busy") == n - 8
+        finally:
+            c.close(linger=0)
+            ctx.term()
+            ops.stopping("test over")
+            await ops.close()
+
+    asyncio.run(main())
+
+
+def test_queued_requests_refused_when_stopping(jhurov_path, tmp_path):
+    daemon, ops = ops_for(jhurov_path, tmp_path)
+
+    async def main():
+        await ops.start()
+        ctx = zmq.asyncio.Context()
+        c = ctx.socket(zmq.REQ)
+        c.connect(f"ipc://{tmp_path}/cmd.sock")
+        try:
+            await c.send(json.dumps({"cmd": "enable"}).encode())
+            while not ops.queue:
+                await asyncio.sleep(0.005)
+            ops.stopping("SIGTERM")
+            r = json.loads(await asyncio.wait_for(c.recv(), WAIT_S))
+            assert r["error"]["code"] == "stopping" and daemon.core.mode is Mode.OFF
+        finally:
+            c.close(linger=0)
+            ctx.term()
+            await ops.close()
+
+    asyncio.run(main())
+
+
+# ---- CURVE with a ZAP handler ---------------------------------------------------------------
+
+
+@pytest.fixture
+def keys(tmp_path):
+    d = tmp_path / "keys"
+    d.mkdir()
+    _, server_secret = zmq.auth.create_certificates(d, "server")
+    server_public, _ = zmq.auth.load_certificate(server_secret)
+    good = zmq.curve_keypair()
+    bad = zmq.curve_keypair()
+    return server_secret, server_public, good, bad
+
+
+def curve_ops(jhurov_path, tmp_path, keys, endpoint):
+    server_secret, _, good, _ = keys
+    curve = {
+        "enabled": True,
+        "server_secret_file": str(server_secret),
+        "client_public_keys": [good[0].decode()],
+    }
+    return ops_for(jhurov_path, tmp_path, command_endpoint=endpoint, curve=curve)
+
+
+async def curve_client(ctx, endpoint, server_public, pair) -> zmq.asyncio.Socket:
+    c = ctx.socket(zmq.REQ)
+    c.curve_serverkey = server_public
+    c.curve_publickey, c.curve_secretkey = pair
+    c.connect(endpoint)
+    return c
+
+
+@pytest.mark.parametrize("transport", ["ipc", "tcp"])
+def test_curve_admits_listed_key_and_refuses_others(jhurov_path, tmp_path, keys, transport):
+    _, server_public, good, bad = keys
+    if transport == "ipc":
+        endpoint = f"ipc://{tmp_path}/curve.sock"
+    else:
+        with zmq.Context() as probe_ctx, probe_ctx.socket(zmq.REP) as probe:
+            port = probe.bind_to_random_port("tcp://127.0.0.1")
+        endpoint = f"tcp://127.0.0.1:{port}"
+    _, ops = curve_ops(jhurov_path, tmp_path, keys, endpoint)
+
+    async def main():
+        await ops.start()
+        ctx = zmq.asyncio.Context()
+        ok_c = await curve_client(ctx, endpoint, server_public, good)
+        bad_c = await curve_client(ctx, endpoint, server_public, bad)
+        plain = ctx.socket(zmq.REQ)
+        plain.connect(endpoint)
+        try:
+            r = await ask(ok_c, {"cmd": "status"})
+            assert r["ok"]
+            for c in (bad_c, plain):
+                await c.send(json.dumps({"cmd": "estop"}).encode())
+            # The refused handshakes never deliver a request: after the admitted client's
+            # next round trip (which the server handles in order) nothing else has arrived.
+            r = await ask(ok_c, {"cmd": "status"})
+            assert r["ok"] and r["state"]["mode"] == "off"
+            assert await bad_c.poll(300) == 0 and await plain.poll(300) == 0
+            assert ops.server.received == 2 and not ops.queue
+        finally:
+            for c in (ok_c, bad_c, plain):
+                c.close(linger=0)
+            ctx.term()
+            ops.stopping("test over")
+            await ops.close()
+
+    asyncio.run(main())
+
+
+def test_non_loopback_tcp_needs_curve(jhurov_path):
+    with pytest.raises(ValueError, match="enable curve"):
+        make_cfg(jhurov_path, command_endpoint="tcp://0.0.0.0:5570")
+    with pytest.raises(ValueError, match="enable curve"):
+        make_cfg(jhurov_path, telemetry_endpoint="tcp://*:5571")
+    with pytest.raises(ValueError, match="client_public_keys"):
+        make_cfg(jhurov_path, curve={"enabled": True, "server_secret_file": "/x"})
+    assert make_cfg(jhurov_path, command_endpoint="tcp://127.0.0.1:5570").ops.curve.enabled is False
+
+
+# ---- telemetry ------------------------------------------------------------------------------
+
+
+def test_telemetry_records_with_decimation(jhurov_path, tmp_path):
+    ep = f"ipc://{tmp_path}/tel.sock"
+    daemon, ops = ops_for(jhurov_path, tmp_path, command_endpoint=None, telemetry_endpoint=ep,
+                          telemetry_decimation=3)  # fmt: skip
+    state = FakeState()
+
+    async def main():
+        await ops.start()
+        ctx = zmq.asyncio.Context()
+        sub = ctx.socket(zmq.SUB)
+        sub.subscribe(TOPIC)
+        sub.connect(ep)
+        daemon.core.enable(["x1"], state, 0.0)
+        got = []
+        try:
+            t = 0.0
+            # PUB drops records until the subscription has propagated: tick until some arrive.
+            for _ in range(5000):
+                t += 0.01
+                res = daemon.core.step(t, 0.01, state)
+                ops.after_tick(res, state, 1e-4, 0, 2e-5, ["kvh"])
+                while await sub.poll(0):
+                    got.append(await sub.recv_multipart())
+                if len(got) >= 3:
+                    break
+                await asyncio.sleep(0.001)
+        finally:
+            sub.close(linger=0)
+            ctx.term()
+            ops.stopping("test over")
+            await ops.close()
+        return got
+
+    got = asyncio.run(main())
+    assert len(got) >= 3
+    recs = [json.loads(f[1]) for f in got]
+    assert all(f[0] == TOPIC for f in got)
+    assert all(r["seq"] % 3 == 0 for r in recs)
+    gaps = {b["seq"] - a["seq"] for a, b in itertools.pairwise(recs)}
+    assert gaps == {3}
+    r = recs[-1]
+    assert r["mode"] == "active" and r["enabled"] == [True, False, False, False]
+    for key in ("x_d", "v_d", "x", "v", "dx", "dv", "tau", "tau_ff", "tau_p", "tau_d"):
+        assert len(r[key]) == 4
+    assert len(r["currents"]) == 5 and len(r["psi"]) == 4 and len(r["psi"][0]) == 4
+    assert r["stale"] == ["kvh"] and r["lateness_us"] == pytest.approx(100.0)
+    assert r["tau"][0] == pytest.approx(r["tau_ff"][0] + r["tau_p"][0] + r["tau_d"][0])
