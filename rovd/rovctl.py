@@ -1,0 +1,409 @@
+"""``rovctl``: drive and watch a running ``rovd``.
+
+    rovctl status                         mode, enables, laws, gains, Ψ̂, sensors
+    rovctl enable [x1,x3|all]             bumpless, from the current state
+    rovctl disable [DOFS]                 zero force
+    rovctl estop [REASON]                 zero current, latched until reset
+    rovctl reset
+    rovctl controller DOFS LAW            PD EL NL AEL ANL EANL
+    rovctl gains DOF [--kp] [--kd] [--gamma g1,g2,g3,g4] [--eps]
+    rovctl traj DOF sinusoid AMP OMEGA [--offset] [--phase] | hold [SETPOINT] | move TARGET
+                --v-max --a-max
+    rovctl params [get|reset|set|save|load] [--dof DOF] [--psi m,d_q,d_l,b]
+    rovctl config                         the running configuration (JSON)
+    rovctl heartbeat [--every S]          operator link keep-alive (until Ctrl-C)
+    rovctl watch [--count N]              live view of errors, τ, currents, health
+
+Tables by default, ``--json`` for scripts. Exit status: 0 done, 1 refused by the daemon (the
+reason on one line), 2 bad command line, 3 no daemon answering.
+"""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import json
+import math
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import zmq
+import zmq.auth
+
+from . import DOFS
+from .config import ConfigError, OpsConfig, load_config, resolve_endpoint
+from .telemetry import TOPIC
+
+EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
+
+
+class NoDaemon(Exception):
+    """Nothing answered at the endpoint."""
+
+
+# ---- talking to the daemon ------------------------------------------------------------------
+
+
+def _key(value: str, secret: bool = False) -> bytes:
+    """A Z85 key given inline or as a ZeroMQ certificate file."""
+    if Path(value).is_file():
+        public, sec = zmq.auth.load_certificate(value)
+        key = sec if secret else public
+        if key is None:
+            raise ValueError(f"{value}: no {'secret' if secret else 'public'} key in it")
+        return key
+    return value.encode()
+
+
+class Client:
+    """One REQ socket to the command endpoint, with a bounded wait per request."""
+
+    def __init__(self, endpoint: str, timeout_s: float, curve: tuple[bytes, bytes, bytes] | None):
+        self.endpoint = endpoint
+        self.timeout_s = timeout_s
+        self.ctx = zmq.Context()
+        self.curve = curve
+        self.client = f"rovctl:{getpass.getuser()}@{socket.gethostname()}"[:64]
+
+    def _socket(self, kind: int) -> zmq.Socket:
+        s = self.ctx.socket(kind)
+        s.setsockopt(zmq.LINGER, 0)
+        if self.curve is not None:
+            s.curve_serverkey, s.curve_publickey, s.curve_secretkey = self.curve
+        return s
+
+    def request(self, body: dict[str, Any]) -> dict[str, Any]:
+        _check_ipc(self.endpoint)
+        # Microseconds since the epoch: grows across invocations without any saved state.
+        body = {**body, "client": self.client, "seq": time.time_ns() // 1000}
+        s = self._socket(zmq.REQ)
+        try:
+            s.connect(self.endpoint)
+            s.send(json.dumps(body).encode())
+            if not s.poll(int(self.timeout_s * 1000)):
+                raise NoDaemon(f"no reply from {self.endpoint} within {self.timeout_s:g} s")
+            return json.loads(s.recv())
+        finally:
+            s.close(linger=0)
+
+    def subscribe(self, endpoint: str) -> zmq.Socket:
+        _check_ipc(endpoint)
+        s = self._socket(zmq.SUB)
+        s.setsockopt(zmq.RCVHWM, 100)
+        s.subscribe(TOPIC)
+        s.connect(endpoint)
+        return s
+
+    def close(self) -> None:
+        self.ctx.term()
+
+
+def _check_ipc(endpoint: str) -> None:
+    if endpoint.startswith("ipc://") and not endpoint.startswith("ipc://@"):
+        path = endpoint[len("ipc://") :]
+        if not os.path.exists(path):
+            raise NoDaemon(f"no daemon at {endpoint} (no such socket; is rovd running?)")
+
+
+# ---- building requests from the command line ------------------------------------------------
+
+
+def _floats(text: str, n: int, what: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: numbers separated by commas") from None
+    if len(vals) != n:
+        raise argparse.ArgumentTypeError(f"{what}: needs {n} values, got {len(vals)}")
+    return vals
+
+
+def build_request(a: argparse.Namespace) -> dict[str, Any]:
+    c = a.command
+    if c in ("status", "reset", "config", "heartbeat"):
+        return {"cmd": c}
+    if c in ("enable", "disable"):
+        return {"cmd": c, "dofs": a.dofs}
+    if c == "estop":
+        return {"cmd": "estop", **({"reason": " ".join(a.reason)} if a.reason else {})}
+    if c == "controller":
+        return {"cmd": "controller", "dofs": a.dofs, "law": a.law}
+    if c == "gains":
+        body: dict[str, Any] = {"cmd": "gains", "dof": a.dof}
+        for k in ("kp", "kd", "eps"):
+            if getattr(a, k) is not None:
+                body[k] = getattr(a, k)
+        if a.gamma is not None:
+            body["gamma"] = _floats(a.gamma, 4, "--gamma")
+        return body
+    if c == "traj":
+        spec: dict[str, Any] = {"kind": a.kind}
+        if a.kind == "sinusoid":
+            spec.update(amplitude=a.amplitude, omega=a.omega, offset=a.offset, phase=a.phase)
+        elif a.kind == "hold":
+            if a.setpoint is not None:
+                spec["setpoint"] = a.setpoint
+        else:
+            spec.update(target=a.target, v_max=a.v_max, a_max=a.a_max)
+        return {"cmd": "trajectory", "dof": a.dof, "spec": spec}
+    if c == "params":
+        body = {"cmd": "params", "action": a.action}
+        if a.dof:
+            body["dof"] = a.dof
+        if a.psi is not None:
+            body["psi"] = _floats(a.psi, 4, "--psi")
+        return body
+    raise AssertionError(c)
+
+
+# ---- output ------------------------------------------------------------------------------
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def table(rows: list[list[str]], head: list[str]) -> str:
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True))]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _traj(spec: dict[str, Any] | None) -> str:
+    if spec is None:
+        return "hold (here)"
+    kind = spec["kind"]
+    if kind == "sinusoid":
+        return f"sin A={_fmt(spec['amplitude'])} ω={_fmt(spec['omega'])}"
+    if kind == "hold":
+        return "hold " + ("(here)" if spec.get("setpoint") is None else _fmt(spec["setpoint"]))
+    return f"move → {_fmt(spec['target'])}"
+
+
+def render(reply: dict[str, Any]) -> str:
+    st = reply["state"]
+    if reply["cmd"] == "config":
+        return json.dumps(st["config"], indent=2, ensure_ascii=False)
+    head = f"mode {st['mode']} ({st['reason']}); enabled: {','.join(st['enabled']) or 'none'}"
+    rows = []
+    for d in DOFS:
+        x = st["dof"][d]
+        rows.append(
+            [
+                d,
+                "on" if d in st["enabled"] else "off",
+                x["law"] + (" (ramping)" if x["ramping"] else ""),
+                _fmt(x["kp"]),
+                _fmt(x["kd"]),
+                _fmt(x["gamma"]),
+                _fmt(x["eps"]),
+                _fmt(x["psi"]),
+                _traj(x["trajectory"]),
+            ]
+        )
+    out = [
+        head,
+        table(rows, ["DOF", "en", "law", "kp", "kd", "Γ", "ε", "Ψ̂ [m d_q d_l b]", "trajectory"]),
+    ]
+    daemon = st.get("daemon")
+    if daemon:
+        out.append(
+            f"ticks {daemon.get('ticks')}, late {daemon.get('late_ticks', 0)}, "
+            f"missed {daemon.get('missed_ticks', 0)}"
+        )
+        sensors = daemon.get("sensors") or {}
+        if sensors:
+            srows = [
+                [n, _fmt(s.get("age_s")), str(s.get("accepted")), _fmt(s.get("rejected"))]
+                for n, s in sensors.items()
+            ]
+            out.append(table(srows, ["sensor", "age [s]", "accepted", "rejected"]))
+    if "params_file" in st:
+        out.append(f"params file: {st['params_file']}")
+    return "\n".join(out)
+
+
+def render_tick(r: dict[str, Any]) -> str:
+    rows = []
+    for i, d in enumerate(DOFS):
+        rows.append(
+            [
+                d,
+                "on" if r["enabled"][i] else "off",
+                _fmt(r["x_d"][i]),
+                _fmt(r["x"][i]),
+                _fmt(r["dx"][i]),
+                _fmt(r["dv"][i]),
+                _fmt(r["tau"][i]),
+                "SAT" if r["saturated"][i] else "",
+                "ok" if r["valid"][i] else "INVALID",
+            ]
+        )
+    cur = " ".join(f"{c:+.2f}" if c is not None else "-" for c in r["currents"])
+    return "\n".join(
+        [
+            f"t {r['t']:.2f} s  mode {r['mode']} ({r['reason']})  late {r['lateness_us']:.0f} µs"
+            f"  compute {r['compute_us']:.0f} µs  missed {r['missed']}",
+            table(rows, ["DOF", "en", "x_d", "x", "Δx", "Δv", "τ", "sat", "state"]),
+            f"currents [A]: {cur}",
+            f"stale sensors: {', '.join(r['stale']) or 'none'}",
+        ]
+    )
+
+
+# ---- commands ----------------------------------------------------------------------------
+
+
+def _watch(client: Client, endpoint: str, a: argparse.Namespace) -> int:
+    sub = client.subscribe(endpoint)
+    tty = sys.stdout.isatty() and not a.json
+    shown, last_draw = 0, -math.inf
+    deadline = time.monotonic() + a.timeout
+    try:
+        while a.count is None or shown < a.count:
+            if not sub.poll(200):
+                if shown == 0 and time.monotonic() > deadline:
+                    raise NoDaemon(f"no telemetry from {endpoint} within {a.timeout:g} s")
+                continue
+            _, data = sub.recv_multipart()
+            rec = json.loads(data)
+            if a.json:
+                print(json.dumps(rec), flush=True)
+            elif time.monotonic() - last_draw >= 0.1 or not tty:  # ≤ 10 screens per second
+                print(("\033[H\033[2J" if tty else "") + render_tick(rec), flush=True)
+                last_draw = time.monotonic()
+            shown += 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sub.close(linger=0)
+    return EXIT_OK
+
+
+def _heartbeat(client: Client, a: argparse.Namespace) -> int:
+    try:
+        while True:
+            r = client.request({"cmd": "heartbeat"})
+            if not r["ok"]:
+                print(f"rovctl: refused: {r['error']['message']}", file=sys.stderr)
+                return EXIT_REFUSED
+            if a.once:
+                return EXIT_OK
+            time.sleep(a.every)
+    except KeyboardInterrupt:
+        return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rovctl", description="Drive and watch a running rovd.")
+    p.add_argument("--config", help="rovd config whose [ops] endpoints to use")
+    p.add_argument("--endpoint", help="command endpoint (default: the config's)")
+    p.add_argument("--telemetry", help="telemetry endpoint for watch (default: the config's)")
+    p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the daemon")
+    p.add_argument("--json", action="store_true", help="print replies as JSON")
+    p.add_argument("--server-key", help="CURVE: the daemon's public key (Z85 or cert file)")
+    p.add_argument("--client-cert", help="CURVE: this client's secret certificate file")
+    sub = p.add_subparsers(dest="command", required=True)
+    for name in ("status", "reset", "config"):
+        sub.add_parser(name)
+    for name in ("enable", "disable"):
+        sp = sub.add_parser(name)
+        sp.add_argument("dofs", nargs="?", default="all", help="x1,x3 or all")
+    sp = sub.add_parser("estop")
+    sp.add_argument("reason", nargs="*")
+    sp = sub.add_parser("controller")
+    sp.add_argument("dofs")
+    sp.add_argument("law")
+    sp = sub.add_parser("gains")
+    sp.add_argument("dof")
+    sp.add_argument("--kp", type=float)
+    sp.add_argument("--kd", type=float)
+    sp.add_argument("--gamma", help="g1,g2,g3,g4 for [m, d_q, d_l, b]")
+    sp.add_argument("--eps", type=float)
+    sp = sub.add_parser("traj")
+    sp.add_argument("dof")
+    kinds = sp.add_subparsers(dest="kind", required=True)
+    k = kinds.add_parser("sinusoid")
+    k.add_argument("amplitude", type=float)
+    k.add_argument("omega", type=float)
+    k.add_argument("--offset", type=float, default=0.0)
+    k.add_argument("--phase", type=float, default=0.0)
+    k = kinds.add_parser("hold")
+    k.add_argument("setpoint", type=float, nargs="?")
+    k = kinds.add_parser("move")
+    k.add_argument("target", type=float)
+    k.add_argument("--v-max", type=float, required=True)
+    k.add_argument("--a-max", type=float, required=True)
+    sp = sub.add_parser("params")
+    sp.add_argument(
+        "action", nargs="?", default="get", choices=["get", "reset", "set", "save", "load"]
+    )
+    sp.add_argument("--dof")
+    sp.add_argument("--psi", help="m,d_q,d_l,b")
+    sp = sub.add_parser("heartbeat")
+    sp.add_argument("--every", type=float, default=1.0, help="seconds between heartbeats")
+    sp.add_argument("--once", action="store_true")
+    sp = sub.add_parser("watch")
+    sp.add_argument("--count", type=int, help="stop after this many records")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    a = parser.parse_args(argv)
+    try:
+        ops = load_config(a.config).ops if a.config else OpsConfig()
+        endpoint = resolve_endpoint(a.endpoint or ops.command_endpoint or "")
+        tel = resolve_endpoint(a.telemetry or ops.telemetry_endpoint or "")
+        curve = None
+        if a.server_key or a.client_cert:
+            if not (a.server_key and a.client_cert):
+                parser.error("CURVE needs both --server-key and --client-cert")
+            secret_file = a.client_cert
+            public, secret = zmq.auth.load_certificate(secret_file)
+            if secret is None:
+                parser.error(f"{secret_file}: not a secret certificate")
+            curve = (_key(a.server_key), public, secret)
+        body = None if a.command == "watch" else build_request(a)
+    except (ConfigError, ValueError, OSError) as e:
+        print(f"rovctl: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except argparse.ArgumentTypeError as e:
+        parser.error(str(e))
+    client = Client(endpoint, a.timeout, curve)
+    try:
+        if a.command == "watch":
+            return _watch(client, tel, a)
+        if a.command == "heartbeat":
+            return _heartbeat(client, a)
+        assert body is not None
+        reply = client.request(body)
+    except NoDaemon as e:
+        print(f"rovctl: {e}", file=sys.stderr)
+        return EXIT_NO_DAEMON
+    finally:
+        client.close()
+    if a.json:
+        print(json.dumps(reply, indent=2, ensure_ascii=False))
+    if not reply.get("ok"):
+        err = reply.get("error") or {}
+        print(f"rovctl: refused ({err.get('code')}): {err.get('message')}", file=sys.stderr)
+        return EXIT_REFUSED
+    if not a.json:
+        print(render(reply))
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
