@@ -11,6 +11,7 @@ from typing import Any
 from . import DOFS
 from .config import ConfigError, load_config
 from .config._base import deep_merge
+from .logfmt import configure_logging
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -41,9 +42,7 @@ def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    logging.basicConfig(
-        stream=sys.stderr, level=logging.INFO, format="%(levelname)s %(name)s: %(message)s"
-    )
+    configure_logging(logging.INFO)  # journald priorities under systemd (rovd.logfmt)
     try:
         base = load_config(args.config, args.overlay)
         over = _cli_overrides(args)
