@@ -222,6 +222,7 @@ class Daemon:
         for i in range(4):
             row += [
                 int(res.enabled[i]),
+                int(res.tracking[i]),
                 f"{res.x_d[i]:.6g}",
                 f"{res.v_d[i]:.6g}",
                 f"{state.x[i]:.6g}",

@@ -83,6 +83,7 @@ class TickResult:
     control: ControlOutput
     saturated: NDArray[np.bool_]
     psi: Array
+    tracking: NDArray[np.bool_]  # the DOF follows its trajectory proper (approach finished)
 
 
 class ControlCore:
@@ -215,9 +216,12 @@ class ControlCore:
         x_d = x.copy()
         v_d = np.zeros(4)
         a_d = np.zeros(4)
+        tracking = np.zeros(4, dtype=bool)
         for i in np.flatnonzero(self.enabled):
-            r = self.refs[i].sample(now)  # type: ignore[union-attr]
+            ref = self.refs[i]
+            r = ref.sample(now)  # type: ignore[union-attr]
             x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
+            tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
         dx = x_d - x
         dx[3] = float(wrap(dx[3]))
         # World -> body (Table I): x1/x2 errors and reference rates rotate with the heading.
@@ -258,4 +262,5 @@ class ControlCore:
             out,
             saturated,
             self.controller.psi.copy(),
+            tracking,
         )

@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(
         stream=sys.stderr, level=logging.INFO, format="%(levelname)s %(name)s: %(message)s"
     )
+    logging.getLogger("canopen").setLevel(logging.WARNING)  # per-PDO chatter at start-up
     try:
         base = load_config(args.config, args.overlay)
         over = _cli_overrides(args)

@@ -15,6 +15,7 @@ from . import DOFS
 
 PER_DOF = (
     "en",
+    "trk",
     "x_d",
     "v_d",
     "x",

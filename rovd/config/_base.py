@@ -78,10 +78,16 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def deep_merge(base: Mapping[str, Any], overlay: Mapping[str, Any]) -> dict[str, Any]:
-    """Tables merge key by key; any other value in ``overlay`` replaces the one in ``base``."""
+    """Tables merge key by key; any other value in ``overlay`` replaces the one in ``base``.
+
+    A table with a ``kind`` key (a trajectory) is one value: it replaces, never merges, since
+    the keys of one kind mean nothing to another.
+    """
     out = dict(base)
     for key, value in overlay.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+        if isinstance(value, Mapping) and "kind" in value:
+            out[key] = dict(value)
+        elif isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
             out[key] = deep_merge(out[key], value)
         else:
             out[key] = value

@@ -1,0 +1,177 @@
+"""Bench experiments: ``rov-hil run`` and ``rovd run`` as two processes, then the norms.
+
+Inside a private network namespace (``hil.netns``) the bench and the daemon talk CAN over
+``udp_multicast`` on loopback and sensor bytes over pseudo-terminals. One *trial* is one
+controller law on the selected DOFs: the DOFs in ``traj`` follow their Table VI sinusoid, the
+others hold station, all enabled together (bumpless) once the sensors are fresh.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rovd import DOFS
+
+from .metrics import read_csv, tracking_norms
+
+PY = sys.executable
+
+
+@dataclass
+class Trial:
+    controller: str
+    traj: list[str]
+    duration: float
+    out: Path
+    faults: list[str] = field(default_factory=list)
+    hil_config: str = "config/hil.toml"
+    vehicle_config: str = "config/jhurov.toml"
+    rate_hz: float | None = None
+    extra_rovd: list[str] = field(default_factory=list)
+
+
+REALTIME = """[daemon.realtime]
+sched_fifo_priority = 40   # the bench's normal-priority work cannot preempt the loop
+mlockall = true
+"""
+
+
+def _hold_overlay(trial: Trial) -> str:
+    lines = [REALTIME]
+    for d in DOFS:
+        if d not in trial.traj:
+            lines += [f"[trajectory.{d}]", 'kind = "hold"', ""]
+    if trial.rate_hz:
+        lines += ["[control]", f"rate_hz = {trial.rate_hz}", ""]
+    return "\n".join(lines)
+
+
+def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
+    """Run bench + daemon for one trial; returns norms, exit codes and file paths.
+
+    The daemon runs for ``approach_s + duration`` seconds so that ``duration`` seconds of
+    trajectory follow the bumpless approach.
+    """
+    out = trial.out
+    out.mkdir(parents=True, exist_ok=True)
+    overlay = out / "hil-overlay.toml"
+    overlay.unlink(missing_ok=True)
+    (out / "trial-overlay.toml").write_text(_hold_overlay(trial))
+    run_for = approach_s + trial.duration
+    hil_cmd = [
+        PY,
+        "-m",
+        "hil.cli",
+        "run",
+        "--config",
+        trial.hil_config,
+        "--overlay-out",
+        str(overlay),
+        "--truth-log",
+        str(out / "truth.csv"),
+        "--duration",
+        str(run_for + 30),
+    ]
+    for f in trial.faults:
+        hil_cmd += ["--fault", f]
+    with open(out / "hil.log", "w") as hil_log:
+        bench = subprocess.Popen(hil_cmd, stdout=hil_log, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 20
+            while not overlay.exists():
+                if bench.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"bench did not start: see {out / 'hil.log'}")
+                time.sleep(0.05)
+            rovd_cmd = [
+                PY,
+                "-m",
+                "rovd.cli",
+                "run",
+                "--config",
+                trial.vehicle_config,
+                "--overlay",
+                str(overlay),
+                "--overlay",
+                str(out / "trial-overlay.toml"),
+                "--log",
+                str(out / "run.csv"),
+                "--run-for",
+                str(run_for),
+                "--enable",
+                ",".join(DOFS),
+                "--controller",
+                trial.controller,
+                *trial.extra_rovd,
+            ]
+            with open(out / "rovd.log", "w") as rlog:
+                rc = subprocess.run(
+                    rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT, timeout=run_for + 60
+                ).returncode
+            time.sleep(0.3)  # let the bench log the amplifiers' state after the daemon left
+        finally:
+            if bench.poll() is None:
+                bench.send_signal(signal.SIGTERM)
+            try:
+                bench_rc = bench.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                bench.kill()
+                bench_rc = -9
+    if not (out / "run.csv").exists():
+        tail = (out / "rovd.log").read_text().splitlines()[-5:]
+        raise RuntimeError(f"rovd exited {rc} without a run log:\n" + "\n".join(tail))
+    run = read_csv(out / "run.csv")
+    truth = read_csv(out / "truth.csv")
+    return {
+        "controller": trial.controller,
+        "rovd_rc": rc,
+        "bench_rc": bench_rc,
+        "norms": tracking_norms(run, truth),
+        "out": str(out),
+        "final_truth_currents": [float(truth[k][-1]) for k in truth if k.startswith("i")],
+    }
+
+
+def in_private_namespace() -> bool:
+    import socket
+
+    return all(name == "lo" for _, name in socket.if_nameindex())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.experiment --controller NL --traj x1 --duration 30 --out DIR``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m hil.experiment")
+    p.add_argument("--controller", default="NL")
+    p.add_argument("--traj", default="x1")
+    p.add_argument("--duration", type=float, default=30.0)
+    p.add_argument("--out", type=Path, default=Path("out/experiment"))
+    p.add_argument("--fault", action="append", default=[])
+    args = p.parse_args(argv)
+    if not in_private_namespace():
+        from . import netns
+
+        ok, why = netns.available()
+        if not ok:
+            print(f"hil.experiment: {why}", file=sys.stderr)
+            return 2
+        argv = sys.argv[1:] if argv is None else argv
+        return subprocess.call(netns.wrap([PY, "-m", "hil.experiment", *argv]))
+    res = run_trial(
+        Trial(args.controller, args.traj.split(","), args.duration, args.out, args.fault)
+    )
+    (args.out / "result.json").write_text(json.dumps(res, indent=2) + "\n")
+    print(json.dumps(res, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    sys.exit(main())
