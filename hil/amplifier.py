@@ -147,6 +147,7 @@ class AmplifierEmulator:
         """Open the bus, boot every node (boot-up message, PRE-OPERATIONAL) and run."""
         bus = make_bus(self.interface, self.channel)
         network = canopen.Network(bus)
+        network.NOTIFIER_CYCLE = 0.1  # quick stop()
         now = self._clock()
         for n in self.node_ids:
             node = canopen.LocalNode(n, od.build_od(n, round(self._rated[n] * 1000)))

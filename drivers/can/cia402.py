@@ -291,6 +291,7 @@ class Cia402Backend(ThrusterBackend):
         p = self.bus_params
         self._bus = make_bus(p.interface, p.channel, p.bitrate)
         network = canopen.Network(self._bus)
+        network.NOTIFIER_CYCLE = 0.1  # bounds how long stop() waits for the receive thread
         if echoes_own_frames(p.interface):
             own = {0x000, od.HEARTBEAT_BASE + p.master_node_id}
             for n in self.nodes:
