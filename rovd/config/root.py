@@ -10,6 +10,9 @@ from pydantic import ValidationError, model_validator
 
 from ._base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
 from .control import ControlConfig, DofControl
+from .daemon import DaemonConfig
+from .estimation import EstimationConfig
+from .sensors import SensorsConfig
 from .sim import SimConfig
 from .thrusters import ThrustersConfig
 from .trajectory import TrajectorySpec
@@ -19,12 +22,16 @@ _ALL = ("x1", "x2", "x3", "x4")
 
 
 class RovdConfig(StrictModel):
-    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, thrusters."""
+    """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, daemon,
+    sensors, estimation, thrusters."""
 
     vehicle: VehicleConfig
     control: ControlConfig
     trajectory: dict[DofName, TrajectorySpec] = {}
     sim: SimConfig = SimConfig()
+    daemon: DaemonConfig = DaemonConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    estimation: EstimationConfig = EstimationConfig()
     thrusters: ThrustersConfig = ThrustersConfig()
 
     @model_validator(mode="after")
