@@ -42,6 +42,7 @@ _SW = {
     "QUICK STOP ACTIVE": 0x0007,
     "FAULT": 0x0008,
 }
+_CACHED = (0x1016, 0x1017, 0x1400, 0x1800, 0x6007)  # read by the tick thread via _Drive.param
 _VOLTAGE_ENABLED = 0x0010  # statusword bit 4, set whenever the power stage may be on
 _REMOTE = 0x0200  # bit 9: the drive follows the controlword
 
@@ -95,6 +96,7 @@ class _Drive:
         self.state_changed = False
         self.timeouts = 0
         self.consumer_trips = 0
+        self.params: dict[tuple[int, int], int] = {}
 
     @property
     def statusword(self) -> int:
@@ -103,8 +105,13 @@ class _Drive:
             sw |= _VOLTAGE_ENABLED
         return sw
 
-    def u16(self, index: int, sub: int = 0) -> int:
-        return self.node.sdo[index][sub].raw if sub else self.node.sdo[index].raw
+    def param(self, index: int, sub: int = 0) -> int:
+        """A configuration value, cached: the tick thread must not do SDO-server work."""
+        key = (index, sub)
+        if key not in self.params:
+            obj = self.node.sdo[index][sub] if sub else self.node.sdo[index]
+            self.params[key] = obj.raw
+        return self.params[key]
 
 
 class AmplifierEmulator:
@@ -285,6 +292,9 @@ class AmplifierEmulator:
 
     def _make_write(self, d: _Drive) -> Callable[..., None]:
         def on_write(index: int, subindex: int, od: object, data: bytes) -> None:
+            # ``od`` is the written ODVariable (canopen's keyword); keep the cache current.
+            if index in _CACHED:
+                d.params[(index, subindex)] = od.decode_raw(data)  # type: ignore[attr-defined]
             if index == 0x6040:
                 (cw,) = struct.unpack_from("<H", data)
                 with d.lock:
@@ -324,19 +334,19 @@ class AmplifierEmulator:
         if d.lost:
             return
         # Own command timeout (RPDO deadline, 0x1400 sub 5 [ms]).
-        deadline = d.u16(0x1400, 5) / 1000.0
+        deadline = d.param(0x1400, 5) / 1000.0
         if d.state == _OE and deadline > 0 and now - d.last_rpdo > deadline and not d.timed_out:
             d.timed_out = True
             d.timeouts += 1
             self._apply(d)
         # Consumer heartbeat 0x1016 sub 1: master id << 16 | time [ms]; armed by the first beat.
-        consumer = d.u16(0x1016, 1)
+        consumer = d.param(0x1016, 1)
         c_ms = consumer & 0xFFFF
         if c_ms and d.master_hb is not None and now - d.master_hb > c_ms / 1000.0:
             d.master_hb = None
             d.consumer_trips += 1
             if d.state == _OE:
-                reaction = d.u16(0x6007)
+                reaction = d.param(0x6007)
                 if reaction == 1:
                     self._fault(d, 0x8130)  # heartbeat error
                 elif reaction == 2:
@@ -345,13 +355,13 @@ class AmplifierEmulator:
                     self._set_state(d, "QUICK STOP ACTIVE")
                 d.applied = 0.0
         # Heartbeat producer.
-        hb_ms = d.u16(0x1017)
+        hb_ms = d.param(0x1017)
         if hb_ms and now >= d.next_hb:
             self._send(od.HEARTBEAT_BASE + n, bytes([d.node.nmt._state & 0x7F]))
             d.next_hb = now + hb_ms / 1000.0
         # TPDO1: event timer and on change, in OPERATIONAL only.
         if d.node.nmt.state == "OPERATIONAL":
-            ev_ms = d.u16(0x1800, 5)
+            ev_ms = d.param(0x1800, 5)
             if d.state_changed or (ev_ms and now >= d.next_tpdo):
                 actual = round(d.applied / d.rated * 1000)
                 self._send(od.TPDO1_BASE + n, od.PDO_FORMAT.pack(d.statusword, actual))
