@@ -14,6 +14,7 @@ Bus errors during operation are *counted* in :attr:`ThrusterBackend.errors`, nev
 
 from __future__ import annotations
 
+import errno
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -76,6 +77,20 @@ class BackendParams(Protocol):
     backend: str
     can: BusParams
     unit: Sequence[AmplifierParams]
+
+
+_SEND_ERRNO_KIND = {
+    errno.ENOBUFS: "send_buffer_full",
+    errno.ENETDOWN: "send_bus_down",
+    errno.ENODEV: "send_bus_down",
+    errno.ENXIO: "send_bus_down",
+}
+
+
+def send_error_kind(exc: BaseException) -> str:
+    """The error-counter name for a failed ``bus.send``: by errno where python-can gives one."""
+    code = getattr(exc, "error_code", None)
+    return _SEND_ERRNO_KIND.get(code, "send_failed") if isinstance(code, int) else "send_failed"
 
 
 def check_currents(currents: Sequence[float], n: int) -> None:

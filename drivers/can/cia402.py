@@ -22,7 +22,6 @@ three heartbeat periods (canopen has no heartbeat-loss timer).
 from __future__ import annotations
 
 import asyncio
-import errno
 import logging
 import math
 import threading
@@ -42,18 +41,12 @@ from .base import (
     ThrusterBackend,
     ThrusterError,
     check_currents,
+    send_error_kind,
 )
 from .bus import DropOwnFrames, echoes_own_frames, make_bus
 
 LOST_PERIODS = 3.0
 """An amplifier is lost when its heartbeat is older than this many heartbeat periods."""
-
-_SEND_ERRNO_KIND = {
-    errno.ENOBUFS: "send_buffer_full",
-    errno.ENETDOWN: "send_bus_down",
-    errno.ENODEV: "send_bus_down",
-    errno.ENXIO: "send_bus_down",
-}
 
 
 class _ErrorFrameCounter(can.Listener):
@@ -252,11 +245,9 @@ class Cia402Backend(ThrusterBackend):
         try:
             bus.send(msg)
             return True
-        except can.CanOperationError as e:
-            self.count(_SEND_ERRNO_KIND.get(getattr(e, "error_code", None) or -1, "send_failed"))
-        except Exception:
+        except Exception as e:
             # Never let the bus crash the loop; the count (and lost heartbeats) tell the story.
-            self.count("send_failed")
+            self.count(send_error_kind(e))
         return False
 
     def _send_targets(self, values: Sequence[int], controlword: int) -> None:
