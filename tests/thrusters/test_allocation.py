@@ -144,3 +144,13 @@ def test_config_errors_name_the_field(tmp_path):
     src.write_text(text)
     with pytest.raises(ConfigError, match=r"thrusters\.unit\.0\.k_t_reverse"):
         load_config(src)
+
+
+def test_configs_without_thrusters_still_validate(tmp_path):
+    text = (ROOT / "config" / "jhurov.toml").read_text()
+    src = tmp_path / "no_thrusters.toml"
+    src.write_text(text.split("\n# Thrusters (paper §IV")[0])
+    cfg = load_config(src)
+    assert cfg.thrusters.unit == [] and cfg.thrusters.backend == "cia402"
+    with pytest.raises(ValueError, match="no thrusters configured"):
+        Allocator(cfg.thrusters)

@@ -353,3 +353,26 @@ def test_drop_own_frames():
 )
 def test_emulator_state_machine(state, cw, after):
     assert next_state(state, cw, last_cw=0) == after
+
+
+def test_drive_disables_itself_when_the_daemon_falls_silent(rig):
+    cfg, emu, _rec = rig
+    backend = started(cfg)
+    try:
+        backend.send([2.0] * 5)  # also our first heartbeat: arms each drive's consumer (0x1016)
+        assert wait_until(lambda: emu.applied_current(1) == 2.0)
+        # no more ticks: the RPDO deadline zeroes the current, then the consumer heartbeat
+        # (3 x 50 ms) trips the abort-connection reaction 0x6007 = 2, disable voltage
+        assert wait_until(lambda: all(emu.state(n) == "SWITCH ON DISABLED" for n in NODES))
+        assert all(emu.applied_current(n) == 0.0 for n in NODES)
+        assert wait_until(lambda: all(s.state == "SWITCH ON DISABLED" for s in backend.status()))
+        backend.send([2.0] * 5)  # the loop comes back: nothing flows until re-enabled
+        assert backend.errors["unhealthy_zeroed"] == 1
+    finally:
+        stop(backend)
+
+
+def test_lost_before_any_heartbeat_is_everyone(thr_cfg):
+    backend = make_backend(virtual_cfg(thr_cfg, fresh_channel()))
+    assert backend.lost(0.0) == NODES
+    assert all(s.lost and s.heartbeat_age == math.inf for s in backend.status())
