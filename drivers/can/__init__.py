@@ -1,4 +1,8 @@
-"""CAN thruster-amplifier backends behind one interface (HARDWARE_PROTOCOLS.md §5, §6)."""
+"""CAN thruster-amplifier backends behind one interface (HARDWARE_PROTOCOLS.md §5, §6).
+
+``make_backend(cfg)`` picks ``cia402`` (:mod:`.cia402`, CANopen CiA 402 current-mode drives) or
+``vesc`` (:mod:`.vesc`) by ``cfg.backend``; both implement :class:`ThrusterBackend`.
+"""
 
 from .base import (
     AmplifierParams,

@@ -103,8 +103,9 @@ def test_currents_clipped_to_limit(rig):
     cfg, _emu, rec = rig
     backend = started(cfg)
     try:
-        backend.send([25.0, -25.0, 0.0, 0.0, 0.0])  # limit 10 A
+        backend.send(np.array([25.0, -25.0, 0.0, 0.0, 1.2345]))  # limit 10 A; numpy is fine
         assert rec.setpoints(1)[-1][1] == 1000 and rec.setpoints(2)[-1][1] == -1000
+        assert rec.setpoints(5)[-1][1] == 123  # per mille of the 10 A rated current
     finally:
         stop(backend)
 
