@@ -37,7 +37,8 @@ class AmplifierStatus:
     node: node id; statusword: last 0x6041 (0 if never heard); state: its CiA 402 state name
     (or a backend-specific one); current: actual current [A]; heartbeat_age: seconds since the
     last heartbeat on the backend's clock (``inf`` if never); lost: heartbeat older than 3
-    periods; fault: the amplifier reports a fault; nmt: NMT state from its heartbeat.
+    periods; fault: the amplifier reports a fault; nmt: NMT state from its heartbeat;
+    error_code: the last emergency (EMCY) error code it sent, 0 if none.
     """
 
     node: int
@@ -48,6 +49,7 @@ class AmplifierStatus:
     lost: bool
     fault: bool
     nmt: str = "UNKNOWN"
+    error_code: int = 0
 
 
 class AmplifierParams(Protocol):

@@ -102,7 +102,6 @@ class Cia402Backend(ThrusterBackend):
         self._actual: dict[int, int] = {}
         self._emcy: dict[int, int] = {}
         self._next_master_hb = -math.inf
-        self._cw = od.CW_ENABLE_OPERATION
         self._cob = {n: od.RPDO1_BASE + n for n in self.nodes}
 
     # -- the contract -----------------------------------------------------------------------
@@ -155,7 +154,7 @@ class Cia402Backend(ThrusterBackend):
         """Zero target current on every drive now (keeps them enabled); no-op before start."""
         if self._bus is None:
             return
-        self._send_targets([0] * len(self.nodes), self._cw)
+        self._send_targets([0] * len(self.nodes), od.CW_ENABLE_OPERATION)
         if self._started:
             self._master_heartbeat(self._clock())
 
@@ -176,6 +175,7 @@ class Cia402Backend(ThrusterBackend):
                     lost=age > self._lost_after,
                     fault=bool(sw & od.SW_FAULT_BIT),
                     nmt=od.NMT_NAMES.get(self._nmt.get(n, -1), "UNKNOWN"),
+                    error_code=self._emcy.get(n, 0),
                 )
             )
         return out
@@ -278,7 +278,7 @@ class Cia402Backend(ThrusterBackend):
             self._emcy[can_id - od.EMCY_BASE] = int.from_bytes(data[:2], "little")
             self.count("emcy")
 
-    def _open(self) -> canopen.Network:
+    def _open(self) -> None:
         p = self.bus_params
         self._bus = make_bus(p.interface, p.channel, p.bitrate)
         network = canopen.Network(self._bus)
@@ -300,13 +300,12 @@ class Cia402Backend(ThrusterBackend):
             network.subscribe(od.EMCY_BASE + n, self._on_emcy)
         network.connect()
         self._network = network
-        return network
 
     def _start_blocking(self) -> None:
         p = self.bus_params
         deadline = time.monotonic() + p.startup_timeout
         try:
-            network = self._open()
+            self._open()
         except Exception as e:
             raise StartupError(f"cannot open CAN bus {p.interface}:{p.channel}: {e}") from e
         for n in self.nodes:
@@ -321,7 +320,6 @@ class Cia402Backend(ThrusterBackend):
             )
         for n in self.nodes:
             self._enable(n, deadline)
-        del network
 
     def _configure(self, n: int, deadline: float) -> None:
         p = self.bus_params

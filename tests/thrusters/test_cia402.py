@@ -237,6 +237,7 @@ def test_zero_on_fault(rig):
         emu.inject_fault(2)
         assert wait_until(lambda: backend.status()[1].fault)
         assert backend.status()[1].state == "FAULT"
+        assert wait_until(lambda: backend.status()[1].error_code == 0x2310)
         assert wait_until(lambda: backend.errors.get("emcy", 0) == 1)
         backend.send([5.0] * 5)
         assert_last_zero(rec)
