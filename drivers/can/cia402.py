@@ -22,7 +22,6 @@ three heartbeat periods (canopen has no heartbeat-loss timer).
 from __future__ import annotations
 
 import asyncio
-import errno
 import logging
 import math
 import threading
@@ -42,18 +41,12 @@ from .base import (
     ThrusterBackend,
     ThrusterError,
     check_currents,
+    send_error_kind,
 )
 from .bus import DropOwnFrames, echoes_own_frames, make_bus
 
 LOST_PERIODS = 3.0
 """An amplifier is lost when its heartbeat is older than this many heartbeat periods."""
-
-_SEND_ERRNO_KIND = {
-    errno.ENOBUFS: "send_buffer_full",
-    errno.ENETDOWN: "send_bus_down",
-    errno.ENODEV: "send_bus_down",
-    errno.ENXIO: "send_bus_down",
-}
 
 
 class _ErrorFrameCounter(can.Listener):
@@ -109,7 +102,6 @@ class Cia402Backend(ThrusterBackend):
         self._actual: dict[int, int] = {}
         self._emcy: dict[int, int] = {}
         self._next_master_hb = -math.inf
-        self._cw = od.CW_ENABLE_OPERATION
         self._cob = {n: od.RPDO1_BASE + n for n in self.nodes}
 
     # -- the contract -----------------------------------------------------------------------
@@ -162,7 +154,7 @@ class Cia402Backend(ThrusterBackend):
         """Zero target current on every drive now (keeps them enabled); no-op before start."""
         if self._bus is None:
             return
-        self._send_targets([0] * len(self.nodes), self._cw)
+        self._send_targets([0] * len(self.nodes), od.CW_ENABLE_OPERATION)
         if self._started:
             self._master_heartbeat(self._clock())
 
@@ -183,6 +175,7 @@ class Cia402Backend(ThrusterBackend):
                     lost=age > self._lost_after,
                     fault=bool(sw & od.SW_FAULT_BIT),
                     nmt=od.NMT_NAMES.get(self._nmt.get(n, -1), "UNKNOWN"),
+                    error_code=self._emcy.get(n, 0),
                 )
             )
         return out
@@ -252,11 +245,9 @@ class Cia402Backend(ThrusterBackend):
         try:
             bus.send(msg)
             return True
-        except can.CanOperationError as e:
-            self.count(_SEND_ERRNO_KIND.get(getattr(e, "error_code", None) or -1, "send_failed"))
-        except Exception:
+        except Exception as e:
             # Never let the bus crash the loop; the count (and lost heartbeats) tell the story.
-            self.count("send_failed")
+            self.count(send_error_kind(e))
         return False
 
     def _send_targets(self, values: Sequence[int], controlword: int) -> None:
@@ -287,10 +278,11 @@ class Cia402Backend(ThrusterBackend):
             self._emcy[can_id - od.EMCY_BASE] = int.from_bytes(data[:2], "little")
             self.count("emcy")
 
-    def _open(self) -> canopen.Network:
+    def _open(self) -> None:
         p = self.bus_params
         self._bus = make_bus(p.interface, p.channel, p.bitrate)
         network = canopen.Network(self._bus)
+        network.NOTIFIER_CYCLE = 0.1  # bounds how long stop() waits for the receive thread
         if echoes_own_frames(p.interface):
             own = {0x000, od.HEARTBEAT_BASE + p.master_node_id}
             for n in self.nodes:
@@ -308,13 +300,12 @@ class Cia402Backend(ThrusterBackend):
             network.subscribe(od.EMCY_BASE + n, self._on_emcy)
         network.connect()
         self._network = network
-        return network
 
     def _start_blocking(self) -> None:
         p = self.bus_params
         deadline = time.monotonic() + p.startup_timeout
         try:
-            network = self._open()
+            self._open()
         except Exception as e:
             raise StartupError(f"cannot open CAN bus {p.interface}:{p.channel}: {e}") from e
         for n in self.nodes:
@@ -329,7 +320,6 @@ class Cia402Backend(ThrusterBackend):
             )
         for n in self.nodes:
             self._enable(n, deadline)
-        del network
 
     def _configure(self, n: int, deadline: float) -> None:
         p = self.bus_params
