@@ -31,7 +31,7 @@ from .clock import LockstepClock, Tick, TimerfdClock
 from .config import RovdConfig
 from .estimation import Estimator
 from .loop import ControlCore, Mode, TickResult
-from .realtime import apply_realtime, freeze_heap
+from .realtime import GcWatch, apply_realtime, freeze_heap
 from .runlog import RunLog
 
 log = logging.getLogger("rovd")
@@ -66,6 +66,8 @@ class Daemon:
         self._start_t = 0.0
         self._enable_pending = list(cfg.daemon.enable_on_start)
         self.last: TickResult | None = None
+        self.gc = GcWatch()
+        self.worst_tick: tuple[float, float, int] = (0.0, 0.0, 0)  # lateness, compute, tick
 
     # ---- lifecycle ----------------------------------------------------------------------
 
@@ -133,6 +135,18 @@ class Daemon:
             code = 1
         finally:
             await self._shutdown(tasks)
+        self.gc.close()
+        log.info(
+            "loop: %d ticks, %d late, %d missed; worst lateness %.2f ms (compute %.2f ms, tick %d);"
+            " gc %s",
+            self.ticks,
+            self.late_ticks,
+            self.missed_ticks,
+            self.worst_tick[0] * 1e3,
+            self.worst_tick[1] * 1e3,
+            self.worst_tick[2],
+            self.gc.summary(),
+        )
         log.info("stopped (%s); thrusters at zero current", self.stop_reason or "done")
         return code
 
@@ -197,6 +211,8 @@ class Daemon:
         t_sent = time.monotonic()
         compute = time.perf_counter() - t_wake
         self.ticks += 1
+        if lateness > self.worst_tick[0]:
+            self.worst_tick = (lateness, compute, self.ticks)
         if tick.missed or tick.lateness > self.period:
             self.late_ticks += 1
             self.missed_ticks += tick.missed

@@ -47,3 +47,31 @@ def freeze_heap(cfg: RealtimeConfig) -> str | None:
     gc.collect()
     gc.freeze()
     return f"ok ({gc.get_freeze_count()} objects frozen)"
+
+
+class GcWatch:
+    """Times every garbage collection through ``gc.callbacks``: count and longest pause [s] per
+    generation, so a loop stall can be told apart from a collector pause."""
+
+    def __init__(self) -> None:
+        self.count = [0, 0, 0]
+        self.longest = [0.0, 0.0, 0.0]
+        self._t0 = 0.0
+        gc.callbacks.append(self._cb)
+
+    def _cb(self, phase: str, info: dict) -> None:
+        import time
+
+        if phase == "start":
+            self._t0 = time.perf_counter()
+        else:
+            g = info.get("generation", 0)
+            self.count[g] += 1
+            self.longest[g] = max(self.longest[g], time.perf_counter() - self._t0)
+
+    def summary(self) -> dict[str, list]:
+        return {"collections": list(self.count), "longest_ms": [x * 1e3 for x in self.longest]}
+
+    def close(self) -> None:
+        if self._cb in gc.callbacks:
+            gc.callbacks.remove(self._cb)

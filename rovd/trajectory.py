@@ -76,11 +76,19 @@ def _quintic(x0: float, v0: float, a0: float, x1: float, T: float) -> tuple[floa
     return (x0, v0, a0 / 2, c3, c4, c5)
 
 
-def _peaks(c: Sequence[float], T: float, n: int = 257) -> tuple[float, float]:
-    s = np.linspace(0.0, T, n)
-    v = c[1] + 2 * c[2] * s + 3 * c[3] * s**2 + 4 * c[4] * s**3 + 5 * c[5] * s**4
-    a = 2 * c[2] + 6 * c[3] * s + 12 * c[4] * s**2 + 20 * c[5] * s**3
-    return float(np.max(np.abs(v))), float(np.max(np.abs(a)))
+def _peaks_many(
+    x0: float, v0: float, a0: float, x1: float, Ts: NDArray[np.float64], n: int = 257
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Peak |v| and |a| of the quintic for every duration in ``Ts`` at once."""
+    T = Ts[:, None]
+    d = x1 - x0
+    c3 = (20 * d - 12 * v0 * T - 3 * a0 * T * T) / (2 * T**3)
+    c4 = (-30 * d + 16 * v0 * T + 3 * a0 * T * T) / (2 * T**4)
+    c5 = (12 * d - 6 * v0 * T - a0 * T * T) / (2 * T**5)
+    s = np.linspace(0.0, 1.0, n)[None, :] * T
+    v = v0 + a0 * s + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4
+    a = a0 + 6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3
+    return np.abs(v).max(axis=1), np.abs(a).max(axis=1)
 
 
 class Move:
@@ -119,16 +127,12 @@ class Move:
             15 / 8 * d / v_lim, math.sqrt(10 / math.sqrt(3) * d / a_lim), 2 * abs(v0) / a_lim
         )
         guess = max(guess, 1e-2)
-        best: tuple[float, float] | None = None
-        for T in guess * np.geomspace(0.05, 50.0, 241):
-            vp, ap = _peaks(_quintic(x0, v0, a0, target, T), T)
-            excess = max(vp / v_lim, ap / a_lim)
-            if excess <= 1 + 1e-9:
-                best = (float(T), excess)
-                break
-            if best is None or excess < best[1]:
-                best = (float(T), excess)
-        assert best is not None
+        Ts = guess * np.geomspace(0.05, 50.0, 241)
+        vp, ap = _peaks_many(x0, v0, a0, target, Ts)
+        excess = np.maximum(vp / v_lim, ap / a_lim)
+        ok = np.flatnonzero(excess <= 1 + 1e-9)
+        k = int(ok[0]) if ok.size else int(np.argmin(excess))
+        best = (float(Ts[k]), float(excess[k]))
         self.duration = best[0]
         self.feasible = best[1] <= 1 + 1e-9
         """False if no duration keeps both limits from this start (then the least excess)."""

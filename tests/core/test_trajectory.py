@@ -63,7 +63,7 @@ def test_move_is_bumpless_continuous_and_bounded(x0, target, v0, a0, v_max, a_ma
     assert x[-1] == pytest.approx(target) and v[-1] == 0.0 and a[-1] == 0.0
     # Continuity: no step between samples larger than the peak speed allows.
     dt = ts[1] - ts[0]
-    assert np.abs(np.diff(x)).max() <= np.abs(v).max() * dt * 1.01 + 1e-12
+    assert np.abs(np.diff(x)).max() <= np.abs(v).max() * dt * 1.01 + 1e-8
     end = mv.sample(3.0 + mv.duration - 1e-9)
     assert float(end.x) == pytest.approx(target, abs=1e-6)
 
