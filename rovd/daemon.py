@@ -32,7 +32,7 @@ from .config import RovdConfig
 from .estimation import Estimator
 from .loop import ControlCore, Mode, TickResult
 from .operations import Operations
-from .realtime import apply_realtime, freeze_heap
+from .realtime import GcWatch, apply_realtime, freeze_heap
 from .runlog import RunLog
 
 log = logging.getLogger("rovd")
@@ -67,6 +67,8 @@ class Daemon:
         self._start_t = 0.0
         self._enable_pending = list(cfg.daemon.enable_on_start)
         self.last: TickResult | None = None
+        self.gc = GcWatch()
+        self.worst_tick: tuple[float, float, int] = (0.0, 0.0, 0)  # lateness, compute, tick
         self.ops: Operations | None = None  # ops hook (issue 6): commands, telemetry, sd_notify
 
     # ---- lifecycle ----------------------------------------------------------------------
@@ -137,6 +139,18 @@ class Daemon:
             code = 1
         finally:
             await self._shutdown(tasks)
+        self.gc.close()
+        log.info(
+            "loop: %d ticks, %d late, %d missed; worst lateness %.2f ms (compute %.2f ms, tick %d);"
+            " gc %s",
+            self.ticks,
+            self.late_ticks,
+            self.missed_ticks,
+            self.worst_tick[0] * 1e3,
+            self.worst_tick[1] * 1e3,
+            self.worst_tick[2],
+            self.gc.summary(),
+        )
         log.info("stopped (%s); thrusters at zero current", self.stop_reason or "done")
         return code
 
@@ -208,6 +222,8 @@ class Daemon:
         t_sent = time.monotonic()
         compute = time.perf_counter() - t_wake
         self.ticks += 1
+        if lateness > self.worst_tick[0]:
+            self.worst_tick = (lateness, compute, self.ticks)
         if tick.missed or tick.lateness > self.period:
             self.late_ticks += 1
             self.missed_ticks += tick.missed
@@ -235,6 +251,7 @@ class Daemon:
         for i in range(4):
             row += [
                 int(res.enabled[i]),
+                int(res.tracking[i]),
                 f"{res.x_d[i]:.6g}",
                 f"{res.v_d[i]:.6g}",
                 f"{state.x[i]:.6g}",

@@ -43,6 +43,7 @@ def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     configure_logging(logging.INFO)  # journald priorities under systemd (rovd.logfmt)
+    logging.getLogger("canopen").setLevel(logging.WARNING)  # per-PDO chatter at start-up
     try:
         base = load_config(args.config, args.overlay)
         over = _cli_overrides(args)

@@ -14,6 +14,7 @@ Bus errors during operation are *counted* in :attr:`ThrusterBackend.errors`, nev
 
 from __future__ import annotations
 
+import errno
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -36,7 +37,8 @@ class AmplifierStatus:
     node: node id; statusword: last 0x6041 (0 if never heard); state: its CiA 402 state name
     (or a backend-specific one); current: actual current [A]; heartbeat_age: seconds since the
     last heartbeat on the backend's clock (``inf`` if never); lost: heartbeat older than 3
-    periods; fault: the amplifier reports a fault; nmt: NMT state from its heartbeat.
+    periods; fault: the amplifier reports a fault; nmt: NMT state from its heartbeat;
+    error_code: the last emergency (EMCY) error code it sent, 0 if none.
     """
 
     node: int
@@ -47,6 +49,7 @@ class AmplifierStatus:
     lost: bool
     fault: bool
     nmt: str = "UNKNOWN"
+    error_code: int = 0
 
 
 class AmplifierParams(Protocol):
@@ -76,6 +79,20 @@ class BackendParams(Protocol):
     backend: str
     can: BusParams
     unit: Sequence[AmplifierParams]
+
+
+_SEND_ERRNO_KIND = {
+    errno.ENOBUFS: "send_buffer_full",
+    errno.ENETDOWN: "send_bus_down",
+    errno.ENODEV: "send_bus_down",
+    errno.ENXIO: "send_bus_down",
+}
+
+
+def send_error_kind(exc: BaseException) -> str:
+    """The error-counter name for a failed ``bus.send``: by errno where python-can gives one."""
+    code = getattr(exc, "error_code", None)
+    return _SEND_ERRNO_KIND.get(code, "send_failed") if isinstance(code, int) else "send_failed"
 
 
 def check_currents(currents: Sequence[float], n: int) -> None:
