@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import run_cli, sim_cli
+from . import report, run_cli, sim_cli
 from .probe import add_probe_parser
 
 
@@ -16,6 +16,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     sim_cli.add_parser(sub)
     run_cli.add_parser(sub)
+    report.add_parser(sub)
     add_probe_parser(sub)
     return parser
 
