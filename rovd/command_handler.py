@@ -144,6 +144,9 @@ class CommandHandler:
     def snapshot(self) -> dict[str, Any]:
         """The control state every reply carries."""
         core, ctl = self.core, self.core.controller
+        gamma = np.broadcast_to(ctl.gamma, ctl.psi.shape).tolist()
+        eps = np.broadcast_to(ctl.eps, ctl.law.shape).tolist()
+        psi = ctl.psi.tolist()
         return {
             "mode": core.mode.value,
             "reason": core.reason,
@@ -153,9 +156,9 @@ class CommandHandler:
                     "law": Law(int(ctl.law[i])).label,
                     "kp": float(ctl.kp[i]),
                     "kd": float(ctl.kd[i]),
-                    "gamma": np.broadcast_to(ctl.gamma, ctl.psi.shape)[i].tolist(),
-                    "eps": float(np.broadcast_to(ctl.eps, ctl.law.shape)[i]),
-                    "psi": ctl.psi[i].tolist(),
+                    "gamma": gamma[i],
+                    "eps": eps[i],
+                    "psi": psi[i],
                     "trajectory": _spec_dump(core, d),
                     "ramping": i in self.ramps,
                 }

@@ -93,7 +93,7 @@ class CommandServer:
             curve.secure(self.sock)
         prepare_ipc(endpoint)
         self.sock.bind(endpoint)
-        self._out: asyncio.Queue[list[bytes]] = asyncio.Queue()
+        self._out: asyncio.Queue[tuple[list[bytes], dict[str, Any]]] = asyncio.Queue()
         self._tasks: list[asyncio.Task] = []
         self.received = 0
 
@@ -113,15 +113,15 @@ class CommandServer:
             self.received += 1
 
             def reply(doc: dict[str, Any], envelope: list[bytes] = envelope) -> None:
-                self._out.put_nowait([*envelope, encode(doc)])
+                self._out.put_nowait((envelope, doc))  # encoded by _send, outside the tick
 
             self.submit(payload, reply)
 
     async def _send(self) -> None:
         while True:
-            frames = await self._out.get()
+            envelope, doc = await self._out.get()
             try:
-                await self.sock.send_multipart(frames, flags=zmq.NOBLOCK)
+                await self.sock.send_multipart([*envelope, encode(doc)], flags=zmq.NOBLOCK)
             except zmq.Again:  # the peer's queue is full: it loses this reply, the loop goes on
                 log.warning("reply dropped: client not reading")
 

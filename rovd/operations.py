@@ -18,6 +18,7 @@ cheap applications.
 from __future__ import annotations
 
 import logging
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -133,8 +134,17 @@ class Operations:
     # ---- the tick hooks -------------------------------------------------------------------
 
     def before_tick(self, state: Any, now: float) -> None:
-        """At the tick boundary: apply queued requests (bounded), ramps, heartbeat."""
-        for _ in range(min(len(self.queue), self.ops.max_requests_per_tick)):
+        """At the tick boundary: apply queued requests, ramps, heartbeat.
+
+        At most ``ops.max_requests_per_tick`` requests, and no new one once
+        ``ops.apply_budget_s`` has been spent (one is always applied): a trajectory or enable
+        builds a move, which costs milliseconds, so a burst of them spreads over ticks.
+        """
+        t0 = time.perf_counter()
+        budget = self.ops.apply_budget_s
+        for k in range(min(len(self.queue), self.ops.max_requests_per_tick)):
+            if k and time.perf_counter() - t0 > budget:
+                break
             req, reply = self.queue.popleft()
             reply(self.handler.apply(req, state, now))
         self.handler.tick(now)

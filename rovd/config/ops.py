@@ -81,19 +81,22 @@ class OpsConfig(StrictModel):
     command_endpoint: the ROUTER socket of JSON requests (``rovctl``); telemetry_endpoint: the
     PUB socket of per-tick records (none = no telemetry); telemetry_decimation: publish every
     n-th tick; max_requests_per_tick: requests applied at one tick boundary (the rest wait for
-    the next tick, so a flood never stretches a tick); max_pending: queued requests beyond which
-    new ones are refused ``busy``; gain_ramp_s [s]: kp and kd move linearly to new values over
-    this time so τ does not jump; require_seq: refuse a mutating request without a sequence
-    number; params_file: JSON file of the adaptive estimates Ψ̂ (loaded at start-up if present,
-    written by ``params save``); curve, heartbeat: see their models. A tcp:// endpoint on a
-    non-loopback address is refused unless CURVE is enabled. ``{runtime}`` in an endpoint is
-    the runtime directory (``runtime_dir()``), the same for the daemon and ``rovctl``.
+    the next tick, so a flood never stretches a tick); apply_budget_s [s]: no further request
+    is applied in a tick once this much time went to requests (one always is); max_pending:
+    queued requests beyond which new ones are refused ``busy``; gain_ramp_s [s]: kp and kd move
+    linearly to new values over this time so τ does not jump; require_seq: refuse a changing
+    request without a sequence number; params_file: JSON file of the adaptive estimates Ψ̂
+    (loaded at start-up if present, written by ``params save``); curve, heartbeat: see their
+    models. A tcp:// endpoint on a non-loopback address is refused unless CURVE is enabled.
+    ``{runtime}`` in an endpoint is the runtime directory (``runtime_dir()``), the same for the
+    daemon and ``rovctl``.
     """
 
     command_endpoint: str | None = "ipc://{runtime}/command.sock"
     telemetry_endpoint: str | None = "ipc://{runtime}/telemetry.sock"
     telemetry_decimation: Annotated[int, Field(ge=1)] = 1
     max_requests_per_tick: Annotated[int, Field(ge=1, le=1000)] = 16
+    apply_budget_s: Annotated[float, Field(gt=0, le=0.1)] = 0.002
     max_pending: Annotated[int, Field(ge=1)] = 256
     gain_ramp_s: Annotated[float, Field(ge=0, le=60)] = 1.0
     require_seq: bool = False
