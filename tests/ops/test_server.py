@@ -274,3 +274,19 @@ def test_telemetry_records_with_decimation(jhurov_path, tmp_path):
     assert len(r["currents"]) == 5 and len(r["psi"]) == 4 and len(r["psi"][0]) == 4
     assert r["stale"] == ["kvh"] and r["lateness_us"] == pytest.approx(100.0)
     assert r["tau"][0] == pytest.approx(r["tau_ff"][0] + r["tau_p"][0] + r["tau_d"][0])
+
+
+def test_requests_spread_over_ticks_by_budget(jhurov_path, tmp_path):
+    """With a tiny apply budget one request is applied per tick; each is still answered."""
+    _, ops = ops_for(jhurov_path, tmp_path, command_endpoint=None, apply_budget_s=1e-9)
+    replies: list[dict] = []
+    for i in range(4):
+        body = {"cmd": "trajectory", "dof": "x1", "spec": {"kind": "hold", "setpoint": 0.1 * i}}
+        ops.submit(json.dumps(body).encode(), replies.append)
+    ops.submit(b'{"cmd": "status"}', replies.append)  # read-only: at once
+    assert len(replies) == 1 and len(ops.queue) == 4
+    for k in range(4):
+        ops.before_tick(FakeState(), float(k))
+        assert len(ops.queue) == 3 - k
+    assert [r["ok"] for r in replies] == [True] * 5
+    assert replies[-1]["state"]["dof"]["x1"]["trajectory"]["setpoint"] == 0.30000000000000004
