@@ -289,4 +289,4 @@ def test_requests_spread_over_ticks_by_budget(jhurov_path, tmp_path):
         ops.before_tick(FakeState(), float(k))
         assert len(ops.queue) == 3 - k
     assert [r["ok"] for r in replies] == [True] * 5
-    assert replies[-1]["state"]["dof"]["x1"]["trajectory"]["setpoint"] == 0.30000000000000004
+    assert replies[-1]["state"]["dof"]["x1"]["trajectory"]["setpoint"] == pytest.approx(0.3)
