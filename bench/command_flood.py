@@ -6,7 +6,8 @@ A 100 Hz loop on the daemon's timerfd clock runs the operations hooks exactly as
 ``Daemon.step`` does (``before_tick`` -> ``ControlCore.step`` -> ``after_tick`` with telemetry
 published every tick), with a fixed state estimate in place of the drivers and no CAN. Phase 1
 is quiet; in phase 2 a client in another process sends 10^4 requests over ipc:// (a DEALER
-keeping up to 64 in flight: status, gain changes, heartbeats, trajectories and malformed ones)
+keeping up to 64 in flight: status, gain changes, heartbeats, trajectories (not with
+``--mix light``), refused and malformed ones)
 and waits for every reply. Reported: tick lateness (wake time - deadline) and the tick's
 compute time for both phases, missed ticks, request throughput and round-trip times.
 
@@ -55,7 +56,7 @@ class Target:
         return {"mode": self.core.mode.value}
 
 
-def requests(n: int) -> list[bytes]:
+def requests(n: int, mix: str) -> list[bytes]:
     kinds = [
         {"cmd": "status"},
         {"cmd": "heartbeat"},
@@ -64,6 +65,8 @@ def requests(n: int) -> list[bytes]:
         {"cmd": "trajectory", "dof": "x3", "spec": {"kind": "hold", "setpoint": 0.1}},
         {"cmd": "gains", "dof": "x1", "kp": -1.0},  # refused
     ]
+    if mix == "light":  # no trajectories: nothing that builds a move (milliseconds each)
+        kinds = [k for k in kinds if k["cmd"] != "trajectory"]
     out = []
     for i in range(n):
         if i % 10 == 9:
@@ -73,13 +76,13 @@ def requests(n: int) -> list[bytes]:
     return out
 
 
-def client(endpoint: str, n: int, window: int, q: mp.Queue) -> None:
+def client(endpoint: str, n: int, window: int, mix: str, q: mp.Queue) -> None:
     import zmq
 
     ctx = zmq.Context()
     s = ctx.socket(zmq.DEALER)
     s.connect(endpoint)
-    msgs = requests(n)
+    msgs = requests(n, mix)
     sent_at: dict[int, float] = {}
     rtt, codes = [], {}
     nxt = got = 0
@@ -110,7 +113,7 @@ def pct(a, qs=(50, 99, 99.9)) -> dict[str, float]:
     return out
 
 
-async def run(quiet_s: float, n_req: int, window: int) -> dict:
+async def run(quiet_s: float, n_req: int, window: int, mix: str) -> dict:
     tmp = tempfile.mkdtemp(prefix="rovd-flood-")
     ep = f"ipc://{tmp}/cmd.sock"
     base = load_config(ROOT / "config" / "jhurov.toml")
@@ -146,7 +149,9 @@ async def run(quiet_s: float, n_req: int, window: int) -> dict:
             rec["missed"].append(tick.missed)
             if phase == "quiet" and tick.now >= t_quiet_end:
                 phase = "flood"
-                proc = mp.get_context("spawn").Process(target=client, args=(ep, n_req, window, q))
+                proc = mp.get_context("spawn").Process(
+                    target=client, args=(ep, n_req, window, mix, q)
+                )
                 proc.start()
             elif phase == "flood" and not q.empty():
                 break
@@ -157,7 +162,7 @@ async def run(quiet_s: float, n_req: int, window: int) -> dict:
             proc.join(10)
         ops.stopping("benchmark over")
         await ops.close()
-    out: dict = {"rate_hz": cfg.control.rate_hz}
+    out: dict = {"rate_hz": cfg.control.rate_hz, "mix": mix}
     for p, rec in phases.items():
         out[p] = {
             "ticks": len(rec["late"]),
@@ -181,13 +186,19 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="5 s quiet, 2000 requests")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--window", type=int, default=64, help="requests in flight")
+    ap.add_argument(
+        "--mix",
+        choices=["mixed", "light"],
+        default="mixed",
+        help="mixed: 1 in 6 valid requests is a trajectory (builds a move)",
+    )
     a = ap.parse_args()
     quiet_s, n = (5.0, 2000) if a.quick else (30.0, 10_000)
-    r = asyncio.run(run(quiet_s, n, a.window))
+    r = asyncio.run(run(quiet_s, n, a.window, a.mix))
     if a.json:
         print(json.dumps(r, indent=2))
         return
-    print(f"loop {r['rate_hz']:.0f} Hz; lateness and compute in µs")
+    print(f"loop {r['rate_hz']:.0f} Hz, {r['mix']} requests; lateness and compute in µs")
     print(f"{'phase':<6} {'ticks':>6} {'late p50':>9} {'p99':>8} {'p99.9':>8} {'max':>9} "
           f"{'compute p50':>12} {'p99':>8} {'max':>8} {'missed':>7}")  # fmt: skip
     for p in ("quiet", "flood"):

@@ -116,6 +116,9 @@ class CommandServer:
                 self._out.put_nowait((envelope, doc))  # encoded by _send, outside the tick
 
             self.submit(payload, reply)
+            # Awaiting a message that is already queued does not yield to the event loop; yield
+            # so a burst of requests cannot hold off the control loop's timer past a deadline.
+            await asyncio.sleep(0)
 
     async def _send(self) -> None:
         while True:
@@ -124,6 +127,7 @@ class CommandServer:
                 await self.sock.send_multipart([*envelope, encode(doc)], flags=zmq.NOBLOCK)
             except zmq.Again:  # the peer's queue is full: it loses this reply, the loop goes on
                 log.warning("reply dropped: client not reading")
+            await asyncio.sleep(0)  # as in _receive: one reply, then let the loop tick
 
     async def close(self) -> None:
         # Replies already queued (e.g. "stopping") go out before the socket closes.
