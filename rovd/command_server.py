@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import socket
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -71,9 +72,23 @@ class Curve:
 
 
 def prepare_ipc(endpoint: str) -> None:
-    """Create the directory of an ``ipc://`` socket (owner and group only)."""
-    if endpoint.startswith("ipc://") and not endpoint.startswith("ipc://@"):
-        Path(endpoint[len("ipc://") :]).parent.mkdir(mode=0o750, parents=True, exist_ok=True)
+    """Create the directory of an ``ipc://`` socket (owner and group only).
+
+    Raises:
+        RuntimeError: another process is listening on that socket (ZeroMQ would silently take
+            the path over, and that daemon's operators would reach this one instead).
+    """
+    if not endpoint.startswith("ipc://") or endpoint.startswith("ipc://@"):
+        return
+    path = Path(endpoint[len("ipc://") :])
+    path.parent.mkdir(mode=0o750, parents=True, exist_ok=True)
+    if path.exists():
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as probe:
+            try:
+                probe.connect(str(path))
+            except OSError:
+                return  # a stale socket file from a previous run: ZeroMQ replaces it
+        raise RuntimeError(f"{endpoint}: another process is listening there (a second rovd?)")
 
 
 class CommandServer:
@@ -86,13 +101,17 @@ class CommandServer:
     ):
         self.endpoint = endpoint
         self.submit = submit
+        prepare_ipc(endpoint)
         self.sock = ctx.socket(zmq.ROUTER)
         self.sock.setsockopt(zmq.LINGER, 0)
         self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_REQUEST_BYTES)
         if curve is not None:
             curve.secure(self.sock)
-        prepare_ipc(endpoint)
-        self.sock.bind(endpoint)
+        try:
+            self.sock.bind(endpoint)
+        except zmq.ZMQError:
+            self.sock.close(linger=0)
+            raise
         self._out: asyncio.Queue[tuple[list[bytes], dict[str, Any]]] = asyncio.Queue()
         self._tasks: list[asyncio.Task] = []
         self.received = 0

@@ -86,8 +86,12 @@ class Operations:
             pub.setsockopt(zmq.SNDHWM, 1000)
             if self.curve is not None:
                 self.curve.secure(pub)
-            prepare_ipc(ep)
-            pub.bind(ep)
+            try:
+                prepare_ipc(ep)
+                pub.bind(ep)
+            except BaseException:
+                pub.close(linger=0)
+                raise
             self.telemetry = TelemetryPublisher(pub, self.ops.telemetry_decimation)
             log.info("telemetry on %s, every %d tick(s)", ep, self.ops.telemetry_decimation)
 
@@ -107,7 +111,7 @@ class Operations:
         if self.curve is not None:
             self.curve.stop()
         if self.ctx is not None:
-            self.ctx.term()
+            self.ctx.destroy(linger=0)  # also closes a socket left by a failed start
 
     # ---- requests ------------------------------------------------------------------------
 

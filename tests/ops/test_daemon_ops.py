@@ -28,7 +28,8 @@ def test_daemon_with_operations(jhurov_path, tmp_path, monkeypatch):
     over = {
         "sensors": {n: {"enabled": False} for n in ("sharps", "paro", "kvh", "ln200")},
         "thrusters": {"can": {"interface": "virtual", "channel": channel}},
-        "daemon": {"run_for_s": 3.0},
+        # Not a timing test: a loaded machine must not trip the overrun failsafe here.
+        "daemon": {"run_for_s": 3.0, "overrun_limit_s": 5.0, "realtime": {"gc_freeze": False}},
     }
     cfg = type(base).model_validate(deep_merge(base.model_dump(), over))
     notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)

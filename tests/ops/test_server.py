@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import json
 
@@ -197,7 +198,10 @@ def test_curve_admits_listed_key_and_refuses_others(jhurov_path, tmp_path, keys,
             r = await ask(ok_c, {"cmd": "status"})
             assert r["ok"]
             for c in (bad_c, plain):
-                await c.send(json.dumps({"cmd": "estop"}).encode())
+                # A REQ without an admitted connection may refuse to queue (no pipe while its
+                # handshake is being refused): either way nothing can reach the daemon.
+                with contextlib.suppress(zmq.Again):
+                    await c.send(json.dumps({"cmd": "estop"}).encode(), flags=zmq.NOBLOCK)
             # The refused handshakes never deliver a request: after the admitted client's
             # next round trip (which the server handles in order) nothing else has arrived.
             r = await ask(ok_c, {"cmd": "status"})
@@ -290,3 +294,26 @@ def test_requests_spread_over_ticks_by_budget(jhurov_path, tmp_path):
         assert len(ops.queue) == 3 - k
     assert [r["ok"] for r in replies] == [True] * 5
     assert replies[-1]["state"]["dof"]["x1"]["trajectory"]["setpoint"] == pytest.approx(0.3)
+
+
+def test_a_second_daemon_on_the_same_ipc_path_is_refused(jhurov_path, tmp_path):
+    _, first = ops_for(jhurov_path, tmp_path)
+    _, second = ops_for(jhurov_path, tmp_path)
+
+    async def main():
+        await first.start()
+        try:
+            with pytest.raises(RuntimeError, match="another process is listening"):
+                await second.start()
+        finally:
+            first.stopping("test over")
+            await first.close()
+            await second.close()
+        # The first one's socket file is left behind, stale: a new daemon may take it.
+        _, third = ops_for(jhurov_path, tmp_path)
+        await third.start()
+        assert third.server is not None
+        third.stopping("test over")
+        await third.close()
+
+    asyncio.run(main())
