@@ -317,3 +317,51 @@ def test_a_second_daemon_on_the_same_ipc_path_is_refused(jhurov_path, tmp_path):
         await third.close()
 
     asyncio.run(main())
+
+
+def test_telemetry_under_curve_reaches_only_listed_keys(jhurov_path, tmp_path, keys):
+    server_secret, server_public, good, bad = keys
+    ep = f"ipc://{tmp_path}/tel-curve.sock"
+    curve = {
+        "enabled": True,
+        "server_secret_file": str(server_secret),
+        "client_public_keys": [good[0].decode()],
+    }
+    daemon, ops = ops_for(jhurov_path, tmp_path, command_endpoint=None, telemetry_endpoint=ep,
+                          curve=curve)  # fmt: skip
+    state = FakeState()
+
+    async def main():
+        await ops.start()
+        ctx = zmq.asyncio.Context()
+        subs = {}
+        for name, pair in (("good", good), ("bad", bad)):
+            s = ctx.socket(zmq.SUB)
+            s.curve_serverkey = server_public
+            s.curve_publickey, s.curve_secretkey = pair
+            s.subscribe(TOPIC)
+            s.connect(ep)
+            subs[name] = s
+        got = {"good": 0, "bad": 0}
+        try:
+            t = 0.0
+            for _ in range(5000):  # until the admitted subscriber has several records
+                t += 0.01
+                ops.after_tick(daemon.core.step(t, 0.01, state), state, 0.0, 0, 0.0, [])
+                for name, s in subs.items():
+                    while await s.poll(0):
+                        await s.recv_multipart()
+                        got[name] += 1
+                if got["good"] >= 5:
+                    break
+                await asyncio.sleep(0.001)
+        finally:
+            for s in subs.values():
+                s.close(linger=0)
+            ctx.term()
+            ops.stopping("test over")
+            await ops.close()
+        return got
+
+    got = asyncio.run(main())
+    assert got["good"] >= 5 and got["bad"] == 0
