@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/rovd sim --controller all --out out/demo
+	$(PY) -m hil.demo --out out/demo
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

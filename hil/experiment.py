@@ -19,6 +19,7 @@ from pathlib import Path
 
 from rovd import DOFS
 
+from . import netns
 from .metrics import read_csv, tracking_norms
 
 PY = sys.executable
@@ -138,12 +139,6 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     }
 
 
-def in_private_namespace() -> bool:
-    import socket
-
-    return all(name == "lo" for _, name in socket.if_nameindex())
-
-
 def main(argv: list[str] | None = None) -> int:
     """``python -m hil.experiment --controller NL --traj x1 --duration 30 --out DIR``."""
     import argparse
@@ -155,15 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("out/experiment"))
     p.add_argument("--fault", action="append", default=[])
     args = p.parse_args(argv)
-    if not in_private_namespace():
-        from . import netns
-
-        ok, why = netns.available()
-        if not ok:
-            print(f"hil.experiment: {why}", file=sys.stderr)
-            return 2
-        argv = sys.argv[1:] if argv is None else argv
-        return subprocess.call(netns.wrap([PY, "-m", "hil.experiment", *argv]))
+    code = netns.reexec_inside("hil.experiment", sys.argv[1:] if argv is None else argv)
+    if code is not None:
+        return code
     res = run_trial(
         Trial(args.controller, args.traj.split(","), args.duration, args.out, args.fault)
     )

@@ -26,3 +26,28 @@ def available() -> tuple[bool, str]:
 def wrap(cmd: list[str]) -> list[str]:
     """``cmd`` prefixed so that it runs in a new private network namespace."""
     return ["unshare", "-n", "--", "sh", "-c", f'{SETUP} && exec "$@"', "rovd-netns", *cmd]
+
+
+def in_private_namespace() -> bool:
+    """True when this process's network namespace has loopback alone."""
+    import socket
+
+    return all(name == "lo" for _, name in socket.if_nameindex())
+
+
+def reexec_inside(module: str, argv: list[str]) -> int | None:
+    """Run ``python -m module argv`` in a fresh private namespace unless already in one.
+
+    Returns the child's exit code, or None when the caller is already inside and should go on.
+    Prints why and returns 2 when no namespace can be made here.
+    """
+    import subprocess
+    import sys
+
+    if in_private_namespace():
+        return None
+    ok, why = available()
+    if not ok:
+        print(f"{module}: {why}", file=sys.stderr)
+        return 2
+    return subprocess.call(wrap([sys.executable, "-m", module, *argv]))

@@ -47,20 +47,25 @@ def reference_from_specs(
     """A reference for ``len(specs)`` DOFs starting at ``t0`` from positions ``x0``.
 
     All-sinusoid sets become one vectorized ``Sinusoid``; otherwise one reference per DOF. A
-    hold without a setpoint and a move start from ``x0`` (bumpless).
+    hold without a setpoint and a move start from ``x0`` (bumpless); a sinusoid without an
+    offset is centred on ``x0``.
     """
+
+    def centre(spec: SinusoidSpec, x: float) -> float:
+        return x if spec.offset is None else spec.offset
+
     if all(isinstance(s, SinusoidSpec) for s in specs):
         return Sinusoid(
             amplitude=np.array([s.amplitude for s in specs]),
             omega=np.array([s.omega for s in specs]),
-            offset=np.array([s.offset for s in specs]),
+            offset=np.array([centre(s, x) for s, x in zip(specs, x0, strict=True)]),  # type: ignore[arg-type]
             phase=np.array([s.phase for s in specs]),
             t0=t0,
         )
     refs: list[Reference] = []
     for spec, x in zip(specs, x0, strict=True):
         if isinstance(spec, SinusoidSpec):
-            refs.append(Sinusoid(spec.amplitude, spec.omega, spec.offset, spec.phase, t0))
+            refs.append(Sinusoid(spec.amplitude, spec.omega, centre(spec, x), spec.phase, t0))
         elif isinstance(spec, HoldSpec):
             refs.append(Hold(x if spec.setpoint is None else spec.setpoint))
         elif isinstance(spec, MoveSpec):

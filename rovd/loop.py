@@ -179,10 +179,11 @@ class ControlCore:
         if isinstance(spec, MoveSpec):
             return approach(spec.target)
         assert isinstance(spec, SinusoidSpec)
-        start = spec.offset + spec.amplitude * math.cos(spec.phase)
+        centre = x0 if spec.offset is None else spec.offset
+        start = centre + spec.amplitude * math.cos(spec.phase)
         mv = approach(start)
         t1 = now + mv.duration
-        offset = spec.offset + (mv.target - start)  # keep the heading's winding from approach
+        offset = centre + (mv.target - start)  # keep the heading's winding from approach
         return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
 
     # ---- the tick -----------------------------------------------------------------------

@@ -10,12 +10,16 @@ from ._base import Finite, NonNegative, Positive, StrictModel
 
 
 class SinusoidSpec(StrictModel):
-    """``x_d = offset + amplitude*cos(omega*t + phase)``: amplitude [m | rad], omega [rad/s]."""
+    """``x_d = offset + amplitude*cos(omega*t + phase)``: amplitude [m | rad], omega [rad/s].
+
+    offset [m | rad]: the centre; none (default) = the DOF's position when the trajectory starts,
+    so a depth or heading sinusoid runs about where the vehicle is.
+    """
 
     kind: Literal["sinusoid"]
     amplitude: NonNegative
     omega: Positive
-    offset: Finite = 0.0
+    offset: Finite | None = None
     phase: Finite = 0.0
 
 

@@ -1,0 +1,91 @@
+"""End to end: ``rov-hil`` and ``rovd`` as two processes over ptys and CAN frames.
+
+Both run inside a private network namespace (``hil.netns``: ``unshare -n`` as root) where CAN
+travels as python-can ``udp_multicast`` on loopback only. CI runs as root on a kernel without
+SocketCAN, which is exactly the case this harness exists for.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.metrics import read_csv
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def experiment(out: Path, controller: str, traj: str, duration: float, faults=()) -> dict:
+    if os.geteuid() != 0:
+        pytest.fail("the end-to-end tests need root for a private network namespace (unshare -n)")
+    cmd = [
+        sys.executable,
+        "-m",
+        "hil.experiment",
+        "--controller",
+        controller,
+        "--traj",
+        traj,
+        "--duration",
+        str(duration),
+        "--out",
+        str(out),
+    ]
+    for f in faults:
+        cmd += ["--fault", f]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=duration + 150)
+    assert p.returncode == 0, p.stdout[-1500:] + p.stderr[-3000:]
+    return json.loads((out / "result.json").read_text())
+
+
+def test_nl_tracks_table_vi_x1_and_beats_pd(tmp_path):
+    nl = experiment(tmp_path / "nl", "NL", "x1", 30.0)
+    pd = experiment(tmp_path / "pd", "PD", "x1", 30.0)
+    for r in (nl, pd):
+        assert r["rovd_rc"] == 0
+        assert r["norms"]["x1"]["seconds"] >= 30.0  # at least 30 s of the trajectory proper
+        assert r["final_truth_currents"] == [0.0] * 5  # the amplifiers' own applied current
+        modes = set(read_csv(Path(r["out"]) / "run.csv")["mode"])
+        assert "fault" not in modes, modes
+    x_nl = nl["norms"]["x1"]["x_err"]
+    x_pd = pd["norms"]["x1"]["x_err"]
+    # Bound: with an exact model NL leaves only what sensing and timing add. SHARPS noise is
+    # 5 mm (Table V) before filtering, and ~20 ms of sample age at the 0.2 m/s peak speed of
+    # Table VI x1 costs ~4 mm; 20 mm is 4 % of the 0.5 m amplitude and well under PD's error
+    # (~60 mm in simulation, §III-G).
+    assert x_nl < 0.020, nl["norms"]
+    assert x_nl < 0.5 * x_pd, (nl["norms"], pd["norms"])
+    assert nl["norms"]["x1"]["v_err"] < pd["norms"]["x1"]["v_err"]
+
+
+def test_losing_sensors_disables_dofs_then_zeroes_every_amplifier(tmp_path):
+    # SHARPS goes silent at 8 s of bench time: x1, x2 lose their state and are disabled (zero
+    # force) while x3, x4 go on; the depth sensor follows at 14 s: with every position sensor
+    # stale the daemon trips to fault and every amplifier gets zero current.
+    r = experiment(
+        tmp_path / "cut", "NL", "x1", 8.0, faults=["dropout:sharps@8", "dropout:paro@14"]
+    )
+    log = (Path(r["out"]) / "rovd.log").read_text()
+    assert "x1 disabled: sharps stale" in log
+    assert "x2 disabled: sharps stale" in log
+    assert "fault: all position sensors stale" in log
+    run = read_csv(Path(r["out"]) / "run.csv")
+    truth = read_csv(Path(r["out"]) / "truth.csv")
+    currents = np.array([run[f"i{j}"] for j in range(5)])
+    i_dis = np.flatnonzero(run["x1_en"] == 0)
+    i_dis = i_dis[i_dis > np.flatnonzero(run["x1_en"] > 0)[0]]  # disabled after being enabled
+    assert i_dis.size and np.all(run["x1_tau"][i_dis] == 0.0)
+    assert np.any(run["x3_en"][i_dis] > 0)  # heave still held while sway/surge are off
+    fault = np.flatnonzero(run["mode"] == "fault")
+    assert fault.size > 100  # the daemon kept running, in fault, for the rest of the run
+    assert np.all(currents[:, fault] == 0.0)
+    # What the amplifiers applied: zero from shortly after the fault on (one CAN round trip).
+    t_fault = run["t"][fault[0]]
+    after = truth["t_mono"] > t_fault + 0.1
+    applied = np.array([truth[f"i{j}"] for j in range(5)])
+    assert after.any() and np.all(applied[:, after] == 0.0)
+    assert r["rovd_rc"] == 0
