@@ -27,7 +27,7 @@ from rovd.model import PlantParams
 from .amplifier import AmplifierEmulator
 from .config import HilConfig
 from .plant import Plant, ThrustLag
-from .sensors import Truth, make_emulators
+from .sensors import PtyPort, Truth, make_emulators
 
 
 def _toml_value(v: object) -> str:
@@ -45,6 +45,7 @@ class Bench:
         self.plant = Plant(PlantParams.from_rows(rows), eta0=cfg.plant.x0)
         self.lag = ThrustLag(self.allocator.n, cfg.actuators.lag_s)
         self.emulators = make_emulators(cfg)
+        self.ports = {name: PtyPort() for name in self.emulators}
         self.nodes = self.allocator.node_ids
         self.amps = AmplifierEmulator(
             self.nodes,
@@ -61,8 +62,8 @@ class Bench:
     def overlay_toml(self) -> str:
         """A config overlay that points the daemon at this bench's ports and bus."""
         lines = ["# written by rov-hil: the bench's ports and CAN bus"]
-        for name, emu in self.emulators.items():
-            lines += [f"[sensors.{name}]", f"port = {_toml_value(emu.port.name)}", ""]
+        for name, port in self.ports.items():
+            lines += [f"[sensors.{name}]", f"port = {_toml_value(port.name)}", ""]
         lines += [
             "[thrusters.can]",
             f"interface = {_toml_value(self.cfg.can.interface)}",
@@ -83,14 +84,15 @@ class Bench:
         loop = asyncio.get_running_loop()
         self.amps.start()
         try:
-            for emu in self.emulators.values():
-                loop.add_reader(emu.port.master, emu.service)
+            for name, emu in self.emulators.items():
+                port = self.ports[name]
+                loop.add_reader(port.master, lambda p=port, e=emu: p.write(e.service(p.read())))
             if overlay_out is not None:
                 overlay_out.write_text(self.overlay_toml())
             print(
                 json.dumps(
                     {
-                        "ports": {k: e.port.name for k, e in self.emulators.items()},
+                        "ports": {k: p.name for k, p in self.ports.items()},
                         "can": self.cfg.can.model_dump(),
                     }
                 ),
@@ -98,11 +100,11 @@ class Bench:
             )
             await self._loop(duration)
         finally:
-            for emu in self.emulators.values():
-                loop.remove_reader(emu.port.master)
+            for port in self.ports.values():
+                loop.remove_reader(port.master)
             self.amps.stop()
-            for emu in self.emulators.values():
-                emu.port.close()
+            for port in self.ports.values():
+                port.close()
 
     async def _loop(self, duration: float | None) -> None:
         period = 1.0 / self.cfg.rate_hz
@@ -140,8 +142,8 @@ class Bench:
                 self.ticks += 1
                 self.missed += tick.missed
                 truth = Truth(t, self.plant.eta, self.plant.nu)
-                for emu in self.emulators.values():
-                    emu.poll(truth)
+                for name, emu in self.emulators.items():
+                    self.ports[name].write(emu.poll(truth))
                 if writer is not None and self.ticks % 4 == 0:
                     writer.writerow(
                         [

@@ -67,7 +67,11 @@ class Truth:
 
 
 class Emulator:
-    """Base: emits every ``1/rate_hz`` seconds of bench time; faults by kind from the config."""
+    """Base: emits every ``1/rate_hz`` seconds of bench time; faults by kind from the config.
+
+    ``poll`` returns the bytes due (the real-time bench writes them to a pty, the lock-step run
+    feeds them straight into the daemon's driver); ``service`` answers what the host wrote.
+    """
 
     name = ""
 
@@ -76,7 +80,6 @@ class Emulator:
         self.next_t = 0.0
         self.faults = [f for f in faults if f.sensor == self.name]
         self.rng = rng
-        self.port = PtyPort()
         self._frozen: Truth | None = None
         self._next_garbage = 0.0
         self.frames = 0
@@ -87,30 +90,31 @@ class Emulator:
     def encode(self, truth: Truth) -> bytes:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def poll(self, truth: Truth) -> None:
-        """Emit what is due at ``truth.t`` (call on the bench's grid)."""
+    def poll(self, truth: Truth) -> bytes:
+        """The bytes due at ``truth.t`` (call on the bench's grid), faults applied."""
         t = truth.t
+        out = b""
         g = self._active("garbage", t)
         if g is not None and t >= self._next_garbage:
-            self.port.write(bytes(self.rng.integers(0, 256, int(self.rng.integers(1, 40)))))
+            out += bytes(self.rng.integers(0, 256, int(self.rng.integers(1, 40))))
             self._next_garbage = t + 1.0 / g.rate_hz
         if t + 1e-9 < self.next_t:
-            return
+            return out
         self.next_t += self.period
         if self._active("dropout", t) is not None:
-            return
+            return out
         if self._active("frozen", t) is not None:
             if self._frozen is None:
                 self._frozen = truth
             truth = Truth(t, self._frozen.eta, self._frozen.nu)
         else:
             self._frozen = None
-        self.port.write(self.encode(truth))
         self.frames += 1
+        return out + self.encode(truth)
 
-    def service(self) -> None:
-        """Answer what the daemon wrote (only the depth sensor talks back)."""
-        self.port.read()
+    def service(self, data: bytes) -> bytes:
+        """The reply to what the daemon wrote (only the depth sensor talks back)."""
+        return b""
 
 
 class SharpsEmulator(Emulator):
@@ -149,10 +153,8 @@ class ParoEmulatorPort(Emulator):
         self._depth = float(truth.eta[2])
         return self.device.sample()
 
-    def service(self) -> None:
-        data = self.port.read()
-        if data:
-            self.port.write(self.device.handle(data))
+    def service(self, data: bytes) -> bytes:
+        return self.device.handle(data) if data else b""
 
 
 class Ln200EmulatorPort(Emulator):

@@ -168,10 +168,14 @@ class LockstepClock:
     def now(self) -> float:
         return self.start + max(self._index, 0) * self.period
 
-    async def next_tick(self) -> Tick:
+    def advance(self) -> Tick:
+        """The next tick, at once (the driver's synchronous form of ``next_tick``)."""
         self._index += 1
         t = self.start + self._index * self.period
         return Tick(self._index, t, t, 0)
+
+    async def next_tick(self) -> Tick:
+        return self.advance()
 
     def close(self) -> None:
         pass

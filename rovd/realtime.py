@@ -10,6 +10,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import time
 
 from .config import RealtimeConfig
 
@@ -60,8 +61,6 @@ class GcWatch:
         gc.callbacks.append(self._cb)
 
     def _cb(self, phase: str, info: dict) -> None:
-        import time
-
         if phase == "start":
             self._t0 = time.perf_counter()
         else:

@@ -111,10 +111,11 @@ class ThrustersConfig(StrictModel):
     saturation: ``scale`` shrinks the whole wrench uniformly so its direction is kept;
     ``priority`` serves the DOFs in the order of ``priority`` (first = most important), each DOF
     scaled only as much as the thrust left over demands. weights: per-thruster weights of the
-    weighted pseudo-inverse (larger = used less), default all 1. backend: ``cia402`` or ``vesc``.
+    weighted pseudo-inverse (larger = used less), default all 1. backend: ``cia402`` or ``vesc``
+    (``loopback``: no bus, for lock-step runs).
     """
 
-    backend: Literal["cia402", "vesc"] = "cia402"
+    backend: Literal["cia402", "vesc", "loopback"] = "cia402"
     saturation: Literal["scale", "priority"] = "scale"
     priority: list[DofName] = ["x3", "x4", "x1", "x2"]
     weights: list[Positive] | None = None

@@ -1,0 +1,135 @@
+"""Lock-step experiments: the daemon's own tick against the bench's plant, faster than real time.
+
+The same ``Daemon.step`` as on the vehicle (estimator, ControlCore, allocation, backend), on a
+``LockstepClock`` that this runner advances: between two ticks the plant is integrated on the
+bench grid and every sensor emulator's bytes go straight into the daemon's driver ``feed`` with
+the simulated arrival time. Only the transports are left out: no ptys (bytes are handed over)
+and no CAN bus (the loopback backend holds the currents the plant then applies).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+
+import numpy as np
+
+from rovd import DOFS
+from rovd.clock import LockstepClock
+from rovd.config import RovdConfig, deep_merge, load_config
+from rovd.daemon import Daemon
+from rovd.model import PlantParams
+
+from .config import HilConfig, load_hil_config
+from .plant import Plant, ThrustLag
+from .sensors import Truth, make_emulators
+
+
+class LockstepRun:
+    """Daemon and bench in one process on simulated time (t = 0 at the first tick)."""
+
+    def __init__(self, vehicle: RovdConfig, bench: HilConfig, enable: list[str] | None = None):
+        over = {"thrusters": {"backend": "loopback"}, "daemon": {"log": {"path": None}}}
+        if enable is not None:
+            over["daemon"]["enable_on_start"] = enable
+        vehicle = RovdConfig.model_validate(deep_merge(vehicle.model_dump(), over))
+        self.clock = LockstepClock(1.0 / vehicle.control.rate_hz)
+        self.daemon = Daemon(vehicle, clock=self.clock)
+        asyncio.run(self.daemon.backend.start())
+        self.backend = self.daemon.backend
+        rows = [bench.plant.model.get(d, vehicle.vehicle.model[d]).psi for d in DOFS]  # type: ignore[call-overload]
+        self.plant = Plant(PlantParams.from_rows(rows), eta0=bench.plant.x0)
+        self.lag = ThrustLag(self.daemon.allocator.n, bench.actuators.lag_s)
+        self.emulators = make_emulators(bench)
+        self.emulators["paro"].device.streaming = True  # no serial start-up exchange here
+        self.substeps = max(1, round(bench.rate_hz / vehicle.control.rate_hz))
+
+    def run(self, duration: float) -> dict[str, np.ndarray]:
+        """Step for ``duration`` simulated seconds; returns per-tick arrays (t, x_d, v_d, truth
+        eta and world velocity, mode code, tracking flags, currents)."""
+        d = self.daemon
+        period = self.clock.period
+        h = period / self.substeps
+        n = round(duration / period)
+        rec = {k: np.zeros((n, 4)) for k in ("x_d", "v_d", "eta", "vel", "tracking", "tau")}
+        rec["t"] = np.zeros(n)
+        rec["active"] = np.zeros(n, dtype=bool)
+        b = d.allocator.b
+        t_bench = 0.0
+        for k in range(n):
+            tick = self.clock.advance()
+            res = d.step(tick)
+            currents = np.asarray(self.backend.currents)
+            rec["t"][k] = tick.now
+            rec["x_d"][k], rec["v_d"][k] = res.x_d, res.v_d
+            rec["eta"][k], rec["vel"][k] = self.plant.eta, self.plant.world_velocity
+            rec["tracking"][k] = res.tracking
+            rec["tau"][k] = res.tau
+            rec["active"][k] = res.mode.value == "active"
+            for _ in range(self.substeps):
+                tau = b @ self.lag.step(d.allocator.forces_for(currents), h)
+                self.plant.step(tau, h)
+                t_bench += h
+                truth = Truth(t_bench, self.plant.eta, self.plant.nu)
+                for name, emu in self.emulators.items():
+                    data = emu.poll(truth)
+                    if data and name in d.drivers:
+                        d.drivers[name].feed(data, t_bench)
+        return rec
+
+
+def norms(rec: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """The paper's X_err, V_err per DOF over the ticks where it tracks (vs the plant's truth)."""
+    out = {}
+    for i, dof in enumerate(DOFS):
+        on = (rec["tracking"][:, i] > 0) & rec["active"]
+        if on.any():
+            dx = rec["x_d"][on, i] - rec["eta"][on, i]
+            if dof == "x4":
+                dx = (dx + np.pi) % (2 * np.pi) - np.pi
+            out[dof] = {
+                "x_err": float(np.mean(np.abs(dx))),
+                "v_err": float(np.mean(np.abs(rec["v_d"][on, i] - rec["vel"][on, i]))),
+                "seconds": float(on.sum() * (rec["t"][1] - rec["t"][0])),
+            }
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m hil.lockstep", description=__doc__.splitlines()[0])
+    p.add_argument("--config", default="config/hil.toml")
+    p.add_argument("--controller", default="NL")
+    p.add_argument("--traj", default="x1", help="DOFs on their sinusoid; the others hold")
+    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
+    args = p.parse_args(argv)
+    bench, vehicle_path = load_hil_config(args.config)
+    traj = args.traj.split(",")
+    over = {
+        "control": {"dof": {d: {"controller": args.controller} for d in DOFS}},
+        "trajectory": {d: {"kind": "hold"} for d in DOFS if d not in traj},
+    }
+    vehicle = RovdConfig.model_validate(deep_merge(load_config(vehicle_path).model_dump(), over))
+    run = LockstepRun(vehicle, bench, enable=list(DOFS))
+    t0 = time.perf_counter()
+    rec = run.run(args.duration)
+    wall = time.perf_counter() - t0
+    print(
+        json.dumps(
+            {
+                "controller": args.controller,
+                "simulated_s": args.duration,
+                "wall_s": wall,
+                "x_real_time": args.duration / wall,
+                "norms": norms(rec),
+            },
+            indent=2,
+        )
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
