@@ -16,7 +16,8 @@ Failsafes, checked every tick in this order:
 2. every position sensor (``daemon.position_sensors``) stale -> fault;
 3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
    disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on;
-4. a non-finite force or current anywhere -> fault; NaN never reaches an amplifier.
+4. a non-finite state, reference, force or current in an enabled DOF -> fault; NaN never
+   reaches an amplifier.
 
 Adaptation is frozen in a DOF that is disabled, invalid or was saturated on the previous tick.
 """
@@ -236,6 +237,10 @@ class ControlCore:
         tau = np.where(self.enabled, out.tau, 0.0)
         currents = self.zero_currents
         saturated = np.zeros(4, dtype=bool)
+        bad = self.enabled & ~out.valid
+        if self.mode is Mode.ACTIVE and bad.any():
+            names = ", ".join(DOFS[i] for i in np.flatnonzero(bad))
+            self.fault(f"non-finite state or reference in {names}")
         if self.mode is Mode.ACTIVE:
             if not np.all(np.isfinite(tau)):
                 self.fault("non-finite force: " + np.array2string(tau))

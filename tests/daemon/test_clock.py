@@ -1,0 +1,55 @@
+"""Clocks: the timerfd grid is absolute (no drift), late ticks are skipped and counted."""
+
+import asyncio
+import time
+
+import pytest
+
+from rovd.clock import LockstepClock, SleepClock, TimerfdClock
+
+
+def test_timerfd_ticks_lie_on_the_absolute_grid_and_never_early():
+    async def main():
+        clock = TimerfdClock(0.002)
+        ticks = [await clock.next_tick() for _ in range(50)]
+        clock.close()
+        return clock, ticks
+
+    clock, ticks = asyncio.run(main())
+    for tk in ticks:
+        assert tk.deadline == pytest.approx(clock.start + tk.index * 0.002, abs=1e-9)
+        assert tk.now >= tk.deadline  # the kernel never wakes us before the deadline
+    assert ticks[-1].index == 49 + sum(t.missed for t in ticks)
+
+
+def test_timerfd_skips_ticks_it_slept_through_and_reports_them():
+    async def main():
+        clock = TimerfdClock(0.002)
+        first = await clock.next_tick()
+        time.sleep(0.0105)  # block the loop for five periods and a bit
+        late = await clock.next_tick()
+        clock.close()
+        return first, late
+
+    first, late = asyncio.run(main())
+    assert late.missed >= 4
+    assert late.index == first.index + late.missed + 1
+    assert late.deadline > first.deadline + 0.009  # the grid point just passed, not a replay
+
+
+def test_sleep_clock_is_the_drifting_baseline():
+    async def main():
+        clock = SleepClock(0.002)
+        ticks = [await clock.next_tick() for _ in range(30)]
+        return ticks
+
+    ticks = asyncio.run(main())
+    # Relative sleeps add their overshoot every period: lateness grows along the run.
+    assert ticks[-1].lateness > ticks[1].lateness
+
+
+def test_lockstep_clock_advances_simulated_time_only():
+    c = LockstepClock(0.01)
+    ticks = [c.advance() for _ in range(3)]
+    assert [t.now for t in ticks] == pytest.approx([0.0, 0.01, 0.02])
+    assert all(t.lateness == 0 and t.missed == 0 for t in ticks)

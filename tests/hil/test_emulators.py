@@ -1,0 +1,136 @@
+"""Sensor emulators speak what the daemon's drivers read, with Table V noise and the faults."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drivers import sensor_driver_class
+from hil.cli import parse_fault
+from hil.config import HilConfig
+from hil.sensors import PtyPort, Truth, make_emulators
+from rovd.config import load_config
+
+
+def run(cfg: HilConfig, seconds: float, eta=(1.0, -2.0, 3.0, 0.4)):
+    emus = make_emulators(cfg)
+    emus["paro"].device.streaming = True
+    vcfg = load_config("config/jhurov.toml")
+    drivers = {}
+    for n in emus:
+        s = vcfg.sensors.get(n)
+        kw = s.driver_kwargs()
+        if n == "ln200":
+            kw["initial_heading"] = 0.0
+        drivers[n] = sensor_driver_class(n)(s.port, **kw)
+    got = {n: [] for n in emus}
+    raw = {n: b"" for n in emus}
+    for k in range(round(seconds * cfg.rate_hz)):
+        t = k / cfg.rate_hz
+        truth = Truth(t, np.array(eta), np.zeros(4))
+        for n, e in emus.items():
+            data = e.poll(truth)
+            raw[n] += data
+            got[n] += drivers[n].feed(data, t)
+    return got, drivers, raw
+
+
+@pytest.fixture
+def cfg():
+    return HilConfig(
+        plant={"x0": (1.0, -2.0, 3.0, 0.4)},
+        sensors={"paro": {"water_density": 998.0}, "ln200": {"drift_deg_per_min": 0.0}},
+    )
+
+
+def test_rates_and_values_round_trip_through_the_drivers(cfg):
+    got, drivers, _ = run(cfg, 5.0)
+    assert len(got["sharps"]) == pytest.approx(50, abs=1)  # 10 Hz
+    assert len(got["paro"]) == pytest.approx(40, abs=1)  # 8 Hz
+    assert len(got["kvh"]) >= 95 and len(got["ln200"]) == pytest.approx(100, abs=1)  # 20 Hz
+    xs = np.array([[m.values["x"], m.values["y"], m.values["z"]] for m in got["sharps"]])
+    np.testing.assert_allclose(xs.mean(axis=0), [1.0, -2.0, 3.0], atol=0.003)
+    assert 0.003 < xs[:, 0].std() < 0.008  # 5 mm (Table V)
+    depth = np.array([m.values["depth"] for m in got["paro"]])
+    assert depth.mean() == pytest.approx(3.0, abs=0.005)  # 10 ppm of 700 m = 7 mm noise
+    ln = np.array([m.values["heading"] for m in got["ln200"]])
+    # The gyro reports heading changes from its start (the gyro reset anchors it to the KVH):
+    # the vehicle holds 0.4 rad, so the integrated heading stays at its initial 0.
+    assert np.abs(ln).max() < math.radians(0.05)  # 0.01 deg noise
+    kvh = np.array([m.values["heading"] for m in got["kvh"]])
+    assert kvh.mean() == pytest.approx(0.4, abs=math.radians(0.5))  # 1 deg noise
+    assert all(
+        d.health.rejected == {} or sum(d.health.rejected.values()) == 0 for d in drivers.values()
+    )
+
+
+def test_gyro_drift_accumulates_at_the_configured_rate():
+    cfg = HilConfig(
+        plant={"x0": (0, 0, 2.0, 0.0)},
+        sensors={"ln200": {"drift_deg_per_min": 6.0, "sigma_deg": 0.0}},
+    )
+    got, _, _ = run(cfg, 10.0, eta=(0, 0, 2.0, 0.0))
+    assert got["ln200"][-1].values["heading"] == pytest.approx(math.radians(1.0), rel=0.02)
+
+
+def test_dropout_and_frozen_faults(cfg):
+    cfg = cfg.model_copy(
+        update={
+            "faults": [
+                HilConfig.model_validate({"faults": [parse_fault("dropout:sharps@1+2")]}).faults[0],
+                HilConfig.model_validate({"faults": [parse_fault("frozen:paro@0+10")]}).faults[0],
+            ]
+        }
+    )
+    got, _, _ = run(cfg, 5.0)
+    ts = np.array([m.t for m in got["sharps"]])
+    assert not np.any((ts > 1.05) & (ts < 2.95))  # silent for the dropout
+    assert len(got["sharps"]) == pytest.approx(30, abs=2)
+
+
+def test_garbage_is_rejected_and_valid_frames_still_come_through(cfg):
+    f = HilConfig.model_validate({"faults": [parse_fault("garbage:sharps@0")]}).faults[0]
+    got, drivers, raw = run(cfg.model_copy(update={"faults": [f]}), 5.0)
+    assert len(got["sharps"]) >= 40  # most fixes recovered between the garbage
+    assert drivers["sharps"].health.accepted == len(got["sharps"])
+    assert len(raw["sharps"]) > 50 * 70  # garbage was really in the stream
+
+
+def test_outliers_are_injected(cfg):
+    f = parse_fault("outlier:sharps@0")
+    f["probability"] = 0.5
+    fault = HilConfig.model_validate({"faults": [f]}).faults[0]
+    got, _, _ = run(cfg.model_copy(update={"faults": [fault]}), 5.0)
+    xs = np.array([m.values["x"] for m in got["sharps"]])
+    assert np.sum(np.abs(xs - 1.0) > 0.3) >= 10
+
+
+@pytest.mark.parametrize("bad", ["dropout", "dropout:sharps", "melt:sharps@3", "dropout:x@a"])
+def test_bad_fault_specs_are_refused(bad):
+    with pytest.raises(ValueError, match="KIND:TARGET@START"):
+        parse_fault(bad)
+
+
+def test_amplifier_loss_spec():
+    assert parse_fault("amplifier_loss:3@20+5") == {
+        "kind": "amplifier_loss",
+        "start_s": 20.0,
+        "duration_s": 5.0,
+        "node": 3,
+    }
+
+
+def test_pty_port_carries_bytes_and_counts_overflow():
+    import os
+
+    p = PtyPort()
+    fd = os.open(p.name, os.O_RDWR | os.O_NOCTTY)
+    try:
+        p.write(b"$abc\r\n")
+        assert os.read(fd, 100) == b"$abc\r\n"
+        for _ in range(2000):  # nobody reads: the line buffer fills, bytes are dropped
+            p.write(b"x" * 100)
+        assert p.dropped > 0
+    finally:
+        os.close(fd)
+        p.close()
