@@ -54,6 +54,33 @@ def _hold_overlay(trial: Trial) -> str:
     return "\n".join(lines)
 
 
+def proc_alive(proc: subprocess.Popen) -> bool:
+    """True while ``proc`` runs; unlike ``poll`` it does not reap, so its CPU use stays readable."""
+    if proc.returncode is not None:
+        return False
+    try:
+        os.kill(proc.pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{proc.pid}/stat") as f:
+        return f.read().split(") ", 1)[1][0] != "Z"
+
+
+def _wait_cpu(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:
+    """Wait for ``proc`` (killing it after ``timeout`` s); exit code and CPU seconds used."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if proc.returncode is not None:  # already reaped by poll(): its usage is gone
+            return proc.returncode, float("nan")
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, usage.ru_utime + usage.ru_stime
+        if time.monotonic() > deadline:
+            proc.kill()
+        time.sleep(0.05)
+
+
 def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     """Run bench + daemon for one trial; returns norms, exit codes and file paths.
 
@@ -87,7 +114,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         try:
             deadline = time.monotonic() + 20
             while not overlay.exists():
-                if bench.poll() is not None or time.monotonic() > deadline:
+                if not proc_alive(bench) or time.monotonic() > deadline:
                     raise RuntimeError(f"bench did not start: see {out / 'hil.log'}")
                 time.sleep(0.05)
             rovd_cmd = [
@@ -111,25 +138,24 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
                 trial.controller,
                 *trial.extra_rovd,
             ]
+            t_start = time.monotonic()
             with open(out / "rovd.log", "w") as rlog:
-                rc = subprocess.run(
-                    rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT, timeout=run_for + 60
-                ).returncode
+                daemon = subprocess.Popen(rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT)
+                rc, rovd_cpu = _wait_cpu(daemon, run_for + 60)
+            wall = time.monotonic() - t_start
             time.sleep(0.3)  # let the bench log the amplifiers' state after the daemon left
         finally:
-            if bench.poll() is None:
+            if proc_alive(bench):
                 bench.send_signal(signal.SIGTERM)
-            try:
-                bench_rc = bench.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                bench.kill()
-                bench_rc = -9
+            bench_rc, bench_cpu = _wait_cpu(bench, 10)
     if not (out / "run.csv").exists():
         tail = (out / "rovd.log").read_text().splitlines()[-5:]
         raise RuntimeError(f"rovd exited {rc} without a run log:\n" + "\n".join(tail))
     run = read_csv(out / "run.csv")
     truth = read_csv(out / "truth.csv")
     return {
+        "cpu_s": {"rovd": rovd_cpu, "bench": bench_cpu},
+        "wall_s": wall,
         "controller": trial.controller,
         "rovd_rc": rc,
         "bench_rc": bench_rc,

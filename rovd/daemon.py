@@ -53,7 +53,11 @@ class Daemon:
             s = cfg.sensors.get(name)
             if s.enabled:
                 self.drivers[name] = sensor_driver_class(name)(s.port, **s.driver_kwargs())
-        self.backend = make_backend(cfg.thrusters)
+        # Amplifier status at 20 Hz, not every tick: each received frame costs the CAN
+        # notifier thread ~100 µs of GIL time that the loop then waits for; faults still
+        # arrive at once by EMCY and loss by the heartbeat deadline.
+        kw = {"status_period": 0.05} if cfg.thrusters.backend == "cia402" else {}
+        self.backend = make_backend(cfg.thrusters, **kw)
         self.clock = clock
         self.runlog: RunLog | None = None
         self.realtime: dict[str, str] = {}
@@ -67,6 +71,7 @@ class Daemon:
         self._enable_pending = list(cfg.daemon.enable_on_start)
         self.last: TickResult | None = None
         self.gc = GcWatch()
+        self._seen: dict[str, float] = {}
         self.worst_tick: tuple[float, float, int] = (0.0, 0.0, 0)  # lateness, compute, tick
 
     # ---- lifecycle ----------------------------------------------------------------------
@@ -207,9 +212,12 @@ class Daemon:
             self._try_enable(state, now)
         lateness = tick.lateness + tick.missed * self.period
         res = self.core.step(now, dt, state, stale, self.backend.lost(now), lateness)
+        t_send = time.perf_counter()
         self.backend.send(res.currents)
         t_sent = time.monotonic()
-        compute = time.perf_counter() - t_wake
+        t_done = time.perf_counter()
+        compute = t_done - t_wake
+        send = t_done - t_send
         self.ticks += 1
         if lateness > self.worst_tick[0]:
             self.worst_tick = (lateness, compute, self.ticks)
@@ -219,19 +227,28 @@ class Daemon:
         for event in self.core.events:
             (log.warning if res.mode is not Mode.ACTIVE else log.info)("%s", event)
         self.core.events.clear()
-        newest = max((m.t for m in latest.values() if m is not None), default=math.nan)
+        # Sample age: how old the samples that arrived since the last tick are when their
+        # effect leaves on CAN (the oldest of them; NaN when none arrived).
+        fresh = [m.t for n, m in latest.items() if m is not None and m.t > self._seen.get(n, -1)]
+        for n, m in latest.items():
+            if m is not None:
+                self._seen[n] = m.t
+        age_ms = (t_sent - min(fresh)) * 1e3 if fresh else math.nan
         if self.runlog is not None and self.ticks % self.cfg.daemon.log.decimation == 0:
-            self._log_row(res, state, tick, compute, (t_sent - newest) * 1e3)
+            self._log_row(res, state, tick, compute, send, age_ms)
         self.last = res
         return res
 
-    def _log_row(self, res: TickResult, state: Any, tick: Tick, compute: float, age_ms: float):
+    def _log_row(
+        self, res: TickResult, state: Any, tick: Tick, compute: float, send: float, age_ms: float
+    ) -> None:
         out = res.control
         row: list[object] = [
             f"{res.t:.6f}",
             res.mode.value,
             f"{tick.lateness * 1e6:.1f}",
             f"{compute * 1e6:.1f}",
+            f"{send * 1e6:.1f}",
             f"{age_ms:.3f}",
             tick.missed,
         ]

@@ -100,6 +100,7 @@ class ControlCore:
         self.reason = "not enabled"
         self.saturated = np.zeros(4, dtype=bool)
         self.zero_currents = np.zeros(allocator.n)
+        self._zeros4 = np.zeros(4)
         self.events: list[str] = []  # one line per failsafe or mode change, for the log
 
     def _make_controller(self) -> TrackingController:
@@ -214,18 +215,21 @@ class ControlCore:
                 self.disable([dof], f"{dof} disabled: {', '.join(why)} stale")
                 self.events.append(f"{dof} disabled: {', '.join(why)} stale")
 
-        x = np.asarray(state.x, dtype=float)
-        x_d = x.copy()
-        v_d = np.zeros(4)
-        a_d = np.zeros(4)
-        tracking = np.zeros(4, dtype=bool)
-        for i in np.flatnonzero(self.enabled):
-            ref = self.refs[i]
-            r = ref.sample(now)  # type: ignore[union-attr]
-            x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
-            tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
-        dx = x_d - x
-        dx[3] = float(wrap(dx[3]))
+        # Per-DOF bookkeeping in plain floats: four numbers do not pay numpy's call overhead.
+        x = [float(e) for e in state.x]
+        x_d = list(x)
+        v_d = [0.0] * 4
+        a_d = [0.0] * 4
+        tracking = [False] * 4
+        enabled = self.enabled.tolist()
+        for i in range(4):
+            if enabled[i]:
+                ref = self.refs[i]
+                r = ref.sample(now)  # type: ignore[union-attr]
+                x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
+                tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
+        dx = [x_d[i] - x[i] for i in range(4)]
+        dx[3] = (dx[3] + math.pi) % (2 * math.pi) - math.pi
         # World -> body (Table I): x1/x2 errors and reference rates rotate with the heading.
         c, s = math.cos(x[3]), math.sin(x[3])
         dxb = np.array([c * dx[0] + s * dx[1], -s * dx[0] + c * dx[1], dx[2], dx[3]])
@@ -233,7 +237,7 @@ class ControlCore:
         adb = np.array([c * a_d[0] + s * a_d[1], -s * a_d[0] + c * a_d[1], a_d[2], a_d[3]])
         v = np.asarray(state.v, dtype=float)
         freeze = ~self.enabled | self.saturated | ~np.asarray(state.valid, dtype=bool)
-        out = self.controller.step(dxb, vdb, adb, np.zeros(4), v, dt, freeze)
+        out = self.controller.step(dxb, vdb, adb, self._zeros4, v, dt, freeze)
         tau = np.where(self.enabled, out.tau, 0.0)
         currents = self.zero_currents
         saturated = np.zeros(4, dtype=bool)
@@ -262,11 +266,11 @@ class ControlCore:
             self.enabled.copy(),
             currents,
             tau,
-            x_d,
-            v_d,
+            np.array(x_d),
+            np.array(v_d),
             dxb,
             out,
             saturated,
             self.controller.psi.copy(),
-            tracking,
+            np.array(tracking),
         )

@@ -10,6 +10,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import sys
 import time
 
 from .config import RealtimeConfig
@@ -20,6 +21,8 @@ MCL_CURRENT, MCL_FUTURE = 1, 2
 def apply_realtime(cfg: RealtimeConfig) -> dict[str, str]:
     """Apply the scheduling and memory options (not gc.freeze: that comes after start-up)."""
     report: dict[str, str] = {}
+    sys.setswitchinterval(cfg.gil_switch_interval_s)
+    report["gil_switch_interval"] = f"ok {cfg.gil_switch_interval_s * 1e3:g} ms"
     if cfg.cpu_affinity is not None:
         try:
             os.sched_setaffinity(0, cfg.cpu_affinity)

@@ -35,7 +35,7 @@ PER_DOF = (
 
 
 def columns(n_thrusters: int) -> list[str]:
-    cols = ["t", "mode", "lateness_us", "compute_us", "sample_age_ms", "missed"]
+    cols = ["t", "mode", "lateness_us", "compute_us", "send_us", "sample_age_ms", "missed"]
     cols += [f"{d}_{c}" for d in DOFS for c in PER_DOF]
     cols += [f"i{j}" for j in range(n_thrusters)]
     return cols

@@ -48,8 +48,20 @@ class Sinusoid:
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
         object.__setattr__(self, "_aw", -self.amplitude * self.omega)
         object.__setattr__(self, "_aw2", -self.amplitude * self.omega**2)
+        scalar = all(
+            np.ndim(getattr(self, n)) == 0 for n in ("amplitude", "omega", "offset", "phase")
+        )
+        object.__setattr__(self, "_scalar", scalar)
 
     def sample(self, t: float) -> Ref:
+        if self._scalar:  # one DOF in the daemon's loop: math is ~10x cheaper than numpy here
+            th = float(self.omega) * (t - self.t0) + float(self.phase)
+            c = math.cos(th)
+            return Ref(
+                float(self.offset) + float(self.amplitude) * c,  # type: ignore[arg-type]
+                float(self._aw) * math.sin(th),
+                float(self._aw2) * c,
+            )
         th = self.omega * (t - self.t0) + self.phase
         c = np.cos(th)
         return Ref(self.offset + self.amplitude * c, self._aw * np.sin(th), self._aw2 * c)

@@ -15,13 +15,16 @@ class RealtimeConfig(StrictModel):
 
     sched_fifo_priority: SCHED_FIFO priority 1-99 (none = normal scheduling); mlockall: lock
     current and future pages; gc_freeze: ``gc.freeze()`` after start-up so the start-up heap is
-    never scanned again; cpu_affinity: CPUs the daemon may run on (none = all).
+    never scanned again; cpu_affinity: CPUs the daemon may run on (none = all);
+    gil_switch_interval_s [s]: how long another thread (the CAN notifier) may hold the GIL
+    before the loop's thread gets it (Python's default is 5 ms, a whole 200 Hz period).
     """
 
     sched_fifo_priority: Annotated[int, Field(ge=1, le=99)] | None = None
     mlockall: bool = False
     gc_freeze: bool = True
     cpu_affinity: list[Annotated[int, Field(ge=0)]] | None = None
+    gil_switch_interval_s: Annotated[Positive, Field(le=0.1)] = 0.0005
 
 
 class RunLogConfig(StrictModel):
