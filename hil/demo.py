@@ -63,6 +63,12 @@ def table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _can_interface(hil_config: str) -> str:
+    from .config import load_hil_config
+
+    return load_hil_config(hil_config)[0].can.interface
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m hil.demo", description=__doc__.splitlines()[0])
     p.add_argument(
@@ -70,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--duration", type=float, default=60.0, help="seconds of trajectory per run")
     p.add_argument("--out", type=Path, default=Path("out/demo"))
+    p.add_argument("--hil-config", default="config/hil.toml", help="the bench's config")
     args = p.parse_args(argv)
     names = list(LAW_NAMES) if args.controllers == "all" else args.controllers.split(",")
     try:
@@ -77,7 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"demo: {e}", file=sys.stderr)
         return 2
-    code = netns.reexec_inside("hil.demo", sys.argv[1:] if argv is None else argv)
+    code = netns.reexec_inside(
+        "hil.demo", sys.argv[1:] if argv is None else argv, _can_interface(args.hil_config)
+    )
     if code is not None:
         return code
     args.out.mkdir(parents=True, exist_ok=True)
@@ -88,7 +97,10 @@ def main(argv: list[str] | None = None) -> int:
             " on x1-x4 ...",
             flush=True,
         )
-        r = run_trial(Trial(law.name, list(DOFS), args.duration, args.out / law.name))
+        trial = Trial(
+            law.name, list(DOFS), args.duration, args.out / law.name, hil_config=args.hil_config
+        )
+        r = run_trial(trial)
         r["controller"] = law.label
         if r["rovd_rc"] != 0:
             print(f"demo: rovd exited {r['rovd_rc']}: see {r['out']}/rovd.log", file=sys.stderr)

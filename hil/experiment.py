@@ -165,6 +165,12 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     }
 
 
+def _can_interface(hil_config: str) -> str:
+    from .config import load_hil_config
+
+    return load_hil_config(hil_config)[0].can.interface
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m hil.experiment --controller NL --traj x1 --duration 30 --out DIR``."""
     import argparse
@@ -174,13 +180,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--traj", default="x1")
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--out", type=Path, default=Path("out/experiment"))
+    p.add_argument("--hil-config", default="config/hil.toml", help="the bench's config")
     p.add_argument("--fault", action="append", default=[])
     args = p.parse_args(argv)
-    code = netns.reexec_inside("hil.experiment", sys.argv[1:] if argv is None else argv)
+    code = netns.reexec_inside(
+        "hil.experiment", sys.argv[1:] if argv is None else argv, _can_interface(args.hil_config)
+    )
     if code is not None:
         return code
     res = run_trial(
-        Trial(args.controller, args.traj.split(","), args.duration, args.out, args.fault)
+        Trial(
+            args.controller,
+            args.traj.split(","),
+            args.duration,
+            args.out,
+            args.fault,
+            hil_config=args.hil_config,
+        )
     )
     (args.out / "result.json").write_text(json.dumps(res, indent=2) + "\n")
     print(json.dumps(res, indent=2))

@@ -16,7 +16,11 @@ SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.
 def available() -> tuple[bool, str]:
     """Whether a private namespace can be made here, and why not."""
     if os.geteuid() != 0:
-        return False, "needs root for `unshare -n` (or use socketcan on vcan0, see README)"
+        return False, (
+            "CAN over udp_multicast runs only in a private network namespace, which needs root "
+            "(`sudo make demo`); or set up vcan0 (README, systemd/) and set [can] interface = "
+            '"socketcan", channel = "vcan0" in config/hil.toml'
+        )
     for tool in ("unshare", "ip"):
         if shutil.which(tool) is None:
             return False, f"`{tool}` not found (util-linux, iproute2)"
@@ -35,16 +39,17 @@ def in_private_namespace() -> bool:
     return all(name == "lo" for _, name in socket.if_nameindex())
 
 
-def reexec_inside(module: str, argv: list[str]) -> int | None:
+def reexec_inside(module: str, argv: list[str], can_interface: str = "udp_multicast") -> int | None:
     """Run ``python -m module argv`` in a fresh private namespace unless already in one.
 
-    Returns the child's exit code, or None when the caller is already inside and should go on.
-    Prints why and returns 2 when no namespace can be made here.
+    Only udp_multicast needs the namespace; on ``socketcan`` (vcan0, can0) the caller goes on
+    where it is. Returns the child's exit code, or None when the caller should go on. Prints
+    why and returns 2 when no namespace can be made here.
     """
     import subprocess
     import sys
 
-    if in_private_namespace():
+    if can_interface != "udp_multicast" or in_private_namespace():
         return None
     ok, why = available()
     if not ok:
