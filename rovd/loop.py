@@ -15,7 +15,8 @@ Failsafes, checked every tick in this order:
 1. an amplifier lost, or a loop overrun past ``daemon.overrun_limit_s`` -> fault;
 2. every position sensor (``daemon.position_sensors``) stale -> fault;
 3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
-   disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on;
+   disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on; if
+   none is left, fault;
 4. a non-finite state, reference, force or current in an enabled DOF -> fault; NaN never
    reaches an amplifier.
 
@@ -209,11 +210,19 @@ class ControlCore:
         elif self.mode is Mode.ACTIVE and all(s in stale_sensors for s in d.position_sensors):
             self.fault("all position sensors stale: " + ", ".join(d.position_sensors))
         if self.mode is Mode.ACTIVE:
-            for i in np.flatnonzero(self.enabled & ~np.asarray(state.valid, dtype=bool)):
+            lost_state = np.flatnonzero(self.enabled & ~np.asarray(state.valid, dtype=bool))
+            whys = []
+            for i in lost_state:
                 dof = DOFS[i]
                 why = [s for s in d.depends_on.get(dof, []) if s in stale_sensors] or ["invalid"]
-                self.disable([dof], f"{dof} disabled: {', '.join(why)} stale")
+                whys.append(f"{dof}: {', '.join(why)} stale")
+                self.enabled[i] = False
+                self.refs[i] = None
                 self.events.append(f"{dof} disabled: {', '.join(why)} stale")
+            # The DOFs' states can go invalid a tick before the drivers call their sensors
+            # stale; when that empties the vehicle it is the same failure: fault, not just off.
+            if lost_state.size and not self.enabled.any():
+                self.fault("no DOF left with a valid state (" + "; ".join(whys) + ")")
 
         # Per-DOF bookkeeping in plain floats: four numbers do not pay numpy's call overhead.
         x = [float(e) for e in state.x]

@@ -127,3 +127,13 @@ def test_saturation_freezes_adaptation_next_tick(jhurov_path):
     psi_before = core.controller.psi[0].copy()
     core.step(0.02, 0.01, s)
     np.testing.assert_array_equal(core.controller.psi[0], psi_before)
+
+
+def test_losing_the_state_of_every_enabled_dof_is_a_fault(core):
+    s = FakeState()
+    core.enable(["x1", "x3"], s, now=0.0)
+    s.valid = np.array([False, True, False, True])
+    res = core.step(0.01, 0.01, s, stale_sensors=["sharps"])
+    assert res.mode is Mode.FAULT
+    assert "no DOF left with a valid state" in res.reason and "x1: sharps stale" in res.reason
+    assert np.all(res.currents == 0.0)

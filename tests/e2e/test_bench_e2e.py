@@ -70,9 +70,13 @@ def test_losing_sensors_disables_dofs_then_zeroes_every_amplifier(tmp_path):
         tmp_path / "cut", "NL", "x1", 8.0, faults=["dropout:sharps@8", "dropout:paro@14"]
     )
     log = (Path(r["out"]) / "rovd.log").read_text()
-    assert "x1 disabled: sharps stale" in log
-    assert "x2 disabled: sharps stale" in log
-    assert "fault: all position sensors stale" in log
+    log = "\n".join(ln for ln in log.splitlines() if "canopen" not in ln)
+    assert "x1 disabled: sharps stale" in log, log
+    assert "x2 disabled: sharps stale" in log, log
+    faults = [ln for ln in log.splitlines() if "fault:" in ln]
+    assert len(faults) == 1, log
+    # Whichever notices first (the drivers' staleness or the DOFs' invalid state), it says so.
+    assert ("all position sensors stale" in faults[0]) or ("no DOF left" in faults[0]), log
     run = read_csv(Path(r["out"]) / "run.csv")
     truth = read_csv(Path(r["out"]) / "truth.csv")
     currents = np.array([run[f"i{j}"] for j in range(5)])
