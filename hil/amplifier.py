@@ -331,8 +331,8 @@ class AmplifierEmulator:
 
     def _step(self, d: _Drive, now: float) -> None:
         n = d.node.id
-        if d.lost:
-            return
+        # A lost drive is cut off from the bus, not dead: its own timers still run (so its
+        # command timeout zeroes the current), only what it would transmit is suppressed.
         # Own command timeout (RPDO deadline, 0x1400 sub 5 [ms]).
         deadline = d.param(0x1400, 5) / 1000.0
         if d.state == _OE and deadline > 0 and now - d.last_rpdo > deadline and not d.timed_out:
@@ -354,6 +354,8 @@ class AmplifierEmulator:
                 elif reaction == 3:
                     self._set_state(d, "QUICK STOP ACTIVE")
                 d.applied = 0.0
+        if d.lost:
+            return
         # Heartbeat producer.
         hb_ms = d.param(0x1017)
         if hb_ms and now >= d.next_hb:

@@ -93,3 +93,16 @@ def test_losing_sensors_disables_dofs_then_zeroes_every_amplifier(tmp_path):
     applied = np.array([truth[f"i{j}"] for j in range(5)])
     assert after.any() and np.all(applied[:, after] == 0.0)
     assert r["rovd_rc"] == 0
+
+
+def test_lost_amplifier_trips_the_failsafe_and_its_own_timeout_zeroes_it(tmp_path):
+    # Node 3 (the lateral thruster) falls off the bus at 8 s: no heartbeat, deaf to setpoints.
+    # The daemon must notice within three heartbeat periods and zero every amplifier; the lost
+    # one, which no longer hears us, zeroes itself on its command timeout.
+    r = experiment(tmp_path / "amp", "NL", "x1", 2.0, faults=["amplifier_loss:3@8"])
+    log = (Path(r["out"]) / "rovd.log").read_text()
+    assert "fault: amplifier lost: node(s) 3" in log
+    assert r["final_truth_currents"] == [0.0] * 5
+    run = read_csv(Path(r["out"]) / "run.csv")
+    fault = np.flatnonzero(run["mode"] == "fault")
+    assert fault.size and np.all(np.array([run[f"i{j}"] for j in range(5)])[:, fault] == 0.0)
