@@ -53,7 +53,9 @@ def test_line_drivers_over_pty() -> None:
                 for _ in range(5):
                     pty.write(b"\x00\xff garbage " + bad + good[:7])  # cut-off frame, then whole
                     pty.write(good)
-                await wait_for(lambda: len(got) == 5 and driver.health.rejected_total >= 10)
+                await wait_for(
+                    lambda g=got, d=driver: len(g) == 5 and d.health.rejected_total >= 10
+                )
                 assert driver.health.rejected == {"checksum": 5, "framing": 5}
                 for m in got:
                     for k, v in want.items():
