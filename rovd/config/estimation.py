@@ -44,12 +44,13 @@ class GyroResetConfig(StrictModel):
 
 
 class KalmanDofConfig(StrictModel):
-    """Per-DOF velocity filter (constant velocity, white acceleration): ``accel_psd`` = spectral
-    density q of the acceleration noise [m²/s³ | rad²/s³], ``meas_sigma`` = measurement standard
-    deviation [m | rad], ``gate_sigma`` = innovation gate in standard deviations (fixes outside
-    are outliers), ``max_rejects`` consecutive outliers before the filter restarts at the fix."""
+    """Per-DOF velocity filter (constant acceleration, white jerk; ``estimation/velocity.py``):
+    ``jerk_psd`` = spectral density q of the jerk noise [m²/s⁵ | rad²/s⁵], ``meas_sigma`` =
+    measurement standard deviation [m | rad], ``gate_sigma`` = innovation gate in standard
+    deviations (fixes outside are outliers), ``max_rejects`` consecutive outliers before the
+    filter restarts at the fix."""
 
-    accel_psd: Positive
+    jerk_psd: Positive
     meas_sigma: Positive
     gate_sigma: Positive = 5.0
     max_rejects: Annotated[int, Field(ge=1)] = 5
@@ -58,10 +59,10 @@ class KalmanDofConfig(StrictModel):
 def _default_kalman() -> dict[str, KalmanDofConfig]:
     # Table V precisions: SHARPS 5 mm, depth 7 mm (before the 1 Hz filter), LN-200 0.01 deg.
     return {
-        "x1": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.005),
-        "x2": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.005),
-        "x3": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.007),
-        "x4": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.000175),
+        "x1": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.005),
+        "x2": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.005),
+        "x3": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.007),
+        "x4": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.000175),
     }
 
 

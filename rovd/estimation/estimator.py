@@ -96,7 +96,7 @@ class Estimator:
             if dof == "x3" and cfg.depth_source == "paro":
                 sigma *= math.sqrt(self.depth_filter.filter.noise_gain())
             self.kf[dof] = KalmanVelocity(
-                k.accel_psd, sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
+                k.jerk_psd, sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
             )
         gr = cfg.gyro_reset
         self.gyro_reset: GyroDriftReset | None = None

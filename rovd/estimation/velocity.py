@@ -1,16 +1,25 @@
 """Per-DOF velocity estimate: a Kalman filter on position fixes with outlier gating.
 
-Model (one DOF): position p and velocity v with white acceleration noise of spectral density q,
-``ṗ = v, v̇ = w``. Over a step ``dt`` this is ``F = [[1, dt], [0, 1]]`` with process covariance
-``Q = q·[[dt³/3, dt²/2], [dt²/2, dt]]``; a fix measures p with variance ``r = σ²``. Fixes come at
-their own, irregular times (10 Hz SHARPS, 8 Hz depth, 20 Hz heading) and are processed at their
-time stamps; ``predict(t)`` extrapolates to the control tick without changing the filter.
+Model (one DOF): position p, velocity v and acceleration a driven by white jerk of spectral
+density q (a constant-acceleration model): ``ṗ = v, v̇ = a, ȧ = w``. Over a step ``dt``
+
+    F = [[1, dt, dt²/2], [0, 1, dt], [0, 0, 1]],
+    Q = q·[[dt⁵/20, dt⁴/8, dt³/6], [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]],
+
+and a fix measures p with variance ``r = σ²``. The acceleration state is what lets the filter
+follow the paper's sinusoidal trajectories (Table VI) without the lag a constant-velocity model
+has, while still averaging the fix noise of Table V; on simulated data at Table V precisions and
+rates it is several times better than finite differences of the fixes (tests/estimation).
+
+Fixes come at their own, irregular times (10 Hz SHARPS, 8 Hz depth, 20 Hz heading) and are
+processed at their time stamps; ``predict(t)`` extrapolates to the control tick without changing
+the filter.
 
 Gating: a fix whose innovation exceeds ``gate_sigma`` standard deviations of the innovation is
 refused (acoustic multipath, a bad depth line that passed the parser). The prediction up to that
 time is kept, so the covariance, and with it the gate, widens while fixes are refused; after
 ``max_rejects`` outliers in a row the filter restarts at the fix (the vehicle really is there).
-Plain floats: a tick costs microseconds, not the tens a small numpy array would.
+Plain floats, not numpy: a tick costs about a microsecond instead of tens.
 """
 
 from __future__ import annotations
@@ -19,61 +28,77 @@ import math
 
 
 class KalmanVelocity:
-    """Constant-velocity Kalman filter of one DOF.
+    """Constant-acceleration Kalman filter of one DOF.
 
     Args:
-        accel_psd: q, acceleration noise spectral density [m²/s³ | rad²/s³].
+        jerk_psd: q, jerk noise spectral density [m²/s⁵ | rad²/s⁵].
         meas_sigma: σ of a position fix [m | rad].
         gate_sigma: innovation gate [standard deviations].
         max_rejects: consecutive outliers that restart the filter.
         v0_sigma: σ of the velocity at (re)start [m/s | rad/s].
+        a0_sigma: σ of the acceleration at (re)start [m/s² | rad/s²].
     """
 
     def __init__(
         self,
-        accel_psd: float,
+        jerk_psd: float,
         meas_sigma: float,
         *,
         gate_sigma: float = 5.0,
         max_rejects: int = 5,
         v0_sigma: float = 0.5,
+        a0_sigma: float = 0.5,
     ) -> None:
-        self.q = float(accel_psd)
+        self.q = float(jerk_psd)
         self.r = float(meas_sigma) ** 2
         self.gate2 = float(gate_sigma) ** 2
         self.max_rejects = int(max_rejects)
         self.v0_var = float(v0_sigma) ** 2
+        self.a0_var = float(a0_sigma) ** 2
         self.initialized = False
         self.t = 0.0
-        self.p = 0.0
-        self.v = 0.0
-        self._pp = self._pv = self._vv = 0.0
+        self.p = self.v = self.a = 0.0
+        # covariance, upper triangle: p00 p01 p02 / p11 p12 / p22
+        self._c = [0.0] * 6
         self.accepted = 0
         self.rejected = 0
         self.restarts = 0
         self._run = 0  # consecutive rejections
 
     def reset(self, t: float, z: float) -> None:
-        """Restart at position ``z`` at time ``t`` with zero velocity."""
+        """Restart at position ``z`` at time ``t`` with zero velocity and acceleration."""
         self.initialized = True
-        self.t, self.p, self.v = t, z, 0.0
-        self._pp, self._pv, self._vv = self.r, 0.0, self.v0_var
+        self.t, self.p, self.v, self.a = t, z, 0.0, 0.0
+        self._c = [self.r, 0.0, 0.0, self.v0_var, 0.0, self.a0_var]
         self._run = 0
 
     def _predict_to(self, t: float) -> None:
-        dt = t - self.t
-        if dt <= 0.0:
+        h = t - self.t
+        if h <= 0.0:
             return
+        h2 = 0.5 * h * h
+        p00, p01, p02, p11, p12, p22 = self._c
+        a00 = p00 + h * p01 + h2 * p02
+        a01 = p01 + h * p11 + h2 * p12
+        a02 = p02 + h * p12 + h2 * p22
+        a11 = p11 + h * p12
+        a12 = p12 + h * p22
         q = self.q
-        pp, pv, vv = self._pp, self._pv, self._vv
-        self._pp = pp + 2.0 * dt * pv + dt * dt * vv + q * dt**3 / 3.0
-        self._pv = pv + dt * vv + q * dt * dt / 2.0
-        self._vv = vv + q * dt
-        self.p += dt * self.v
+        h3 = h * h * h
+        self._c = [
+            a00 + h * a01 + h2 * a02 + q * h3 * h * h / 20.0,
+            a01 + h * a02 + q * h3 * h / 8.0,
+            a02 + q * h3 / 6.0,
+            a11 + h * a12 + q * h3 / 3.0,
+            a12 + q * h * h / 2.0,
+            p22 + q * h,
+        ]
+        self.p += h * self.v + h2 * self.a
+        self.v += h * self.a
         self.t = t
 
     def update(self, t: float, z: float) -> bool:
-        """Process a fix ``z`` [m | rad] taken at ``t`` [s]; False when it was gated out.
+        """Process a fix ``z`` [m | rad] taken at ``t`` [s]; False when it was refused.
 
         Fixes older than the filter's time are refused (out of order); non-finite ones too.
         """
@@ -89,7 +114,8 @@ class KalmanVelocity:
             return False
         self._predict_to(t)
         y = z - self.p
-        s = self._pp + self.r
+        p00, p01, p02, p11, p12, p22 = self._c
+        s = p00 + self.r
         if y * y > self.gate2 * s:
             self.rejected += 1
             self._run += 1
@@ -98,22 +124,33 @@ class KalmanVelocity:
                 self.reset(t, z)
             return False
         self._run = 0
-        kp, kv = self._pp / s, self._pv / s
-        self.p += kp * y
-        self.v += kv * y
-        pp, pv, vv = self._pp, self._pv, self._vv
-        self._pp = pp - kp * pp
-        self._pv = pv - kp * pv
-        self._vv = vv - kv * pv
+        k0, k1, k2 = p00 / s, p01 / s, p02 / s
+        self.p += k0 * y
+        self.v += k1 * y
+        self.a += k2 * y
+        self._c = [
+            p00 - k0 * p00,
+            p01 - k0 * p01,
+            p02 - k0 * p02,
+            p11 - k1 * p01,
+            p12 - k1 * p02,
+            p22 - k2 * p02,
+        ]
         self.accepted += 1
         return True
 
     def predict(self, t: float) -> tuple[float, float]:
         """(position, velocity) extrapolated to ``t`` [s]; the filter is not changed."""
-        dt = t - self.t
-        return self.p + self.v * dt, self.v
+        h = t - self.t
+        return self.p + h * self.v + 0.5 * h * h * self.a, self.v + h * self.a
+
+    @property
+    def covariance(self) -> list[list[float]]:
+        """The 3 × 3 covariance of (p, v, a) at the filter's time."""
+        p00, p01, p02, p11, p12, p22 = self._c
+        return [[p00, p01, p02], [p01, p11, p12], [p02, p12, p22]]
 
     @property
     def sigma(self) -> tuple[float, float]:
         """Standard deviations of (position, velocity) at the filter's time."""
-        return math.sqrt(max(self._pp, 0.0)), math.sqrt(max(self._vv, 0.0))
+        return math.sqrt(max(self._c[0], 0.0)), math.sqrt(max(self._c[3], 0.0))
