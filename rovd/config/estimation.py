@@ -12,13 +12,11 @@ from .vehicle import DofName
 
 class DepthFilterConfig(StrictModel):
     """The 2nd-order low-pass Butterworth on raw depth (§IV-A: 1 Hz at the sensor's 8 Hz):
-    ``cutoff_hz`` [Hz], ``sample_rate_hz`` [Hz] (the sensor's), ``compensate_lag`` (feed the
-    velocity filter each filtered sample at its arrival time minus the filter's DC group delay),
-    ``max_gap_s`` [s] (a longer gap restarts the filter at the next sample)."""
+    ``cutoff_hz`` [Hz], ``sample_rate_hz`` [Hz] (the sensor's), ``max_gap_s`` [s] (a longer gap
+    restarts the filter at the next sample)."""
 
     cutoff_hz: Positive = 1.0
     sample_rate_hz: Positive = 8.0
-    compensate_lag: bool = True
     max_gap_s: Positive = 1.0
 
     @model_validator(mode="after")
@@ -69,12 +67,15 @@ def _default_kalman() -> dict[str, KalmanDofConfig]:
 class EstimationConfig(StrictModel):
     """Where each DOF comes from and how it is filtered.
 
-    ``depth_source``: ``paro`` (filtered depth) or ``sharps`` (the fix's z); ``heading_source``:
+    ``depth_source``: ``paro`` or ``sharps`` (the fix's z); ``depth_position`` (paro only):
+    ``butterworth`` = the §IV-A filtered depth with its lag compensated by the velocity
+    estimate, ``kalman`` = the velocity filter's position; ``heading_source``:
     ``ln200`` (integrated gyro with drift reset) or ``kvh`` (compass alone); ``sharps_latency_s``
     [s]: age of a SHARPS fix when its first byte arrives (acoustic travel and processing).
     """
 
     depth_source: Literal["paro", "sharps"] = "paro"
+    depth_position: Literal["butterworth", "kalman"] = "butterworth"
     heading_source: Literal["ln200", "kvh"] = "ln200"
     sharps_latency_s: NonNegative = 0.0
     depth_filter: DepthFilterConfig = DepthFilterConfig()

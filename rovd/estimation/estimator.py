@@ -4,11 +4,15 @@ Sources per DOF (``EstimationConfig``):
 
 * x1, x2 (world): SHARPS x, y, each through a :class:`KalmanVelocity` with outlier gating, at
   the fix time (arrival minus ``sharps_latency_s``).
-* x3 (world, down): Paroscientific depth through the §IV-A :class:`DepthFilter`; the filtered
-  value goes to the x3 Kalman filter stamped at its arrival time minus the filter's DC group
-  delay, so position and velocity at the control tick are not late by the filter's ≈ 0.22 s lag.
-  The filter's smaller output noise is used as the fix variance (``σ² · Σh²``). With
-  ``depth_source = "sharps"`` the fix's z is used raw.
+* x3 (world, down): raw Paroscientific depth goes to the x3 Kalman filter (velocity, outlier
+  gate) and, once past the gate, to the §IV-A :class:`DepthFilter` (1 Hz Butterworth). The
+  filter's lag is accounted for twice over: the velocity never comes from the lagging filtered
+  signal (a filter fed with it was measurably worse, tests/estimation/test_velocity.py), and with
+  ``depth_position = "butterworth"`` the position is the filtered depth advanced by the velocity
+  estimate over the filter's DC group delay plus the sample's age,
+  ``x3 = y_bw + v̂3 · (τ_bw + now − t_fix)``; without the advance the filtered depth lags by
+  τ_bw ≈ 0.21 s (2 cm at 0.1 m/s). ``depth_position = "kalman"`` uses the Kalman position.
+  With ``depth_source = "sharps"`` the fix's z goes to the Kalman filter.
 * x4: the LN-200 integrated heading through its Kalman filter (velocity = yaw rate), plus the
   :class:`GyroDriftReset` offset re-referenced to the KVH heading (or a fixed baseline). The
   offset is added after the filter, so its slew never shows up as a yaw rate. With
@@ -92,11 +96,8 @@ class Estimator:
         self.kf: dict[str, KalmanVelocity] = {}
         for dof in _DOFS:
             k = cfg.kalman[dof]
-            sigma = k.meas_sigma
-            if dof == "x3" and cfg.depth_source == "paro":
-                sigma *= math.sqrt(self.depth_filter.filter.noise_gain())
             self.kf[dof] = KalmanVelocity(
-                k.jerk_psd, sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
+                k.jerk_psd, k.meas_sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
             )
         gr = cfg.gyro_reset
         self.gyro_reset: GyroDriftReset | None = None
@@ -153,9 +154,8 @@ class Estimator:
         depth = m.values["depth"]
         if not math.isfinite(depth):
             return
-        filtered = self.depth_filter.update(m.t, depth)
-        t = m.t - self.depth_filter.lag_s if self.config.depth_filter.compensate_lag else m.t
-        if self.kf["x3"].update(t, filtered):
+        if self.kf["x3"].update(m.t, depth):  # gated first: an outlier never enters the filter
+            self.depth_filter.update(m.t, depth)
             self._source_t["x3"] = m.t
 
     def _ingest_kvh(self, m: Measurement) -> None:
@@ -209,6 +209,14 @@ class Estimator:
             if ts is not None:
                 age[i] = now - ts
             valid[i] = kf.initialized and age[i] <= self.stale_after[self._source(dof)]
+        if (
+            self.config.depth_source == "paro"
+            and self.config.depth_position == "butterworth"
+            and self.depth_filter.value is not None
+            and self.depth_filter.t is not None
+        ):
+            advance = self.depth_filter.lag_s + (now - self.depth_filter.t)
+            x[2] = self.depth_filter.value + xd[2] * advance
         offset = 0.0
         if self.gyro_reset is not None:
             offset = self.gyro_reset.offset(now)
