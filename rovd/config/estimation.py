@@ -71,13 +71,16 @@ class EstimationConfig(StrictModel):
     ``butterworth`` = the §IV-A filtered depth with its lag compensated by the velocity
     estimate, ``kalman`` = the velocity filter's position; ``heading_source``:
     ``ln200`` (integrated gyro with drift reset) or ``kvh`` (compass alone); ``sharps_latency_s``
-    [s]: age of a SHARPS fix when its first byte arrives (acoustic travel and processing).
+    [s]: age of a SHARPS fix when its first byte arrives (acoustic travel and processing);
+    ``kvh_heading_sigma`` [rad]: σ of the KVH heading (Table V: 1°), the x4 fix noise when the
+    KVH is the heading source (``kalman.x4`` holds the LN-200's).
     """
 
     depth_source: Literal["paro", "sharps"] = "paro"
     depth_position: Literal["butterworth", "kalman"] = "butterworth"
     heading_source: Literal["ln200", "kvh"] = "ln200"
     sharps_latency_s: NonNegative = 0.0
+    kvh_heading_sigma: Positive = 0.0087  # 0.5 deg
     depth_filter: DepthFilterConfig = DepthFilterConfig()
     gyro_reset: GyroResetConfig = GyroResetConfig()
     kalman: dict[DofName, KalmanDofConfig] = Field(default_factory=_default_kalman)

@@ -96,8 +96,11 @@ class Estimator:
         self.kf: dict[str, KalmanVelocity] = {}
         for dof in _DOFS:
             k = cfg.kalman[dof]
+            sigma = k.meas_sigma
+            if dof == "x4" and cfg.heading_source == "kvh":
+                sigma = max(sigma, cfg.kvh_heading_sigma)
             self.kf[dof] = KalmanVelocity(
-                k.jerk_psd, k.meas_sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
+                k.jerk_psd, sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
             )
         gr = cfg.gyro_reset
         self.gyro_reset: GyroDriftReset | None = None
