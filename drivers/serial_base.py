@@ -231,15 +231,22 @@ class SerialSensorDriver:
             except Exception as e:
                 finish(e)
 
+        def post(*args: Any) -> None:
+            try:
+                loop.call_soon_threadsafe(*args)
+            except RuntimeError:  # the loop closed while we were reading: nobody to tell
+                stop.set()
+
         def reader() -> None:
             while not stop.is_set():
                 try:
                     data = port.read(max(1, port.in_waiting))
                 except Exception as e:
-                    loop.call_soon_threadsafe(finish, PortLost(str(e)))
+                    if not stop.is_set():  # a read failing because we closed it is no loss
+                        post(finish, PortLost(str(e)))
                     return
                 if data:
-                    loop.call_soon_threadsafe(on_data, data, time.monotonic())
+                    post(on_data, data, time.monotonic())
 
         thread = threading.Thread(target=reader, name=f"{self.name}-reader", daemon=True)
         thread.start()

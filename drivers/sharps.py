@@ -20,6 +20,7 @@ values beyond ``max_abs_xy_m`` / ``depth_range_m`` (``range``).
 from __future__ import annotations
 
 import math
+import re
 
 from .measurement import Measurement
 from .serial_base import LineFramer, SerialSensorDriver, nmea_checksum, split_nmea
@@ -28,11 +29,14 @@ MAX_SENTENCE = 164
 """Longest sentence kept [bytes]; NMEA allows 82, ``$PSIMSSB`` with long add-info exceeds it."""
 
 
+_NUMBER = re.compile(r"[+-]?\d{1,9}(?:\.\d*)?")
+
+
 def _num(s: str) -> float | None:
-    try:
-        v = float(s)
-    except ValueError:
+    """A plain decimal number; ``float`` alone would also take "1_000", " 1", "inf", "1e3"."""
+    if not _NUMBER.fullmatch(s):
         return None
+    v = float(s)
     return v if math.isfinite(v) else None
 
 

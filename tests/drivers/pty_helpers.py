@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import time
 import tty
 from collections.abc import Callable
 
@@ -16,12 +17,17 @@ class Pty:
         self.path = os.ttyname(self._slave)
         os.set_blocking(self.master, False)
 
-    def write(self, data: bytes) -> None:
+    def write(self, data: bytes, timeout: float = 10.0) -> None:
+        """Write all of ``data``; raise TimeoutError if nobody drains the pty for ``timeout``."""
         view = memoryview(data)
+        deadline = time.monotonic() + timeout
         while view:
             try:
                 n = os.write(self.master, view)
             except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise TimeoutError("pty full: nobody is reading the slave") from None
+                time.sleep(0.001)
                 continue
             view = view[n:]
 

@@ -146,6 +146,30 @@ def test_random_bytes_never_raise(spec: Spec, data: bytes, cuts: list[int]) -> N
         assert all(math.isfinite(v) for v in m.values.values())
 
 
+_TOKENS = st.sampled_from([b"$", b"*", b"%", b"\r", b"\n", b"\r\n", b"\xa5\x4c", b",", b"*0001"])
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=IDS)
+@FUZZ
+@given(st.data())
+def test_fragment_soup_never_raises(spec: Spec, data: st.DataObject) -> None:
+    """Near-valid input: pieces of valid frames, start tokens, terminators and noise."""
+    piece = st.one_of(
+        st.binary(max_size=40),
+        _TOKENS,
+        spec.frame.map(lambda fv: fv[0]),
+        st.tuples(spec.frame, st.integers(0, 80)).map(lambda p: p[0][0][: p[1]]),
+        st.tuples(spec.frame, st.integers(0, 80)).map(lambda p: p[0][0][p[1] :]),
+    )
+    stream = b"".join(data.draw(st.lists(piece, max_size=30)))
+    d = spec.make()
+    out = _feed_all(d, stream, data.draw(st.lists(st.integers(0, 5000), max_size=10)))
+    assert d.health.rejected.get("internal", 0) == 0
+    assert d.health.accepted == len(out)
+    for m in out:
+        assert all(math.isfinite(v) for v in m.values.values())
+
+
 @pytest.mark.parametrize("spec", SPECS, ids=IDS)
 @FUZZ
 @given(st.data())

@@ -243,3 +243,24 @@ def test_ln200_status_gyro_invalid_refused() -> None:
     frame = body + _crc16_ccitt_bitwise(body).to_bytes(2, "big")
     assert d.feed(frame, 0.0) == []
     assert d.health.rejected == {"status": 1}
+
+
+def _nmea(body: str) -> bytes:
+    """``$body*hh\\r\\n`` with the XOR worked out here, independent of the drivers."""
+    c = 0
+    for ch in body.encode():
+        c ^= ch
+    return f"${body}*{c:02X}\r\n".encode()
+
+
+@pytest.mark.parametrize("x", ["1_000", " 1.0", "1e3", "inf", "nan", "0x10", "+-1"])
+def test_sharps_numbers_are_plain_decimals(x: str) -> None:
+    d = SharpsDriver("loop://")
+    frame = _nmea(f"PSIMSSB,120000.00,B01,A,,C,N,M,{x},2.000,3.000,0.010,N,,")
+    assert d.feed(frame, 0.0) == []
+    assert d.health.rejected == {"field": 1}
+
+
+def test_nmea_helper_agrees_with_reference_example() -> None:
+    body = "PSIMSSB,180554.432,M44,A,,C,N,M,-61.300,39.017,34.026,0.072,T,0.050576,"
+    assert _nmea(body) == REFERENCE_PSIMSSB

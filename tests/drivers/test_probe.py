@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import subprocess
@@ -24,7 +25,9 @@ PSIMSSB = b"$PSIMSSB,180554.432,M44,A,,C,N,M,-61.300,39.017,34.026,0.072,T,0.050
 def _feeder(pty: Pty, frames: bytes, stop: threading.Event) -> threading.Thread:
     def run() -> None:
         while not stop.is_set():
-            pty.write(frames)
+            # once the probe has finished nobody reads: drop instead of blocking
+            with contextlib.suppress(TimeoutError, OSError):
+                pty.write(frames, timeout=0.5)
             time.sleep(0.05)
 
     th = threading.Thread(target=run, daemon=True)
