@@ -19,7 +19,7 @@ import math
 import re
 
 from .measurement import Measurement
-from .serial_base import LineFramer, SerialSensorDriver, nmea_checksum, split_nmea
+from .serial_base import LineFramer, RateGate, SerialSensorDriver, nmea_checksum, split_nmea
 
 MAX_LINE = 82  # NMEA 0183 sentence limit, CR LF included
 
@@ -33,7 +33,9 @@ class KvhDriver(SerialSensorDriver):
     """Decoder of KVH heading sentences and ``%`` attitude frames.
 
     Options: ``sentences`` (accepted NMEA heading sentence types, default ``("HDT", "HDM")``),
-    ``attitude`` (accept ``%`` frames, default True).
+    ``attitude`` (accept ``%`` frames, default True), ``max_turn_rate`` [rad/s] of the
+    :class:`~drivers.serial_base.RateGate` on the heading (None: off; refusals counted
+    ``rate``); it guards the checksum-less ``%`` frames.
     """
 
     name = "kvh"
@@ -49,6 +51,7 @@ class KvhDriver(SerialSensorDriver):
         reconnect_delay_s: float = 0.5,
         sentences: tuple[str, ...] = ("HDT", "HDM"),
         attitude: bool = True,
+        max_turn_rate: float | None = math.radians(60.0),
     ) -> None:
         super().__init__(
             url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
@@ -56,9 +59,26 @@ class KvhDriver(SerialSensorDriver):
         self.sentences = tuple(sentences)
         self.attitude = attitude
         self._framer = LineFramer(b"$%", MAX_LINE, self.health)
+        # allowance: 3 deg, above the compass's 1 deg precision; min period: one 20 Hz frame
+        self._gate = (
+            RateGate(max_turn_rate, math.radians(3.0), 0.05, wrap=2 * math.pi)
+            if max_turn_rate is not None
+            else None
+        )
 
     def _reset_decoder(self) -> None:
         self._framer.reset()
+        if self._gate is not None:
+            self._gate.reset()
+
+    def _plausible(self, t: float, heading: float, trusted: bool) -> bool:
+        if self._gate is None:
+            return True
+        seeded = self._gate.seeded
+        if self._gate.check(t, heading, trusted=trusted):
+            return True
+        self.health.reject("rate" if seeded else "unconfirmed")
+        return False
 
     def _decode(self, data: bytes, t: float) -> list[Measurement]:
         out = []
@@ -94,7 +114,10 @@ class KvhDriver(SerialSensorDriver):
         if not 0.0 <= deg < 360.0:
             self.health.reject("range")
             return None
-        return Measurement(t=t, sensor=self.name, values={"heading": math.radians(deg)})
+        heading = math.radians(deg)
+        if not self._plausible(t, heading, trusted=True):  # checksummed: seeds the gate
+            return None
+        return Measurement(t=t, sensor=self.name, values={"heading": heading})
 
     def _parse_attitude(self, frame: bytes, t: float) -> Measurement | None:
         if not self.attitude:
@@ -107,6 +130,8 @@ class KvhDriver(SerialSensorDriver):
         pitch, roll, azimuth = (int(g) for g in m.groups())
         if abs(pitch) > 900 or abs(roll) > 1800 or not 0 <= azimuth < 3600:
             self.health.reject("range")
+            return None
+        if not self._plausible(t, math.radians(azimuth / 10.0), trusted=False):
             return None
         values = {
             "heading": math.radians(azimuth / 10.0),

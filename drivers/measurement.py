@@ -35,7 +35,9 @@ class SensorHealth:
     between start tokens, bad pattern or field count), ``range`` (a value outside the physical
     range), ``overflow`` (a frame longer than the buffer cap), ``status`` (the device flags the
     frame invalid), ``address`` (reply from another unit), ``field`` (an empty or unparsable
-    field), ``gap`` (LN-200 only: converter frames missing according to the sequence number).
+    field), ``rate`` (a checksum-less value that moved faster than the vehicle can),
+    ``unconfirmed`` (a checksum-less value before a second one agreed with it, at start-up),
+    ``gap`` (LN-200 only: converter frames missing according to the sequence number).
     """
 
     accepted: int = 0

@@ -5,7 +5,9 @@ Protocol (HARDWARE_PROTOCOLS.md §1): ASCII, 9600 8N1 by default, lines end CR L
 letters; a write is prefixed in the same line by ``EW``: ``*0100EW*0100UN=2``. A reply is
 ``*SSDD<payload>`` (host first): ``*0001`` followed by a number (``*00011013.2505``) or a parameter
 (``*0001UN=2``). ``P4`` streams pressure continuously; any command stops it. There is no
-checksum: the driver checks the pattern, both addresses and the range instead.
+checksum: the driver checks the pattern, both addresses, the range and the rate of change
+(:class:`~drivers.serial_base.RateGate`: a line cut short and terminated still parses, as a
+wild value) instead.
 
 Start-up (``SerialSensorDriver.run``): the unit may already be streaming (``P4`` or a power-up
 ``MD``), so ``VR`` is sent twice and the input flushed; then the pressure unit is written with
@@ -27,7 +29,7 @@ from collections.abc import Callable
 from typing import Any
 
 from .measurement import Measurement
-from .serial_base import LineFramer, SerialSensorDriver
+from .serial_base import LineFramer, RateGate, SerialSensorDriver
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +59,9 @@ class ParoDriver(SerialSensorDriver):
     Options: ``address`` (unit 1–98), ``host`` (0), ``unit`` (UN code, default 2 = hPa),
     ``water_density`` [kg/m³], ``gravity`` [m/s²], ``atmosphere_pa`` [Pa], ``depth_range_m``
     (min, max) [m], ``integration`` (PR value written at start-up, None = leave as is),
-    ``reply_timeout_s`` [s] for start-up replies.
+    ``reply_timeout_s`` [s] for start-up replies, ``max_depth_rate_m_s`` [m/s] for the
+    :class:`~drivers.serial_base.RateGate` (None: off; refusals counted ``rate``, and
+    ``unconfirmed`` for a first value awaiting a second that agrees).
     """
 
     name = "paro"
@@ -80,6 +84,7 @@ class ParoDriver(SerialSensorDriver):
         depth_range_m: tuple[float, float] = (-10.0, 1000.0),
         integration: int | None = None,
         reply_timeout_s: float = 1.0,
+        max_depth_rate_m_s: float | None = 5.0,
     ) -> None:
         super().__init__(
             url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
@@ -99,9 +104,15 @@ class ParoDriver(SerialSensorDriver):
         """Parameter replies seen (``UN``, ``SN``, ``VR``, ...), latest value by name."""
         self._src = f"{self.host:02d}{self.address:02d}".encode()
         self._framer = LineFramer(b"*", MAX_LINE, self.health)
+        # allowance: 10 cm, far above the 7 mm precision; min period: one 8 Hz sample
+        self._gate = (
+            RateGate(max_depth_rate_m_s, 0.1, 0.125) if max_depth_rate_m_s is not None else None
+        )
 
     def _reset_decoder(self) -> None:
         self._framer.reset()
+        if self._gate is not None:
+            self._gate.reset()
 
     def depth_from_pressure(self, pressure_pa: float) -> float:
         """Hydrostatic depth [m] below the surface for absolute pressure [Pa]."""
@@ -135,6 +146,11 @@ class ParoDriver(SerialSensorDriver):
             if not (math.isfinite(depth) and lo <= depth <= hi):
                 self.health.reject("range")
                 return None
+            if self._gate is not None:
+                seeded = self._gate.seeded
+                if not self._gate.check(t, depth):
+                    self.health.reject("rate" if seeded else "unconfirmed")
+                    return None
             return Measurement(t=t, sensor=self.name, values={"depth": depth, "pressure": pressure})
         p = _PARAM.fullmatch(payload)
         if p is not None:

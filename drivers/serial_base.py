@@ -332,6 +332,79 @@ class LineFramer:
         return frames
 
 
+class RateGate:
+    """Refuse a value that moved faster than the vehicle can since the last accepted one.
+
+    The integrity check of protocols without a checksum (Paroscientific, KVH ``%``;
+    HARDWARE_PROTOCOLS.md §8): a line cut short and then terminated still parses, but as a wild
+    value (``*000150123.45`` → ``*00015012``). A value is accepted when
+    ``|Δ| ≤ max_rate · max(dt, min_period) + allowance``; ``wrap`` (e.g. 2π) compares angles the
+    short way round. When ``max_rejects`` refused values in a row agree with each other the gate
+    re-seeds on them, so a wrong first value (or a real jump during a silence) cannot lock the
+    sensor out, while one cut line between good ones never re-seeds it. The first value after
+    start-up or a reconnect needs ``seed_count`` agreeing values (refusals before that are
+    counted ``unconfirmed``).
+    """
+
+    def __init__(
+        self,
+        max_rate: float,
+        allowance: float,
+        min_period: float,
+        *,
+        max_rejects: int = 3,
+        seed_count: int = 2,
+        wrap: float | None = None,
+    ) -> None:
+        self.max_rate = float(max_rate)
+        self.allowance = float(allowance)
+        self.min_period = float(min_period)
+        self.max_rejects = int(max_rejects)
+        self.seed_count = int(seed_count)
+        self.wrap = wrap
+        self.reset()
+
+    def reset(self) -> None:
+        self._t: float | None = None
+        self._value = 0.0
+        self._cand: tuple[float, float] | None = None  # last refused (t, value)
+        self._run = 0  # refused values in a row that agree with each other
+
+    def _near(self, t0: float, v0: float, t: float, value: float) -> bool:
+        d = value - v0
+        if self.wrap is not None:
+            d = (d + self.wrap / 2) % self.wrap - self.wrap / 2
+        return abs(d) <= self.max_rate * max(t - t0, self.min_period) + self.allowance
+
+    @property
+    def seeded(self) -> bool:
+        """A value has been accepted since the last reset."""
+        return self._t is not None
+
+    def check(self, t: float, value: float, *, trusted: bool = False) -> bool:
+        """True (and remembered) if ``value`` at ``t`` is plausible after the last accepted.
+
+        Before the first acceptance there is nothing to compare with, so the gate waits for
+        ``seed_count`` values in a row that agree; a ``trusted`` value (one that passed a
+        checksum) is accepted at once and becomes the reference.
+        """
+        if not trusted:
+            if self._t is None:
+                need = self.seed_count
+            elif self._near(self._t, self._value, t, value):
+                need = 0
+            else:
+                need = self.max_rejects
+            if need:
+                c = self._cand
+                self._run = self._run + 1 if c is not None and self._near(*c, t, value) else 1
+                self._cand = (t, value)
+                if self._run < need:
+                    return False
+        self._t, self._value, self._cand, self._run = t, value, None, 0
+        return True
+
+
 def nmea_checksum(body: bytes) -> int:
     """XOR of the bytes between ``$`` and ``*`` (NMEA 0183)."""
     c = 0

@@ -61,7 +61,9 @@ class ParoSensor(SensorPort):
     """Paroscientific Digiquartz (8 Hz, P4): unit ``address`` 1–98, ``host`` 0–98, pressure
     ``unit`` (UN code 1–8; 2 = hPa), ``water_density`` [kg/m³], ``gravity`` [m/s²],
     ``atmosphere_pa`` [Pa] (tare), ``depth_range_m`` (min, max) [m], ``integration`` (PR value
-    written at start-up, none = leave the unit's), ``reply_timeout_s`` [s]."""
+    written at start-up, none = leave the unit's), ``reply_timeout_s`` [s],
+    ``max_depth_rate_m_s`` [m/s] (a reply implying a faster depth change is refused: the
+    protocol has no checksum; none = off)."""
 
     port: str = "/dev/ttyS1"
     baudrate: Baud = 9600
@@ -75,6 +77,7 @@ class ParoSensor(SensorPort):
     depth_range_m: tuple[Finite, Finite] = (-10.0, 1000.0)
     integration: Annotated[int, Field(ge=1, le=65535)] | None = None
     reply_timeout_s: Positive = 1.0
+    max_depth_rate_m_s: Positive | None = 5.0
 
     @model_validator(mode="after")
     def _check(self) -> ParoSensor:
@@ -84,13 +87,15 @@ class ParoSensor(SensorPort):
 
 class KvhSensor(SensorPort):
     """KVH gyro-compass (20 Hz): ``sentences`` accepted NMEA heading types, ``attitude``
-    accepts ``%pitch,roll,azimuth`` frames."""
+    accepts ``%pitch,roll,azimuth`` frames, ``max_turn_rate`` [rad/s] (a heading implying a
+    faster turn is refused; none = off)."""
 
     port: str = "/dev/ttyS2"
     baudrate: Baud = 9600
     stale_after_s: Positive = 0.25  # 5 missed 20 Hz frames
     sentences: tuple[Literal["HDT", "HDM", "HDG"], ...] = ("HDT", "HDM")
     attitude: bool = True
+    max_turn_rate: Positive | None = 1.0472  # 60 deg/s
 
 
 class Ln200Sensor(SensorPort):

@@ -86,12 +86,14 @@ def _angle_close(a: float, b: float, tol: float) -> bool:
     return abs((a - b + math.pi) % (2 * math.pi) - math.pi) <= tol
 
 
+# The rate gates of the checksum-less protocols are off here: these frames jump at random.
+# test_truncated_lines_never_yield_wild_values below runs them on a plausible trajectory.
 SPECS = [
     Spec("sharps", lambda: sharps.SharpsDriver("loop://"), _sharps_frame(), _sharps_frame(),
          True, True, 6e-4),
-    Spec("paro", lambda: paro.ParoDriver("loop://"), _paro_frame(), _paro_frame(),
-         True, False, 0.006),
-    Spec("kvh", lambda: kvh.KvhDriver("loop://"), _kvh_frame(), _kvh_hdt(),
+    Spec("paro", lambda: paro.ParoDriver("loop://", max_depth_rate_m_s=None), _paro_frame(),
+         _paro_frame(), True, False, 0.006),
+    Spec("kvh", lambda: kvh.KvhDriver("loop://", max_turn_rate=None), _kvh_frame(), _kvh_hdt(),
          True, True, math.radians(0.051)),
     Spec("ln200", lambda: ln200.Ln200Driver("loop://", max_bridge_frames=0), _ln200_frame(),
          _ln200_frame(), False, True, 0.0),
@@ -250,3 +252,35 @@ def test_buffer_is_capped(spec: Spec) -> None:
     assert held <= 256
     if spec.line:
         assert d.health.rejected.get("overflow", 0) >= 199
+
+
+@FUZZ
+@given(st.data())
+def test_truncated_lines_never_yield_wild_values(data: st.DataObject) -> None:
+    """Paroscientific and KVH ``%`` lines have no checksum: a line cut short and terminated
+    parses. On a plausible trajectory, with cut lines isolated between whole ones (a burst of
+    lost bytes), the rate gate must refuse every cut line that decodes to a wild value; what it
+    lets through is within the gate's allowance of the truth. (Several identically cut lines in
+    a row can re-seed the gate: without a checksum nothing can tell them from a real jump.)"""
+    n = data.draw(st.integers(2, 40))
+    depth0 = data.draw(st.floats(0.0, 900.0))
+    steps = data.draw(st.lists(st.floats(-0.3, 0.3), min_size=n, max_size=n))
+    heads = data.draw(st.lists(st.floats(-0.05, 0.05), min_size=n, max_size=n))
+    cut = data.draw(st.lists(st.booleans(), min_size=n, max_size=n))
+    cut = [c and i >= 2 and not cut[i - 1] for i, c in enumerate(cut)]  # isolated cuts
+    p_drv = paro.ParoDriver("loop://")
+    k_drv = kvh.KvhDriver("loop://")
+    depth, heading = depth0, 1.0
+    for i in range(n):
+        t = i / 8.0
+        depth += steps[i]
+        heading += heads[i]
+        p_line = paro.encode_reply(101_325.0 + 1025.0 * 9.80665 * depth)
+        k_line = kvh.encode_attitude(0.0, 0.0, heading)
+        if cut[i]:
+            p_line = p_line[: data.draw(st.integers(1, len(p_line) - 2))] + b"\r\n"
+            k_line = k_line[: data.draw(st.integers(1, len(k_line) - 2))] + b"\r\n"
+        for m in p_drv.feed(p_line, t):
+            assert abs(m.values["depth"] - depth) <= 5.0 * 0.125 + 0.1 + 0.3 + 1e-6
+        for m in k_drv.feed(k_line, t):
+            assert _angle_close(m.values["heading"], heading, math.radians(60 * 0.125 + 3) + 0.05)

@@ -90,21 +90,26 @@ def test_sharps_split_across_reads_keeps_first_byte_time() -> None:
 
 def test_paro_deck_reading_in_psi() -> None:
     # HARDWARE_PROTOCOLS §1: "deck *000114.6959494 = 14.696 psi" (UN=1)
-    d = ParoDriver("loop://", unit=1, atmosphere_pa=101_325.0, water_density=1025.0)
+    d = ParoDriver(
+        "loop://", unit=1, atmosphere_pa=101_325.0, water_density=1025.0, max_depth_rate_m_s=None
+    )
     (m,) = d.feed(b"*000114.6959494\r\n", 7.0)
     assert m.values["pressure"] == pytest.approx(14.6959494 * 6894.757293168, rel=1e-12)
     assert m.values["depth"] == pytest.approx(0.0, abs=1e-4)
 
 
 def test_paro_depth_in_hpa() -> None:
-    d = ParoDriver("loop://", unit=2, atmosphere_pa=101_325.0, water_density=1000.0, gravity=10.0)
+    d = ParoDriver(
+        "loop://", atmosphere_pa=101_325.0, water_density=1000.0, gravity=10.0,
+        max_depth_rate_m_s=None,  # the rate gate holds a first value; tested on its own below
+    )  # fmt: skip
     (m,) = d.feed(b"*00011113.2500\r\n", 0.0)  # 1113.25 hPa = 111325 Pa: 10000 Pa over atmosphere
     assert m.values["pressure"] == pytest.approx(111_325.0)
     assert m.values["depth"] == pytest.approx(1.0)
 
 
 def test_paro_bare_cr_and_parameter_replies() -> None:
-    d = ParoDriver("loop://")
+    d = ParoDriver("loop://", max_depth_rate_m_s=None)
     out = d.feed(b"*0001UN=2\r*0001SN=123456\r\n*0001PR=238\n*00011013.2505\r", 0.0)
     assert len(out) == 1
     assert d.params == {"UN": "2", "SN": "123456", "PR": "238"}
@@ -160,7 +165,7 @@ def test_kvh_heading_sentences(frame: bytes, heading_deg: float) -> None:
 
 
 def test_kvh_attitude_tenths_of_degree() -> None:
-    d = KvhDriver("loop://")
+    d = KvhDriver("loop://", max_turn_rate=None)
     (m,) = d.feed(b"%+012,-034,1234\r\n%-900,1800,0000\r\n"[:17], 0.0)
     assert m.values["pitch"] == pytest.approx(math.radians(1.2), abs=1e-15)
     assert m.values["roll"] == pytest.approx(math.radians(-3.4), abs=1e-15)
@@ -264,3 +269,51 @@ def test_sharps_numbers_are_plain_decimals(x: str) -> None:
 def test_nmea_helper_agrees_with_reference_example() -> None:
     body = "PSIMSSB,180554.432,M44,A,,C,N,M,-61.300,39.017,34.026,0.072,T,0.050576,"
     assert _nmea(body) == REFERENCE_PSIMSSB
+
+
+def test_paro_rate_gate_refuses_a_cut_line_then_reseeds() -> None:
+    d = ParoDriver("loop://", unit=2, water_density=1000.0, gravity=10.0)
+    # the first value has nothing to be compared with: it waits for a second that agrees
+    assert d.feed(b"*00011113.2500\r\n", 0.0) == []  # 1.000 m
+    assert d.health.rejected == {"unconfirmed": 1}
+    assert len(d.feed(b"*00011113.3500\r\n", 0.125)) == 1  # 1.001 m
+    assert d.feed(b"*0001111\r\n", 0.25) == []  # cut short: 111 hPa, ~ -9 m
+    assert d.health.rejected == {"unconfirmed": 1, "rate": 1}
+    # a real jump (say after a silence without reconnect) is taken after three replies
+    assert d.feed(b"*00012113.2500\r\n", 0.375) == []  # 11 m
+    assert d.feed(b"*00012113.2500\r\n", 0.5) == []
+    (m,) = d.feed(b"*00012113.2500\r\n", 0.625)
+    assert m.values["depth"] == pytest.approx(11.0)
+    assert d.health.rejected == {"unconfirmed": 1, "rate": 3}
+
+
+def test_paro_rate_gate_wild_first_value_never_seeds() -> None:
+    d = ParoDriver("loop://", unit=2, water_density=1000.0, gravity=10.0)
+    assert d.feed(b"*0001111\r\n", 0.0) == []  # a cut first line: -9 m
+    assert d.feed(b"*00011113.2500\r\n", 0.125) == []
+    (m,) = d.feed(b"*00011113.2500\r\n", 0.25)  # two agreeing values seed the gate
+    assert m.values["depth"] == pytest.approx(1.0)
+
+
+def test_kvh_rate_gate_on_attitude() -> None:
+    d = KvhDriver("loop://")
+    assert d.feed(b"%+012,-034,1234\r\n", 0.0) == []  # no checksum: waits for confirmation
+    assert len(d.feed(b"%+012,-034,1235\r\n", 0.05)) == 1
+    assert d.feed(b"%+012,-034,12\r\n", 0.1) == []  # 1.2 deg after 123.5 deg: cut line
+    assert d.health.rejected == {"unconfirmed": 1, "rate": 1}
+    assert len(d.feed(b"%+012,-034,1240\r\n", 0.15)) == 1
+    # a checksummed heading is trusted at once and seeds the gate for the % frames
+    d1 = KvhDriver("loop://")
+    assert len(d1.feed(b"$HCHDT,123.4,T*2D\r\n", 0.0)) == 1
+    assert len(d1.feed(b"%+012,-034,1234\r\n", 0.05)) == 1
+    # through north is a small turn, not a 359 deg one
+    d2 = KvhDriver("loop://")
+    d2.feed(b"$HCHDT,359.5,T*" + b"%02X" % _xor(b"HCHDT,359.5,T") + b"\r\n", 0.0)
+    assert len(d2.feed(b"$HCHDT,000.5,T*" + b"%02X" % _xor(b"HCHDT,000.5,T") + b"\r\n", 0.05)) == 1
+
+
+def _xor(body: bytes) -> int:
+    c = 0
+    for ch in body:
+        c ^= ch
+    return c

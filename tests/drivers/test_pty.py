@@ -188,7 +188,8 @@ def test_loop_url_uses_reader_thread() -> None:
         got: list[Measurement] = []
         task = await _run_with(driver, got)
         try:
-            driver.write(b"%+012,-034,1234\r\n")  # loop:// hands written bytes back
+            # loop:// hands written bytes back; the second frame confirms the first (rate gate)
+            driver.write(b"%+012,-034,1234\r\n%+012,-034,1234\r\n")
             await wait_for(lambda: len(got) == 1)
             assert got[0].values["pitch"] == pytest.approx(math.radians(1.2))
         finally:
