@@ -55,14 +55,14 @@ def bench_decode(n: int) -> dict[str, dict[str, float]]:
         for i, f in enumerate(frames):
             d.feed(f, float(i))
         per_frame = n / (time.perf_counter() - t0)
-        assert d.health.accepted == n, (name, d.health)
+        assert d.health.accepted >= n - 1, (name, d.health)  # paro: first value unconfirmed
         blob = b"".join(frames)
         d = cls("loop://")
         t0 = time.perf_counter()
         for i in range(0, len(blob), 4096):
             d.feed(blob[i : i + 4096], float(i))
         bulk = n / (time.perf_counter() - t0)
-        assert d.health.accepted == n, (name, d.health)
+        assert d.health.accepted >= n - 1, (name, d.health)  # paro: first value unconfirmed
         out[name] = {
             "frame_bytes": len(blob) / n,
             "frames_per_s_one_read_per_frame": per_frame,
@@ -89,11 +89,12 @@ def bench_estimator(ticks: int) -> dict[str, float]:
             latest["sharps"] = drv["sharps"].feed(encode_psimssb(x1, x1 / 2, 5.0), t)[-1]
         if k == 0 or (k * 8) // 100 != ((k - 1) * 8) // 100:
             p = 101_325.0 + 998.0 * 9.80665 * (5.0 + 0.2 * math.cos(0.524 * t))
-            latest["paro"] = drv["paro"].feed(encode_reply(p), t)[-1]
+            drv["paro"].feed(encode_reply(p), t)
         if k % 5 == 0:
             seq += 1
             latest["kvh"] = drv["kvh"].feed(encode_hdt(0.3 * math.cos(0.3925 * t)), t)[-1]
             latest["ln200"] = drv["ln200"].feed(encode_frame((0, 0, 1e-4), seq=seq), t)[-1]
+        latest["paro"] = drv["paro"].latest  # the first reply waits for confirmation (rate gate)
         t0 = time.perf_counter_ns()
         est.update(latest, t)
         times.append(time.perf_counter_ns() - t0)
