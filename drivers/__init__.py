@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 
 from .measurement import Measurement, SensorHealth
+from .serial_base import SerialSensorDriver
 
 SENSORS: dict[str, tuple[str, str]] = {
     "sharps": ("drivers.sharps", "SharpsDriver"),
@@ -33,4 +34,4 @@ def sensor_driver_class(name: str) -> type:
     return getattr(importlib.import_module(module), cls)
 
 
-__all__ = ["SENSORS", "Measurement", "SensorHealth", "sensor_driver_class"]
+__all__ = ["SENSORS", "Measurement", "SensorHealth", "SerialSensorDriver", "sensor_driver_class"]
