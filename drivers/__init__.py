@@ -1,4 +1,5 @@
-"""Hardware I/O behind small interfaces: serial sensor drivers and their protocol encoders.
+"""Hardware I/O behind small interfaces: serial sensor drivers with their protocol encoders,
+and CAN amplifier backends (``drivers.can``).
 
 Nothing here imports ``rovd``. Drivers are looked up lazily by name through :data:`SENSORS`
 (name → (module, class)), so a missing optional dependency only matters for the sensor asking

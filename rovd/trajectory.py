@@ -76,11 +76,19 @@ def _quintic(x0: float, v0: float, a0: float, x1: float, T: float) -> tuple[floa
     return (x0, v0, a0 / 2, c3, c4, c5)
 
 
-def _peaks(c: Sequence[float], T: float, n: int = 257) -> tuple[float, float]:
-    s = np.linspace(0.0, T, n)
-    v = c[1] + 2 * c[2] * s + 3 * c[3] * s**2 + 4 * c[4] * s**3 + 5 * c[5] * s**4
-    a = 2 * c[2] + 6 * c[3] * s + 12 * c[4] * s**2 + 20 * c[5] * s**3
-    return float(np.max(np.abs(v))), float(np.max(np.abs(a)))
+def _peaks_many(
+    x0: float, v0: float, a0: float, x1: float, Ts: NDArray[np.float64], n: int = 257
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Peak |v| and |a| of the quintic for every duration in ``Ts`` at once."""
+    T = Ts[:, None]
+    d = x1 - x0
+    c3 = (20 * d - 12 * v0 * T - 3 * a0 * T * T) / (2 * T**3)
+    c4 = (-30 * d + 16 * v0 * T + 3 * a0 * T * T) / (2 * T**4)
+    c5 = (12 * d - 6 * v0 * T - a0 * T * T) / (2 * T**5)
+    s = np.linspace(0.0, 1.0, n)[None, :] * T
+    v = v0 + a0 * s + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4
+    a = a0 + 6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3
+    return np.abs(v).max(axis=1), np.abs(a).max(axis=1)
 
 
 class Move:
@@ -89,8 +97,10 @@ class Move:
     A quintic from the current state ``(x0, v0, a0)`` at ``t0`` to ``(target, 0, 0)``, so
     ``x_d, v_d, a_d`` are continuous at both ends (bumpless: it starts from where the vehicle
     is and how it moves). The duration is the shortest that keeps ``|v_d| <= v_max`` and
-    ``|a_d| <= a_max``, found by growing from the rest-to-rest bound in 2 % steps; if the start
-    already exceeds a limit, the start value is the bound.
+    ``|a_d| <= a_max`` (to 5 %, scanned around the rest-to-rest value); if the start already
+    exceeds a limit, the start value is the bound. From rest (the usual bumpless start, ``v0`` and
+    ``a0`` of the vehicle zero or small) a duration always exists; from some moving starts none
+    does, and then ``feasible`` is False and the duration with the least excess is used.
     """
 
     def __init__(
@@ -111,17 +121,22 @@ class Move:
         self.t0, self.target = t0, target
         v_lim, a_lim = max(v_max, abs(v0)), max(a_max, abs(a0))
         d = abs(target - x0)
-        # Rest-to-rest quintic peaks: v = 15/8 d/T, a = 10/sqrt(3) d/T^2; start from there.
-        T = max(15 / 8 * d / v_lim, math.sqrt(10 / math.sqrt(3) * d / a_lim), 1e-3)
-        T = max(T, 2 * abs(v0) / a_lim, 1e-3)
-        for _ in range(200):
-            c = _quintic(x0, v0, a0, target, T)
-            vp, ap = _peaks(c, T)
-            if vp <= v_lim * (1 + 1e-9) and ap <= a_lim * (1 + 1e-9):
-                break
-            T *= 1.02
-        self.duration = T
-        self.coeffs = c
+        # Rest-to-rest quintic peaks are v = 15/8 d/T and a = 10/sqrt(3) d/T^2; with a nonzero
+        # start the peaks are not monotone in T, so scan durations around that guess.
+        guess = max(
+            15 / 8 * d / v_lim, math.sqrt(10 / math.sqrt(3) * d / a_lim), 2 * abs(v0) / a_lim
+        )
+        guess = max(guess, 1e-2)
+        Ts = guess * np.geomspace(0.05, 50.0, 241)
+        vp, ap = _peaks_many(x0, v0, a0, target, Ts)
+        excess = np.maximum(vp / v_lim, ap / a_lim)
+        ok = np.flatnonzero(excess <= 1 + 1e-9)
+        k = int(ok[0]) if ok.size else int(np.argmin(excess))
+        best = (float(Ts[k]), float(excess[k]))
+        self.duration = best[0]
+        self.feasible = best[1] <= 1 + 1e-9
+        """False if no duration keeps both limits from this start (then the least excess)."""
+        self.coeffs = _quintic(x0, v0, a0, target, self.duration)
 
     def sample(self, t: float) -> Ref:
         s = min(max(t - self.t0, 0.0), self.duration)
@@ -134,6 +149,16 @@ class Move:
         return Ref(
             np.asarray(x, dtype=float), np.asarray(v, dtype=float), np.asarray(a, dtype=float)
         )
+
+
+class Chain:
+    """``first`` until ``switch_t``, then ``second``: e.g. a bumpless approach, then a sinusoid."""
+
+    def __init__(self, first: Reference, second: Reference, switch_t: float):
+        self.first, self.second, self.switch_t = first, second, switch_t
+
+    def sample(self, t: float) -> Ref:
+        return (self.first if t < self.switch_t else self.second).sample(t)
 
 
 class PerDof:

@@ -5,6 +5,7 @@ Every field says its unit; every bad value is refused with the file and the fiel
 
 from ._base import ConfigError, deep_merge, read_toml
 from .control import CONTROLLERS, ControlConfig, DofControl
+from .daemon import DaemonConfig, RealtimeConfig, RunLogConfig
 from .estimation import DepthFilterConfig, EstimationConfig, GyroResetConfig, KalmanDofConfig
 from .root import RovdConfig, load_config
 from .sensors import (
@@ -16,13 +17,16 @@ from .sensors import (
     SharpsSensor,
 )
 from .sim import InitialState, SimConfig
+from .thrusters import CanBusConfig, ThrusterConfig, ThrustersConfig, configuration_column
 from .trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
 
 __all__ = [
     "CONTROLLERS",
+    "CanBusConfig",
     "ConfigError",
     "ControlConfig",
+    "DaemonConfig",
     "DepthFilterConfig",
     "DofControl",
     "DofModel",
@@ -36,14 +40,19 @@ __all__ = [
     "Ln200Sensor",
     "MoveSpec",
     "ParoSensor",
+    "RealtimeConfig",
     "RovdConfig",
+    "RunLogConfig",
     "SensorPort",
     "SensorsConfig",
     "SharpsSensor",
     "SimConfig",
     "SinusoidSpec",
+    "ThrusterConfig",
+    "ThrustersConfig",
     "TrajectorySpec",
     "VehicleConfig",
+    "configuration_column",
     "deep_merge",
     "load_config",
     "read_toml",

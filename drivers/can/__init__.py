@@ -1,0 +1,31 @@
+"""CAN thruster-amplifier backends behind one interface (HARDWARE_PROTOCOLS.md §5, §6).
+
+``make_backend(cfg)`` picks ``cia402`` (:mod:`.cia402`, CANopen CiA 402 current-mode drives) or
+``vesc`` (:mod:`.vesc`) by ``cfg.backend``; both implement :class:`ThrusterBackend`.
+"""
+
+from .base import (
+    AmplifierParams,
+    AmplifierStatus,
+    BackendParams,
+    BusParams,
+    StartupError,
+    ThrusterBackend,
+    ThrusterError,
+)
+from .bus import DropOwnFrames, make_bus
+from .factory import BACKENDS, make_backend
+
+__all__ = [
+    "BACKENDS",
+    "AmplifierParams",
+    "AmplifierStatus",
+    "BackendParams",
+    "BusParams",
+    "DropOwnFrames",
+    "StartupError",
+    "ThrusterBackend",
+    "ThrusterError",
+    "make_backend",
+    "make_bus",
+]
