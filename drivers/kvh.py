@@ -18,8 +18,9 @@ from __future__ import annotations
 import math
 import re
 
+from .framing import LineFramer, RateGate, nmea_checksum, split_nmea
 from .measurement import Measurement
-from .serial_base import LineFramer, RateGate, SerialSensorDriver, nmea_checksum, split_nmea
+from .serial_base import SerialSensorDriver
 
 MAX_LINE = 82  # NMEA 0183 sentence limit, CR LF included
 
@@ -34,7 +35,7 @@ class KvhDriver(SerialSensorDriver):
 
     Options: ``sentences`` (accepted NMEA heading sentence types, default ``("HDT", "HDM")``),
     ``attitude`` (accept ``%`` frames, default True), ``max_turn_rate`` [rad/s] of the
-    :class:`~drivers.serial_base.RateGate` on the heading (None: off; refusals counted
+    :class:`~drivers.framing.RateGate` on the heading (None: off; refusals counted
     ``rate``); it guards the checksum-less ``%`` frames.
     """
 

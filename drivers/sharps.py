@@ -22,8 +22,9 @@ from __future__ import annotations
 import math
 import re
 
+from .framing import LineFramer, nmea_checksum, split_nmea
 from .measurement import Measurement
-from .serial_base import LineFramer, SerialSensorDriver, nmea_checksum, split_nmea
+from .serial_base import SerialSensorDriver
 
 MAX_SENTENCE = 164
 """Longest sentence kept [bytes]; NMEA allows 82, ``$PSIMSSB`` with long add-info exceeds it."""

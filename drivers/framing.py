@@ -1,0 +1,181 @@
+"""Byte-level framing shared by the serial protocols (HARDWARE_PROTOCOLS.md §8).
+
+* :class:`LineFramer`: hunt a start byte, cut at CR/LF, cap the length (NMEA, Paroscientific,
+  KVH ``%``);
+* :func:`split_nmea` / :func:`nmea_checksum`: the NMEA 0183 XOR checksum and fields;
+* :class:`RateGate`: the plausibility check of protocols without a checksum.
+"""
+
+from __future__ import annotations
+
+import re
+
+from .measurement import SensorHealth
+
+
+class LineFramer:
+    """Cut an ASCII byte stream into frames that begin with a start byte and end at CR or LF.
+
+    Bytes before a start byte are skipped; a start byte inside a frame cuts the partial frame
+    off (counted ``framing``); a frame longer than ``max_len`` is dropped (counted
+    ``overflow``) and the framer hunts for the next start byte. Each frame carries the arrival
+    time of the chunk in which its start byte arrived.
+    """
+
+    def __init__(self, starts: bytes, max_len: int, health: SensorHealth) -> None:
+        esc = re.escape(starts.decode("latin-1"))
+        self._hunt = re.compile(f"[{esc}]".encode("latin-1"))
+        self._stop = re.compile(f"[{esc}\r\n]".encode("latin-1"))
+        self._max = max_len
+        self._health = health
+        self._buf = bytearray()
+        self._t = 0.0
+        self._in_frame = False
+        self.skipped = 0
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._in_frame = False
+
+    def _skip(self, segment: bytes) -> None:
+        self.skipped += len(segment) - segment.count(b"\r") - segment.count(b"\n")
+
+    def push(self, data: bytes, t: float) -> list[tuple[bytes, float]]:
+        frames: list[tuple[bytes, float]] = []
+        i, n = 0, len(data)
+        while i < n:
+            if not self._in_frame:
+                m = self._hunt.search(data, i)
+                if m is None:
+                    self._skip(data[i:])
+                    break
+                self._skip(data[i : m.start()])
+                self._buf = bytearray(data[m.start() : m.start() + 1])
+                self._t = t
+                self._in_frame = True
+                i = m.start() + 1
+                continue
+            m = self._stop.search(data, i)
+            end = n if m is None else m.start()
+            if len(self._buf) + (end - i) > self._max:
+                self._health.reject("overflow")
+                self.reset()
+                i = end if m is not None else n
+                continue
+            self._buf += data[i:end]
+            if m is None:
+                break
+            if data[end] in (13, 10):
+                frames.append((bytes(self._buf), self._t))
+                self._in_frame = False
+                i = end + 1
+            else:  # a new start byte: the frame in progress was cut short
+                self._health.reject("framing")
+                self._in_frame = False
+                i = end
+        return frames
+
+
+class RateGate:
+    """Refuse a value that moved faster than the vehicle can since the last accepted one.
+
+    The integrity check of protocols without a checksum (Paroscientific, KVH ``%``;
+    HARDWARE_PROTOCOLS.md §8): a line cut short and then terminated still parses, but as a wild
+    value (``*000150123.45`` → ``*00015012``). A value is accepted when
+    ``|Δ| ≤ max_rate · max(dt, min_period) + allowance``; ``wrap`` (e.g. 2π) compares angles the
+    short way round. When ``max_rejects`` refused values in a row agree with each other the gate
+    re-seeds on them, so a wrong first value (or a real jump during a silence) cannot lock the
+    sensor out, while one cut line between good ones never re-seeds it. The first value after
+    start-up or a reconnect needs ``seed_count`` agreeing values (refusals before that are
+    counted ``unconfirmed``).
+    """
+
+    def __init__(
+        self,
+        max_rate: float,
+        allowance: float,
+        min_period: float,
+        *,
+        max_rejects: int = 3,
+        seed_count: int = 2,
+        wrap: float | None = None,
+    ) -> None:
+        self.max_rate = float(max_rate)
+        self.allowance = float(allowance)
+        self.min_period = float(min_period)
+        self.max_rejects = int(max_rejects)
+        self.seed_count = int(seed_count)
+        self.wrap = wrap
+        self.reset()
+
+    def reset(self) -> None:
+        self._t: float | None = None
+        self._value = 0.0
+        self._cand: tuple[float, float] | None = None  # last refused (t, value)
+        self._run = 0  # refused values in a row that agree with each other
+
+    def _near(self, t0: float, v0: float, t: float, value: float) -> bool:
+        d = value - v0
+        if self.wrap is not None:
+            d = (d + self.wrap / 2) % self.wrap - self.wrap / 2
+        return abs(d) <= self.max_rate * max(t - t0, self.min_period) + self.allowance
+
+    @property
+    def seeded(self) -> bool:
+        """A value has been accepted since the last reset."""
+        return self._t is not None
+
+    def check(self, t: float, value: float, *, trusted: bool = False) -> bool:
+        """True (and remembered) if ``value`` at ``t`` is plausible after the last accepted.
+
+        Before the first acceptance there is nothing to compare with, so the gate waits for
+        ``seed_count`` values in a row that agree; a ``trusted`` value (one that passed a
+        checksum) is accepted at once and becomes the reference.
+        """
+        if not trusted:
+            if self._t is None:
+                need = self.seed_count
+            elif self._near(self._t, self._value, t, value):
+                need = 0
+            else:
+                need = self.max_rejects
+            if need:
+                c = self._cand
+                self._run = self._run + 1 if c is not None and self._near(*c, t, value) else 1
+                self._cand = (t, value)
+                if self._run < need:
+                    return False
+        self._t, self._value, self._cand, self._run = t, value, None, 0
+        return True
+
+
+def nmea_checksum(body: bytes) -> int:
+    """XOR of the bytes between ``$`` and ``*`` (NMEA 0183)."""
+    c = 0
+    for b in body:
+        c ^= b
+    return c
+
+
+def split_nmea(frame: bytes, *, require_checksum: bool = True) -> tuple[list[str] | None, str]:
+    """Check an NMEA frame ``$BODY*hh`` (CR/LF already removed); return (fields, reason).
+
+    ``fields`` is the comma-split body (``fields[0]`` is the address, e.g. ``HCHDT``) or None,
+    with ``reason`` ``checksum`` or ``framing``. Only printable ASCII is accepted in the body.
+    """
+    if len(frame) < 2 or frame[0] != 0x24:  # '$'
+        return None, "framing"
+    star = frame.rfind(b"*")
+    if star == -1:
+        if require_checksum:
+            return None, "checksum"
+        body = frame[1:]
+    else:
+        body, tail = frame[1:star], frame[star + 1 :]
+        if len(tail) != 2 or not all(c in b"0123456789ABCDEFabcdef" for c in tail):
+            return None, "checksum"
+        if int(tail, 16) != nmea_checksum(body):
+            return None, "checksum"
+    if not body or any(c < 0x20 or c > 0x7E or c == 0x2A for c in body):
+        return None, "framing"
+    return body.decode("ascii").split(","), ""
