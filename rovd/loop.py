@@ -16,7 +16,8 @@ Failsafes, checked every tick in this order:
 2. every position sensor (``daemon.position_sensors``) stale -> fault;
 3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
    disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on;
-4. a non-finite force or current anywhere -> fault; NaN never reaches an amplifier.
+4. a non-finite state, reference, force or current in an enabled DOF -> fault; NaN never
+   reaches an amplifier.
 
 Adaptation is frozen in a DOF that is disabled, invalid or was saturated on the previous tick.
 """
@@ -179,10 +180,11 @@ class ControlCore:
         if isinstance(spec, MoveSpec):
             return approach(spec.target)
         assert isinstance(spec, SinusoidSpec)
-        start = spec.offset + spec.amplitude * math.cos(spec.phase)
+        centre = x0 if spec.offset is None else spec.offset
+        start = centre + spec.amplitude * math.cos(spec.phase)
         mv = approach(start)
         t1 = now + mv.duration
-        offset = spec.offset + (mv.target - start)  # keep the heading's winding from approach
+        offset = centre + (mv.target - start)  # keep the heading's winding from approach
         return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
 
     # ---- the tick -----------------------------------------------------------------------
@@ -235,6 +237,10 @@ class ControlCore:
         tau = np.where(self.enabled, out.tau, 0.0)
         currents = self.zero_currents
         saturated = np.zeros(4, dtype=bool)
+        bad = self.enabled & ~out.valid
+        if self.mode is Mode.ACTIVE and bad.any():
+            names = ", ".join(DOFS[i] for i in np.flatnonzero(bad))
+            self.fault(f"non-finite state or reference in {names}")
         if self.mode is Mode.ACTIVE:
             if not np.all(np.isfinite(tau)):
                 self.fault("non-finite force: " + np.array2string(tau))
