@@ -55,14 +55,14 @@ def bench_decode(n: int) -> dict[str, dict[str, float]]:
         for i, f in enumerate(frames):
             d.feed(f, float(i))
         per_frame = n / (time.perf_counter() - t0)
-        assert d.health.accepted >= n - 1, (name, d.health)  # paro: first value unconfirmed
+        assert d.health.accepted == n, (name, d.health)
         blob = b"".join(frames)
         d = cls("loop://")
         t0 = time.perf_counter()
         for i in range(0, len(blob), 4096):
             d.feed(blob[i : i + 4096], float(i))
         bulk = n / (time.perf_counter() - t0)
-        assert d.health.accepted >= n - 1, (name, d.health)  # paro: first value unconfirmed
+        assert d.health.accepted == n, (name, d.health)
         out[name] = {
             "frame_bytes": len(blob) / n,
             "frames_per_s_one_read_per_frame": per_frame,

@@ -9,8 +9,11 @@
 from __future__ import annotations
 
 import re
+from typing import Generic, TypeVar
 
 from .measurement import SensorHealth
+
+T = TypeVar("T")
 
 
 class LineFramer:
@@ -76,18 +79,23 @@ class LineFramer:
         return frames
 
 
-class RateGate:
+class RateGate(Generic[T]):
     """Refuse a value that moved faster than the vehicle can since the last accepted one.
 
     The integrity check of protocols without a checksum (Paroscientific, KVH ``%``;
     HARDWARE_PROTOCOLS.md §8): a line cut short and then terminated still parses, but as a wild
-    value (``*000150123.45`` → ``*00015012``). A value is accepted when
+    value (``*000150123.45`` → ``*00015012``). A value is plausible when
     ``|Δ| ≤ max_rate · max(dt, min_period) + allowance``; ``wrap`` (e.g. 2π) compares angles the
-    short way round. When ``max_rejects`` refused values in a row agree with each other the gate
-    re-seeds on them, so a wrong first value (or a real jump during a silence) cannot lock the
-    sensor out, while one cut line between good ones never re-seeds it. The first value after
-    start-up or a reconnect needs ``seed_count`` agreeing values (refusals before that are
-    counted ``unconfirmed``).
+    short way round.
+
+    * Seeding: after start-up or a reset there is nothing to compare with, so values are held
+      until ``seed_count`` in a row agree, then all of them are released (late, with their own
+      time stamps: nothing is lost). Held values that a disagreeing one replaces are refused
+      ``unconfirmed``. A ``trusted`` value (it passed a checksum) seeds the gate at once and
+      releases a held value that agrees with it.
+    * Seeded: an implausible value is refused ``rate``. When ``max_rejects`` refused values in a
+      row agree with each other the gate re-seeds on them (a real jump during a silence, or a
+      wrong seed, cannot lock the sensor out), while a cut line between good ones never does.
     """
 
     def __init__(
@@ -104,49 +112,64 @@ class RateGate:
         self.allowance = float(allowance)
         self.min_period = float(min_period)
         self.max_rejects = int(max_rejects)
-        self.seed_count = int(seed_count)
+        self.seed_count = max(1, int(seed_count))
         self.wrap = wrap
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self) -> list[str]:
+        """Forget everything; returns the refusals of values still held (``unconfirmed``)."""
+        held = getattr(self, "_held", [])
         self._t: float | None = None
         self._value = 0.0
-        self._cand: tuple[float, float] | None = None  # last refused (t, value)
-        self._run = 0  # refused values in a row that agree with each other
-
-    def _near(self, t0: float, v0: float, t: float, value: float) -> bool:
-        d = value - v0
-        if self.wrap is not None:
-            d = (d + self.wrap / 2) % self.wrap - self.wrap / 2
-        return abs(d) <= self.max_rate * max(t - t0, self.min_period) + self.allowance
+        self._held: list[tuple[float, float, T]] = []  # seeding: agreeing values, in order
+        self._cand: tuple[float, float] | None = None  # seeded: last refused (t, value)
+        self._run = 0  # seeded: refused values in a row that agree with each other
+        return ["unconfirmed"] * len(held)
 
     @property
     def seeded(self) -> bool:
         """A value has been accepted since the last reset."""
         return self._t is not None
 
-    def check(self, t: float, value: float, *, trusted: bool = False) -> bool:
-        """True (and remembered) if ``value`` at ``t`` is plausible after the last accepted.
+    def near(self, t0: float, v0: float, t: float, value: float) -> bool:
+        """``value`` at ``t`` is reachable from ``v0`` at ``t0``."""
+        d = value - v0
+        if self.wrap is not None:
+            d = (d + self.wrap / 2) % self.wrap - self.wrap / 2
+        return abs(d) <= self.max_rate * max(abs(t - t0), self.min_period) + self.allowance
 
-        Before the first acceptance there is nothing to compare with, so the gate waits for
-        ``seed_count`` values in a row that agree; a ``trusted`` value (one that passed a
-        checksum) is accepted at once and becomes the reference.
-        """
-        if not trusted:
-            if self._t is None:
-                need = self.seed_count
-            elif self._near(self._t, self._value, t, value):
-                need = 0
-            else:
-                need = self.max_rejects
-            if need:
-                c = self._cand
-                self._run = self._run + 1 if c is not None and self._near(*c, t, value) else 1
-                self._cand = (t, value)
-                if self._run < need:
-                    return False
+    def _seed(self, t: float, value: float) -> None:
         self._t, self._value, self._cand, self._run = t, value, None, 0
-        return True
+
+    def admit(
+        self, t: float, value: float, item: T, *, trusted: bool = False
+    ) -> tuple[list[T], list[str]]:
+        """Offer ``item`` (carrying ``value`` at ``t``): (items released, refusal reasons)."""
+        if self._t is None:
+            held, refused = self._held, []
+            agree = [h for h in held if self.near(h[0], h[1], t, value)]
+            if trusted or (held and len(agree) == len(held)):
+                refused = ["unconfirmed"] * (len(held) - len(agree))
+                self._held = [*agree, (t, value, item)]
+            else:
+                refused = ["unconfirmed"] * len(held)
+                self._held = [(t, value, item)]
+            if trusted or len(self._held) >= self.seed_count:
+                out = [h[2] for h in self._held]
+                self._held = []
+                self._seed(t, value)
+                return out, refused
+            return [], refused
+        if trusted or self.near(self._t, self._value, t, value):
+            self._seed(t, value)
+            return [item], []
+        c = self._cand
+        self._run = self._run + 1 if c is not None and self.near(*c, t, value) else 1
+        self._cand = (t, value)
+        if self._run >= self.max_rejects:
+            self._seed(t, value)
+            return [item], []
+        return [], ["rate"]
 
 
 def nmea_checksum(body: bytes) -> int:

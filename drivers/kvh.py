@@ -36,7 +36,7 @@ class KvhDriver(SerialSensorDriver):
     Options: ``sentences`` (accepted NMEA heading sentence types, default ``("HDT", "HDM")``),
     ``attitude`` (accept ``%`` frames, default True), ``max_turn_rate`` [rad/s] of the
     :class:`~drivers.framing.RateGate` on the heading (None: off; refusals counted
-    ``rate``); it guards the checksum-less ``%`` frames.
+    ``rate``); it guards the checksum-less ``%`` frames (a checksummed heading seeds it).
     """
 
     name = "kvh"
@@ -70,76 +70,70 @@ class KvhDriver(SerialSensorDriver):
     def _reset_decoder(self) -> None:
         self._framer.reset()
         if self._gate is not None:
-            self._gate.reset()
+            for reason in self._gate.reset():
+                self.health.reject(reason)
 
-    def _plausible(self, t: float, heading: float, trusted: bool) -> bool:
+    def _admit(self, m: Measurement, trusted: bool) -> list[Measurement]:
         if self._gate is None:
-            return True
-        seeded = self._gate.seeded
-        if self._gate.check(t, heading, trusted=trusted):
-            return True
-        self.health.reject("rate" if seeded else "unconfirmed")
-        return False
+            return [m]
+        released, refused = self._gate.admit(m.t, m.values["heading"], m, trusted=trusted)
+        for reason in refused:
+            self.health.reject(reason)
+        return released
 
     def _decode(self, data: bytes, t: float) -> list[Measurement]:
         out = []
         before = self._framer.skipped
         for frame, t0 in self._framer.push(data, t):
-            m = self.parse(frame, t0)
-            if m is not None:
-                out.append(m)
+            out += self.parse(frame, t0)
         self.skipped_bytes += self._framer.skipped - before
         return out
 
-    def parse(self, frame: bytes, t: float) -> Measurement | None:
-        """Decode one frame without CR/LF; None (and a counted reason) when refused."""
+    def parse(self, frame: bytes, t: float) -> list[Measurement]:
+        """Decode one frame without CR/LF: the measurements it releases (see the rate gate)."""
         if frame[:1] == b"%":
             return self._parse_attitude(frame, t)
         fields, reason = split_nmea(frame, require_checksum=True)
         if fields is None:
             self.health.reject(reason)
-            return None
+            return []
         addr = fields[0]
         kind = addr[2:]
         if len(addr) != 5 or addr[:2] not in _TALKERS or kind not in self.sentences:
             self.health.reject("framing")
-            return None
+            return []
         if len(fields) < 2 or not _HEADING.fullmatch(fields[1]):
             self.health.reject("field")
-            return None
+            return []
         want = _UNIT_LETTER.get(kind)
         if want is not None and (len(fields) < 3 or fields[2] != want):
             self.health.reject("framing")
-            return None
+            return []
         deg = float(fields[1])
         if not 0.0 <= deg < 360.0:
             self.health.reject("range")
-            return None
-        heading = math.radians(deg)
-        if not self._plausible(t, heading, trusted=True):  # checksummed: seeds the gate
-            return None
-        return Measurement(t=t, sensor=self.name, values={"heading": heading})
+            return []
+        m = Measurement(t=t, sensor=self.name, values={"heading": math.radians(deg)})
+        return self._admit(m, trusted=True)  # checksummed: seeds the gate at once
 
-    def _parse_attitude(self, frame: bytes, t: float) -> Measurement | None:
+    def _parse_attitude(self, frame: bytes, t: float) -> list[Measurement]:
         if not self.attitude:
             self.health.reject("framing")
-            return None
+            return []
         m = _ATT.fullmatch(frame)
         if m is None:
             self.health.reject("framing")
-            return None
+            return []
         pitch, roll, azimuth = (int(g) for g in m.groups())
         if abs(pitch) > 900 or abs(roll) > 1800 or not 0 <= azimuth < 3600:
             self.health.reject("range")
-            return None
-        if not self._plausible(t, math.radians(azimuth / 10.0), trusted=False):
-            return None
+            return []
         values = {
             "heading": math.radians(azimuth / 10.0),
             "pitch": math.radians(pitch / 10.0),
             "roll": math.radians(roll / 10.0),
         }
-        return Measurement(t=t, sensor=self.name, values=values)
+        return self._admit(Measurement(t=t, sensor=self.name, values=values), trusted=False)
 
 
 def encode_hdt(heading: float, *, sentence: str = "HDT", talker: str = "HC") -> bytes:

@@ -36,7 +36,8 @@ class SensorHealth:
     range), ``overflow`` (a frame longer than the buffer cap), ``status`` (the device flags the
     frame invalid), ``address`` (reply from another unit), ``field`` (an empty or unparsable
     field), ``rate`` (a checksum-less value that moved faster than the vehicle can),
-    ``unconfirmed`` (a checksum-less value before a second one agreed with it, at start-up),
+    ``unconfirmed`` (a checksum-less value held at start-up, dropped because the next one
+    disagreed with it; a value a second one confirms is released, late, not dropped),
     ``gap`` (LN-200 only: converter frames missing according to the sequence number).
     """
 

@@ -61,8 +61,8 @@ class ParoDriver(SerialSensorDriver):
     ``water_density`` [kg/m³], ``gravity`` [m/s²], ``atmosphere_pa`` [Pa], ``depth_range_m``
     (min, max) [m], ``integration`` (PR value written at start-up, None = leave as is),
     ``reply_timeout_s`` [s] for start-up replies, ``max_depth_rate_m_s`` [m/s] for the
-    :class:`~drivers.framing.RateGate` (None: off; refusals counted ``rate``, and
-    ``unconfirmed`` for a first value awaiting a second that agrees).
+    :class:`~drivers.framing.RateGate` (None: off; refusals counted ``rate``; the first depth
+    is released together with the second that agrees with it).
     """
 
     name = "paro"
@@ -113,7 +113,8 @@ class ParoDriver(SerialSensorDriver):
     def _reset_decoder(self) -> None:
         self._framer.reset()
         if self._gate is not None:
-            self._gate.reset()
+            for reason in self._gate.reset():
+                self.health.reject(reason)
 
     def depth_from_pressure(self, pressure_pa: float) -> float:
         """Hydrostatic depth [m] below the surface for absolute pressure [Pa]."""
@@ -123,21 +124,23 @@ class ParoDriver(SerialSensorDriver):
         out = []
         before = self._framer.skipped
         for frame, t0 in self._framer.push(data, t):
-            m = self.parse(frame, t0)
-            if m is not None:
-                out.append(m)
+            out += self.parse(frame, t0)
         self.skipped_bytes += self._framer.skipped - before
         return out
 
-    def parse(self, frame: bytes, t: float) -> Measurement | None:
-        """Decode one reply line without CR/LF; parameters go to ``params``, not a measurement."""
+    def parse(self, frame: bytes, t: float) -> list[Measurement]:
+        """Decode one reply line without CR/LF; parameters go to ``params``, not a measurement.
+
+        Returns the measurements the line releases: usually one or none; at start-up the rate
+        gate holds the first depth until a second agrees, then releases both.
+        """
         m = _REPLY.fullmatch(frame)
         if m is None:
             self.health.reject("framing")
-            return None
+            return []
         if m.group(1) + m.group(2) != self._src:
             self.health.reject("address")  # another unit or host on a shared RS-485 line
-            return None
+            return []
         payload = m.group(3)
         if _NUMBER.fullmatch(payload):
             value = float(payload)
@@ -146,19 +149,20 @@ class ParoDriver(SerialSensorDriver):
             lo, hi = self.depth_range_m
             if not (math.isfinite(depth) and lo <= depth <= hi):
                 self.health.reject("range")
-                return None
-            if self._gate is not None:
-                seeded = self._gate.seeded
-                if not self._gate.check(t, depth):
-                    self.health.reject("rate" if seeded else "unconfirmed")
-                    return None
-            return Measurement(t=t, sensor=self.name, values={"depth": depth, "pressure": pressure})
+                return []
+            meas = Measurement(t=t, sensor=self.name, values={"depth": depth, "pressure": pressure})
+            if self._gate is None:
+                return [meas]
+            released, refused = self._gate.admit(t, depth, meas)
+            for reason in refused:
+                self.health.reject(reason)
+            return released
         p = _PARAM.fullmatch(payload)
         if p is not None:
             self.params[p.group(1).decode()] = p.group(2).decode().strip()
-            return None
+            return []
         self.health.reject("framing")
-        return None
+        return []
 
     # ---- start-up -------------------------------------------------------------------------
 

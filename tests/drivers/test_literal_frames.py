@@ -273,43 +273,58 @@ def test_nmea_helper_agrees_with_reference_example() -> None:
 
 def test_paro_rate_gate_refuses_a_cut_line_then_reseeds() -> None:
     d = ParoDriver("loop://", unit=2, water_density=1000.0, gravity=10.0)
-    # the first value has nothing to be compared with: it waits for a second that agrees
+    # the first value has nothing to be compared with: it is held until a second agrees,
+    # then both come out, each with its own time stamp
     assert d.feed(b"*00011113.2500\r\n", 0.0) == []  # 1.000 m
-    assert d.health.rejected == {"unconfirmed": 1}
-    assert len(d.feed(b"*00011113.3500\r\n", 0.125)) == 1  # 1.001 m
+    first, second = d.feed(b"*00011113.3500\r\n", 0.125)  # 1.001 m
+    assert (first.t, second.t) == (0.0, 0.125)
+    assert first.values["depth"] == pytest.approx(1.0)
+    assert d.health.rejected == {} and d.health.accepted == 2
     assert d.feed(b"*0001111\r\n", 0.25) == []  # cut short: 111 hPa, ~ -9 m
-    assert d.health.rejected == {"unconfirmed": 1, "rate": 1}
+    assert d.health.rejected == {"rate": 1}
     # a real jump (say after a silence without reconnect) is taken after three replies
     assert d.feed(b"*00012113.2500\r\n", 0.375) == []  # 11 m
     assert d.feed(b"*00012113.2500\r\n", 0.5) == []
     (m,) = d.feed(b"*00012113.2500\r\n", 0.625)
     assert m.values["depth"] == pytest.approx(11.0)
-    assert d.health.rejected == {"unconfirmed": 1, "rate": 3}
+    assert d.health.rejected == {"rate": 3}
 
 
 def test_paro_rate_gate_wild_first_value_never_seeds() -> None:
     d = ParoDriver("loop://", unit=2, water_density=1000.0, gravity=10.0)
     assert d.feed(b"*0001111\r\n", 0.0) == []  # a cut first line: -9 m
-    assert d.feed(b"*00011113.2500\r\n", 0.125) == []
-    (m,) = d.feed(b"*00011113.2500\r\n", 0.25)  # two agreeing values seed the gate
-    assert m.values["depth"] == pytest.approx(1.0)
+    assert d.feed(b"*00011113.2500\r\n", 0.125) == []  # disagrees: the -9 m is dropped
+    assert d.health.rejected == {"unconfirmed": 1}
+    out = d.feed(b"*00011113.2500\r\n", 0.25)  # two agreeing values seed the gate
+    assert [m.values["depth"] for m in out] == pytest.approx([1.0, 1.0])
 
 
 def test_kvh_rate_gate_on_attitude() -> None:
     d = KvhDriver("loop://")
-    assert d.feed(b"%+012,-034,1234\r\n", 0.0) == []  # no checksum: waits for confirmation
-    assert len(d.feed(b"%+012,-034,1235\r\n", 0.05)) == 1
+    assert d.feed(b"%+012,-034,1234\r\n", 0.0) == []  # no checksum: held for confirmation
+    assert len(d.feed(b"%+012,-034,1235\r\n", 0.05)) == 2
     assert d.feed(b"%+012,-034,12\r\n", 0.1) == []  # 1.2 deg after 123.5 deg: cut line
-    assert d.health.rejected == {"unconfirmed": 1, "rate": 1}
+    assert d.health.rejected == {"rate": 1}
     assert len(d.feed(b"%+012,-034,1240\r\n", 0.15)) == 1
     # a checksummed heading is trusted at once and seeds the gate for the % frames
     d1 = KvhDriver("loop://")
     assert len(d1.feed(b"$HCHDT,123.4,T*2D\r\n", 0.0)) == 1
     assert len(d1.feed(b"%+012,-034,1234\r\n", 0.05)) == 1
-    # through north is a small turn, not a 359 deg one
+    # ... and releases a held % frame that agrees with it, drops one that does not
     d2 = KvhDriver("loop://")
-    d2.feed(b"$HCHDT,359.5,T*" + b"%02X" % _xor(b"HCHDT,359.5,T") + b"\r\n", 0.0)
-    assert len(d2.feed(b"$HCHDT,000.5,T*" + b"%02X" % _xor(b"HCHDT,000.5,T") + b"\r\n", 0.05)) == 1
+    assert d2.feed(b"%+012,-034,1234\r\n", 0.0) == []
+    assert len(d2.feed(b"$HCHDT,123.4,T*2D\r\n", 0.05)) == 2
+    d3 = KvhDriver("loop://")
+    assert d3.feed(b"%+012,-034,0012\r\n", 0.0) == []
+    assert len(d3.feed(b"$HCHDT,123.4,T*2D\r\n", 0.05)) == 1
+    assert d3.health.rejected == {"unconfirmed": 1}
+    # through north is a small turn, not a 359 deg one
+    d4 = KvhDriver("loop://")
+    d4.feed(b"$HCHDT,359.5,T*" + b"%02X" % _xor(b"HCHDT,359.5,T") + b"\r\n", 0.0)
+    assert len(d4.feed(b"$HCHDT,000.5,T*" + b"%02X" % _xor(b"HCHDT,000.5,T") + b"\r\n", 0.05)) == 1
+    assert d4.feed(b"%+000,+000,3598\r\n", 0.1)[0].values["heading"] == pytest.approx(
+        math.radians(359.8)
+    )
 
 
 def _xor(body: bytes) -> int:

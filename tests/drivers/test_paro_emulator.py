@@ -27,4 +27,5 @@ def test_driver_decodes_emulator_output() -> None:
     d = ParoDriver("loop://", unit=4, water_density=1000.0, gravity=10.0)
     emu.handle(d.command("P4"))
     out = d.feed(emu.sample() + emu.sample(), 0.0) + d.feed(emu.sample(), 0.125)
-    assert [round(m.values["depth"], 6) for m in out] == [1.0, 1.0]  # first one unconfirmed
+    assert [round(m.values["depth"], 6) for m in out] == [1.0, 1.0, 1.0]
+    assert [m.t for m in out] == [0.0, 0.0, 0.125]

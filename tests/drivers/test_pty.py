@@ -190,7 +190,7 @@ def test_loop_url_uses_reader_thread() -> None:
         try:
             # loop:// hands written bytes back; the second frame confirms the first (rate gate)
             driver.write(b"%+012,-034,1234\r\n%+012,-034,1234\r\n")
-            await wait_for(lambda: len(got) == 1)
+            await wait_for(lambda: len(got) == 2)
             assert got[0].values["pitch"] == pytest.approx(math.radians(1.2))
         finally:
             await _stop(driver, task)

@@ -42,8 +42,7 @@ def _frames(name: str, rng: random.Random) -> list[tuple[bytes, dict[str, float]
             out.append((encode_reply(p), {"depth": depth}))
         elif name == "kvh":
             h = (1.0 + 0.02 * k) % (2 * math.pi)
-            # the first is a checksummed heading, which seeds the rate gate of the % frames
-            f = encode_hdt(h) if k == 0 or rng.random() < 0.5 else encode_attitude(0.01, -0.02, h)
+            f = encode_hdt(h) if rng.random() < 0.5 else encode_attitude(0.01, -0.02, h)
             out.append((f, {"heading": h}))
         else:
             counts = rng.randrange(-5000, 5000)
@@ -94,8 +93,7 @@ def test_fuzzed_stream_over_pty(name: str) -> None:
                 pty.write(stream[i : i + n])
                 i += n
                 await asyncio.sleep(0)
-            expected = N - 1 if name == "paro" else N  # the first depth awaits confirmation
-            await wait_for(lambda: len(got) >= expected)
+            await wait_for(lambda: len(got) >= N)
             await asyncio.sleep(0.05)  # nothing extra may follow
             assert driver.health.rejected.get("internal", 0) == 0
             return got
@@ -107,7 +105,6 @@ def test_fuzzed_stream_over_pty(name: str) -> None:
             pty.close()
 
     got = asyncio.run(main())
-    want = frames[1:] if name == "paro" else frames
-    assert len(got) == len(want)
-    for m, (_, w) in zip(got, want, strict=True):
+    assert len(got) == N
+    for m, (_, w) in zip(got, frames, strict=True):
         assert _close(name, m.values, w), (m.values, w)
