@@ -18,8 +18,9 @@ from __future__ import annotations
 import math
 import re
 
+from .framing import LineFramer, RateGate, nmea_checksum, split_nmea
 from .measurement import Measurement
-from .serial_base import LineFramer, SerialSensorDriver, nmea_checksum, split_nmea
+from .serial_base import SerialSensorDriver
 
 MAX_LINE = 82  # NMEA 0183 sentence limit, CR LF included
 
@@ -33,7 +34,9 @@ class KvhDriver(SerialSensorDriver):
     """Decoder of KVH heading sentences and ``%`` attitude frames.
 
     Options: ``sentences`` (accepted NMEA heading sentence types, default ``("HDT", "HDM")``),
-    ``attitude`` (accept ``%`` frames, default True).
+    ``attitude`` (accept ``%`` frames, default True), ``max_turn_rate`` [rad/s] of the
+    :class:`~drivers.framing.RateGate` on the heading (None: off; refusals counted
+    ``rate``); it guards the checksum-less ``%`` frames (a checksummed heading seeds it).
     """
 
     name = "kvh"
@@ -49,6 +52,7 @@ class KvhDriver(SerialSensorDriver):
         reconnect_delay_s: float = 0.5,
         sentences: tuple[str, ...] = ("HDT", "HDM"),
         attitude: bool = True,
+        max_turn_rate: float | None = math.radians(60.0),
     ) -> None:
         super().__init__(
             url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
@@ -56,64 +60,80 @@ class KvhDriver(SerialSensorDriver):
         self.sentences = tuple(sentences)
         self.attitude = attitude
         self._framer = LineFramer(b"$%", MAX_LINE, self.health)
+        # allowance: 3 deg, above the compass's 1 deg precision; min period: one 20 Hz frame
+        self._gate = (
+            RateGate(max_turn_rate, math.radians(3.0), 0.05, wrap=2 * math.pi)
+            if max_turn_rate is not None
+            else None
+        )
 
     def _reset_decoder(self) -> None:
         self._framer.reset()
+        if self._gate is not None:
+            for reason in self._gate.reset():
+                self.health.reject(reason)
+
+    def _admit(self, m: Measurement, trusted: bool) -> list[Measurement]:
+        if self._gate is None:
+            return [m]
+        released, refused = self._gate.admit(m.t, m.values["heading"], m, trusted=trusted)
+        for reason in refused:
+            self.health.reject(reason)
+        return released
 
     def _decode(self, data: bytes, t: float) -> list[Measurement]:
         out = []
         before = self._framer.skipped
         for frame, t0 in self._framer.push(data, t):
-            m = self.parse(frame, t0)
-            if m is not None:
-                out.append(m)
+            out += self.parse(frame, t0)
         self.skipped_bytes += self._framer.skipped - before
         return out
 
-    def parse(self, frame: bytes, t: float) -> Measurement | None:
-        """Decode one frame without CR/LF; None (and a counted reason) when refused."""
+    def parse(self, frame: bytes, t: float) -> list[Measurement]:
+        """Decode one frame without CR/LF: the measurements it releases (see the rate gate)."""
         if frame[:1] == b"%":
             return self._parse_attitude(frame, t)
         fields, reason = split_nmea(frame, require_checksum=True)
         if fields is None:
             self.health.reject(reason)
-            return None
+            return []
         addr = fields[0]
         kind = addr[2:]
         if len(addr) != 5 or addr[:2] not in _TALKERS or kind not in self.sentences:
             self.health.reject("framing")
-            return None
+            return []
         if len(fields) < 2 or not _HEADING.fullmatch(fields[1]):
             self.health.reject("field")
-            return None
+            return []
         want = _UNIT_LETTER.get(kind)
         if want is not None and (len(fields) < 3 or fields[2] != want):
             self.health.reject("framing")
-            return None
+            return []
         deg = float(fields[1])
         if not 0.0 <= deg < 360.0:
             self.health.reject("range")
-            return None
-        return Measurement(t=t, sensor=self.name, values={"heading": math.radians(deg)})
+            return []
+        m = Measurement(t=t, sensor=self.name, values={"heading": math.radians(deg)})
+        return self._admit(m, trusted=True)  # checksummed: seeds the gate at once
 
-    def _parse_attitude(self, frame: bytes, t: float) -> Measurement | None:
+    def _parse_attitude(self, frame: bytes, t: float) -> list[Measurement]:
         if not self.attitude:
             self.health.reject("framing")
-            return None
+            return []
         m = _ATT.fullmatch(frame)
         if m is None:
             self.health.reject("framing")
-            return None
+            return []
         pitch, roll, azimuth = (int(g) for g in m.groups())
         if abs(pitch) > 900 or abs(roll) > 1800 or not 0 <= azimuth < 3600:
             self.health.reject("range")
-            return None
+            return []
         values = {
             "heading": math.radians(azimuth / 10.0),
             "pitch": math.radians(pitch / 10.0),
             "roll": math.radians(roll / 10.0),
         }
-        return Measurement(t=t, sensor=self.name, values=values)
+        return self._admit(Measurement(t=t, sensor=self.name, values=values), trusted=False)
 
 
 def encode_hdt(heading: float, *, sentence: str = "HDT", talker: str = "HC") -> bytes:
