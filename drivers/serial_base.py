@@ -3,7 +3,8 @@
 Subclasses implement only the byte-level protocol (``_decode``) and, where the device needs it,
 a start-up exchange (``startup``). Everything else lives here once: the monotonic time stamps, the
 health counters, the staleness rule (``is_stale``, one timeout per driver, set from config), the
-non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8).
+non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8). The byte-level
+framing helpers the protocols share are in :mod:`drivers.framing`.
 
 Reading never blocks the asyncio loop: ports with a file descriptor (devices, ``/dev/pts/N``) are
 watched with ``loop.add_reader``; ports without one (``loop://``, ``socket://``) are read by a
@@ -16,7 +17,6 @@ import asyncio
 import contextlib
 import logging
 import os
-import re
 import threading
 import time
 from collections.abc import Callable
@@ -231,15 +231,22 @@ class SerialSensorDriver:
             except Exception as e:
                 finish(e)
 
+        def post(*args: Any) -> None:
+            try:
+                loop.call_soon_threadsafe(*args)
+            except RuntimeError:  # the loop closed while we were reading: nobody to tell
+                stop.set()
+
         def reader() -> None:
             while not stop.is_set():
                 try:
                     data = port.read(max(1, port.in_waiting))
                 except Exception as e:
-                    loop.call_soon_threadsafe(finish, PortLost(str(e)))
+                    if not stop.is_set():  # a read failing because we closed it is no loss
+                        post(finish, PortLost(str(e)))
                     return
                 if data:
-                    loop.call_soon_threadsafe(on_data, data, time.monotonic())
+                    post(on_data, data, time.monotonic())
 
         thread = threading.Thread(target=reader, name=f"{self.name}-reader", daemon=True)
         thread.start()
@@ -260,98 +267,3 @@ class SerialSensorDriver:
         if port is not None:
             with contextlib.suppress(Exception):
                 port.close()
-
-
-class LineFramer:
-    """Cut an ASCII byte stream into frames that begin with a start byte and end at CR or LF.
-
-    Bytes before a start byte are skipped; a start byte inside a frame cuts the partial frame
-    off (counted ``framing``); a frame longer than ``max_len`` is dropped (counted
-    ``overflow``) and the framer hunts for the next start byte. Each frame carries the arrival
-    time of the chunk in which its start byte arrived.
-    """
-
-    def __init__(self, starts: bytes, max_len: int, health: SensorHealth) -> None:
-        esc = re.escape(starts.decode("latin-1"))
-        self._hunt = re.compile(f"[{esc}]".encode("latin-1"))
-        self._stop = re.compile(f"[{esc}\r\n]".encode("latin-1"))
-        self._max = max_len
-        self._health = health
-        self._buf = bytearray()
-        self._t = 0.0
-        self._in_frame = False
-        self.skipped = 0
-
-    def reset(self) -> None:
-        self._buf.clear()
-        self._in_frame = False
-
-    def _skip(self, segment: bytes) -> None:
-        self.skipped += len(segment) - segment.count(b"\r") - segment.count(b"\n")
-
-    def push(self, data: bytes, t: float) -> list[tuple[bytes, float]]:
-        frames: list[tuple[bytes, float]] = []
-        i, n = 0, len(data)
-        while i < n:
-            if not self._in_frame:
-                m = self._hunt.search(data, i)
-                if m is None:
-                    self._skip(data[i:])
-                    break
-                self._skip(data[i : m.start()])
-                self._buf = bytearray(data[m.start() : m.start() + 1])
-                self._t = t
-                self._in_frame = True
-                i = m.start() + 1
-                continue
-            m = self._stop.search(data, i)
-            end = n if m is None else m.start()
-            if len(self._buf) + (end - i) > self._max:
-                self._health.reject("overflow")
-                self.reset()
-                i = end if m is not None else n
-                continue
-            self._buf += data[i:end]
-            if m is None:
-                break
-            if data[end] in (13, 10):
-                frames.append((bytes(self._buf), self._t))
-                self._in_frame = False
-                i = end + 1
-            else:  # a new start byte: the frame in progress was cut short
-                self._health.reject("framing")
-                self._in_frame = False
-                i = end
-        return frames
-
-
-def nmea_checksum(body: bytes) -> int:
-    """XOR of the bytes between ``$`` and ``*`` (NMEA 0183)."""
-    c = 0
-    for b in body:
-        c ^= b
-    return c
-
-
-def split_nmea(frame: bytes, *, require_checksum: bool = True) -> tuple[list[str] | None, str]:
-    """Check an NMEA frame ``$BODY*hh`` (CR/LF already removed); return (fields, reason).
-
-    ``fields`` is the comma-split body (``fields[0]`` is the address, e.g. ``HCHDT``) or None,
-    with ``reason`` ``checksum`` or ``framing``. Only printable ASCII is accepted in the body.
-    """
-    if len(frame) < 2 or frame[0] != 0x24:  # '$'
-        return None, "framing"
-    star = frame.rfind(b"*")
-    if star == -1:
-        if require_checksum:
-            return None, "checksum"
-        body = frame[1:]
-    else:
-        body, tail = frame[1:star], frame[star + 1 :]
-        if len(tail) != 2 or not all(c in b"0123456789ABCDEFabcdef" for c in tail):
-            return None, "checksum"
-        if int(tail, 16) != nmea_checksum(body):
-            return None, "checksum"
-    if not body or any(c < 0x20 or c > 0x7E or c == 0x2A for c in body):
-        return None, "framing"
-    return body.decode("ascii").split(","), ""

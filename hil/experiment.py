@@ -19,6 +19,7 @@ from pathlib import Path
 
 from rovd import DOFS
 
+from . import netns
 from .metrics import read_csv, tracking_norms
 
 PY = sys.executable
@@ -51,6 +52,33 @@ def _hold_overlay(trial: Trial) -> str:
     if trial.rate_hz:
         lines += ["[control]", f"rate_hz = {trial.rate_hz}", ""]
     return "\n".join(lines)
+
+
+def proc_alive(proc: subprocess.Popen) -> bool:
+    """True while ``proc`` runs; unlike ``poll`` it does not reap, so its CPU use stays readable."""
+    if proc.returncode is not None:
+        return False
+    try:
+        os.kill(proc.pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{proc.pid}/stat") as f:
+        return f.read().split(") ", 1)[1][0] != "Z"
+
+
+def _wait_cpu(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:
+    """Wait for ``proc`` (killing it after ``timeout`` s); exit code and CPU seconds used."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if proc.returncode is not None:  # already reaped by poll(): its usage is gone
+            return proc.returncode, float("nan")
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, usage.ru_utime + usage.ru_stime
+        if time.monotonic() > deadline:
+            proc.kill()
+        time.sleep(0.05)
 
 
 def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
@@ -86,7 +114,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         try:
             deadline = time.monotonic() + 20
             while not overlay.exists():
-                if bench.poll() is not None or time.monotonic() > deadline:
+                if not proc_alive(bench) or time.monotonic() > deadline:
                     raise RuntimeError(f"bench did not start: see {out / 'hil.log'}")
                 time.sleep(0.05)
             rovd_cmd = [
@@ -110,25 +138,24 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
                 trial.controller,
                 *trial.extra_rovd,
             ]
+            t_start = time.monotonic()
             with open(out / "rovd.log", "w") as rlog:
-                rc = subprocess.run(
-                    rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT, timeout=run_for + 60
-                ).returncode
+                daemon = subprocess.Popen(rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT)
+                rc, rovd_cpu = _wait_cpu(daemon, run_for + 60)
+            wall = time.monotonic() - t_start
             time.sleep(0.3)  # let the bench log the amplifiers' state after the daemon left
         finally:
-            if bench.poll() is None:
+            if proc_alive(bench):
                 bench.send_signal(signal.SIGTERM)
-            try:
-                bench_rc = bench.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                bench.kill()
-                bench_rc = -9
+            bench_rc, bench_cpu = _wait_cpu(bench, 10)
     if not (out / "run.csv").exists():
         tail = (out / "rovd.log").read_text().splitlines()[-5:]
         raise RuntimeError(f"rovd exited {rc} without a run log:\n" + "\n".join(tail))
     run = read_csv(out / "run.csv")
     truth = read_csv(out / "truth.csv")
     return {
+        "cpu_s": {"rovd": rovd_cpu, "bench": bench_cpu},
+        "wall_s": wall,
         "controller": trial.controller,
         "rovd_rc": rc,
         "bench_rc": bench_rc,
@@ -138,10 +165,10 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     }
 
 
-def in_private_namespace() -> bool:
-    import socket
+def _can_interface(hil_config: str) -> str:
+    from .config import load_hil_config
 
-    return all(name == "lo" for _, name in socket.if_nameindex())
+    return load_hil_config(hil_config)[0].can.interface
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -153,19 +180,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--traj", default="x1")
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--out", type=Path, default=Path("out/experiment"))
+    p.add_argument("--hil-config", default="config/hil.toml", help="the bench's config")
     p.add_argument("--fault", action="append", default=[])
     args = p.parse_args(argv)
-    if not in_private_namespace():
-        from . import netns
-
-        ok, why = netns.available()
-        if not ok:
-            print(f"hil.experiment: {why}", file=sys.stderr)
-            return 2
-        argv = sys.argv[1:] if argv is None else argv
-        return subprocess.call(netns.wrap([PY, "-m", "hil.experiment", *argv]))
+    code = netns.reexec_inside(
+        "hil.experiment", sys.argv[1:] if argv is None else argv, _can_interface(args.hil_config)
+    )
+    if code is not None:
+        return code
     res = run_trial(
-        Trial(args.controller, args.traj.split(","), args.duration, args.out, args.fault)
+        Trial(
+            args.controller,
+            args.traj.split(","),
+            args.duration,
+            args.out,
+            args.fault,
+            hil_config=args.hil_config,
+        )
     )
     (args.out / "result.json").write_text(json.dumps(res, indent=2) + "\n")
     print(json.dumps(res, indent=2))

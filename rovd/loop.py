@@ -15,8 +15,10 @@ Failsafes, checked every tick in this order:
 1. an amplifier lost, or a loop overrun past ``daemon.overrun_limit_s`` -> fault;
 2. every position sensor (``daemon.position_sensors``) stale -> fault;
 3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
-   disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on;
-4. a non-finite force or current anywhere -> fault; NaN never reaches an amplifier.
+   disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on; if
+   none is left, fault;
+4. a non-finite state, reference, force or current in an enabled DOF -> fault; NaN never
+   reaches an amplifier.
 
 Adaptation is frozen in a DOF that is disabled, invalid or was saturated on the previous tick.
 """
@@ -99,6 +101,7 @@ class ControlCore:
         self.reason = "not enabled"
         self.saturated = np.zeros(4, dtype=bool)
         self.zero_currents = np.zeros(allocator.n)
+        self._zeros4 = np.zeros(4)
         self.events: list[str] = []  # one line per failsafe or mode change, for the log
 
     def _make_controller(self) -> TrackingController:
@@ -179,10 +182,11 @@ class ControlCore:
         if isinstance(spec, MoveSpec):
             return approach(spec.target)
         assert isinstance(spec, SinusoidSpec)
-        start = spec.offset + spec.amplitude * math.cos(spec.phase)
+        centre = x0 if spec.offset is None else spec.offset
+        start = centre + spec.amplitude * math.cos(spec.phase)
         mv = approach(start)
         t1 = now + mv.duration
-        offset = spec.offset + (mv.target - start)  # keep the heading's winding from approach
+        offset = centre + (mv.target - start)  # keep the heading's winding from approach
         return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
 
     # ---- the tick -----------------------------------------------------------------------
@@ -206,24 +210,35 @@ class ControlCore:
         elif self.mode is Mode.ACTIVE and all(s in stale_sensors for s in d.position_sensors):
             self.fault("all position sensors stale: " + ", ".join(d.position_sensors))
         if self.mode is Mode.ACTIVE:
-            for i in np.flatnonzero(self.enabled & ~np.asarray(state.valid, dtype=bool)):
+            lost_state = np.flatnonzero(self.enabled & ~np.asarray(state.valid, dtype=bool))
+            whys = []
+            for i in lost_state:
                 dof = DOFS[i]
                 why = [s for s in d.depends_on.get(dof, []) if s in stale_sensors] or ["invalid"]
-                self.disable([dof], f"{dof} disabled: {', '.join(why)} stale")
+                whys.append(f"{dof}: {', '.join(why)} stale")
+                self.enabled[i] = False
+                self.refs[i] = None
                 self.events.append(f"{dof} disabled: {', '.join(why)} stale")
+            # The DOFs' states can go invalid a tick before the drivers call their sensors
+            # stale; when that empties the vehicle it is the same failure: fault, not just off.
+            if lost_state.size and not self.enabled.any():
+                self.fault("no DOF left with a valid state (" + "; ".join(whys) + ")")
 
-        x = np.asarray(state.x, dtype=float)
-        x_d = x.copy()
-        v_d = np.zeros(4)
-        a_d = np.zeros(4)
-        tracking = np.zeros(4, dtype=bool)
-        for i in np.flatnonzero(self.enabled):
-            ref = self.refs[i]
-            r = ref.sample(now)  # type: ignore[union-attr]
-            x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
-            tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
-        dx = x_d - x
-        dx[3] = float(wrap(dx[3]))
+        # Per-DOF bookkeeping in plain floats: four numbers do not pay numpy's call overhead.
+        x = [float(e) for e in state.x]
+        x_d = list(x)
+        v_d = [0.0] * 4
+        a_d = [0.0] * 4
+        tracking = [False] * 4
+        enabled = self.enabled.tolist()
+        for i in range(4):
+            if enabled[i]:
+                ref = self.refs[i]
+                r = ref.sample(now)  # type: ignore[union-attr]
+                x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
+                tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
+        dx = [x_d[i] - x[i] for i in range(4)]
+        dx[3] = (dx[3] + math.pi) % (2 * math.pi) - math.pi
         # World -> body (Table I): x1/x2 errors and reference rates rotate with the heading.
         c, s = math.cos(x[3]), math.sin(x[3])
         dxb = np.array([c * dx[0] + s * dx[1], -s * dx[0] + c * dx[1], dx[2], dx[3]])
@@ -231,10 +246,14 @@ class ControlCore:
         adb = np.array([c * a_d[0] + s * a_d[1], -s * a_d[0] + c * a_d[1], a_d[2], a_d[3]])
         v = np.asarray(state.v, dtype=float)
         freeze = ~self.enabled | self.saturated | ~np.asarray(state.valid, dtype=bool)
-        out = self.controller.step(dxb, vdb, adb, np.zeros(4), v, dt, freeze)
+        out = self.controller.step(dxb, vdb, adb, self._zeros4, v, dt, freeze)
         tau = np.where(self.enabled, out.tau, 0.0)
         currents = self.zero_currents
         saturated = np.zeros(4, dtype=bool)
+        bad = self.enabled & ~out.valid
+        if self.mode is Mode.ACTIVE and bad.any():
+            names = ", ".join(DOFS[i] for i in np.flatnonzero(bad))
+            self.fault(f"non-finite state or reference in {names}")
         if self.mode is Mode.ACTIVE:
             if not np.all(np.isfinite(tau)):
                 self.fault("non-finite force: " + np.array2string(tau))
@@ -256,13 +275,13 @@ class ControlCore:
             self.enabled.copy(),
             currents,
             tau,
-            x_d,
-            v_d,
+            np.array(x_d),
+            np.array(v_d),
             dxb,
             out,
             saturated,
             self.controller.psi.copy(),
-            tracking,
+            np.array(tracking),
         )
 
     # ---- operator changes from the command interface (issue 6) ------------------------

@@ -12,13 +12,11 @@ from .vehicle import DofName
 
 class DepthFilterConfig(StrictModel):
     """The 2nd-order low-pass Butterworth on raw depth (§IV-A: 1 Hz at the sensor's 8 Hz):
-    ``cutoff_hz`` [Hz], ``sample_rate_hz`` [Hz] (the sensor's), ``compensate_lag`` (feed the
-    velocity filter each filtered sample at its arrival time minus the filter's DC group delay),
-    ``max_gap_s`` [s] (a longer gap restarts the filter at the next sample)."""
+    ``cutoff_hz`` [Hz], ``sample_rate_hz`` [Hz] (the sensor's), ``max_gap_s`` [s] (a longer gap
+    restarts the filter at the next sample)."""
 
     cutoff_hz: Positive = 1.0
     sample_rate_hz: Positive = 8.0
-    compensate_lag: bool = True
     max_gap_s: Positive = 1.0
 
     @model_validator(mode="after")
@@ -44,12 +42,13 @@ class GyroResetConfig(StrictModel):
 
 
 class KalmanDofConfig(StrictModel):
-    """Per-DOF velocity filter (constant velocity, white acceleration): ``accel_psd`` = spectral
-    density q of the acceleration noise [m²/s³ | rad²/s³], ``meas_sigma`` = measurement standard
-    deviation [m | rad], ``gate_sigma`` = innovation gate in standard deviations (fixes outside
-    are outliers), ``max_rejects`` consecutive outliers before the filter restarts at the fix."""
+    """Per-DOF velocity filter (constant acceleration, white jerk; ``estimation/velocity.py``):
+    ``jerk_psd`` = spectral density q of the jerk noise [m²/s⁵ | rad²/s⁵], ``meas_sigma`` =
+    measurement standard deviation [m | rad], ``gate_sigma`` = innovation gate in standard
+    deviations (fixes outside are outliers), ``max_rejects`` consecutive outliers before the
+    filter restarts at the fix."""
 
-    accel_psd: Positive
+    jerk_psd: Positive
     meas_sigma: Positive
     gate_sigma: Positive = 5.0
     max_rejects: Annotated[int, Field(ge=1)] = 5
@@ -58,24 +57,30 @@ class KalmanDofConfig(StrictModel):
 def _default_kalman() -> dict[str, KalmanDofConfig]:
     # Table V precisions: SHARPS 5 mm, depth 7 mm (before the 1 Hz filter), LN-200 0.01 deg.
     return {
-        "x1": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.005),
-        "x2": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.005),
-        "x3": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.007),
-        "x4": KalmanDofConfig(accel_psd=0.01, meas_sigma=0.000175),
+        "x1": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.005),
+        "x2": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.005),
+        "x3": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.007),
+        "x4": KalmanDofConfig(jerk_psd=0.001, meas_sigma=0.000175),
     }
 
 
 class EstimationConfig(StrictModel):
     """Where each DOF comes from and how it is filtered.
 
-    ``depth_source``: ``paro`` (filtered depth) or ``sharps`` (the fix's z); ``heading_source``:
+    ``depth_source``: ``paro`` or ``sharps`` (the fix's z); ``depth_position`` (paro only):
+    ``butterworth`` = the §IV-A filtered depth with its lag compensated by the velocity
+    estimate, ``kalman`` = the velocity filter's position; ``heading_source``:
     ``ln200`` (integrated gyro with drift reset) or ``kvh`` (compass alone); ``sharps_latency_s``
-    [s]: age of a SHARPS fix when its first byte arrives (acoustic travel and processing).
+    [s]: age of a SHARPS fix when its first byte arrives (acoustic travel and processing);
+    ``kvh_heading_sigma`` [rad]: σ of the KVH heading (Table V: 1°), the x4 fix noise when the
+    KVH is the heading source (``kalman.x4`` holds the LN-200's).
     """
 
     depth_source: Literal["paro", "sharps"] = "paro"
+    depth_position: Literal["butterworth", "kalman"] = "butterworth"
     heading_source: Literal["ln200", "kvh"] = "ln200"
     sharps_latency_s: NonNegative = 0.0
+    kvh_heading_sigma: Positive = 0.0087  # 0.5 deg
     depth_filter: DepthFilterConfig = DepthFilterConfig()
     gyro_reset: GyroResetConfig = GyroResetConfig()
     kalman: dict[DofName, KalmanDofConfig] = Field(default_factory=_default_kalman)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import types
 
@@ -19,6 +20,12 @@ from .conftest import FakeDaemon, FakeState
 DX, DV = 0.01, 0.002  # the offsets the fake vehicle keeps from its reference
 
 
+def log_row(fake, res, state, tick) -> None:
+    """``Daemon._log_row`` (the real row format), with 0 for any timing argument it takes."""
+    params = list(inspect.signature(Daemon._log_row).parameters)[4:]  # after self, res, state, tick
+    Daemon._log_row(fake, res, state, tick, *([0.0] * len(params)))
+
+
 def write_run(cfg, path, seconds: float = 40.0, rate: float = 50.0) -> None:
     """x1 and x3 enabled (heading 0, so body = world); the 'vehicle' sits DX behind its
     reference and DV slower."""
@@ -34,7 +41,7 @@ def write_run(cfg, path, seconds: float = 40.0, rate: float = 50.0) -> None:
             r = d.core.refs[i].sample(t)
             st.x[i], st.v[i] = float(r.x) - DX, float(r.v) - DV
         res = d.core.step(t, 1 / rate, st)
-        Daemon._log_row(fake, res, st, Tick(k, t, t, 0), 2e-5, 1.0)
+        log_row(fake, res, st, Tick(k, t, t, 0))
     log.close()
 
 
