@@ -246,7 +246,7 @@ class Daemon:
         row: list[object] = [
             f"{res.t:.6f}",
             res.mode.value,
-            f"{tick.lateness * 1e6:.1f}",
+            f"{(tick.lateness + tick.missed * self.period) * 1e6:.1f}",
             f"{compute * 1e6:.1f}",
             f"{send * 1e6:.1f}",
             f"{age_ms:.3f}",

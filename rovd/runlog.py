@@ -35,6 +35,10 @@ PER_DOF = (
 
 
 def columns(n_thrusters: int) -> list[str]:
+    """Header of the run log. lateness_us: wake-up minus the first grid point not yet served
+    (missed ticks included); compute_us: wake-up to the last setpoint sent; send_us: the CAN
+    send alone; sample_age_ms: age, when the setpoints leave, of the oldest sample that arrived
+    since the previous tick (NaN when none did)."""
     cols = ["t", "mode", "lateness_us", "compute_us", "send_us", "sample_age_ms", "missed"]
     cols += [f"{d}_{c}" for d in DOFS for c in PER_DOF]
     cols += [f"i{j}" for j in range(n_thrusters)]
