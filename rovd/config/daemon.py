@@ -40,16 +40,16 @@ class DaemonConfig(StrictModel):
     """``rovd run``: failsafe bounds, start-up behaviour, real-time options, run log.
 
     overrun_limit_s [s]: a tick later than this past its deadline (counting from the first grid
-    point it missed) trips the failsafe. 0.25 s: far below the vehicle's time constants
-    (m/k_d = 1.3 s in surge) and ArduSub's 2 s locked-loop detector, above the 50-100 ms stalls
-    seen on a shared VM; a daemon that hangs for good is caught sooner by the amplifiers' own
-    command timeout (``thrusters.can.command_timeout``); stale_action: what a DOF whose sensor
-    is stale gets ("zero": it is disabled, zero force, its adaptation frozen; the other DOFs go on); depends_on: the sensors
-    each DOF's state comes from; position_sensors: when all of these are stale every amplifier
-    gets zero current; enable_on_start: DOFs enabled once every sensor they need is fresh
-    (thrusters stay off otherwise until an operator enables them); run_for_s: stop after this
-    long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s, rad/s^2]: limits
-    of the bumpless approach from the current state to a trajectory's start.
+    point it missed) trips the failsafe. 0.25 s: far below the vehicle's time constants (m/k_d =
+    1.3 s in surge) and ArduSub's 2 s locked-loop detector, above the 50-100 ms stalls seen on a
+    shared VM; a daemon that hangs for good is caught sooner by the amplifiers' own command
+    timeout (``thrusters.can.command_timeout``); stale_action: what a DOF whose sensor is stale
+    gets ("zero": it is disabled, zero force, its adaptation frozen; the other DOFs go on);
+    depends_on: the sensors each DOF's state comes from; position_sensors: when all of these are
+    stale every amplifier gets zero current; enable_on_start: DOFs enabled once every sensor
+    they need is fresh (thrusters stay off otherwise until an operator enables them); run_for_s:
+    stop after this long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s,
+    rad/s^2]: limits of the bumpless approach from the current state to a trajectory's start.
     """
 
     overrun_limit_s: Positive = 0.25
