@@ -74,7 +74,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.overlay_out is not None:
         args.overlay_out.parent.mkdir(parents=True, exist_ok=True)
-    return asyncio.run(run_bench(bench, args.duration, args.overlay_out))
+    try:
+        return asyncio.run(run_bench(bench, args.duration, args.overlay_out))
+    except (RuntimeError, OSError) as e:  # e.g. udp_multicast outside a private namespace
+        print(f"rov-hil: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
