@@ -52,6 +52,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--truth-log", help="CSV of the true state")
     r.add_argument("--fault", action="append", default=[], help="KIND:TARGET@START[+DURATION]")
+    r.add_argument(
+        "--sched-fifo",
+        type=int,
+        metavar="PRIO",
+        help="run the bench under SCHED_FIFO (below the daemon's priority): it stands in for "
+        "hardware, which CPU load on the vehicle computer does not slow down",
+    )
     return p
 
 
@@ -74,6 +81,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.overlay_out is not None:
         args.overlay_out.parent.mkdir(parents=True, exist_ok=True)
+    if args.sched_fifo is not None:
+        from rovd.config import RealtimeConfig
+        from rovd.realtime import apply_realtime
+
+        for k, v in apply_realtime(RealtimeConfig(sched_fifo_priority=args.sched_fifo)).items():
+            print(f"rov-hil: realtime {k}: {v}", file=sys.stderr)
     try:
         return asyncio.run(run_bench(bench, args.duration, args.overlay_out))
     except (RuntimeError, OSError) as e:  # e.g. udp_multicast outside a private namespace

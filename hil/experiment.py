@@ -106,6 +106,8 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         str(out / "truth.csv"),
         "--duration",
         str(run_for + 30),
+        "--sched-fifo",
+        "30",  # below the daemon's 40: the emulated hardware is not slowed by CPU load
     ]
     for f in trial.faults:
         hil_cmd += ["--fault", f]
