@@ -124,16 +124,19 @@ class Daemon:
             await self.backend.start()
             log.info("amplifiers enabled, zero current: nodes %s", self.allocator.node_ids)
             if self.cfg.daemon.log.path:
+                lc = self.cfg.daemon.log
+                rotate = None if lc.rotate_mb is None else int(lc.rotate_mb * 1e6)
                 self.runlog = RunLog(
-                    self.cfg.daemon.log.path, self.allocator.n, self.cfg.daemon.log.flush_interval_s
+                    lc.path, self.allocator.n, lc.flush_interval_s, rotate, lc.keep_parts
                 )
             self.ops = Operations(self, self.cfg)  # ops hook (issue 6)
             await self.ops.start()  # ops hook (issue 6)
-            if self.clock is None:
-                self.clock = TimerfdClock(self.period)
+            # Freeze before the clock is armed: the collection it runs must not make tick 0 late.
             frozen = freeze_heap(self.cfg.daemon.realtime)
             if frozen:
                 self.realtime["gc_freeze"] = frozen
+            if self.clock is None:
+                self.clock = TimerfdClock(self.period)
             self._start_t = time.monotonic()
             log.info("control loop at %.0f Hz", self.cfg.control.rate_hz)
             await self._loop()

@@ -172,10 +172,11 @@ class ControlCore:
         amax = self.cfg.daemon.move_a_max[i]
         spec = self._spec(i)
 
-        def approach(target: float) -> Move:
+        def approach(target: float, v1: float = 0.0, a1: float = 0.0) -> Move:
             if i == 3:  # the nearest equivalent heading
                 target = x0 + float(wrap(target - x0))
-            return Move(x0, target, vmax, amax, t0=now, v0=float(np.clip(v0, -vmax, vmax)))
+            v_start = float(np.clip(v0, -vmax, vmax))
+            return Move(x0, target, vmax, amax, t0=now, v0=v_start, v1=v1, a1=a1)
 
         if isinstance(spec, HoldSpec):
             return Hold(x0) if spec.setpoint is None else approach(spec.setpoint)
@@ -184,7 +185,11 @@ class ControlCore:
         assert isinstance(spec, SinusoidSpec)
         centre = x0 if spec.offset is None else spec.offset
         start = centre + spec.amplitude * math.cos(spec.phase)
-        mv = approach(start)
+        # End the approach in the sinusoid's own start state (velocity and acceleration), so
+        # the feedforward m*a_d does not step at the hand-over.
+        v1 = -spec.amplitude * spec.omega * math.sin(spec.phase)
+        a1 = -spec.amplitude * spec.omega**2 * math.cos(spec.phase)
+        mv = approach(start, v1, a1)
         t1 = now + mv.duration
         offset = centre + (mv.target - start)  # keep the heading's winding from approach
         return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)

@@ -79,24 +79,30 @@ class Hold:
         return Ref(x, z, z)
 
 
-def _quintic(x0: float, v0: float, a0: float, x1: float, T: float) -> tuple[float, ...]:
-    """Coefficients c0..c5 of the quintic from (x0, v0, a0) at 0 to (x1, 0, 0) at T."""
+def _quintic(
+    x0: float, v0: float, a0: float, x1: float, T: float, v1: float = 0.0, a1: float = 0.0
+) -> tuple[float, ...]:
+    """Coefficients c0..c5 of the quintic from (x0, v0, a0) at 0 to (x1, v1, a1) at T."""
     d = x1 - x0
-    c3 = (20 * d - (12 * v0) * T - 3 * a0 * T * T) / (2 * T**3)
-    c4 = (-30 * d + (16 * v0) * T + 3 * a0 * T * T) / (2 * T**4)
-    c5 = (12 * d - (6 * v0) * T - a0 * T * T) / (2 * T**5)
+    c3 = (20 * d - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T * T) / (2 * T**3)
+    c4 = (-30 * d + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T * T) / (2 * T**4)
+    c5 = (12 * d - 6 * (v1 + v0) * T - (a0 - a1) * T * T) / (2 * T**5)
     return (x0, v0, a0 / 2, c3, c4, c5)
 
 
 def _peaks_many(
-    x0: float, v0: float, a0: float, x1: float, Ts: NDArray[np.float64], n: int = 257
+    x0: float,
+    v0: float,
+    a0: float,
+    x1: float,
+    Ts: NDArray[np.float64],
+    v1: float = 0.0,
+    a1: float = 0.0,
+    n: int = 257,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Peak |v| and |a| of the quintic for every duration in ``Ts`` at once."""
     T = Ts[:, None]
-    d = x1 - x0
-    c3 = (20 * d - 12 * v0 * T - 3 * a0 * T * T) / (2 * T**3)
-    c4 = (-30 * d + 16 * v0 * T + 3 * a0 * T * T) / (2 * T**4)
-    c5 = (12 * d - 6 * v0 * T - a0 * T * T) / (2 * T**5)
+    _, _, _, c3, c4, c5 = _quintic(x0, v0, a0, x1, T, v1, a1)  # type: ignore[arg-type]
     s = np.linspace(0.0, 1.0, n)[None, :] * T
     v = v0 + a0 * s + 3 * c3 * s**2 + 4 * c4 * s**3 + 5 * c5 * s**4
     a = a0 + 6 * c3 * s + 12 * c4 * s**2 + 20 * c5 * s**3
@@ -106,9 +112,11 @@ def _peaks_many(
 class Move:
     """A smooth point-to-point move of one DOF, then a hold at the target.
 
-    A quintic from the current state ``(x0, v0, a0)`` at ``t0`` to ``(target, 0, 0)``, so
-    ``x_d, v_d, a_d`` are continuous at both ends (bumpless: it starts from where the vehicle
-    is and how it moves). The duration is the shortest that keeps ``|v_d| <= v_max`` and
+    A quintic from the current state ``(x0, v0, a0)`` at ``t0`` to ``(target, v1, a1)``
+    (default: at rest), so ``x_d, v_d, a_d`` are continuous at both ends (bumpless: it starts
+    from where the vehicle is and how it moves, and can end in the state a following trajectory
+    starts in). After the move it holds ``target`` (meant for ``v1 = a1 = 0``; a ``Chain``
+    hands over at the end instead). The duration is the shortest that keeps ``|v_d| <= v_max`` and
     ``|a_d| <= a_max`` (to 5 %, scanned around the rest-to-rest value); if the start already
     exceeds a limit, the start value is the bound. From rest (the usual bumpless start, ``v0`` and
     ``a0`` of the vehicle zero or small) a duration always exists; from some moving starts none
@@ -124,14 +132,17 @@ class Move:
         t0: float = 0.0,
         v0: float = 0.0,
         a0: float = 0.0,
+        v1: float = 0.0,
+        a1: float = 0.0,
     ):
         if not (v_max > 0 and a_max > 0):
             raise ValueError("v_max and a_max must be > 0")
-        for name, val in (("x0", x0), ("target", target), ("v0", v0), ("a0", a0), ("t0", t0)):
+        named = (("x0", x0), ("target", target), ("v0", v0), ("a0", a0), ("v1", v1), ("a1", a1))
+        for name, val in (*named, ("t0", t0)):
             if not math.isfinite(val):
                 raise ValueError(f"{name} must be finite")
         self.t0, self.target = t0, target
-        v_lim, a_lim = max(v_max, abs(v0)), max(a_max, abs(a0))
+        v_lim, a_lim = max(v_max, abs(v0), abs(v1)), max(a_max, abs(a0), abs(a1))
         d = abs(target - x0)
         # Rest-to-rest quintic peaks are v = 15/8 d/T and a = 10/sqrt(3) d/T^2; with a nonzero
         # start the peaks are not monotone in T, so scan durations around that guess.
@@ -140,7 +151,7 @@ class Move:
         )
         guess = max(guess, 1e-2)
         Ts = guess * np.geomspace(0.05, 50.0, 241)
-        vp, ap = _peaks_many(x0, v0, a0, target, Ts)
+        vp, ap = _peaks_many(x0, v0, a0, target, Ts, v1, a1)
         excess = np.maximum(vp / v_lim, ap / a_lim)
         ok = np.flatnonzero(excess <= 1 + 1e-9)
         k = int(ok[0]) if ok.size else int(np.argmin(excess))
@@ -148,7 +159,7 @@ class Move:
         self.duration = best[0]
         self.feasible = best[1] <= 1 + 1e-9
         """False if no duration keeps both limits from this start (then the least excess)."""
-        self.coeffs = _quintic(x0, v0, a0, target, self.duration)
+        self.coeffs = _quintic(x0, v0, a0, target, self.duration, v1, a1)
 
     def sample(self, t: float) -> Ref:
         s = min(max(t - self.t0, 0.0), self.duration)

@@ -29,11 +29,14 @@ class RealtimeConfig(StrictModel):
 
 class RunLogConfig(StrictModel):
     """Per-tick CSV run log: ``path`` (none = no log), every ``decimation``-th tick, flushed at
-    least every ``flush_interval_s`` [s] so a crash loses at most that much."""
+    least every ``flush_interval_s`` [s] so a crash loses at most that much; a new part every
+    ``rotate_mb`` [MB] (``run.001.csv``, ...), at most ``keep_parts`` kept."""
 
     path: str | None = None
     decimation: Annotated[int, Field(ge=1)] = 1
     flush_interval_s: Positive = 0.5
+    rotate_mb: Positive | None = 64.0
+    keep_parts: Annotated[int, Field(ge=2)] = 100
 
 
 class DaemonConfig(StrictModel):

@@ -79,3 +79,16 @@ def test_per_dof_combines_scalar_references():
     ref = PerDof([Sinusoid(0.5, 0.3925), Hold(2.0), Move(0.0, 1.0, 0.1, 0.1)])
     r = ref.sample(0.0)
     np.testing.assert_allclose(r.x, [0.5, 2.0, 0.0])
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    x0=st.floats(-2, 2),
+    target=st.floats(-2, 2),
+    v1=st.floats(-0.1, 0.1),
+    a1=st.floats(-0.05, 0.05),
+)
+def test_move_can_end_in_the_state_the_next_trajectory_starts_in(x0, target, v1, a1):
+    mv = Move(x0, target, 0.2, 0.1, t0=1.0, v1=v1, a1=a1)
+    end = mv.sample(1.0 + mv.duration * (1 - 1e-12))
+    assert (float(end.x), float(end.v), float(end.a)) == pytest.approx((target, v1, a1), abs=1e-6)

@@ -68,7 +68,7 @@ def test_stale_dof_is_disabled_and_others_go_on(core):
     ("kwargs", "reason"),
     [
         ({"lost_amplifiers": [3]}, "amplifier lost: node(s) 3"),
-        ({"lateness": 0.2}, "loop overrun"),
+        ({"lateness": 0.3}, "loop overrun"),  # past daemon.overrun_limit_s = 0.25 s
         ({"stale_sensors": ["sharps", "paro"]}, "all position sensors stale"),
     ],
 )
@@ -137,3 +137,13 @@ def test_losing_the_state_of_every_enabled_dof_is_a_fault(core):
     assert res.mode is Mode.FAULT
     assert "no DOF left with a valid state" in res.reason and "x1: sharps stale" in res.reason
     assert np.all(res.currents == 0.0)
+
+
+def test_no_force_step_when_the_approach_hands_over_to_the_sinusoid(core):
+    s = FakeState(x=np.zeros(4))
+    core.enable(["x1"], s, now=0.0)
+    t1 = core.refs[0].switch_t
+    # Hold the measured state on the reference, so tau is the feedforward alone.
+    before = core.step(t1 - 1e-6, 0.0, s)
+    after = core.step(t1 + 1e-6, 0.0, s)
+    assert abs(after.tau[0] - before.tau[0]) < 0.05  # N; the m*a_d step was ~20 N before
