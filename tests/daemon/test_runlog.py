@@ -12,12 +12,9 @@ def test_rows_rotate_into_parts_each_with_its_header(tmp_path):
     for k in range(200):
         log.write(float(k), [k] * n_cols)
     log.close()
-    parts = sorted(tmp_path.glob("run*.csv"))
-    assert [p.name for p in parts] == [
-        "run.csv",
-        f"run.{log.part - 1:03d}.csv",
-        f"run.{log.part:03d}.csv",
-    ]  # first + the newest two
+    names = {p.name for p in tmp_path.glob("run*.csv")}
+    # The first part (start-up) and the newest ones: keep_parts = 3 files on disk.
+    assert names == {"run.csv", f"run.{log.part - 1:03d}.csv", f"run.{log.part:03d}.csv"}
     rows = []
     for p in (path, part_path(path, log.part - 1), part_path(path, log.part)):
         with open(p) as f:
