@@ -45,7 +45,16 @@ mlockall = true
 
 
 def _hold_overlay(trial: Trial) -> str:
-    lines = [REALTIME]
+    # Each trial's daemon gets its own command/telemetry sockets, so trials, the demo and a
+    # daemon already running on this machine never meet on one ipc path.
+    sock = trial.out.resolve()
+    lines = [
+        REALTIME,
+        "[ops]",
+        f'command_endpoint = "ipc://{sock}/command.sock"',
+        f'telemetry_endpoint = "ipc://{sock}/telemetry.sock"',
+        "",
+    ]
     for d in DOFS:
         if d not in trial.traj:
             lines += [f"[trajectory.{d}]", 'kind = "hold"', ""]
