@@ -32,7 +32,7 @@ def write_run(cfg, path, seconds: float = 40.0, rate: float = 50.0) -> None:
     d = FakeDaemon(cfg)
     st = FakeState()
     log = RunLog(path, d.core.allocator.n, flush_interval_s=0.5)
-    fake = types.SimpleNamespace(runlog=log)
+    fake = types.SimpleNamespace(runlog=log, period=1 / rate)
     d.core.enable(["x1", "x3"], st, 0.0)
     n = int(seconds * rate)
     for k in range(1, n + 1):

@@ -110,7 +110,7 @@ def test_watchdog_at_half_interval_from_the_loop_and_a_stall_stops_it(receiver, 
     assert drain(s) == []
     # The first tick after the stall is late past daemon.overrun_limit_s: still no ping.
     tick(lateness=5.0)
-    tick(lateness=0.0, missed=10)  # 10 ticks slept through (0.1 s > the 0.05 s limit)
+    tick(lateness=0.0, missed=30)  # 30 ticks slept through (0.3 s > the 0.25 s limit)
     assert drain(s) == []
     # On time again: pings resume.
     tick()
