@@ -18,15 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rovd import DOFS
 from rovd.allocation import Allocator
 from rovd.clock import TimerfdClock
 from rovd.config import RovdConfig
-from rovd.model import PlantParams
 
 from .amplifier import AmplifierEmulator
 from .config import HilConfig
-from .plant import Plant, ThrustLag
+from .plant import ThrustLag, plant_from_config
 from .sensors import PtyPort, Truth, make_emulators
 
 
@@ -41,8 +39,7 @@ class Bench:
         self.cfg = cfg
         self.vehicle = vehicle
         self.allocator = Allocator(vehicle.thrusters)
-        rows = [cfg.plant.model.get(d, vehicle.vehicle.model[d]).psi for d in DOFS]  # type: ignore[call-overload]
-        self.plant = Plant(PlantParams.from_rows(rows), eta0=cfg.plant.x0)
+        self.plant = plant_from_config(cfg, vehicle)
         self.lag = ThrustLag(self.allocator.n, cfg.actuators.lag_s)
         self.emulators = make_emulators(cfg)
         self.ports = {name: PtyPort() for name in self.emulators}

@@ -21,10 +21,9 @@ from rovd import DOFS
 from rovd.clock import LockstepClock
 from rovd.config import RovdConfig, deep_merge, load_config
 from rovd.daemon import Daemon
-from rovd.model import PlantParams
 
 from .config import HilConfig, load_hil_config
-from .plant import Plant, ThrustLag
+from .plant import ThrustLag, plant_from_config
 from .sensors import Truth, make_emulators
 
 
@@ -40,8 +39,7 @@ class LockstepRun:
         self.daemon = Daemon(vehicle, clock=self.clock)
         asyncio.run(self.daemon.backend.start())
         self.backend = self.daemon.backend
-        rows = [bench.plant.model.get(d, vehicle.vehicle.model[d]).psi for d in DOFS]  # type: ignore[call-overload]
-        self.plant = Plant(PlantParams.from_rows(rows), eta0=bench.plant.x0)
+        self.plant = plant_from_config(bench, vehicle)
         self.lag = ThrustLag(self.daemon.allocator.n, bench.actuators.lag_s)
         self.emulators = make_emulators(bench)
         self.emulators["paro"].device.streaming = True  # no serial start-up exchange here

@@ -14,7 +14,11 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rovd import DOFS
+from rovd.config import RovdConfig
 from rovd.model import PlantParams, acceleration
+
+from .config import HilConfig
 
 Array = NDArray[np.float64]
 
@@ -50,6 +54,13 @@ class Plant:
         self.eta = e + (h / 6.0) * (k1e + 2 * k2e + 2 * k3e + k4e)
         self.nu = n + (h / 6.0) * (k1n + 2 * k2n + 2 * k3n + k4n)
         self.t += h
+
+
+def plant_from_config(bench: HilConfig, vehicle: RovdConfig) -> Plant:
+    """The bench's truth: ``[plant.model.xN]`` of the bench config where set, else the vehicle
+    config's model (Table III), starting at ``plant.x0``."""
+    rows = [bench.plant.model.get(d, vehicle.vehicle.model[d]).psi for d in DOFS]  # type: ignore[call-overload]
+    return Plant(PlantParams.from_rows(rows), eta0=bench.plant.x0)
 
 
 class ThrustLag:
