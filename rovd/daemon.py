@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import math
 import signal
@@ -103,7 +104,7 @@ class Daemon:
                 }
                 for n, d in self.drivers.items()
             },
-            "amplifiers": [vars(s) if hasattr(s, "__dict__") else s for s in self.backend.status()],
+            "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
         }
 
     async def run(self) -> int:

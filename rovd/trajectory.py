@@ -51,17 +51,18 @@ class Sinusoid:
         scalar = all(
             np.ndim(getattr(self, n)) == 0 for n in ("amplitude", "omega", "offset", "phase")
         )
-        object.__setattr__(self, "_scalar", scalar)
+        # One DOF in the daemon's loop: plain floats and math are ~10x cheaper than numpy on
+        # 0-d arrays, so convert once here rather than every tick.
+        names = ("omega", "phase", "offset", "amplitude", "_aw", "_aw2")
+        floats = tuple(float(getattr(self, n)) for n in names) if scalar else None
+        object.__setattr__(self, "_floats", floats)
 
     def sample(self, t: float) -> Ref:
-        if self._scalar:  # one DOF in the daemon's loop: math is ~10x cheaper than numpy here
-            th = float(self.omega) * (t - self.t0) + float(self.phase)
+        if self._floats is not None:
+            omega, phase, offset, amplitude, aw, aw2 = self._floats
+            th = omega * (t - self.t0) + phase
             c = math.cos(th)
-            return Ref(
-                float(self.offset) + float(self.amplitude) * c,  # type: ignore[arg-type]
-                float(self._aw) * math.sin(th),
-                float(self._aw2) * c,
-            )
+            return Ref(offset + amplitude * c, aw * math.sin(th), aw2 * c)  # type: ignore[arg-type]
         th = self.omega * (t - self.t0) + self.phase
         c = np.cos(th)
         return Ref(self.offset + self.amplitude * c, self._aw * np.sin(th), self._aw2 * c)
