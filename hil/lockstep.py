@@ -21,6 +21,7 @@ from rovd import DOFS
 from rovd.clock import LockstepClock
 from rovd.config import RovdConfig, deep_merge, load_config
 from rovd.daemon import Daemon
+from rovd.estimation.frames import wrap_angle
 
 from .config import HilConfig, load_hil_config
 from .plant import ThrustLag, plant_from_config
@@ -87,7 +88,7 @@ def norms(rec: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
         if on.any():
             dx = rec["x_d"][on, i] - rec["eta"][on, i]
             if dof == "x4":
-                dx = (dx + np.pi) % (2 * np.pi) - np.pi
+                dx = wrap_angle(dx)
             out[dof] = {
                 "x_err": float(np.mean(np.abs(dx))),
                 "v_err": float(np.mean(np.abs(rec["v_d"][on, i] - rec["vel"][on, i]))),

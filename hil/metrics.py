@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rovd import DOFS
+from rovd.estimation.frames import body_to_world_rates, wrap_angle
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:
@@ -35,9 +36,7 @@ def truth_at(truth: dict[str, np.ndarray], t: np.ndarray) -> tuple[np.ndarray, n
     tt = truth["t_mono"]
     eta = np.array([np.interp(t, tt, truth[f"eta{i}"]) for i in range(4)])
     nu = np.array([np.interp(t, tt, truth[f"nu{i}"]) for i in range(4)])
-    c, s = np.cos(eta[3]), np.sin(eta[3])
-    vel = np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], nu[3]])
-    return eta, vel
+    return eta, body_to_world_rates(nu, eta[3])
 
 
 def tracking_norms(run: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> dict[str, dict]:
@@ -50,7 +49,7 @@ def tracking_norms(run: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> 
             continue
         dx = run[f"{d}_x_d"][on] - eta[i][on]
         if d == "x4":
-            dx = (dx + np.pi) % (2 * np.pi) - np.pi
+            dx = wrap_angle(dx)
         out[d] = {
             "x_err": float(np.mean(np.abs(dx))),
             "v_err": float(np.mean(np.abs(run[f"{d}_v_d"][on] - vel[i][on]))),

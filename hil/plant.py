@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rovd import DOFS
 from rovd.config import RovdConfig
+from rovd.estimation.frames import body_to_world_rates
 from rovd.model import PlantParams, acceleration
 
 from .config import HilConfig
@@ -24,9 +25,7 @@ Array = NDArray[np.float64]
 
 
 def _deriv(lp, eta: Array, nu: Array, tau: Array) -> tuple[Array, Array]:
-    c, s = math.cos(eta[3]), math.sin(eta[3])
-    eta_dot = np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], nu[3]])
-    return eta_dot, acceleration(lp, nu, tau)
+    return body_to_world_rates(nu, float(eta[3])), acceleration(lp, nu, tau)
 
 
 class Plant:
@@ -40,9 +39,7 @@ class Plant:
 
     @property
     def world_velocity(self) -> Array:
-        c, s = math.cos(self.eta[3]), math.sin(self.eta[3])
-        u, v = self.nu[0], self.nu[1]
-        return np.array([c * u - s * v, s * u + c * v, self.nu[2], self.nu[3]])
+        return body_to_world_rates(self.nu, float(self.eta[3]))
 
     def step(self, tau: ArrayLike, h: float) -> None:
         tau = np.asarray(tau, dtype=float)

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from . import DOFS
+from .estimation.frames import wrap_angle
 
 UNITS = {"x1": ("m", "m/s"), "x2": ("m", "m/s"), "x3": ("m", "m/s"), "x4": ("rad", "rad/s")}
 
@@ -72,7 +73,7 @@ def norms(log: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
             continue
         dx = log[f"{d}_x_d"][on] - log[f"{d}_x"][on]
         if d == "x4":
-            dx = (dx + math.pi) % (2 * math.pi) - math.pi
+            dx = wrap_angle(dx)
         t = log["t"][on]
         out[d] = {
             "x_err": float(np.mean(np.abs(dx))),

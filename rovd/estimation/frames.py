@@ -11,6 +11,7 @@ vehicle is passively stable in roll and pitch (§IV), so the rotation is about t
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,16 +22,31 @@ def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
     return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def world_to_body(dx1: float, dx2: float, psi: float) -> tuple[float, float]:
-    """Horizontal world-frame vector (x1, x2) → body (surge, sway) at heading ψ [rad]."""
-    c, s = math.cos(psi), math.sin(psi)
+def _cos_sin(psi: Any) -> tuple[Any, Any]:
+    # math for the scalars of a tick (a tenth of numpy's cost), numpy for a whole record
+    if isinstance(psi, np.ndarray):
+        return np.cos(psi), np.sin(psi)
+    return math.cos(psi), math.sin(psi)
+
+
+def world_to_body(dx1: Any, dx2: Any, psi: Any) -> tuple[Any, Any]:
+    """Horizontal world-frame vector (x1, x2) → body (surge, sway) at heading ψ [rad].
+
+    Scalars or arrays of equal shape (a whole record at once)."""
+    c, s = _cos_sin(psi)
     return c * dx1 + s * dx2, -s * dx1 + c * dx2
 
 
-def body_to_world(u: float, v: float, psi: float) -> tuple[float, float]:
-    """Body (surge, sway) → world (x1, x2) at heading ψ [rad]."""
-    c, s = math.cos(psi), math.sin(psi)
+def body_to_world(u: Any, v: Any, psi: Any) -> tuple[Any, Any]:
+    """Body (surge, sway) → world (x1, x2) at heading ψ [rad]; scalars or arrays."""
+    c, s = _cos_sin(psi)
     return c * u - s * v, s * u + c * v
+
+
+def body_to_world_rates(nu: Any, psi: Any) -> NDArray[np.float64]:
+    """Body velocities ``[u, v, w, r]`` → world rates, for one state (4,) or a record (4, n)."""
+    a, b = body_to_world(nu[0], nu[1], psi)
+    return np.array([a, b, nu[2], nu[3]])
 
 
 def world_to_body_velocity(x_dot: ArrayLike, psi: float) -> NDArray[np.float64]:
