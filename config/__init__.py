@@ -1,0 +1,2 @@
+"""The example configurations shipped with rovd (installed as ``rovd.examples``): the JHUROV of the
+paper's tables (``jhurov.toml``), the bench (``hil.toml``) and the CAN frames (``jhurov.dbc``)."""
