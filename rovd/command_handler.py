@@ -260,6 +260,11 @@ class CommandHandler:
                 )
         for d in dofs:
             self._check_params_target(d)
+        if req.action == "set":
+            problem = self.core.cfg.psi_problem(req.dof, req.psi)
+            if problem is not None:
+                log.warning("refused params set %s: %s", req.dof, problem)
+                raise CommandError(ErrorCode.REFUSED, f"{req.dof}: {problem}", "psi")
         for d in dofs:
             i = DOFS.index(d)
             psi = req.psi if req.action == "set" else self.core.cfg.control.dof[d].psi0  # type: ignore[index]
@@ -310,8 +315,12 @@ class CommandHandler:
     def load_params(self, path: Path) -> list[str]:
         """Set Ψ̂ of every adaptive, disabled DOF from ``path``; the DOFs set.
 
+        The file must be this vehicle's and every estimate in it inside its physical range
+        (``RovdConfig.psi_bounds``, the adaptation's projection), else it is refused whole.
+
         Raises:
-            CommandError: unreadable file, or one that fails validation (nothing is set).
+            CommandError: unreadable file, one that fails validation, another vehicle's, or an
+                estimate out of range (nothing is set; logged at WARNING with the value).
         """
         try:
             doc = ParamsFile.model_validate_json(path.read_bytes())
@@ -323,8 +332,18 @@ class CommandHandler:
             raise CommandError(
                 ErrorCode.REFUSED, f"{path}: {where}: {first['msg']}", "action"
             ) from None
-        if doc.vehicle != self.core.cfg.vehicle.name:
-            log.warning("%s was saved for vehicle %r", path, doc.vehicle)
+        cfg = self.core.cfg
+        problem = None
+        if doc.vehicle != cfg.vehicle.name:
+            problem = f"saved for vehicle {doc.vehicle!r}, this is {cfg.vehicle.name!r}"
+        else:
+            for d, psi in doc.psi.items():
+                why = cfg.psi_problem(d, psi)
+                if why is not None:
+                    problem = f"{d}: {why} (vehicle.bounds)"
+                    break
+        if problem is not None:
+            self._refuse_params(path, problem)
         done = []
         for d, psi in doc.psi.items():
             i = DOFS.index(d)
@@ -333,6 +352,22 @@ class CommandHandler:
                 done.append(d)
         log.info("loaded Ψ̂ of %s from %s", ",".join(done) or "no DOF", path)
         return done
+
+    def _refuse_params(self, path: Path, problem: str) -> None:
+        """Log and raise the refusal of a parameter file; nothing has been set."""
+        ctl = self.core.controller
+        at_psi0 = all(
+            np.array_equal(ctl.psi[i], self.core.cfg.control.dof[d].psi0)  # type: ignore[index]
+            for i, d in enumerate(DOFS)
+            if ctl.adaptive[i]
+        )
+        keep = (
+            "starting from the configured initial estimates (control.dof.*.psi0)"
+            if at_psi0
+            else "the estimates in use are kept"
+        )
+        log.warning("refused saved estimates %s: %s; %s", path, problem, keep)
+        raise CommandError(ErrorCode.REFUSED, f"{path}: {problem}; {keep}", "action")
 
     # ---- once per tick -------------------------------------------------------------------
 

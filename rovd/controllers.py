@@ -18,6 +18,11 @@ ANL     estimate               v_d                       eps_eff = 0      (25)+(
 εANL    estimate               v_d                       eps_eff = eps    (25)+(32)
 ======  =====================  ========================  ==========================
 
+Projection (Ioannou & Sun, §8.5.4): each estimate is kept in a configured physical range
+``psi_min <= Psi <= psi_max``. With Γ diagonal, the Γ-weighted projection onto a box is a clip
+per parameter, so the clipped law keeps the Lyapunov derivative of eq. (24)/(30) no larger than
+the unclipped one, and a wound-up error can no longer carry an estimate to a nonsense value.
+
 Arrays broadcast over leading axes: ``(4,)`` for one vehicle, ``(N, 4)`` for a batch of trials.
 The controller holds its own state (the estimates Psi-hat); time enters only as the ``dt`` of
 each step, measured by the caller.
@@ -90,6 +95,8 @@ class TrackingController:
         eps: ε of eq. (32) per DOF; only εANL uses it (ε = 0 gives exactly ANL).
         model_psi: ``[m, d_q, d_l, b]`` of the fixed laws EL and NL, shape ``(..., 4)``.
         psi0: initial estimates of the adaptive laws, shape ``(..., 4)``.
+        psi_min, psi_max: range of the adaptive estimates, shape ``(..., 4)`` (none: unbounded);
+            the adaptation is projected onto it.
     """
 
     def __init__(
@@ -101,6 +108,8 @@ class TrackingController:
         eps: ArrayLike,
         model_psi: ArrayLike,
         psi0: ArrayLike | None = None,
+        psi_min: ArrayLike | None = None,
+        psi_max: ArrayLike | None = None,
     ):
         law_arr = np.asarray(law, dtype=np.int64)
         if np.any((law_arr < 0) | (law_arr > max(Law))):
@@ -124,10 +133,23 @@ class TrackingController:
         init = np.zeros((*shape, 4)) if psi0 is None else np.asarray(psi0, dtype=float)
         psi = np.where(fixed, model, 0.0) + np.where(self.adaptive[..., None], init, 0.0)
         self.psi = np.array(np.broadcast_to(psi, (*shape, 4)))
+        self._bounded = psi_min is not None or psi_max is not None
+        lo = np.broadcast_to(
+            -np.inf if psi_min is None else np.asarray(psi_min, float), self.psi.shape
+        )
+        hi = np.broadcast_to(
+            np.inf if psi_max is None else np.asarray(psi_max, float), self.psi.shape
+        )
+        if not np.all(lo <= hi):
+            raise ValueError("psi_min must not exceed psi_max")
+        self.psi_min, self.psi_max = np.array(lo), np.array(hi)
+        self._psi_prev = self.psi.copy()
         self._gamma_eff = np.broadcast_to(self.gamma, self.psi.shape) * self.adaptive[..., None]
         self._any_adaptive = bool(self.adaptive.any())
         self._exact_f = self.exact.astype(float)
+        self._set_projection()
         self._regressor = np.ones((*shape, 4))  # X of eqs. (21)/(27); last entry stays 1
+        self._last: ControlOutput | None = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -167,18 +189,48 @@ class TrackingController:
         valid = np.isfinite(dx + dv + a_d)
         hold = ~valid if freeze is None else ~valid | freeze
         if dt > 0 and self._any_adaptive:
+            np.copyto(self._psi_prev, self.psi)
             w = dt * (dv + self.eps_eff * dx)
             update = self._gamma_eff * X * w[..., None]
             if hold.any():
                 update[hold] = 0.0
             self.psi += update
+            if self._bounded:
+                np.clip(self.psi, self._lo_eff, self._hi_eff, out=self.psi)
+        else:
+            np.copyto(self._psi_prev, self.psi)
         tau_ff = np.vecdot(self.psi, X)
         tau_p = self.kp * dx
         tau_d = self.kd * dv
         tau = tau_ff + tau_p + tau_d
         if not valid.all():
             tau[~valid] = 0.0
-        return ControlOutput(tau, tau_ff, tau_p, tau_d, dx, dv, valid)
+        self._last = ControlOutput(tau, tau_ff, tau_p, tau_d, dx, dv, valid)
+        return self._last
+
+    def undo_adaptation(self, mask: NDArray[np.bool_]) -> ControlOutput:
+        """Take back the last step's estimate update where ``mask`` (e.g. the allocation found
+        that step's force saturated) and return that step's output with τ recomputed from the
+        held estimates, so the freeze acts on the same tick as the saturation it answers.
+
+        Raises:
+            RuntimeError: no step taken yet.
+        """
+        last = self._last
+        if last is None:
+            raise RuntimeError("undo_adaptation before any step")
+        m = np.asarray(mask, dtype=bool) & self.adaptive
+        if not m.any():
+            return last
+        self.psi[m] = self._psi_prev[m]
+        tau_ff = np.vecdot(self.psi, self._regressor)
+        tau = tau_ff + last.tau_p + last.tau_d
+        if not last.valid.all():
+            tau[~last.valid] = 0.0
+        self._last = ControlOutput(
+            tau, tau_ff, last.tau_p, last.tau_d, last.dx, last.dv, last.valid
+        )
+        return self._last
 
     # ---- changes while running (one vehicle: ``index`` is a DOF) ------------------------
 
@@ -226,10 +278,17 @@ class TrackingController:
         self._refresh()
 
     def _refresh(self) -> None:
-        """Recompute what __init__ derives from the law, Γ and ε."""
+        """Recompute what __init__ derives from the law, Γ, ε and the bounds."""
         self.exact = np.isin(self.law, (Law.EL, Law.AEL))
         self.adaptive = np.isin(self.law, (Law.AEL, Law.ANL, Law.EANL))
         self.eps_eff = np.where(self.law == Law.EANL, self.eps, 0.0)
         self._gamma_eff = np.broadcast_to(self.gamma, self.psi.shape) * self.adaptive[..., None]
         self._any_adaptive = bool(self.adaptive.any())
         self._exact_f = self.exact.astype(float)
+        self._set_projection()
+
+    def _set_projection(self) -> None:
+        """Bounds as applied: only adaptive DOFs are projected (a fixed law's Ψ is its model)."""
+        a = self.adaptive[..., None]
+        self._lo_eff = np.where(a, self.psi_min, -np.inf)
+        self._hi_eff = np.where(a, self.psi_max, np.inf)

@@ -239,8 +239,8 @@ class Daemon:
         if tick.missed or tick.lateness > self.period:
             self.late_ticks += 1
             self.missed_ticks += tick.missed
-        for event in self.core.events:
-            (log.warning if res.mode is not Mode.ACTIVE else log.info)("%s", event)
+        for level, event in self.core.events:
+            log.log(level, "%s", event)
         self.core.events.clear()
         # Sample age: how old the samples that arrived since the last tick are when their
         # effect leaves on CAN (the oldest of them; NaN when none arrived).

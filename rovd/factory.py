@@ -21,12 +21,15 @@ def controller_from_config(
     controls: Sequence[DofControl],
     models: Sequence[DofModel],
     laws: Sequence[Law] | None = None,
+    bounds: Sequence[tuple[Sequence[float], Sequence[float]]] | None = None,
 ) -> TrackingController:
     """A controller over ``len(laws)`` trials x ``len(controls)`` DOFs.
 
     Without ``laws`` it is one vehicle (shape ``(n_dof,)``) with each DOF's configured law; with
     ``laws`` every trial runs one law on all DOFs (shape ``(n_laws, n_dof)``), which is how
-    ``rovd sim --controller all`` compares the six laws in one vectorized run.
+    ``rovd sim --controller all`` compares the six laws in one vectorized run. ``bounds``: one
+    ``(psi_min, psi_max)`` per DOF (``RovdConfig.psi_bounds``) onto which adaptation is
+    projected; none leaves the estimates unbounded.
     """
     kp = np.array([c.kp for c in controls])
     kd = np.array([c.kd for c in controls])
@@ -38,7 +41,11 @@ def controller_from_config(
         law = np.array([Law.parse(c.controller) for c in controls])
     else:
         law = np.array([[int(lw)] * len(controls) for lw in laws])
-    return TrackingController(law, kp, kd, gamma, eps, model, psi0)
+    lo = hi = None
+    if bounds is not None:
+        lo = np.array([b[0] for b in bounds], dtype=float)
+        hi = np.array([b[1] for b in bounds], dtype=float)
+    return TrackingController(law, kp, kd, gamma, eps, model, psi0, lo, hi)
 
 
 def reference_from_specs(

@@ -17,19 +17,27 @@ Failsafes, checked every tick in this order:
 3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
    disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on; if
    none is left, fault;
-4. a non-finite state, reference, force or current in an enabled DOF -> fault; NaN never
-   reaches an amplifier.
+4. depth outside ``daemon.envelope``'s band while active -> fault;
+5. a non-finite state, reference, estimate, force or current in an enabled DOF, or an
+   allocation that fails -> fault; NaN never reaches an amplifier;
+6. a tracking error beyond ``daemon.envelope`` in an enabled DOF, or a DOF saturated without a
+   break for longer than ``envelope.max_saturated_s`` -> fault.
 
-Adaptation is frozen in a DOF that is disabled, invalid or was saturated on the previous tick.
+Every failsafe is an event at WARNING. Adaptation is projected onto the estimates' physical
+ranges (``RovdConfig.psi_bounds``) and frozen in a DOF that is disabled, invalid, saturated on
+this tick (the allocation runs first; a saturated tick's update is taken back) or saturated
+less than ``adapt_hold_s`` ago: right after saturation the error still holds what the missing
+force did, and adapting on it would blame the parameters for the actuators' limit.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -102,13 +110,27 @@ class ControlCore:
         self.saturated = np.zeros(4, dtype=bool)
         self.zero_currents = np.zeros(allocator.n)
         self._zeros4 = np.zeros(4)
-        self.events: list[str] = []  # one line per failsafe or mode change, for the log
+        # (logging level, line) per failsafe or mode change, for the log: every failsafe at
+        # WARNING, so ``journalctl -p warning`` shows them all.
+        self.events: list[tuple[int, str]] = []
+        self._adapt_hold_s = np.array([self._hold_time(dof) for dof in DOFS])
+        self._adapt_hold_until = np.full(4, -np.inf)
+        self._sat_since = np.full(4, np.inf)
+
+    def _hold_time(self, dof: str) -> float:
+        """``control.dof.<dof>.adapt_hold_s``, or 2 m/kd: the e-folding time of the envelope of
+        the PD error dynamics m e'' + kd e' + kp e = 0 (eq. 8 on the model of eq. 3)."""
+        c = self.cfg.control.dof[dof]  # type: ignore[index]
+        if c.adapt_hold_s is not None:
+            return c.adapt_hold_s
+        return 2.0 * self.cfg.vehicle.model[dof].m / c.kd  # type: ignore[index, operator]
 
     def _make_controller(self) -> TrackingController:
         cfg = self.cfg
         return controller_from_config(
             [cfg.control.dof[d] for d in DOFS],  # type: ignore[index]
             [cfg.vehicle.model[d] for d in DOFS],  # type: ignore[index]
+            bounds=[cfg.psi_bounds(d) for d in DOFS],
         )
 
     @property
@@ -157,7 +179,12 @@ class ControlCore:
 
     def _set_mode(self, mode: Mode, reason: str) -> None:
         self.mode, self.reason = mode, reason
-        self.events.append(f"{mode.value}: {reason}")
+        self._event(
+            logging.WARNING if mode is Mode.FAULT else logging.INFO, f"{mode.value}: {reason}"
+        )
+
+    def _event(self, level: int, line: str) -> None:
+        self.events.append((level, line))
 
     # ---- references ---------------------------------------------------------------------
 
@@ -208,10 +235,11 @@ class ControlCore:
         """Decide this tick's currents from the state at ``now``; ``dt`` is the time since the
         previous tick (the controllers integrate their estimates over it)."""
         d = self.cfg.daemon
+        # A stall first: it is the cause when the amplifiers' own watchdogs then drop out.
+        if lateness > d.overrun_limit_s:
+            self.fault(f"loop overrun: tick {lateness * 1e3:.1f} ms late")
         if lost_amplifiers:
             self.fault(f"amplifier lost: node(s) {', '.join(map(str, lost_amplifiers))}")
-        elif lateness > d.overrun_limit_s:
-            self.fault(f"loop overrun: tick {lateness * 1e3:.1f} ms late")
         elif self.mode is Mode.ACTIVE and all(s in stale_sensors for s in d.position_sensors):
             self.fault("all position sensors stale: " + ", ".join(d.position_sensors))
         if self.mode is Mode.ACTIVE:
@@ -223,11 +251,13 @@ class ControlCore:
                 whys.append(f"{dof}: {', '.join(why)} stale")
                 self.enabled[i] = False
                 self.refs[i] = None
-                self.events.append(f"{dof} disabled: {', '.join(why)} stale")
+                self._event(logging.WARNING, f"{dof} disabled: {', '.join(why)} stale")
             # The DOFs' states can go invalid a tick before the drivers call their sensors
             # stale; when that empties the vehicle it is the same failure: fault, not just off.
             if lost_state.size and not self.enabled.any():
                 self.fault("no DOF left with a valid state (" + "; ".join(whys) + ")")
+        if self.mode is Mode.ACTIVE:
+            self._check_depth(state)
 
         # Per-DOF bookkeeping in plain floats: four numbers do not pay numpy's call overhead.
         x = [float(e) for e in state.x]
@@ -250,7 +280,8 @@ class ControlCore:
         vdb = np.array([c * v_d[0] + s * v_d[1], -s * v_d[0] + c * v_d[1], v_d[2], v_d[3]])
         adb = np.array([c * a_d[0] + s * a_d[1], -s * a_d[0] + c * a_d[1], a_d[2], a_d[3]])
         v = np.asarray(state.v, dtype=float)
-        freeze = ~self.enabled | self.saturated | ~np.asarray(state.valid, dtype=bool)
+        held = now < self._adapt_hold_until
+        freeze = ~self.enabled | held | ~np.asarray(state.valid, dtype=bool)
         out = self.controller.step(dxb, vdb, adb, self._zeros4, v, dt, freeze)
         tau = np.where(self.enabled, out.tau, 0.0)
         currents = self.zero_currents
@@ -260,15 +291,29 @@ class ControlCore:
             names = ", ".join(DOFS[i] for i in np.flatnonzero(bad))
             self.fault(f"non-finite state or reference in {names}")
         if self.mode is Mode.ACTIVE:
+            self._check_envelope(out)
+        if self.mode is Mode.ACTIVE:
+            self._check_estimates()
+        if self.mode is Mode.ACTIVE:
             if not np.all(np.isfinite(tau)):
                 self.fault("non-finite force: " + np.array2string(tau))
             else:
-                alloc = self.allocator.allocate(tau)
-                if np.all(np.isfinite(alloc.currents)):
-                    currents = alloc.currents
+                alloc = self._allocate(tau)
+                if alloc is not None:
                     saturated = np.asarray(alloc.saturated, dtype=bool) & self.enabled
-                else:
-                    self.fault("non-finite current from allocation")
+                    undo = saturated & ~freeze & self.controller.adaptive
+                    if undo.any():
+                        # Saturated on this very tick: the update just made is taken back and
+                        # the force recomputed (and allocated again) with the held estimates.
+                        out = self.controller.undo_adaptation(undo)
+                        tau = np.where(self.enabled, out.tau, 0.0)
+                        alloc = self._allocate(tau)
+                        if alloc is not None:
+                            saturated |= np.asarray(alloc.saturated, dtype=bool) & self.enabled
+                    if alloc is not None:
+                        currents = alloc.currents
+        if self.mode is Mode.ACTIVE:
+            self._track_saturation(now, saturated)
         if self.mode is not Mode.ACTIVE:
             currents = self.zero_currents
             tau = np.zeros(4)
@@ -288,6 +333,70 @@ class ControlCore:
             self.controller.psi.copy(),
             np.array(tracking),
         )
+
+    # ---- failsafes of the tick ----------------------------------------------------------
+
+    def _allocate(self, tau: Array) -> Any:
+        """The allocation of ``tau``, or None after a fault when it has no usable currents."""
+        try:
+            alloc = self.allocator.allocate(tau)
+        except Exception as e:  # a broken allocation must end in zero current, not a crash
+            self.fault(f"allocation failed: {e!r}")
+            return None
+        if not getattr(alloc, "valid", True):
+            self.fault("allocation refused the force " + np.array2string(tau))
+            return None
+        if not np.all(np.isfinite(alloc.currents)):
+            self.fault("non-finite current from allocation")
+            return None
+        return alloc
+
+    def _check_depth(self, state: State) -> None:
+        """Depth (x3, positive down) outside ``daemon.envelope``'s band -> fault."""
+        env = self.cfg.daemon.envelope
+        if not bool(state.valid[2]):
+            return
+        z = float(state.x[2])
+        if env.max_depth is not None and not z <= env.max_depth:
+            self.fault(f"depth {z:.2f} m below the band's limit {env.max_depth:g} m")
+        elif env.min_depth is not None and not z >= env.min_depth:
+            self.fault(f"depth {z:.2f} m above the band's limit {env.min_depth:g} m")
+
+    def _check_envelope(self, out: ControlOutput) -> None:
+        """A tracking error beyond ``daemon.envelope`` in an enabled DOF -> fault."""
+        env = self.cfg.daemon.envelope
+        for i in np.flatnonzero(self.enabled):
+            ex, ev = abs(float(out.dx[i])), abs(float(out.dv[i]))
+            ux, uv = ("rad", "rad/s") if i == 3 else ("m", "m/s")
+            if ex > env.max_position_error[i]:
+                lim = env.max_position_error[i]
+                self.fault(f"{DOFS[i]} tracking error {ex:.2f} {ux} > {lim:g} {ux}")
+                return
+            if ev > env.max_velocity_error[i]:
+                lim = env.max_velocity_error[i]
+                self.fault(f"{DOFS[i]} velocity error {ev:.2f} {uv} > {lim:g} {uv}")
+                return
+
+    def _check_estimates(self) -> None:
+        """A non-finite estimate in an enabled DOF -> fault (it would make τ NaN next)."""
+        psi = self.controller.psi
+        bad = [DOFS[i] for i in np.flatnonzero(self.enabled) if not np.all(np.isfinite(psi[i]))]
+        if bad:
+            self.fault(f"non-finite estimate in {', '.join(bad)}: " + np.array2string(psi))
+
+    def _track_saturation(self, now: float, saturated: NDArray[np.bool_]) -> None:
+        """Hold adaptation after saturation; saturation without a break for too long -> fault."""
+        for i in np.flatnonzero(saturated):
+            self._adapt_hold_until[i] = now + self._adapt_hold_s[i]
+        self._sat_since = np.where(saturated, np.minimum(self._sat_since, now), np.inf)
+        limit = self.cfg.daemon.envelope.max_saturated_s
+        if limit is not None:
+            long = np.flatnonzero(now - self._sat_since > limit)
+            if long.size:
+                i = int(long[0])
+                self.fault(
+                    f"{DOFS[i]} saturated for {now - self._sat_since[i]:.1f} s > {limit:g} s"
+                )
 
     # ---- operator changes from the command interface (issue 6) ------------------------
     # Called at a tick boundary, between two steps; each is all-or-nothing.
@@ -319,7 +428,15 @@ class ControlCore:
             self.refs[i] = Move(x, stop, v_max, a_max, t0=now, v0=v, a0=float(r.a))
 
     def set_psi(self, dof: str, psi: Sequence[float]) -> None:
-        """Set the adaptive estimates Ψ̂ = [m, d_q, d_l, b] of ``dof``."""
+        """Set the adaptive estimates Ψ̂ = [m, d_q, d_l, b] of ``dof``.
+
+        Raises:
+            ValueError: an entry outside its physical range (``RovdConfig.psi_bounds``) or not
+                finite; the message names it and nothing is changed.
+        """
+        problem = self.cfg.psi_problem(dof, psi)
+        if problem is not None:
+            raise ValueError(f"{dof}: {problem}")
         self.controller.psi[DOFS.index(dof)] = np.asarray(psi, dtype=float)
 
     def _reference_from(self, i: int, x0: float, v0: float, a0: float, now: float) -> Reference:

@@ -35,7 +35,10 @@ class DofControl(StrictModel):
     kp [N/m | N m/rad], kd [N s/m | N m s/rad] of eq. (8); gamma = diag(Γ) of eqs. (23)/(29)/(32)
     for ``[m, d_q, d_l, b]`` (γ_i >= 0, eq. 33; a zero freezes that estimate); eps = ε of eq. (32)
     [1/s], used by εANL only; psi0 = initial adaptive estimates ``[m, d_q, d_l, b]`` in the units of
-    the vehicle model; tau_limit = symmetric force/torque limit [N | N m], none by default.
+    the vehicle model; tau_limit = symmetric force/torque limit [N | N m], none by default;
+    adapt_hold_s [s]: after a tick whose force saturated, adaptation stays frozen this long,
+    while the error wound up by the missing force decays (none: 2 m/kd, the decay time
+    constant of the PD error dynamics m de'' + kd de' + kp e = 0, with m from the model).
     """
 
     controller: ControllerName = "PD"
@@ -45,6 +48,7 @@ class DofControl(StrictModel):
     eps: NonNegative = 0.0
     psi0: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.0, 0.0)
     tau_limit: Positive | None = None
+    adapt_hold_s: NonNegative | None = None
 
 
 class ControlConfig(StrictModel):

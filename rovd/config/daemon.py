@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from ._base import Positive, StrictModel
+from ._base import Finite, Positive, StrictModel
 from .vehicle import DofName
 
 
@@ -39,6 +39,36 @@ class RunLogConfig(StrictModel):
     keep_parts: Annotated[int, Field(ge=2)] = 100
 
 
+Limit4 = tuple[Positive, Positive, Positive, Positive]
+
+
+class EnvelopeConfig(StrictModel):
+    """Bounds on how far the vehicle may be from where it should be; beyond any -> fault.
+
+    max_position_error [m, m, m, rad] and max_velocity_error [m/s, m/s, m/s, rad/s]: per DOF,
+    |reference - state| (body frame, as the controllers see it) while the DOF is enabled,
+    the bumpless approach included (it starts at zero error). The defaults are several times
+    the worst error of the paper's trajectories (Tables VI, VIII, X, XI) on the bench, the
+    badly tracking but stable cases included, and well below what a diverging loop reaches.
+    min_depth / max_depth [m, positive down]: the depth band while any DOF is enabled (none:
+    unbounded). max_saturated_s [s]: a DOF that gets less force than its law asks for this long
+    without a break is not under control (an infeasible trajectory or a failed thruster).
+    """
+
+    max_position_error: Limit4 = (1.0, 1.0, 1.0, 1.0)
+    max_velocity_error: Limit4 = (1.0, 1.0, 1.0, 2.0)
+    min_depth: Finite | None = None
+    max_depth: Finite | None = None
+    max_saturated_s: Positive | None = 10.0
+
+    @model_validator(mode="after")
+    def _band(self) -> EnvelopeConfig:
+        lo, hi = self.min_depth, self.max_depth
+        if lo is not None and hi is not None and not lo < hi:
+            raise ValueError("min_depth must be below max_depth")
+        return self
+
+
 class DaemonConfig(StrictModel):
     """``rovd run``: failsafe bounds, start-up behaviour, real-time options, run log.
 
@@ -52,7 +82,8 @@ class DaemonConfig(StrictModel):
     stale every amplifier gets zero current; enable_on_start: DOFs enabled once every sensor
     they need is fresh (thrusters stay off otherwise until an operator enables them); run_for_s:
     stop after this long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s,
-    rad/s^2]: limits of the bumpless approach from the current state to a trajectory's start.
+    rad/s^2]: limits of the bumpless approach from the current state to a trajectory's start;
+    envelope: tracking-error, depth and saturation bounds (``EnvelopeConfig``).
     """
 
     overrun_limit_s: Positive = 0.25
@@ -69,5 +100,6 @@ class DaemonConfig(StrictModel):
     run_for_s: Positive | None = None
     move_v_max: tuple[Positive, Positive, Positive, Positive] = (0.2, 0.2, 0.1, 0.3)
     move_a_max: tuple[Positive, Positive, Positive, Positive] = (0.1, 0.1, 0.05, 0.2)
+    envelope: EnvelopeConfig = EnvelopeConfig()
     realtime: RealtimeConfig = RealtimeConfig()
     log: RunLogConfig = RunLogConfig()

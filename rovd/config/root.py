@@ -6,6 +6,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pydantic import ValidationError, model_validator
 
 from ._base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
@@ -15,11 +16,13 @@ from .estimation import EstimationConfig
 from .ops import OpsConfig
 from .sensors import SensorsConfig
 from .sim import SimConfig
-from .thrusters import ThrustersConfig
+from .thrusters import ThrustersConfig, configuration_column
 from .trajectory import TrajectorySpec
 from .vehicle import DofModel, DofName, VehicleConfig
 
 _ALL = ("x1", "x2", "x3", "x4")
+_PARAMS = ("m", "d_q", "d_l", "b")
+_BOUND_FACTOR = 10.0  # default upper bound of m, d_q, d_l: this many times the model's value
 
 
 class RovdConfig(StrictModel):
@@ -41,6 +44,8 @@ class RovdConfig(StrictModel):
         missing = [d for d in _ALL if d not in self.control.dof]
         if missing:
             raise ValueError(f"control.dof is missing DOF(s) {', '.join(missing)}")
+        for dof in _ALL:
+            self._check_bounds(dof)
         for dof, override in self.sim.control.items():
             try:
                 self._merged_control(dof, override)
@@ -48,6 +53,58 @@ class RovdConfig(StrictModel):
                 probs = validation_problems(e, prefix=f"sim.control.{dof}")
                 raise ValueError("; ".join(f"{loc}: {msg}" for loc, msg in probs)) from None
         return self
+
+    def _check_bounds(self, dof: str) -> None:
+        """The model and psi0 lie in the bounds, and an adapting estimate has room to move."""
+        lo, hi = self.psi_bounds(dof)
+        ctl = self.control.dof[dof]  # type: ignore[index]
+        for what, psi in (("vehicle.model", self.vehicle.model[dof].psi), ("psi0", ctl.psi0)):  # type: ignore[index]
+            bad = self.psi_problem(dof, psi)
+            if bad:
+                raise ValueError(f"{what} of {dof} outside vehicle.bounds.{dof}: {bad}")
+        for k, name in enumerate(_PARAMS):
+            if ctl.gamma[k] > 0 and not lo[k] < hi[k]:
+                raise ValueError(
+                    f"control.dof.{dof}.gamma adapts {name} but its range is "
+                    f"[{lo[k]:g}, {hi[k]:g}]: set vehicle.bounds.{dof}.{name}"
+                )
+
+    def psi_bounds(self, dof: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``(low, high)`` of ``[m, d_q, d_l, b]`` for ``dof``: ``vehicle.bounds`` where set,
+        else derived from the model (see ``DofBounds``). The one rule for the adaptation's
+        projection and for accepting saved or operator-set estimates."""
+        model = self.vehicle.model[dof].psi  # type: ignore[index]
+        given = self.vehicle.bounds.get(dof)  # type: ignore[call-overload]
+        thrust = self.thrust_capability(dof)
+        default = [(0.0, _BOUND_FACTOR * model[k]) for k in range(3)] + [(-thrust, thrust)]
+        ranges = [
+            default[k] if given is None or getattr(given, n) is None else getattr(given, n)
+            for k, n in enumerate(_PARAMS)
+        ]
+        return tuple(r[0] for r in ranges), tuple(r[1] for r in ranges)
+
+    def thrust_capability(self, dof: str) -> float:
+        """The most force (moment) the thrusters can put on ``dof`` [N | N m], each at its
+        larger limit (an upper bound: it ignores the other DOFs' share); inf without thrusters."""
+        k = _ALL.index(dof)
+        units = self.thrusters.unit
+        if not units:
+            return float("inf")
+        col = np.array([configuration_column(t)[k] for t in units])
+        push = np.array([max(t.f_max, -t.f_min) for t in units])
+        return float(np.sum(np.abs(col) * push))
+
+    def psi_problem(self, dof: str, psi: Iterable[float]) -> str | None:
+        """Why ``psi = [m, d_q, d_l, b]`` is not a physical estimate for ``dof`` (the first
+        entry outside ``psi_bounds`` or not finite, named with its value), or None."""
+        lo, hi = self.psi_bounds(dof)
+        values = [float(v) for v in psi]
+        if len(values) != 4:
+            return f"needs 4 values [m, d_q, d_l, b], got {len(values)}"
+        for k, (name, v) in enumerate(zip(_PARAMS, values, strict=True)):
+            if not (lo[k] <= v <= hi[k]):  # NaN fails too
+                return f"{name} = {v:g} outside [{lo[k]:g}, {hi[k]:g}]"
+        return None
 
     def _merged_control(self, dof: str, override: dict[str, Any]) -> DofControl:
         base = self.control.dof[dof].model_dump()  # type: ignore[index]

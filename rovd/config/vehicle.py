@@ -10,6 +10,9 @@ from ._base import Finite, NonNegative, NonPositive, Positive, StrictModel
 
 DofName = Literal["x1", "x2", "x3", "x4"]
 
+Range = tuple[Finite, Finite]
+"""A closed interval ``[low, high]`` with ``low <= high``."""
+
 
 class DofModel(StrictModel):
     """One DOF of eq. (3): ``tau = m*dv/dt + d_q*v*|v| + d_l*v + b``.
@@ -59,11 +62,38 @@ class DofModel(StrictModel):
         return (self.m, self.d_q, self.d_l, self.b)  # type: ignore[return-value]
 
 
+class DofBounds(StrictModel):
+    """Physical range of each adaptive estimate of one DOF, ``[low, high]`` in the units of
+    ``DofModel``; the adaptation is projected onto it and saved estimates outside it are refused.
+
+    Unset ranges are derived from the model (``RovdConfig.psi_bounds``): m in [0, 10 m],
+    d_q in [0, 10 d_q], d_l in [0, 10 d_l], b in [-F, F] with F the most the thrusters can
+    push in this DOF. Zero is the paper's starting estimate; a negative mass or drag estimate
+    feeds forward a force that pushes the error the wrong way, and a buoyancy beyond what the
+    thrusters can hold is not a vehicle that can be controlled.
+    """
+
+    m: Range | None = None
+    d_q: Range | None = None
+    d_l: Range | None = None
+    b: Range | None = None
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DofBounds:
+        for name in ("m", "d_q", "d_l", "b"):
+            r = getattr(self, name)
+            if r is not None and not r[0] <= r[1]:
+                raise ValueError(f"{name}: low {r[0]} is above high {r[1]}")
+        return self
+
+
 class VehicleConfig(StrictModel):
-    """The vehicle: a name and the plant model of every controlled DOF."""
+    """The vehicle: a name, the plant model of every controlled DOF and the physical range of
+    each adaptive estimate (``bounds``, derived from the model where unset)."""
 
     name: str = "vehicle"
     model: dict[DofName, DofModel]
+    bounds: dict[DofName, DofBounds] = {}
 
     @model_validator(mode="after")
     def _all_dofs(self) -> VehicleConfig:

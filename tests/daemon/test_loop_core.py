@@ -1,12 +1,13 @@
 """ControlCore: modes, failsafes and bumpless enable, with a real allocator and fake states."""
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
 
 from rovd.allocation import Allocator
-from rovd.config import load_config
+from rovd.config import HoldSpec, load_config
 from rovd.loop import ControlCore, Mode
 
 
@@ -61,7 +62,7 @@ def test_stale_dof_is_disabled_and_others_go_on(core):
     assert res.mode is Mode.ACTIVE
     assert list(res.enabled) == [False, False, True, True]
     assert res.tau[0] == 0.0 and res.tau[1] == 0.0 and res.tau[2] != 0.0
-    assert any("x1 disabled: sharps stale" in e for e in core.events)
+    assert (logging.WARNING, "x1 disabled: sharps stale") in core.events
 
 
 @pytest.mark.parametrize(
@@ -104,29 +105,38 @@ def test_enable_refuses_a_dof_without_valid_state(core):
     assert core.mode is Mode.OFF
 
 
-def test_saturation_freezes_adaptation_next_tick(jhurov_path):
+def _anl_core(jhurov_path, **daemon):
     cfg = load_config(jhurov_path)
-    cfg = cfg.model_copy(
-        update={
-            "control": cfg.control.model_copy(
-                update={
-                    "dof": {
-                        d: c.model_copy(update={"controller": "ANL"})
-                        for d, c in cfg.control.dof.items()
-                    }
-                }
-            )
-        }
-    )
-    core = ControlCore(cfg, Allocator(cfg.thrusters))
+    dofs = {d: c.model_copy(update={"controller": "ANL"}) for d, c in cfg.control.dof.items()}
+    hold = {d: HoldSpec(kind="hold") for d in cfg.control.dof}  # references that stay put
+    update = {"control": cfg.control.model_copy(update={"dof": dofs}), "trajectory": hold}
+    if daemon:
+        update["daemon"] = cfg.daemon.model_copy(update=daemon)
+    cfg = cfg.model_copy(update=update)
+    return ControlCore(cfg, Allocator(cfg.thrusters))
+
+
+def test_saturation_freezes_adaptation_on_the_same_tick_and_while_the_error_decays(jhurov_path):
+    core = _anl_core(jhurov_path)
     s = FakeState()
-    core.enable(["x1", "x2", "x3", "x4"], s, now=0.0)
-    s.x = s.x + np.array([5.0, 0, 0, 0])  # 5 m off in surge: kp*5 = 2500 N, far past 200 N
+    core.enable(["x1"], s, now=0.0)
+    core.step(0.0, 0.0, s)
+    psi0 = core.controller.psi[0].copy()
+    s.x = s.x - np.array([0.9, 0, 0, 0])  # 0.9 m behind in surge: kp*0.9 = 450 N, past 200 N
+    s.v = np.array([-0.05, 0.0, 0.0, 0.0])  # and a velocity error, which ANL adapts on
     r1 = core.step(0.01, 0.01, s)
     assert r1.saturated[0]
-    psi_before = core.controller.psi[0].copy()
-    core.step(0.02, 0.01, s)
-    np.testing.assert_array_equal(core.controller.psi[0], psi_before)
+    np.testing.assert_array_equal(core.controller.psi[0], psi0)  # not even this tick
+    np.testing.assert_array_equal(r1.psi[0], psi0)
+    # tau was recomputed with the held estimates: feedforward is psi0 . X, nothing learnt.
+    assert r1.control.tau_ff[0] == pytest.approx(psi0[3])
+    s.x = s.x + np.array([0.8, 0, 0, 0])  # back within thrust: no saturation...
+    r2 = core.step(0.02, 0.01, s)
+    assert not r2.saturated[0]
+    np.testing.assert_array_equal(core.controller.psi[0], psi0)  # ...but still held
+    hold = 2 * core.cfg.vehicle.model["x1"].m / core.cfg.control.dof["x1"].kd
+    core.step(0.01 + hold + 0.01, 0.01, s)
+    assert not np.array_equal(core.controller.psi[0], psi0)  # adapts again after the hold
 
 
 def test_losing_the_state_of_every_enabled_dof_is_a_fault(core):
