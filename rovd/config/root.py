@@ -76,7 +76,10 @@ class RovdConfig(StrictModel):
         model = self.vehicle.model[dof].psi  # type: ignore[index]
         given = self.vehicle.bounds.get(dof)  # type: ignore[call-overload]
         thrust = self.thrust_capability(dof)
-        default = [(0.0, _BOUND_FACTOR * model[k]) for k in range(3)] + [(-thrust, thrust)]
+        # Drag: the model's drag force at unit speed (1 m/s | 1 rad/s), D1 = d_q + d_l, bounds
+        # each drag term: a model without linear drag still lets d_l adapt.
+        drag1 = _BOUND_FACTOR * (model[1] + model[2])
+        default = [(0.0, _BOUND_FACTOR * model[0]), (0.0, drag1), (0.0, drag1), (-thrust, thrust)]
         ranges = [
             default[k] if given is None or getattr(given, n) is None else getattr(given, n)
             for k, n in enumerate(_PARAMS)

@@ -66,8 +66,9 @@ class DofBounds(StrictModel):
     """Physical range of each adaptive estimate of one DOF, ``[low, high]`` in the units of
     ``DofModel``; the adaptation is projected onto it and saved estimates outside it are refused.
 
-    Unset ranges are derived from the model (``RovdConfig.psi_bounds``): m in [0, 10 m],
-    d_q in [0, 10 d_q], d_l in [0, 10 d_l], b in [-F, F] with F the most the thrusters can
+    Unset ranges are derived from the model (``RovdConfig.psi_bounds``): m in [0, 10 m]; d_q
+    and d_l each in [0, 10 D1], D1 = d_q + d_l the model's drag at unit speed (so a model
+    without linear drag still lets d_l adapt); b in [-F, F] with F the most the thrusters can
     push in this DOF. Zero is the paper's starting estimate; a negative mass or drag estimate
     feeds forward a force that pushes the error the wrong way, and a buoyancy beyond what the
     thrusters can hold is not a vehicle that can be controlled.

@@ -157,3 +157,118 @@ def test_no_force_step_when_the_approach_hands_over_to_the_sinusoid(core):
     before = core.step(t1 - 1e-6, 0.0, s)
     after = core.step(t1 + 1e-6, 0.0, s)
     assert abs(after.tau[0] - before.tau[0]) < 0.05  # N; the m*a_d step was ~20 N before
+
+
+def _core_with(jhurov_path, **envelope):
+    cfg = load_config(jhurov_path)
+    env = cfg.daemon.envelope.model_copy(update=envelope)
+    cfg = cfg.model_copy(update={"daemon": cfg.daemon.model_copy(update={"envelope": env})})
+    return ControlCore(cfg, Allocator(cfg.thrusters))
+
+
+def _assert_fault(res, core, words):
+    assert res.mode is Mode.FAULT and words in res.reason, res.reason
+    assert np.all(res.currents == 0.0)
+    assert (logging.WARNING, f"fault: {res.reason}") in core.events
+
+
+@pytest.mark.parametrize(
+    ("offset", "velocity", "words"),
+    [
+        ([0.0, 0.0, -1.2, 0.0], [0.0] * 4, "x3 tracking error 1.20 m > 1 m"),
+        ([0.0, 0.0, 0.0, 1.1], [0.0] * 4, "x4 tracking error 1.10 rad > 1 rad"),
+        ([0.0] * 4, [1.3, 0.0, 0.0, 0.0], "x1 velocity error 1.30 m/s > 1 m/s"),
+    ],
+)
+def test_tracking_error_beyond_the_envelope_is_a_fault(jhurov_path, offset, velocity, words):
+    core = _core_with(jhurov_path)
+    s = FakeState()
+    core.enable(["x1", "x2", "x3", "x4"], s, now=0.0)
+    core.step(0.0, 0.0, s)
+    s.x, s.v = s.x + np.array(offset), np.array(velocity)
+    _assert_fault(core.step(0.01, 0.01, s), core, words)
+
+
+def test_a_disabled_dof_far_off_is_no_fault(jhurov_path):
+    core = _core_with(jhurov_path)
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    s.x = s.x + np.array([0.0, 0.0, 5.0, 0.0])  # x3 is not controlled
+    assert core.step(0.01, 0.01, s).mode is Mode.ACTIVE
+
+
+def test_depth_outside_the_band_is_a_fault(jhurov_path):
+    core = _core_with(jhurov_path, min_depth=0.5, max_depth=2.5)
+    s = FakeState()  # at 2.0 m
+    core.enable(["x1"], s, now=0.0)
+    assert core.step(0.0, 0.0, s).mode is Mode.ACTIVE
+    s.x = s.x + np.array([0.0, 0.0, 0.6, 0.0])
+    _assert_fault(core.step(0.01, 0.01, s), core, "depth 2.60 m below the band's limit 2.5 m")
+    core.reset()
+    s.x = np.array([1.0, -2.0, 0.3, 0.3])
+    core.enable(["x1"], s, now=1.0)
+    _assert_fault(core.step(1.0, 0.01, s), core, "depth 0.30 m above the band's limit 0.5 m")
+
+
+def test_sustained_saturation_is_a_fault(jhurov_path):
+    core = _core_with(jhurov_path, max_saturated_s=2.0)
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    s.x = s.x - np.array([0.9, 0.0, 0.0, 0.0])  # 450 N asked of 200 N, for good
+    t = 0.0
+    while t < 2.0:
+        res = core.step(t, 0.01, s)
+        assert res.mode is Mode.ACTIVE and res.saturated[0]
+        t += 0.01
+    _assert_fault(core.step(2.05, 0.01, s), core, "x1 saturated for 2.0")
+
+
+def test_nan_in_an_estimate_is_a_fault_and_never_reaches_an_amplifier(jhurov_path):
+    core = _core_with(jhurov_path)
+    s = FakeState()
+    core.enable(["x3"], s, now=0.0)
+    core.controller.psi[2, 1] = np.nan  # however it got there
+    _assert_fault(core.step(0.01, 0.01, s), core, "non-finite estimate in x3")
+
+
+class BrokenAllocator(Allocator):
+    def __init__(self, cfg, how):
+        super().__init__(cfg)
+        self.how = how
+
+    def allocate(self, tau):
+        if self.how == "raise":
+            raise np.linalg.LinAlgError("singular")
+        return self._zero  # what allocate gives when it cannot allocate (valid=False)
+
+
+@pytest.mark.parametrize(
+    ("how", "words"),
+    [("raise", "allocation failed: LinAlgError('singular')"), ("invalid", "allocation refused")],
+)
+def test_infeasible_allocation_is_a_fault(jhurov_path, how, words):
+    cfg = load_config(jhurov_path)
+    core = ControlCore(cfg, BrokenAllocator(cfg.thrusters, how))
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    _assert_fault(core.step(0.01, 0.01, s), core, words)
+
+
+def test_a_stall_is_reported_as_the_stall_even_when_the_amplifiers_dropped_out(core):
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    res = core.step(0.5, 0.5, s, lost_amplifiers=[1, 2, 3, 4, 5], lateness=0.4)
+    assert res.mode is Mode.FAULT and res.reason == "loop overrun: tick 400.0 ms late"
+
+
+def test_every_failsafe_event_is_a_warning(core):
+    s = FakeState()
+    core.enable(["x1", "x3"], s, now=0.0)
+    assert core.events == [(logging.INFO, "active: enabled x1,x3")]
+    s.valid = np.array([False, True, True, True])
+    core.step(0.01, 0.01, s, stale_sensors=["sharps"])
+    core.step(0.02, 0.01, s, lost_amplifiers=[4])
+    assert core.events[1:] == [
+        (logging.WARNING, "x1 disabled: sharps stale"),
+        (logging.WARNING, "fault: amplifier lost: node(s) 4"),
+    ]

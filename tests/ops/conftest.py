@@ -37,7 +37,10 @@ class FakeDaemon:
 
 def make_cfg(jhurov_path, **ops: Any):
     base = load_config(jhurov_path)
-    return type(base).model_validate(deep_merge(base.model_dump(), {"ops": ops}))
+    # The fake state stands still while references move: no tracking-error envelope here.
+    far = {"max_position_error": [1e3] * 4, "max_velocity_error": [1e3] * 4}
+    over = {"ops": ops, "daemon": {"envelope": far}}
+    return type(base).model_validate(deep_merge(base.model_dump(), over))
 
 
 @pytest.fixture
