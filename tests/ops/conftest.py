@@ -37,8 +37,12 @@ class FakeDaemon:
 
 def make_cfg(jhurov_path, **ops: Any):
     base = load_config(jhurov_path)
-    # The fake state stands still while references move: no tracking-error envelope here.
-    far = {"max_position_error": [1e3] * 4, "max_velocity_error": [1e3] * 4}
+    # The fake state stands still while references move: no envelope (errors, saturation).
+    far = {
+        "max_position_error": [1e3] * 4,
+        "max_velocity_error": [1e3] * 4,
+        "max_saturated_s": None,
+    }
     over = {"ops": ops, "daemon": {"envelope": far}}
     return type(base).model_validate(deep_merge(base.model_dump(), over))
 
