@@ -1,12 +1,13 @@
 """ControlCore: modes, failsafes and bumpless enable, with a real allocator and fake states."""
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
 
 from rovd.allocation import Allocator
-from rovd.config import load_config
+from rovd.config import HoldSpec, load_config
 from rovd.loop import ControlCore, Mode
 
 
@@ -61,7 +62,7 @@ def test_stale_dof_is_disabled_and_others_go_on(core):
     assert res.mode is Mode.ACTIVE
     assert list(res.enabled) == [False, False, True, True]
     assert res.tau[0] == 0.0 and res.tau[1] == 0.0 and res.tau[2] != 0.0
-    assert any("x1 disabled: sharps stale" in e for e in core.events)
+    assert (logging.WARNING, "x1 disabled: sharps stale") in core.events
 
 
 @pytest.mark.parametrize(
@@ -104,29 +105,38 @@ def test_enable_refuses_a_dof_without_valid_state(core):
     assert core.mode is Mode.OFF
 
 
-def test_saturation_freezes_adaptation_next_tick(jhurov_path):
+def _anl_core(jhurov_path, **daemon):
     cfg = load_config(jhurov_path)
-    cfg = cfg.model_copy(
-        update={
-            "control": cfg.control.model_copy(
-                update={
-                    "dof": {
-                        d: c.model_copy(update={"controller": "ANL"})
-                        for d, c in cfg.control.dof.items()
-                    }
-                }
-            )
-        }
-    )
-    core = ControlCore(cfg, Allocator(cfg.thrusters))
+    dofs = {d: c.model_copy(update={"controller": "ANL"}) for d, c in cfg.control.dof.items()}
+    hold = {d: HoldSpec(kind="hold") for d in cfg.control.dof}  # references that stay put
+    update = {"control": cfg.control.model_copy(update={"dof": dofs}), "trajectory": hold}
+    if daemon:
+        update["daemon"] = cfg.daemon.model_copy(update=daemon)
+    cfg = cfg.model_copy(update=update)
+    return ControlCore(cfg, Allocator(cfg.thrusters))
+
+
+def test_saturation_freezes_adaptation_on_the_same_tick_and_while_the_error_decays(jhurov_path):
+    core = _anl_core(jhurov_path)
     s = FakeState()
-    core.enable(["x1", "x2", "x3", "x4"], s, now=0.0)
-    s.x = s.x + np.array([5.0, 0, 0, 0])  # 5 m off in surge: kp*5 = 2500 N, far past 200 N
+    core.enable(["x1"], s, now=0.0)
+    core.step(0.0, 0.0, s)
+    psi0 = core.controller.psi[0].copy()
+    s.x = s.x - np.array([0.9, 0, 0, 0])  # 0.9 m behind in surge: kp*0.9 = 450 N, past 200 N
+    s.v = np.array([-0.05, 0.0, 0.0, 0.0])  # and a velocity error, which ANL adapts on
     r1 = core.step(0.01, 0.01, s)
     assert r1.saturated[0]
-    psi_before = core.controller.psi[0].copy()
-    core.step(0.02, 0.01, s)
-    np.testing.assert_array_equal(core.controller.psi[0], psi_before)
+    np.testing.assert_array_equal(core.controller.psi[0], psi0)  # not even this tick
+    np.testing.assert_array_equal(r1.psi[0], psi0)
+    # tau was recomputed with the held estimates: feedforward is psi0 . X, nothing learnt.
+    assert r1.control.tau_ff[0] == pytest.approx(psi0[3])
+    s.x = s.x + np.array([0.8, 0, 0, 0])  # back within thrust: no saturation...
+    r2 = core.step(0.02, 0.01, s)
+    assert not r2.saturated[0]
+    np.testing.assert_array_equal(core.controller.psi[0], psi0)  # ...but still held
+    hold = 2 * core.cfg.vehicle.model["x1"].m / core.cfg.control.dof["x1"].kd
+    core.step(0.01 + hold + 0.01, 0.01, s)
+    assert not np.array_equal(core.controller.psi[0], psi0)  # adapts again after the hold
 
 
 def test_losing_the_state_of_every_enabled_dof_is_a_fault(core):
@@ -147,3 +157,118 @@ def test_no_force_step_when_the_approach_hands_over_to_the_sinusoid(core):
     before = core.step(t1 - 1e-6, 0.0, s)
     after = core.step(t1 + 1e-6, 0.0, s)
     assert abs(after.tau[0] - before.tau[0]) < 0.05  # N; the m*a_d step was ~20 N before
+
+
+def _core_with(jhurov_path, **envelope):
+    cfg = load_config(jhurov_path)
+    env = cfg.daemon.envelope.model_copy(update=envelope)
+    cfg = cfg.model_copy(update={"daemon": cfg.daemon.model_copy(update={"envelope": env})})
+    return ControlCore(cfg, Allocator(cfg.thrusters))
+
+
+def _assert_fault(res, core, words):
+    assert res.mode is Mode.FAULT and words in res.reason, res.reason
+    assert np.all(res.currents == 0.0)
+    assert (logging.WARNING, f"fault: {res.reason}") in core.events
+
+
+@pytest.mark.parametrize(
+    ("offset", "velocity", "words"),
+    [
+        ([0.0, 0.0, -1.2, 0.0], [0.0] * 4, "x3 tracking error 1.20 m > 1 m"),
+        ([0.0, 0.0, 0.0, 1.1], [0.0] * 4, "x4 tracking error 1.10 rad > 1 rad"),
+        ([0.0] * 4, [1.3, 0.0, 0.0, 0.0], "x1 velocity error 1.30 m/s > 1 m/s"),
+    ],
+)
+def test_tracking_error_beyond_the_envelope_is_a_fault(jhurov_path, offset, velocity, words):
+    core = _core_with(jhurov_path)
+    s = FakeState()
+    core.enable(["x1", "x2", "x3", "x4"], s, now=0.0)
+    core.step(0.0, 0.0, s)
+    s.x, s.v = s.x + np.array(offset), np.array(velocity)
+    _assert_fault(core.step(0.01, 0.01, s), core, words)
+
+
+def test_a_disabled_dof_far_off_is_no_fault(jhurov_path):
+    core = _core_with(jhurov_path)
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    s.x = s.x + np.array([0.0, 0.0, 5.0, 0.0])  # x3 is not controlled
+    assert core.step(0.01, 0.01, s).mode is Mode.ACTIVE
+
+
+def test_depth_outside_the_band_is_a_fault(jhurov_path):
+    core = _core_with(jhurov_path, min_depth=0.5, max_depth=2.5)
+    s = FakeState()  # at 2.0 m
+    core.enable(["x1"], s, now=0.0)
+    assert core.step(0.0, 0.0, s).mode is Mode.ACTIVE
+    s.x = s.x + np.array([0.0, 0.0, 0.6, 0.0])
+    _assert_fault(core.step(0.01, 0.01, s), core, "depth 2.60 m below the band's limit 2.5 m")
+    core.reset()
+    s.x = np.array([1.0, -2.0, 0.3, 0.3])
+    core.enable(["x1"], s, now=1.0)
+    _assert_fault(core.step(1.0, 0.01, s), core, "depth 0.30 m above the band's limit 0.5 m")
+
+
+def test_sustained_saturation_is_a_fault(jhurov_path):
+    core = _core_with(jhurov_path, max_saturated_s=2.0)
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    s.x = s.x - np.array([0.9, 0.0, 0.0, 0.0])  # 450 N asked of 200 N, for good
+    t = 0.0
+    while t < 2.0:
+        res = core.step(t, 0.01, s)
+        assert res.mode is Mode.ACTIVE and res.saturated[0]
+        t += 0.01
+    _assert_fault(core.step(2.05, 0.01, s), core, "x1 saturated for 2.0")
+
+
+def test_nan_in_an_estimate_is_a_fault_and_never_reaches_an_amplifier(jhurov_path):
+    core = _core_with(jhurov_path)
+    s = FakeState()
+    core.enable(["x3"], s, now=0.0)
+    core.controller.psi[2, 1] = np.nan  # however it got there
+    _assert_fault(core.step(0.01, 0.01, s), core, "non-finite estimate in x3")
+
+
+class BrokenAllocator(Allocator):
+    def __init__(self, cfg, how):
+        super().__init__(cfg)
+        self.how = how
+
+    def allocate(self, tau):
+        if self.how == "raise":
+            raise np.linalg.LinAlgError("singular")
+        return self._zero  # what allocate gives when it cannot allocate (valid=False)
+
+
+@pytest.mark.parametrize(
+    ("how", "words"),
+    [("raise", "allocation failed: LinAlgError('singular')"), ("invalid", "allocation refused")],
+)
+def test_infeasible_allocation_is_a_fault(jhurov_path, how, words):
+    cfg = load_config(jhurov_path)
+    core = ControlCore(cfg, BrokenAllocator(cfg.thrusters, how))
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    _assert_fault(core.step(0.01, 0.01, s), core, words)
+
+
+def test_a_stall_is_reported_as_the_stall_even_when_the_amplifiers_dropped_out(core):
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    res = core.step(0.5, 0.5, s, lost_amplifiers=[1, 2, 3, 4, 5], lateness=0.4)
+    assert res.mode is Mode.FAULT and res.reason == "loop overrun: tick 400.0 ms late"
+
+
+def test_every_failsafe_event_is_a_warning(core):
+    s = FakeState()
+    core.enable(["x1", "x3"], s, now=0.0)
+    assert core.events == [(logging.INFO, "active: enabled x1,x3")]
+    s.valid = np.array([False, True, True, True])
+    core.step(0.01, 0.01, s, stale_sensors=["sharps"])
+    core.step(0.02, 0.01, s, lost_amplifiers=[4])
+    assert core.events[1:] == [
+        (logging.WARNING, "x1 disabled: sharps stale"),
+        (logging.WARNING, "fault: amplifier lost: node(s) 4"),
+    ]
