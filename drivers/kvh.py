@@ -41,22 +41,18 @@ class KvhDriver(SerialSensorDriver):
 
     name = "kvh"
     default_baudrate = 9600
-    default_stale_after_s = 0.25  # 5 missed 20 Hz frames
 
     def __init__(
         self,
         url: str,
         *,
         baudrate: int | None = None,
-        stale_after_s: float | None = None,
         reconnect_delay_s: float = 0.5,
         sentences: tuple[str, ...] = ("HDT", "HDM"),
         attitude: bool = True,
         max_turn_rate: float | None = math.radians(60.0),
     ) -> None:
-        super().__init__(
-            url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
-        )
+        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
         self.sentences = tuple(sentences)
         self.attitude = attitude
         self._framer = LineFramer(b"$%", MAX_LINE, self.health)

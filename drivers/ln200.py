@@ -28,7 +28,9 @@ driver integrates Δθ_z into the heading (``heading += Δθ_z``), which is exac
 in roll and pitch — the JHUROV is passively stable in both (paper §IV); the residual
 (1 − cos θ cos φ) is far below the drift the gyro reset removes. Frames lost according to the
 sequence number are counted under ``gap`` and, for short gaps (≤ ``max_bridge_frames``), bridged
-with the rate of the next good frame. Values: ``heading`` [rad] (continuous, not wrapped),
+with the rate of the next good frame; a frame carrying the previous frame's sequence number is a
+repeat (a stuck converter re-sending its buffer) and is refused, ``repeat``, without integrating
+its angle again. Values: ``heading`` [rad] (continuous, not wrapped),
 ``rate`` [rad/s] (Δθ_z over n × 2.5 ms, for display and velocity), ``dtheta_z`` [rad].
 """
 
@@ -94,22 +96,18 @@ class Ln200Driver(SerialSensorDriver):
 
     name = "ln200"
     default_baudrate = 115200
-    default_stale_after_s = 0.25  # 5 missed 20 Hz frames
 
     def __init__(
         self,
         url: str,
         *,
         baudrate: int | None = None,
-        stale_after_s: float | None = None,
         reconnect_delay_s: float = 0.5,
         initial_heading: float = 0.0,
         heading_sign: float = 1.0,
         max_bridge_frames: int = 5,
     ) -> None:
-        super().__init__(
-            url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
-        )
+        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
         self.heading = float(initial_heading)
         self.heading_sign = 1.0 if heading_sign >= 0 else -1.0
         self.max_bridge_frames = int(max_bridge_frames)
@@ -173,6 +171,9 @@ class Ln200Driver(SerialSensorDriver):
         _sync, ftype, status, seq, n, _res, _tx, _ty, tz, *_dv = _BODY.unpack_from(frame)
         if ftype != FRAME_TYPE or not 1 <= n <= 200:
             self.health.reject("framing")
+            return None
+        if seq == self._seq:  # the same frame again (a converter re-sending): no new angle
+            self.health.reject("repeat")
             return None
         missed = 0 if self._seq is None else (seq - self._seq - 1) % 65536
         self._seq = seq

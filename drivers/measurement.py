@@ -2,7 +2,8 @@
 
 A driver turns bytes into :class:`Measurement` objects stamped with the monotonic time at which
 the first byte of the frame arrived, and keeps a :class:`SensorHealth` record. Drivers never
-decide whether a sensor is usable for control; they only report ages and counts.
+decide whether a sensor is usable for control; they only report ages and counts (the one
+freshness rule is ``rovd/estimation/freshness.py``).
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ class SensorHealth:
     field), ``rate`` (a checksum-less value that moved faster than the vehicle can),
     ``unconfirmed`` (a checksum-less value held at start-up, dropped because the next one
     disagreed with it; a value a second one confirms is released, late, not dropped),
-    ``gap`` (LN-200 only: converter frames missing according to the sequence number).
+    ``gap`` (LN-200 only: converter frames missing according to the sequence number),
+    ``repeat`` (LN-200 only: the previous frame's sequence number again).
     """
 
     accepted: int = 0

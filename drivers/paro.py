@@ -67,14 +67,12 @@ class ParoDriver(SerialSensorDriver):
 
     name = "paro"
     default_baudrate = 9600
-    default_stale_after_s = 0.1875  # 1.5 periods at 8 Hz (HARDWARE_PROTOCOLS.md §1, timeouts)
 
     def __init__(
         self,
         url: str,
         *,
         baudrate: int | None = None,
-        stale_after_s: float | None = None,
         reconnect_delay_s: float = 0.5,
         address: int = 1,
         host: int = 0,
@@ -87,9 +85,7 @@ class ParoDriver(SerialSensorDriver):
         reply_timeout_s: float = 1.0,
         max_depth_rate_m_s: float | None = 5.0,
     ) -> None:
-        super().__init__(
-            url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
-        )
+        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
         if unit not in UNIT_PA:
             raise ValueError(f"unsupported Paroscientific unit code UN={unit}")
         self.address = int(address)

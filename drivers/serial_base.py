@@ -1,10 +1,17 @@
-"""The shared serial sensor driver: port handling, reconnects, health, staleness.
+"""The shared serial sensor driver: port handling, reconnects, health.
 
 Subclasses implement only the byte-level protocol (``_decode``) and, where the device needs it,
 a start-up exchange (``startup``). Everything else lives here once: the monotonic time stamps, the
-health counters, the staleness rule (``is_stale``, one timeout per driver, set from config), the
-non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8). The byte-level
-framing helpers the protocols share are in :mod:`drivers.framing`.
+health counters, the non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8).
+The byte-level framing helpers the protocols share are in :mod:`drivers.framing`.
+
+A driver reports ages and counts (``health``); it never decides whether its sensor is usable:
+that is the daemon's one freshness rule (``rovd/estimation/freshness.py``).
+
+Ports that are devices (``/dev/ttyS1``, ``/dev/pts/3``) are opened exclusively (an advisory
+``flock``, pyserial's ``exclusive=True``): a second daemon, or anything else that locks the port,
+cannot read the same line, and :meth:`SerialSensorDriver.held_elsewhere` tells the daemon at
+start-up so that it can refuse to start.
 
 Reading never blocks the asyncio loop: ports with a file descriptor (devices, ``/dev/pts/N``) are
 watched with ``loop.add_reader``; ports without one (``loop://``, ``socket://``) are read by a
@@ -15,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import logging
 import os
 import threading
@@ -40,6 +48,10 @@ class PortLost(Exception):
     """The port went away while reading (device unplugged, pty closed); the driver reconnects."""
 
 
+class PortHeld(OSError):
+    """The port is locked by another process (a second daemon, a terminal program that locks)."""
+
+
 class SerialSensorDriver:
     """Base of every serial sensor driver.
 
@@ -47,7 +59,6 @@ class SerialSensorDriver:
         url: a pyserial URL: a device (``/dev/ttyUSB0``), a pseudo-terminal (``/dev/pts/3``),
             ``loop://``, ``socket://host:port``.
         baudrate: line speed [baud]; the class default when omitted.
-        stale_after_s: the sensor is stale when no frame was accepted for this long [s].
         reconnect_delay_s: pause between attempts to reopen a lost or absent port [s].
 
     Attributes:
@@ -59,21 +70,16 @@ class SerialSensorDriver:
 
     name: ClassVar[str] = "sensor"
     default_baudrate: ClassVar[int] = 9600
-    default_stale_after_s: ClassVar[float] = 1.0
 
     def __init__(
         self,
         url: str,
         *,
         baudrate: int | None = None,
-        stale_after_s: float | None = None,
         reconnect_delay_s: float = 0.5,
     ) -> None:
         self.url = url
         self.baudrate = int(baudrate if baudrate is not None else self.default_baudrate)
-        self.stale_after_s = float(
-            stale_after_s if stale_after_s is not None else self.default_stale_after_s
-        )
         self.reconnect_delay_s = float(reconnect_delay_s)
         self.health = SensorHealth()
         self.latest: Measurement | None = None
@@ -109,10 +115,6 @@ class SerialSensorDriver:
     def _reset_decoder(self) -> None:
         """Forget any partial frame (after an error or a reconnect)."""
 
-    def is_stale(self, now: float) -> bool:
-        """True when no frame was accepted within ``stale_after_s`` before ``now`` [s]."""
-        return self.health.age(now) > self.stale_after_s
-
     # ---- port level -----------------------------------------------------------------------
 
     def startup(self, port: Any) -> bytes:
@@ -123,14 +125,43 @@ class SerialSensorDriver:
         """
         return b""
 
+    @property
+    def is_device(self) -> bool:
+        """The URL names a device or pseudo-terminal (not ``loop://``, ``socket://``, ...)."""
+        return "://" not in self.url
+
     def _open(self) -> Any:
         if serial is None:  # pragma: no cover
             raise OSError("pyserial is not installed")
+        kw = {"exclusive": True} if self.is_device else {}
         port = serial.serial_for_url(
-            self.url, baudrate=self.baudrate, timeout=0.1, do_not_open=True
+            self.url, baudrate=self.baudrate, timeout=0.1, do_not_open=True, **kw
         )
-        port.open()
+        try:
+            port.open()
+        except serial.SerialException as e:
+            if getattr(e, "errno", None) in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES):
+                raise PortHeld(
+                    f"{self.url} is held by another process (exclusive lock refused)"
+                ) from e
+            raise
         return port
+
+    def held_elsewhere(self) -> str | None:
+        """Why this driver cannot have its port because another process holds it, else None.
+
+        Opens the port exclusively and closes it again (blocking; call before ``run``). A port
+        that is absent or fails otherwise is not "held": ``run`` keeps retrying it.
+        """
+        try:
+            port = self._open()
+        except PortHeld as e:
+            return str(e)
+        except _OPEN_ERRORS:
+            return None
+        with contextlib.suppress(Exception):
+            port.close()
+        return None
 
     async def run(self, on_measurement: Callable[[Measurement], None]) -> None:
         """Read the port forever, calling ``on_measurement`` for every accepted frame.
@@ -147,7 +178,10 @@ class SerialSensorDriver:
             try:
                 port = await loop.run_in_executor(None, self._open)
             except _OPEN_ERRORS as e:
-                self.last_error = f"open {self.url}: {e}"
+                msg = f"open {self.url}: {e}"
+                if isinstance(e, PortHeld) and msg != self.last_error:
+                    log.warning("%s: %s; retrying", self.name, e)
+                self.last_error = msg
                 await asyncio.sleep(self.reconnect_delay_s)
                 continue
             self.port = port

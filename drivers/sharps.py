@@ -51,23 +51,19 @@ class SharpsDriver(SerialSensorDriver):
 
     name = "sharps"
     default_baudrate = 9600
-    default_stale_after_s = 0.5  # 5 missed 10 Hz fixes
 
     def __init__(
         self,
         url: str,
         *,
         baudrate: int | None = None,
-        stale_after_s: float | None = None,
         reconnect_delay_s: float = 0.5,
         require_checksum: bool = True,
         accept_fix_types: str = "MF",
         max_abs_xy_m: float = 10_000.0,
         depth_range_m: tuple[float, float] = (-20.0, 12_000.0),
     ) -> None:
-        super().__init__(
-            url, baudrate=baudrate, stale_after_s=stale_after_s, reconnect_delay_s=reconnect_delay_s
-        )
+        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
         self.require_checksum = require_checksum
         self.accept_fix_types = accept_fix_types
         self.max_abs_xy_m = float(max_abs_xy_m)

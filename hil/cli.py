@@ -15,7 +15,7 @@ from .bench import Bench, run_bench
 from .config import load_hil_config
 
 _FAULT = re.compile(
-    r"^(?P<kind>dropout|garbage|frozen|outlier|amplifier_loss):(?P<target>\w+)"
+    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|amplifier_loss):(?P<target>\w+)"
     r"@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$"
 )
 
@@ -26,7 +26,8 @@ def parse_fault(spec: str) -> dict[str, Any]:
     if m is None:
         raise ValueError(
             f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
-            "garbage, frozen, outlier, amplifier_loss; TARGET a sensor or an amplifier node id"
+            "garbage, frozen, stall, outlier, amplifier_loss; TARGET a sensor or an amplifier "
+            "node id"
         )
     fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
     if m["dur"]:

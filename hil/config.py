@@ -85,12 +85,13 @@ class Fault(StrictModel):
     """A fault from ``start_s`` [s after bench start] for ``duration_s`` [s] (none = for good).
 
     kind: ``dropout`` (sensor silent), ``garbage`` (random bytes mixed into the stream at
-    ``rate_hz``), ``frozen`` (the value at the fault's start repeated), ``outlier`` (acoustic
-    fixes off by ``magnitude`` [m] with probability ``probability``), ``amplifier_loss`` (node
-    ``node`` silent and deaf).
+    ``rate_hz``), ``frozen`` (the last frame at the fault's start repeated bit for bit; the
+    LN-200 converter goes on counting with zero delta angles), ``stall`` (frames held back, then
+    sent in one burst when the fault ends), ``outlier`` (acoustic fixes off by ``magnitude`` [m]
+    with probability ``probability``), ``amplifier_loss`` (node ``node`` silent and deaf).
     """
 
-    kind: Literal["dropout", "garbage", "frozen", "outlier", "amplifier_loss"]
+    kind: Literal["dropout", "garbage", "frozen", "stall", "outlier", "amplifier_loss"]
     sensor: Literal["sharps", "paro", "ln200", "kvh"] | None = None
     node: int | None = None
     start_s: NonNegative = 0.0

@@ -2,7 +2,13 @@
 
 Each emulator samples the plant at its own rate, adds the instrument's noise, encodes with the
 encoder that sits beside the daemon's decoder in ``drivers/``, and applies the configured faults
-(dropout, garbage, frozen value, acoustic outliers).
+(dropout, garbage, frozen value, stall, acoustic outliers).
+
+Faults as a stuck instrument shows them: ``frozen`` repeats the last frame bit for bit (a unit
+whose output register stopped updating, or a bridge re-sending its buffer; for the LN-200, whose
+converter numbers its frames, the converter goes on with zero delta angles: the IMU's value
+stands still); ``stall`` holds the frames due back and sends them all at once when it ends (a
+blocked USB adapter or bridge flushing its backlog).
 """
 
 from __future__ import annotations
@@ -80,7 +86,8 @@ class Emulator:
         self.next_t = 0.0
         self.faults = [f for f in faults if f.sensor == self.name]
         self.rng = rng
-        self._frozen: Truth | None = None
+        self._last = b""
+        self._backlog: list[bytes] = []
         self._next_garbage = 0.0
         self.frames = 0
 
@@ -89,6 +96,10 @@ class Emulator:
 
     def encode(self, truth: Truth) -> bytes:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def frozen_frame(self) -> bytes:
+        """The frame a stuck instrument sends: the last one again, bit for bit."""
+        return self._last
 
     def poll(self, truth: Truth) -> bytes:
         """The bytes due at ``truth.t`` (call on the bench's grid), faults applied."""
@@ -103,14 +114,18 @@ class Emulator:
         self.next_t += self.period
         if self._active("dropout", t) is not None:
             return out
-        if self._active("frozen", t) is not None:
-            if self._frozen is None:
-                self._frozen = truth
-            truth = Truth(t, self._frozen.eta, self._frozen.nu)
+        if self._active("frozen", t) is not None and self._last:
+            frame = self.frozen_frame()
         else:
-            self._frozen = None
+            frame = self._last = self.encode(truth)
         self.frames += 1
-        return out + self.encode(truth)
+        if self._active("stall", t) is not None:
+            self._backlog.append(frame)
+            return out
+        if self._backlog:  # the stall ended: its backlog arrives in one burst, oldest first
+            frame = b"".join(self._backlog) + frame
+            self._backlog = []
+        return out + frame
 
     def service(self, data: bytes) -> bytes:
         """The reply to what the daemon wrote (only the depth sensor talks back)."""
@@ -178,6 +193,11 @@ class Ln200EmulatorPort(Emulator):
         self.sent += dz
         self.seq += 1
         return ln200.encode_frame((0.0, 0.0, dz), seq=self.seq)
+
+    def frozen_frame(self) -> bytes:
+        """The converter is alive (its sequence goes on) but the IMU's angle stands still."""
+        self.seq += 1
+        return ln200.encode_frame((0.0, 0.0, 0.0), seq=self.seq)
 
 
 class KvhEmulator(Emulator):

@@ -96,20 +96,34 @@ class Daemon:
             "missed_ticks": self.missed_ticks,
             "realtime": self.realtime,
             "sensors": {
-                n: {
-                    "age_s": d.health.age(now),
-                    "accepted": d.health.accepted,
-                    "rejected": dict(d.health.rejected),
-                    "reconnects": d.health.reconnects,
-                }
+                # at the last tick's time: what the loop decided (and simulated time in lock-step)
+                n: self._sensor_status(n, d, now if self._prev_now is None else self._prev_now)
                 for n, d in self.drivers.items()
             },
             "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
         }
 
+    def _sensor_status(self, name: str, driver: Any, now: float) -> dict[str, Any]:
+        """A sensor's counters (the driver's) and its freshness (the estimator's one rule)."""
+        v = self.estimator.verdict(name, now)
+        return {
+            "stale": v.stale,
+            "why": v.reason,
+            "age_s": driver.health.age(now),
+            "unchanged_s": v.unchanged_s,
+            "accepted": driver.health.accepted,
+            "rejected": dict(driver.health.rejected),
+            "reconnects": driver.health.reconnects,
+            "last_error": driver.last_error,
+        }
+
     async def run(self) -> int:
         """Start everything, run the loop until stopped, zero the thrusters. Exit code."""
         loop = asyncio.get_running_loop()
+        held = [f"{n}: {e}" for n, d in self.drivers.items() if (e := d.held_elsewhere())]
+        if held:  # another daemon reads these lines: starting would fight it for the vehicle
+            log.error("refusing to start, serial port(s) in use: %s", "; ".join(held))
+            return 2
         for sig in (signal.SIGTERM, signal.SIGINT):
             with contextlib.suppress(NotImplementedError):
                 loop.add_signal_handler(sig, self.request_stop, f"signal {sig.name}")
@@ -220,7 +234,7 @@ class Daemon:
         self._prev_now = now
         latest = {n: d.latest for n, d in self.drivers.items()}
         state = self.estimator.update(latest, now)
-        stale = [n for n, d in self.drivers.items() if d.is_stale(now)]
+        stale = self.estimator.stale_sensors(self.drivers, now)  # the one freshness rule
         if self._enable_pending and self.core.mode is not Mode.FAULT:
             self._try_enable(state, now)
         if self.ops is not None:  # ops hook (issue 6): apply queued requests at the boundary

@@ -23,6 +23,7 @@ from typing import Any
 from drivers import SENSORS, Measurement, sensor_driver_class
 
 from .config import ConfigError, SensorsConfig, load_config
+from .estimation.freshness import FreshnessRule, SensorFreshness
 
 DEFAULT_CONFIG = "config/jhurov.toml"
 _ANGLES = ("heading", "pitch", "roll", "rate", "dtheta_z")
@@ -99,7 +100,10 @@ def run_probe(args: argparse.Namespace) -> int:
     arrivals: list[float] = []
     t_start = time.monotonic()
 
+    fresh = SensorFreshness(args.sensor, FreshnessRule(**settings.freshness_rule()))
+
     def on_measurement(m: Measurement) -> None:
+        fresh.observe(m)
         arrivals.append(m.t)
         if not args.json:
             print(f"{m.t - t_start:8.3f} s  {_fmt(m.values)}", flush=True)
@@ -123,7 +127,7 @@ def run_probe(args: argparse.Namespace) -> int:
         "skipped_bytes": driver.skipped_bytes,
         "rate_hz": rate,
         "last": dict(last.values) if last is not None else None,
-        "stale": driver.is_stale(time.monotonic()),
+        "stale": fresh.verdict(time.monotonic()).stale,
         "last_error": driver.last_error,
     }
     if args.json:

@@ -1,8 +1,10 @@
 """The serial sensors of paper Table V: port, line speed, staleness and protocol options.
 
 Each ``[sensors.<name>]`` table configures one driver in ``drivers/``; ``driver_kwargs()`` is
-what the driver's constructor takes. ``stale_after_s`` is the one staleness timeout for that
-sensor: the drivers' ``is_stale`` and the estimator's validity flags both use it.
+what the driver's constructor takes. ``stale_after_s`` and ``frozen_after_s`` (and the KVH's
+``frozen_motion``) are not the driver's: they are the sensor's freshness rule, applied in one
+place (``rovd/estimation/freshness.py``) for the estimator's validity flags, the daemon's stale
+list and its status. The defaults here are the one default table.
 """
 
 from __future__ import annotations
@@ -13,24 +15,38 @@ from pydantic import Field, model_validator
 
 from ._base import Finite, Positive, StrictModel
 
+_RULE_FIELDS = ("stale_after_s", "frozen_after_s", "frozen_motion")
+
 Baud = Annotated[int, Field(gt=0, le=4_000_000, description="line speed [baud]")]
 
 
 class SensorPort(StrictModel):
     """Common settings: ``port`` (pyserial URL: a device, ``/dev/pts/N``, ``loop://``,
     ``socket://host:port``), ``baudrate`` [baud], ``stale_after_s`` [s] (no accepted frame for
-    this long = stale, the DOFs it feeds are invalid), ``reconnect_delay_s`` [s] between attempts
-    to reopen a lost port, ``enabled`` (the daemon opens it)."""
+    this long = stale, the DOFs it feeds are invalid), ``frozen_after_s`` [s] (the watched values
+    bit-identical for this long = frozen, hence stale; none = no time bound), ``reconnect_delay_s``
+    [s] between attempts to reopen a lost port, ``enabled`` (the daemon opens it)."""
 
     port: str
     baudrate: Baud
     stale_after_s: Positive
+    frozen_after_s: Positive | None
     reconnect_delay_s: Positive = 0.5
     enabled: bool = True
 
     def driver_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of the driver class (everything but ``port`` and ``enabled``)."""
-        return self.model_dump(exclude={"port", "enabled"})
+        """Keyword arguments of the driver class: everything but ``port``, ``enabled`` and the
+        freshness rule, which is rovd's, not the driver's."""
+        return self.model_dump(exclude={"port", "enabled", *_RULE_FIELDS})
+
+    def freshness_rule(self) -> dict[str, float | None]:
+        """This sensor's freshness rule as keyword arguments of
+        ``rovd.estimation.freshness.FreshnessRule``."""
+        return {
+            "stale_after_s": self.stale_after_s,
+            "frozen_after_s": self.frozen_after_s,
+            "frozen_motion": getattr(self, "frozen_motion", None),
+        }
 
 
 def _ordered_range(r: tuple[float, float], what: str) -> None:
@@ -46,6 +62,9 @@ class SharpsSensor(SensorPort):
     port: str = "/dev/ttyS0"
     baudrate: Baud = 9600
     stale_after_s: Positive = 0.5  # 5 missed 10 Hz fixes
+    # 5 mm noise written to 1 mm: a fix repeats all three coordinates by chance with p ~ 2e-4,
+    # three repeats in a row ~ 1e-11: frozen at the fourth identical fix
+    frozen_after_s: Positive | None = 0.35
     require_checksum: bool = True
     accept_fix_types: Annotated[str, Field(pattern=r"^[MFP]{1,3}$")] = "MF"
     max_abs_xy_m: Positive = 10_000.0
@@ -68,6 +87,8 @@ class ParoSensor(SensorPort):
     port: str = "/dev/ttyS1"
     baudrate: Baud = 9600
     stale_after_s: Positive = 0.375  # 3 missed 8 Hz samples
+    # replies to 1e-4 hPa (~1 um of water), far below the sensor's noise: 5 equal samples
+    frozen_after_s: Positive | None = 0.5
     address: Annotated[int, Field(ge=1, le=98)] = 1
     host: Annotated[int, Field(ge=0, le=98)] = 0
     unit: Annotated[int, Field(ge=1, le=8)] = 2
@@ -88,11 +109,16 @@ class ParoSensor(SensorPort):
 class KvhSensor(SensorPort):
     """KVH gyro-compass (20 Hz): ``sentences`` accepted NMEA heading types, ``attitude``
     accepts ``%pitch,roll,azimuth`` frames, ``max_turn_rate`` [rad/s] (a heading implying a
-    faster turn is refused; none = off)."""
+    faster turn is refused; none = off), ``frozen_motion`` [rad] (the heading unchanged while
+    the LN-200 heading turned this far = frozen; none = off)."""
 
     port: str = "/dev/ttyS2"
     baudrate: Baud = 9600
     stale_after_s: Positive = 0.25  # 5 missed 20 Hz frames
+    # a damped 0.1 deg output may hold still at rest: a long time bound (40 frames), and the
+    # motion rule (unchanged while the gyro heading turned 2 deg, twenty output steps)
+    frozen_after_s: Positive | None = 2.0
+    frozen_motion: Positive | None = 0.035
     sentences: tuple[Literal["HDT", "HDM", "HDG"], ...] = ("HDT", "HDM")
     attitude: bool = True
     max_turn_rate: Positive | None = 1.0472  # 60 deg/s
@@ -105,6 +131,8 @@ class Ln200Sensor(SensorPort):
     port: str = "/dev/ttyS3"
     baudrate: Baud = 115200
     stale_after_s: Positive = 0.25
+    # Earth rate and angle random walk move the summed angle every frame: 10 equal headings
+    frozen_after_s: Positive | None = 0.5
     initial_heading: Finite = 0.0
     heading_sign: Literal[1, -1] = 1
     max_bridge_frames: Annotated[int, Field(ge=0, le=100)] = 5
@@ -125,5 +153,9 @@ class SensorsConfig(StrictModel):
         return getattr(self, name)
 
     def stale_after(self) -> dict[str, float]:
-        """Sensor name → staleness timeout [s], for the estimator."""
+        """Sensor name → staleness timeout [s]."""
         return {n: getattr(self, n).stale_after_s for n in type(self).model_fields}
+
+    def freshness_rules(self) -> dict[str, dict[str, float | None]]:
+        """Sensor name → freshness rule (keyword arguments of ``FreshnessRule``)."""
+        return {n: getattr(self, n).freshness_rule() for n in type(self).model_fields}

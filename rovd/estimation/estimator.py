@@ -19,16 +19,19 @@ Sources per DOF (``EstimationConfig``):
   ``heading_source = "kvh"`` the compass heading (unwrapped) is filtered directly.
 
 Body velocities are the world rates rotated with the estimated heading (:mod:`.frames`). A DOF
-is valid when its filter has started, its source sensor is not stale (``stale_after_s`` of the
-sensor's config, the same timeout the drivers use) and, for x1/x2, the heading is valid too; the
-LN-200 heading becomes valid at the first alignment to the reference. Heading x4 is continuous
-(not wrapped), so controllers should wrap heading errors (``frames.position_error_body``).
+is valid when its filter has started, its source sensor is fresh by the one freshness rule
+(:mod:`.freshness`: not silent for ``stale_after_s``, not frozen) and, for x1/x2, the heading is
+valid too; the LN-200 heading becomes valid at the first alignment to the reference. Whether
+the Kalman gate accepted the latest fixes plays no part: the gate's bound comes from what the
+vehicle can physically do (:mod:`.motion`) and its refusals are only counted. A frozen KVH gives
+the gyro reset no references. Heading x4 is continuous (not wrapped), so controllers should wrap
+heading errors (``frames.position_error_body``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -38,16 +41,18 @@ from numpy.typing import NDArray
 from drivers.measurement import Measurement
 
 from ..config.estimation import EstimationConfig
+from ..config.sensors import SensorsConfig
 from .butterworth import DepthFilter
 from .frames import world_to_body
+from .freshness import Freshness, FreshnessRule, Verdict
 from .gyro_reset import GyroDriftReset, wrap
+from .motion import DofLimits, dof_limits, tau_max_per_dof, world_accel_bounds
 from .velocity import KalmanVelocity
 
 if TYPE_CHECKING:
     from ..config import RovdConfig
 
 _DOFS = ("x1", "x2", "x3", "x4")
-_DEFAULT_STALE = {"sharps": 0.5, "paro": 0.375, "kvh": 0.25, "ln200": 0.25}
 
 
 @dataclass(frozen=True)
@@ -81,16 +86,26 @@ class Estimator:
 
     Args:
         config: estimation settings (defaults: the JHUROV set-up of §IV).
-        stale_after: sensor name → staleness timeout [s] (``SensorsConfig.stale_after()``).
+        freshness: sensor name → freshness rule, or its keyword arguments
+            (``SensorsConfig.freshness_rules()``); missing names take ``SensorsConfig``'s
+            defaults, the one default table.
+        accel_max: coordinate x1..x4 → the largest acceleration the vehicle can have
+            (:func:`accel_bounds`), the physical term of the Kalman gate; None: statistical
+            gate only.
     """
 
     def __init__(
         self,
         config: EstimationConfig | None = None,
-        stale_after: Mapping[str, float] | None = None,
+        freshness: Mapping[str, FreshnessRule | Mapping[str, float | None]] | None = None,
+        accel_max: Mapping[str, float] | None = None,
     ) -> None:
         self.config = cfg = config if config is not None else EstimationConfig()
-        self.stale_after = {**_DEFAULT_STALE, **(stale_after or {})}
+        rules = {**SensorsConfig().freshness_rules(), **(freshness or {})}
+        self.freshness = Freshness(
+            {n: r if isinstance(r, FreshnessRule) else FreshnessRule(**r) for n, r in rules.items()}
+        )
+        self.accel_max = dict(accel_max or {})
         df = cfg.depth_filter
         self.depth_filter = DepthFilter(df.cutoff_hz, df.sample_rate_hz, df.max_gap_s)
         self.kf: dict[str, KalmanVelocity] = {}
@@ -100,7 +115,11 @@ class Estimator:
             if dof == "x4" and cfg.heading_source == "kvh":
                 sigma = max(sigma, cfg.kvh_heading_sigma)
             self.kf[dof] = KalmanVelocity(
-                k.jerk_psd, sigma, gate_sigma=k.gate_sigma, max_rejects=k.max_rejects
+                k.jerk_psd,
+                sigma,
+                gate_sigma=k.gate_sigma,
+                max_rejects=k.max_rejects,
+                accel_max=self.accel_max.get(dof),
             )
         gr = cfg.gyro_reset
         self.gyro_reset: GyroDriftReset | None = None
@@ -108,15 +127,25 @@ class Estimator:
             self.gyro_reset = GyroDriftReset(gr.interval_s, gr.window_s, gr.blend_s, gr.min_samples)
         self._baseline = gr.baseline_heading
         self._last_t: dict[str, float] = {}
-        self._source_t: dict[str, float] = {}
         self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
         self.pitch = math.nan
         self.roll = math.nan
 
     @classmethod
     def from_config(cls, cfg: RovdConfig) -> Estimator:
-        """The estimator of a daemon config (estimation settings, sensor staleness)."""
-        return cls(cfg.estimation, cfg.sensors.stale_after())
+        """The estimator of a daemon config: estimation settings, the sensors' freshness rules,
+        and the gate's acceleration bounds from the model and the thrusters."""
+        return cls(cfg.estimation, cfg.sensors.freshness_rules(), accel_bounds(cfg))
+
+    # ---- freshness (the one rule, :mod:`.freshness`) -------------------------------------
+
+    def verdict(self, sensor: str, now: float) -> Verdict:
+        """Freshness of ``sensor`` at ``now``: stale or not, why, ages."""
+        return self.freshness.verdict(sensor, now)
+
+    def stale_sensors(self, names: Iterable[str], now: float) -> list[str]:
+        """The sensors among ``names`` that are stale (silent or frozen) at ``now``."""
+        return self.freshness.stale(names, now)
 
     # ---- input --------------------------------------------------------------------------
 
@@ -133,23 +162,27 @@ class Estimator:
     def ingest(self, m: Measurement) -> None:
         """Process one measurement (each exactly once, in arrival order per sensor)."""
         self._last_t[m.sensor] = m.t
+        self.freshness.observe(m, self._reference(m))
         handler = getattr(self, f"_ingest_{m.sensor}", None)
         if handler is not None:
             handler(m)
 
+    def _reference(self, m: Measurement) -> float | None:
+        """The independent motion reference of the frozen rule: the gyro heading for the KVH."""
+        kf = self.kf["x4"]
+        if m.sensor == "kvh" and self.config.heading_source == "ln200" and kf.initialized:
+            return kf.predict(m.t)[0]
+        return None
+
     def _ingest_sharps(self, m: Measurement) -> None:
         t = m.t - self.config.sharps_latency_s
         vals = m.values
-        ok1 = "x" in vals and self.kf["x1"].update(t, vals["x"])
-        ok2 = "y" in vals and self.kf["x2"].update(t, vals["y"])
-        if ok1 or ok2:
-            self._source_t["x1"] = self._source_t["x2"] = m.t
-        if (
-            self.config.depth_source == "sharps"
-            and "z" in vals
-            and self.kf["x3"].update(t, vals["z"])
-        ):
-            self._source_t["x3"] = m.t
+        if "x" in vals:
+            self.kf["x1"].update(t, vals["x"])
+        if "y" in vals:
+            self.kf["x2"].update(t, vals["y"])
+        if self.config.depth_source == "sharps" and "z" in vals:
+            self.kf["x3"].update(t, vals["z"])
 
     def _ingest_paro(self, m: Measurement) -> None:
         if self.config.depth_source != "paro" or "depth" not in m.values:
@@ -159,7 +192,6 @@ class Estimator:
             return
         if self.kf["x3"].update(m.t, depth):  # gated first: an outlier never enters the filter
             self.depth_filter.update(m.t, depth)
-            self._source_t["x3"] = m.t
 
     def _ingest_kvh(self, m: Measurement) -> None:
         vals = m.values
@@ -173,9 +205,13 @@ class Estimator:
         else:
             self._kvh_heading += wrap(h - self._kvh_heading)
         if self.config.heading_source == "kvh":
-            if self.kf["x4"].update(m.t, self._kvh_heading):
-                self._source_t["x4"] = m.t
-        elif self.gyro_reset is not None and self._baseline is None and self.kf["x4"].initialized:
+            self.kf["x4"].update(m.t, self._kvh_heading)
+        elif (
+            self.gyro_reset is not None
+            and self._baseline is None
+            and self.kf["x4"].initialized
+            and not self.freshness.verdict("kvh", m.t).stale  # a frozen compass is no reference
+        ):
             gyro_at_t, _ = self.kf["x4"].predict(m.t)
             self.gyro_reset.add_reference(m.t, h, gyro_at_t)
 
@@ -183,10 +219,9 @@ class Estimator:
         if self.config.heading_source != "ln200" or "heading" not in m.values:
             return
         h = m.values["heading"]
-        if self.kf["x4"].update(m.t, h):
-            self._source_t["x4"] = m.t
-            if self.gyro_reset is not None and self._baseline is not None:
-                self.gyro_reset.add_reference(m.t, self._baseline, h)
+        accepted = self.kf["x4"].update(m.t, h)
+        if accepted and self.gyro_reset is not None and self._baseline is not None:
+            self.gyro_reset.add_reference(m.t, self._baseline, h)
 
     # ---- output -------------------------------------------------------------------------
 
@@ -208,10 +243,9 @@ class Estimator:
             kf = self.kf[dof]
             if kf.initialized:
                 x[i], xd[i] = kf.predict(now)
-            ts = self._source_t.get(dof)
-            if ts is not None:
-                age[i] = now - ts
-            valid[i] = kf.initialized and age[i] <= self.stale_after[self._source(dof)]
+            v = self.freshness.verdict(self._source(dof), now)
+            age[i] = v.age_s
+            valid[i] = kf.initialized and not v.stale
         if (
             self.config.depth_source == "paro"
             and self.config.depth_position == "butterworth"
@@ -241,3 +275,19 @@ class Estimator:
             roll=self.roll,
             heading_offset=offset,
         )
+
+
+def accel_bounds(cfg: RovdConfig) -> dict[str, float]:
+    """Coordinate x1..x4 → largest acceleration [m/s² | rad/s²] the vehicle of ``cfg`` can have,
+    from its model (Table III) and its thrusters' limits (:mod:`.motion`)."""
+    from ..allocation import configuration_matrix  # the thruster geometry's one owner
+
+    units = cfg.thrusters.unit
+    taus = tau_max_per_dof(
+        configuration_matrix(units).tolist(), [u.f_max for u in units], [u.f_min for u in units]
+    )
+    limits: dict[str, DofLimits] = {}
+    for dof, tau in zip(_DOFS, taus, strict=True):
+        m, d_q, d_l, b = cfg.vehicle.model[dof].psi
+        limits[dof] = dof_limits(tau, m, d_q, d_l, b)
+    return world_accel_bounds(limits)

@@ -15,11 +15,25 @@ Fixes come at their own, irregular times (10 Hz SHARPS, 8 Hz depth, 20 Hz headin
 processed at their time stamps; ``predict(t)`` extrapolates to the control tick without changing
 the filter.
 
-Gating: a fix whose innovation exceeds ``gate_sigma`` standard deviations of the innovation is
-refused (acoustic multipath, a bad depth line that passed the parser). The prediction up to that
-time is kept, so the covariance, and with it the gate, widens while fixes are refused; after
-``max_rejects`` outliers in a row the filter restarts at the fix (the vehicle really is there).
-Plain floats, not numpy: a tick costs about a microsecond instead of tens.
+Gating: a fix ``z`` at ``t`` is an outlier (acoustic multipath, a bad depth line that passed the
+parser) only when both the statistics and the physics refuse it:
+
+* statistics: the innovation is beyond ``gate_sigma`` standard deviations, ``y² > g² S``;
+* physics: no motion the vehicle can make joins it to the last two accepted fixes (z₁ at t₁,
+  z₂ at t₂). Any path with |p̈| ≤ a_max (``motion.py``: from the thrust limits and the model)
+  differs from the straight line through (t₁, p₁), (t₂, p₂) at t by at most the interpolation
+  remainder ``½ a_max (t − t₁)(t − t₂)``, and the line through the fixes is off the one through
+  the true positions by the fix noise carried to t, ``σ √(1 + λ₁² + λ₂²)`` with the Lagrange
+  weights λ. So ``z`` is physically possible when
+  ``|z − L(t)| ≤ ½ a_max (t − t₁)(t − t₂) + g σ √(1 + λ₁² + λ₂²)``.
+
+The physical test does not use the filter's own state, so a manoeuvre the vehicle can make
+(full thrust reversed, a jerk the filter's model calls impossible) is never refused however far
+the filter lags it; an acoustic outlier of decimetres still is. Without ``accel_max`` the gate is
+the statistical one alone. The prediction up to a refused fix's time is kept, so the
+covariance, and with it the gate, widens while fixes are refused; after ``max_rejects``
+outliers in a row the filter restarts at the fix (the vehicle really is there). Refusals are
+counted (``rejected``); they never decide whether the sensor is usable (``freshness.py``).
 """
 
 from __future__ import annotations
@@ -37,6 +51,8 @@ class KalmanVelocity:
         max_rejects: consecutive outliers that restart the filter.
         v0_sigma: σ of the velocity at (re)start [m/s | rad/s].
         a0_sigma: σ of the acceleration at (re)start [m/s² | rad/s²].
+        accel_max: the largest acceleration the vehicle can have in this coordinate
+            [m/s² | rad/s²] (``motion.py``); None: statistical gate only.
     """
 
     def __init__(
@@ -48,6 +64,7 @@ class KalmanVelocity:
         max_rejects: int = 5,
         v0_sigma: float = 0.5,
         a0_sigma: float = 0.5,
+        accel_max: float | None = None,
     ) -> None:
         self.q = float(jerk_psd)
         self.r = float(meas_sigma) ** 2
@@ -55,7 +72,9 @@ class KalmanVelocity:
         self.max_rejects = int(max_rejects)
         self.v0_var = float(v0_sigma) ** 2
         self.a0_var = float(a0_sigma) ** 2
+        self.accel_max = None if accel_max is None else float(accel_max)
         self.initialized = False
+        self._fixes: list[tuple[float, float]] = []  # the last two accepted (t, z), oldest first
         self.t = 0.0
         self.p = self.v = self.a = 0.0
         # covariance, upper triangle: p00 p01 p02 / p11 p12 / p22
@@ -69,6 +88,7 @@ class KalmanVelocity:
         """Restart at position ``z`` at time ``t`` with zero velocity and acceleration."""
         self.initialized = True
         self.t, self.p, self.v, self.a = t, z, 0.0, 0.0
+        self._fixes = [(t, z)]
         self._c = [self.r, 0.0, 0.0, self.v0_var, 0.0, self.a0_var]
         self._run = 0
 
@@ -116,7 +136,7 @@ class KalmanVelocity:
         y = z - self.p
         p00, p01, p02, p11, p12, p22 = self._c
         s = p00 + self.r
-        if y * y > self.gate2 * s:
+        if y * y > self.gate2 * s and not self.reachable(t, z):
             self.rejected += 1
             self._run += 1
             if self._run >= self.max_rejects:
@@ -124,6 +144,7 @@ class KalmanVelocity:
                 self.reset(t, z)
             return False
         self._run = 0
+        self._fixes = [*self._fixes[-1:], (t, z)]
         k0, k1, k2 = p00 / s, p01 / s, p02 / s
         self.p += k0 * y
         self.v += k1 * y
@@ -138,6 +159,22 @@ class KalmanVelocity:
         ]
         self.accepted += 1
         return True
+
+    def reachable(self, t: float, z: float) -> bool:
+        """The fix ``z`` at ``t`` is reachable from the last two accepted fixes with an
+        acceleration of at most ``accel_max`` (the physical gate of the module text)."""
+        if self.accel_max is None or len(self._fixes) < 2:
+            return False
+        (t1, z1), (t2, z2) = self._fixes
+        span = t2 - t1
+        if not span > 0.0:
+            return False
+        l1 = (t2 - t) / span  # Lagrange weights of the line through the fixes, at t
+        l2 = (t - t1) / span
+        line = l1 * z1 + l2 * z2
+        bound = 0.5 * self.accel_max * (t - t1) * (t - t2)
+        noise = math.sqrt(self.gate2 * self.r * (1.0 + l1 * l1 + l2 * l2))
+        return abs(z - line) <= bound + noise
 
     def predict(self, t: float) -> tuple[float, float]:
         """(position, velocity) extrapolated to ``t`` [s]; the filter is not changed."""

@@ -78,7 +78,8 @@ def _ln200_frame() -> st.SearchStrategy[Frame]:
         f = ln200.encode_frame((cx * s, cy * s, cz * s), seq=seq)
         return f, {"dtheta_z": cz * s}
 
-    # a fixed sequence number per example is fine: only dtheta_z is compared
+    # only dtheta_z is compared; lists of frames take distinct sequence numbers (_frames): the
+    # driver refuses a frame that repeats the previous one's
     return st.builds(build, counts, counts, counts, st.integers(0, 65535))
 
 
@@ -100,6 +101,12 @@ SPECS = [
 ]  # fmt: skip
 IDS = [s.name for s in SPECS]
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _frames(spec: Spec, **kw: int) -> st.SearchStrategy[list[Frame]]:
+    """Lists of valid frames; LN-200 frames with distinct sequence numbers (bytes 4-5)."""
+    key = (lambda fv: fv[0][4:6]) if spec.name == "ln200" else None
+    return st.lists(spec.frame, unique_by=key, **kw)
 
 
 def _chunks(data: bytes, cuts: list[int]) -> list[bytes]:
@@ -176,7 +183,7 @@ def test_fragment_soup_never_raises(spec: Spec, data: st.DataObject) -> None:
 @FUZZ
 @given(st.data())
 def test_valid_frames_after_garbage_all_recovered(spec: Spec, data: st.DataObject) -> None:
-    frames = data.draw(st.lists(spec.frame, min_size=1, max_size=8))
+    frames = data.draw(_frames(spec, min_size=1, max_size=8))
     junk = data.draw(st.lists(_garbage(spec.line), min_size=len(frames), max_size=len(frames)))
     cuts = data.draw(st.lists(st.integers(0, 5000), max_size=12))
     stream = b"".join(g + f for g, (f, _) in zip(junk, frames, strict=True))
@@ -192,7 +199,7 @@ def test_valid_frames_after_garbage_all_recovered(spec: Spec, data: st.DataObjec
 @FUZZ
 @given(st.data())
 def test_truncated_frames_never_accepted(spec: Spec, data: st.DataObject) -> None:
-    frames = data.draw(st.lists(spec.frame, min_size=2, max_size=8))
+    frames = data.draw(_frames(spec, min_size=2, max_size=8))
     keep = data.draw(st.lists(st.booleans(), min_size=len(frames), max_size=len(frames)))
     stream, want = b"", []
     for (f, values), whole in zip(frames, keep, strict=True):

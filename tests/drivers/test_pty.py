@@ -60,7 +60,7 @@ def test_line_drivers_over_pty() -> None:
                 for m in got:
                     for k, v in want.items():
                         assert m.values[k] == pytest.approx(v, abs=1e-4)
-                assert not driver.is_stale(got[-1].t)
+                assert driver.health.age(got[-1].t) == 0.0
             finally:
                 await _stop(driver, task)
                 pty.close()
@@ -176,7 +176,7 @@ def test_absent_port_is_retried_not_fatal(tmp_path: Path) -> None:
         task = asyncio.create_task(driver.run(lambda m: None))
         await wait_for(lambda: driver.last_error is not None)
         assert not task.done()
-        assert driver.is_stale(1e9) and math.isinf(driver.health.age(0.0))
+        assert math.isinf(driver.health.age(0.0))
         await _stop(driver, task)
 
     asyncio.run(main())
@@ -217,10 +217,8 @@ def test_consumer_error_ends_run() -> None:
     asyncio.run(main())
 
 
-def test_staleness_rule() -> None:
-    d = SharpsDriver("loop://", stale_after_s=0.5)
-    assert d.is_stale(0.0)
+def test_drivers_report_ages_and_do_not_decide_staleness() -> None:
+    d = SharpsDriver("loop://")
+    assert not hasattr(d, "is_stale") and not hasattr(d, "stale_after_s")
     d.feed(PSIMSSB, 10.0)
-    assert not d.is_stale(10.5)
-    assert d.is_stale(10.51)
     assert d.health.age(10.25) == pytest.approx(0.25)

@@ -15,6 +15,7 @@ from drivers.paro import ParoDriver, encode_reply
 from drivers.sharps import SharpsDriver, encode_psimssb
 from rovd.config import EstimationConfig, load_config
 from rovd.estimation import Estimator, world_to_body
+from rovd.estimation.freshness import FreshnessRule
 
 RHO, G, ATM = 998.0, 9.80665, 101_325.0
 DRIFT = math.radians(1.0) / 60.0  # LN-200 heading drift [rad/s]
@@ -123,7 +124,7 @@ def test_state_tracks_truth_in_all_dofs() -> None:
 
 
 def test_validity_alignment_and_staleness() -> None:
-    est = Estimator(EstimationConfig(), {"sharps": 0.5})
+    est = Estimator(EstimationConfig(), {"sharps": FreshnessRule(0.5)})
     bench = Bench(np.random.default_rng(6), sharps_until=30.0)
     rows = dict(_run(est, bench, 32.0))
     first = rows[0.0]
@@ -162,6 +163,7 @@ def test_kvh_heading_source_unwraps_through_north() -> None:
 def test_from_shipped_config() -> None:
     cfg = load_config("config/jhurov.toml")
     est = Estimator.from_config(cfg)
-    assert est.stale_after == cfg.sensors.stale_after()
+    for name, rule in cfg.sensors.freshness_rules().items():
+        assert est.freshness.sensors[name].rule == FreshnessRule(**rule)
     assert est.depth_filter.filter.cutoff_hz == 1.0 and est.depth_filter.filter.sample_rate_hz == 8
     assert est.gyro_reset is not None and est.gyro_reset.interval_s == 60.0
