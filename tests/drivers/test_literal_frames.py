@@ -332,3 +332,15 @@ def _xor(body: bytes) -> int:
     for ch in body:
         c ^= ch
     return c
+
+
+def test_ln200_repeated_frame_refused_not_integrated_twice() -> None:
+    d = Ln200Driver("loop://")
+    (m,) = d.feed(LN200_FRAME, 0.0)
+    assert d.feed(LN200_FRAME, 0.05) == []  # a stuck converter re-sending its buffer
+    assert d.health.rejected == {"repeat": 1}  # not a gap of 65535 frames
+    assert d.heading == m.values["heading"]
+    body = LN200_FRAME[:5] + b"\x2b" + LN200_FRAME[6:32]  # the converter resumes: seq + 1
+    (m2,) = d.feed(body + _crc16_ccitt_bitwise(body).to_bytes(2, "big"), 0.1)
+    assert m2.values["heading"] == pytest.approx(2 * m.values["heading"])
+    assert "gap" not in d.health.rejected
