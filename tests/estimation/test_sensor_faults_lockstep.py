@@ -46,7 +46,7 @@ def _first_stale(status, sensor: str, after: float) -> tuple[float, str] | None:
 def test_frozen_sensor_is_flagged_during_the_freeze(sensor, dofs, bound) -> None:
     start, length = 12.0, 5.0
     fault = {"kind": "frozen", "sensor": sensor, "start_s": start, "duration_s": length}
-    _run_, rec, status = _run([fault], seconds=start + 3.0)
+    _r, rec, status = _run([fault], seconds=start + 3.0)
     hit = _first_stale(status, sensor, start)
     assert hit is not None and hit[1] == "frozen"
     # the bench's clock starts with the daemon's first tick: detection within the bound
@@ -61,7 +61,7 @@ def test_frozen_sensor_is_flagged_during_the_freeze(sensor, dofs, bound) -> None
 def test_frozen_compass_is_flagged_while_the_vehicle_turns() -> None:
     fault = {"kind": "frozen", "sensor": "kvh", "start_s": 12.0, "duration_s": 5.0}
     x4 = {"x4": {"kind": "sinusoid", "amplitude": 0.5, "omega": 0.785}}
-    _run_, _rec, status = _run([fault], x4, seconds=16.0)
+    _r, _rec, status = _run([fault], x4, seconds=16.0)
     hit = _first_stale(status, "kvh", 12.0)
     assert hit is not None and hit[1] == "frozen" and hit[0] < 14.0
     assert _first_stale(status, "kvh", 2.0)[0] >= 12.0  # never before the fault
