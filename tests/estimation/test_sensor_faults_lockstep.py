@@ -13,10 +13,15 @@ from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
 
 
-def _run(faults: list[dict], trajectory: dict | None = None, seconds: float = 30.0):
+def _run(
+    faults: list[dict],
+    trajectory: dict | None = None,
+    seconds: float = 30.0,
+    overlay: dict | None = None,
+):
     bench, vehicle_path = load_hil_config("config/hil.toml", {"faults": faults})
     over = {"trajectory": {d: {"kind": "hold"} for d in DOFS}}
-    over = deep_merge(over, {"trajectory": trajectory or {}})
+    over = deep_merge(over, {"trajectory": trajectory or {}, **(overlay or {})})
     vehicle = RovdConfig.model_validate(deep_merge(load_config(vehicle_path).model_dump(), over))
     run = LockstepRun(vehicle, bench, enable=list(DOFS))
     status: list[tuple[float, dict]] = []
@@ -85,10 +90,12 @@ def test_stall_backlog_is_not_taken_as_fresh() -> None:
 
 def test_heading_gate_admits_what_the_vehicle_can_do() -> None:
     """x4 sinusoids of 0.75-1.25 rad at 0.785 rad/s with the exact model: beyond the vehicle's
-    turn rate, so it saturates; the gate must not refuse the motion it then makes."""
+    turn rate, so it saturates; the gate must not refuse the motion it then makes. (The tracking
+    envelope would rightly fault the larger one, which the thrusters cannot follow: it is lifted.)"""
+    lifted = {"daemon": {"envelope": {"max_position_error": [1.0, 1.0, 1.0, 10.0]}}}
     for amplitude in (0.75, 1.25):
         x4 = {"x4": {"kind": "sinusoid", "amplitude": amplitude, "omega": 0.785}}
-        run, _rec, status = _run([], x4, seconds=25.0)
+        run, _rec, status = _run([], x4, seconds=25.0, overlay=lifted)
         assert run.daemon.core.enabled.all(), amplitude
         kf = run.daemon.estimator.kf["x4"]
         assert kf.restarts == 0 and kf.rejected == 0, (amplitude, kf.rejected)
