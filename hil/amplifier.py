@@ -4,7 +4,13 @@ Each amplifier is a canopen ``LocalNode`` on its own view of the bus, with the o
 dictionary of :func:`drivers.can.cia402_od.build_od`. canopen gives the SDO server and the NMT
 state; this module adds what ``LocalNode`` lacks (HARDWARE_PROTOCOLS.md §5.1):
 
-- the CiA 402 state machine driven by the controlword (RPDO1 or SDO writes of 0x6040);
+- the CiA 402 state machine driven by the controlword (RPDO1 or SDO writes of 0x6040); quick
+  stop behaves as quick stop option code 2 (0x605A): once stopped (at once, in current mode) the
+  drive falls to SWITCH ON DISABLED, so a later "enable operation" does not revive it;
+- NMT as a drive does it: RPDOs only in OPERATIONAL, TPDOs only in OPERATIONAL, heartbeat in
+  every state; leaving OPERATIONAL while enabled disables voltage; *reset node* reboots (object
+  dictionary back to its defaults, boot-up message, PRE-OPERATIONAL, SWITCH ON DISABLED) and
+  *reset communication* does the same for the communication objects 0x1000-0x1FFF;
 - RPDO1 decoding: target torque 0x6071 [per mille of 0x6075] becomes the applied current, but
   only in NMT OPERATIONAL and OPERATION ENABLED;
 - TPDO1 (statusword, current actual) every event-timer period and on every state change;
@@ -221,6 +227,13 @@ class AmplifierEmulator:
                     net.subscribe(0x000, d.node.nmt.on_command)
             d.next_hb = d.next_tpdo = self._clock()
 
+    def reboot(self, node: int) -> None:
+        """Fault injection: the drive resets (power glitch, watchdog): configuration lost,
+        boot-up message, PRE-OPERATIONAL, SWITCH ON DISABLED."""
+        d = self._drives[node]
+        with d.lock:
+            self._reboot(d, comm_only=False)
+
     def inject_fault(self, node: int, code: int = 0x2310) -> None:
         """Fault injection: enter FAULT (current zero) and send EMCY ``code`` (default 0x2310,
         continuous over-current)."""
@@ -317,10 +330,31 @@ class AmplifierEmulator:
                 with d.lock:
                     if d.lost:
                         continue
+                    if data[0] in (od.NMT_RESET_NODE, od.NMT_RESET_COMM):
+                        self._reboot(d, comm_only=data[0] == od.NMT_RESET_COMM)
+                        continue
                     if d.node.nmt.state != "OPERATIONAL" and d.state == _OE:
                         self._set_state(d, "SWITCH ON DISABLED")
                     d.last_rpdo = self._clock()
                     d.next_hb = self._clock()
+
+    def _reboot(self, d: _Drive, comm_only: bool) -> None:
+        """Reset node (or communication): stored values back to the object dictionary's
+        defaults, boot-up message, PRE-OPERATIONAL."""
+        store = d.node.data_store
+        for index in list(store):
+            if not comm_only or 0x1000 <= index < 0x2000:
+                del store[index]
+        d.params.clear()
+        self._set_state(d, "SWITCH ON DISABLED")
+        d.last_cw = 0
+        d.master_hb = None
+        d.timed_out = False
+        d.node.nmt._state = od.NMT_CODES["INITIALISING"]
+        self._send(od.HEARTBEAT_BASE + d.node.id, b"\x00")  # boot-up
+        d.node.nmt._state = od.NMT_CODES["PRE-OPERATIONAL"]
+        now = self._clock()
+        d.last_rpdo = d.next_hb = d.next_tpdo = now
 
     def _run(self) -> None:
         while not self._stop.wait(self.tick):
@@ -331,6 +365,8 @@ class AmplifierEmulator:
 
     def _step(self, d: _Drive, now: float) -> None:
         n = d.node.id
+        if d.state == "QUICK STOP ACTIVE":  # option code 2: stopped, then voltage off
+            self._set_state(d, "SWITCH ON DISABLED")
         # A lost drive is cut off from the bus, not dead: its own timers still run (so its
         # command timeout zeroes the current), only what it would transmit is suppressed.
         # Own command timeout (RPDO deadline, 0x1400 sub 5 [ms]).

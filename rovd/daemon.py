@@ -23,6 +23,8 @@ import signal
 import time
 from typing import Any
 
+import numpy as np
+
 from drivers import sensor_driver_class
 from drivers.can.factory import make_backend
 
@@ -58,7 +60,12 @@ class Daemon:
         # Amplifier status at 20 Hz, not every tick: each received frame costs the CAN
         # notifier thread ~100 µs of GIL time that the loop then waits for; faults still
         # arrive at once by EMCY and loss by the heartbeat deadline.
-        kw = {"status_period": 0.05} if cfg.thrusters.backend == "cia402" else {}
+        # The drives' heartbeat watch outlasts any stall the loop itself accepts.
+        kw = (
+            {"status_period": 0.05, "stall_tolerance": cfg.daemon.overrun_limit_s}
+            if cfg.thrusters.backend == "cia402"
+            else {}
+        )
         self.backend = make_backend(cfg.thrusters, **kw)
         self.clock = clock
         self.runlog: RunLog | None = None
@@ -105,6 +112,7 @@ class Daemon:
                 for n, d in self.drivers.items()
             },
             "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
+            "backend": self.backend.diagnostics(),
         }
 
     async def run(self) -> int:
@@ -123,7 +131,10 @@ class Daemon:
         code = 0
         try:
             await self.backend.start()
-            log.info("amplifiers enabled, zero current: nodes %s", self.allocator.node_ids)
+            log.info(
+                "amplifiers ready, out of operation until a DOF is enabled: nodes %s",
+                self.allocator.node_ids,
+            )
             if self.cfg.daemon.log.path:
                 lc = self.cfg.daemon.log
                 rotate = None if lc.rotate_mb is None else int(lc.rotate_mb * 1e6)
@@ -226,9 +237,16 @@ class Daemon:
         if self.ops is not None:  # ops hook (issue 6): apply queued requests at the boundary
             self.ops.before_tick(state, now)
         lateness = tick.lateness + tick.missed * self.period
-        res = self.core.step(now, dt, state, stale, self.backend.lost(now), lateness)
+        if self.last is not None and self.last.mode is Mode.FAULT and self.core.mode is Mode.OFF:
+            self.backend.reinit()  # the operator's reset: bring back drives that dropped out
+        amp_faults = self.backend.faults(now, lateness)
+        res = self.core.step(now, dt, state, stale, amp_faults, lateness)
         t_send = time.perf_counter()
-        self.backend.send(res.currents)
+        sent = self.backend.send(res.currents, enable=res.mode is Mode.ACTIVE)
+        if any(a != b for a, b in zip(sent, res.currents, strict=True)):
+            # Log and telemetry show what the amplifiers were sent (zeros while they are
+            # being enabled or are unhealthy), not what the controllers asked for.
+            res = dataclasses.replace(res, currents=np.asarray(sent, dtype=float))
         t_sent = time.monotonic()
         t_done = time.perf_counter()
         compute = t_done - t_wake

@@ -12,7 +12,9 @@ Modes (thrusters get zero current in every mode but ACTIVE):
 
 Failsafes, checked every tick in this order:
 
-1. an amplifier lost, or a loop overrun past ``daemon.overrun_limit_s`` -> fault;
+1. an amplifier fault reported by the backend (lost, out of operation, not tracking its
+   command, a foreign frame on the bus), or a loop overrun past ``daemon.overrun_limit_s``
+   -> fault;
 2. every position sensor (``daemon.position_sensors``) stale -> fault;
 3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
    disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on; if
@@ -202,14 +204,15 @@ class ControlCore:
         dt: float,
         state: State,
         stale_sensors: Sequence[str] = (),
-        lost_amplifiers: Sequence[int] = (),
+        amplifier_faults: Sequence[str] = (),
         lateness: float = 0.0,
     ) -> TickResult:
         """Decide this tick's currents from the state at ``now``; ``dt`` is the time since the
-        previous tick (the controllers integrate their estimates over it)."""
+        previous tick (the controllers integrate their estimates over it). ``amplifier_faults``:
+        the thruster backend's reasons to stop, each naming the amplifier and what was seen."""
         d = self.cfg.daemon
-        if lost_amplifiers:
-            self.fault(f"amplifier lost: node(s) {', '.join(map(str, lost_amplifiers))}")
+        if amplifier_faults:
+            self.fault("; ".join(amplifier_faults))
         elif lateness > d.overrun_limit_s:
             self.fault(f"loop overrun: tick {lateness * 1e3:.1f} ms late")
         elif self.mode is Mode.ACTIVE and all(s in stale_sensors for s in d.position_sensors):

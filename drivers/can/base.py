@@ -1,8 +1,12 @@
 """The thruster-backend seam: what the control loop asks of any amplifier backend.
 
 Lifecycle (DESIGN.md "Safe by default"): constructed → :meth:`ThrusterBackend.start` (bus open,
-every amplifier enabled; the only place that may block) → :meth:`send` every control tick →
-:meth:`stop` (zero, disable, close; idempotent). In every state but "started" no current flows.
+every amplifier configured and left out of operation; the only place that may block) →
+:meth:`send` every control tick, with ``enable`` saying whether the loop commands current: the
+backend takes the amplifiers into operation while it is true and out of operation when it is
+false, without blocking → :meth:`stop` (zero, disable, close; idempotent). In every state but
+"started and enabled" no current flows. :meth:`faults` is asked every tick and names everything
+about the amplifiers and the bus that must stop the vehicle.
 
 Error tree::
 
@@ -38,7 +42,8 @@ class AmplifierStatus:
     (or a backend-specific one); current: actual current [A]; heartbeat_age: seconds since the
     last heartbeat on the backend's clock (``inf`` if never); lost: heartbeat older than 3
     periods; fault: the amplifier reports a fault; nmt: NMT state from its heartbeat;
-    error_code: the last emergency (EMCY) error code it sent, 0 if none.
+    error_code: the last emergency (EMCY) error code it sent, 0 if none; status_age: seconds
+    since its last status frame (``inf`` if never).
     """
 
     node: int
@@ -50,6 +55,7 @@ class AmplifierStatus:
     fault: bool
     nmt: str = "UNKNOWN"
     error_code: int = 0
+    status_age: float = math.inf  # [s] since the last status PDO (backend clock)
 
 
 class AmplifierParams(Protocol):
@@ -132,8 +138,12 @@ class ThrusterBackend(ABC):
         """
 
     @abstractmethod
-    def send(self, currents: Sequence[float]) -> None:
+    def send(self, currents: Sequence[float], enable: bool = True) -> Sequence[float]:
         """Send one setpoint [A] per amplifier, now; called by the control loop every tick.
+
+        ``enable`` false: the loop commands no current; the amplifiers are taken (or kept) out
+        of operation and ``currents`` is ignored. Returns the currents [A] actually commanded
+        (zeros while amplifiers are being enabled, out of operation or unhealthy).
 
         Raises:
             ValueError: a non-finite or missing entry; then nothing is sent.
@@ -151,6 +161,22 @@ class ThrusterBackend(ABC):
     @abstractmethod
     def lost(self, now: float) -> list[int]:
         """Node ids whose heartbeat is older than 3 periods at ``now`` (backend clock, s)."""
+
+    def faults(self, now: float, lateness: float = 0.0) -> list[str]:
+        """Reasons to stop the vehicle at ``now`` (backend clock, s), each naming the amplifier
+        or bus identifier and what was seen; empty when all is well. ``lateness`` [s]: how late
+        the calling tick is (a stalled caller has not heard the bus either)."""
+        return [f"amplifier {n}: lost" for n in self.lost(now)]
+
+    def reinit(self) -> None:
+        """After an operator reset: bring amplifiers that rebooted, dropped out or faulted back
+        to their configured, out-of-operation state (non-blocking; what fails shows up in
+        :meth:`faults`). Default: nothing to do."""
+        return None
+
+    def diagnostics(self) -> dict[str, object]:
+        """Counters and state for the daemon's status (JSON-able)."""
+        return {"errors": dict(self.errors)}
 
     @abstractmethod
     async def stop(self) -> None:

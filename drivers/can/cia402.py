@@ -4,19 +4,36 @@ The paper's thrusters run on current-mode amplifiers commanded with ``i_c = τ /
 amplifier is a CiA 402 drive in Profile Torque mode (4) whose target torque 0x6071 is taken as
 per mille of its rated current 0x6075 (HARDWARE_PROTOCOLS.md §5.1, §5.4).
 
-Start-up (:meth:`Cia402Backend.start`, the only blocking part, run in an executor because
-canopen's SDO and state-machine helpers busy-wait): for each node, prove presence by SDO, NMT
-PRE-OPERATIONAL, check profile torque support and the rated current against config, select
-mode 4, write heartbeat producer 0x1017, consumer 0x1016 (watching our heartbeat), the abort
-option 0x6007, the RPDO deadline (0x1400 sub 5) and the PDO layout of :mod:`.cia402_od`; then
-NMT start and canopen's ``BaseNode402.state = 'OPERATION ENABLED'`` with zero target.
+CAN has no authentication: any node can send an RPDO. The drives are therefore kept out of
+operation whenever rovd does not command current, and the bus is watched.
 
-Run time (:meth:`send`, every control tick, never a timer or kernel periodic task that would
-keep a stale current alive if the loop hung): one RPDO1 per amplifier (controlword, target),
-plus our own heartbeat when due. TPDO1 (statusword, actual current), heartbeats and EMCY are
-taken from canopen's notifier thread and only stored; the loop reads them with :meth:`status`.
-Heartbeat loss uses this backend's clock: a node is lost when its last heartbeat is older than
-three heartbeat periods (canopen has no heartbeat-loss timer).
+Start-up (:meth:`Cia402Backend.start`, the only blocking part, in an executor because canopen's
+SDO client busy-waits): listen first (``listen_s``, three master heartbeat periods by default)
+and refuse, without sending a frame, if another master is on the bus (a heartbeat on our master
+id, RPDOs, SDO requests or NMT commands to our nodes). Then, per node: presence by SDO, NMT
+PRE-OPERATIONAL, profile torque and rated current checked, mode 4, heartbeat producer 0x1017,
+consumer 0x1016 (watching our heartbeat), abort option 0x6007, the RPDO deadline and the PDO
+layout of :mod:`.cia402_od`; a faulted drive is fault-reset; every drive is left in SWITCH ON
+DISABLED and NMT PRE-OPERATIONAL, where no RPDO from anyone is processed.
+
+Run time (:meth:`send`, every control tick, never a timer that would keep a stale current alive
+if the loop hung):
+
+- ``enable`` false (mode off, e-stop, fault): on the first such tick every drive gets
+  controlword *disable voltage* and NMT *enter pre-operational*; afterwards only our heartbeat
+  is sent, and a drive heard OPERATIONAL again is put back and reported.
+- ``enable`` true: NMT start, then one CiA 402 transition per tick (shutdown, switch on, enable
+  operation), each confirmed by a status PDO before the next; zero targets until every drive
+  reports OPERATION ENABLED; after ``enable_timeout`` it is a fault naming the drive and state.
+  Then one RPDO1 (controlword, target) per drive and tick.
+
+Supervision (:meth:`faults`, every tick): heartbeat older than three periods (lost); while
+commanding, a drive not OPERATION ENABLED or not NMT OPERATIONAL, status PDOs older than three
+status periods, or an actual current outside the commanded range for ``mismatch_s``; any time,
+foreign frames on the identifiers rovd claims (:mod:`.buswatch`), a boot-up message, heartbeats
+or status PDOs at more than twice their rate (a second sender). After a stall of the caller the
+age checks wait one loss period, so that frames queued during the stall are heard first.
+TPDO1, heartbeats and EMCY are taken from canopen's notifier thread and only stored.
 """
 
 from __future__ import annotations
@@ -26,13 +43,14 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 
 import can
 import canopen
-from canopen.profiles.p402 import BaseNode402
 
 from . import cia402_od as od
+from . import logfilter
 from .base import (
     AmplifierParams,
     AmplifierStatus,
@@ -43,10 +61,23 @@ from .base import (
     check_currents,
     send_error_kind,
 )
-from .bus import DropOwnFrames, echoes_own_frames, make_bus
+from .bus import echoes_own_frames, make_bus
+from .buswatch import BusWatch, OwnFrameLedger, claimed_ids, describe
+
+log = logging.getLogger(__name__)
 
 LOST_PERIODS = 3.0
 """An amplifier is lost when its heartbeat is older than this many heartbeat periods."""
+
+RATE_WINDOW_S = 1.0
+"""Heartbeats and status PDOs are counted over this window to spot a second sender."""
+
+_HINT = {
+    "SWITCH ON DISABLED": " (its heartbeat watch or abort-connection reaction?)",
+    "READY TO SWITCH ON": " (a controlword from another node?)",
+    "SWITCHED ON": " (a controlword from another node?)",
+    "QUICK STOP ACTIVE": " (a quick stop from another node?)",
+}
 
 
 class _ErrorFrameCounter(can.Listener):
@@ -63,13 +94,35 @@ class _ErrorFrameCounter(can.Listener):
         self.backend.count("receive_failed")
 
 
+class _Heard:
+    """What the notifier thread last heard from one drive (single assignments only)."""
+
+    def __init__(self) -> None:
+        self.hb_time: float | None = None
+        self.hb_seq = 0
+        self.nmt = -1
+        self.tpdo_time: float | None = None
+        self.tpdo_seq = 0
+        self.statusword = 0
+        self.actual = 0  # per mille
+        self.emcy = 0
+        self.hb_window = (0.0, 0)  # (start, count)
+        self.tpdo_window = (0.0, 0)
+
+
 class Cia402Backend(ThrusterBackend):
     """Five (or any number of) CiA 402 amplifiers on one CAN bus.
 
     ``units``: per amplifier ``node_id``, ``current_limit`` [A], ``rated_current`` [A];
     ``bus``: interface, channel and supervision times (see :class:`BusParams`); ``clock``: the
-    monotonic clock [s] for heartbeat ages and our heartbeat's schedule (inject one in tests);
-    ``status_period`` [s]: TPDO1 event timer asked of each drive.
+    monotonic clock [s] for ages and our heartbeat's schedule (inject one in tests);
+    ``status_period`` [s]: TPDO1 event timer asked of each drive; ``stall_tolerance`` [s]: the
+    longest stall of the loop the daemon itself tolerates (its overrun limit): the drives'
+    heartbeat watch is set longer than that plus two heartbeat periods, so a stall the daemon
+    accepts does not disable the drives behind its back; ``enable_timeout`` [s]: bound on
+    taking every drive into operation; ``listen_s`` [s]: start-up listening time (default three
+    master heartbeat periods); ``mismatch_s`` [s]: how long an actual current may disagree with
+    the command.
     """
 
     def __init__(
@@ -79,6 +132,10 @@ class Cia402Backend(ThrusterBackend):
         *,
         clock: Callable[[], float] = time.monotonic,
         status_period: float = 0.01,
+        stall_tolerance: float = 0.0,
+        enable_timeout: float = 1.0,
+        listen_s: float | None = None,
+        mismatch_s: float = 0.3,
     ):
         super().__init__()
         if not units:
@@ -89,30 +146,53 @@ class Cia402Backend(ThrusterBackend):
         self.bus_params = bus
         self._clock = clock
         self.status_period = status_period
+        self.stall_tolerance = stall_tolerance
+        self.enable_timeout = enable_timeout
+        self.listen_s = 3.0 * bus.master_heartbeat_period if listen_s is None else listen_s
+        self.mismatch_s = mismatch_s
+        self._log_filter = logfilter.install()
         self._network: canopen.Network | None = None
         self._bus: can.BusABC | None = None
-        self._drives: dict[int, BaseNode402] = {}
+        self._drives: dict[int, canopen.RemoteNode] = {}
         self._started = False
         self._closed = False
+        self._touched = False  # any frame sent to the drives: only then does close() talk
         self._lock = threading.Lock()  # serialises sends from the loop with stop()
-        # Written by canopen's notifier thread; single item assignments (atomic in CPython).
-        self._hb_time: dict[int, float] = {}
-        self._nmt: dict[int, int] = {}
-        self._statusword: dict[int, int] = {}
-        self._actual: dict[int, int] = {}
-        self._emcy: dict[int, int] = {}
+        self._heard = {n: _Heard() for n in self.nodes}
         self._next_master_hb = -math.inf
         self._cob = {n: od.RPDO1_BASE + n for n in self.nodes}
+        self._zeros = [0.0] * len(self.nodes)
+        self._claimed = claimed_ids(self.nodes, bus.master_node_id)
+        self._ledger: OwnFrameLedger | None = None
+        # Drives' operation as rovd drives it: "disabled" -> "enabling" -> "enabled".
+        self.drive_state = "disabled"
+        self._arm_t0 = 0.0
+        self._arm_fail: str | None = None
+        self._arm_seq: dict[int, int] = {}
+        self._nmt_sent: dict[int, float] = {}
+        self._disarmed_at = 0.0
+        self._guard_sent: dict[int, float] = {}
+        self._cmd: dict[int, deque[tuple[float, float]]] = {n: deque() for n in self.nodes}
+        self._mis_since: dict[int, float | None] = dict.fromkeys(self.nodes)
+        self._mis_seq: dict[int, int] = dict.fromkeys(self.nodes, 0)
+        self._last_faults_call: float | None = None
+        self._grace_until = -math.inf
+        self._events: deque[tuple[str, str]] = deque()  # (key, reason) from the notifier
+        self._event_counts: dict[str, int] = {}
+        self._needs_config: set[int] = set()
+        self._reinit_thread: threading.Thread | None = None
+        self._reinit_errors: dict[int, str] = {}
 
     # -- the contract -----------------------------------------------------------------------
 
     async def start(self) -> None:
-        """Open the bus, configure every drive and enable it with zero target (blocking work in
+        """Listen, then configure every drive and leave it out of operation (blocking work in
         the default executor).
 
         Raises:
-            StartupError: a drive did not answer, lacks profile torque, disagrees with config on
-                its rated current, or did not reach OPERATION ENABLED before ``startup_timeout``.
+            StartupError: another master is on the bus (nothing was sent), or a drive did not
+                answer, lacks profile torque, disagrees with config on its rated current or
+                could not be brought to SWITCH ON DISABLED before ``startup_timeout``.
             ThrusterError: the backend was already started or stopped.
         """
         if self._started or self._closed:
@@ -125,11 +205,12 @@ class Cia402Backend(ThrusterBackend):
             raise
         self._started = True
 
-    def send(self, currents: Sequence[float]) -> None:
-        """One RPDO1 per drive with ``currents`` [A] (clipped to each limit), now.
+    def send(self, currents: Sequence[float], enable: bool = True) -> Sequence[float]:
+        """This tick's frames: see the module docstring. Returns the currents [A] commanded.
 
-        If any drive is faulted, lost or not OPERATION ENABLED, every drive gets zero instead
-        (counted as ``unhealthy_zeroed``): one failed thruster makes the wrench unpredictable.
+        While enabled, if any drive is faulted, lost or not OPERATION ENABLED, every drive gets
+        zero instead (counted as ``unhealthy_zeroed``): one failed thruster makes the wrench
+        unpredictable; :meth:`faults` says why on the same tick.
 
         Raises:
             ValueError: non-finite or missing entry (nothing is sent).
@@ -139,22 +220,33 @@ class Cia402Backend(ThrusterBackend):
         if not self._started:
             raise ThrusterError("thruster backend not started")
         now = self._clock()
-        if self._healthy(now):
-            values = [
-                od.amps_to_permille(max(-self._limit[n], min(self._limit[n], c)), self._rated[n])
-                for n, c in zip(self.nodes, currents, strict=True)
-            ]
+        if not enable:
+            if self.drive_state != "disabled":
+                self._disarm(now)
+            else:
+                self._guard_disabled(now)
+            self._master_heartbeat(now)
+            return self._zeros
+        if self.drive_state == "disabled":
+            self._begin_enable(now)
+        out = self._zeros
+        if self.drive_state == "enabling":
+            cws = self._enable_step(now)
+            for n, cw in cws.items():
+                if cw is not None:
+                    self._send_raw(self._cob[n], od.PDO_FORMAT.pack(cw, 0))
         else:
-            self.count("unhealthy_zeroed")
-            values = [0] * len(self.nodes)
-        self._send_targets(values, od.CW_ENABLE_OPERATION)
+            out = self._send_enabled(now, currents)
         self._master_heartbeat(now)
+        return out
 
     def zero(self) -> None:
-        """Zero target current on every drive now (keeps them enabled); no-op before start."""
-        if self._bus is None:
+        """Zero target current on every drive now (their state is left as it is); no-op before
+        anything was sent to them."""
+        if self._bus is None or not self._touched:
             return
-        self._send_targets([0] * len(self.nodes), od.CW_ENABLE_OPERATION)
+        if self.drive_state == "enabled":
+            self._send_targets([0] * len(self.nodes), od.CW_ENABLE_OPERATION)
         if self._started:
             self._master_heartbeat(self._clock())
 
@@ -163,19 +255,21 @@ class Cia402Backend(ThrusterBackend):
         now = self._clock()
         out = []
         for n in self.nodes:
-            sw = self._statusword.get(n, 0)
-            age = now - self._hb_time[n] if n in self._hb_time else math.inf
+            h = self._heard[n]
+            sw = h.statusword
+            age = math.inf if h.hb_time is None else now - h.hb_time
             out.append(
                 AmplifierStatus(
                     node=n,
                     statusword=sw,
                     state=od.state_name(sw),
-                    current=od.permille_to_amps(self._actual.get(n, 0), self._rated[n]),
+                    current=od.permille_to_amps(h.actual, self._rated[n]),
                     heartbeat_age=age,
                     lost=age > self._lost_after,
                     fault=bool(sw & od.SW_FAULT_BIT),
-                    nmt=od.NMT_NAMES.get(self._nmt.get(n, -1), "UNKNOWN"),
-                    error_code=self._emcy.get(n, 0),
+                    nmt=od.NMT_NAMES.get(h.nmt, "UNKNOWN"),
+                    error_code=h.emcy,
+                    status_age=math.inf if h.tpdo_time is None else now - h.tpdo_time,
                 )
             )
         return out
@@ -185,11 +279,65 @@ class Cia402Backend(ThrusterBackend):
         return [
             n
             for n in self.nodes
-            if n not in self._hb_time or now - self._hb_time[n] > self._lost_after
+            if (t := self._heard[n].hb_time) is None or now - t > self._lost_after
         ]
 
+    def faults(self, now: float, lateness: float = 0.0) -> list[str]:
+        """Every reason to stop the vehicle at ``now`` [s]; see the module docstring."""
+        gap = 0.0 if self._last_faults_call is None else now - self._last_faults_call
+        self._last_faults_call = now
+        if max(lateness, gap) > 0.5 * self._lost_after:
+            # We were not listening: what is queued for the notifier is heard first.
+            self._grace_until = max(self._grace_until, now + self._lost_after)
+        excuse = now < self._grace_until
+        reasons = self._drain_events()
+        reasons += self._reinit_errors.values()
+        for n in self.nodes:
+            h = self._heard[n]
+            if h.hb_time is None:
+                reasons.append(f"amplifier {n}: lost (no heartbeat heard)")
+                self._needs_config.add(n)
+            elif now - h.hb_time > self._lost_after and not excuse:
+                reasons.append(f"amplifier {n}: lost (no heartbeat for {now - h.hb_time:.2f} s)")
+                self._needs_config.add(n)
+        if self.drive_state == "enabled":
+            reasons += self._enabled_faults(now, excuse)
+        elif self.drive_state == "enabling" and self._arm_fail:
+            reasons.append(self._arm_fail)
+        elif self.drive_state == "disabled":
+            reasons += self._disabled_faults()
+        return reasons
+
+    def reinit(self) -> None:
+        """Re-configure drives that rebooted or dropped out and fault-reset faulted ones, in a
+        thread; failures are reported by :meth:`faults` until the next successful reinit."""
+        if not self._started or self.drive_state != "disabled":
+            return
+        if self._reinit_thread is not None and self._reinit_thread.is_alive():
+            return
+        self._reinit_errors = {}
+        self._reinit_thread = threading.Thread(
+            target=self._reinit_blocking, name="cia402-reinit", daemon=True
+        )
+        self._reinit_thread.start()
+
+    def diagnostics(self) -> dict[str, object]:
+        """Error and bus-watch counters, the drives' operation and the suppressed log lines."""
+        own = self._ledger
+        return {
+            "drives": self.drive_state,
+            "errors": dict(self.errors),
+            "foreign_frames": dict(self._event_counts),
+            "own_frames_sent": dict(own.sent) if own else {},
+            "own_echoes_expired": own.expired if own else 0,
+            "needs_config": sorted(self._needs_config.copy()),
+            "reinit_running": bool(self._reinit_thread and self._reinit_thread.is_alive()),
+            "log_lines_suppressed": self._log_filter.suppressed,
+        }
+
     async def stop(self) -> None:
-        """Zero, then disable (controlword *shutdown*), NMT PRE-OPERATIONAL, close. Idempotent."""
+        """Disable voltage, NMT PRE-OPERATIONAL, close. Idempotent; a backend that never sent a
+        frame to the drives (e.g. refused at start-up) does not send one now."""
         self.close()
 
     # -- beyond the contract ----------------------------------------------------------------
@@ -201,12 +349,11 @@ class Cia402Backend(ThrusterBackend):
                 return
             self._closed = True
             self._started = False
-        if self._bus is not None:
-            zeros = [0] * len(self.nodes)
-            self._send_targets(zeros, od.CW_ENABLE_OPERATION)
-            self._send_targets(zeros, od.CW_SHUTDOWN)
+        if self._bus is not None and self._touched:
+            self._send_targets([0] * len(self.nodes), od.CW_DISABLE_VOLTAGE)
             for n in self.nodes:
-                self._send_raw(0x000, bytes([0x80, n]))  # NMT enter PRE-OPERATIONAL
+                self._nmt(od.NMT_ENTER_PREOP, n)
+        self.drive_state = "disabled"
         if self._network is not None:
             try:
                 self._network.disconnect()
@@ -222,33 +369,294 @@ class Cia402Backend(ThrusterBackend):
         """True between a successful :meth:`start` and :meth:`stop`."""
         return self._started
 
-    # -- internals --------------------------------------------------------------------------
+    # -- operation: disabled / enabling / enabled ---------------------------------------------
+
+    def _disarm(self, now: float) -> None:
+        self._send_targets([0] * len(self.nodes), od.CW_DISABLE_VOLTAGE)
+        for n in self.nodes:
+            self._nmt(od.NMT_ENTER_PREOP, n)
+        if self.drive_state != "disabled":
+            log.info("amplifiers out of operation (disable voltage, NMT pre-operational)")
+        self.drive_state = "disabled"
+        self._disarmed_at = now
+        self._arm_fail = None
+        self._guard_sent.clear()
+
+    def _guard_disabled(self, now: float) -> None:
+        """A drive heard OPERATIONAL after we put it in PRE-OPERATIONAL was started by someone
+        else: put it back (at most every 0.1 s); :meth:`faults` reports it."""
+        for n in self._operational_while_disabled():
+            if now - self._guard_sent.get(n, -math.inf) >= 0.1:
+                self._guard_sent[n] = now
+                self._send_raw(self._cob[n], od.PDO_FORMAT.pack(od.CW_DISABLE_VOLTAGE, 0))
+                self._nmt(od.NMT_ENTER_PREOP, n)
+
+    def _operational_while_disabled(self) -> list[int]:
+        settle = self._disarmed_at + self.bus_params.heartbeat_period
+        return [
+            n
+            for n in self.nodes
+            if (h := self._heard[n]).nmt == od.NMT_CODES["OPERATIONAL"]
+            and h.hb_time is not None
+            and h.hb_time > settle
+        ]
+
+    def _begin_enable(self, now: float) -> None:
+        self.drive_state = "enabling"
+        self._arm_t0 = now
+        self._arm_fail = None
+        for n in self.nodes:
+            self._arm_seq[n] = self._heard[n].tpdo_seq
+            self._cmd[n].clear()
+            self._mis_since[n] = None
+            if not self._reinit_busy():
+                self._nmt(od.NMT_START, n)
+                self._nmt_sent[n] = now
+            else:
+                self._nmt_sent[n] = -math.inf
+
+    def _enable_step(self, now: float) -> dict[int, int | None]:
+        """One controlword per drive towards OPERATION ENABLED (``None``: not yet heard in NMT
+        OPERATIONAL, no RPDO); all there -> "enabled"."""
+        cws: dict[int, int | None] = {}
+        if self._reinit_busy():
+            self._arm_t0 = now  # the bound runs from when the drives can be asked
+            return cws
+        waiting: list[str] = []
+        for n in self.nodes:
+            h = self._heard[n]
+            if h.tpdo_seq <= self._arm_seq[n]:  # status PDOs come only in NMT OPERATIONAL
+                cws[n] = None
+                if now - self._nmt_sent[n] >= 0.1:
+                    self._nmt(od.NMT_START, n)
+                    self._nmt_sent[n] = now
+                waiting.append(f"amplifier {n}: no status PDO (NMT {self._nmt_name(n)})")
+                continue
+            state = od.state_name(h.statusword)
+            cw = od.step_to_enabled(state)
+            if cw is None:
+                self._arm_fail = self._arm_fail or (
+                    f"amplifier {n}: {state} (EMCY 0x{h.emcy:04X}) while enabling; "
+                    "reset to clear it"
+                )
+                cws[n] = od.CW_DISABLE_VOLTAGE
+                continue
+            cws[n] = cw
+            if state != od.OE or h.nmt != od.NMT_CODES["OPERATIONAL"]:
+                waiting.append(f"amplifier {n}: {state} (NMT {self._nmt_name(n)})")
+        if not waiting and self._arm_fail is None:
+            self.drive_state = "enabled"
+            log.info("amplifiers in OPERATION ENABLED after %.3f s", now - self._arm_t0)
+        elif now - self._arm_t0 > self.enable_timeout and self._arm_fail is None:
+            self._arm_fail = f"{waiting[0]} after {now - self._arm_t0:.2f} s of enabling" + (
+                f" (and {len(waiting) - 1} more)" if len(waiting) > 1 else ""
+            )
+        return cws
+
+    def _send_enabled(self, now: float, currents: Sequence[float]) -> Sequence[float]:
+        bad = [
+            n
+            for n in self.nodes
+            if od.state_name(self._heard[n].statusword) != od.OE
+            or (t := self._heard[n].hb_time) is None
+            or now - t > self._lost_after
+        ]
+        pack = od.PDO_FORMAT.pack
+        if bad:
+            self.count("unhealthy_zeroed")
+            for n in self.nodes:
+                # A drive that left operation stays out: only the operator's reset brings it back.
+                cw = od.CW_DISABLE_VOLTAGE if n in bad else od.CW_ENABLE_OPERATION
+                self._send_raw(self._cob[n], pack(cw, 0))
+                self._command(n, now, 0.0)
+            return self._zeros
+        out = []
+        for n, c in zip(self.nodes, currents, strict=True):
+            lim, rated = self._limit[n], self._rated[n]
+            pm = od.amps_to_permille(max(-lim, min(lim, c)), rated)
+            self._send_raw(self._cob[n], pack(od.CW_ENABLE_OPERATION, pm))
+            amps = od.permille_to_amps(pm, rated)
+            self._command(n, now, amps)
+            out.append(amps)
+        return out
+
+    def _command(self, n: int, now: float, amps: float) -> None:
+        q = self._cmd[n]
+        if not q or q[-1][1] != amps:
+            q.append((now, amps))
+        # Keep one entry older than the window: it was in effect at the window's start.
+        while len(q) > 1 and now - q[1][0] > 1.0:
+            q.popleft()
+
+    def _commanded_range(self, n: int, t: float) -> tuple[float, float] | None:
+        """Smallest and largest current [A] commanded to ``n`` in effect during the status
+        PDO's lag window before ``t`` (None: nothing commanded yet)."""
+        w0 = t - (self.status_period + 0.03)
+        vals = []
+        held = None
+        for tc, a in self._cmd[n]:
+            if tc <= w0:
+                held = a
+            elif tc <= t:
+                vals.append(a)
+        if held is not None:
+            vals.append(held)
+        return (min(vals), max(vals)) if vals else None
+
+    def _enabled_faults(self, now: float, excuse: bool) -> list[str]:
+        out = []
+        stale_after = max(LOST_PERIODS * self.status_period, 0.05)
+        for n in self.nodes:
+            h = self._heard[n]
+            state = od.state_name(h.statusword)
+            if state != od.OE:
+                hint = f" (EMCY 0x{h.emcy:04X})" if "FAULT" in state else _HINT.get(state, "")
+                out.append(f"amplifier {n}: {state} while commanding{hint}")
+            if h.nmt != od.NMT_CODES["OPERATIONAL"]:
+                out.append(
+                    f"amplifier {n}: NMT {self._nmt_name(n)} while commanding "
+                    "(an NMT command from another node, or a reboot?)"
+                )
+            if excuse:
+                continue
+            if h.tpdo_time is None or now - h.tpdo_time > stale_after:
+                age = "none" if h.tpdo_time is None else f"{now - h.tpdo_time:.2f} s"
+                out.append(f"amplifier {n}: status PDOs stopped (last: {age})")
+                continue
+            if h.tpdo_seq != self._mis_seq[n]:
+                self._mis_seq[n] = h.tpdo_seq
+                rng = self._commanded_range(n, h.tpdo_time)
+                actual = od.permille_to_amps(h.actual, self._rated[n])
+                if rng is not None:
+                    lo, hi = rng
+                    tol = max(0.05 * self._rated[n], 0.1 * max(abs(lo), abs(hi)))
+                    if lo - tol <= actual <= hi + tol:
+                        self._mis_since[n] = None
+                    elif self._mis_since[n] is None:
+                        self._mis_since[n] = h.tpdo_time
+            since = self._mis_since[n]
+            if since is not None and now - since > self.mismatch_s:
+                lo, hi = self._commanded_range(n, now) or (0.0, 0.0)
+                cmd = f"{lo:.2f} A" if lo == hi else f"{lo:.2f}..{hi:.2f} A"
+                actual = od.permille_to_amps(h.actual, self._rated[n])
+                out.append(
+                    f"amplifier {n}: actual {actual:.2f} A against {cmd} commanded for "
+                    f"{now - since:.2f} s"
+                )
+        return out
+
+    def _disabled_faults(self) -> list[str]:
+        return [
+            f"amplifier {n}: NMT OPERATIONAL while rovd commands nothing (started by another node?)"
+            for n in self._operational_while_disabled()
+        ]
+
+    def _nmt_name(self, n: int) -> str:
+        return od.NMT_NAMES.get(self._heard[n].nmt, "UNKNOWN")
+
+    # -- bus watch --------------------------------------------------------------------------
+
+    def _event(self, key: str, reason: str) -> None:
+        """From the notifier thread: something seen on the bus that must stop the vehicle."""
+        self._events.append((key, reason))
+        self._event_counts[key] = self._event_counts.get(key, 0) + 1
+
+    def _drain_events(self) -> list[str]:
+        seen: dict[str, tuple[str, int]] = {}
+        while self._events:
+            key, reason = self._events.popleft()
+            first, k = seen.get(key, (reason, 0))
+            seen[key] = (first, k + 1)
+        out = []
+        for first, k in seen.values():
+            reason = first if k == 1 else f"{first} ({k} frames)"
+            log.warning("bus watch: %s", reason)
+            out.append(reason)
+        return out
+
+    def _on_foreign(self, kind: str, msg: can.Message) -> None:
+        self.count(f"foreign_{kind}")
+        self._event(f"{kind}:{msg.arbitration_id:03X}", describe(kind, msg))
+
+    def _rate_check(self, n: int, window: tuple[float, int], expected_period: float, what: str):
+        now = self._clock()
+        start, k = window
+        if now - start < RATE_WINDOW_S:
+            return (start, k + 1)
+        expected = (now - start) / expected_period
+        if k > 2.0 * expected + 3:
+            self.count(f"spoofed_{what}")
+            self._event(
+                f"{what}:{n}",
+                f"amplifier {n}: {what} at {k / expected:.1f}x the configured rate "
+                "(a second sender on its identifier?)",
+            )
+            self._needs_config.add(n)
+        return (now, 1)
+
+    def _on_heartbeat(self, can_id: int, data: bytearray, _timestamp: float) -> None:
+        if not data:
+            return
+        n = can_id - od.HEARTBEAT_BASE
+        h = self._heard[n]
+        state = data[0] & 0x7F
+        if state == od.NMT_CODES["INITIALISING"] and self._started:
+            self._needs_config.add(n)
+            self._event(f"boot:{n}", f"amplifier {n}: rebooted (boot-up message)")
+        h.nmt = state
+        h.hb_time = self._clock()
+        h.hb_seq += 1
+        if self._started:
+            h.hb_window = self._rate_check(
+                n, h.hb_window, self.bus_params.heartbeat_period, "heartbeats"
+            )
+
+    def _on_tpdo(self, can_id: int, data: bytearray, _timestamp: float) -> None:
+        if len(data) >= od.PDO_FORMAT.size:
+            sw, actual = od.PDO_FORMAT.unpack_from(data)
+            h = self._heard[can_id - od.TPDO1_BASE]
+            h.statusword = sw
+            h.actual = actual
+            h.tpdo_time = self._clock()
+            h.tpdo_seq += 1
+            if self._started:
+                # Event timer plus one frame per state change: twice the timer rate is generous.
+                h.tpdo_window = self._rate_check(
+                    can_id - od.TPDO1_BASE, h.tpdo_window, self.status_period, "status PDOs"
+                )
+
+    def _on_emcy(self, can_id: int, data: bytearray, _timestamp: float) -> None:
+        if len(data) >= 2:
+            self._heard[can_id - od.EMCY_BASE].emcy = int.from_bytes(data[:2], "little")
+            self.count("emcy")
+
+    # -- frames out -------------------------------------------------------------------------
 
     @property
     def _lost_after(self) -> float:
         return LOST_PERIODS * self.bus_params.heartbeat_period
-
-    def _healthy(self, now: float) -> bool:
-        for n in self.nodes:
-            sw = self._statusword.get(n, 0)
-            if od.state_name(sw) != "OPERATION ENABLED":
-                return False
-            if n not in self._hb_time or now - self._hb_time[n] > self._lost_after:
-                return False
-        return True
 
     def _send_raw(self, can_id: int, data: bytes) -> bool:
         bus = self._bus
         if bus is None:
             return False
         msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
+        ledger = self._ledger
+        if ledger is not None:
+            ledger.add(can_id, data)
+        self._touched = True
         try:
             bus.send(msg)
             return True
         except Exception as e:
+            if ledger is not None:
+                ledger.cancel(can_id, data)
             # Never let the bus crash the loop; the count (and lost heartbeats) tell the story.
             self.count(send_error_kind(e))
         return False
+
+    def _nmt(self, command: int, node: int) -> None:
+        self._send_raw(od.NMT_ID, bytes([command, node]))
 
     def _send_targets(self, values: Sequence[int], controlword: int) -> None:
         pack = od.PDO_FORMAT.pack
@@ -260,39 +668,59 @@ class Cia402Backend(ThrusterBackend):
             self._send_raw(od.HEARTBEAT_BASE + self.bus_params.master_node_id, b"\x05")
             self._next_master_hb = now + self.bus_params.master_heartbeat_period
 
-    def _on_heartbeat(self, can_id: int, data: bytearray, _timestamp: float) -> None:
-        if data:
-            node = can_id - od.HEARTBEAT_BASE
-            self._nmt[node] = data[0] & 0x7F
-            self._hb_time[node] = self._clock()
+    # -- start-up and re-initialisation ---------------------------------------------------------
 
-    def _on_tpdo(self, can_id: int, data: bytearray, _timestamp: float) -> None:
-        if len(data) >= od.PDO_FORMAT.size:
-            sw, actual = od.PDO_FORMAT.unpack_from(data)
-            node = can_id - od.TPDO1_BASE
-            self._statusword[node] = sw
-            self._actual[node] = actual
-
-    def _on_emcy(self, can_id: int, data: bytearray, _timestamp: float) -> None:
-        if len(data) >= 2:
-            self._emcy[can_id - od.EMCY_BASE] = int.from_bytes(data[:2], "little")
-            self.count("emcy")
+    def _listen(self, bus: can.BusABC) -> None:
+        """Refuse to start if another master is on the bus; nothing has been sent yet."""
+        end = time.monotonic() + self.listen_s
+        seen: dict[str, int] = {}
+        while (left := end - time.monotonic()) > 0:
+            msg = bus.recv(timeout=left)
+            if msg is None or msg.is_extended_id or msg.is_error_frame:
+                continue
+            kind = self._claimed.get(msg.arbitration_id)
+            if kind is not None:
+                what = describe(kind, msg)
+                seen[what.split(" (")[0]] = seen.get(what.split(" (")[0], 0) + 1
+        if seen:
+            what = "; ".join(f"{w} ({k}x)" for w, k in seen.items())
+            raise StartupError(
+                f"another master is on the bus {self.bus_params.interface}:"
+                f"{self.bus_params.channel} ({what} in {self.listen_s:.2f} s of listening); "
+                "refusing to configure the amplifiers: stop the other master first"
+            )
 
     def _open(self) -> None:
         p = self.bus_params
-        self._bus = make_bus(p.interface, p.channel, p.bitrate)
+        try:
+            self._bus = make_bus(p.interface, p.channel, p.bitrate)
+        except Exception as e:
+            raise StartupError(f"cannot open CAN bus {p.interface}:{p.channel}: {e}") from e
+        self._listen(self._bus)
         network = canopen.Network(self._bus)
         network.NOTIFIER_CYCLE = 0.1  # bounds how long stop() waits for the receive thread
         if echoes_own_frames(p.interface):
-            own = {0x000, od.HEARTBEAT_BASE + p.master_node_id}
-            for n in self.nodes:
-                own |= {od.RPDO1_BASE + n, od.SDO_RX_BASE + n}
-            network.listeners = [DropOwnFrames(network.listeners[0], own)]
+            self._ledger = OwnFrameLedger(self._clock)
+            ledger = self._ledger
+            send = network.send_message
+
+            # canopen's own frames (SDO requests, NMT) must be in the ledger as well.
+            def tracked(can_id: int, data: bytes, remote: bool = False) -> None:
+                data = bytes(data)
+                ledger.add(can_id, data)
+                try:
+                    send(can_id, data, remote)
+                except Exception:
+                    ledger.cancel(can_id, data)
+                    raise
+
+            network.send_message = tracked  # type: ignore[method-assign]
+        network.listeners = [
+            BusWatch(network.listeners[0], self._claimed, self._ledger, self._on_foreign)
+        ]
         network.listeners.append(_ErrorFrameCounter(self))
         for n in self.nodes:
-            drive = BaseNode402(n, od.build_od(n, round(self._rated[n] * 1000)))
-            # canopen's per-transition budget is 0.4 s; the overall bound is startup_timeout.
-            drive.TIMEOUT_SWITCH_STATE_FINAL = max(0.8, p.startup_timeout)
+            drive = canopen.RemoteNode(n, od.build_od(n, round(self._rated[n] * 1000)))
             network.add_node(drive)
             self._drives[n] = drive
             network.subscribe(od.HEARTBEAT_BASE + n, self._on_heartbeat)
@@ -302,24 +730,21 @@ class Cia402Backend(ThrusterBackend):
         self._network = network
 
     def _start_blocking(self) -> None:
-        p = self.bus_params
-        deadline = time.monotonic() + p.startup_timeout
-        try:
-            self._open()
-        except Exception as e:
-            raise StartupError(f"cannot open CAN bus {p.interface}:{p.channel}: {e}") from e
+        deadline = time.monotonic() + self.bus_params.startup_timeout
+        self._open()
+        self._touched = True  # from here on the drives hear from us
         for n in self.nodes:
             self._configure(n, deadline)
         for n in self.nodes:
-            self._drives[n].nmt.state = "OPERATIONAL"
-        for n in self.nodes:
-            self._wait(
-                lambda n=n: self._nmt.get(n) == od.NMT_CODES["OPERATIONAL"],
-                deadline,
-                f"node {n}: no OPERATIONAL heartbeat after NMT start",
-            )
-        for n in self.nodes:
-            self._enable(n, deadline)
+            self._to_switch_on_disabled(n, deadline)
+        self._needs_config.clear()
+        self.drive_state = "disabled"
+        self._disarmed_at = self._clock()
+        log.info(
+            "amplifiers %s configured; out of operation (SWITCH ON DISABLED, NMT "
+            "pre-operational) until rovd commands current",
+            self.nodes,
+        )
 
     def _configure(self, n: int, deadline: float) -> None:
         p = self.bus_params
@@ -332,7 +757,7 @@ class Cia402Backend(ThrusterBackend):
                 if time.monotonic() > deadline:
                     raise StartupError(f"node {n}: no SDO answer ({e})") from e
         try:
-            drive.nmt.state = "PRE-OPERATIONAL"
+            self._nmt(od.NMT_ENTER_PREOP, n)
             if not drive.sdo[0x6502].raw & od.SUPPORTED_PROFILE_TORQUE:
                 raise StartupError(f"node {n}: drive does not support profile torque (0x6502)")
             rated_ma = drive.sdo[0x6075].raw
@@ -348,25 +773,23 @@ class Cia402Backend(ThrusterBackend):
             if mode != od.MODE_PROFILE_TORQUE:
                 raise StartupError(f"node {n}: mode display 0x6061 = {mode}, wanted 4")
             drive.sdo[0x1017].raw = round(p.heartbeat_period * 1000)
-            consumer_ms = round(LOST_PERIODS * p.master_heartbeat_period * 1000)
-            drive.sdo[0x1016][1].raw = p.master_node_id << 16 | consumer_ms
+            drive.sdo[0x1016][1].raw = p.master_node_id << 16 | self.consumer_ms
             drive.sdo[0x6007].raw = 2  # abort connection: disable voltage
             self._map_pdos(drive)
-            # Mode 0x6060/0x6061 are set once by SDO above on purpose; canopen would warn that
-            # they are not PDO-mapped.
-            p402_log = logging.getLogger("canopen.profiles.p402")
-            level = p402_log.level
-            p402_log.setLevel(logging.ERROR)
-            try:
-                drive.setup_402_state_machine(read_pdos=False)
-            finally:
-                p402_log.setLevel(level)
         except StartupError:
             raise
         except Exception as e:
             raise StartupError(f"node {n}: configuration by SDO failed: {e}") from e
 
-    def _map_pdos(self, drive: BaseNode402) -> None:
+    @property
+    def consumer_ms(self) -> int:
+        """The drives' heartbeat watch on us [ms]: three of our periods, and longer than the
+        longest stall the daemon tolerates plus two periods (our heartbeat may have been due
+        just before the stall)."""
+        p = self.bus_params.master_heartbeat_period
+        return round(max(LOST_PERIODS * p, self.stall_tolerance + 2.0 * p) * 1000)
+
+    def _map_pdos(self, drive: canopen.RemoteNode) -> None:
         n = drive.id
         for k in (2, 3, 4):
             for maps, base in ((drive.rpdo, od.RPDO1_BASE), (drive.tpdo, od.TPDO1_BASE)):
@@ -393,28 +816,55 @@ class Cia402Backend(ThrusterBackend):
         tpdo.enabled = True
         drive.rpdo.save()
         drive.tpdo.save()
-        rpdo["Controlword"].raw = 0
-        rpdo["Target torque"].raw = 0
 
-    def _enable(self, n: int, deadline: float) -> None:
-        drive = self._drives[n]
+    def _to_switch_on_disabled(self, n: int, deadline: float) -> None:
+        """By SDO (the drive is pre-operational): fault reset if faulted, then disable voltage;
+        read the statusword back."""
+        sdo = self._drives[n].sdo
         try:
-            drive.tpdo_values[0x6041] = drive.sdo[0x6041].raw
-            drive.state = "OPERATION ENABLED"  # blocks: walks the 402 state machine
+            sw = sdo[0x6041].raw
+            if od.state_name(sw) in ("FAULT", "FAULT REACTION ACTIVE"):
+                sdo[0x6040].raw = od.CW_DISABLE_VOLTAGE
+                sdo[0x6040].raw = od.CW_FAULT_RESET  # rising edge of bit 7
+            sdo[0x6040].raw = od.CW_DISABLE_VOLTAGE
+            while od.state_name(sw := sdo[0x6041].raw) != "SWITCH ON DISABLED":
+                if time.monotonic() > deadline:
+                    raise StartupError(
+                        f"node {n}: statusword 0x{sw:04X} ({od.state_name(sw)}), "
+                        "wanted SWITCH ON DISABLED"
+                    )
+                time.sleep(0.005)
+            self._heard[n].statusword = sw
+        except StartupError:
+            raise
         except Exception as e:
-            sw = self._statusword.get(n, 0)
-            raise StartupError(
-                f"node {n}: not OPERATION ENABLED (statusword 0x{sw:04X}, {od.state_name(sw)}): {e}"
-            ) from e
-        self._wait(
-            lambda: od.state_name(self._statusword.get(n, 0)) == "OPERATION ENABLED",
-            deadline,
-            f"node {n}: no OPERATION ENABLED status PDO",
-        )
+            raise StartupError(f"node {n}: cannot disable it by SDO: {e}") from e
 
-    @staticmethod
-    def _wait(cond: Callable[[], bool], deadline: float, reason: str) -> None:
-        while not cond():
-            if time.monotonic() > deadline:
-                raise StartupError(reason)
-            time.sleep(0.001)
+    def _reinit_busy(self) -> bool:
+        t = self._reinit_thread
+        return t is not None and t.is_alive()
+
+    def _reinit_blocking(self) -> None:
+        deadline = time.monotonic() + self.bus_params.startup_timeout
+        now = self._clock()
+        for n in self.nodes:
+            h = self._heard[n]
+            if h.hb_time is None or now - h.hb_time > self._lost_after:
+                self._reinit_errors[n] = f"amplifier {n}: cannot re-initialise: no heartbeat"
+                continue
+            try:
+                if n in self._needs_config or h.nmt not in (
+                    od.NMT_CODES["PRE-OPERATIONAL"],
+                    od.NMT_CODES["OPERATIONAL"],
+                ):
+                    self._configure(n, deadline)
+                    self._needs_config.discard(n)
+                else:
+                    self._nmt(od.NMT_ENTER_PREOP, n)
+                self._to_switch_on_disabled(n, deadline)
+            except Exception as e:
+                self._reinit_errors[n] = f"amplifier {n}: re-initialisation failed: {e}"
+        if self._reinit_errors:
+            log.warning("re-initialisation: %s", "; ".join(self._reinit_errors.values()))
+        else:
+            log.info("amplifiers %s re-initialised; out of operation", self.nodes)

@@ -54,6 +54,41 @@ SW_FAULT_BIT = 0x0008
 
 NMT_CODES = {"INITIALISING": 0x00, "STOPPED": 0x04, "OPERATIONAL": 0x05, "PRE-OPERATIONAL": 0x7F}
 NMT_NAMES = {v: k for k, v in NMT_CODES.items()}
+NMT_ID = 0x000
+NMT_START = 0x01
+NMT_STOP = 0x02
+NMT_ENTER_PREOP = 0x80
+NMT_RESET_NODE = 0x81
+NMT_RESET_COMM = 0x82
+NMT_COMMAND_NAMES = {
+    NMT_START: "start",
+    NMT_STOP: "stop",
+    NMT_ENTER_PREOP: "enter pre-operational",
+    NMT_RESET_NODE: "reset node",
+    NMT_RESET_COMM: "reset communication",
+}
+
+OE = "OPERATION ENABLED"
+
+# One CiA 402 step towards OPERATION ENABLED from each state: shutdown (2), switch on (3),
+# enable operation (4); quick stop and unknown states go back through disable voltage (12/9).
+# A FAULT is not stepped out of here: leaving it takes a fault reset, which only the operator's
+# reset asks for.
+_STEP_TO_ENABLED = {
+    "SWITCH ON DISABLED": CW_SHUTDOWN,
+    "READY TO SWITCH ON": CW_SWITCH_ON,
+    "SWITCHED ON": CW_ENABLE_OPERATION,
+    OE: CW_ENABLE_OPERATION,
+}
+
+
+def step_to_enabled(state: str) -> int | None:
+    """The controlword that moves a drive in ``state`` one transition towards OPERATION ENABLED
+    (idempotent: sent again before the drive moved, it leads to the same next state); ``None``
+    for FAULT (a fault reset is an operator decision)."""
+    if state in ("FAULT", "FAULT REACTION ACTIVE"):
+        return None
+    return _STEP_TO_ENABLED.get(state, CW_DISABLE_VOLTAGE)
 
 
 def state_name(statusword: int) -> str:

@@ -32,12 +32,13 @@ class LoopbackBackend(ThrusterBackend):
     async def start(self) -> None:
         self.started = True
 
-    def send(self, currents: Sequence[float]) -> None:
+    def send(self, currents: Sequence[float], enable: bool = True) -> Sequence[float]:
         if not self.started:
             raise ThrusterError("not started")
         check_currents(currents, len(self.nodes))
-        self.currents = [float(c) for c in currents]
+        self.currents = [float(c) for c in currents] if enable else [0.0] * len(self.nodes)
         self.sent += 1
+        return self.currents
 
     def zero(self) -> None:
         self.currents = [0.0] * len(self.nodes)

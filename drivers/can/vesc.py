@@ -110,16 +110,24 @@ class VescBackend(ThrusterBackend):
         self._started = True
         self.zero()
 
-    def send(self, currents: Sequence[float]) -> None:
-        """One SET_CURRENT per controller [A], clipped; zeros for all if one is lost."""
+    def send(self, currents: Sequence[float], enable: bool = True) -> Sequence[float]:
+        """One SET_CURRENT per controller [A], clipped; zeros for all if one is lost or the
+        loop commands nothing (``enable`` false: a VESC has no disabled state to put it in, so
+        zero current every tick is what keeps it still). Returns the currents sent."""
         check_currents(currents, len(self.nodes))
         if not self._started:
             raise ThrusterError("thruster backend not started")
-        if self.lost(self._clock()):
+        if not enable:
+            currents = [0.0] * len(self.nodes)
+        elif self.lost(self._clock()):
             self.count("unhealthy_zeroed")
             currents = [0.0] * len(self.nodes)
+        out = []
         for n, c in zip(self.nodes, currents, strict=True):
-            self._send(n, max(-self._limit[n], min(self._limit[n], c)))
+            c = max(-self._limit[n], min(self._limit[n], c))
+            self._send(n, c)
+            out.append(c)
+        return out
 
     def zero(self) -> None:
         """SET_CURRENT 0 to every controller now; no-op before start."""

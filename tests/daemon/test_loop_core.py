@@ -67,7 +67,10 @@ def test_stale_dof_is_disabled_and_others_go_on(core):
 @pytest.mark.parametrize(
     ("kwargs", "reason"),
     [
-        ({"lost_amplifiers": [3]}, "amplifier lost: node(s) 3"),
+        (
+            {"amplifier_faults": ["amplifier 3: SWITCH ON DISABLED while commanding"]},
+            "amplifier 3: SWITCH ON DISABLED while commanding",
+        ),
         ({"lateness": 0.3}, "loop overrun"),  # past daemon.overrun_limit_s = 0.25 s
         ({"stale_sensors": ["sharps", "paro"]}, "all position sensors stale"),
     ],
