@@ -102,6 +102,7 @@ class _Drive:
         self.state_changed = False
         self.timeouts = 0
         self.consumer_trips = 0
+        self.output_scale = 1.0  # fraction of the target the power stage delivers
         self.params: dict[tuple[int, int], int] = {}
 
     @property
@@ -234,6 +235,14 @@ class AmplifierEmulator:
         with d.lock:
             self._reboot(d, comm_only=False)
 
+    def set_output_scale(self, node: int, scale: float) -> None:
+        """Fault injection: the power stage delivers ``scale`` x the target (0: an open motor
+        phase) while the drive's state machine says all is well."""
+        d = self._drives[node]
+        with d.lock:
+            d.output_scale = scale
+            self._apply(d)
+
     def inject_fault(self, node: int, code: int = 0x2310) -> None:
         """Fault injection: enter FAULT (current zero) and send EMCY ``code`` (default 0x2310,
         continuous over-current)."""
@@ -267,7 +276,7 @@ class AmplifierEmulator:
     def _apply(self, d: _Drive) -> None:
         """Applied current from the target, only when commands may drive the power stage."""
         if d.state == _OE and d.node.nmt.state == "OPERATIONAL" and not d.timed_out:
-            d.applied = od.permille_to_amps(d.target, d.rated)
+            d.applied = od.permille_to_amps(d.target, d.rated) * d.output_scale
         else:
             d.applied = 0.0
 

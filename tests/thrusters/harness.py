@@ -70,6 +70,20 @@ def wait_until(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
     return True
 
 
+def enable(backend, currents=None, timeout: float = 5.0) -> None:
+    """Tick ``backend`` with ``enable=True`` (zero current unless given) until every drive is
+    in operation, as the control loop does after a DOF is enabled."""
+    currents = [0.0] * len(backend.nodes) if currents is None else currents
+
+    def tick() -> bool:
+        backend.send(currents)
+        time.sleep(0.002)
+        return backend.drive_state == "enabled"
+
+    if not wait_until(tick, timeout):
+        raise AssertionError(f"drives not enabled: {backend.faults(backend._clock())}")
+
+
 async def async_wait_until(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
     end = time.monotonic() + timeout
     while not cond():

@@ -17,7 +17,7 @@ from drivers.can.cia402 import Cia402Backend
 from hil.amplifier import AmplifierEmulator, next_state
 from rovd.allocation import Allocator
 
-from .harness import FakeClock, Recorder, fresh_channel, virtual_cfg, wait_until
+from .harness import FakeClock, Recorder, enable, fresh_channel, virtual_cfg, wait_until
 
 
 @pytest.fixture
@@ -46,17 +46,25 @@ def stop(backend) -> None:
 NODES = [1, 2, 3, 4, 5]
 
 
-def test_startup_brings_five_nodes_to_operation_enabled(rig):
+def test_startup_configures_five_nodes_and_leaves_them_out_of_operation(rig):
     cfg, emu, rec = rig
     backend = started(cfg)
     try:
         st = backend.status()
         assert [s.node for s in st] == NODES
-        assert all(s.state == "OPERATION ENABLED" and s.nmt == "OPERATIONAL" for s in st)
         assert not any(s.fault or s.lost for s in st)
-        assert all(emu.state(n) == "OPERATION ENABLED" for n in NODES)
+        # no target from anyone is applied until rovd commands current
+        assert all(emu.state(n) == "SWITCH ON DISABLED" for n in NODES)
+        assert all(emu.nmt_state(n) == "PRE-OPERATIONAL" for n in NODES)
         assert all(emu.applied_current(n) == 0.0 for n in NODES)
-        # enabled with a zero target: no non-zero setpoint was ever sent during start-up
+        assert backend.drive_state == "disabled"
+        assert rec.setpoints(1) == []  # configured by SDO only
+        enable(backend)
+        assert all(emu.state(n) == "OPERATION ENABLED" for n in NODES)
+        assert all(
+            s.state == "OPERATION ENABLED" and s.nmt == "OPERATIONAL" for s in backend.status()
+        )
+        # enabled with a zero target: no non-zero setpoint was ever sent on the way
         assert all(t == 0 for n in NODES for _cw, t in rec.setpoints(n))
         # the drives were configured as asked: heartbeat period, mode, RPDO deadline
         drive = emu._drives[3].node
@@ -76,6 +84,7 @@ def test_setpoints_match_tau_over_kt_through_allocation(rig):
     assert a.valid and not a.saturated.any()
     backend = started(cfg)
     try:
+        enable(backend)
         backend.send(a.currents.tolist())
         for n, i in zip(NODES, a.currents, strict=True):
             assert rec.setpoints(n)[-1] == (od.CW_ENABLE_OPERATION, round(i / 10.0 * 1000))
@@ -103,6 +112,7 @@ def test_currents_clipped_to_limit(rig):
     cfg, _emu, rec = rig
     backend = started(cfg)
     try:
+        enable(backend)
         backend.send(np.array([25.0, -25.0, 0.0, 0.0, 1.2345]))  # limit 10 A; numpy is fine
         assert rec.setpoints(1)[-1][1] == 1000 and rec.setpoints(2)[-1][1] == -1000
         assert rec.setpoints(5)[-1][1] == 123  # per mille of the 10 A rated current
@@ -121,6 +131,7 @@ def test_heartbeat_loss_detected_within_three_periods(rig):
         return lambda: all(backend.status()[n - 1].heartbeat_age == 0.0 for n in nodes)
 
     try:
+        enable(backend)
         assert wait_until(fresh(NODES))
         assert backend.lost(clock.t) == []
         emu.set_lost(3, True)
@@ -146,6 +157,7 @@ def test_heartbeat_loss_on_real_clock_zeroes_all(rig):
     cfg, emu, rec = rig
     backend = started(cfg)
     try:
+        enable(backend)
         backend.send([2.0] * 5)
         assert wait_until(lambda: emu.applied_current(1) == 2.0)
         emu.set_lost(4, True)
@@ -166,6 +178,7 @@ def test_emulator_command_timeout_zeroes_current(rig):
     cfg, emu, _rec = rig
     backend = started(cfg)
     try:
+        enable(backend)
         backend.send([3.0, 0, 0, 0, -3.0])
         assert wait_until(lambda: emu.applied_current(5) == -3.0)
         # the loop "hangs": no more setpoints. The drive's own deadline (100 ms) zeroes it.
@@ -192,24 +205,27 @@ def assert_last_zero(rec):
 def test_zero_on_normal_exit(rig):
     cfg, emu, rec = rig
     backend = started(cfg)
+    enable(backend)
     backend.send([4.0, 4.0, -4.0, 2.0, 2.0])
     assert wait_until(lambda: emu.applied_current(3) == -4.0)
     stop(backend)
     stop(backend)  # idempotent
     assert_last_zero(rec)
-    assert all(rec.setpoints(n)[-1] == (od.CW_SHUTDOWN, 0) for n in NODES)  # disabled, too
+    assert all(rec.setpoints(n)[-1] == (od.CW_DISABLE_VOLTAGE, 0) for n in NODES)  # disabled
     assert wait_until(lambda: all(emu.applied_current(n) == 0.0 for n in NODES))
-    assert all(emu.state(n) == "READY TO SWITCH ON" for n in NODES)
+    assert wait_until(lambda: all(emu.state(n) == "SWITCH ON DISABLED" for n in NODES))
+    assert all(emu.nmt_state(n) == "PRE-OPERATIONAL" for n in NODES)
     with pytest.raises(ThrusterError):
         backend.send([0.0] * 5)
 
 
-def test_zero_on_disable(rig):
+def test_zero_keeps_state(rig):
     cfg, emu, rec = rig
     backend = started(cfg)
     try:
+        enable(backend)
         backend.send([5.0] * 5)
-        backend.zero()  # what the daemon does on "disable"
+        backend.zero()  # what the daemon does on the way out, before stop()
         assert_last_zero(rec)
         assert wait_until(lambda: all(emu.applied_current(n) == 0.0 for n in NODES))
     finally:
@@ -233,6 +249,7 @@ def test_zero_on_fault(rig):
     cfg, emu, rec = rig
     backend = started(cfg)
     try:
+        enable(backend)
         backend.send([5.0] * 5)
         emu.inject_fault(2)
         assert wait_until(lambda: backend.status()[1].fault)
@@ -242,6 +259,9 @@ def test_zero_on_fault(rig):
         backend.send([5.0] * 5)
         assert_last_zero(rec)
         assert backend.errors["unhealthy_zeroed"] == 1
+        assert "amplifier 2: FAULT while commanding (EMCY 0x2310)" in backend.faults(
+            backend._clock()
+        )
     finally:
         stop(backend)
 
@@ -250,6 +270,7 @@ def test_non_finite_current_never_becomes_a_frame(rig):
     cfg, _emu, rec = rig
     backend = started(cfg)
     try:
+        enable(backend)
         before = len(rec.drain())
         for bad in (math.nan, math.inf, -math.inf):
             with pytest.raises(ValueError, match="non-finite"):
@@ -270,6 +291,7 @@ def test_bus_errors_counted_never_raised(rig):
     cfg, _emu, _rec = rig
     backend = started(cfg)
     try:
+        enable(backend)
 
         def full(msg, timeout=None):
             raise can.CanOperationError("No buffer space available", error_code=errno.ENOBUFS)
@@ -361,7 +383,8 @@ def test_drive_disables_itself_when_the_daemon_falls_silent(rig):
     cfg, emu, _rec = rig
     backend = started(cfg)
     try:
-        backend.send([2.0] * 5)  # also our first heartbeat: arms each drive's consumer (0x1016)
+        enable(backend)
+        backend.send([2.0] * 5)  # our heartbeat arms each drive's consumer (0x1016)
         assert wait_until(lambda: emu.applied_current(1) == 2.0)
         # no more ticks: the RPDO deadline zeroes the current, then the consumer heartbeat
         # (3 x 50 ms) trips the abort-connection reaction 0x6007 = 2, disable voltage
@@ -370,6 +393,8 @@ def test_drive_disables_itself_when_the_daemon_falls_silent(rig):
         assert wait_until(lambda: all(s.state == "SWITCH ON DISABLED" for s in backend.status()))
         backend.send([2.0] * 5)  # the loop comes back: nothing flows until re-enabled
         assert backend.errors["unhealthy_zeroed"] == 1
+        faults = backend.faults(backend._clock())
+        assert "amplifier 1: SWITCH ON DISABLED while commanding" in faults[0]
     finally:
         stop(backend)
 
