@@ -328,7 +328,7 @@ class Cia402Backend(ThrusterBackend):
             "drives": self.drive_state,
             "errors": dict(self.errors),
             "foreign_frames": dict(self._event_counts),
-            "own_frames_sent": dict(own.sent) if own else {},
+            "own_frames_sent": {f"0x{k:03X}": v for k, v in own.sent.items()} if own else {},
             "own_echoes_expired": own.expired if own else 0,
             "needs_config": sorted(self._needs_config.copy()),
             "reinit_running": bool(self._reinit_thread and self._reinit_thread.is_alive()),
