@@ -2,6 +2,8 @@
 
 ``make_backend(cfg)`` picks ``cia402`` (:mod:`.cia402`, CANopen CiA 402 current-mode drives) or
 ``vesc`` (:mod:`.vesc`) by ``cfg.backend``; both implement :class:`ThrusterBackend`.
+:mod:`.buswatch` tells rovd's own frames from foreign ones on the identifiers only the master
+may use; :mod:`.logfilter` rate-limits canopen's log lines.
 """
 
 from .base import (

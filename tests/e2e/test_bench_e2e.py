@@ -7,6 +7,7 @@ SocketCAN, which is exactly the case this harness exists for.
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -101,7 +102,8 @@ def test_lost_amplifier_trips_the_failsafe_and_its_own_timeout_zeroes_it(tmp_pat
     # one, which no longer hears us, zeroes itself on its command timeout.
     r = experiment(tmp_path / "amp", "NL", "x1", 2.0, faults=["amplifier_loss:3@8"])
     log = (Path(r["out"]) / "rovd.log").read_text()
-    assert "fault: amplifier lost: node(s) 3" in log
+    # whichever stops first, its heartbeat or its status PDOs (both watched, 3 periods each)
+    assert re.search(r"fault: amplifier 3: (lost \(no heartbeat|status PDOs stopped)", log), log
     assert r["final_truth_currents"] == [0.0] * 5
     run = read_csv(Path(r["out"]) / "run.csv")
     fault = np.flatnonzero(run["mode"] == "fault")
