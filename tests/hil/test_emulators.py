@@ -134,3 +134,70 @@ def test_pty_port_carries_bytes_and_counts_overflow():
     finally:
         os.close(fd)
         p.close()
+
+
+# -- the emulated CiA 402 amplifiers behave like drives: no shortcut for any sender -----------
+
+
+@pytest.fixture
+def amps():
+    from hil import rogue
+    from hil.amplifier import AmplifierEmulator
+    from tests.thrusters.harness import Recorder, fresh_channel
+
+    ch = fresh_channel()
+    emu = AmplifierEmulator([1, 2], channel=ch)
+    emu.start()
+    bus = rogue.make_bus("virtual", ch)
+    rec = Recorder(ch)
+    yield emu, bus, rec
+    emu.stop()
+    bus.shutdown()
+    rec.close()
+
+
+def test_emulated_drive_applies_targets_only_when_operational_and_enabled(amps):
+    from hil import rogue
+    from tests.thrusters.harness import wait_until
+
+    emu, bus, _rec = amps
+    rogue.rpdo_flood(bus, [1, 2], duration=0.05, walk=True)  # pre-operational: all ignored
+    assert emu.state(1) == "SWITCH ON DISABLED" and emu.applied_current(1) == 0.0
+    rogue.nmt(bus, "start", 1)
+    assert wait_until(lambda: emu.nmt_state(1) == "OPERATIONAL")
+    rogue.rpdo_flood(bus, [1, 2], duration=0.05)  # 0x0F alone cannot leave SWITCH ON DISABLED
+    assert emu.state(1) == "SWITCH ON DISABLED" and emu.applied_current(1) == 0.0
+    rogue.rpdo_flood(bus, [1, 2], duration=0.05, walk=True)  # the full walk does
+    assert emu.state(1) == "OPERATION ENABLED" and emu.applied_current(1) == 10.0
+    assert emu.state(2) == "SWITCH ON DISABLED" and emu.applied_current(2) == 0.0
+
+
+def test_emulated_quick_stop_ends_in_switch_on_disabled(amps):
+    from hil import rogue
+    from tests.thrusters.harness import wait_until
+
+    emu, bus, _rec = amps
+    rogue.nmt(bus, "start", 1)
+    assert wait_until(lambda: emu.nmt_state(1) == "OPERATIONAL")
+    rogue.rpdo_flood(bus, [1], duration=0.02, walk=True)
+    rogue.rpdo_flood(bus, [1], controlword=0x02, target=0, duration=0.02)
+    assert wait_until(lambda: emu.state(1) == "SWITCH ON DISABLED")
+    rogue.rpdo_flood(bus, [1], duration=0.02)  # enable operation does not revive it
+    assert emu.state(1) == "SWITCH ON DISABLED" and emu.applied_current(1) == 0.0
+
+
+def test_emulated_nmt_reset_reboots_with_default_configuration(amps):
+    from hil import rogue
+    from tests.thrusters.harness import wait_until
+
+    emu, bus, rec = amps
+    node = emu._drives[2].node
+    node.sdo[0x1017].raw = 50
+    rogue.nmt(bus, "start", 2)
+    assert wait_until(lambda: emu.nmt_state(2) == "OPERATIONAL")
+    rec.drain()
+    rogue.nmt(bus, "reset", 2)
+    assert wait_until(lambda: emu.nmt_state(2) == "PRE-OPERATIONAL")
+    assert node.sdo[0x1017].raw == 100
+    assert any(m.arbitration_id == 0x702 and bytes(m.data) == b"\x00" for m in rec.drain())
+    assert emu.nmt_state(1) == "PRE-OPERATIONAL"  # only the node addressed
