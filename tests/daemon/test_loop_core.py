@@ -68,7 +68,10 @@ def test_stale_dof_is_disabled_and_others_go_on(core):
 @pytest.mark.parametrize(
     ("kwargs", "reason"),
     [
-        ({"lost_amplifiers": [3]}, "amplifier lost: node(s) 3"),
+        (
+            {"amplifier_faults": ["amplifier 3: SWITCH ON DISABLED while commanding"]},
+            "amplifier 3: SWITCH ON DISABLED while commanding",
+        ),
         ({"lateness": 0.3}, "loop overrun"),  # past daemon.overrun_limit_s = 0.25 s
         ({"stale_sensors": ["sharps", "paro"]}, "all position sensors stale"),
     ],
@@ -257,7 +260,7 @@ def test_infeasible_allocation_is_a_fault(jhurov_path, how, words):
 def test_a_stall_is_reported_as_the_stall_even_when_the_amplifiers_dropped_out(core):
     s = FakeState()
     core.enable(["x1"], s, now=0.0)
-    res = core.step(0.5, 0.5, s, lost_amplifiers=[1, 2, 3, 4, 5], lateness=0.4)
+    res = core.step(0.5, 0.5, s, amplifier_faults=["amplifier 1: heartbeat lost"], lateness=0.4)
     assert res.mode is Mode.FAULT and res.reason == "loop overrun: tick 400.0 ms late"
 
 
@@ -267,8 +270,8 @@ def test_every_failsafe_event_is_a_warning(core):
     assert core.events == [(logging.INFO, "active: enabled x1,x3")]
     s.valid = np.array([False, True, True, True])
     core.step(0.01, 0.01, s, stale_sensors=["sharps"])
-    core.step(0.02, 0.01, s, lost_amplifiers=[4])
+    core.step(0.02, 0.01, s, amplifier_faults=["amplifier 4: heartbeat lost"])
     assert core.events[1:] == [
         (logging.WARNING, "x1 disabled: sharps stale"),
-        (logging.WARNING, "fault: amplifier lost: node(s) 4"),
+        (logging.WARNING, "fault: amplifier 4: heartbeat lost"),
     ]
