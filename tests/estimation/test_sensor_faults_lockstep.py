@@ -91,7 +91,7 @@ def test_stall_backlog_is_not_taken_as_fresh() -> None:
 def test_heading_gate_admits_what_the_vehicle_can_do() -> None:
     """x4 sinusoids of 0.75-1.25 rad at 0.785 rad/s with the exact model: beyond the vehicle's
     turn rate, so it saturates; the gate must not refuse the motion it then makes. (The tracking
-    envelope would rightly fault the larger one, which the thrusters cannot follow: it is lifted.)"""
+    envelope would rightly fault the larger one, which the thrusters cannot follow: lifted.)"""
     lifted = {"daemon": {"envelope": {"max_position_error": [1.0, 1.0, 1.0, 10.0]}}}
     for amplitude in (0.75, 1.25):
         x4 = {"x4": {"kind": "sinusoid", "amplitude": amplitude, "omega": 0.785}}
