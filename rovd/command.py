@@ -1,29 +1,42 @@
 """The command interface's messages: JSON requests and replies, as pydantic models.
 
-A request is one JSON object with ``cmd`` naming the command; optional ``client`` (a name) and
-``seq`` (an integer that must grow from one request to the next of the same client, so a
-replayed or stale request is refused). A reply is
+A request is one JSON object with ``cmd`` naming the command; optional ``client`` (a name, for
+the log), ``session`` (an id the client picks at random once per process) and ``seq`` (1, 2, 3 ...
+within that session, so a replayed or stale change is refused). ``estop`` is accepted whatever
+its ``session`` and ``seq``. A reply is
 
     {"ok": true,  "cmd": ..., "seq": ..., "state": {...}}          # the state after the change
     {"ok": false, "cmd": ..., "seq": ..., "error": {"code": ..., "field": ..., "message": ...}}
 
 ``field`` is the dotted path of the offending field (``kp``, ``spec.omega``), or null. Error
-codes (``ErrorCode``): bad_json, bad_request, unknown_command, missing_seq, stale_seq, refused
-(valid but not possible now, e.g. enable while in fault), busy (too many requests queued),
-stopping, internal. A refused request changes nothing.
+codes (``ErrorCode``): bad_json, too_large (over ``MAX_REQUEST_BYTES``), bad_request,
+unknown_command, missing_seq, stale_seq, refused (valid but not possible now, e.g. enable while
+in fault), busy (too many requests queued), stopping, internal. A refused request changes
+nothing.
 
-Validation is strict: ``"500"`` is not a number, ``NaN`` and infinities are refused, a gain out
-of its range is refused with the range in the message. The JSON Schema of every request and
-reply is ``command_schema()`` (published as ``docs/command_schema.json``).
+Validation is strict: ``"500"`` is not a number, ``NaN`` and infinities are refused, a key given
+twice is refused, a gain out of its range is refused with the range in the message, nesting
+deeper than ``MAX_DEPTH`` is refused before the JSON decoder sees it. The JSON Schema of every
+request and reply is ``command_schema()`` (published as ``docs/command_schema.json``).
 """
 
 from __future__ import annotations
 
 import json
+import re
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, TypeAdapter, ValidationError
+import numpy as np
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    model_validator,
+)
 
 from . import DOFS
 from .config._base import Finite, format_loc
@@ -43,6 +56,23 @@ Kd = Annotated[Finite, Field(gt=0, le=KD_MAX, description="kd [N s/m | N m s/rad
 GammaI = Annotated[Finite, Field(ge=0, le=GAMMA_MAX)]
 Eps = Annotated[Finite, Field(ge=0, le=EPS_MAX, description="ε of eq. (32) [1/s]")]
 
+# Bounds of what a trajectory request may ask for. Far beyond any vehicle (the SHARPS range is
+# 10 km, the Paroscientific's 12 km; Table VI's fastest ω is 1.25 rad/s), but they keep every
+# reference the planner builds finite: 1e300 m is a typo or an attack, not a mission.
+POSITION_MAX = 1e5  # [m | rad] |offset|, |setpoint|, |target|
+AMPLITUDE_MAX = 1e4  # [m | rad]
+OMEGA_MAX = 100.0  # [rad/s]
+RATE_MAX = 100.0  # [m/s | rad/s] and [m/s^2 | rad/s^2] v_max, a_max
+
+# The decoder's bounds, checked on the raw bytes before json.loads: Python's decoder recurses
+# once per bracket, so a few thousand of them would raise RecursionError. A request is at most
+# three levels deep (request, spec, list); 64 KiB is a thousand times the largest one.
+MAX_REQUEST_BYTES = 64 * 1024
+MAX_DEPTH = 16
+# seq counts the changes of one session from 1; a client that needs more starts a new session.
+SEQ_MAX = 2**31 - 1
+Session = Annotated[str, Field(min_length=8, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
+
 
 def _dofs(value: object) -> object:
     if value == "all":
@@ -58,6 +88,7 @@ Dofs = Annotated[list[DofName], BeforeValidator(_dofs), Field(min_length=1)]
 
 class ErrorCode(StrEnum):
     BAD_JSON = "bad_json"
+    TOO_LARGE = "too_large"
     BAD_REQUEST = "bad_request"
     UNKNOWN_COMMAND = "unknown_command"
     MISSING_SEQ = "missing_seq"
@@ -80,7 +111,16 @@ class _Req(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
     client: Annotated[str, Field(min_length=1, max_length=64)] | None = None
-    seq: Annotated[int, Field(ge=0)] | None = None
+    session: Session | None = Field(
+        None, description="random id a client picks once per process; seq counts within it"
+    )
+    seq: Annotated[int, Field(ge=1, le=SEQ_MAX)] | None = None
+
+    @model_validator(mode="after")
+    def _seq_needs_session(self) -> _Req:
+        if self.seq is not None and self.session is None:
+            raise ValueError("session: a seq counts within a session; give one")
+        return self
 
 
 class StatusReq(_Req):
@@ -110,10 +150,18 @@ class DisableReq(_Req):
 
 
 class EstopReq(_Req):
-    """Zero current on every amplifier, latched until ``reset``."""
+    """Zero current on every amplifier, latched until ``reset``. Accepted whatever its
+    ``session`` and ``seq`` (neither is checked nor recorded), never queued behind other
+    requests, and it refuses every change still queued."""
 
     cmd: Literal["estop"]
     reason: Annotated[str, Field(max_length=200)] = "operator e-stop"
+    session: str | None = None  # type: ignore[assignment]
+    seq: int | None = None  # type: ignore[assignment]
+
+    @model_validator(mode="after")
+    def _seq_needs_session(self) -> EstopReq:
+        return self
 
 
 class ResetReq(_Req):
@@ -144,11 +192,31 @@ class GainsReq(_Req):
 
 
 class TrajectoryReq(_Req):
-    """A new reference for one DOF: sinusoid, hold (setpoint or here), move (with limits)."""
+    """A new reference for one DOF: sinusoid, hold (setpoint or here), move (with limits).
+
+    Bounded: positions |·| <= POSITION_MAX, amplitude <= AMPLITUDE_MAX, omega <= OMEGA_MAX,
+    v_max, a_max <= RATE_MAX."""
 
     cmd: Literal["trajectory"]
     dof: DofName
     spec: TrajectorySpec
+
+    @model_validator(mode="after")
+    def _physical(self) -> TrajectoryReq:
+        limits = {
+            "offset": POSITION_MAX,
+            "setpoint": POSITION_MAX,
+            "target": POSITION_MAX,
+            "amplitude": AMPLITUDE_MAX,
+            "omega": OMEGA_MAX,
+            "v_max": RATE_MAX,
+            "a_max": RATE_MAX,
+        }
+        for name, limit in limits.items():
+            value = getattr(self.spec, name, None)
+            if value is not None and abs(value) > limit:
+                raise ValueError(f"spec.{name}: {value:g} is beyond the bound {limit:g}")
+        return self
 
 
 class ParamsReq(_Req):
@@ -196,6 +264,7 @@ COMMANDS: tuple[str, ...] = (
     "heartbeat",
 )
 READ_ONLY = frozenset({"status", "config"})
+UNSEQUENCED = READ_ONLY | {"estop"}  # never refused for their seq, never advance it
 
 
 class ErrorInfo(BaseModel):
@@ -214,27 +283,83 @@ class Reply(BaseModel):
     error: ErrorInfo | None = None
 
 
-def parse_request(raw: bytes | str) -> Request:  # type: ignore[valid-type]
-    """Validate one request.
+_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def _depth(raw: bytes) -> int:
+    """The deepest nesting of arrays and objects in ``raw`` (outside strings), without parsing."""
+    if raw.count(b"[") + raw.count(b"{") <= MAX_DEPTH:
+        return 0  # cannot be deeper: the common case costs two scans
+    a = np.frombuffer(_STRING.sub(b'""', raw), dtype=np.uint8)
+    opens = (a == ord("[")) | (a == ord("{"))
+    closes = (a == ord("]")) | (a == ord("}"))
+    return int(np.cumsum(opens.astype(np.int32) - closes).max(initial=0))
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: str):
+        self.key = key
+
+
+def _pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+def _decode(raw: bytes | str) -> Any:
+    """``json.loads`` behind the size and depth bounds, refusing keys given twice.
 
     Raises:
-        CommandError: malformed JSON (bad_json), no or unknown ``cmd`` (unknown_command or
-            bad_request), any field of the wrong type or out of range (bad_request, ``field``
-            naming it).
+        CommandError: too_large, bad_request (too deep, a duplicate key), bad_json.
     """
+    if isinstance(raw, str):
+        try:
+            raw = raw.encode("utf-8")
+        except UnicodeEncodeError:
+            raise CommandError(ErrorCode.BAD_JSON, "not JSON: not encodable as UTF-8") from None
+    if len(raw) > MAX_REQUEST_BYTES:
+        raise CommandError(
+            ErrorCode.TOO_LARGE, f"request of {len(raw)} bytes; at most {MAX_REQUEST_BYTES}"
+        )
+    if _depth(raw) > MAX_DEPTH:
+        raise CommandError(ErrorCode.BAD_REQUEST, f"nested deeper than {MAX_DEPTH} levels")
     try:
-        doc = json.loads(raw)
-    except (ValueError, UnicodeDecodeError) as e:
+        return json.loads(raw, object_pairs_hook=_pairs)
+    except _DuplicateKey as e:
+        key = e.key[:64]
+        raise CommandError(ErrorCode.BAD_REQUEST, f"{key}: key given twice", key) from None
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, over-long integers
         raise CommandError(ErrorCode.BAD_JSON, f"not JSON: {e}") from None
+    except RecursionError:  # cannot happen behind MAX_DEPTH; kept so no input escapes
+        raise CommandError(ErrorCode.BAD_REQUEST, "nested too deep") from None
+
+
+def parse_request(raw: bytes | str) -> Request:  # type: ignore[valid-type]
+    """Validate one request. Every input, of any size or shape, either returns a request or
+    raises ``CommandError``.
+
+    Raises:
+        CommandError: too_large; malformed JSON (bad_json); no or unknown ``cmd``
+            (unknown_command or bad_request); nesting too deep, a key given twice, any field of
+            the wrong type or out of range (bad_request, ``field`` naming it).
+    """
+    doc = _decode(raw)
+    if isinstance(raw, str):
+        raw = raw.encode("utf-8")
     if not isinstance(doc, dict):
         raise CommandError(ErrorCode.BAD_REQUEST, "a request is a JSON object")
     cmd = doc.get("cmd")
     if cmd is None:
         raise CommandError(ErrorCode.BAD_REQUEST, "cmd: missing (the command name)", "cmd")
-    if cmd not in COMMANDS:
+    if not isinstance(cmd, str) or cmd not in COMMANDS:
+        shown = repr(cmd)[:80]
         raise CommandError(
             ErrorCode.UNKNOWN_COMMAND,
-            f"cmd: unknown command {cmd!r}; expected one of {', '.join(COMMANDS)}",
+            f"cmd: unknown command {shown}; expected one of {', '.join(COMMANDS)}",
             "cmd",
         )
     try:
@@ -242,22 +367,35 @@ def parse_request(raw: bytes | str) -> Request:  # type: ignore[valid-type]
         # Infinity literals parse to floats that Finite refuses by field.
         return REQUEST.validate_json(raw, strict=True)
     except ValidationError as e:
-        err = e.errors(include_url=False)[0]
-        loc = list(err["loc"])
-        if loc and loc[0] == cmd:  # the discriminator's own level
-            loc = loc[1:]
-        loc = [p for p in loc if p not in ("sinusoid", "hold", "move")]
-        field = format_loc(tuple(loc)) or None
-        msg = err["msg"].removeprefix("Value error, ")
-        if err.get("type") == "extra_forbidden":
-            msg = "unknown field"
-        elif err.get("type") in ("missing", "too_long") and loc and isinstance(loc[-1], int):
-            field = format_loc(tuple(loc[:-1]))
-            msg = "needs 4 values [m, d_q, d_l, b]"
-        elif "input" in err and not isinstance(err["input"], dict):
-            msg = f"{msg} (got {err['input']!r})"
-        more = f" (and {len(e.errors()) - 1} more)" if len(e.errors()) > 1 else ""
-        raise CommandError(ErrorCode.BAD_REQUEST, f"{field}: {msg}{more}", field) from None
+        raise _bad_request(e, cmd) from None
+
+
+def _bad_request(e: ValidationError, cmd: str) -> CommandError:
+    err = e.errors(include_url=False)[0]
+    loc = list(err["loc"])
+    if loc and loc[0] == cmd:  # the discriminator's own level
+        loc = loc[1:]
+    loc = [p for p in loc if p not in ("sinusoid", "hold", "move")]
+    field = format_loc(tuple(loc)) or None
+    msg = err["msg"].removeprefix("Value error, ")
+    if field is None and (m := re.match(r"^([A-Za-z_][\w.]*): (.*)$", msg)):
+        field, msg = m.group(1), m.group(2)  # a model-level check names its field
+    if err.get("type") == "extra_forbidden":
+        msg = "unknown field"
+    elif err.get("type") in ("missing", "too_long") and loc and isinstance(loc[-1], int):
+        field = format_loc(tuple(loc[:-1]))
+        msg = "needs 4 values [m, d_q, d_l, b]"
+    elif "input" in err and not isinstance(err["input"], dict):
+        msg = f"{msg} (got {_short(err['input'])})"
+    if field is not None and len(field) > 80:
+        field = field[:80]
+    more = f" (and {len(e.errors()) - 1} more)" if len(e.errors()) > 1 else ""
+    return CommandError(ErrorCode.BAD_REQUEST, f"{field}: {msg}{more}", field)
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def ok_reply(req: Any, state: dict[str, Any]) -> dict[str, Any]:

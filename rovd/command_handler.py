@@ -4,17 +4,28 @@
 request arrives, outside the tick); ``apply(req, state, now)`` makes the change and returns the
 reply (done at a tick boundary, with the tick's state estimate and time [s]); ``tick(now)``
 advances gain ramps and watches the operator heartbeat, once per tick. Every request gets a
-reply; a refused one changes nothing in the control state (its sequence number, once admitted,
-is used up so a replay of it is refused too).
+reply.
+
+``apply`` is a transaction: the control state (the core, its controller, the gain ramps) is
+checkpointed before the change and restored if the change raises, so a refused request, or one
+that fails inside, changes nothing.
+
+Sequence numbers are per session (``Sessions``): a change's ``seq`` must be above the last one
+applied in its session and above any still queued from it; only an applied change advances it
+(a refused one does not, so its seq may be used again). Read-only requests and ``estop`` are
+never checked and never advance it. The table keeps the ``ops.max_sessions`` most recently used
+sessions.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import os
 import tempfile
-from dataclasses import dataclass
+from collections import OrderedDict
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -24,6 +35,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from . import DOFS
 from .command import (
     READ_ONLY,
+    UNSEQUENCED,
     CommandError,
     ErrorCode,
     GainsReq,
@@ -72,11 +84,67 @@ class _Ramp:
     kd1: float
 
 
+@dataclass
+class _Session:
+    applied: int = 0  # the highest seq applied
+    pending: set[int] = field(default_factory=set)  # admitted, not yet applied or refused
+
+
+class Sessions:
+    """The sequence numbers of the most recently used ``size`` sessions (LRU)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._t: OrderedDict[str, _Session] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def _get(self, session: str) -> _Session:
+        s = self._t.get(session)
+        if s is None:
+            s = self._t[session] = _Session()
+            while len(self._t) > self.size:
+                self._t.popitem(last=False)  # the least recently used
+        self._t.move_to_end(session)
+        return s
+
+    def check(self, session: str, seq: int) -> None:
+        """Reserve ``seq`` for a change about to be queued.
+
+        Raises:
+            CommandError: stale_seq when it is not above the last applied or queued one.
+        """
+        s = self._get(session)
+        last = max(s.applied, max(s.pending, default=0))
+        if seq <= last:
+            raise CommandError(
+                ErrorCode.STALE_SEQ,
+                f"seq {seq} is not after {last}, the last of session {session!r}: "
+                "replayed or stale request refused",
+                "seq",
+            )
+        s.pending.add(seq)
+
+    def done(self, session: str, seq: int, applied: bool) -> None:
+        """The change reserved by ``check`` was applied (advances the session) or refused."""
+        s = self._t.get(session)
+        if s is None:  # evicted meanwhile
+            return
+        s.pending.discard(seq)
+        if applied:
+            s.applied = max(s.applied, seq)
+
+    def last(self, session: str) -> int | None:
+        s = self._t.get(session)
+        return None if s is None else s.applied
+
+
 class CommandHandler:
     def __init__(self, target: Target, cfg: OpsConfig):
         self.target = target
         self.cfg = cfg
-        self.last_seq: dict[str, int] = {}
+        self.sessions = Sessions(cfg.max_sessions)
         self.ramps: dict[int, _Ramp] = {}
         self.heartbeat_t: float | None = None
         self.heartbeat_lost = False
@@ -92,27 +160,30 @@ class CommandHandler:
     def admit(self, raw: bytes | str) -> Request:  # type: ignore[valid-type]
         """Validate ``raw`` and check its sequence number.
 
+        A change admitted with a ``seq`` must then reach ``apply`` (or ``release``) so its
+        session learns whether it was applied.
+
         Raises:
             CommandError: see ``rovd.command.parse_request``; missing_seq when
-                ``ops.require_seq`` and a changing request has no ``seq``; stale_seq when
-                ``seq`` is not above the last one admitted from the same ``client``.
+                ``ops.require_seq`` and a change has no ``session``/``seq``; stale_seq when
+                ``seq`` is not above the last one applied or queued in its session.
         """
         req = parse_request(raw)
-        if req.seq is None:
-            if self.cfg.require_seq and req.cmd not in READ_ONLY:
-                raise CommandError(ErrorCode.MISSING_SEQ, "this daemon needs 'seq'", "seq")
+        if req.cmd in UNSEQUENCED:
             return req
-        client = req.client or ""
-        last = self.last_seq.get(client)
-        if last is not None and req.seq <= last:
-            raise CommandError(
-                ErrorCode.STALE_SEQ,
-                f"seq {req.seq} is not after {last}, the last from client {client!r}: "
-                "replayed or stale request refused",
-                "seq",
-            )
-        self.last_seq[client] = req.seq
+        if req.seq is None:
+            if self.cfg.require_seq:
+                raise CommandError(
+                    ErrorCode.MISSING_SEQ, "this daemon needs 'session' and 'seq'", "seq"
+                )
+            return req
+        self.sessions.check(req.session, req.seq)
         return req
+
+    def release(self, req: Any, applied: bool) -> None:
+        """Tell the request's session whether its change was applied (no-op without seq)."""
+        if req.seq is not None and req.session is not None and req.cmd not in UNSEQUENCED:
+            self.sessions.done(req.session, req.seq, applied)
 
     def handle(self, raw: bytes | str, state: State | None, now: float) -> dict[str, Any]:
         """``admit`` then ``apply``, with any refusal turned into an error reply."""
@@ -126,20 +197,54 @@ class CommandHandler:
     # ---- application (at a tick boundary) -----------------------------------------------
 
     def apply(self, req: Any, state: State | None, now: float) -> dict[str, Any]:
+        """Make the change, all or nothing, and return the reply."""
+        # An e-stop is never rolled back: whatever happens, it ends in fault.
+        saved = None if req.cmd in READ_ONLY or req.cmd == "estop" else self._checkpoint()
         try:
             extra = getattr(self, f"_do_{req.cmd}")(req, state, now)
         except CommandError as e:
+            self._rollback(saved)
             self.refused += 1
+            self.release(req, applied=False)
             log.info("refused %s: %s", req.cmd, e.message)
             return error_reply(e, req.cmd, req.seq)
         except Exception as e:  # a bug must not take the loop down; the request is refused
+            self._rollback(saved)
             self.refused += 1
-            log.exception("internal error applying %s", req.cmd)
-            return error_reply(CommandError(ErrorCode.INTERNAL, repr(e)), req.cmd, req.seq)
+            self.release(req, applied=False)
+            log.exception("internal error applying %s (nothing changed)", req.cmd)
+            if req.cmd == "estop":
+                self.core.fault(f"e-stop: {getattr(req, 'reason', '')}")
+            return error_reply(CommandError(ErrorCode.INTERNAL, repr(e)[:200]), req.cmd, req.seq)
         self.applied += 1
+        self.release(req, applied=True)
         if req.cmd not in READ_ONLY and req.cmd not in ("heartbeat", "params"):
             log.info("applied %s from %s", _summary(req), req.client or "anonymous")
         return ok_reply(req, {**self.snapshot(), **(extra or {})})
+
+    def _checkpoint(self) -> dict[str, Any]:
+        """Everything a change may touch: the core's attributes (its lists and arrays copied),
+        the controller's arrays, the gain ramps and the heartbeat watch."""
+        core = self.core
+        return {
+            "core": {k: _copy(v) for k, v in vars(core).items() if k != "controller"},
+            "controller": {k: _copy(v) for k, v in vars(core.controller).items()},
+            "events": len(core.events),
+            "ramps": copy.deepcopy(self.ramps),
+            "heartbeat": (self.heartbeat_t, self.heartbeat_lost),
+        }
+
+    def _rollback(self, saved: dict[str, Any] | None) -> None:
+        if saved is None:
+            return
+        core = self.core
+        events = core.events
+        vars(core).update(saved["core"])
+        core.events = events[: saved["events"]]  # nothing to log of a change undone
+        vars(core.controller).clear()
+        vars(core.controller).update(saved["controller"])
+        self.ramps = saved["ramps"]
+        self.heartbeat_t, self.heartbeat_lost = saved["heartbeat"]
 
     def snapshot(self) -> dict[str, Any]:
         """The control state every reply carries."""
@@ -228,7 +333,10 @@ class CommandHandler:
         self.core._update_dof_cfg(req.dof, **changes)
 
     def _do_trajectory(self, req: Any, state: Any, now: float) -> None:
-        self.core.set_trajectory(req.dof, req.spec, now)
+        try:
+            self.core.set_trajectory(req.dof, req.spec, now)
+        except ValueError as e:  # no finite reference reaches that trajectory
+            raise CommandError(ErrorCode.REFUSED, f"spec: {e}", "spec") from None
 
     def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
         if self.heartbeat_lost:
@@ -243,7 +351,10 @@ class CommandHandler:
             return None
         if req.action == "save":
             path = self._params_path()
-            self.save_params(path)
+            try:
+                self.save_params(path)
+            except OSError as e:
+                raise CommandError(ErrorCode.REFUSED, f"{path}: {e.strerror}", "action") from None
             log.info("saved adaptive estimates to %s", path)
             return {"params_file": str(path)}
         if req.action == "load":
@@ -362,6 +473,16 @@ class CommandHandler:
                 else:
                     self.core.disable(None, "operator heartbeat lost")
             log.warning("operator heartbeat lost: none for %.1f s; action %s", gap, hb.action)
+
+
+def _copy(v: Any) -> Any:
+    """A copy deep enough that an in-place change to the original does not reach it; immutable
+    values (the frozen config, references, numbers) are shared."""
+    if isinstance(v, np.ndarray):
+        return v.copy()
+    if isinstance(v, list | dict | set):
+        return copy.copy(v)
+    return v
 
 
 def _spec_dump(core: ControlCore, dof: str) -> dict[str, Any] | None:

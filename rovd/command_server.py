@@ -7,6 +7,13 @@ request, and calls ``reply(dict)`` when it is answered, at once or at the next t
 
 CURVE (``ops.curve``): the sockets get the server's key pair and a ZAP authenticator admits only
 the configured client public keys; an unknown client's handshake fails and it gets nothing.
+
+Every message is answered or dropped with a logged, counted reason (``dropped``): a message up to
+``SOCKET_MAX_BYTES`` reaches ``submit``, which refuses one over ``MAX_REQUEST_BYTES`` with
+``too_large``; only a longer one is cut by ZeroMQ itself (with the connection: the bound on what
+one peer can make the daemon buffer). The receive and send tasks are supervised: an unexpected
+exception is logged and the task restarted, at most ``MAX_RESTARTS`` times in
+``RESTART_WINDOW_S``; past that ``on_fatal(reason)`` is called (the daemon faults).
 """
 
 from __future__ import annotations
@@ -15,7 +22,9 @@ import asyncio
 import contextlib
 import logging
 import socket
-from collections.abc import Callable
+import time
+from collections import deque
+from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +33,15 @@ import zmq.asyncio
 import zmq.auth
 from zmq.auth.asyncio import AsyncioAuthenticator
 
-from .command import encode
+from .command import MAX_REQUEST_BYTES, CommandError, ErrorCode, encode, error_reply
 from .config import CurveConfig
 
 log = logging.getLogger("rovd.command")
 
-MAX_REQUEST_BYTES = 64 * 1024  # ZeroMQ drops a longer message (and the peer) before we see it
+# Above MAX_REQUEST_BYTES, so a request too long still arrives and is refused with a reply.
+SOCKET_MAX_BYTES = 16 * MAX_REQUEST_BYTES
+MAX_RESTARTS = 10
+RESTART_WINDOW_S = 60.0
 
 Submit = Callable[[bytes, Callable[[dict[str, Any]], None]], None]
 
@@ -98,13 +110,15 @@ class CommandServer:
         endpoint: str,
         submit: Submit,
         curve: Curve | None = None,
+        on_fatal: Callable[[str], None] | None = None,
     ):
         self.endpoint = endpoint
         self.submit = submit
+        self.on_fatal = on_fatal
         prepare_ipc(endpoint)
         self.sock = ctx.socket(zmq.ROUTER)
         self.sock.setsockopt(zmq.LINGER, 0)
-        self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_REQUEST_BYTES)
+        self.sock.setsockopt(zmq.MAXMSGSIZE, SOCKET_MAX_BYTES)
         if curve is not None:
             curve.secure(self.sock)
         try:
@@ -115,18 +129,53 @@ class CommandServer:
         self._out: asyncio.Queue[tuple[list[bytes], dict[str, Any]]] = asyncio.Queue()
         self._tasks: list[asyncio.Task] = []
         self.received = 0
+        self.dropped = 0  # messages or replies given up, each with a logged reason
+        self.restarts = 0
+        self.failed: str | None = None  # why the server gave up, once it has
 
     def start(self) -> None:
         self._tasks = [
-            asyncio.create_task(self._receive(), name="command-recv"),
-            asyncio.create_task(self._send(), name="command-send"),
+            asyncio.create_task(self._supervise("receive", self._receive), name="command-recv"),
+            asyncio.create_task(self._supervise("send", self._send), name="command-send"),
         ]
         log.info("command server on %s", self.endpoint)
+
+    async def _supervise(self, name: str, run: Callable[[], Awaitable[None]]) -> None:
+        """Run ``run`` for ever: restart it after an exception, give up (``on_fatal``) after
+        too many restarts in a short time (a socket that keeps failing will not recover)."""
+        recent: deque[float] = deque()
+        while True:
+            try:
+                await run()
+                reason = f"{name} task ended"
+            except asyncio.CancelledError:
+                raise
+            except Exception as e:
+                reason = f"{name} task failed: {e!r}"
+                log.exception("command server: %s", reason)
+            now = time.monotonic()
+            recent.append(now)
+            while recent and now - recent[0] > RESTART_WINDOW_S:
+                recent.popleft()
+            if len(recent) > MAX_RESTARTS or self.sock.closed:
+                self.failed = f"{reason}; {len(recent)} restarts in {RESTART_WINDOW_S:g} s"
+                log.error("command server stopped: %s", self.failed)
+                if self.on_fatal is not None:
+                    self.on_fatal(self.failed)
+                return
+            self.restarts += 1
+            log.warning("command server: restarting the %s task (%s)", name, reason)
+            await asyncio.sleep(0.01 * len(recent))  # do not spin on a failing socket
+
+    def _drop(self, why: str) -> None:
+        self.dropped += 1
+        log.warning("command dropped: %s (%d dropped so far)", why, self.dropped)
 
     async def _receive(self) -> None:
         while True:
             frames = await self.sock.recv_multipart()
             if len(frames) < 2:  # a ROUTER message always starts with the peer's identity
+                self._drop("a message without an envelope")
                 continue
             envelope, payload = frames[:-1], frames[-1]
             self.received += 1
@@ -134,7 +183,11 @@ class CommandServer:
             def reply(doc: dict[str, Any], envelope: list[bytes] = envelope) -> None:
                 self._out.put_nowait((envelope, doc))  # encoded by _send, outside the tick
 
-            self.submit(payload, reply)
+            try:
+                self.submit(payload, reply)
+            except Exception as e:  # submit answers every request; this is a bug in it
+                log.exception("command server: submit failed on %d bytes", len(payload))
+                reply(error_reply(CommandError(ErrorCode.INTERNAL, repr(e)[:200])))
             # Awaiting a message that is already queued does not yield to the event loop; yield
             # so a burst of requests cannot hold off the control loop's timer past a deadline.
             await asyncio.sleep(0)
@@ -143,9 +196,15 @@ class CommandServer:
         while True:
             envelope, doc = await self._out.get()
             try:
-                await self.sock.send_multipart([*envelope, encode(doc)], flags=zmq.NOBLOCK)
+                data = encode(doc)
+            except Exception as e:  # a reply that cannot be encoded still gets an answer
+                log.exception("command server: reply to %s not encodable", doc.get("cmd"))
+                err = CommandError(ErrorCode.INTERNAL, f"reply not encodable: {e!r}"[:200])
+                data = encode(error_reply(err, None, None))
+            try:
+                await self.sock.send_multipart([*envelope, data], flags=zmq.NOBLOCK)
             except zmq.Again:  # the peer's queue is full: it loses this reply, the loop goes on
-                log.warning("reply dropped: client not reading")
+                self._drop("reply not sent: client not reading")
             await asyncio.sleep(0)  # as in _receive: one reply, then let the loop tick
 
     async def close(self) -> None:

@@ -64,6 +64,18 @@ class Allocating(Protocol):
     def allocate(self, tau: Array): ...
 
 
+def _check_finite(ref: Reference, now: float) -> None:
+    """Raise ValueError unless ``ref`` is finite now, at its hand-over and after it."""
+    times = [now]
+    if isinstance(ref, Chain):
+        times += [ref.switch_t, ref.switch_t + 1.0]
+    elif isinstance(ref, Move):
+        times.append(now + ref.duration)
+    for t in times:
+        if not math.isfinite(t) or not all(math.isfinite(float(v)) for v in ref.sample(t)):
+            raise ValueError(f"no finite reference at t = {t:g} s")
+
+
 def wrap(angle: float | Array) -> float | Array:
     """Angle into [-pi, pi)."""
     return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
@@ -301,12 +313,26 @@ class ControlCore:
     def set_trajectory(self, dof: str, spec: TrajectorySpec, now: float) -> None:
         """Give ``dof`` a new trajectory. An enabled DOF moves to it from where its reference is
         now (position, velocity and acceleration continuous, so τ does not jump); a disabled one
-        starts it when enabled (from its state, as always)."""
+        starts it when enabled (from its state, as always). A sinusoid without an offset is
+        centred where the DOF's reference is now.
+
+        All or nothing: the new reference is built and checked before anything changes.
+
+        Raises:
+            ValueError: no finite reference reaches ``spec`` from the current one.
+        """
         i = DOFS.index(dof)
-        self.cfg = self.cfg.model_copy(update={"trajectory": {**self.cfg.trajectory, dof: spec}})
+        ref = None
         if self.enabled[i]:
             r = self.refs[i].sample(now)  # type: ignore[union-attr]
-            self.refs[i] = self._reference_from(i, float(r.x), float(r.v), float(r.a), now)
+            try:
+                ref = self._reference_from(i, spec, float(r.x), float(r.v), float(r.a), now)
+            except (ArithmeticError, ValueError) as e:
+                raise ValueError(f"no reference reaches it from here ({e})") from None
+            _check_finite(ref, now)
+        self.cfg = self.cfg.model_copy(update={"trajectory": {**self.cfg.trajectory, dof: spec}})
+        if ref is not None:
+            self.refs[i] = ref
 
     def hold_station(self, now: float) -> None:
         """Every enabled DOF stops smoothly (within the move limits) and holds where it stops."""
@@ -322,10 +348,12 @@ class ControlCore:
         """Set the adaptive estimates Ψ̂ = [m, d_q, d_l, b] of ``dof``."""
         self.controller.psi[DOFS.index(dof)] = np.asarray(psi, dtype=float)
 
-    def _reference_from(self, i: int, x0: float, v0: float, a0: float, now: float) -> Reference:
+    def _reference_from(
+        self, i: int, spec: TrajectorySpec, x0: float, v0: float, a0: float, now: float
+    ) -> Reference:
+        """The reference of DOF ``i`` from reference state (x0, v0, a0) at ``now`` to ``spec``."""
         vmax = max(self.cfg.daemon.move_v_max[i], abs(v0))
         amax = max(self.cfg.daemon.move_a_max[i], abs(a0))
-        spec = self._spec(i)
 
         def approach(target: float) -> Move:
             if i == 3:  # the nearest equivalent heading
@@ -339,10 +367,11 @@ class ControlCore:
             vmax, amax = max(spec.v_max, abs(v0)), max(spec.a_max, abs(a0))
             return approach(spec.target)
         assert isinstance(spec, SinusoidSpec)
-        start = spec.offset + spec.amplitude * math.cos(spec.phase)
+        centre = x0 if spec.offset is None else spec.offset  # none: about the reference now
+        start = centre + spec.amplitude * math.cos(spec.phase)
         mv = approach(start)
         t1 = now + mv.duration
-        offset = spec.offset + (mv.target - start)
+        offset = centre + (mv.target - start)
         return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
 
     def _update_dof_cfg(self, dof: str, **changes: object) -> None:

@@ -12,7 +12,11 @@
 
 Validation happens as a request arrives (in the server task, between ticks); the tick only
 applies requests already validated, so a flood costs a tick at most a bounded number of
-cheap applications.
+cheap applications. An ``estop`` is the exception: it is applied as it arrives (never queued,
+never ``busy``) and refuses every change still queued, which was sent before it.
+
+If the command server cannot be kept running (``CommandServer`` restarts its tasks a bounded
+number of times), the vehicle is faulted: nobody could e-stop it any more.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ from .sdnotify import SdNotifier
 from .telemetry import TelemetryPublisher, tick_record
 
 log = logging.getLogger("rovd.ops")
+
+TELEMETRY_HWM = 100  # records queued per subscriber: 1 s at 100 Hz
 
 Reply = Callable[[dict[str, Any]], None]
 
@@ -76,14 +82,18 @@ class Operations:
             log.info("CURVE on; %d client key(s) admitted", len(self.ops.curve.client_public_keys))
         if self.ops.command_endpoint is not None:
             ep = resolve_endpoint(self.ops.command_endpoint)
-            self.server = CommandServer(self.ctx, ep, self.submit, self.curve)
+            self.server = CommandServer(
+                self.ctx, ep, self.submit, self.curve, on_fatal=self.server_failed
+            )
             self.server.start()
         if self.ops.telemetry_endpoint is not None:
             ep = resolve_endpoint(self.ops.telemetry_endpoint)
             # A plain (blocking-API) socket on the same context: sent from the tick, NOBLOCK.
             pub = zmq.Context.shadow(self.ctx.underlying).socket(zmq.PUB)
             pub.setsockopt(zmq.LINGER, 0)
-            pub.setsockopt(zmq.SNDHWM, 1000)
+            # A small queue per subscriber: one that cannot keep up loses old records rather
+            # than reading ever older ones (``rovctl watch`` also conflates on its side).
+            pub.setsockopt(zmq.SNDHWM, TELEMETRY_HWM)
             if self.curve is not None:
                 self.curve.secure(pub)
             try:
@@ -99,9 +109,20 @@ class Operations:
         """The daemon is stopping: tell systemd, refuse what is still queued."""
         self.closing = True
         self.notifier.stopping(f"stopping: {reason}")
+        self._refuse_queued(CommandError(ErrorCode.STOPPING, reason))
+
+    def _refuse_queued(self, err: CommandError) -> None:
         while self.queue:
             req, reply = self.queue.popleft()
-            reply(error_reply(CommandError(ErrorCode.STOPPING, reason), req.cmd, req.seq))
+            self.handler.refused += 1
+            self.handler.release(req, applied=False)
+            reply(error_reply(err, req.cmd, req.seq))
+
+    def server_failed(self, reason: str) -> None:
+        """The command server is down for good: no operator can reach the vehicle, so it is
+        faulted (zero current), with the reason."""
+        log.error("command server down (%s): faulting, zero current", reason)
+        self.daemon.core.fault(f"command server down: {reason}")
 
     async def close(self) -> None:
         if self.server is not None:
@@ -116,20 +137,33 @@ class Operations:
     # ---- requests ------------------------------------------------------------------------
 
     def submit(self, raw: bytes, reply: Reply) -> None:
-        """Validate ``raw`` now; answer a read-only request now, queue a change for the next
-        tick boundary; refuse with ``busy`` past ``ops.max_pending``."""
+        """Validate ``raw`` now; answer a read-only request now, apply an e-stop now (and
+        refuse the changes queued before it), queue any other change for the next tick
+        boundary; refuse with ``busy`` past ``ops.max_pending``. Every request is answered:
+        an unexpected error is logged and answered ``internal``."""
         try:
             req = self.handler.admit(raw)
         except CommandError as e:
             self.handler.refused += 1
             reply(error_reply(e))
             return
+        except Exception as e:  # a decoder bug must cost one request, never the server
+            self.handler.refused += 1
+            log.exception("internal error admitting a request of %d bytes", len(raw))
+            reply(error_reply(CommandError(ErrorCode.INTERNAL, repr(e)[:200])))
+            return
         if req.cmd in READ_ONLY:
             reply(self.handler.apply(req, None, 0.0))
+        elif req.cmd == "estop":
+            reply(self.handler.apply(req, None, 0.0))
+            self._refuse_queued(CommandError(ErrorCode.REFUSED, "superseded by an e-stop"))
         elif self.closing:
+            self.handler.release(req, applied=False)
             err = CommandError(ErrorCode.STOPPING, "daemon stopping")
             reply(error_reply(err, req.cmd, req.seq))
         elif len(self.queue) >= self.ops.max_pending:
+            self.handler.release(req, applied=False)
+            self.handler.refused += 1
             msg = f"{len(self.queue)} requests queued; try again"
             reply(error_reply(CommandError(ErrorCode.BUSY, msg), req.cmd, req.seq))
         else:

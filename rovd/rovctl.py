@@ -8,7 +8,7 @@
     rovctl controller DOFS LAW            PD EL NL AEL ANL EANL
     rovctl gains DOF [--kp] [--kd] [--gamma g1,g2,g3,g4] [--eps]
     rovctl traj DOF sinusoid AMP OMEGA [--offset] [--phase] | hold [SETPOINT] | move TARGET
-                --v-max --a-max
+                --v-max --a-max   (no --offset: centred where the DOF is)
     rovctl params [get|reset|set|save|load] [--dof DOF] [--psi m,d_q,d_l,b]
     rovctl config                         the running configuration (JSON)
     rovctl heartbeat [--every S]          operator link keep-alive (until Ctrl-C)
@@ -22,9 +22,11 @@ from __future__ import annotations
 
 import argparse
 import getpass
+import itertools
 import json
 import math
 import os
+import secrets
 import socket
 import sys
 import time
@@ -36,7 +38,7 @@ import zmq.auth
 
 from . import DOFS
 from .config import ConfigError, OpsConfig, load_config, resolve_endpoint
-from .telemetry import TOPIC
+from .telemetry import TOPIC, decode
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
 
@@ -60,7 +62,11 @@ def _key(value: str, secret: bool = False) -> bytes:
 
 
 class Client:
-    """One REQ socket to the command endpoint, with a bounded wait per request."""
+    """One REQ socket per request to the command endpoint, with a bounded wait per request.
+
+    Each Client is one session: a random id and a sequence number counting from 1, so nothing
+    depends on the wall clock or on what another rovctl sent.
+    """
 
     def __init__(self, endpoint: str, timeout_s: float, curve: tuple[bytes, bytes, bytes] | None):
         self.endpoint = endpoint
@@ -68,6 +74,8 @@ class Client:
         self.ctx = zmq.Context()
         self.curve = curve
         self.client = f"rovctl:{getpass.getuser()}@{socket.gethostname()}"[:64]
+        self.session = secrets.token_hex(8)
+        self._seq = itertools.count(1)
 
     def _socket(self, kind: int) -> zmq.Socket:
         s = self.ctx.socket(kind)
@@ -78,8 +86,7 @@ class Client:
 
     def request(self, body: dict[str, Any]) -> dict[str, Any]:
         _check_ipc(self.endpoint)
-        # Microseconds since the epoch: grows across invocations without any saved state.
-        body = {**body, "client": self.client, "seq": time.time_ns() // 1000}
+        body = {**body, "client": self.client, "session": self.session, "seq": next(self._seq)}
         s = self._socket(zmq.REQ)
         try:
             s.connect(self.endpoint)
@@ -93,7 +100,8 @@ class Client:
     def subscribe(self, endpoint: str) -> zmq.Socket:
         _check_ipc(endpoint)
         s = self._socket(zmq.SUB)
-        s.setsockopt(zmq.RCVHWM, 100)
+        # Keep only the newest record: a slow reader sees the latest state, not a backlog.
+        s.setsockopt(zmq.CONFLATE, 1)
         s.subscribe(TOPIC)
         s.connect(endpoint)
         return s
@@ -143,7 +151,9 @@ def build_request(a: argparse.Namespace) -> dict[str, Any]:
     if c == "traj":
         spec: dict[str, Any] = {"kind": a.kind}
         if a.kind == "sinusoid":
-            spec.update(amplitude=a.amplitude, omega=a.omega, offset=a.offset, phase=a.phase)
+            spec.update(amplitude=a.amplitude, omega=a.omega, phase=a.phase)
+            if a.offset is not None:  # none: centred where the DOF is
+                spec["offset"] = a.offset
         elif a.kind == "hold":
             if a.setpoint is not None:
                 spec["setpoint"] = a.setpoint
@@ -276,8 +286,7 @@ def _watch(client: Client, endpoint: str, a: argparse.Namespace) -> int:
                 if shown == 0 and time.monotonic() > deadline:
                     raise NoDaemon(f"no telemetry from {endpoint} within {a.timeout:g} s")
                 continue
-            _, data = sub.recv_multipart()
-            rec = json.loads(data)
+            rec = decode(sub.recv())
             if a.json:
                 print(json.dumps(rec), flush=True)
             elif time.monotonic() - last_draw >= 0.1 or not tty:  # ≤ 10 screens per second
@@ -337,7 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
     k = kinds.add_parser("sinusoid")
     k.add_argument("amplitude", type=float)
     k.add_argument("omega", type=float)
-    k.add_argument("--offset", type=float, default=0.0)
+    k.add_argument(
+        "--offset", type=float, help="centre [m | rad] (default: where the DOF is when it starts)"
+    )
     k.add_argument("--phase", type=float, default=0.0)
     k = kinds.add_parser("hold")
     k.add_argument("setpoint", type=float, nargs="?")

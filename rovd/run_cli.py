@@ -8,9 +8,12 @@ import logging
 import sys
 from typing import Any
 
+from pydantic import ValidationError
+
 from . import DOFS
-from .config import ConfigError, load_config
-from .config._base import deep_merge
+from .config import CONTROLLERS, ConfigError, load_config
+from .config._base import deep_merge, validation_problems
+from .config.control import _controller_name
 from .logfmt import configure_logging
 
 
@@ -26,18 +29,39 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The command line as a config overlay.
+
+    Raises:
+        ValueError: a bad option value, in one line naming the option.
+    """
     over: dict[str, Any] = {}
     daemon: dict[str, Any] = {}
     if args.log:
         daemon["log"] = {"path": args.log}
     if args.run_for is not None:
+        if not args.run_for > 0:
+            raise ValueError(
+                f"--run-for: must be a positive number of seconds (got {args.run_for})"
+            )
         daemon["run_for_s"] = args.run_for
     if args.enable:
-        daemon["enable_on_start"] = [d.strip() for d in args.enable.split(",") if d.strip()]
+        dofs = [d.strip() for d in args.enable.split(",") if d.strip()]
+        dofs = list(DOFS) if dofs == ["all"] else dofs
+        bad = [d for d in dofs if d not in DOFS]
+        if bad or not dofs:
+            shown = ", ".join(bad) or repr(args.enable)
+            raise ValueError(f"--enable: unknown DOF {shown}; use {','.join(DOFS)} or all")
+        daemon["enable_on_start"] = dofs
     if daemon:
         over["daemon"] = daemon
     if args.controller:
-        over["control"] = {"dof": {d: {"controller": args.controller} for d in DOFS}}
+        law = _controller_name(args.controller)
+        if law not in CONTROLLERS:
+            raise ValueError(
+                f"--controller: unknown controller {args.controller!r}; use "
+                f"{', '.join(CONTROLLERS)}"
+            )
+        over["control"] = {"dof": {d: {"controller": law} for d in DOFS}}
     return over
 
 
@@ -51,8 +75,12 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as e:
         print(f"rovd run: {e}", file=sys.stderr)
         return 2
-    except ValueError as e:  # a bad command-line value (pydantic names the field)
-        print(f"rovd run: command line: {e}", file=sys.stderr)
+    except ValidationError as e:  # a command-line value the config refuses: one line
+        loc, msg = validation_problems(e)[0]
+        print(f"rovd run: command line: {loc}: {msg}", file=sys.stderr)
+        return 2
+    except ValueError as e:  # a bad command-line value, already one line
+        print(f"rovd run: {e}", file=sys.stderr)
         return 2
     from .daemon import Daemon  # the drivers and CAN stack load only for `run`
 

@@ -1,9 +1,12 @@
 """Per-tick telemetry on a ZeroMQ PUB socket: one JSON record every ``telemetry_decimation``-th
-tick, as two frames ``[b"tick", json]`` (subscribe to ``b"tick"``).
+tick, as one frame ``b"tick " + json`` (subscribe to ``b"tick"``; ``decode`` splits it). One frame
+so a subscriber may set ZMQ_CONFLATE and always read the latest record (``rovctl watch`` does).
 
 A record (SI units, radians; per-DOF lists in DOF order x1..x4; NaN and infinities as null):
 
-- ``seq``: tick counter; ``t`` [s]: loop time; ``mode``, ``reason``; ``enabled`` [bool]
+- ``seq``: tick counter; ``t`` [s]: the tick's time on CLOCK_MONOTONIC (``time.monotonic()``,
+  comparable by any process on the same computer); ``wall`` [s]: Unix time when the record was
+  built (for a subscriber on another computer); ``mode``, ``reason``; ``enabled`` [bool]
 - ``x_d``, ``v_d``: reference position [m | rad] and velocity [m/s | rad/s] (world frame)
 - ``x``, ``v``: estimated position (world) and velocity (body); ``valid`` [bool]; ``age`` [s]
 - ``dx``, ``dv``: errors as the controller sees them (body frame)
@@ -11,13 +14,15 @@ A record (SI units, radians; per-DOF lists in DOF order x1..x4; NaN and infiniti
 - ``currents`` [A] per thruster; ``saturated`` [bool] per DOF; ``psi``: Ψ̂ per DOF [m, d_q, d_l, b]
 - ``stale``: stale sensors; ``lateness_us``, ``compute_us`` [µs], ``missed`` ticks
 
-Sending never blocks: a slow subscriber loses records (ZeroMQ's high-water mark), not the loop.
+Sending never blocks: a slow subscriber loses records (ZeroMQ's high-water mark, kept small by
+the daemon), not the loop; its records' ``t``/``wall`` say how old they are.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -26,6 +31,23 @@ import zmq
 from .loop import TickResult
 
 TOPIC = b"tick"
+_PREFIX = TOPIC + b" "
+
+
+def encode(record: dict[str, Any]) -> bytes:
+    """One telemetry message: topic, a space, the JSON record."""
+    return _PREFIX + json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
+
+
+def decode(message: bytes) -> dict[str, Any]:
+    """The record of one telemetry message.
+
+    Raises:
+        ValueError: not a telemetry message.
+    """
+    if not message.startswith(_PREFIX):
+        raise ValueError("not a telemetry record (no 'tick ' topic)")
+    return json.loads(message[len(_PREFIX) :])
 
 
 def _floats(a: Any) -> list[float | None]:
@@ -46,6 +68,7 @@ def tick_record(
     return {
         "seq": seq,
         "t": res.t,
+        "wall": time.time(),
         "mode": res.mode.value,
         "reason": res.reason,
         "enabled": res.enabled.tolist(),
@@ -87,9 +110,9 @@ class TelemetryPublisher:
         return self.count % self.decimation == 0
 
     def publish(self, record: dict[str, Any]) -> None:
-        data = json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
+        data = encode(record)
         try:
-            self.sock.send_multipart([TOPIC, data], flags=zmq.NOBLOCK)
+            self.sock.send(data, flags=zmq.NOBLOCK)
             self.sent += 1
         except zmq.Again:
             self.dropped += 1

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 import tomllib
+import types
+import typing
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 
 def _finite(value: float) -> float:
@@ -24,10 +26,42 @@ NonNegative = Annotated[Finite, Field(ge=0)]
 NonPositive = Annotated[Finite, Field(le=0)]
 
 
-class StrictModel(BaseModel):
-    """Base of every config model: unknown keys and silent type coercion are refused."""
+def _takes_tuple(annotation: Any) -> bool:
+    """True if a field of this type accepts a tuple (through Optional, unions, Annotated)."""
+    if annotation is tuple:
+        return True
+    origin = typing.get_origin(annotation)
+    if origin is tuple:
+        return True
+    if origin is Annotated:
+        return _takes_tuple(typing.get_args(annotation)[0])
+    if origin is typing.Union or origin is types.UnionType:
+        return any(_takes_tuple(a) for a in typing.get_args(annotation))
+    return False
 
-    model_config = ConfigDict(extra="forbid", strict=False, frozen=True, validate_default=True)
+
+class StrictModel(BaseModel):
+    """Base of every config model: unknown keys and silent type coercion are refused.
+
+    Strict types: a bool is not a number (``kp = true`` is refused), a string is not a number
+    nor a bool (``kp = "500"``), a float is not an int (``decimation = 2.0``); an int may fill a
+    float (``kp = 600``). A TOML array fills a fixed-length tuple field (TOML has no tuples).
+    """
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, validate_default=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _arrays_to_tuples(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        out = None
+        for name, f in cls.model_fields.items():
+            key = name if name in data else f.alias
+            if key in data and isinstance(data[key], list) and _takes_tuple(f.annotation):
+                out = dict(data) if out is None else out
+                out[key] = tuple(data[key])
+        return data if out is None else out
 
 
 class ConfigError(ValueError):

@@ -84,8 +84,10 @@ class OpsConfig(StrictModel):
     the next tick, so a flood never stretches a tick); apply_budget_s [s]: no further request
     is applied in a tick once this much time went to requests (one always is); max_pending:
     queued requests beyond which new ones are refused ``busy``; gain_ramp_s [s]: kp and kd move
-    linearly to new values over this time so τ does not jump; require_seq: refuse a changing
-    request without a sequence number; params_file: JSON file of the adaptive estimates Ψ̂
+    linearly to new values over this time so τ does not jump; require_seq: refuse a change
+    (anything but status, config, estop) without a ``session`` and ``seq``; max_sessions: the
+    sessions whose sequence numbers are remembered (the least recently used is forgotten
+    first); params_file: JSON file of the adaptive estimates Ψ̂
     (loaded at start-up if present, written by ``params save``); curve, heartbeat: see their
     models. A tcp:// endpoint on a non-loopback address is refused unless CURVE is enabled.
     ``{runtime}`` in an endpoint is the runtime directory (``runtime_dir()``), the same for the
@@ -100,6 +102,7 @@ class OpsConfig(StrictModel):
     max_pending: Annotated[int, Field(ge=1)] = 256
     gain_ramp_s: Annotated[float, Field(ge=0, le=60)] = 1.0
     require_seq: bool = False
+    max_sessions: Annotated[int, Field(ge=1, le=100_000)] = 1024
     params_file: str | None = None
     curve: CurveConfig = CurveConfig()
     heartbeat: HeartbeatConfig = HeartbeatConfig()

@@ -346,16 +346,18 @@ def test_params_on_an_enabled_dof_refused(handler, daemon, state):
 
 
 def test_replayed_and_stale_requests_refused(handler, daemon, state):
-    assert handler.handle(req(cmd="enable", dofs="x1", client="op", seq=10), state, 0)["ok"]
+    op = {"client": "op", "session": "op-session-1"}
+    assert handler.handle(req(cmd="enable", dofs="x1", seq=10, **op), state, 0)["ok"]
     before = frozen_view(daemon, handler)
-    r = handler.handle(req(cmd="disable", client="op", seq=10), state, 0.0)  # replay
+    r = handler.handle(req(cmd="disable", seq=10, **op), state, 0.0)  # replay
     assert r["error"]["code"] == "stale_seq" and r["error"]["field"] == "seq"
-    r = handler.handle(req(cmd="disable", client="op", seq=3), state, 0.0)  # stale
+    r = handler.handle(req(cmd="disable", seq=3, **op), state, 0.0)  # stale
     assert r["error"]["code"] == "stale_seq"
     assert frozen_view(daemon, handler) == before
-    # Another client has its own sequence; a newer seq from "op" is accepted.
-    assert handler.handle(req(cmd="status", client="other", seq=1), state, 0.0)["ok"]
-    assert handler.handle(req(cmd="disable", client="op", seq=11), state, 0.0)["ok"]
+    # Another session has its own sequence, even under the same client name.
+    other = {"client": "op", "session": "op-session-2"}
+    assert handler.handle(req(cmd="gains", dof="x2", kd=300.0, seq=1, **other), state, 0)["ok"]
+    assert handler.handle(req(cmd="disable", seq=11, **op), state, 0.0)["ok"]
 
 
 def test_require_seq(jhurov_path, state):
@@ -363,7 +365,11 @@ def test_require_seq(jhurov_path, state):
     h = CommandHandler(FakeDaemon(cfg), cfg.ops)
     assert h.handle(req(cmd="enable"), state, 0.0)["error"]["code"] == "missing_seq"
     assert h.handle(req(cmd="status"), state, 0.0)["ok"]  # reading needs no seq
-    assert h.handle(req(cmd="enable", seq=1), state, 0.0)["ok"]
+    r = h.handle(req(cmd="enable", seq=1), state, 0.0)  # a seq counts within a session
+    assert r["error"]["code"] == "bad_request" and r["error"]["field"] == "session"
+    assert h.handle(req(cmd="enable", session="console-1", seq=1), state, 0.0)["ok"]
+    # The operator can always e-stop: no seq needed, even here.
+    assert h.handle(req(cmd="estop"), state, 0.0)["state"]["mode"] == "fault"
 
 
 # ---- operator heartbeat ---------------------------------------------------------------------

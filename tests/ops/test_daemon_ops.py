@@ -14,6 +14,7 @@ import zmq.asyncio
 from hil.amplifier import AmplifierEmulator
 from rovd.config._base import deep_merge
 from rovd.daemon import Daemon
+from rovd.telemetry import decode
 
 from .conftest import make_cfg
 from .test_sdnotify import drain
@@ -57,8 +58,7 @@ def test_daemon_with_operations(jhurov_path, tmp_path, monkeypatch):
             for body in ({"cmd": "status"}, {"cmd": "enable"}, {"cmd": "estop"}):
                 await c.send(json.dumps(body).encode())
                 replies.append(json.loads(await asyncio.wait_for(c.recv(), WAIT_S)))
-            frames = await asyncio.wait_for(sub.recv_multipart(), WAIT_S)
-            replies.append(json.loads(frames[1]))
+            replies.append(decode(await asyncio.wait_for(sub.recv(), WAIT_S)))
             # A request racing the stop still gets a reply.
             daemon.request_stop("test")
             await c.send(json.dumps({"cmd": "reset"}).encode())

@@ -15,7 +15,7 @@ import zmq.auth
 from rovd.loop import Mode
 from rovd.operations import Operations
 from rovd.sdnotify import SdNotifier
-from rovd.telemetry import TOPIC
+from rovd.telemetry import TOPIC, decode
 
 from .conftest import FakeDaemon, FakeState, make_cfg
 
@@ -96,7 +96,7 @@ def test_flood_is_bounded_busy_and_every_request_answered(jhurov_path, tmp_path)
         n = 50
         try:
             for i in range(n):
-                body = {"cmd": "heartbeat", "client": "flood", "seq": i}
+                body = {"cmd": "heartbeat", "session": "flood-session", "seq": i + 1}
                 await c.send_multipart([b"", json.dumps(body).encode()])
             # Wait until all have been taken in (every request is answered: busy or later).
             while ops.server.received < n:
@@ -253,7 +253,7 @@ def test_telemetry_records_with_decimation(jhurov_path, tmp_path):
                 res = daemon.core.step(t, 0.01, state)
                 ops.after_tick(res, state, 1e-4, 0, 2e-5, ["kvh"])
                 while await sub.poll(0):
-                    got.append(await sub.recv_multipart())
+                    got.append(await sub.recv())
                 if len(got) >= 3:
                     break
                 await asyncio.sleep(0.001)
@@ -266,8 +266,8 @@ def test_telemetry_records_with_decimation(jhurov_path, tmp_path):
 
     got = asyncio.run(main())
     assert len(got) >= 3
-    recs = [json.loads(f[1]) for f in got]
-    assert all(f[0] == TOPIC for f in got)
+    recs = [decode(f) for f in got]
+    assert all(f.startswith(TOPIC) for f in got)
     assert all(r["seq"] % 3 == 0 for r in recs)
     gaps = {b["seq"] - a["seq"] for a, b in itertools.pairwise(recs)}
     assert gaps == {3}
@@ -350,7 +350,7 @@ def test_telemetry_under_curve_reaches_only_listed_keys(jhurov_path, tmp_path, k
                 ops.after_tick(daemon.core.step(t, 0.01, state), state, 0.0, 0, 0.0, [])
                 for name, s in subs.items():
                     while await s.poll(0):
-                        await s.recv_multipart()
+                        await s.recv()
                         got[name] += 1
                 if got["good"] >= 5:
                     break
