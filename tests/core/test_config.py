@@ -60,6 +60,21 @@ BAD = [
         "unknown key",
     ),
     ("kp = 500.0", 'kp = "fast"', "control.dof.x1.kp", "valid number"),
+    # Strict types: no silent coercion of bools and strings into numbers, or the reverse.
+    ("kp = 500.0", "kp = true", "control.dof.x1.kp", "valid number (got True)"),
+    ("kp = 500.0", 'kp = "500"', "control.dof.x1.kp", "valid number (got '500')"),
+    ("rate_hz = 100.0", 'rate_hz = "100"', "control.rate_hz", "valid number"),
+    ("telemetry_decimation = 1", "telemetry_decimation = 1.0", "ops.telemetry_decimation", "int"),
+    ("telemetry_decimation = 1", 'telemetry_decimation = "1"', "ops.telemetry_decimation", "int"),
+    ("telemetry_decimation = 1", "telemetry_decimation = true", "ops.telemetry_decimation", "int"),
+    ("gain_ramp_s = 1.0", "gain_ramp_s = false", "ops.gain_ramp_s", "valid number"),
+    ('name = "JHUROV"', "name = 7", "vehicle.name", "valid string"),
+    (
+        "gamma = [5.0e4, 5.0e6, 0.0, 1.0]",
+        'gamma = [5.0e4, "5e6", 0.0, 1.0]',
+        "control.dof.x3.gamma.1",
+        "valid number",
+    ),
     ('controller = "NL"', 'controller = "PID"', "control.dof.x1.controller", "PD"),
     (
         "gamma = [5.0e4, 5.0e6, 0.0, 1.0]",
@@ -79,6 +94,20 @@ def test_bad_values_name_the_file_and_field(jhurov_path, tmp_path, old, new, pat
     assert str(p) in msg
     assert path in msg
     assert words in msg
+
+
+def test_strict_bools_and_ints_filling_floats(jhurov_path, tmp_path):
+    p = with_change(jhurov_path, tmp_path, "enabled = false", 'enabled = "false"')
+    with pytest.raises(ConfigError, match=r"ops\.curve\.enabled.*valid boolean"):
+        load_config(p)
+    p = with_change(jhurov_path, tmp_path, "enabled = false", "enabled = 0")
+    with pytest.raises(ConfigError, match=r"ops\.curve\.enabled.*valid boolean"):
+        load_config(p)
+    # An int may fill a float, and a TOML array a tuple.
+    p = with_change(jhurov_path, tmp_path, "kp = 500.0", "kp = 500")
+    cfg = load_config(p)
+    assert cfg.control.dof["x1"].kp == 500.0 and isinstance(cfg.control.dof["x1"].kp, float)
+    assert isinstance(cfg.control.dof["x3"].gamma, tuple)
 
 
 def test_sim_override_is_validated_with_its_path(jhurov_path, tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import threading
+import time
 
 import pytest
 
@@ -126,3 +127,57 @@ def test_bad_command_line_values(tmp_path, capsys):
         rovctl.main(["--endpoint", f"ipc://{tmp_path}/x.sock", "gains", "x1", "--gamma", "1,2"])
     assert e.value.code == 2
     assert "--gamma: needs 4 values" in capsys.readouterr().err
+
+
+def test_sinusoid_without_offset_is_sent_without_one(live, capsys):
+    a = rovctl.build_parser().parse_args(["traj", "x3", "sinusoid", "0.2", "0.524"])
+    assert "offset" not in rovctl.build_request(a)["spec"]
+    a = rovctl.build_parser().parse_args(["traj", "x3", "sinusoid", "0.2", "0.5", "--offset", "2"])
+    assert rovctl.build_request(a)["spec"]["offset"] == 2.0
+    # And the daemon runs it about where x3 is, enabled or not.
+    assert ctl(live, "enable", "x3") == 0
+    assert ctl(live, "traj", "x3", "sinusoid", "0.2", "0.524") == 0
+    capsys.readouterr()
+    assert ctl(live, "--json", "status") == 0
+    assert json.loads(capsys.readouterr().out)["state"]["dof"]["x3"]["trajectory"]["offset"] is None
+
+
+def test_seq_does_not_follow_the_wall_clock(live, monkeypatch):
+    """A backward step of the wall clock between two rovctl runs locks nobody out."""
+    real_ns, real_t = time.time_ns, time.time
+    assert ctl(live, "heartbeat", "--once") == 0
+    monkeypatch.setattr(time, "time_ns", lambda: real_ns() - 3600 * 10**9)
+    monkeypatch.setattr(time, "time", lambda: real_t() - 3600.0)
+    assert ctl(live, "heartbeat", "--once") == 0
+    assert ctl(live, "enable", "x1") == 0
+    assert ctl(live, "estop") == 0
+
+
+def test_each_client_is_a_session_counting_from_one(monkeypatch):
+    sent = []
+
+    class Sock:
+        def connect(self, ep):
+            pass
+
+        def send(self, data):
+            sent.append(json.loads(data))
+
+        def poll(self, ms):
+            return 1
+
+        def recv(self):
+            return b'{"ok": true}'
+
+        def close(self, linger=0):
+            pass
+
+    c = rovctl.Client("tcp://127.0.0.1:1", 1.0, None)
+    monkeypatch.setattr(c, "_socket", lambda kind: Sock())
+    for _ in range(3):
+        c.request({"cmd": "heartbeat"})
+    c.close()
+    d = rovctl.Client("tcp://127.0.0.1:1", 1.0, None)
+    assert [m["seq"] for m in sent] == [1, 2, 3]
+    assert len({m["session"] for m in sent}) == 1 and sent[0]["session"] != d.session
+    d.close()

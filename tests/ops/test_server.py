@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import itertools
 import json
+import time
 
 import pytest
 import zmq
@@ -365,3 +366,247 @@ def test_telemetry_under_curve_reaches_only_listed_keys(jhurov_path, tmp_path, k
 
     got = asyncio.run(main())
     assert got["good"] >= 5 and got["bad"] == 0
+
+
+# ---- hostile clients over the socket --------------------------------------------------------
+
+
+async def _client(tmp_path, kind=zmq.REQ):
+    ctx = zmq.asyncio.Context()
+    c = ctx.socket(kind)
+    c.setsockopt(zmq.LINGER, 0)
+    c.connect(f"ipc://{tmp_path}/cmd.sock")
+    return ctx, c
+
+
+def _serve(jhurov_path, tmp_path, body, **ops):
+    """Start Operations, run ``body(ops, daemon)``, stop; returns what body returns."""
+    daemon, ops_ = ops_for(jhurov_path, tmp_path, **ops)
+
+    async def main():
+        await ops_.start()
+        try:
+            return await body(ops_, daemon)
+        finally:
+            ops_.stopping("test over")
+            await ops_.close()
+
+    return asyncio.run(main())
+
+
+@pytest.mark.parametrize(
+    ("payload", "code"),
+    [
+        (b"[" * 5000, "bad_request"),
+        (b'{"cmd": "status"}' + b" " * (100 * 1024), "too_large"),  # over 64 KiB
+        (b'{"cmd": "status", "cmd": "estop"}', "bad_request"),
+    ],
+)
+def test_hostile_request_gets_a_reply_and_the_server_lives(jhurov_path, tmp_path, payload, code):
+    async def body(ops, daemon):
+        ctx, c = await _client(tmp_path)
+        try:
+            r = await ask(c, payload)
+            assert r["ok"] is False and r["error"]["code"] == code
+            for _ in range(3):  # the server goes on answering, e-stop included
+                assert (await ask(c, {"cmd": "status"}))["ok"]
+            r = await ask(c, {"cmd": "estop"})
+            assert r["ok"] and daemon.core.mode is Mode.FAULT
+        finally:
+            c.close(linger=0)
+            ctx.term()
+
+    _serve(jhurov_path, tmp_path, body)
+
+
+def test_a_crash_while_admitting_is_answered_internal(jhurov_path, tmp_path, monkeypatch):
+    async def body(ops, daemon):
+        real = ops.handler.admit
+
+        def crash_once(raw):
+            if b"boom" in raw:
+                raise RecursionError("simulated decoder bug")
+            return real(raw)
+
+        monkeypatch.setattr(ops.handler, "admit", crash_once)
+        ctx, c = await _client(tmp_path)
+        try:
+            r = await ask(c, {"cmd": "status", "client": "boom"})
+            assert r["error"]["code"] == "internal"
+            assert (await ask(c, {"cmd": "status"}))["ok"]
+        finally:
+            c.close(linger=0)
+            ctx.term()
+
+    _serve(jhurov_path, tmp_path, body)
+
+
+def test_receive_task_restarted_after_a_failure(jhurov_path, tmp_path, monkeypatch):
+    async def body(ops, daemon):
+        sock = ops.server.sock
+        real = sock.recv_multipart
+        calls = {"n": 0}
+
+        async def flaky(*a, **k):
+            calls["n"] += 1
+            if calls["n"] == 1:
+                raise RuntimeError("simulated socket failure")
+            return await real(*a, **k)
+
+        monkeypatch.setattr(sock, "recv_multipart", flaky)
+        ctx, c = await _client(tmp_path)
+        try:
+            # The first receive fails; the supervisor restarts the task, which answers this.
+            assert (await ask(c, {"cmd": "status"}))["ok"]
+            assert ops.server.restarts >= 1 and ops.server.failed is None
+            assert daemon.core.mode is not Mode.FAULT
+        finally:
+            c.close(linger=0)
+            ctx.term()
+
+    _serve(jhurov_path, tmp_path, body)
+
+
+def test_server_that_cannot_be_restarted_faults_the_vehicle(jhurov_path, tmp_path, monkeypatch):
+    monkeypatch.setattr("rovd.command_server.MAX_RESTARTS", 2)
+
+    async def body(ops, daemon):
+        daemon.core.enable(["x1"], FakeState(), 0.0)
+        assert daemon.core.mode is Mode.ACTIVE
+
+        async def broken(*a, **k):
+            raise zmq.ZMQError(zmq.ENOTSOCK, "simulated dead socket")
+
+        monkeypatch.setattr(ops.server.sock, "recv_multipart", broken)
+        ops.server._tasks[0].cancel()  # restart the receive task on the broken socket
+        with contextlib.suppress(asyncio.CancelledError):
+            await ops.server._tasks[0]
+        ops.server._tasks[0] = asyncio.create_task(
+            ops.server._supervise("receive", ops.server._receive)
+        )
+        await asyncio.wait_for(ops.server._tasks[0], WAIT_S)
+        assert ops.server.failed is not None
+        assert daemon.core.mode is Mode.FAULT
+        assert daemon.core.reason.startswith("command server down")
+        res = daemon.core.step(0.01, 0.01, FakeState())
+        assert not res.currents.any()
+
+    _serve(jhurov_path, tmp_path, body)
+
+
+def test_estop_overtakes_a_flood(jhurov_path, tmp_path):
+    """With the queue full, an e-stop is applied at once (no tick), never ``busy``, and the
+    changes queued before it are refused (a queued reset must not undo it)."""
+
+    async def body(ops, daemon):
+        daemon.core.enable(["x1"], FakeState(), 0.0)
+        ctx, c = await _client(tmp_path, zmq.DEALER)
+        n = 20
+        try:
+            await c.send_multipart([b"", json.dumps({"cmd": "reset"}).encode()])
+            for _ in range(n):
+                await c.send_multipart([b"", json.dumps({"cmd": "heartbeat"}).encode()])
+            while ops.server.received < n + 1:
+                await asyncio.sleep(0.005)
+            assert len(ops.queue) == 8  # full: the rest were refused busy
+            await c.send_multipart([b"", json.dumps({"cmd": "estop", "reason": "t"}).encode()])
+            replies = []
+            while len(replies) < n + 2:
+                frames = await asyncio.wait_for(c.recv_multipart(), WAIT_S)
+                replies.append(json.loads(frames[-1]))
+            estop = [r for r in replies if r["cmd"] == "estop"]
+            assert estop[0]["ok"] and estop[0]["state"]["mode"] == "fault"
+            assert daemon.core.mode is Mode.FAULT and not ops.queue  # no tick has run
+            superseded = [r for r in replies if not r["ok"] and r["error"]["code"] == "refused"]
+            assert len(superseded) == 8 and any(r["cmd"] == "reset" for r in superseded)
+            ops.before_tick(FakeState(), 1.0)
+            assert daemon.core.mode is Mode.FAULT
+        finally:
+            c.close(linger=0)
+            ctx.term()
+
+    _serve(jhurov_path, tmp_path, body, max_pending=8)
+
+
+def test_client_dying_mid_request(jhurov_path, tmp_path):
+    """A client that sends a change and goes away before the reply: the change is applied,
+    the reply is dropped by ZeroMQ, and the server answers the next client."""
+
+    async def body(ops, daemon):
+        ctx, c = await _client(tmp_path)
+        await c.send(json.dumps({"cmd": "enable", "dofs": "x1"}).encode())
+        while not ops.queue:
+            await asyncio.sleep(0.005)
+        c.close(linger=0)
+        ops.before_tick(FakeState(), 1.0)
+        await asyncio.sleep(0.05)  # let the send task try the dead envelope
+        try:
+            ctx2, c2 = await _client(tmp_path)
+            r = await ask(c2, {"cmd": "status"})
+            assert r["ok"] and r["state"]["enabled"] == ["x1"]
+            c2.close(linger=0)
+            ctx2.term()
+        finally:
+            ctx.term()
+
+    _serve(jhurov_path, tmp_path, body)
+
+
+def test_replayed_request_over_the_socket(jhurov_path, tmp_path):
+    async def body(ops, daemon):
+        stop = asyncio.Event()
+        t = asyncio.create_task(ticker(ops, stop))
+        ctx, c = await _client(tmp_path)
+        msg = {"cmd": "gains", "dof": "x2", "kd": 300.0, "session": "console-1", "seq": 1}
+        try:
+            assert (await ask(c, msg))["ok"]
+            r = await ask(c, msg)  # captured and sent again
+            assert r["error"]["code"] == "stale_seq"
+            assert (await ask(c, {"cmd": "estop", **{k: msg[k] for k in ("session", "seq")}}))["ok"]
+        finally:
+            stop.set()
+            await t
+            c.close(linger=0)
+            ctx.term()
+
+    _serve(jhurov_path, tmp_path, body)
+
+
+def test_slow_subscriber_gets_the_latest_record(jhurov_path, tmp_path):
+    """rovctl's SUB socket conflates: after a burst it reads the newest record, not a backlog,
+    and every record says when it was made."""
+    from rovd.rovctl import Client
+
+    ep = f"ipc://{tmp_path}/tel.sock"
+    daemon, ops = ops_for(jhurov_path, tmp_path, command_endpoint=None, telemetry_endpoint=ep)
+    state = FakeState()
+    client = Client("", 1.0, None)
+
+    async def main():
+        await ops.start()
+        sub = client.subscribe(ep)
+        try:
+            t = 0.0
+            for _ in range(5000):  # until the subscription has propagated
+                t += 0.01
+                ops.after_tick(daemon.core.step(t, 0.01, state), state, 0.0, 0, 0.0, [])
+                if sub.poll(1):
+                    break
+            for _ in range(500):  # a burst the reader does not keep up with
+                t += 0.01
+                ops.after_tick(daemon.core.step(t, 0.01, state), state, 0.0, 0, 0.0, [])
+            await asyncio.sleep(0.3)  # let ZeroMQ's I/O thread deliver what it will
+            got = []
+            while sub.poll(100):
+                got.append(decode(sub.recv()))
+            return got, ops.ticks
+        finally:
+            sub.close(linger=0)
+            client.close()
+            ops.stopping("test over")
+            await ops.close()
+
+    got, last = asyncio.run(main())
+    assert got and got[-1]["seq"] == last
+    assert len(got) <= 5  # the latest, not the ~500 queued behind it
+    assert abs(got[-1]["wall"] - time.time()) < 60.0 and got[-1]["t"] == pytest.approx(last * 0.01)
