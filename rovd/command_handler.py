@@ -454,8 +454,10 @@ class CommandHandler:
             if r.t0 is None:
                 r.t0 = now
             a = min(max((now - r.t0) / r.duration, 0.0), 1.0)
-            ctl.kp[i] = r.kp0 + a * (r.kp1 - r.kp0)
-            ctl.kd[i] = r.kd0 + a * (r.kd1 - r.kd0)
+            # A convex combination, not kp0 + a*(kp1 - kp0): that cancels to 0 at a = 1 when
+            # kp1 is tiny beside kp0, and kp must stay > 0 (eq. 8).
+            ctl.kp[i] = (1.0 - a) * r.kp0 + a * r.kp1
+            ctl.kd[i] = (1.0 - a) * r.kd0 + a * r.kd1
             if a >= 1.0:
                 del self.ramps[i]
         hb = self.cfg.heartbeat

@@ -412,3 +412,14 @@ def test_heartbeat_loss_triggers_the_action_once(jhurov_path, action):
 def test_published_schema_is_current(root):
     published = json.loads((root / "docs" / "command_schema.json").read_text())
     assert published == json.loads(json.dumps(command_schema()))
+
+
+def test_gain_ramp_ends_exactly_on_a_tiny_gain(handler, daemon, state):
+    """Found by the fuzzer: kp0 + a*(kp1 - kp0) cancels to 0 for kp1 tiny beside kp0, and a
+    later gains request failed on kp = 0."""
+    handler.handle(req(cmd="gains", dof="x4", kp=1e5), state, 0.0)
+    handler.handle(req(cmd="enable", dofs="x4"), state, 0.0)
+    assert handler.handle(req(cmd="gains", dof="x4", kp=5e-324), state, 0.0)["ok"]
+    run_ticks(daemon, handler, state, 0.0, 2.0)
+    assert daemon.core.controller.kp[3] == 5e-324
+    assert handler.handle(req(cmd="gains", dof="x4", kd=80.0), state, 2.0)["ok"]
