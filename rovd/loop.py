@@ -64,18 +64,6 @@ class Allocating(Protocol):
     def allocate(self, tau: Array): ...
 
 
-def _check_finite(ref: Reference, now: float) -> None:
-    """Raise ValueError unless ``ref`` is finite now, at its hand-over and after it."""
-    times = [now]
-    if isinstance(ref, Chain):
-        times += [ref.switch_t, ref.switch_t + 1.0]
-    elif isinstance(ref, Move):
-        times.append(now + ref.duration)
-    for t in times:
-        if not math.isfinite(t) or not all(math.isfinite(float(v)) for v in ref.sample(t)):
-            raise ValueError(f"no finite reference at t = {t:g} s")
-
-
 def wrap(angle: float | Array) -> float | Array:
     """Angle into [-pi, pi)."""
     return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
@@ -329,7 +317,7 @@ class ControlCore:
                 ref = self._reference_from(i, spec, float(r.x), float(r.v), float(r.a), now)
             except (ArithmeticError, ValueError) as e:
                 raise ValueError(f"no reference reaches it from here ({e})") from None
-            _check_finite(ref, now)
+            self._check_finite(ref, now)
         self.cfg = self.cfg.model_copy(update={"trajectory": {**self.cfg.trajectory, dof: spec}})
         if ref is not None:
             self.refs[i] = ref
@@ -373,6 +361,18 @@ class ControlCore:
         t1 = now + mv.duration
         offset = centre + (mv.target - start)
         return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
+
+    @staticmethod
+    def _check_finite(ref: Reference, now: float) -> None:
+        """Raise ValueError unless ``ref`` is finite now, at its hand-over and after it."""
+        times = [now]
+        if isinstance(ref, Chain):
+            times += [ref.switch_t, ref.switch_t + 1.0]
+        elif isinstance(ref, Move):
+            times.append(now + ref.duration)
+        for t in times:
+            if not math.isfinite(t) or not all(math.isfinite(float(v)) for v in ref.sample(t)):
+                raise ValueError(f"no finite reference at t = {t:g} s")
 
     def _update_dof_cfg(self, dof: str, **changes: object) -> None:
         """Keep ``cfg`` (what ``config`` reports) in step with a change made while running."""

@@ -156,6 +156,9 @@ class Operations:
             reply(self.handler.apply(req, None, 0.0))
         elif req.cmd == "estop":
             reply(self.handler.apply(req, None, 0.0))
+            core = self.daemon.core
+            if self._status is not None:  # READY=1 waits for the first tick
+                self._report_status(core.mode.value, core.reason)  # now, not at the next tick
             self._refuse_queued(CommandError(ErrorCode.REFUSED, "superseded by an e-stop"))
         elif self.closing:
             self.handler.release(req, applied=False)
@@ -187,6 +190,17 @@ class Operations:
             reply(self.handler.apply(req, state, now))
         self.handler.tick(now)
 
+    def _report_status(self, mode: str, reason: str) -> None:
+        """sd_notify ``READY=1`` with the first status, ``STATUS=`` on every change after."""
+        if (mode, reason) == self._status:
+            return
+        text = f"{mode}: {reason}"
+        if self._status is None:
+            self.notifier.ready(text)
+        else:
+            self.notifier.status(text)
+        self._status = (mode, reason)
+
     def after_tick(
         self,
         res: TickResult,
@@ -201,13 +215,6 @@ class Operations:
         if self.telemetry is not None and self.telemetry.due():
             rec = tick_record(self.ticks, res, state, stale, lateness_s, compute_s, missed)
             self.telemetry.publish(rec)
-        status = (res.mode.value, res.reason)
-        if status != self._status:
-            text = f"{res.mode.value}: {res.reason}"
-            if self._status is None:
-                self.notifier.ready(text)
-            else:
-                self.notifier.status(text)
-            self._status = status
+        self._report_status(res.mode.value, res.reason)
         late = lateness_s + missed * self.period
         self.notifier.watchdog(healthy=late <= self.overrun_limit_s)

@@ -66,8 +66,6 @@ def _cli_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    configure_logging(logging.INFO)  # journald priorities under systemd (rovd.logfmt)
-    logging.getLogger("canopen").setLevel(logging.WARNING)  # per-PDO chatter at start-up
     try:
         base = load_config(args.config, args.overlay)
         over = _cli_overrides(args)
@@ -82,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:  # a bad command-line value, already one line
         print(f"rovd run: {e}", file=sys.stderr)
         return 2
+    # After the arguments are known good: a bad one is one line on stderr, nothing else.
+    configure_logging(logging.INFO)  # journald priorities under systemd (rovd.logfmt)
+    logging.getLogger("canopen").setLevel(logging.WARNING)  # per-PDO chatter at start-up
     from .daemon import Daemon  # the drivers and CAN stack load only for `run`
 
     return asyncio.run(Daemon(cfg).run())
