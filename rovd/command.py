@@ -367,7 +367,10 @@ def parse_request(raw: bytes | str) -> Request:  # type: ignore[valid-type]
         # Infinity literals parse to floats that Finite refuses by field.
         return REQUEST.validate_json(raw, strict=True)
     except ValidationError as e:
-        raise _bad_request(e, cmd) from None
+        err = _bad_request(e, cmd)
+        if cmd == "estop":  # whatever else is wrong with it, the operator asked to stop
+            return EstopReq(cmd="estop", reason=f"operator e-stop (malformed: {err.message})"[:200])
+        raise err from None
 
 
 def _bad_request(e: ValidationError, cmd: str) -> CommandError:

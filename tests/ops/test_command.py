@@ -309,7 +309,6 @@ BAD = [
     (req(cmd="params", action="set", dof="x1", psi=[1, 2, 3, 4]), "refused", "dof"),  # NL
     (req(cmd="status", seq=-1), "bad_request", "seq"),
     (req(cmd="status", seq=1.5), "bad_request", "seq"),
-    (req(cmd="estop", reason="x" * 500), "bad_request", "reason"),
 ]
 
 

@@ -212,6 +212,11 @@ def test_absurd_seq_refused(handler, daemon, state, seq):
         {"seq": -5},
         {"session": "s", "seq": 0},
         {"client": "rovctl:root@vm", "session": "console-1", "seq": 1},  # stale below
+        # a malformed body does not take the e-stop away either
+        {"reason": "x" * 500},
+        {"reason": 5},
+        {"seq": "abc"},
+        {"bogus": True, "session": ["no"]},
     ],
 )
 def test_estop_accepted_whatever_its_seq(jhurov_path, state, extra):
