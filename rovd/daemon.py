@@ -8,8 +8,8 @@ absolute grid (``rovd.clock``) and, per tick, runs
 
 A tick that wakes late is run at once with the measured ``dt``; ticks it slept through are
 skipped, not replayed, and counted (``missed``); one later than ``daemon.overrun_limit_s`` trips
-the failsafe. Every way out (run_for_s, SIGTERM/SIGINT, an exception) zeroes every amplifier
-and logs the reason.
+the failsafe. Every way out (run_for_s, a signal of ``rovd.signals``, an exception) zeroes every
+amplifier and logs the reason; the run log is best-effort and never one of them.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ import contextlib
 import dataclasses
 import logging
 import math
-import signal
 import time
 from typing import Any
 
@@ -35,6 +34,7 @@ from .loop import ControlCore, Mode, TickResult
 from .operations import Operations
 from .realtime import GcWatch, apply_realtime, freeze_heap
 from .runlog import RunLog
+from .signals import SignalPlan, exit_status, signal_name
 
 log = logging.getLogger("rovd")
 
@@ -64,6 +64,8 @@ class Daemon:
         self.runlog: RunLog | None = None
         self.realtime: dict[str, str] = {}
         self.stop_reason: str | None = None
+        self.stop_signal: int | None = None
+        self.signals_seen: dict[str, int] = {}
         self._stop = asyncio.Event()
         self.ticks = 0
         self.late_ticks = 0
@@ -83,6 +85,24 @@ class Daemon:
         if self.stop_reason is None:
             self.stop_reason = reason
         self._stop.set()
+
+    def _on_stop_signal(self, signum: int) -> None:
+        name = signal_name(signum)
+        self.signals_seen[name] = self.signals_seen.get(name, 0) + 1
+        level = logging.INFO if exit_status(signum) == 0 else logging.WARNING
+        log.log(level, "signal %s: stopping, zero current on every amplifier", name)
+        if self.stop_signal is None and self.stop_reason is None:
+            self.stop_signal = signum
+        self.request_stop(f"signal {name}")
+
+    def _on_reload_signal(self, signum: int) -> None:
+        name = signal_name(signum)
+        self.signals_seen[name] = self.signals_seen.get(name, 0) + 1
+        log.warning(
+            "signal %s: nothing reloaded, control goes on (gains, laws and estimates change "
+            "through rovctl; a config change needs a restart)",
+            name,
+        )
 
     def status(self) -> dict[str, Any]:
         now = time.monotonic()
@@ -105,14 +125,17 @@ class Daemon:
                 for n, d in self.drivers.items()
             },
             "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
+            "log": None if self.runlog is None else self.runlog.stats(),
+            "signals": dict(self.signals_seen),
         }
 
     async def run(self) -> int:
         """Start everything, run the loop until stopped, zero the thrusters. Exit code."""
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            with contextlib.suppress(NotImplementedError):
-                loop.add_signal_handler(sig, self.request_stop, f"signal {sig.name}")
+        # First of all: from here on no signal ends the process with current flowing.
+        signals = SignalPlan(self._on_stop_signal, self._on_reload_signal)
+        signals.install()
+        for name, why in signals.refused.items():
+            log.warning("signal %s: cannot be handled here (%s)", name, why)
         self.realtime = apply_realtime(self.cfg.daemon.realtime)
         for k, v in self.realtime.items():
             (log.warning if v.startswith("refused") else log.info)("realtime %s: %s", k, v)
@@ -148,6 +171,9 @@ class Daemon:
             code = 1
         finally:
             await self._shutdown(tasks)
+            signals.restore()
+        if code == 0 and self.stop_signal is not None:
+            code = exit_status(self.stop_signal)
         self.gc.close()
         log.info(
             "loop: %d ticks, %d late, %d missed; worst lateness %.2f ms (compute %.2f ms, tick %d);"
@@ -160,7 +186,9 @@ class Daemon:
             self.worst_tick[2],
             self.gc.summary(),
         )
-        log.info("stopped (%s); thrusters at zero current", self.stop_reason or "done")
+        log.info(
+            "stopped (%s); thrusters at zero current; exit %d", self.stop_reason or "done", code
+        )
         return code
 
     async def _shutdown(self, tasks: list[asyncio.Task]) -> None:
@@ -179,7 +207,8 @@ class Daemon:
         if self.clock is not None:
             self.clock.close()
         if self.runlog is not None:
-            self.runlog.close()
+            with contextlib.suppress(Exception):  # best-effort: close() does not raise anyway
+                self.runlog.close()
         if self.ops is not None:  # ops hook (issue 6)
             with contextlib.suppress(Exception):
                 await self.ops.close()

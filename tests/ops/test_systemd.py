@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -47,6 +48,18 @@ def test_rovd_service_settings(rovd_unit):
     assert s["NoNewPrivileges"] == ["yes"] and s["ProtectSystem"] == ["strict"]
     assert s["User"] == ["rovd"] and s["RuntimeDirectory"] == ["rovd"]
     assert "/var/log/rovd" in s["ReadWritePaths"][0].split()
+
+
+def test_reload_and_stop_signals_match_the_daemon(rovd_unit):
+    # systemctl reload sends SIGHUP, which rovd logs and ignores (rovd.signals.RELOAD); stop
+    # sends SIGTERM, the clean stop (exit 0).
+    from rovd import signals
+
+    s = rovd_unit["Service"]
+    assert shlex.split(s["ExecReload"][0]) == ["/bin/kill", "-HUP", "$MAINPID"]
+    assert signal.SIGHUP in signals.RELOAD
+    kill = s.get("KillSignal", ["SIGTERM"])[0]
+    assert signals.exit_status(getattr(signal, kill)) == 0
 
 
 def test_exec_lines_are_valid_command_lines(root):
