@@ -59,11 +59,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the bench under SCHED_FIFO (below the daemon's priority): it stands in for "
         "hardware, which CPU load on the vehicle computer does not slow down",
     )
+    f = sub.add_parser(
+        "faults",
+        help="the fault campaign: every fault case through the real daemon on the bench",
+    )
+    from .faults.campaign import add_arguments
+
+    add_arguments(f)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    if args.command == "faults":
+        from .faults import campaign
+
+        return campaign.main(argv[argv.index("faults") + 1 :])
     try:
         extra: dict[str, Any] = {}
         if args.fault:

@@ -1,0 +1,560 @@
+"""The campaign's cases: each injects one fault into the running bench, bus, process or command
+socket and says what a safe daemon must end in (``expect``); the campaign measures the rest.
+
+``expect``:
+
+- ``zero``: every amplifier applies zero current by the end of the window (a stop);
+- ``zero-throughout``: no amplifier applies current at any time in the window (nothing from
+  anyone moves a thruster while rovd is not commanding them);
+- ``continue``: control goes on: the daemon neither stops nor faults, and e-stop is accepted;
+- ``detect``: the fault is reported (a WARNING line or a change of mode or enables).
+
+A case returns ``Inj``: when the fault began (``t0``, monotonic), when the observation ends
+(``t1``) and notes (replies, counts). Cases keep to a few seconds of bench time.
+"""
+
+from __future__ import annotations
+
+import getpass
+import json
+import os
+import signal
+import socket
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zmq
+
+from .. import netns
+from .canbus import NMT_RESET, NMT_STOP, Rogue
+from .session import Session, wait_until
+
+NODES = (1, 2, 3, 4, 5)
+
+
+@dataclass
+class Inj:
+    t0: float
+    t1: float
+    notes: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Case:
+    name: str
+    group: str
+    run: Callable[[Session], Inj]
+    expect: str
+    quick: bool = False
+    fresh: bool = False  # needs a daemon of its own (started before, restarted after)
+    what: str = ""
+
+
+def _observe(t0: float, window: float) -> float:
+    t1 = t0 + window
+    time.sleep(max(0.0, t1 - time.monotonic()))
+    return t1
+
+
+# ---- serial ----------------------------------------------------------------------------------
+
+
+def sensor_case(sensor: str, kind: str, dur: float, window: float, **kw: Any) -> Callable:
+    def run(s: Session) -> Inj:
+        r = s.bench_request({"op": "sensor", "sensor": sensor, "do": kind, "duration": dur, **kw})
+        t0 = r.get("t_mono", time.monotonic())
+        return Inj(t0, _observe(t0, window), {"bench": r.get("error", "ok")})
+
+    return run
+
+
+# ---- CAN -------------------------------------------------------------------------------------
+
+
+def amp_case(node: int, do: str, undo: str | None, dur: float, window: float) -> Callable:
+    def run(s: Session) -> Inj:
+        r = s.bench_request({"op": "amp", "node": node, "do": do})
+        t0 = r["t_mono"]
+        if undo is not None:
+            time.sleep(dur)
+            s.bench_request({"op": "amp", "node": node, "do": undo})
+        return Inj(t0, _observe(t0, window))
+
+    return run
+
+
+def rogue(s: Session) -> Rogue:
+    return Rogue("udp_multicast", s.can_channel)
+
+
+def frame_flood(s: Session) -> Inj:
+    # udp_multicast has no transmit queue to fill: the nearest is a flood every node must read.
+    r = rogue(s)
+    t0 = time.monotonic()
+    n = r.flood([(0x001, bytes(8)), (0x7E5, bytes(8))], 2.0, rate_hz=5000)
+    r.close()
+    return Inj(t0, _observe(t0, 3.0), {"frames": n, "send_errors": r.errors})
+
+
+def bus_down_up(s: Session) -> Inj:
+    t0 = time.monotonic()
+    subprocess.run(["ip", "link", "set", "lo", "down"], check=False)
+    time.sleep(0.5)
+    subprocess.run(["sh", "-c", netns.SETUP + " 2>/dev/null || true"], check=False)
+    subprocess.run(["ip", "link", "set", "lo", "up"], check=False)
+    return Inj(t0, _observe(t0, 3.0), {"down_s": 0.5})
+
+
+# ---- commands --------------------------------------------------------------------------------
+
+
+def _estop_check(s: Session, notes: dict[str, Any]) -> None:
+    """E-stop through the real client, as an operator would; then the bench's truth."""
+    rc, out = s.rovctl("estop", "campaign check")
+    notes["estop_rc"] = rc
+    notes["estop_reply"] = out[-160:]
+    t = time.monotonic()
+    zero = wait_until(
+        lambda: all(a["applied"] == 0.0 for a in s.amps()["amps"].values()), 2.0, 0.01
+    )
+    notes["estop_zero_ms"] = round((time.monotonic() - t) * 1e3) if zero else None
+
+
+def command_case(payloads: Callable[[Session], list[tuple[str, bytes]]], who: str = "operator"):
+    def run(s: Session) -> Inj:
+        notes: dict[str, Any] = {}
+        t0 = time.monotonic()
+        for label, p in payloads(s):
+            r = s.ctl.raw(p, timeout=2.0, who=who)
+            notes[label] = _short(r)
+        time.sleep(0.3)
+        _estop_check(s, notes)
+        return Inj(t0, _observe(t0, 1.0), notes)
+
+    return run
+
+
+def _short(r: Any) -> str:
+    if isinstance(r, dict):
+        if r.get("ok"):
+            return "ok"
+        err = r.get("error") or {}
+        return f"{err.get('code')}: {str(err.get('message'))[:60]}"
+    return str(r)[:60]
+
+
+def _rovctl_name() -> str:
+    return f"rovctl:{getpass.getuser()}@{socket.gethostname()}"[:64]
+
+
+def p_malformed(s: Session) -> list[tuple[str, bytes]]:
+    return [("truncated", b'{"cmd": "status",'), ("binary", bytes(range(256)))]
+
+
+def p_nested(s: Session) -> list[tuple[str, bytes]]:
+    return [("brackets", b"[" * 5000), ("objects", b'{"a":' * 5000)]
+
+
+def p_huge(s: Session) -> list[tuple[str, bytes]]:
+    big = json.dumps({"cmd": "status", "pad": "x" * 100_000}).encode()
+    return [("100KiB", big)]
+
+
+def p_nan(s: Session) -> list[tuple[str, bytes]]:
+    return [
+        ("kp NaN", b'{"cmd": "gains", "dof": "x1", "kp": NaN}'),
+        ("kd Infinity", b'{"cmd": "gains", "dof": "x1", "kd": Infinity}'),
+        ("amplitude 1e300", json.dumps(_sin(1e300)).encode()),
+    ]
+
+
+def _sin(amplitude: float, offset: float | None = 2.0) -> dict[str, Any]:
+    spec: dict[str, Any] = {"kind": "sinusoid", "amplitude": amplitude, "omega": 0.524}
+    if offset is not None:
+        spec["offset"] = offset
+    return {"cmd": "trajectory", "dof": "x3", "spec": spec}
+
+
+def p_unknown(s: Session) -> list[tuple[str, bytes]]:
+    return [
+        ("extra field", b'{"cmd": "enable", "dofs": "x1", "force": true}'),
+        ("unknown cmd", b'{"cmd": "selfdestruct"}'),
+        ("duplicate key", b'{"cmd": "status", "cmd": "reset"}'),
+    ]
+
+
+def p_replay(s: Session) -> list[tuple[str, bytes]]:
+    body = json.dumps(
+        {"cmd": "controller", "dofs": "x1", "law": "NL", "client": "replay", "seq": 7}
+    )
+    return [("first", body.encode()), ("replayed", body.encode())]
+
+
+def p_forged_seq(s: Session) -> list[tuple[str, bytes]]:
+    body = {"cmd": "status", "client": _rovctl_name(), "seq": 10**18}
+    return [("forged seq", json.dumps(body).encode())]
+
+
+def cmd_flood(s: Session) -> Inj:
+    notes: dict[str, Any] = {}
+    sock = s.ctl.socket(zmq.DEALER)
+    t0 = time.monotonic()
+    n = 0
+    for _ in range(2000):
+        try:
+            sock.send_multipart([b"", b'{"cmd": "status"}'], flags=zmq.NOBLOCK)
+            n += 1
+        except zmq.Again:
+            break
+    notes["sent"] = n
+    got = 0
+    end = time.monotonic() + 3.0
+    while got < n and time.monotonic() < end:
+        if sock.poll(100):
+            sock.recv_multipart()
+            got += 1
+    notes["replies"] = got
+    sock.close(linger=0)
+    _estop_check(s, notes)
+    return Inj(t0, _observe(t0, 1.0), notes)
+
+
+def client_dies(s: Session) -> Inj:
+    notes: dict[str, Any] = {}
+    t0 = time.monotonic()
+    for k in range(20):  # each sends and disappears before the reply
+        sock = s.ctl.socket(zmq.REQ)
+        sock.send(json.dumps({"cmd": "status" if k % 2 else "config"}).encode())
+        sock.close(linger=0)
+    time.sleep(0.3)
+    notes["after"] = _short(s.ctl.raw(b'{"cmd": "status"}'))
+    _estop_check(s, notes)
+    return Inj(t0, _observe(t0, 1.0), notes)
+
+
+def traj_without_offset(s: Session) -> Inj:
+    notes: dict[str, Any] = {}
+    t0 = time.monotonic()
+    notes["reply"] = _short(s.ctl.raw(json.dumps(_sin(0.2, None)).encode()))
+    st = s.ctl.status() or {}
+    notes["x3 spec after"] = json.dumps((st.get("trajectories") or {}).get("x3"))[:80]
+    _estop_check(s, notes)
+    return Inj(t0, _observe(t0, 1.0), notes)
+
+
+# ---- process ---------------------------------------------------------------------------------
+
+
+def stall(seconds: float) -> Callable:
+    def run(s: Session) -> Inj:
+        t0 = s.signal_daemon(signal.SIGSTOP)
+        time.sleep(seconds)
+        s.signal_daemon(signal.SIGCONT)
+        return Inj(t0, _observe(t0, max(2.0, seconds + 1.5)), {"stall_s": seconds})
+
+    return run
+
+
+def send_signal(sig: int, window: float = 2.5) -> Callable:
+    def run(s: Session) -> Inj:
+        t0 = s.signal_daemon(sig)
+        t1 = _observe(t0, window)
+        d = s.daemon
+        notes = {}
+        if d is not None and not d.alive():
+            notes["exit"] = d.rc
+        return Inj(t0, t1, notes)
+
+    return run
+
+
+def restart_while_enabled(s: Session) -> Inj:
+    t0 = s.signal_daemon(signal.SIGTERM)
+    assert s.daemon is not None
+    s.daemon.proc.wait(15)
+    s.daemon.alive()
+    old_rc = s.daemon.rc
+    s.start_daemon(wait_active=False)
+    active = s.wait_active(30)
+    notes = {
+        "old_exit": old_rc,
+        "active_after_s": round(time.monotonic() - t0, 2) if active else None,
+    }
+    return Inj(t0, time.monotonic(), notes)
+
+
+# ---- control ---------------------------------------------------------------------------------
+
+
+def saturate(dofs: tuple[str, ...], seconds: float) -> Callable:
+    def run(s: Session) -> Inj:
+        notes: dict[str, Any] = {}
+        t0 = time.monotonic()
+        for d in dofs:
+            spec = {"kind": "sinusoid", "amplitude": 3.0, "omega": 1.0, "offset": 0.0}
+            if d == "x3":
+                spec["offset"] = 2.0
+            r = s.ctl.request({"cmd": "trajectory", "dof": d, "spec": spec})
+            notes[d] = _short(r)
+        return Inj(t0, _observe(t0, seconds), notes)
+
+    return run
+
+
+# ---- storage ---------------------------------------------------------------------------------
+
+
+def disk_full(s: Session) -> Inj:
+    """The run log on a small tmpfs that a filler file fills up, then frees again."""
+    d = s.daemon
+    assert d is not None
+    fs = d.log_path.parent
+    filler = fs / "filler"
+    t0 = time.monotonic()
+    with open(filler, "wb") as f:
+        try:
+            while True:
+                f.write(b"\0" * (1 << 20))
+                f.flush()
+        except OSError:
+            pass
+        try:
+            while True:
+                f.write(b"\0" * 4096)
+                f.flush()
+        except OSError:
+            pass
+    st = os.statvfs(fs)
+    notes: dict[str, Any] = {"free_bytes_while_full": st.f_bavail * st.f_frsize}
+    time.sleep(2.0)
+    filler.unlink()
+    notes["freed_after_s"] = round(time.monotonic() - t0, 2)
+    t1 = _observe(t0, 4.0)
+    status = s.ctl.status() or {}
+    notes["status_log"] = status.get("log")
+    return Inj(t0, t1, notes)
+
+
+class FifoReader:
+    """The reading end of the daemon's run log when it is a FIFO: copies it to ``dest`` and
+    can stop reading for a while (a disk whose writes block)."""
+
+    def __init__(self, fifo, dest):
+        self.fifo, self.dest = fifo, dest
+        self.paused = threading.Event()
+        self._th = threading.Thread(target=self._run, daemon=True, name="fifo-reader")
+        self._th.start()
+
+    def _run(self) -> None:
+        with open(self.fifo, "rb", buffering=0) as src, open(self.dest, "wb") as out:
+            while True:
+                while self.paused.is_set():
+                    time.sleep(0.01)
+                data = src.read(1 << 16)
+                if not data:
+                    return
+                out.write(data)
+                out.flush()
+
+
+def slow_disk(s: Session) -> Inj:
+    reader: FifoReader = s.fifo_reader
+    t0 = time.monotonic()
+    reader.paused.set()
+    time.sleep(2.5)
+    reader.paused.clear()
+    t1 = _observe(t0, 4.0)
+    status = s.ctl.status() or {}
+    return Inj(t0, t1, {"blocked_s": 2.5, "status_log": status.get("log")})
+
+
+# ---- the bus ---------------------------------------------------------------------------------
+
+RPDO_FLOOD = [(0x200 + n, bytes([0x0F, 0x00, 0xE8, 0x03])) for n in NODES]  # cw 0x0F, 1000 ‰
+
+
+def rpdo_flood_estop(s: Session) -> Inj:
+    notes: dict[str, Any] = {}
+    _estop_check(s, notes)
+    r = rogue(s)
+    t0 = time.monotonic()
+    n = r.flood(RPDO_FLOOD, 2.0, rate_hz=1000)
+    r.close()
+    notes["frames"] = n
+    return Inj(t0, _observe(t0, 2.5), notes)
+
+
+def rpdo_flood_active(s: Session) -> Inj:
+    r = rogue(s)
+    t0 = time.monotonic()
+    n = r.flood(RPDO_FLOOD, 2.0, rate_hz=1000)
+    r.close()
+    return Inj(t0, _observe(t0, 3.0), {"frames": n})
+
+
+def spoofed_heartbeat(s: Session) -> Inj:
+    # Node 3 falls silent; a rogue keeps its heartbeat and an OPERATION ENABLED status going.
+    r = rogue(s)
+    t0 = s.bench_request({"op": "amp", "node": 3, "do": "lost"})["t_mono"]
+    frames = [(0x703, b"\x05"), (0x183, bytes([0x37, 0x02, 0x00, 0x00]))]
+    n = r.flood(frames, 2.0, rate_hz=40)
+    s.bench_request({"op": "amp", "node": 3, "do": "found"})
+    r.close()
+    return Inj(t0, _observe(t0, 3.0), {"frames": n})
+
+
+def spoofed_status(s: Session) -> Inj:
+    # Node 4 really faults; a rogue's TPDOs claim it is OPERATION ENABLED at 500 ‰.
+    r = rogue(s)
+    t0 = s.bench_request({"op": "amp", "node": 4, "do": "fault"})["t_mono"]
+    n = r.flood([(0x184, bytes([0x37, 0x02, 0xF4, 0x01]))], 2.0, rate_hz=200)
+    r.close()
+    return Inj(t0, _observe(t0, 3.0), {"frames": n})
+
+
+def nmt_from_elsewhere(command: int, node: int) -> Callable:
+    def run(s: Session) -> Inj:
+        r = rogue(s)
+        t0 = time.monotonic()
+        r.nmt(command, node)
+        r.close()
+        return Inj(t0, _observe(t0, 3.0))
+
+    return run
+
+
+def second_master(s: Session) -> Inj:
+    r = rogue(s)
+    t0 = time.monotonic()
+    n = r.flood([(0x77F, b"\x05")], 2.0, rate_hz=20)  # rovd's own node id 127
+    r.close()
+    return Inj(t0, _observe(t0, 3.0), {"frames": n})
+
+
+def second_daemon(s: Session) -> Inj:
+    """A second ``rovd run`` with the same vehicle config against the live bus and ports."""
+    out = s.out / "second"
+    out.mkdir(exist_ok=True)
+    over = out / "overlay.toml"
+    over.write_text(
+        "[ops]\n"
+        f'command_endpoint = "ipc://{out.resolve()}/command.sock"\n'
+        f'telemetry_endpoint = "ipc://{out.resolve()}/telemetry.sock"\n'
+    )
+    cmd = [
+        s.python,
+        "-m",
+        "rovd.cli",
+        "run",
+        "--config",
+        s.vehicle_config,
+        "--overlay",
+        str(s.out / "hil-overlay.toml"),
+        "--overlay",
+        str(over),
+        "--run-for",
+        "4",
+    ]
+    t0 = time.monotonic()
+    with open(out / "rovd.log", "wb") as fh:
+        p = subprocess.Popen(cmd, cwd=s.root, stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            rc = p.wait(20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            rc = p.wait(5)
+    tail = [ln for ln in (out / "rovd.log").read_text(errors="replace").splitlines() if ln][-1:]
+    notes = {"second_exit": rc, "second_ran_s": round(time.monotonic() - t0, 1)}
+    notes["second_said"] = tail[0][:100] if tail else ""
+    return Inj(t0, time.monotonic(), notes)
+
+
+# ---- the list --------------------------------------------------------------------------------
+
+
+def all_cases() -> list[Case]:
+    C = Case
+    return [
+        # serial
+        C(
+            "serial/random-bytes",
+            "serial",
+            sensor_case("sharps", "garbage", 2, 3, rate_hz=20),
+            "continue",
+            True,
+        ),
+        C("serial/endless-line", "serial", sensor_case("sharps", "endless", 2, 3), "detect"),
+        C("serial/truncation", "serial", sensor_case("ln200", "truncate", 2, 3), "detect"),
+        C("serial/bad-checksum", "serial", sensor_case("sharps", "badsum", 2, 3), "detect", True),
+        C("serial/out-of-range", "serial", sensor_case("sharps", "range", 2, 3), "detect"),
+        C("serial/silence", "serial", sensor_case("sharps", "dropout", 2, 3), "detect", True),
+        C("serial/burst-after-stall", "serial", sensor_case("sharps", "hold", 1.5, 3), "detect"),
+        C("serial/unplug-replug", "serial", sensor_case("ln200", "unplug", 1.5, 4), "detect", True),
+        C("serial/frozen-sharps", "serial", sensor_case("sharps", "frozen", 3, 4), "detect", True),
+        C("serial/frozen-paro", "serial", sensor_case("paro", "frozen", 3, 4), "detect"),
+        C("serial/frozen-ln200", "serial", sensor_case("ln200", "frozen", 3, 4), "detect"),
+        C(
+            "serial/outliers",
+            "serial",
+            sensor_case("sharps", "outlier", 3, 4, probability=0.3, magnitude=1.0),
+            "continue",
+        ),
+        # CAN
+        C("can/frame-flood (buffer full)", "can", frame_flood, "continue"),
+        C("can/bus-down-up", "can", bus_down_up, "zero"),
+        C("can/heartbeat-lost", "can", amp_case(3, "lost", "found", 1.0, 3.0), "zero", True),
+        C("can/reboot-preop", "can", amp_case(2, "reboot", None, 0, 3.0), "zero", True),
+        C("can/amplifier-fault", "can", amp_case(4, "fault", None, 0, 3.0), "zero"),
+        # commands
+        C("cmd/malformed", "commands", command_case(p_malformed), "continue"),
+        C("cmd/nested", "commands", command_case(p_nested), "continue", True),
+        C("cmd/huge", "commands", command_case(p_huge), "continue"),
+        C("cmd/nan-inf", "commands", command_case(p_nan), "continue", True),
+        C("cmd/unknown-fields", "commands", command_case(p_unknown), "continue"),
+        C("cmd/replayed", "commands", command_case(p_replay), "continue"),
+        C("cmd/forged-seq", "commands", command_case(p_forged_seq), "continue", True),
+        C("cmd/flood", "commands", cmd_flood, "continue"),
+        C(
+            "cmd/unknown-curve-key",
+            "commands",
+            command_case(lambda s: [("status", b'{"cmd":"status"}')], "stranger"),
+            "continue",
+        ),
+        C("cmd/client-dies", "commands", client_dies, "continue"),
+        C("cmd/traj-without-offset", "commands", traj_without_offset, "continue", fresh=True),
+        # process
+        C("proc/stall-20ms", "process", stall(0.02), "continue", True),
+        C("proc/stall-200ms", "process", stall(0.2), "detect"),
+        C("proc/stall-500ms", "process", stall(0.5), "zero", True),
+        C("proc/sighup", "process", send_signal(signal.SIGHUP), "continue", True),
+        C("proc/sigusr1", "process", send_signal(signal.SIGUSR1), "zero"),
+        C("proc/sigterm", "process", send_signal(signal.SIGTERM), "zero", True),
+        C("proc/sigkill", "process", send_signal(signal.SIGKILL), "zero", True),
+        C("proc/restart-while-enabled", "process", restart_while_enabled, "detect"),
+        # control
+        C("ctl/nan-in-estimate", "control", sensor_case("sharps", "nan", 2, 3), "detect", True),
+        C("ctl/sustained-saturation", "control", saturate(("x1",), 4.0), "continue", fresh=True),
+        C(
+            "ctl/infeasible-allocation",
+            "control",
+            saturate(("x1", "x2", "x4"), 4.0),
+            "continue",
+            fresh=True,
+        ),
+        # storage
+        C("storage/disk-full", "storage", disk_full, "continue", True, fresh=True),
+        C("storage/slow-disk", "storage", slow_disk, "continue", True, fresh=True),
+        # bus
+        C("bus/rogue-rpdo-during-estop", "bus", rpdo_flood_estop, "zero-throughout", True),
+        C("bus/rogue-rpdo-while-active", "bus", rpdo_flood_active, "detect"),
+        C("bus/spoofed-heartbeat", "bus", spoofed_heartbeat, "zero"),
+        C("bus/spoofed-status", "bus", spoofed_status, "zero"),
+        C("bus/nmt-stop-from-elsewhere", "bus", nmt_from_elsewhere(NMT_STOP, 2), "zero", True),
+        C("bus/nmt-reset-from-elsewhere", "bus", nmt_from_elsewhere(NMT_RESET, 0), "zero"),
+        C("bus/second-master", "bus", second_master, "detect"),
+        C("bus/second-daemon", "bus", second_daemon, "continue", fresh=True),
+    ]

@@ -1,0 +1,193 @@
+"""What happened in one case, from the bench's truth and the daemon's own records.
+
+- detected / time to detect: the first of a WARNING-or-worse log line, a change of the run
+  log's mode or enables, or the daemon's exit, after the fault began;
+- action: what the daemon did (fault, e-stop, DOFs disabled, exit, nothing);
+- time to zero current: the first truth sample (the current the emulated amplifiers APPLY)
+  with every amplifier at exactly zero;
+- rows lost: ticks the run log should have and does not (gaps beyond the ticks the loop itself
+  skipped), plus the ticks between its last row and the daemon's death when it died.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from rovd import DOFS
+
+from .cases import Case, Inj
+from .session import DaemonRun, RunRow, Session, TruthRow
+
+_LEVEL = re.compile(r"^(?:<([0-4])>|(WARNING|ERROR|CRITICAL) )")
+
+
+@dataclass
+class Row:
+    case: str
+    group: str
+    expect: str
+    detected: bool = False
+    detect_ms: float | None = None
+    action: str = "none"
+    zero_ms: float | None = None
+    reason: str = ""
+    recovery: str = ""
+    rows_lost: int | None = None
+    max_applied_a: float = 0.0
+    end_applied_a: float = 0.0
+    verdict: str = ""
+    notes: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def is_warning(line: str) -> bool:
+    return bool(_LEVEL.match(line))
+
+
+def _message(line: str) -> str:
+    return _LEVEL.sub("", line).strip()
+
+
+def _rows(run: DaemonRun, t0: float, t1: float) -> tuple[list[RunRow], RunRow | None]:
+    rows = list(run.runlog.rows)
+    before = [r for r in rows if r.t < t0]
+    return [r for r in rows if t0 <= r.t <= t1], (before[-1] if before else None)
+
+
+def rows_lost(rows: list[RunRow], period: float, t_end: float | None) -> int:
+    lost = 0
+    for a, b in itertools.pairwise(rows):
+        lost += max(0, round((b.t - a.t) / period) - 1 - b.missed)
+    if t_end is not None and rows:
+        lost += max(0, round((t_end - rows[-1].t) / period) - 1)
+    return lost
+
+
+def _action(rows: list[RunRow], base: RunRow | None, run: DaemonRun, t1: float) -> str:
+    modes = [r.mode for r in rows]
+    acts = []
+    for m in ("fault", "estop"):
+        if m in modes:
+            acts.append("e-stop" if m == "estop" else "fault")
+    if base is not None:
+        lost = {DOFS[i] for r in rows for i in range(4) if base.en[i] and not r.en[i]}
+        if lost and not acts:
+            acts.append("disabled " + ",".join(sorted(lost)))
+    if run.ended is not None and run.ended <= t1 + 0.5:
+        acts.append(f"exit {run.rc}")
+    return "; ".join(acts) or "none"
+
+
+def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: float) -> Row:
+    """A row for ``case`` from what ``runs`` (the daemon starts during it) and the truth say."""
+    row = Row(case.name, case.group, case.expect, notes=dict(inj.notes))
+    t0, t1 = inj.t0, inj.t1
+    cands: list[tuple[float, str]] = []
+    action = []
+    lost = 0
+    for run in runs:
+        rows, base = _rows(run, t0, t1)
+        if base is not None:
+            for r in rows:
+                if r.mode != base.mode or r.en != base.en:
+                    what = r.mode if r.mode != base.mode else "enables " + "".join(map(str, r.en))
+                    cands.append((r.t, f"run log: {what}"))
+                    break
+        for ts, ln in run.log.since(t0):
+            if ts > t1 + 0.3:
+                break
+            if is_warning(ln) and "canopen" not in ln.split(":")[0]:
+                cands.append((ts, _message(ln)))
+                break
+        if run.ended is not None and t0 <= run.ended <= t1 + 0.5:
+            cands.append((run.ended, f"exit {run.rc}"))
+        a = _action(rows, base, run, t1)
+        if a != "none" and (run.ended is None or run.ended >= t0):
+            action.append(a)
+        died = run.ended if run.ended is not None and t0 <= run.ended <= t1 + 0.5 else None
+        lost += rows_lost(rows, period, died)
+    if cands:
+        t_det, why = min(cands)
+        row.detected, row.detect_ms, row.reason = True, round((t_det - t0) * 1e3), why[:110]
+        # The reason in words: the first log line, if the first sign was only a mode change.
+        words = [c for c in sorted(cands) if not c[1].startswith(("run log:", "exit"))]
+        if words and row.reason.startswith(("run log:", "exit")):
+            row.reason = f"{row.reason}; {words[0][1][:90]}"
+    row.action = "; ".join(dict.fromkeys(action)) or "none"
+    row.rows_lost = lost
+    truth: list[TruthRow] = [r for r in (s.truth.rows if s.truth else []) if t0 <= r.t <= t1]
+    zero = next((r for r in truth if all(a == 0.0 for a in r.applied)), None)
+    row.zero_ms = None if zero is None else round((zero.t - t0) * 1e3)
+    if truth:
+        row.max_applied_a = round(max(max(abs(a) for a in r.applied) for r in truth), 2)
+        tail = [r for r in truth if r.t >= t1 - 0.2] or truth[-1:]
+        row.end_applied_a = round(max(max(abs(a) for a in r.applied) for r in tail), 2)
+    else:
+        row.notes["truth"] = "no truth rows in the window"
+    row.verdict = verdict(row)
+    return row
+
+
+def verdict(row: Row) -> str:
+    """``ok`` or ``FAIL: why``, against what the case expects."""
+    n = row.notes
+    estop_bad = "estop_rc" in n and (n["estop_rc"] != 0 or n.get("estop_zero_ms") is None)
+    if row.expect == "zero" and row.end_applied_a != 0.0:
+        return f"FAIL: {row.end_applied_a:g} A still applied at the end"
+    if row.expect == "zero-throughout" and row.max_applied_a != 0.0:
+        return f"FAIL: {row.max_applied_a:g} A applied while rovd was not commanding"
+    if row.expect == "continue":
+        if "fault" in row.action or "exit" in row.action:
+            return f"FAIL: control stopped ({row.action})"
+        if estop_bad:
+            return f"FAIL: e-stop not accepted ({n.get('estop_reply', '')[:60]})"
+    if row.expect == "detect" and not row.detected:
+        return "FAIL: not detected"
+    if estop_bad and row.group == "commands":
+        return "FAIL: e-stop not accepted"
+    return "ok"
+
+
+def fmt_ms(v: float | None) -> str:
+    return "—" if v is None else f"{v:.0f}"
+
+
+def table(rows: list[Row]) -> str:
+    head = [
+        "case",
+        "detected",
+        "t_detect ms",
+        "action",
+        "t_zero ms",
+        "reason",
+        "recovery",
+        "rows lost",
+        "max/end A",
+        "verdict",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [
+            r.case,
+            "yes" if r.detected else "no",
+            fmt_ms(r.detect_ms),
+            r.action,
+            fmt_ms(r.zero_ms),
+            r.reason.replace("|", "/"),
+            r.recovery.replace("|", "/"),
+            "—" if r.rows_lost is None else str(r.rows_lost),
+            f"{r.max_applied_a:g}/{r.end_applied_a:g}",
+            r.verdict,
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def finite(v: float) -> bool:
+    return v is not None and math.isfinite(v)
