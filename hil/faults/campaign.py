@@ -136,8 +136,8 @@ def start_for(s: Session, case: Case) -> None:
         os.mkfifo(fifo)
         copy = d / "run-copy.csv"
         s.fifo_reader = FifoReader(fifo, copy)
-        run = s.start_daemon(log_path=fifo, log={"rotate_mb": None})
-        run.runlog.path = copy  # read what the reader copied, not the pipe
+        # Read what the reader copied, never the pipe itself (that would take the data).
+        s.start_daemon(log_path=fifo, log={"rotate_mb": 1e5}, read_path=copy)
     else:
         s.start_daemon()
 
@@ -145,6 +145,10 @@ def start_for(s: Session, case: Case) -> None:
 def after_fresh(s: Session, case: Case) -> None:
     s.stop_daemon()
     if case.name == "storage/disk-full":
+        keep = s.out / "run-tmpfs"
+        keep.mkdir(exist_ok=True)
+        for f in (s.out / "tmpfs").glob("run*.csv"):
+            shutil.copy(f, keep / f.name)
         subprocess.run(["umount", str(s.out / "tmpfs")], capture_output=True, check=False)
     s.start_daemon()
 
@@ -164,8 +168,8 @@ def select(cases: list[Case], quick: bool, names: list[str]) -> list[Case]:
 def run_case(s: Session, case: Case, period: float) -> Row:
     if case.fresh:
         start_for(s, case)
-    elif s.daemon is None or not s.daemon.alive() or not s.wait_active(2):
-        s.restart_daemon()
+    elif s.daemon is None or not s.daemon.alive() or not s.wait_active(1):
+        recover(s, case)  # whatever the last case (or the vehicle) left: start from active
     time.sleep(0.5)  # a baseline before the fault
     runs_before = len(s.runs)
     inj = case.run(s)

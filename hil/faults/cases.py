@@ -15,6 +15,7 @@ A case returns ``Inj``: when the fault began (``t0``, monotonic), when the obser
 
 from __future__ import annotations
 
+import contextlib
 import getpass
 import json
 import os
@@ -131,9 +132,9 @@ def command_case(payloads: Callable[[Session], list[tuple[str, bytes]]], who: st
         for label, p in payloads(s):
             r = s.ctl.raw(p, timeout=2.0, who=who)
             notes[label] = _short(r)
-        time.sleep(0.3)
-        _estop_check(s, notes)
-        return Inj(t0, _observe(t0, 1.0), notes)
+        t1 = _observe(time.monotonic(), 0.5)
+        _estop_check(s, notes)  # after the window: the e-stop is ours, not the daemon's action
+        return Inj(t0, t1, notes)
 
     return run
 
@@ -219,8 +220,9 @@ def cmd_flood(s: Session) -> Inj:
             got += 1
     notes["replies"] = got
     sock.close(linger=0)
+    t1 = _observe(time.monotonic(), 0.5)
     _estop_check(s, notes)
-    return Inj(t0, _observe(t0, 1.0), notes)
+    return Inj(t0, t1, notes)
 
 
 def client_dies(s: Session) -> Inj:
@@ -232,8 +234,9 @@ def client_dies(s: Session) -> Inj:
         sock.close(linger=0)
     time.sleep(0.3)
     notes["after"] = _short(s.ctl.raw(b'{"cmd": "status"}'))
+    t1 = _observe(time.monotonic(), 0.5)
     _estop_check(s, notes)
-    return Inj(t0, _observe(t0, 1.0), notes)
+    return Inj(t0, t1, notes)
 
 
 def traj_without_offset(s: Session) -> Inj:
@@ -242,8 +245,9 @@ def traj_without_offset(s: Session) -> Inj:
     notes["reply"] = _short(s.ctl.raw(json.dumps(_sin(0.2, None)).encode()))
     st = s.ctl.status() or {}
     notes["x3 spec after"] = json.dumps((st.get("trajectories") or {}).get("x3"))[:80]
+    t1 = _observe(time.monotonic(), 0.5)
     _estop_check(s, notes)
-    return Inj(t0, _observe(t0, 1.0), notes)
+    return Inj(t0, t1, notes)
 
 
 # ---- process ---------------------------------------------------------------------------------
@@ -261,13 +265,12 @@ def stall(seconds: float) -> Callable:
 
 def send_signal(sig: int, window: float = 2.5) -> Callable:
     def run(s: Session) -> Inj:
-        t0 = s.signal_daemon(sig)
-        t1 = _observe(t0, window)
         d = s.daemon
-        notes = {}
-        if d is not None and not d.alive():
-            notes["exit"] = d.rc
-        return Inj(t0, t1, notes)
+        assert d is not None
+        t0 = s.signal_daemon(sig)
+        wait_until(lambda: not d.alive(), window, 0.005)  # alive() stamps the exit time
+        t1 = _observe(t0, window)
+        return Inj(t0, t1, {"exit": d.rc} if not d.alive() else {})
 
     return run
 
@@ -315,27 +318,22 @@ def disk_full(s: Session) -> Inj:
     fs = d.log_path.parent
     filler = fs / "filler"
     t0 = time.monotonic()
-    with open(filler, "wb") as f:
-        try:
-            while True:
-                f.write(b"\0" * (1 << 20))
-                f.flush()
-        except OSError:
-            pass
-        try:
-            while True:
-                f.write(b"\0" * 4096)
-                f.flush()
-        except OSError:
-            pass
-    st = os.statvfs(fs)
-    notes: dict[str, Any] = {"free_bytes_while_full": st.f_bavail * st.f_frsize}
-    time.sleep(2.0)
-    filler.unlink()
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    try:
+        for block in (1 << 20, 4096, 1):
+            with contextlib.suppress(OSError):
+                while True:
+                    os.write(fd, b"\0" * block)
+        st = os.statvfs(fs)
+        notes: dict[str, Any] = {"free_bytes_while_full": st.f_bavail * st.f_frsize}
+        time.sleep(2.0)
+    finally:
+        os.close(fd)
+        filler.unlink()
     notes["freed_after_s"] = round(time.monotonic() - t0, 2)
     t1 = _observe(t0, 4.0)
     status = s.ctl.status() or {}
-    notes["status_log"] = status.get("log")
+    notes["status_log"] = (status.get("daemon") or {}).get("log")
     return Inj(t0, t1, notes)
 
 
@@ -369,7 +367,7 @@ def slow_disk(s: Session) -> Inj:
     reader.paused.clear()
     t1 = _observe(t0, 4.0)
     status = s.ctl.status() or {}
-    return Inj(t0, t1, {"blocked_s": 2.5, "status_log": status.get("log")})
+    return Inj(t0, t1, {"blocked_s": 2.5, "status_log": (status.get("daemon") or {}).get("log")})
 
 
 # ---- the bus ---------------------------------------------------------------------------------

@@ -111,7 +111,7 @@ def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: flo
         if a != "none" and (run.ended is None or run.ended >= t0):
             action.append(a)
         died = run.ended if run.ended is not None and t0 <= run.ended <= t1 + 0.5 else None
-        lost += rows_lost(rows, period, died)
+        lost += rows_lost(([base] if base else []) + rows, period, died)
     if cands:
         t_det, why = min(cands)
         row.detected, row.detect_ms, row.reason = True, round((t_det - t0) * 1e3), why[:110]

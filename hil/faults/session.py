@@ -371,6 +371,14 @@ class Session:
             f'server_secret_file = "{srv}"',
             f'client_public_keys = ["{op_public}"]',
             "",
+            # Yaw within +-0.3 rad: wide enough to keep the yaw thrusters working, below the
+            # heading gate's false trips on larger turns (a defect with tests of its own), so
+            # that what a case sees is the case's doing.
+            "[trajectory.x4]",
+            'kind = "sinusoid"',
+            "amplitude = 0.3",
+            "omega = 0.3925",
+            "",
             "[daemon.log]",
         ]
         for k, v in {
@@ -391,6 +399,7 @@ class Session:
         enable: bool = True,
         wait_active: bool = True,
         extra: list[str] | None = None,
+        read_path: Path | None = None,
     ) -> DaemonRun:
         k = len(self.runs)
         log_path = log_path or (self.out / f"run-{k}" / "run.csv")
@@ -419,7 +428,11 @@ class Session:
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, env=env)
         fh.close()
         run = DaemonRun(
-            proc, LineTail(logfile), CsvTail(log_path, run_row_reader), time.monotonic(), log_path
+            proc,
+            LineTail(logfile),
+            CsvTail(read_path or log_path, run_row_reader),
+            time.monotonic(),
+            log_path,
         )
         self.runs.append(run)
         self.daemon = run
