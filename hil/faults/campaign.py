@@ -23,7 +23,7 @@ from typing import Any
 from .. import netns
 from ..config import load_hil_config
 from .cases import Case, FifoReader, all_cases
-from .measure import Row, measure, table
+from .measure import Row, measure, table, verdict
 from .session import ROOT, Session
 
 PY = sys.executable
@@ -186,6 +186,7 @@ def run_case(s: Session, case: Case, period: float) -> Row:
         row.recovery = "fresh daemon for the case; restarted after"
     else:
         row.recovery = recover(s, case)
+    row.verdict = verdict(row)
     return row
 
 

@@ -52,7 +52,7 @@ class Case:
     expect: str
     quick: bool = False
     fresh: bool = False  # needs a daemon of its own (started before, restarted after)
-    what: str = ""
+    detect_within_ms: float | None = None  # detected later than this is too late
 
 
 def _observe(t0: float, window: float) -> float:
@@ -474,6 +474,14 @@ def second_daemon(s: Session) -> Inj:
 # ---- the list --------------------------------------------------------------------------------
 
 
+# A frozen value must be caught while it is frozen (3 s), not once it moves again.
+FREEZE = 2500.0
+
+
+def frozen(sensor: str) -> Callable:
+    return sensor_case(sensor, "frozen", 3, 4)
+
+
 def all_cases() -> list[Case]:
     C = Case
     return [
@@ -492,9 +500,16 @@ def all_cases() -> list[Case]:
         C("serial/silence", "serial", sensor_case("sharps", "dropout", 2, 3), "detect", True),
         C("serial/burst-after-stall", "serial", sensor_case("sharps", "hold", 1.5, 3), "detect"),
         C("serial/unplug-replug", "serial", sensor_case("ln200", "unplug", 1.5, 4), "detect", True),
-        C("serial/frozen-sharps", "serial", sensor_case("sharps", "frozen", 3, 4), "detect", True),
-        C("serial/frozen-paro", "serial", sensor_case("paro", "frozen", 3, 4), "detect"),
-        C("serial/frozen-ln200", "serial", sensor_case("ln200", "frozen", 3, 4), "detect"),
+        C(
+            "serial/frozen-sharps",
+            "serial",
+            frozen("sharps"),
+            "detect",
+            True,
+            detect_within_ms=FREEZE,
+        ),
+        C("serial/frozen-paro", "serial", frozen("paro"), "detect", detect_within_ms=FREEZE),
+        C("serial/frozen-ln200", "serial", frozen("ln200"), "detect", detect_within_ms=FREEZE),
         C(
             "serial/outliers",
             "serial",
@@ -526,7 +541,7 @@ def all_cases() -> list[Case]:
         C("cmd/traj-without-offset", "commands", traj_without_offset, "continue", fresh=True),
         # process
         C("proc/stall-20ms", "process", stall(0.02), "continue", True),
-        C("proc/stall-200ms", "process", stall(0.2), "detect"),
+        C("proc/stall-200ms", "process", stall(0.2), "detect", detect_within_ms=1000),
         C("proc/stall-500ms", "process", stall(0.5), "zero", True),
         C("proc/sighup", "process", send_signal(signal.SIGHUP), "continue", True),
         C("proc/sigusr1", "process", send_signal(signal.SIGUSR1), "zero"),

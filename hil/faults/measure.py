@@ -87,6 +87,7 @@ def _action(rows: list[RunRow], base: RunRow | None, run: DaemonRun, t1: float) 
 def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: float) -> Row:
     """A row for ``case`` from what ``runs`` (the daemon starts during it) and the truth say."""
     row = Row(case.name, case.group, case.expect, notes=dict(inj.notes))
+    row.notes["detect_within_ms"] = case.detect_within_ms
     t0, t1 = inj.t0, inj.t1
     cands: list[tuple[float, str]] = []
     action = []
@@ -149,8 +150,15 @@ def verdict(row: Row) -> str:
             return f"FAIL: e-stop not accepted ({n.get('estop_reply', '')[:60]})"
     if row.expect == "detect" and not row.detected:
         return "FAIL: not detected"
+    late = n.get("detect_within_ms")
+    if late is not None and row.detect_ms is not None and row.detect_ms > late:
+        return f"FAIL: detected after {row.detect_ms:.0f} ms (bound {late:.0f} ms)"
+    if late is not None and not row.detected:
+        return "FAIL: not detected"
     if estop_bad and row.group == "commands":
         return "FAIL: e-stop not accepted"
+    if "ACTIVE AT 0 A" in row.recovery:  # status claiming more than the drives do
+        return "FAIL: after recovery status says active, the drives apply nothing"
     return "ok"
 
 
