@@ -81,14 +81,18 @@ def table() -> list[tuple[str, str]]:
     return [
         (
             names(s.name for s in CLEAN_STOP),
-            "log (INFO), zero current, drives out of operation, exit 0",
+            "log (INFO), orderly stop at zero current, exit 0",
         ),
         (
             names(s.name for s in FAILURE_STOP) + ", SIGRTMIN…SIGRTMAX",
-            "log (WARNING), zero current, drives out of operation, exit 128 + signal number",
+            "log (WARNING), orderly stop at zero current, exit 128 + signal number",
         ),
         (names(s.name for s in RELOAD), "log (WARNING), nothing reloaded, control goes on"),
-        (names(s.name for s in IGNORED), "ignored (the failing write is handled where it fails)"),
+        (
+            names(s.name for s in IGNORED),
+            "ignored: the write fails (EPIPE, EFBIG) and is handled there; a terminal stop "
+            "would freeze the loop",
+        ),
         (
             names(s.name for s in (*UNCATCHABLE, *SYNCHRONOUS)),
             "cannot be handled: the drives' command timeout and consumer heartbeat zero them",

@@ -529,7 +529,7 @@ def all_cases() -> list[Case]:
         C("cmd/nan-inf", "commands", command_case(p_nan), "continue", True),
         C("cmd/unknown-fields", "commands", command_case(p_unknown), "continue"),
         C("cmd/replayed", "commands", command_case(p_replay), "continue"),
-        C("cmd/forged-seq", "commands", command_case(p_forged_seq), "continue", True),
+        C("cmd/forged-seq", "commands", command_case(p_forged_seq), "continue", True, fresh=True),
         C("cmd/flood", "commands", cmd_flood, "continue"),
         C(
             "cmd/unknown-curve-key",

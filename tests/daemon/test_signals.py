@@ -110,3 +110,9 @@ def test_sighup_and_the_ignored_signals_leave_control_running():
     assert "signal SIGHUP: nothing reloaded" in err
     assert result["reason"] == "signal SIGTERM" and proc.returncode == 0, err[-2000:]
     assert all(a == 0.0 for a in result["applied"].values())
+
+
+def test_the_documented_signal_table_is_the_daemons(root):
+    doc = (root / "docs" / "RELIABILITY.md").read_text()
+    for signals, action in sigtable.table():
+        assert f"| {signals} | {action} |" in doc, signals
