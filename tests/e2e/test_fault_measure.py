@@ -1,0 +1,48 @@
+"""The campaign's arithmetic, without a bench: rows lost from a run log's gaps, and verdicts."""
+
+from __future__ import annotations
+
+from hil.faults.measure import Row, is_warning, rows_lost, verdict
+from hil.faults.session import RunRow
+
+P = 0.01
+
+
+def rows(ts, missed=None):
+    missed = missed or [0] * len(ts)
+    return [
+        RunRow(t, "active", (1, 1, 1, 1), (0,) * 4, m, 0.0, (1.0,) * 5)
+        for t, m in zip(ts, missed, strict=True)
+    ]
+
+
+def test_rows_lost_counts_gaps_but_not_ticks_the_loop_skipped():
+    assert rows_lost(rows([0.0, 0.01, 0.02, 0.03]), P, None) == 0
+    assert rows_lost(rows([0.0, 0.01, 0.05]), P, None) == 3  # 0.02, 0.03, 0.04 missing
+    # The loop slept through 0.02-0.04 and said so (missed = 3): nothing lost from the log.
+    assert rows_lost(rows([0.0, 0.01, 0.05], [0, 0, 3]), P, None) == 0
+    # The daemon died at 0.10: the ticks after its last row never made it either.
+    assert rows_lost(rows([0.0, 0.01]), P, 0.10) == 8
+
+
+def test_verdicts_follow_the_expectation():
+    r = Row("c", "can", "zero", end_applied_a=0.0)
+    assert verdict(r) == "ok"
+    r.end_applied_a = 2.5
+    assert verdict(r).startswith("FAIL")
+    r = Row("c", "bus", "zero-throughout", max_applied_a=10.0)
+    assert verdict(r).startswith("FAIL")
+    r = Row("c", "commands", "continue", notes={"estop_rc": 1, "estop_zero_ms": None})
+    assert "e-stop" in verdict(r)
+    r = Row("c", "serial", "detect", detected=True, detect_ms=3400.0)
+    r.notes["detect_within_ms"] = 2500.0
+    assert "after 3400 ms" in verdict(r)
+    r = Row("c", "process", "continue", recovery="reset+enable: ACTIVE AT 0 A (amps OE 0/5)")
+    assert "apply nothing" in verdict(r)
+
+
+def test_warning_lines_in_both_log_formats():
+    assert is_warning("WARNING rovd: x1 disabled")
+    assert is_warning("<4>rovd: x1 disabled")  # journal priority prefix
+    assert not is_warning("INFO rovd: active")
+    assert not is_warning("<6>rovd: active")
