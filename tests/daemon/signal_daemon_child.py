@@ -39,8 +39,10 @@ class Holding(Daemon):
         self.continued = False
 
     def step(self, tick):
-        res = super().step(tick)
-        self.backend.send(DEMAND)
+        # In place of the control core: every tick the drives are commanded (and so walked to
+        # OPERATION ENABLED by the backend) with current on every thruster.
+        self.ticks += 1
+        res = self.backend.send(DEMAND, enable=True)
         applied = all(self.emu.applied_current(n) != 0.0 for n in self.nodes)
         if applied and not self.ready:
             self.ready = True

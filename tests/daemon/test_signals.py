@@ -55,7 +55,9 @@ def _start(tag: str) -> subprocess.Popen:
 
 def _expect(proc: subprocess.Popen, word: str, timeout: float = 30.0) -> None:
     ready, _, _ = select.select([proc.stdout], [], [], timeout)
-    assert ready, f"child never printed {word}"
+    if not ready:
+        proc.kill()
+        pytest.fail(f"child never printed {word}: {proc.communicate()[1][-3000:]}")
     line = proc.stdout.readline()
     if line.strip() != word:
         proc.kill()
