@@ -125,13 +125,22 @@ def _estop_check(s: Session, notes: dict[str, Any]) -> None:
     notes["estop_zero_ms"] = round((time.monotonic() - t) * 1e3) if zero else None
 
 
-def command_case(payloads: Callable[[Session], list[tuple[str, bytes]]], who: str = "operator"):
+def command_case(
+    payloads: Callable[[Session], list[tuple[str, bytes]]],
+    who: str = "operator",
+    accept: tuple[str, ...] = (),
+):
+    """Send each payload raw; every one but those in ``accept`` must be refused with a reply
+    (or dropped with a logged reason); then e-stop through rovctl."""
+
     def run(s: Session) -> Inj:
-        notes: dict[str, Any] = {}
+        notes: dict[str, Any] = {"must_refuse": []}
         t0 = time.monotonic()
         for label, p in payloads(s):
             r = s.ctl.raw(p, timeout=2.0, who=who)
             notes[label] = _short(r)
+            if label not in accept:
+                notes["must_refuse"].append(label)
         t1 = _observe(time.monotonic(), 0.5)
         _estop_check(s, notes)  # after the window: the e-stop is ours, not the daemon's action
         return Inj(t0, t1, notes)
@@ -528,8 +537,15 @@ def all_cases() -> list[Case]:
         C("cmd/huge", "commands", command_case(p_huge), "continue"),
         C("cmd/nan-inf", "commands", command_case(p_nan), "continue", True),
         C("cmd/unknown-fields", "commands", command_case(p_unknown), "continue"),
-        C("cmd/replayed", "commands", command_case(p_replay), "continue"),
-        C("cmd/forged-seq", "commands", command_case(p_forged_seq), "continue", True, fresh=True),
+        C("cmd/replayed", "commands", command_case(p_replay, accept=("first",)), "continue"),
+        C(
+            "cmd/forged-seq",
+            "commands",
+            command_case(p_forged_seq, accept=("forged seq",)),
+            "continue",
+            True,
+            fresh=True,
+        ),
         C("cmd/flood", "commands", cmd_flood, "continue"),
         C(
             "cmd/unknown-curve-key",

@@ -157,6 +157,16 @@ def verdict(row: Row) -> str:
         return "FAIL: not detected"
     if estop_bad and row.group == "commands":
         return "FAIL: e-stop not accepted"
+    for label in n.get("must_refuse", []):
+        reply = str(n.get(label, ""))
+        if reply == "ok":
+            return f"FAIL: {label} accepted"
+        if reply.startswith("internal"):
+            return f"FAIL: {label}: internal error, not a clear refusal"
+        if reply == "no reply" and not row.detected:
+            return f"FAIL: {label}: no reply and nothing logged"
+    if str(n.get("reply", "")).startswith("internal"):
+        return "FAIL: internal error, not a clear refusal"
     if "ACTIVE AT 0 A" in row.recovery:  # status claiming more than the drives do
         return "FAIL: after recovery status says active, the drives apply nothing"
     return "ok"

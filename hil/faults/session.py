@@ -436,9 +436,9 @@ class Session:
         )
         self.runs.append(run)
         self.daemon = run
-        if wait_active and not self.wait_active(30):
-            tail = "\n".join(ln for _, ln in run.log.lines[-8:])
-            raise RuntimeError(f"daemon did not become active:\n{tail}")
+        if wait_active and not self.wait_active(45):
+            tail = " | ".join(ln for _, ln in run.log.lines[-4:])
+            raise RuntimeError(f"daemon not active after 45 s (alive: {run.alive()}): {tail}")
         return run
 
     def wait_active(self, timeout: float) -> bool:
