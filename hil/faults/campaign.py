@@ -79,7 +79,7 @@ def thrust_check(s: Session, settle: float = 1.0) -> str:
     return "" if oe == 5 else f"amps OE {oe}/5"
 
 
-def recover(s: Session, case: Case) -> str:
+def recover(s: Session, case: Case | None = None) -> str:
     d = s.daemon
     if d is None or not d.alive():
         rc = None if d is None else d.rc
@@ -168,8 +168,13 @@ def select(cases: list[Case], quick: bool, names: list[str]) -> list[Case]:
 def run_case(s: Session, case: Case, period: float) -> Row:
     if case.fresh:
         start_for(s, case)
-    elif s.daemon is None or not s.daemon.alive() or not s.wait_active(1):
-        recover(s, case)  # whatever the last case (or the vehicle) left: start from active
+        baseline = ""
+        if not s.wait_active(1) or thrust_check(s, 0.3):
+            s.restart_bench()
+            start_for(s, case)
+            baseline = "before the case: bench restarted"
+    else:
+        baseline = ensure_baseline(s)
     time.sleep(0.5)  # a baseline before the fault
     runs_before = len(s.runs)
     inj = case.run(s)
@@ -186,8 +191,26 @@ def run_case(s: Session, case: Case, period: float) -> Row:
         row.recovery = "fresh daemon for the case; restarted after"
     else:
         row.recovery = recover(s, case)
+    if baseline:
+        row.notes["baseline"] = baseline
     row.verdict = verdict(row)
     return row
+
+
+def ensure_baseline(s: Session) -> str:
+    """Every case starts from the same state: active, every DOF enabled, and the bench's drives
+    applying current. What it took to get there, if anything (it goes into the case's notes:
+    the previous case may have left the emulated hardware in a state a daemon restart does not
+    clear, which is itself a finding)."""
+    if s.daemon is not None and s.daemon.alive() and s.wait_active(1) and not thrust_check(s, 0.3):
+        return ""
+    rec = recover(s)
+    if s.wait_active(1) and not thrust_check(s, 0.5):
+        return f"before the case: {rec}"
+    s.restart_bench()
+    if s.wait_active(5) and not thrust_check(s, 0.5):
+        return f"before the case: {rec}; bench restarted"
+    raise RuntimeError(f"no working baseline even after a bench restart ({rec})")
 
 
 def soak(s: Session, minutes: float, period: float) -> list[dict[str, Any]]:

@@ -342,6 +342,25 @@ class Session:
         wait_until(self.control.exists, 5)
         self.truth = CsvTail(truth, truth_row_reader)
 
+    def restart_bench(self) -> None:
+        """Power-cycle the emulated hardware: daemon and bench stopped, both started again."""
+        self.stop_daemon()
+        if self._bench_sock is not None:
+            with contextlib.suppress(OSError):
+                self._bench_sock.close()
+            self._bench_sock = None
+        if self.bench is not None and self.bench.poll() is None:
+            self.bench.send_signal(signal.SIGTERM)
+            try:
+                self.bench.wait(10)
+            except subprocess.TimeoutExpired:
+                self.bench.kill()
+                self.bench.wait(5)
+        if self.truth is not None:
+            self.truth.close()
+        self.start_bench()
+        self.start_daemon()
+
     def bench_request(self, req: dict[str, Any], timeout: float = 2.0) -> dict[str, Any]:
         if self._bench_sock is None:
             s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
