@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m hil.demo --out out/demo
+	$(PY) -m rovd.hil.demo --out out/demo
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

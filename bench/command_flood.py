@@ -30,13 +30,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rovd.allocation import Allocator  # noqa: E402
-from rovd.clock import TimerfdClock  # noqa: E402
 from rovd.config import load_config  # noqa: E402
-from rovd.config._base import deep_merge  # noqa: E402
-from rovd.loop import ControlCore  # noqa: E402
-from rovd.operations import Operations  # noqa: E402
-from rovd.sdnotify import SdNotifier  # noqa: E402
+from rovd.config.base import deep_merge  # noqa: E402
+from rovd.control.allocation import Allocator  # noqa: E402
+from rovd.control.core import ControlCore  # noqa: E402
+from rovd.ops.operations import Operations  # noqa: E402
+from rovd.ops.sdnotify import SdNotifier  # noqa: E402
+from rovd.runtime.clock import TimerfdClock  # noqa: E402
 
 
 class State:

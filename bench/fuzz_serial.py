@@ -27,8 +27,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from drivers import kvh, ln200, paro, sharps
-from drivers.serial_base import SerialSensorDriver
+from rovd.drivers import kvh, ln200, paro, sharps
+from rovd.drivers.serial_base import SerialSensorDriver
 
 KINDS = ("random", "mutated", "endless", "truncated")
 

@@ -23,11 +23,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rovd.hil import netns
+from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.metrics import read_csv
 
-from hil import netns
-from hil.experiment import Trial, run_trial
-from hil.metrics import read_csv
-from rovd.clock import SleepClock
+from rovd.runtime.clock import SleepClock
 
 ROOT = Path(__file__).resolve().parents[1]
 HOG = "while True: pass"

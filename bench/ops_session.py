@@ -2,7 +2,7 @@
 
     sudo .venv/bin/python bench/ops_session.py [--out out/ops-session]
 
-Runs inside a private network namespace (``hil.netns``: CAN over udp_multicast on its own
+Runs inside a private network namespace (``rovd.hil.netns``: CAN over udp_multicast on its own
 loopback). The daemon starts with nothing enabled; every change comes from ``rovctl``: enable
 all DOFs, switch x1 to ANL, change x1's gains, give x3 a move, read the estimates, e-stop,
 reset, re-enable. Then ``rovd report`` turns the run log into norms and plots. Each step prints
@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hil import netns  # noqa: E402
+from rovd.hil import netns  # noqa: E402
 
 PY = sys.executable
 
@@ -33,14 +33,14 @@ def inside(out: Path) -> int:
     (out / "ops-overlay.toml").write_text(
         f'[ops]\ncommand_endpoint = "{cmd_ep}"\ntelemetry_endpoint = "{tel_ep}"\n'
         "telemetry_decimation = 10\n"
-        # As hil.experiment does: the bench's and rovctl's work must not preempt the loop.
+        # As rovd.hil.experiment does: the bench's and rovctl's work must not preempt the loop.
         "[daemon.realtime]\nsched_fifo_priority = 40\nmlockall = true\n"
     )
     overlay = out / "hil-overlay.toml"
     overlay.unlink(missing_ok=True)
     hil_log = open(out / "hil.log", "w")  # noqa: SIM115
     bench = subprocess.Popen(
-        [PY, "-m", "hil.cli", "run", "--config", "config/hil.toml", "--overlay-out",
+        [PY, "-m", "rovd.hil.cli", "run", "--config", "config/hil.toml", "--overlay-out",
          str(overlay), "--duration", "200"],
         stdout=hil_log, stderr=subprocess.STDOUT,
     )  # fmt: skip
@@ -57,7 +57,7 @@ def inside(out: Path) -> int:
 
     def ctl(*args: str, expect: int = 0) -> str:
         r = subprocess.run(
-            [PY, "-m", "rovd.rovctl", "--endpoint", cmd_ep, "--telemetry", tel_ep, *args],
+            [PY, "-m", "rovd.cli.rovctl", "--endpoint", cmd_ep, "--telemetry", tel_ep, *args],
             capture_output=True,
             text=True,
         )

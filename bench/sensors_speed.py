@@ -21,11 +21,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from drivers.kvh import KvhDriver, encode_attitude, encode_hdt
-from drivers.ln200 import Ln200Driver, encode_frame
-from drivers.measurement import Measurement
-from drivers.paro import ParoDriver, encode_reply
-from drivers.sharps import SharpsDriver, encode_psimssb
+from rovd.drivers.kvh import KvhDriver, encode_attitude, encode_hdt
+from rovd.drivers.ln200 import Ln200Driver, encode_frame
+from rovd.drivers.measurement import Measurement
+from rovd.drivers.paro import ParoDriver, encode_reply
+from rovd.drivers.sharps import SharpsDriver, encode_psimssb
+
 from rovd.estimation import Estimator
 
 

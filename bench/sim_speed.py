@@ -1,4 +1,4 @@
-"""Simulation speed of ``rovd.sim`` against a scipy ``solve_ivp`` baseline (issue 2, item 8).
+"""Simulation speed of ``rovd.analysis.sim`` against a scipy ``solve_ivp`` baseline.
 
 Three figures, all measured in this one invocation:
 
@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from rovd.analysis.sim import simulate
 from rovd.config import load_config
-from rovd.controllers import Law, TrackingController
-from rovd.factory import controller_from_config, plant_from_models, reference_from_specs
-from rovd.model import PlantParams
-from rovd.sim import simulate
+from rovd.control.controllers import Law, TrackingController
+from rovd.control.factory import controller_from_config, plant_from_models, reference_from_specs
+from rovd.control.model import PlantParams
 
 ROOT = Path(__file__).resolve().parents[1]
 DOFS = ("x1", "x2", "x3", "x4")
@@ -160,7 +160,7 @@ def main() -> None:
     print(f"  full series    {one_trial_rec:8.0f} x real time")
     print(f"baseline solve_ivp (RK45 restarted each tick), {base_duration:g} s simulated:")
     print(
-        f"  {baseline:8.1f} x real time; rovd.sim is {one_trial / baseline:.1f}x faster"
+        f"  {baseline:8.1f} x real time; rovd.analysis.sim is {one_trial / baseline:.1f}x faster"
         f" (target >= 20); max |x_p difference| {agreement:.2e} m"
     )
     print(f"batch of {n} trials x 4 DOFs, {batch_duration:g} s simulated:")

@@ -1,6 +1,6 @@
 """Cost of the thruster path per control tick, and sustained CAN frame rate (issue 4, item 8).
 
-Measured in this one invocation, against five emulated CiA 402 amplifiers (``hil.amplifier``)
+Measured in this one invocation, against five emulated CiA 402 amplifiers (``rovd.hil.amplifier``)
 on python-can's in-process ``virtual`` bus (the emulator's receive thread competes for the GIL,
 as the bench's would):
 
@@ -25,11 +25,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rovd.drivers.can import make_backend
+from rovd.hil.amplifier import AmplifierEmulator
 
-from drivers.can import make_backend
-from hil.amplifier import AmplifierEmulator
-from rovd.allocation import Allocator
 from rovd.config import load_config
+from rovd.control.allocation import Allocator
 
 ROOT = Path(__file__).resolve().parents[1]
 

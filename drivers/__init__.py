@@ -1,5 +1,5 @@
 """Hardware I/O behind small interfaces: serial sensor drivers with their protocol encoders,
-and CAN amplifier backends (``drivers.can``).
+and CAN amplifier backends (``rovd.drivers.can``).
 
 Nothing here imports ``rovd``. Drivers are looked up lazily by name through :data:`SENSORS`
 (name → (module, class)), so a missing optional dependency only matters for the sensor asking
@@ -14,10 +14,10 @@ from .measurement import Measurement, SensorHealth
 from .serial_base import SerialSensorDriver
 
 SENSORS: dict[str, tuple[str, str]] = {
-    "sharps": ("drivers.sharps", "SharpsDriver"),
-    "paro": ("drivers.paro", "ParoDriver"),
-    "kvh": ("drivers.kvh", "KvhDriver"),
-    "ln200": ("drivers.ln200", "Ln200Driver"),
+    "sharps": ("rovd.drivers.sharps", "SharpsDriver"),
+    "paro": ("rovd.drivers.paro", "ParoDriver"),
+    "kvh": ("rovd.drivers.kvh", "KvhDriver"),
+    "ln200": ("rovd.drivers.ln200", "Ln200Driver"),
 }
 """Sensor name → (module, driver class)."""
 

@@ -35,7 +35,7 @@ class KvhDriver(SerialSensorDriver):
 
     Options: ``sentences`` (accepted NMEA heading sentence types, default ``("HDT", "HDM")``),
     ``attitude`` (accept ``%`` frames, default True), ``max_turn_rate`` [rad/s] of the
-    :class:`~drivers.framing.RateGate` on the heading (None: off; refusals counted
+    :class:`~rovd.drivers.framing.RateGate` on the heading (None: off; refusals counted
     ``rate``); it guards the checksum-less ``%`` frames (a checksummed heading seeds it).
     """
 

@@ -6,7 +6,7 @@ letters; a write is prefixed in the same line by ``EW``: ``*0100EW*0100UN=2``. A
 ``*SSDD<payload>`` (host first): ``*0001`` followed by a number (``*00011013.2505``) or a parameter
 (``*0001UN=2``). ``P4`` streams pressure continuously; any command stops it. There is no
 checksum: the driver checks the pattern, both addresses, the range and the rate of change
-(:class:`~drivers.framing.RateGate`: a line cut short and terminated still parses, as a
+(:class:`~rovd.drivers.framing.RateGate`: a line cut short and terminated still parses, as a
 wild value) instead.
 
 Start-up (``SerialSensorDriver.run``): the unit may already be streaming (``P4`` or a power-up
@@ -61,7 +61,7 @@ class ParoDriver(SerialSensorDriver):
     ``water_density`` [kg/m³], ``gravity`` [m/s²], ``atmosphere_pa`` [Pa], ``depth_range_m``
     (min, max) [m], ``integration`` (PR value written at start-up, None = leave as is),
     ``reply_timeout_s`` [s] for start-up replies, ``max_depth_rate_m_s`` [m/s] for the
-    :class:`~drivers.framing.RateGate` (None: off; refusals counted ``rate``; the first depth
+    :class:`~rovd.drivers.framing.RateGate` (None: off; refusals counted ``rate``; the first depth
     is released together with the second that agrees with it).
     """
 

@@ -3,7 +3,7 @@
 Subclasses implement only the byte-level protocol (``_decode``) and, where the device needs it,
 a start-up exchange (``startup``). Everything else lives here once: the monotonic time stamps, the
 health counters, the non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8).
-The byte-level framing helpers the protocols share are in :mod:`drivers.framing`.
+The byte-level framing helpers the protocols share are in :mod:`rovd.drivers.framing`.
 
 A driver reports ages and counts (``health``); it never decides whether its sensor is usable:
 that is the daemon's one freshness rule (``rovd/estimation/freshness.py``).

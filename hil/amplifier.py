@@ -1,7 +1,7 @@
-"""Emulated CiA 402 current-mode amplifiers for the bench (the far end of drivers.can.cia402).
+"""Emulated CiA 402 current-mode amplifiers for the bench (the far end of rovd.drivers.can.cia402).
 
 Each amplifier is a canopen ``LocalNode`` on its own view of the bus, with the object
-dictionary of :func:`drivers.can.cia402_od.build_od`. canopen gives the SDO server and the NMT
+dictionary of :func:`rovd.drivers.can.cia402_od.build_od`. canopen gives the SDO server and the NMT
 state; this module adds what ``LocalNode`` lacks (HARDWARE_PROTOCOLS.md §5.1):
 
 - the CiA 402 state machine driven by the controlword (RPDO1 or SDO writes of 0x6040); quick
@@ -34,9 +34,8 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 
 import canopen
-
-from drivers.can import cia402_od as od
-from drivers.can.bus import make_bus
+from rovd.drivers.can import cia402_od as od
+from rovd.drivers.can.bus import make_bus
 
 _OE = "OPERATION ENABLED"
 _SW = {
@@ -126,7 +125,7 @@ class AmplifierEmulator:
 
     ``nodes``: node ids; ``rated_current`` [A]: per node (mapping) or one value for all (the
     drive's 0x6075); ``interface``/``channel``: the bus (python-can names, as in
-    :func:`drivers.can.bus.make_bus`); ``tick`` [s]: the emulator thread's period (heartbeat,
+    :func:`rovd.drivers.can.bus.make_bus`); ``tick`` [s]: the emulator thread's period (heartbeat,
     TPDO and timeout resolution); ``clock``: monotonic clock [s].
     """
 

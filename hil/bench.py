@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rovd.allocation import Allocator
-from rovd.clock import TimerfdClock
 from rovd.config import RovdConfig
+from rovd.control.allocation import Allocator
+from rovd.runtime.clock import TimerfdClock
 
 from .amplifier import AmplifierEmulator
 from .config import HilConfig

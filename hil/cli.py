@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         args.overlay_out.parent.mkdir(parents=True, exist_ok=True)
     if args.sched_fifo is not None:
         from rovd.config import RealtimeConfig
-        from rovd.realtime import apply_realtime
+        from rovd.runtime.realtime import apply_realtime
 
         for k, v in apply_realtime(RealtimeConfig(sched_fifo_priority=args.sched_fifo)).items():
             print(f"rov-hil: realtime {k}: {v}", file=sys.stderr)

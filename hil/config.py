@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 from pydantic import Field, ValidationError
 
 from rovd.config import ConfigError, DofModel, DofName, read_toml
-from rovd.config._base import Finite, NonNegative, Positive, StrictModel, validation_problems
+from rovd.config.base import Finite, NonNegative, Positive, StrictModel, validation_problems
 
 
 class PlantConfig(StrictModel):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from rovd import DOFS
-from rovd.controllers import LAW_NAMES, Law
+from rovd.control.controllers import LAW_NAMES, Law
 
 from . import netns
 from .experiment import Trial, run_trial
@@ -26,7 +26,7 @@ UNITS = {"x1": "m", "x2": "m", "x3": "m", "x4": "rad"}
 
 
 def plots(out: Path, results: list[dict]) -> None:
-    from rovd import plots as rp
+    from rovd.analysis import plots as rp
 
     names = [r["controller"] for r in results]
     for r in results:
@@ -70,7 +70,7 @@ def _can_interface(hil_config: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hil.demo", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m rovd.hil.demo", description=__doc__.splitlines()[0])
     p.add_argument(
         "--controllers", default="PD,NL", help=f"comma list of {', '.join(LAW_NAMES)} or all"
     )
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"demo: {e}", file=sys.stderr)
         return 2
     code = netns.reexec_inside(
-        "hil.demo", sys.argv[1:] if argv is None else argv, _can_interface(args.hil_config)
+        "rovd.hil.demo", sys.argv[1:] if argv is None else argv, _can_interface(args.hil_config)
     )
     if code is not None:
         return code

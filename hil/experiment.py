@@ -1,6 +1,6 @@
 """Bench experiments: ``rov-hil run`` and ``rovd run`` as two processes, then the norms.
 
-Inside a private network namespace (``hil.netns``) the bench and the daemon talk CAN over
+Inside a private network namespace (``rovd.hil.netns``) the bench and the daemon talk CAN over
 ``udp_multicast`` on loopback and sensor bytes over pseudo-terminals. One *trial* is one
 controller law on the selected DOFs: the DOFs in ``traj`` follow their Table VI sinusoid, the
 others hold station, all enabled together (bumpless) once the sensors are fresh.
@@ -105,7 +105,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     hil_cmd = [
         PY,
         "-m",
-        "hil.cli",
+        "rovd.hil.cli",
         "run",
         "--config",
         trial.hil_config,
@@ -183,10 +183,10 @@ def _can_interface(hil_config: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hil.experiment --controller NL --traj x1 --duration 30 --out DIR``."""
+    """``python -m rovd.hil.experiment --controller NL --traj x1 --duration 30 --out DIR``."""
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m hil.experiment")
+    p = argparse.ArgumentParser(prog="python -m rovd.hil.experiment")
     p.add_argument("--controller", default="NL")
     p.add_argument("--traj", default="x1")
     p.add_argument("--duration", type=float, default=30.0)
@@ -195,7 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fault", action="append", default=[])
     args = p.parse_args(argv)
     code = netns.reexec_inside(
-        "hil.experiment", sys.argv[1:] if argv is None else argv, _can_interface(args.hil_config)
+        "rovd.hil.experiment",
+        sys.argv[1:] if argv is None else argv,
+        _can_interface(args.hil_config),
     )
     if code is not None:
         return code

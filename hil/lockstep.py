@@ -18,10 +18,10 @@ import time
 import numpy as np
 
 from rovd import DOFS
-from rovd.clock import LockstepClock
 from rovd.config import RovdConfig, deep_merge, load_config
-from rovd.daemon import Daemon
-from rovd.estimation.frames import wrap_angle
+from rovd.frames import wrap_angle
+from rovd.runtime.clock import LockstepClock
+from rovd.runtime.daemon import Daemon
 
 from .config import HilConfig, load_hil_config
 from .plant import ThrustLag, plant_from_config
@@ -98,7 +98,9 @@ def norms(rec: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hil.lockstep", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m rovd.hil.lockstep", description=__doc__.splitlines()[0]
+    )
     p.add_argument("--config", default="config/hil.toml")
     p.add_argument("--controller", default="NL")
     p.add_argument("--traj", default="x1", help="DOFs on their sinusoid; the others hold")

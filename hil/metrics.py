@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rovd import DOFS
-from rovd.estimation.frames import body_to_world_rates, wrap_angle
+from rovd.frames import body_to_world_rates, wrap_angle
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

@@ -1,7 +1,7 @@
 """The bench's vehicle: x, y, z, yaw with eq. (3) per DOF in the body frame and world kinematics.
 
 State: world position ``eta = [x, y, z, psi]`` [m, m, m, rad] (z depth, positive down) and body
-velocity ``nu = [u, v, w, r]``. Dynamics per DOF (paper eq. 5, the same ``rovd.model`` the
+velocity ``nu = [u, v, w, r]``. Dynamics per DOF (paper eq. 5, the same ``rovd.control.model`` the
 controllers use, with the bench's own parameters), kinematics ``dx/dt = u cos psi - v sin psi``,
 ``dy/dt = u sin psi + v cos psi``, ``dz/dt = w``, ``dpsi/dt = r`` (Table I: positions world,
 velocities body). Integrated with RK4, the force held over each step.
@@ -16,8 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from rovd import DOFS
 from rovd.config import RovdConfig
-from rovd.estimation.frames import body_to_world_rates
-from rovd.model import PlantParams, acceleration
+from rovd.control.model import PlantParams, acceleration
+from rovd.frames import body_to_world_rates
 
 from .config import HilConfig
 

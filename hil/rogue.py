@@ -4,11 +4,11 @@ CAN has no sender address: any node may send on any identifier. These are the at
 accidents: a second daemon, a misconfigured tool) the daemon must survive, each a function that
 takes a python-can bus, and a command line for the fault campaign::
 
-    python -m hil.rogue --interface udp_multicast --channel 239.74.163.2 flood --duration 5
-    python -m hil.rogue ... status --node 3 --statusword 0x27 --current 400
-    python -m hil.rogue ... heartbeat --node 127          # a second master heartbeat
-    python -m hil.rogue ... nmt stop --node 3             # or reset, reset-comm, start, preop
-    python -m hil.rogue ... master --duration 5           # a whole second master
+    python -m rovd.hil.rogue --interface udp_multicast --channel 239.74.163.2 flood --duration 5
+    python -m rovd.hil.rogue ... status --node 3 --statusword 0x27 --current 400
+    python -m rovd.hil.rogue ... heartbeat --node 127          # a second master heartbeat
+    python -m rovd.hil.rogue ... nmt stop --node 3             # or reset, reset-comm, start, preop
+    python -m rovd.hil.rogue ... master --duration 5           # a whole second master
 
 Kinds: ``status`` spoofed status PDOs (TPDO1) of an amplifier; ``heartbeat`` spoofed heartbeats
 of an amplifier or of the master id (0x77F); ``nmt`` one NMT command; ``flood`` RPDO1 to every
@@ -26,9 +26,8 @@ import time
 from collections.abc import Iterable
 
 import can
-
-from drivers.can import cia402_od as od
-from drivers.can.bus import INTERFACES, make_bus
+from rovd.drivers.can import cia402_od as od
+from rovd.drivers.can.bus import INTERFACES, make_bus
 
 NMT_KINDS = {
     "start": od.NMT_START,
@@ -157,7 +156,7 @@ def second_master(
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m hil.rogue", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m rovd.hil.rogue", description=__doc__.split("\n")[0])
     p.add_argument("--interface", choices=INTERFACES, default="udp_multicast")
     p.add_argument("--channel", default="239.74.163.2")
     p.add_argument("--duration", type=float, default=2.0, help="[s]")
@@ -179,12 +178,15 @@ def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     nodes = [int(n) for n in a.nodes.split(",")]
     if a.kind == "nmt" and a.nmt_command is None:
-        print("python -m hil.rogue: nmt needs a command: " + ", ".join(NMT_KINDS), file=sys.stderr)
+        print(
+            "python -m rovd.hil.rogue: nmt needs a command: " + ", ".join(NMT_KINDS),
+            file=sys.stderr,
+        )
         return 2
     try:
         bus = make_bus(a.interface, a.channel)
     except (RuntimeError, OSError, can.CanError) as e:
-        print(f"python -m hil.rogue: {e}", file=sys.stderr)
+        print(f"python -m rovd.hil.rogue: {e}", file=sys.stderr)
         return 1
     kw = {"duration": a.duration}
     if a.period is not None:

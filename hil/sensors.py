@@ -20,8 +20,7 @@ import tty
 from dataclasses import dataclass
 
 import numpy as np
-
-from drivers import kvh, ln200, paro, sharps
+from rovd.drivers import kvh, ln200, paro, sharps
 
 from .config import Fault, HilConfig
 

@@ -1,4 +1,4 @@
-"""Emulated VESC motor controllers for the bench (the far end of drivers.can.vesc).
+"""Emulated VESC motor controllers for the bench (the far end of rovd.drivers.can.vesc).
 
 Each controller takes SET_CURRENT (1) as its applied current, zeroes it after its own command
 timeout (``APPCONF_TIMEOUT_MSEC``, 1 s by default; shorter here by choice) and broadcasts STATUS
@@ -12,9 +12,8 @@ import time
 from collections.abc import Callable, Iterable
 
 import can
-
-from drivers.can.bus import make_bus
-from drivers.can.vesc import CMD_SET_CURRENT, CMD_STATUS, vesc_id
+from rovd.drivers.can.bus import make_bus
+from rovd.drivers.can.vesc import CMD_SET_CURRENT, CMD_STATUS, vesc_id
 
 
 class VescEmulator:

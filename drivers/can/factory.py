@@ -9,9 +9,9 @@ from typing import Any
 from .base import BackendParams, ThrusterBackend
 
 BACKENDS: dict[str, tuple[str, str]] = {
-    "cia402": ("drivers.can.cia402", "Cia402Backend"),
-    "loopback": ("drivers.can.loopback", "LoopbackBackend"),
-    "vesc": ("drivers.can.vesc", "VescBackend"),
+    "cia402": ("rovd.drivers.can.cia402", "Cia402Backend"),
+    "loopback": ("rovd.drivers.can.loopback", "LoopbackBackend"),
+    "vesc": ("rovd.drivers.can.vesc", "VescBackend"),
 }
 """Backend name → (module, class); each class takes ``(units, bus, **kwargs)``."""
 

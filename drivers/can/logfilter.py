@@ -62,7 +62,7 @@ class RateLimit(logging.Filter):
 _installed: RateLimit | None = None
 
 
-def install(prefixes: tuple[str, ...] = ("canopen", "drivers.can")) -> RateLimit:
+def install(prefixes: tuple[str, ...] = ("canopen", "rovd.drivers.can")) -> RateLimit:
     """Put one shared :class:`RateLimit` on every existing logger under ``prefixes`` (filters on
     a logger do not apply to its children's records, so each one gets it). Idempotent."""
     global _installed

@@ -1,6 +1,7 @@
-"""The bench of the fault campaign: ``hil.bench.Bench`` plus faults injected while it runs.
+"""The bench of the fault campaign: ``rovd.hil.bench.Bench`` plus faults injected while it runs.
 
-``python -m hil.faults.benchproc --control SOCK --links DIR ...`` runs the ordinary bench (plant,
+``python -m rovd.hil.faults.benchproc --control SOCK --links DIR ...`` runs the ordinary bench
+(plant,
 sensor emulators on ptys, amplifier emulators on CAN, truth log) and serves one JSON request per
 line on the unix socket ``SOCK``:
 
@@ -33,8 +34,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from drivers import sharps
-from drivers.can import cia402_od as od
+from rovd.drivers import sharps
+from rovd.drivers.can import cia402_od as od
+
 from rovd.config import load_config
 
 from ..bench import Bench
@@ -49,7 +51,7 @@ _MANGLE = ("badsum", "truncate", "range", "nan", "endless", "hold", "unplug")
 class SwitchPort:
     """A sensor line the campaign can mangle, hold back or unplug; the bench writes through it.
 
-    Looks like :class:`hil.sensors.PtyPort` to the bench (``write``, ``read``, ``master``,
+    Looks like :class:`rovd.hil.sensors.PtyPort` to the bench (``write``, ``read``, ``master``,
     ``name``, ``close``); ``name`` is the symlink the daemon opens.
     """
 
@@ -258,7 +260,7 @@ class FaultBench(Bench):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hil.faults.benchproc")
+    p = argparse.ArgumentParser(prog="python -m rovd.hil.faults.benchproc")
     p.add_argument("--config", default="config/hil.toml")
     p.add_argument("--control", type=Path, required=True)
     p.add_argument("--links", type=Path, required=True)
@@ -270,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     bench = FaultBench(cfg, load_config(vehicle_path), args.links, args.control)
     if args.sched_fifo is not None:
         from rovd.config import RealtimeConfig
-        from rovd.realtime import apply_realtime
+        from rovd.runtime.realtime import apply_realtime
 
         apply_realtime(RealtimeConfig(sched_fifo_priority=args.sched_fifo))
     from ..bench import run_bench

@@ -59,7 +59,7 @@ def reexec_inside(argv: list[str]) -> int | None:
         print(f"rov-hil faults: {why}", file=sys.stderr)
         return 2
     env = {**os.environ, _INSIDE: "1"}
-    cmd = namespace_wrap([PY, "-m", "hil.faults.campaign", *argv])
+    cmd = namespace_wrap([PY, "-m", "rovd.hil.faults.campaign", *argv])
     return subprocess.call(cmd, cwd=ROOT, env=env)
 
 

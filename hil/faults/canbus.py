@@ -12,9 +12,8 @@ import threading
 import time
 
 import can
-
-from drivers.can import cia402_od as od
-from drivers.can.bus import make_bus
+from rovd.drivers.can import cia402_od as od
+from rovd.drivers.can.bus import make_bus
 
 NMT_START, NMT_STOP, NMT_PREOP, NMT_RESET, NMT_RESET_COMM = 0x01, 0x02, 0x80, 0x81, 0x82
 

@@ -27,7 +27,7 @@ import zmq
 import zmq.auth
 
 from rovd import DOFS
-from rovd.runlog import part_path
+from rovd.runtime.runlog import part_path
 
 PY = sys.executable
 ROOT = Path(__file__).resolve().parents[2]
@@ -319,7 +319,7 @@ class Session:
         cmd = [
             PY,
             "-m",
-            "hil.faults.benchproc",
+            "rovd.hil.faults.benchproc",
             "--config",
             self.hil_config,
             "--control",
@@ -503,7 +503,7 @@ class Session:
         cmd = [
             PY,
             "-m",
-            "rovd.rovctl",
+            "rovd.cli.rovctl",
             "--endpoint",
             self.endpoint,
             "--timeout",

@@ -3,11 +3,16 @@
 Every field says its unit; every bad value is refused with the file and the field path.
 """
 
-from ._base import ConfigError, deep_merge, read_toml
-from .control import CONTROLLERS, ControlConfig, DofControl
-from .daemon import DaemonConfig, RealtimeConfig, RunLogConfig
-from .estimation import DepthFilterConfig, EstimationConfig, GyroResetConfig, KalmanDofConfig
-from .ops import (
+from rovd.config.base import ConfigError, deep_merge, read_toml
+from rovd.config.control import CONTROLLERS, ControlConfig, DofControl
+from rovd.config.daemon import DaemonConfig, RealtimeConfig, RunLogConfig
+from rovd.config.estimation import (
+    DepthFilterConfig,
+    EstimationConfig,
+    GyroResetConfig,
+    KalmanDofConfig,
+)
+from rovd.config.ops import (
     CurveConfig,
     HeartbeatConfig,
     OpsConfig,
@@ -15,8 +20,8 @@ from .ops import (
     resolve_endpoint,
     runtime_dir,
 )
-from .root import RovdConfig, load_config
-from .sensors import (
+from rovd.config.root import RovdConfig, load_config
+from rovd.config.sensors import (
     KvhSensor,
     Ln200Sensor,
     ParoSensor,
@@ -24,10 +29,15 @@ from .sensors import (
     SensorsConfig,
     SharpsSensor,
 )
-from .sim import InitialState, SimConfig
-from .thrusters import CanBusConfig, ThrusterConfig, ThrustersConfig, configuration_column
-from .trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
-from .vehicle import DofModel, DofName, VehicleConfig
+from rovd.config.sim import InitialState, SimConfig
+from rovd.config.thrusters import (
+    CanBusConfig,
+    ThrusterConfig,
+    ThrustersConfig,
+    configuration_column,
+)
+from rovd.config.trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
+from rovd.config.vehicle import DofModel, DofName, VehicleConfig
 
 __all__ = [
     "CONTROLLERS",

@@ -6,8 +6,8 @@ from typing import Annotated, Literal
 
 from pydantic import BeforeValidator, Field
 
-from ._base import Finite, NonNegative, Positive, StrictModel
-from .vehicle import DofName
+from rovd.config.base import Finite, NonNegative, Positive, StrictModel
+from rovd.config.vehicle import DofName
 
 CONTROLLERS: tuple[str, ...] = ("PD", "EL", "NL", "AEL", "ANL", "EANL")
 

@@ -6,8 +6,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from ._base import Finite, Positive, StrictModel
-from .vehicle import DofName
+from rovd.config.base import Finite, Positive, StrictModel
+from rovd.config.vehicle import DofName
 
 
 class RealtimeConfig(StrictModel):

@@ -10,7 +10,7 @@ from urllib.parse import urlsplit
 
 from pydantic import Field, field_validator, model_validator
 
-from ._base import Positive, StrictModel
+from rovd.config.base import Positive, StrictModel
 
 _Z85 = r"^[0-9A-Za-z.\-:+=^!/*?&<>()\[\]{}@%$#]{40}$"  # ZeroMQ's Z85 alphabet (RFC 32)
 Z85Key = Annotated[str, Field(pattern=_Z85)]

@@ -9,16 +9,16 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError, model_validator
 
-from ._base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
-from .control import ControlConfig, DofControl
-from .daemon import DaemonConfig
-from .estimation import EstimationConfig
-from .ops import OpsConfig
-from .sensors import SensorsConfig
-from .sim import SimConfig
-from .thrusters import ThrustersConfig, configuration_column
-from .trajectory import TrajectorySpec
-from .vehicle import DofModel, DofName, VehicleConfig
+from rovd.config.base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
+from rovd.config.control import ControlConfig, DofControl
+from rovd.config.daemon import DaemonConfig
+from rovd.config.estimation import EstimationConfig
+from rovd.config.ops import OpsConfig
+from rovd.config.sensors import SensorsConfig
+from rovd.config.sim import SimConfig
+from rovd.config.thrusters import ThrustersConfig, configuration_column
+from rovd.config.trajectory import TrajectorySpec
+from rovd.config.vehicle import DofModel, DofName, VehicleConfig
 
 _ALL = ("x1", "x2", "x3", "x4")
 _PARAMS = ("m", "d_q", "d_l", "b")

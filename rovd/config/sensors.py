@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
-from ._base import Finite, Positive, StrictModel
+from rovd.config.base import Finite, Positive, StrictModel
 
 _RULE_FIELDS = ("stale_after_s", "frozen_after_s", "frozen_motion")
 

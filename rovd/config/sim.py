@@ -6,8 +6,8 @@ from typing import Annotated, Any
 
 from pydantic import Field
 
-from ._base import Finite, Positive, StrictModel
-from .vehicle import DofModel, DofName
+from rovd.config.base import Finite, Positive, StrictModel
+from rovd.config.vehicle import DofModel, DofName
 
 
 class InitialState(StrictModel):

@@ -18,8 +18,8 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ._base import Finite, Positive, StrictModel
-from .vehicle import DofName
+from rovd.config.base import Finite, Positive, StrictModel
+from rovd.config.vehicle import DofName
 
 Vector3 = tuple[Finite, Finite, Finite]
 NodeId = Annotated[int, Field(ge=1, le=127, description="CANopen node id 1..127")]

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from ._base import Finite, NonNegative, Positive, StrictModel
+from rovd.config.base import Finite, NonNegative, Positive, StrictModel
 
 
 class SinusoidSpec(StrictModel):

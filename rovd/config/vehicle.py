@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import model_validator
 
-from ._base import Finite, NonNegative, NonPositive, Positive, StrictModel
+from rovd.config.base import Finite, NonNegative, NonPositive, Positive, StrictModel
 
 DofName = Literal["x1", "x2", "x3", "x4"]
 

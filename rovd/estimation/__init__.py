@@ -7,9 +7,11 @@
 * :mod:`.estimator`: :class:`Estimator`, measurements → :class:`VehicleState`.
 """
 
-from .butterworth import Butterworth2, DepthFilter, butter2_lowpass
-from .estimator import Estimator, VehicleState
-from .frames import (
+from rovd.estimation.butterworth import Butterworth2, DepthFilter, butter2_lowpass
+from rovd.estimation.estimator import Estimator, VehicleState
+from rovd.estimation.gyro_reset import GyroDriftReset
+from rovd.estimation.velocity import KalmanVelocity
+from rovd.frames import (
     body_to_world,
     body_to_world_velocity,
     position_error_body,
@@ -17,8 +19,6 @@ from .frames import (
     world_to_body_velocity,
     wrap_angle,
 )
-from .gyro_reset import GyroDriftReset
-from .velocity import KalmanVelocity
 
 __all__ = [
     "Butterworth2",

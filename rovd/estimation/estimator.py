@@ -38,19 +38,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from drivers.measurement import Measurement
-
-from ..config.estimation import EstimationConfig
-from ..config.sensors import SensorsConfig
-from .butterworth import DepthFilter
-from .frames import world_to_body
-from .freshness import Freshness, FreshnessRule, Verdict
-from .gyro_reset import GyroDriftReset, wrap
-from .motion import DofLimits, dof_limits, tau_max_per_dof, world_accel_bounds
-from .velocity import KalmanVelocity
+from rovd.config.estimation import EstimationConfig
+from rovd.config.sensors import SensorsConfig
+from rovd.drivers.measurement import Measurement
+from rovd.estimation.butterworth import DepthFilter
+from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
+from rovd.estimation.gyro_reset import GyroDriftReset, wrap
+from rovd.estimation.motion import DofLimits, dof_limits, tau_max_per_dof, world_accel_bounds
+from rovd.estimation.velocity import KalmanVelocity
+from rovd.frames import world_to_body
 
 if TYPE_CHECKING:
-    from ..config import RovdConfig
+    from rovd.config import RovdConfig
 
 _DOFS = ("x1", "x2", "x3", "x4")
 
@@ -280,7 +279,7 @@ class Estimator:
 def accel_bounds(cfg: RovdConfig) -> dict[str, float]:
     """Coordinate x1..x4 → largest acceleration [m/s² | rad/s²] the vehicle of ``cfg`` can have,
     from its model (Table III) and its thrusters' limits (:mod:`.motion`)."""
-    from ..allocation import configuration_matrix  # the thruster geometry's one owner
+    from rovd.control.allocation import configuration_matrix  # the thruster geometry's one owner
 
     units = cfg.thrusters.unit
     taus = tau_max_per_dof(

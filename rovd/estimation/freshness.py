@@ -1,7 +1,7 @@
 """The one freshness rule: whether a sensor's latest output may be used for control.
 
-Drivers report ages and counts only (``drivers.measurement``); this module alone turns them into
-"stale" or "fresh", and the estimator's ``valid`` flags, the daemon's stale list and its status
+Drivers report ages and counts only (``rovd.drivers.measurement``); this module alone turns them
+into "stale" or "fresh", and the estimator's ``valid`` flags, the daemon's stale list and its status
 all read the verdict from here. The Kalman gate plays no part: a live sensor whose fixes the gate
 refuses is not stale (the gate only decides whether a fix enters the filter).
 
@@ -37,7 +37,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from drivers.measurement import Measurement
+from rovd.drivers.measurement import Measurement
 
 WATCHED: dict[str, tuple[str, ...]] = {
     "sharps": ("x", "y", "z"),

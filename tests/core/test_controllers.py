@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rovd.controllers import Law, TrackingController
+from rovd.control.controllers import Law, TrackingController
 
 PSI = np.array([266.3, 1173.4, 2.0, -1.96])
 GAMMA = np.array([5000.0, 1e5, 10.0, 0.1])

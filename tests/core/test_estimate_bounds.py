@@ -7,11 +7,11 @@ import logging
 import numpy as np
 import pytest
 
-from rovd.allocation import Allocator
-from rovd.command_handler import CommandHandler
 from rovd.config import ConfigError, RovdConfig, deep_merge, load_config
-from rovd.controllers import Law, TrackingController
-from rovd.loop import ControlCore
+from rovd.control.allocation import Allocator
+from rovd.control.controllers import Law, TrackingController
+from rovd.control.core import ControlCore
+from rovd.ops.handler import CommandHandler
 
 
 class Target:
@@ -115,7 +115,7 @@ def test_saved_estimates_out_of_range_or_of_another_vehicle_are_refused(
     h, target, path = _handler(jhurov_path, tmp_path, doc)
     before = target.core.controller.psi.copy()
     with (
-        caplog.at_level(logging.WARNING, logger="rovd.command"),
+        caplog.at_level(logging.WARNING, logger="rovd.ops.messages"),
         pytest.raises(Exception, match="configured initial estimates") as e,
     ):
         h.load_params(path)
@@ -136,7 +136,7 @@ def test_params_set_out_of_range_is_refused_and_changes_nothing(jhurov_path, tmp
     h, target, _ = _handler(jhurov_path, tmp_path, {"vehicle": "JHUROV", "psi": {}})
     before = target.core.controller.psi.copy()
     raw = {"cmd": "params", "action": "set", "dof": "x3", "psi": [1600.0, -1.0, 0.0, 0.0]}
-    with caplog.at_level(logging.WARNING, logger="rovd.command"):
+    with caplog.at_level(logging.WARNING, logger="rovd.ops.messages"):
         r = h.handle(json.dumps(raw), None, 0.0)
     assert r["error"]["code"] == "refused" and "d_q = -1 outside" in r["error"]["message"]
     np.testing.assert_array_equal(target.core.controller.psi, before)

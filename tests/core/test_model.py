@@ -5,7 +5,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rovd.model import PlantParams, acceleration, force, lumped_to_physical, physical_to_lumped
+from rovd.control.model import (
+    PlantParams,
+    acceleration,
+    force,
+    lumped_to_physical,
+    physical_to_lumped,
+)
 
 pos = st.floats(1e-3, 1e4, allow_nan=False)
 nonneg = st.floats(0.0, 1e4, allow_nan=False)

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from rovd.analysis.sim import simulate
 from rovd.cli import main
-from rovd.controllers import Law, TrackingController
-from rovd.model import PlantParams
-from rovd.sim import simulate
-from rovd.trajectory import Sinusoid
+from rovd.control.controllers import Law, TrackingController
+from rovd.control.model import PlantParams
+from rovd.control.trajectory import Sinusoid
 
 PSI = np.array([266.3, 1173.4, 0.0, -1.96])
 PLANT = PlantParams.from_psi(PSI)

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rovd.trajectory import Hold, Move, PerDof, Sinusoid
+from rovd.control.trajectory import Hold, Move, PerDof, Sinusoid
 
 
 def numeric_derivative(f, t, h=1e-5):

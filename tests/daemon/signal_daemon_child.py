@@ -16,11 +16,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from hil.amplifier import AmplifierEmulator
+from rovd.hil.amplifier import AmplifierEmulator
+
 from rovd.config import load_config
-from rovd.config._base import deep_merge
-from rovd.daemon import Daemon
-from rovd.logfmt import configure_logging
+from rovd.config.base import deep_merge
+from rovd.runtime.daemon import Daemon
+from rovd.runtime.logfmt import configure_logging
 from tests.thrusters.harness import Recorder, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from rovd.clock import LockstepClock, SleepClock, TimerfdClock
+from rovd.runtime.clock import LockstepClock, SleepClock, TimerfdClock
 
 
 def test_timerfd_ticks_lie_on_the_absolute_grid_and_never_early():

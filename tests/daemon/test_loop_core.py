@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from rovd.allocation import Allocator
 from rovd.config import HoldSpec, load_config
-from rovd.loop import ControlCore, Mode
+from rovd.control.allocation import Allocator
+from rovd.control.core import ControlCore, Mode
 
 
 @dataclass

@@ -7,8 +7,8 @@ import os
 import threading
 import time
 
-import rovd.runlog as runlog_mod
-from rovd.runlog import RunLog, columns, part_path
+import rovd.runtime.runlog as runlog_mod
+from rovd.runtime.runlog import RunLog, columns, part_path
 
 N_COLS = len(columns(5))
 
@@ -90,7 +90,7 @@ def test_writing_resumes_when_space_returns_and_the_file_stays_valid(tmp_path, m
     monkeypatch.setattr(runlog_mod.os, "write", disk)
     path = tmp_path / "run.csv"
     log = RunLog(path, 5, flush_interval_s=0.0, report_interval_s=3600.0)
-    caplog.set_level("WARNING", logger="rovd.runlog")
+    caplog.set_level("WARNING", logger="rovd.runtime.runlog")
     for k in range(10):
         log.write(float(k), [k] * N_COLS)
     assert wait_for(lambda: log.stats()["written"] == 10)
@@ -178,10 +178,11 @@ def test_the_daemon_runs_on_through_a_full_log_disk(jhurov_path, tmp_path):
     # /dev/full: it runs to its run_for_s, exits 0, and status counts the rows lost.
     import asyncio
 
-    from hil.amplifier import AmplifierEmulator
+    from rovd.hil.amplifier import AmplifierEmulator
+
     from rovd.config import load_config
-    from rovd.config._base import deep_merge
-    from rovd.daemon import Daemon
+    from rovd.config.base import deep_merge
+    from rovd.runtime.daemon import Daemon
 
     channel = f"rovd-runlog-{tmp_path.name}"
     base = load_config(jhurov_path)

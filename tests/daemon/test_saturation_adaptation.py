@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from rovd import DOFS
-from rovd.allocation import Allocator
 from rovd.config import DaemonConfig, RovdConfig, deep_merge, load_config
-from rovd.loop import ControlCore
-from rovd.model import PlantParams, rk4_step
+from rovd.control.allocation import Allocator
+from rovd.control.core import ControlCore
+from rovd.control.model import PlantParams, rk4_step
 
 
 @dataclass

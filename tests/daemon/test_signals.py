@@ -1,6 +1,6 @@
-"""Signals: every signal whose default would end or stop the daemon is handled (rovd.signals);
-the stopping ones end in zero current and a logged reason, SIGHUP and the ignored ones leave
-control running. The daemon runs in a child process (signal_daemon_child.py)."""
+"""Signals: every signal whose default would end or stop the daemon is handled
+(rovd.runtime.signals); the stopping ones end in zero current and a logged reason, SIGHUP and
+the ignored ones leave control running. The daemon runs in a child (signal_daemon_child.py)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from rovd import signals as sigtable
+from rovd.runtime import signals as sigtable
 
 CHILD = Path(__file__).with_name("signal_daemon_child.py")
 S = signal.Signals

@@ -9,8 +9,8 @@ import sys
 import cantools
 from hypothesis import given
 from hypothesis import strategies as st
+from rovd.drivers.can import cia402_od as od
 
-from drivers.can import cia402_od as od
 from rovd.config import load_config
 
 

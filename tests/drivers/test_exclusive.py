@@ -9,9 +9,9 @@ import logging
 
 import pytest
 from pty_helpers import Pty, wait_for
+from rovd.drivers.kvh import KvhDriver
+from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
-from drivers.kvh import KvhDriver
-from drivers.sharps import SharpsDriver, encode_psimssb
 from rovd.config import RovdConfig, deep_merge, load_config
 
 
@@ -58,7 +58,7 @@ def test_free_absent_and_url_ports_are_not_held(tmp_path) -> None:
 
 
 def test_daemon_refuses_to_start_when_a_port_is_held(caplog: pytest.LogCaptureFixture) -> None:
-    from rovd.daemon import Daemon
+    from rovd.runtime.daemon import Daemon
 
     pty = Pty()
     holder = SharpsDriver(pty.path)

@@ -15,9 +15,8 @@ from dataclasses import dataclass
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from drivers import kvh, ln200, paro, sharps
-from drivers.serial_base import SerialSensorDriver
+from rovd.drivers import kvh, ln200, paro, sharps
+from rovd.drivers.serial_base import SerialSensorDriver
 
 Frame = tuple[bytes, dict[str, float]]
 

@@ -10,11 +10,10 @@ from __future__ import annotations
 import math
 
 import pytest
-
-from drivers.kvh import KvhDriver
-from drivers.ln200 import Ln200Driver
-from drivers.paro import ParoDriver
-from drivers.sharps import SharpsDriver
+from rovd.drivers.kvh import KvhDriver
+from rovd.drivers.ln200 import Ln200Driver
+from rovd.drivers.paro import ParoDriver
+from rovd.drivers.sharps import SharpsDriver
 
 
 def _crc16_ccitt_bitwise(data: bytes) -> int:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from drivers.paro import ParoDriver, ParoEmulator
+from rovd.drivers.paro import ParoDriver, ParoEmulator
 
 
 def test_emulator_commands() -> None:

@@ -14,12 +14,11 @@ import random
 
 import pytest
 from pty_helpers import Pty, wait_for
-
-from drivers.kvh import KvhDriver, encode_attitude, encode_hdt
-from drivers.ln200 import GYRO_SCALE, Ln200Driver, encode_frame
-from drivers.measurement import Measurement
-from drivers.paro import ParoDriver, encode_reply
-from drivers.sharps import SharpsDriver, encode_psimssb
+from rovd.drivers.kvh import KvhDriver, encode_attitude, encode_hdt
+from rovd.drivers.ln200 import GYRO_SCALE, Ln200Driver, encode_frame
+from rovd.drivers.measurement import Measurement
+from rovd.drivers.paro import ParoDriver, encode_reply
+from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
 N = 150
 

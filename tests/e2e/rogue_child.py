@@ -1,6 +1,6 @@
 """Inside a private network namespace: bench + rovd, e-stop, then a rogue RPDO flood.
 
-Run by ``test_rogue_e2e.py`` as ``python tests/e2e/rogue_child.py OUT`` under ``hil.netns``;
+Run by ``test_rogue_e2e.py`` as ``python tests/e2e/rogue_child.py OUT`` under ``rovd.hil.netns``;
 writes ``OUT/result.json``: the largest current the emulated amplifiers applied during each
 flood, the daemon's status after it, exit codes.
 """
@@ -14,8 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-from hil.experiment import Trial, _hold_overlay
-from hil.metrics import read_csv
+from rovd.hil.experiment import Trial, _hold_overlay
+from rovd.hil.metrics import read_csv
 
 PY = sys.executable
 CHANNEL = "239.74.163.2"  # config/hil.toml
@@ -23,7 +23,7 @@ CHANNEL = "239.74.163.2"  # config/hil.toml
 
 def rovctl(out: Path, *args: str) -> dict:
     p = subprocess.run(
-        [PY, "-m", "rovd.rovctl", "--endpoint", f"ipc://{out}/command.sock", "--json", *args],
+        [PY, "-m", "rovd.cli.rovctl", "--endpoint", f"ipc://{out}/command.sock", "--json", *args],
         capture_output=True,
         text=True,
         timeout=10,
@@ -40,7 +40,7 @@ def flood(*extra: str, duration: float = 2.0) -> tuple[float, float]:
         [
             PY,
             "-m",
-            "hil.rogue",
+            "rovd.hil.rogue",
             "--interface",
             "udp_multicast",
             "--channel",
@@ -67,7 +67,7 @@ def main(out: Path) -> int:
             [
                 PY,
                 "-m",
-                "hil.cli",
+                "rovd.hil.cli",
                 "run",
                 "--overlay-out",
                 str(overlay),

@@ -1,6 +1,6 @@
 """End to end: ``rov-hil`` and ``rovd`` as two processes over ptys and CAN frames.
 
-Both run inside a private network namespace (``hil.netns``: ``unshare -n`` as root) where CAN
+Both run inside a private network namespace (``rovd.hil.netns``: ``unshare -n`` as root) where CAN
 travels as python-can ``udp_multicast`` on loopback only. CI runs as root on a kernel without
 SocketCAN, which is exactly the case this harness exists for.
 """
@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from hil.metrics import read_csv
+from rovd.hil.metrics import read_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,7 +25,7 @@ def experiment(out: Path, controller: str, traj: str, duration: float, faults=()
     cmd = [
         sys.executable,
         "-m",
-        "hil.experiment",
+        "rovd.hil.experiment",
         "--controller",
         controller,
         "--traj",

@@ -13,8 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from hil.faults.cases import all_cases
+from rovd.hil.faults.cases import all_cases
 
 ROOT = Path(__file__).resolve().parents[2]
 QUICK = [c.name for c in all_cases() if c.quick]
@@ -25,7 +24,7 @@ def campaign(tmp_path_factory) -> dict[str, dict]:
     if os.geteuid() != 0:
         pytest.fail("the fault campaign needs root for a private network namespace (unshare)")
     out = tmp_path_factory.mktemp("faults")
-    cmd = [sys.executable, "-m", "hil.cli", "faults", "--quick", "--json", "--out", str(out)]
+    cmd = [sys.executable, "-m", "rovd.hil.cli", "faults", "--quick", "--json", "--out", str(out)]
     p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
     res = json.loads((out / "faults.json").read_text())

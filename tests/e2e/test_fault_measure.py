@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from hil.faults.measure import Row, is_warning, rows_lost, verdict
-from hil.faults.session import RunRow
+from rovd.hil.faults.measure import Row, is_warning, rows_lost, verdict
+from rovd.hil.faults.session import RunRow
 
 P = 0.01
 

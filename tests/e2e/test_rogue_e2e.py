@@ -9,8 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from hil import netns
+from rovd.hil import netns
 
 ROOT = Path(__file__).resolve().parents[2]
 

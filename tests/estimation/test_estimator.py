@@ -8,11 +8,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from rovd.drivers.kvh import KvhDriver, encode_attitude, encode_hdt
+from rovd.drivers.ln200 import GYRO_SCALE, Ln200Driver, encode_frame
+from rovd.drivers.paro import ParoDriver, encode_reply
+from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
-from drivers.kvh import KvhDriver, encode_attitude, encode_hdt
-from drivers.ln200 import GYRO_SCALE, Ln200Driver, encode_frame
-from drivers.paro import ParoDriver, encode_reply
-from drivers.sharps import SharpsDriver, encode_psimssb
 from rovd.config import EstimationConfig, load_config
 from rovd.estimation import Estimator, world_to_body
 from rovd.estimation.freshness import FreshnessRule

@@ -7,14 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from rovd.drivers.kvh import KvhDriver, encode_attitude, encode_hdt
+from rovd.drivers.ln200 import Ln200Driver, encode_frame
+from rovd.drivers.measurement import Measurement
+from rovd.drivers.paro import ParoDriver, encode_reply
+from rovd.drivers.sharps import SharpsDriver, encode_psimssb
+from rovd.hil.config import HilConfig
+from rovd.hil.sensors import Truth, make_emulators
 
-from drivers.kvh import KvhDriver, encode_attitude, encode_hdt
-from drivers.ln200 import Ln200Driver, encode_frame
-from drivers.measurement import Measurement
-from drivers.paro import ParoDriver, encode_reply
-from drivers.sharps import SharpsDriver, encode_psimssb
-from hil.config import HilConfig
-from hil.sensors import Truth, make_emulators
 from rovd.config import SensorsConfig
 from rovd.estimation import Estimator
 from rovd.estimation.freshness import FreshnessRule, SensorFreshness

@@ -1,4 +1,4 @@
-"""Sensor faults through the daemon's own tick on simulated time (``hil.lockstep``): frozen
+"""Sensor faults through the daemon's own tick on simulated time (``rovd.hil.lockstep``): frozen
 sensors are flagged during the freeze, a stall's backlog is not taken as fresh, and the Kalman
 gate admits manoeuvres the vehicle can make."""
 
@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rovd.hil.config import load_hil_config
+from rovd.hil.lockstep import LockstepRun
 
-from hil.config import load_hil_config
-from hil.lockstep import LockstepRun
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
 

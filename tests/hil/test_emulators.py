@@ -4,11 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from rovd.drivers import sensor_driver_class
+from rovd.hil.cli import parse_fault
+from rovd.hil.config import HilConfig
+from rovd.hil.sensors import PtyPort, Truth, make_emulators
 
-from drivers import sensor_driver_class
-from hil.cli import parse_fault
-from hil.config import HilConfig
-from hil.sensors import PtyPort, Truth, make_emulators
 from rovd.config import load_config
 
 
@@ -141,8 +141,9 @@ def test_pty_port_carries_bytes_and_counts_overflow():
 
 @pytest.fixture
 def amps():
-    from hil import rogue
-    from hil.amplifier import AmplifierEmulator
+    from rovd.hil import rogue
+    from rovd.hil.amplifier import AmplifierEmulator
+
     from tests.thrusters.harness import Recorder, fresh_channel
 
     ch = fresh_channel()
@@ -157,7 +158,8 @@ def amps():
 
 
 def test_emulated_drive_applies_targets_only_when_operational_and_enabled(amps):
-    from hil import rogue
+    from rovd.hil import rogue
+
     from tests.thrusters.harness import wait_until
 
     emu, bus, _rec = amps
@@ -173,7 +175,8 @@ def test_emulated_drive_applies_targets_only_when_operational_and_enabled(amps):
 
 
 def test_emulated_quick_stop_ends_in_switch_on_disabled(amps):
-    from hil import rogue
+    from rovd.hil import rogue
+
     from tests.thrusters.harness import wait_until
 
     emu, bus, _rec = amps
@@ -187,7 +190,8 @@ def test_emulated_quick_stop_ends_in_switch_on_disabled(amps):
 
 
 def test_emulated_nmt_reset_reboots_with_default_configuration(amps):
-    from hil import rogue
+    from rovd.hil import rogue
+
     from tests.thrusters.harness import wait_until
 
     emu, bus, rec = amps

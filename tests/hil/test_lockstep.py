@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from rovd.hil.config import load_hil_config
+from rovd.hil.lockstep import LockstepRun, norms
 
-from hil.config import load_hil_config
-from hil.lockstep import LockstepRun, norms
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
 

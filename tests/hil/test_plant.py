@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from rovd.hil.plant import Plant, ThrustLag
 
-from hil.plant import Plant, ThrustLag
-from rovd.model import PlantParams, rk4_step
+from rovd.control.model import PlantParams, rk4_step
 
 PARAMS = PlantParams.from_rows(
     [

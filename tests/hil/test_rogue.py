@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from rovd.drivers.can import cia402_od as od
+from rovd.hil import rogue
 
-from drivers.can import cia402_od as od
-from hil import rogue
 from tests.thrusters.harness import Recorder, fresh_channel
 
 

@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from rovd.allocation import Allocator
-from rovd.command_handler import CommandHandler
 from rovd.config import load_config
-from rovd.config._base import deep_merge
-from rovd.loop import ControlCore
+from rovd.config.base import deep_merge
+from rovd.control.allocation import Allocator
+from rovd.control.core import ControlCore
+from rovd.ops.handler import CommandHandler
 
 
 @dataclass
@@ -25,7 +25,7 @@ class FakeState:
 
 
 class FakeDaemon:
-    """What the handler and Operations use of ``rovd.daemon.Daemon``."""
+    """What the handler and Operations use of ``rovd.runtime.daemon.Daemon``."""
 
     def __init__(self, cfg: Any):
         self.cfg = cfg

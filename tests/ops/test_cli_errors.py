@@ -28,7 +28,7 @@ def test_bad_option_is_one_line(jhurov_path, capsys, argv, words):
 def test_controller_alias_accepted(jhurov_path):
     import argparse
 
-    from rovd.run_cli import _cli_overrides, add_parser
+    from rovd.cli.run import _cli_overrides, add_parser
 
     p = argparse.ArgumentParser()
     add_parser(p.add_subparsers())

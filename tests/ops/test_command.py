@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from rovd.command import command_schema
-from rovd.command_handler import CommandHandler
-from rovd.loop import Mode
+from rovd.control.core import Mode
+from rovd.ops.handler import CommandHandler
+from rovd.ops.messages import command_schema
 
 from .conftest import FakeDaemon, FakeState, make_cfg
 

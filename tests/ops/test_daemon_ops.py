@@ -10,11 +10,11 @@ import socket
 
 import zmq
 import zmq.asyncio
+from rovd.hil.amplifier import AmplifierEmulator
 
-from hil.amplifier import AmplifierEmulator
-from rovd.config._base import deep_merge
-from rovd.daemon import Daemon
-from rovd.telemetry import decode
+from rovd.config.base import deep_merge
+from rovd.ops.telemetry import decode
+from rovd.runtime.daemon import Daemon
 
 from .conftest import make_cfg
 from .test_sdnotify import drain

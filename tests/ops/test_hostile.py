@@ -9,9 +9,9 @@ import json
 import numpy as np
 import pytest
 
-from rovd.command import MAX_REQUEST_BYTES, parse_request
-from rovd.command_handler import CommandHandler
-from rovd.loop import Mode
+from rovd.control.core import Mode
+from rovd.ops.handler import CommandHandler
+from rovd.ops.messages import MAX_REQUEST_BYTES, parse_request
 
 from .conftest import FakeDaemon, FakeState, make_cfg
 from .test_command import frozen_view, req, run_ticks
@@ -94,7 +94,7 @@ def test_unrealisable_reference_refused_and_changes_nothing(handler, daemon, sta
     def broken(*a, **k):
         raise OverflowError("math range error")
 
-    monkeypatch.setattr("rovd.loop.Move", broken)
+    monkeypatch.setattr("rovd.control.core.Move", broken)
     spec = {"kind": "hold", "setpoint": 3.0}
     r = handler.handle(req(cmd="trajectory", dof="x3", spec=spec), state, 1.0)
     assert r["error"]["code"] == "refused" and r["error"]["field"] == "spec"

@@ -6,7 +6,7 @@ import io
 import logging
 import os
 
-from rovd.logfmt import JournalFormatter, stderr_is_journal
+from rovd.runtime.logfmt import JournalFormatter, stderr_is_journal
 
 
 def record(level: int, msg: str) -> logging.LogRecord:

@@ -9,11 +9,11 @@ import types
 import numpy as np
 import pytest
 
+from rovd.analysis.report import norms, read_log
 from rovd.cli import main
-from rovd.clock import Tick
-from rovd.daemon import Daemon
-from rovd.report import norms, read_log
-from rovd.runlog import RunLog
+from rovd.runtime.clock import Tick
+from rovd.runtime.daemon import Daemon
+from rovd.runtime.runlog import RunLog
 
 from .conftest import FakeDaemon, FakeState
 

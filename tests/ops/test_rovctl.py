@@ -9,9 +9,9 @@ import time
 
 import pytest
 
-from rovd import rovctl
-from rovd.operations import Operations
-from rovd.sdnotify import SdNotifier
+from rovd.cli import rovctl
+from rovd.ops.operations import Operations
+from rovd.ops.sdnotify import SdNotifier
 
 from .conftest import FakeDaemon, FakeState, make_cfg
 

@@ -8,8 +8,8 @@ import uuid
 
 import pytest
 
-from rovd.operations import Operations
-from rovd.sdnotify import SdNotifier
+from rovd.ops.operations import Operations
+from rovd.ops.sdnotify import SdNotifier
 
 from .conftest import FakeDaemon, FakeState, make_cfg
 

@@ -13,10 +13,10 @@ import zmq
 import zmq.asyncio
 import zmq.auth
 
-from rovd.loop import Mode
-from rovd.operations import Operations
-from rovd.sdnotify import SdNotifier
-from rovd.telemetry import TOPIC, decode
+from rovd.control.core import Mode
+from rovd.ops.operations import Operations
+from rovd.ops.sdnotify import SdNotifier
+from rovd.ops.telemetry import TOPIC, decode
 
 from .conftest import FakeDaemon, FakeState, make_cfg
 
@@ -468,7 +468,7 @@ def test_receive_task_restarted_after_a_failure(jhurov_path, tmp_path, monkeypat
 
 
 def test_server_that_cannot_be_restarted_faults_the_vehicle(jhurov_path, tmp_path, monkeypatch):
-    monkeypatch.setattr("rovd.command_server.MAX_RESTARTS", 2)
+    monkeypatch.setattr("rovd.ops.server.MAX_RESTARTS", 2)
 
     async def body(ops, daemon):
         daemon.core.enable(["x1"], FakeState(), 0.0)
@@ -575,7 +575,7 @@ def test_replayed_request_over_the_socket(jhurov_path, tmp_path):
 def test_slow_subscriber_gets_the_latest_record(jhurov_path, tmp_path):
     """rovctl's SUB socket conflates: after a burst it reads the newest record, not a backlog,
     and every record says when it was made."""
-    from rovd.rovctl import Client
+    from rovd.cli.rovctl import Client
 
     ep = f"ipc://{tmp_path}/tel.sock"
     daemon, ops = ops_for(jhurov_path, tmp_path, command_endpoint=None, telemetry_endpoint=ep)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rovd.cli import build_parser
+from rovd.cli.app import build_parser
 
 UNITS = ("rovd.service", "rov-hil.service", "rovd-canlink.service")
 
@@ -51,9 +51,9 @@ def test_rovd_service_settings(rovd_unit):
 
 
 def test_reload_and_stop_signals_match_the_daemon(rovd_unit):
-    # systemctl reload sends SIGHUP, which rovd logs and ignores (rovd.signals.RELOAD); stop
+    # systemctl reload sends SIGHUP, which rovd logs and ignores (rovd.runtime.signals.RELOAD); stop
     # sends SIGTERM, the clean stop (exit 0).
-    from rovd import signals
+    from rovd.runtime import signals
 
     s = rovd_unit["Service"]
     assert shlex.split(s["ExecReload"][0]) == ["/bin/kill", "-HUP", "$MAINPID"]

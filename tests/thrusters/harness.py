@@ -8,9 +8,9 @@ import time
 from collections.abc import Callable
 
 import can
+from rovd.drivers.can import cia402_od as od
+from rovd.drivers.can.bus import make_bus
 
-from drivers.can import cia402_od as od
-from drivers.can.bus import make_bus
 from rovd.config import ThrustersConfig
 
 _ids = itertools.count()

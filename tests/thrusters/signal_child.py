@@ -13,9 +13,10 @@ import json
 import sys
 from pathlib import Path
 
-from drivers.can import make_backend
-from drivers.can.safety import cancel_on_signals
-from hil.amplifier import AmplifierEmulator
+from rovd.drivers.can import make_backend
+from rovd.drivers.can.safety import cancel_on_signals
+from rovd.hil.amplifier import AmplifierEmulator
+
 from rovd.config import load_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))

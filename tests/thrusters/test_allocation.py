@@ -1,4 +1,5 @@
-"""Allocation (rovd.allocation): round trip, saturation keeps direction, priority, asymmetry."""
+"""Allocation (rovd.control.allocation): round trip, saturation keeps direction, priority,
+asymmetry."""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rovd.allocation import Allocator, configuration_matrix, weighted_pinv
 from rovd.config import ConfigError, ThrustersConfig, load_config
+from rovd.control.allocation import Allocator, configuration_matrix, weighted_pinv
 
 from .conftest import ROOT
 

@@ -5,9 +5,8 @@ from __future__ import annotations
 import logging
 
 import can
-
-from drivers.can.buswatch import BusWatch, OwnFrameLedger, claimed_ids
-from drivers.can.logfilter import RateLimit
+from rovd.drivers.can.buswatch import BusWatch, OwnFrameLedger, claimed_ids
+from rovd.drivers.can.logfilter import RateLimit
 
 from .harness import FakeClock
 
@@ -113,10 +112,10 @@ def test_library_log_lines_are_rate_limited_with_a_summary():
 
 
 def test_the_backend_puts_the_rate_limit_on_canopens_loggers(thr_cfg):
-    from drivers.can import make_backend
+    from rovd.drivers.can import make_backend
 
     from .harness import fresh_channel, virtual_cfg
 
     make_backend(virtual_cfg(thr_cfg, fresh_channel()))
-    for name in ("canopen.network", "canopen.pdo.base", "canopen.sdo.client", "drivers.can"):
+    for name in ("canopen.network", "canopen.pdo.base", "canopen.sdo.client", "rovd.drivers.can"):
         assert any(isinstance(f, RateLimit) for f in logging.getLogger(name).filters), name

@@ -9,13 +9,13 @@ import math
 import can
 import numpy as np
 import pytest
+from rovd.drivers.can import StartupError, ThrusterError, make_backend
+from rovd.drivers.can import cia402_od as od
+from rovd.drivers.can.bus import DropOwnFrames
+from rovd.drivers.can.cia402 import Cia402Backend
+from rovd.hil.amplifier import AmplifierEmulator, next_state
 
-from drivers.can import StartupError, ThrusterError, make_backend
-from drivers.can import cia402_od as od
-from drivers.can.bus import DropOwnFrames
-from drivers.can.cia402 import Cia402Backend
-from hil.amplifier import AmplifierEmulator, next_state
-from rovd.allocation import Allocator
+from rovd.control.allocation import Allocator
 
 from .harness import FakeClock, Recorder, enable, fresh_channel, virtual_cfg, wait_until
 

@@ -1,6 +1,6 @@
 """No other node can drive the thrusters; the backend says what the drives really do.
 
-The CiA 402 backend against the emulated amplifiers and a rogue node (``hil.rogue``) on one
+The CiA 402 backend against the emulated amplifiers and a rogue node (``rovd.hil.rogue``) on one
 python-can ``virtual`` bus.
 """
 
@@ -11,11 +11,10 @@ import threading
 import time
 
 import pytest
-
-from drivers.can import StartupError, make_backend
-from drivers.can import cia402_od as od
-from hil import rogue
-from hil.amplifier import AmplifierEmulator
+from rovd.drivers.can import StartupError, make_backend
+from rovd.drivers.can import cia402_od as od
+from rovd.hil import rogue
+from rovd.hil.amplifier import AmplifierEmulator
 
 from .harness import FakeClock, Recorder, enable, fresh_channel, virtual_cfg, wait_until
 

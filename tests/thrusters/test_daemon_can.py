@@ -6,12 +6,13 @@ from __future__ import annotations
 import asyncio
 import threading
 
-from hil import rogue
-from hil.amplifier import AmplifierEmulator
+from rovd.hil import rogue
+from rovd.hil.amplifier import AmplifierEmulator
+
 from rovd.config import load_config
-from rovd.config._base import deep_merge
-from rovd.daemon import Daemon
-from rovd.loop import Mode
+from rovd.config.base import deep_merge
+from rovd.control.core import Mode
+from rovd.runtime.daemon import Daemon
 
 from .harness import fresh_channel
 

@@ -7,15 +7,14 @@ import math
 
 import can
 import pytest
-
-from drivers.can import StartupError, make_backend
-from drivers.can.vesc import (
+from rovd.drivers.can import StartupError, make_backend
+from rovd.drivers.can.vesc import (
     CMD_SET_CURRENT,
     decode_status,
     encode_set_current,
     vesc_id,
 )
-from hil.vesc import VescEmulator
+from rovd.hil.vesc import VescEmulator
 
 from .harness import FakeClock, fresh_channel, virtual_cfg, wait_until
 

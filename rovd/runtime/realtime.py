@@ -13,7 +13,7 @@ import os
 import sys
 import time
 
-from .config import RealtimeConfig
+from rovd.config import RealtimeConfig
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 

@@ -6,10 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .config import DofControl, DofModel, HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
-from .controllers import Law, TrackingController
-from .model import PlantParams
-from .trajectory import Hold, Move, PerDof, Reference, Sinusoid
+from rovd.config import DofControl, DofModel, HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
+from rovd.control.controllers import Law, TrackingController
+from rovd.control.model import PlantParams
+from rovd.control.trajectory import Hold, Move, PerDof, Reference, Sinusoid
 
 
 def plant_from_models(models: Sequence[DofModel]) -> PlantParams:

@@ -1,8 +1,8 @@
 """One tick of the control loop, without I/O: state -> reference -> controllers -> allocation.
 
 ``ControlCore`` owns the operating mode, the per-DOF enables, the references and the failsafes;
-the asyncio daemon (``rovd.daemon``) feeds it the estimator's state and the amplifiers' health
-and sends what it returns. The same object runs against the bench in real time or lock-step.
+the asyncio daemon (``rovd.runtime.daemon``) feeds it the estimator's state and the amplifiers'
+health and sends what it returns. The same object runs against the bench in real time or lock-step.
 
 Modes (thrusters get zero current in every mode but ACTIVE):
 
@@ -44,11 +44,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from . import DOFS
-from .config import HoldSpec, MoveSpec, RovdConfig, SinusoidSpec, TrajectorySpec
-from .controllers import ControlOutput, Law, TrackingController
-from .factory import controller_from_config
-from .trajectory import Chain, Hold, Move, Reference, Sinusoid
+from rovd import DOFS
+from rovd.config import HoldSpec, MoveSpec, RovdConfig, SinusoidSpec, TrajectorySpec
+from rovd.control.controllers import ControlOutput, Law, TrackingController
+from rovd.control.factory import controller_from_config
+from rovd.control.trajectory import Chain, Hold, Move, Reference, Sinusoid
 
 Array = NDArray[np.float64]
 

@@ -36,9 +36,9 @@ from typing import Any
 import zmq
 import zmq.auth
 
-from . import DOFS
-from .config import ConfigError, OpsConfig, load_config, resolve_endpoint
-from .telemetry import TOPIC, decode
+from rovd import DOFS
+from rovd.config import ConfigError, OpsConfig, load_config, resolve_endpoint
+from rovd.ops.telemetry import TOPIC, decode
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
 

@@ -10,11 +10,11 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from . import DOFS
-from .config import CONTROLLERS, ConfigError, load_config
-from .config._base import deep_merge, validation_problems
-from .config.control import _controller_name
-from .logfmt import configure_logging
+from rovd import DOFS
+from rovd.config import CONTROLLERS, ConfigError, load_config
+from rovd.config.base import deep_merge, validation_problems
+from rovd.config.control import _controller_name
+from rovd.runtime.logfmt import configure_logging
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -81,8 +81,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"rovd run: {e}", file=sys.stderr)
         return 2
     # After the arguments are known good: a bad one is one line on stderr, nothing else.
-    configure_logging(logging.INFO)  # journald priorities under systemd (rovd.logfmt)
+    configure_logging(logging.INFO)  # journald priorities under systemd (rovd.runtime.logfmt)
     logging.getLogger("canopen").setLevel(logging.WARNING)  # per-PDO chatter at start-up
-    from .daemon import Daemon  # the drivers and CAN stack load only for `run`
+    from rovd.runtime.daemon import Daemon  # the drivers and CAN stack load only for `run`
 
     return asyncio.run(Daemon(cfg).run())

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .controllers import TrackingController
-from .model import PlantParams, rk4_step
-from .trajectory import Reference
+from rovd.control.controllers import TrackingController
+from rovd.control.model import PlantParams, rk4_step
+from rovd.control.trajectory import Reference
 
 Array = NDArray[np.float64]
 

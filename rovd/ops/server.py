@@ -2,7 +2,7 @@
 
 Clients send one JSON request per message (a REQ socket, as ``rovctl`` does, or a DEALER with an
 empty delimiter frame); every request gets exactly one reply on the same envelope. The server
-only moves bytes: ``submit(payload, reply)`` (``rovd.operations``) validates and queues the
+only moves bytes: ``submit(payload, reply)`` (``rovd.ops.operations``) validates and queues the
 request, and calls ``reply(dict)`` when it is answered, at once or at the next tick boundary.
 
 CURVE (``ops.curve``): the sockets get the server's key pair and a ZAP authenticator admits only
@@ -33,8 +33,8 @@ import zmq.asyncio
 import zmq.auth
 from zmq.auth.asyncio import AsyncioAuthenticator
 
-from .command import MAX_REQUEST_BYTES, CommandError, ErrorCode, encode, error_reply
-from .config import CurveConfig
+from rovd.config import CurveConfig
+from rovd.ops.messages import MAX_REQUEST_BYTES, CommandError, ErrorCode, encode, error_reply
 
 log = logging.getLogger("rovd.command")
 

@@ -20,10 +20,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from drivers import SENSORS, Measurement, sensor_driver_class
-
-from .config import ConfigError, SensorsConfig, load_config
-from .estimation.freshness import FreshnessRule, SensorFreshness
+from rovd.config import ConfigError, SensorsConfig, load_config
+from rovd.drivers import SENSORS, Measurement, sensor_driver_class
+from rovd.estimation.freshness import FreshnessRule, SensorFreshness
 
 DEFAULT_CONFIG = "config/jhurov.toml"
 _ANGLES = ("heading", "pitch", "roll", "rate", "dtheta_z")

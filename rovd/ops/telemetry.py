@@ -28,7 +28,7 @@ from typing import Any
 
 import zmq
 
-from .loop import TickResult
+from rovd.control.core import TickResult
 
 TOPIC = b"tick"
 _PREFIX = TOPIC + b" "

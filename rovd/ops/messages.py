@@ -38,11 +38,11 @@ from pydantic import (
     model_validator,
 )
 
-from . import DOFS
-from .config._base import Finite, format_loc
-from .config.control import ControllerName
-from .config.trajectory import TrajectorySpec
-from .config.vehicle import DofName
+from rovd import DOFS
+from rovd.config.base import Finite, format_loc
+from rovd.config.control import ControllerName
+from rovd.config.trajectory import TrajectorySpec
+from rovd.config.vehicle import DofName
 
 # Sanity bounds of operator-set gains: a typo of orders of magnitude is refused. Table VII's
 # largest Γ entry is 5e6 (x3 d_q); kp, kd of Table VI are at most 800.

@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import DOFS
+from rovd import DOFS
 
 log = logging.getLogger("rovd.runlog")
 

@@ -6,7 +6,7 @@ proper (the ``trk`` column; ``en`` in older logs) in active mode:
     X_err = mean|x_d - x|   [m | rad]      (x4 wrapped to [-pi, pi))
     V_err = mean|Δv|        [m/s | rad/s]  (Δv as the controller saw it, body frame)
 
-with x and v the daemon's estimate (a log has no truth; the bench's ``hil.metrics`` compares
+with x and v the daemon's estimate (a log has no truth; the bench's ``rovd.hil.metrics`` compares
 with the plant), plus the largest |Δx|, the saturated fraction and mean |τ|. Writes PNGs to
 ``--out``: tracking and estimates per DOF, errors, τ by term, thruster currents. Several logs
 (rotated parts of one run) are read in order as one.
@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from . import DOFS
-from .estimation.frames import wrap_angle
+from rovd import DOFS
+from rovd.frames import wrap_angle
 
 UNITS = {"x1": ("m", "m/s"), "x2": ("m", "m/s"), "x3": ("m", "m/s"), "x4": ("rad", "rad/s")}
 
@@ -102,8 +102,8 @@ def loop_stats(log: dict[str, np.ndarray]) -> dict[str, float]:
 
 def write_plots(log: dict[str, np.ndarray], out: Path, title: str) -> list[Path]:
     """The report's PNGs in ``out``; the paths written."""
-    from . import plots  # matplotlib only when plotting
-    from .plots import plt
+    from rovd.analysis import plots  # matplotlib only when plotting
+    from rovd.analysis.plots import plt
 
     out.mkdir(parents=True, exist_ok=True)
     t = log["t"] - log["t"][0]

@@ -31,13 +31,13 @@ from typing import Any
 import zmq
 import zmq.asyncio
 
-from .command import READ_ONLY, CommandError, ErrorCode, error_reply
-from .command_handler import CommandHandler, Target
-from .command_server import CommandServer, Curve, prepare_ipc
-from .config import RovdConfig, resolve_endpoint
-from .loop import TickResult
-from .sdnotify import SdNotifier
-from .telemetry import TelemetryPublisher, tick_record
+from rovd.config import RovdConfig, resolve_endpoint
+from rovd.control.core import TickResult
+from rovd.ops.handler import CommandHandler, Target
+from rovd.ops.messages import READ_ONLY, CommandError, ErrorCode, error_reply
+from rovd.ops.sdnotify import SdNotifier
+from rovd.ops.server import CommandServer, Curve, prepare_ipc
+from rovd.ops.telemetry import TelemetryPublisher, tick_record
 
 log = logging.getLogger("rovd.ops")
 

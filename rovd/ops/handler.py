@@ -32,8 +32,13 @@ from typing import Any, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from . import DOFS
-from .command import (
+from rovd import DOFS
+from rovd.config import OpsConfig
+from rovd.config.base import Finite
+from rovd.config.vehicle import DofName
+from rovd.control.controllers import Law
+from rovd.control.core import ControlCore, Mode, State
+from rovd.ops.messages import (
     READ_ONLY,
     UNSEQUENCED,
     CommandError,
@@ -45,11 +50,6 @@ from .command import (
     ok_reply,
     parse_request,
 )
-from .config import OpsConfig
-from .config._base import Finite
-from .config.vehicle import DofName
-from .controllers import Law
-from .loop import ControlCore, Mode, State
 
 log = logging.getLogger("rovd.command")
 
@@ -164,7 +164,7 @@ class CommandHandler:
         session learns whether it was applied.
 
         Raises:
-            CommandError: see ``rovd.command.parse_request``; missing_seq when
+            CommandError: see ``rovd.ops.messages.parse_request``; missing_seq when
                 ``ops.require_seq`` and a change has no ``session``/``seq``; stale_seq when
                 ``seq`` is not above the last one applied or queued in its session.
         """

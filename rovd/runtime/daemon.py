@@ -1,15 +1,15 @@
 """``rovd run``: the asyncio daemon on the vehicle computer.
 
 One task per sensor driver keeps each sensor's latest measurement; the control loop wakes on an
-absolute grid (``rovd.clock``) and, per tick, runs
+absolute grid (``rovd.runtime.clock``) and, per tick, runs
 
     latest measurements -> estimator -> ControlCore (reference, controllers, failsafes,
     allocation) -> amplifiers (one setpoint per amplifier, every tick) -> run log
 
 A tick that wakes late is run at once with the measured ``dt``; ticks it slept through are
 skipped, not replayed, and counted (``missed``); one later than ``daemon.overrun_limit_s`` trips
-the failsafe. Every way out (run_for_s, a signal of ``rovd.signals``, an exception) zeroes every
-amplifier and logs the reason; the run log is best-effort and never one of them.
+the failsafe. Every way out (run_for_s, a signal of ``rovd.runtime.signals``, an exception)
+zeroes every amplifier and logs the reason; the run log is best-effort and never one of them.
 """
 
 from __future__ import annotations
@@ -24,19 +24,18 @@ from typing import Any
 
 import numpy as np
 
-from drivers import sensor_driver_class
-from drivers.can.factory import make_backend
-
-from . import DOFS
-from .allocation import Allocator
-from .clock import LockstepClock, Tick, TimerfdClock
-from .config import RovdConfig
-from .estimation import Estimator
-from .loop import ControlCore, Mode, TickResult
-from .operations import Operations
-from .realtime import GcWatch, apply_realtime, freeze_heap
-from .runlog import RunLog
-from .signals import SignalPlan, exit_status, signal_name
+from rovd import DOFS
+from rovd.config import RovdConfig
+from rovd.control.allocation import Allocator
+from rovd.control.core import ControlCore, Mode, TickResult
+from rovd.drivers import sensor_driver_class
+from rovd.drivers.can.factory import make_backend
+from rovd.estimation import Estimator
+from rovd.ops.operations import Operations
+from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
+from rovd.runtime.realtime import GcWatch, apply_realtime, freeze_heap
+from rovd.runtime.runlog import RunLog
+from rovd.runtime.signals import SignalPlan, exit_status, signal_name
 
 log = logging.getLogger("rovd")
 

@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from . import DOFS
-from .config import ConfigError, RovdConfig, load_config
-from .controllers import LAW_NAMES, Law
-from .factory import controller_from_config, plant_from_models, reference_from_specs
-from .sim import SimResult, simulate
+from rovd import DOFS
+from rovd.analysis.sim import SimResult, simulate
+from rovd.config import ConfigError, RovdConfig, load_config
+from rovd.control.controllers import LAW_NAMES, Law
+from rovd.control.factory import controller_from_config, plant_from_models, reference_from_specs
 
 DEFAULT_CONFIG = "config/jhurov.toml"
 
@@ -132,7 +132,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 def write_outputs(
     out: Path, cfg: RovdConfig, res: SimResult, dofs: list[str], laws: list[Law]
 ) -> None:
-    from . import plots  # matplotlib only when figures are asked for
+    from rovd.analysis import plots  # matplotlib only when figures are asked for
 
     out.mkdir(parents=True, exist_ok=True)
     names = [law.label for law in laws]

@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import report, run_cli, sim_cli
-from .probe import add_probe_parser
+from rovd.analysis import report
+from rovd.cli import run as run_cli
+from rovd.cli import sim as sim_cli
+from rovd.cli.probe import add_probe_parser
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,3 @@
+from rovd.cli.app import main
+
+raise SystemExit(main())
