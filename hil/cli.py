@@ -9,7 +9,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rovd.cli import version
 from rovd.config import ConfigError, load_config
+from rovd.config.locate import BENCH
 
 from .bench import Bench, run_bench
 from .config import load_hil_config
@@ -41,9 +43,10 @@ def parse_fault(spec: str) -> dict[str, Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rov-hil", description="Hardware-in-the-loop bench for rovd.")
+    p.add_argument("--version", action="version", version=f"rov-hil {version()}")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run the plant and the sensor and amplifier emulators")
-    r.add_argument("--config", default="config/hil.toml")
+    r.add_argument("--config", help=f"the bench's config ({BENCH.help})")
     r.add_argument("--duration", type=float, help="stop after this many seconds")
     r.add_argument(
         "--overlay-out",

@@ -119,16 +119,18 @@ class HilConfig(StrictModel):
     faults: list[Fault] = []
 
 
-def load_hil_config(path: str | Path, extra: dict | None = None) -> tuple[HilConfig, Path]:
+def load_hil_config(path: str | Path | None, extra: dict | None = None) -> tuple[HilConfig, Path]:
     """Validate ``path`` (plus ``extra`` keys merged on top); returns it and the vehicle config
-    path it names (relative to the bench file).
+    path it names (relative to the bench file). With no ``path``: $ROV_HIL_CONFIG,
+    /etc/rovd/hil.toml, then the packaged bench example.
 
     Raises:
         ConfigError: naming the file and field.
     """
     from rovd.config import deep_merge
+    from rovd.config.locate import BENCH, find_config
 
-    p = Path(path)
+    p = find_config(path, BENCH)
     raw = deep_merge(read_toml(p), extra or {})
     try:
         cfg = HilConfig.model_validate(raw)

@@ -19,6 +19,7 @@ import numpy as np
 
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
+from rovd.config.locate import BENCH
 from rovd.frames import wrap_angle
 from rovd.runtime.clock import LockstepClock
 from rovd.runtime.daemon import Daemon
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m rovd.hil.lockstep", description=__doc__.splitlines()[0]
     )
-    p.add_argument("--config", default="config/hil.toml")
+    p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
     p.add_argument("--controller", default="NL")
     p.add_argument("--traj", default="x1", help="DOFs on their sinusoid; the others hold")
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds")

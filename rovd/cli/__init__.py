@@ -4,6 +4,17 @@
 """
 
 
+def version() -> str:
+    """The installed distribution's version, for ``--version``."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
+
+    try:
+        return _version("rovd")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "unknown (not installed)"
+
+
 def main(argv: list[str] | None = None) -> int:
     """``rovd``: see :mod:`rovd.cli.app`."""
     from rovd.cli.app import main as _main

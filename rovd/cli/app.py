@@ -8,6 +8,7 @@ import sys
 from rovd.analysis import report
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
+from rovd.cli import version
 from rovd.cli.probe import add_probe_parser
 
 
@@ -15,6 +16,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rovd", description="Model-based dynamic positioning for underwater vehicles."
     )
+    parser.add_argument("--version", action="version", version=f"rovd {version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     sim_cli.add_parser(sub)
     run_cli.add_parser(sub)

@@ -17,14 +17,13 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from rovd.config import ConfigError, SensorsConfig, load_config
+from rovd.config.locate import VEHICLE
 from rovd.drivers import SENSORS, Measurement, sensor_driver_class
 from rovd.estimation.freshness import FreshnessRule, SensorFreshness
 
-DEFAULT_CONFIG = "config/jhurov.toml"
 _ANGLES = ("heading", "pitch", "roll", "rate", "dtheta_z")
 
 
@@ -41,7 +40,7 @@ def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     p.add_argument("--baudrate", type=int, help="line speed [baud]; default: config")
     p.add_argument(
         "--config",
-        help=f"config file for the sensor settings (default: {DEFAULT_CONFIG} if present)",
+        help=f"config file for the sensor settings ({VEHICLE.help})",
     )
     p.add_argument("--duration", type=float, default=10.0, help="seconds to listen (default 10)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -50,10 +49,6 @@ def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
 
 
 def _sensors_config(path: str | None) -> SensorsConfig:
-    if path is None:
-        if not Path(DEFAULT_CONFIG).exists():
-            return SensorsConfig()
-        path = DEFAULT_CONFIG
     return load_config(path).sensors
 
 

@@ -37,6 +37,7 @@ import zmq
 import zmq.auth
 
 from rovd import DOFS
+from rovd.cli import version
 from rovd.config import ConfigError, OpsConfig, load_config, resolve_endpoint
 from rovd.ops.telemetry import TOPIC, decode
 
@@ -316,6 +317,7 @@ def _heartbeat(client: Client, a: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rovctl", description="Drive and watch a running rovd.")
+    p.add_argument("--version", action="version", version=f"rovctl {version()}")
     p.add_argument("--config", help="rovd config whose [ops] endpoints to use")
     p.add_argument("--endpoint", help="command endpoint (default: the config's)")
     p.add_argument("--telemetry", help="telemetry endpoint for watch (default: the config's)")

@@ -14,12 +14,13 @@ from rovd import DOFS
 from rovd.config import CONTROLLERS, ConfigError, load_config
 from rovd.config.base import deep_merge, validation_problems
 from rovd.config.control import _controller_name
+from rovd.config.locate import VEHICLE
 from rovd.runtime.logfmt import configure_logging
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the control daemon")
-    p.add_argument("--config", default="config/jhurov.toml", help="vehicle config (TOML)")
+    p.add_argument("--config", help=f"vehicle config (TOML; {VEHICLE.help})")
     p.add_argument("--overlay", action="append", default=[], help="TOML merged on top (repeatable)")
     p.add_argument("--log", help="per-tick CSV run log (overrides daemon.log.path)")
     p.add_argument("--run-for", type=float, help="stop after this many seconds (zero current)")

@@ -13,10 +13,9 @@ import numpy as np
 from rovd import DOFS
 from rovd.analysis.sim import SimResult, simulate
 from rovd.config import ConfigError, RovdConfig, load_config
+from rovd.config.locate import VEHICLE
 from rovd.control.controllers import LAW_NAMES, Law
 from rovd.control.factory import controller_from_config, plant_from_models, reference_from_specs
-
-DEFAULT_CONFIG = "config/jhurov.toml"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -26,7 +25,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Closed loop of the controllers and the decoupled plant model. The defaults "
         "reproduce §III-G: x1, Table IV, 160 s, from rest at the origin, all six controllers.",
     )
-    p.add_argument("--config", default=DEFAULT_CONFIG, help="vehicle config (TOML)")
+    p.add_argument("--config", help=f"vehicle config (TOML; {VEHICLE.help})")
     p.add_argument(
         "--overlay", action="append", default=[], help="TOML merged over the config (repeatable)"
     )

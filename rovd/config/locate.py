@@ -24,6 +24,11 @@ class Kind:
     etc_name: str
     example: str
 
+    @property
+    def help(self) -> str:
+        """The lookup order, for a command line's ``--config`` help."""
+        return f"default: ${self.env}, {ETC / self.etc_name}, else the packaged {self.example}"
+
 
 VEHICLE = Kind("ROVD_CONFIG", "rovd.toml", "jhurov.toml")
 BENCH = Kind("ROV_HIL_CONFIG", "hil.toml", "hil.toml")

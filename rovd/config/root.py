@@ -13,6 +13,7 @@ from rovd.config.base import ConfigError, StrictModel, deep_merge, read_toml, va
 from rovd.config.control import ControlConfig, DofControl
 from rovd.config.daemon import DaemonConfig
 from rovd.config.estimation import EstimationConfig
+from rovd.config.locate import VEHICLE, find_config
 from rovd.config.ops import OpsConfig
 from rovd.config.sensors import SensorsConfig
 from rovd.config.sim import SimConfig
@@ -122,14 +123,16 @@ class RovdConfig(StrictModel):
         return self.sim.plant.get(dof, self.vehicle.model[dof])  # type: ignore[index]
 
 
-def load_config(path: str | Path, overlays: Iterable[str | Path] = ()) -> RovdConfig:
-    """Read, merge and validate a config file and any overlay files (later ones win).
+def load_config(path: str | Path | None, overlays: Iterable[str | Path] = ()) -> RovdConfig:
+    """Read, merge and validate a config file and any overlay files (later ones win). With no
+    ``path``, the file ``rovd.config.locate.find_config`` finds ($ROVD_CONFIG, /etc/rovd/rovd.toml,
+    the packaged JHUROV example).
 
     Raises:
         ConfigError: the file is missing or malformed, or a value is refused; the message names
             the file and the dotted path of each bad field.
     """
-    paths = [Path(path), *map(Path, overlays)]
+    paths = [find_config(path, VEHICLE), *map(Path, overlays)]
     raw: dict[str, Any] = {}
     for p in paths:
         raw = deep_merge(raw, read_toml(p))
