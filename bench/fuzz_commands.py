@@ -30,33 +30,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.command_flood import State, Target  # noqa: E402
 from rovd.config import load_config  # noqa: E402
 from rovd.config.base import deep_merge  # noqa: E402
-from rovd.control.allocation import Allocator  # noqa: E402
-from rovd.control.core import ControlCore  # noqa: E402
-from rovd.ops.messages import encode  # noqa: E402
+from rovd.ops.messages import COMMANDS, encode  # noqa: E402
 from rovd.ops.operations import Operations  # noqa: E402
 from rovd.ops.sdnotify import SdNotifier  # noqa: E402
 
 DOFS = ["x1", "x2", "x3", "x4"]
 LAWS = ["PD", "EL", "NL", "AEL", "ANL", "EANL", "εANL", "pid", ""]
-
-
-class State:
-    def __init__(self) -> None:
-        self.x = np.zeros(4)
-        self.v = np.zeros(4)
-        self.valid = np.ones(4, dtype=bool)
-        self.x_dot = np.zeros(4)
-        self.age = np.zeros(4)
-
-
-class Target:
-    def __init__(self, cfg: Any) -> None:
-        self.core = ControlCore(cfg, Allocator(cfg.thrusters))
-
-    def status(self) -> dict[str, Any]:
-        return {"mode": self.core.mode.value}
 
 
 # ---- generators --------------------------------------------------------------------------------
@@ -141,22 +123,7 @@ def spec(r: random.Random) -> Any:
 
 
 def request(r: random.Random, session: str) -> dict[str, Any]:
-    cmd = r.choice(
-        [
-            "status",
-            "config",
-            "enable",
-            "disable",
-            "estop",
-            "reset",
-            "controller",
-            "gains",
-            "trajectory",
-            "params",
-            "heartbeat",
-            "fly",
-        ]
-    )
+    cmd = r.choice([*COMMANDS, "fly"])
     body: dict[str, Any] = {"cmd": cmd}
     if cmd in ("enable", "disable") and r.random() < 0.8:
         body["dofs"] = dofs(r)

@@ -1,9 +1,9 @@
 """State estimation (paper §IV): pure code over floats and small arrays, no I/O, no clocks.
+Frames (world ↔ body, Table I) are :mod:`rovd.frames`.
 
 * :mod:`.butterworth`: 2nd-order low-pass Butterworth (bilinear transform) and the depth filter;
 * :mod:`.gyro_reset`: step-free re-referencing of the drifting LN-200 heading;
 * :mod:`.velocity`: per-DOF Kalman velocity filter with outlier gating;
-* :mod:`.frames`: world ↔ body with heading (Table I);
 * :mod:`.estimator`: :class:`Estimator`, measurements → :class:`VehicleState`.
 """
 
@@ -11,14 +11,6 @@ from rovd.estimation.butterworth import Butterworth2, DepthFilter, butter2_lowpa
 from rovd.estimation.estimator import Estimator, VehicleState
 from rovd.estimation.gyro_reset import GyroDriftReset
 from rovd.estimation.velocity import KalmanVelocity
-from rovd.frames import (
-    body_to_world,
-    body_to_world_velocity,
-    position_error_body,
-    world_to_body,
-    world_to_body_velocity,
-    wrap_angle,
-)
 
 __all__ = [
     "Butterworth2",
@@ -27,11 +19,5 @@ __all__ = [
     "GyroDriftReset",
     "KalmanVelocity",
     "VehicleState",
-    "body_to_world",
-    "body_to_world_velocity",
     "butter2_lowpass",
-    "position_error_body",
-    "world_to_body",
-    "world_to_body_velocity",
-    "wrap_angle",
 ]

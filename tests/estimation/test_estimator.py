@@ -14,8 +14,9 @@ from rovd.drivers.paro import ParoDriver, encode_reply
 from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
 from rovd.config import EstimationConfig, load_config
-from rovd.estimation import Estimator, world_to_body
+from rovd.estimation import Estimator
 from rovd.estimation.freshness import FreshnessRule
+from rovd.frames import world_to_body
 
 RHO, G, ATM = 998.0, 9.80665, 101_325.0
 DRIFT = math.radians(1.0) / 60.0  # LN-200 heading drift [rad/s]

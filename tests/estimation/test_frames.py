@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rovd.estimation import (
+from rovd.frames import (
     body_to_world,
     body_to_world_velocity,
     position_error_body,
