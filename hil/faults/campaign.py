@@ -9,6 +9,7 @@ udp_multicast on loopback only; the disk-full case mounts a small tmpfs that nob
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import itertools
 import json
@@ -214,48 +215,61 @@ def ensure_baseline(s: Session) -> str:
 
 
 def soak(s: Session, minutes: float, period: float) -> list[dict[str, Any]]:
-    """Minute by minute: RSS, descriptors, lateness, warnings and faults, and any time the
-    daemon said active while the bench's amplifiers applied nothing."""
+    """Minute by minute: RSS, descriptors, lateness, warnings and faults (with their reasons),
+    and the seconds in which the daemon was active and sending current while the bench's
+    amplifiers applied none (status claiming more than the drives do). A fault is recovered the
+    way an operator would (reset + enable) and counted, so the soak goes on controlling."""
     out = []
-    assert s.daemon is not None
-    pid = s.daemon.proc.pid
     t_start = time.monotonic()
     for k in range(int(minutes)):
         t0 = t_start + 60 * k
         time.sleep(max(0.0, t0 + 60 - time.monotonic()))
         s.poll()
-        rows = [r for r in s.daemon.runlog.rows if t0 <= r.t < t0 + 60]
+        d = s.daemon
+        assert d is not None
+        rows = [r for r in d.runlog.rows if t0 <= r.t < t0 + 60]
         truth = [r for r in s.truth.rows if t0 <= r.t < t0 + 60] if s.truth else []
         late = sorted(r.lateness_us for r in rows)
-        idle = sum(1 for r in truth if all(a == 0.0 for a in r.applied))
         try:
-            status = Path(f"/proc/{pid}/status").read_text().splitlines()
+            status = Path(f"/proc/{d.proc.pid}/status").read_text().splitlines()
             rss = int(next(ln.split()[1] for ln in status if ln.startswith("VmRSS")))
-            fds = len(os.listdir(f"/proc/{pid}/fd"))
+            fds = len(os.listdir(f"/proc/{d.proc.pid}/fd"))
         except (OSError, StopIteration):
             rss, fds = -1, -1
-        warn = sum(1 for ts, ln in s.daemon.log.lines if t0 <= ts < t0 + 60 and ln[:1] in "<WE")
-        out.append(
-            {
-                "minute": k + 1,
-                "rss_kb": rss,
-                "fds": fds,
-                "ticks": len(rows),
-                "lateness_p99_ms": round(late[int(0.99 * (len(late) - 1))] / 1e3, 2)
-                if late
-                else None,
-                "lateness_max_ms": round(late[-1] / 1e3, 2) if late else None,
-                "faults": sum(
-                    1 for a, b in itertools.pairwise(rows) if b.mode == "fault" != a.mode
-                ),
-                "warnings": warn,
-                "active_at_zero_s": round(
-                    idle * 0.02 if any(r.mode == "active" for r in rows) else 0.0, 2
-                ),
-            }
-        )
+        lines = [ln for ts, ln in d.log.lines if t0 <= ts < t0 + 60]
+        faults = [ln.split("fault: ", 1)[1][:160] for ln in lines if "fault: " in ln]
+        row: dict[str, Any] = {
+            "minute": k + 1,
+            "rss_kb": rss,
+            "fds": fds,
+            "ticks": len(rows),
+            "lateness_p99_ms": round(late[int(0.99 * (len(late) - 1))] / 1e3, 2) if late else None,
+            "lateness_max_ms": round(late[-1] / 1e3, 2) if late else None,
+            "faults": sum(1 for a, b in itertools.pairwise(rows) if b.mode == "fault" != a.mode),
+            "fault_reasons": faults,
+            "warnings": sum(1 for ln in lines if ln[:1] in "<WE"),
+            "active_at_zero_s": round(active_at_zero(rows, truth), 2),
+            "recovered": "",
+        }
+        if rows and rows[-1].mode != "active":
+            row["recovered"] = recover(s)
+        out.append(row)
         print(json.dumps(out[-1]), flush=True)
     return out
+
+
+def active_at_zero(rows: list, truth: list, lag: float = 0.1, grid: float = 0.02) -> float:
+    """Seconds of bench truth (on its ``grid``) at which every amplifier applied 0 A although
+    the daemon, ``lag`` seconds before, was active and sending current to at least one."""
+    times = [r.t for r in rows]
+    n = 0
+    for tr in truth:
+        if any(a != 0.0 for a in tr.applied):
+            continue
+        i = bisect.bisect_right(times, tr.t - lag) - 1
+        if i >= 0 and rows[i].mode == "active" and any(abs(c) > 0.05 for c in rows[i].currents):
+            n += 1
+    return n * grid
 
 
 def run_campaign(

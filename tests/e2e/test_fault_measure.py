@@ -46,3 +46,18 @@ def test_warning_lines_in_both_log_formats():
     assert is_warning("<4>rovd: x1 disabled")  # journal priority prefix
     assert not is_warning("INFO rovd: active")
     assert not is_warning("<6>rovd: active")
+
+
+def test_active_at_zero_counts_only_zero_thrust_while_active_and_sending():
+    from rovd.hil.faults.campaign import active_at_zero
+    from rovd.hil.faults.session import TruthRow
+
+    def run(mode: str, amps: float) -> list[RunRow]:
+        return [RunRow(0.01 * k, mode, (1,) * 4, (0,) * 4, 0, 0.0, (amps,) * 5) for k in range(100)]
+
+    zero = [TruthRow(0.2 + 0.02 * k, (0.0,) * 4, (0.0,) * 5) for k in range(10)]
+    live = [TruthRow(0.2 + 0.02 * k, (0.0,) * 4, (1.0,) * 5) for k in range(10)]
+    assert abs(active_at_zero(run("active", 2.0), zero) - 0.2) < 1e-9  # the lie, 10 samples
+    assert active_at_zero(run("active", 2.0), live) == 0.0  # current applied
+    assert active_at_zero(run("fault", 0.0), zero) == 0.0  # zero because rovd said so
+    assert active_at_zero(run("active", 0.0), zero) == 0.0  # active, asking for nothing
