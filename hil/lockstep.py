@@ -2,9 +2,12 @@
 
 The same ``Daemon.step`` as on the vehicle (estimator, ControlCore, allocation, backend), on a
 ``LockstepClock`` that this runner advances: between two ticks the plant is integrated on the
-bench grid and every sensor emulator's bytes go straight into the daemon's driver ``feed`` with
-the simulated arrival time. Only the transports are left out: no ptys (bytes are handed over)
-and no CAN bus (the loopback backend holds the currents the plant then applies).
+bench grid and every sensor emulator's bytes go straight into the daemon's driver with the
+simulated arrival time. Only the transports are left out, each through a public seam: no ptys
+(bytes are handed to ``SerialSensorDriver.feed``, the drivers' entry point for bytes that did
+not come through their port; the depth sensor's emulator is put straight into streaming with
+``ParoEmulatorPort.start_streaming``, there being no serial start-up exchange) and no CAN bus
+(``LoopbackBackend.applied`` gives the currents the plant then applies).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import sys
 import time
 
 import numpy as np
+from rovd.drivers.can.loopback import LoopbackBackend
 
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
@@ -38,12 +42,16 @@ class LockstepRun:
         vehicle = RovdConfig.model_validate(deep_merge(vehicle.model_dump(), over))
         self.clock = LockstepClock(1.0 / vehicle.control.rate_hz)
         self.daemon = Daemon(vehicle, clock=self.clock)
-        asyncio.run(self.daemon.backend.start())
-        self.backend = self.daemon.backend
+        backend = self.daemon.backend
+        if not isinstance(backend, LoopbackBackend):  # pragma: no cover - the override above
+            raise TypeError(f"lock-step runs need the loopback backend, not {backend!r}")
+        asyncio.run(backend.start())
+        self.backend = backend
         self.plant = plant_from_config(bench, vehicle)
         self.lag = ThrustLag(self.daemon.allocator.n, bench.actuators.lag_s)
         self.emulators = make_emulators(bench)
-        self.emulators["paro"].device.streaming = True  # no serial start-up exchange here
+        for emu in self.emulators.values():
+            emu.start_streaming()  # no serial start-up exchange here
         self.substeps = max(1, round(bench.rate_hz / vehicle.control.rate_hz))
 
     def run(self, duration: float) -> dict[str, np.ndarray]:
@@ -61,7 +69,7 @@ class LockstepRun:
         for k in range(n):
             tick = self.clock.advance()
             res = d.step(tick)
-            currents = np.asarray(self.backend.currents)
+            currents = np.asarray(self.backend.applied)
             rec["t"][k] = tick.now
             rec["x_d"][k], rec["v_d"][k] = res.x_d, res.v_d
             rec["eta"][k], rec["vel"][k] = self.plant.eta, self.plant.world_velocity

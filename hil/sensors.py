@@ -130,6 +130,11 @@ class Emulator:
         """The reply to what the daemon wrote (only the depth sensor talks back)."""
         return b""
 
+    def start_streaming(self) -> None:
+        """Stream from now on without waiting for the host's start-up commands (a run that hands
+        bytes over without a serial line). Only the depth sensor waits for any: the others
+        stream from power-up, so this does nothing for them."""
+
 
 class SharpsEmulator(Emulator):
     name = "sharps"
@@ -169,6 +174,10 @@ class ParoEmulatorPort(Emulator):
 
     def service(self, data: bytes) -> bytes:
         return self.device.handle(data) if data else b""
+
+    def start_streaming(self) -> None:
+        """As if the host had sent ``P4``: continuous pressure from the next sample on."""
+        self.device.streaming = True
 
 
 class Ln200EmulatorPort(Emulator):

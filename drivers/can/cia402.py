@@ -52,22 +52,17 @@ import canopen
 from . import cia402_od as od
 from . import logfilter
 from .base import (
+    LOST_PERIODS,
     AmplifierParams,
     AmplifierStatus,
     BusParams,
     StartupError,
     ThrusterBackend,
-    ThrusterError,
-    check_currents,
-    send_error_kind,
 )
-from .bus import echoes_own_frames, make_bus
+from .bus import echoes_own_frames
 from .buswatch import BusWatch, OwnFrameLedger, claimed_ids, describe
 
 log = logging.getLogger(__name__)
-
-LOST_PERIODS = 3.0
-"""An amplifier is lost when its heartbeat is older than this many heartbeat periods."""
 
 RATE_WINDOW_S = 1.0
 """Heartbeats and status PDOs are counted over this window to spot a second sender."""
@@ -137,14 +132,8 @@ class Cia402Backend(ThrusterBackend):
         listen_s: float | None = None,
         mismatch_s: float = 0.3,
     ):
-        super().__init__()
-        if not units:
-            raise ValueError("no amplifiers configured")
-        self.nodes = [u.node_id for u in units]
-        self._limit = {u.node_id: float(u.current_limit) for u in units}
+        super().__init__(units, bus, clock=clock)
         self._rated = {u.node_id: float(u.rated_current) for u in units}
-        self.bus_params = bus
-        self._clock = clock
         self.status_period = status_period
         self.stall_tolerance = stall_tolerance
         self.enable_timeout = enable_timeout
@@ -152,16 +141,11 @@ class Cia402Backend(ThrusterBackend):
         self.mismatch_s = mismatch_s
         self._log_filter = logfilter.install()
         self._network: canopen.Network | None = None
-        self._bus: can.BusABC | None = None
         self._drives: dict[int, canopen.RemoteNode] = {}
-        self._started = False
-        self._closed = False
         self._touched = False  # any frame sent to the drives: only then does close() talk
-        self._lock = threading.Lock()  # serialises sends from the loop with stop()
         self._heard = {n: _Heard() for n in self.nodes}
         self._next_master_hb = -math.inf
         self._cob = {n: od.RPDO1_BASE + n for n in self.nodes}
-        self._zeros = [0.0] * len(self.nodes)
         self._claimed = claimed_ids(self.nodes, bus.master_node_id)
         self._ledger: OwnFrameLedger | None = None
         # Drives' operation as rovd drives it: "disabled" -> "enabling" -> "enabled".
@@ -185,7 +169,7 @@ class Cia402Backend(ThrusterBackend):
 
     # -- the contract -----------------------------------------------------------------------
 
-    async def start(self) -> None:
+    async def _start(self) -> None:
         """Listen, then configure every drive and leave it out of operation (blocking work in
         the default executor).
 
@@ -193,32 +177,16 @@ class Cia402Backend(ThrusterBackend):
             StartupError: another master is on the bus (nothing was sent), or a drive did not
                 answer, lacks profile torque, disagrees with config on its rated current or
                 could not be brought to SWITCH ON DISABLED before ``startup_timeout``.
-            ThrusterError: the backend was already started or stopped.
         """
-        if self._started or self._closed:
-            raise ThrusterError("start() may be called once, before stop()")
-        loop = asyncio.get_running_loop()
-        try:
-            await loop.run_in_executor(None, self._start_blocking)
-        except BaseException:
-            self.close()
-            raise
-        self._started = True
+        await asyncio.get_running_loop().run_in_executor(None, self._start_blocking)
 
-    def send(self, currents: Sequence[float], enable: bool = True) -> Sequence[float]:
+    def _send_checked(self, currents: Sequence[float], enable: bool) -> Sequence[float]:
         """This tick's frames: see the module docstring. Returns the currents [A] commanded.
 
         While enabled, if any drive is faulted, lost or not OPERATION ENABLED, every drive gets
         zero instead (counted as ``unhealthy_zeroed``): one failed thruster makes the wrench
         unpredictable; :meth:`faults` says why on the same tick.
-
-        Raises:
-            ValueError: non-finite or missing entry (nothing is sent).
-            ThrusterError: not started (or already stopped).
         """
-        check_currents(currents, len(self.nodes))
-        if not self._started:
-            raise ThrusterError("thruster backend not started")
         now = self._clock()
         if not enable:
             if self.drive_state != "disabled":
@@ -257,7 +225,7 @@ class Cia402Backend(ThrusterBackend):
         for n in self.nodes:
             h = self._heard[n]
             sw = h.statusword
-            age = math.inf if h.hb_time is None else now - h.hb_time
+            age = self.heartbeat_age(n, now)
             out.append(
                 AmplifierStatus(
                     node=n,
@@ -265,7 +233,7 @@ class Cia402Backend(ThrusterBackend):
                     state=od.state_name(sw),
                     current=od.permille_to_amps(h.actual, self._rated[n]),
                     heartbeat_age=age,
-                    lost=age > self._lost_after,
+                    lost=age > self.lost_after,
                     fault=bool(sw & od.SW_FAULT_BIT),
                     nmt=od.NMT_NAMES.get(h.nmt, "UNKNOWN"),
                     error_code=h.emcy,
@@ -274,21 +242,17 @@ class Cia402Backend(ThrusterBackend):
             )
         return out
 
-    def lost(self, now: float) -> list[int]:
-        """Node ids whose last heartbeat is older than 3 heartbeat periods at ``now`` [s]."""
-        return [
-            n
-            for n in self.nodes
-            if (t := self._heard[n].hb_time) is None or now - t > self._lost_after
-        ]
+    def last_heard(self, node: int) -> float | None:
+        """When ``node``'s last heartbeat arrived (backend clock) [s]; None if never."""
+        return self._heard[node].hb_time
 
     def faults(self, now: float, lateness: float = 0.0) -> list[str]:
         """Every reason to stop the vehicle at ``now`` [s]; see the module docstring."""
         gap = 0.0 if self._last_faults_call is None else now - self._last_faults_call
         self._last_faults_call = now
-        if max(lateness, gap) > 0.5 * self._lost_after:
+        if max(lateness, gap) > 0.5 * self.lost_after:
             # We were not listening: what is queued for the notifier is heard first.
-            self._grace_until = max(self._grace_until, now + self._lost_after)
+            self._grace_until = max(self._grace_until, now + self.lost_after)
         excuse = now < self._grace_until
         reasons = self._drain_events()
         reasons += self._reinit_errors.values()
@@ -297,7 +261,7 @@ class Cia402Backend(ThrusterBackend):
             if h.hb_time is None:
                 reasons.append(f"amplifier {n}: lost (no heartbeat heard)")
                 self._needs_config.add(n)
-            elif now - h.hb_time > self._lost_after and not excuse:
+            elif now - h.hb_time > self.lost_after and not excuse:
                 reasons.append(f"amplifier {n}: lost (no heartbeat for {now - h.hb_time:.2f} s)")
                 self._needs_config.add(n)
         if self.drive_state == "enabled":
@@ -335,20 +299,9 @@ class Cia402Backend(ThrusterBackend):
             "log_lines_suppressed": self._log_filter.suppressed,
         }
 
-    async def stop(self) -> None:
-        """Disable voltage, NMT PRE-OPERATIONAL, close. Idempotent; a backend that never sent a
+    def _release(self) -> None:
+        """Disable voltage, NMT PRE-OPERATIONAL, close the bus. A backend that never sent a
         frame to the drives (e.g. refused at start-up) does not send one now."""
-        self.close()
-
-    # -- beyond the contract ----------------------------------------------------------------
-
-    def close(self) -> None:
-        """Synchronous :meth:`stop`, for ``finally`` blocks and exit handlers."""
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-            self._started = False
         if self._bus is not None and self._touched:
             self._send_targets([0] * len(self.nodes), od.CW_DISABLE_VOLTAGE)
             for n in self.nodes:
@@ -362,12 +315,6 @@ class Cia402Backend(ThrusterBackend):
         elif self._bus is not None:
             self._bus.shutdown()
         self._network = None
-        self._bus = None
-
-    @property
-    def started(self) -> bool:
-        """True between a successful :meth:`start` and :meth:`stop`."""
-        return self._started
 
     # -- operation: disabled / enabling / enabled ---------------------------------------------
 
@@ -458,8 +405,7 @@ class Cia402Backend(ThrusterBackend):
             n
             for n in self.nodes
             if od.state_name(self._heard[n].statusword) != od.OE
-            or (t := self._heard[n].hb_time) is None
-            or now - t > self._lost_after
+            or self.heartbeat_age(n, now) > self.lost_after
         ]
         pack = od.PDO_FORMAT.pack
         if bad:
@@ -472,8 +418,8 @@ class Cia402Backend(ThrusterBackend):
             return self._zeros
         out = []
         for n, c in zip(self.nodes, currents, strict=True):
-            lim, rated = self._limit[n], self._rated[n]
-            pm = od.amps_to_permille(max(-lim, min(lim, c)), rated)
+            rated = self._rated[n]
+            pm = od.amps_to_permille(self.clip(n, c), rated)
             self._send_raw(self._cob[n], pack(od.CW_ENABLE_OPERATION, pm))
             amps = od.permille_to_amps(pm, rated)
             self._command(n, now, amps)
@@ -632,28 +578,17 @@ class Cia402Backend(ThrusterBackend):
 
     # -- frames out -------------------------------------------------------------------------
 
-    @property
-    def _lost_after(self) -> float:
-        return LOST_PERIODS * self.bus_params.heartbeat_period
-
     def _send_raw(self, can_id: int, data: bytes) -> bool:
-        bus = self._bus
-        if bus is None:
+        if self._bus is None:
             return False
-        msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
         ledger = self._ledger
         if ledger is not None:
-            ledger.add(can_id, data)
+            ledger.add(can_id, data)  # before it goes: the echo may beat the return
         self._touched = True
-        try:
-            bus.send(msg)
-            return True
-        except Exception as e:
-            if ledger is not None:
-                ledger.cancel(can_id, data)
-            # Never let the bus crash the loop; the count (and lost heartbeats) tell the story.
-            self.count(send_error_kind(e))
-        return False
+        sent = self._transmit(can_id, data)
+        if not sent and ledger is not None:
+            ledger.cancel(can_id, data)
+        return sent
 
     def _nmt(self, command: int, node: int) -> None:
         self._send_raw(od.NMT_ID, bytes([command, node]))
@@ -692,12 +627,9 @@ class Cia402Backend(ThrusterBackend):
 
     def _open(self) -> None:
         p = self.bus_params
-        try:
-            self._bus = make_bus(p.interface, p.channel, p.bitrate)
-        except Exception as e:
-            raise StartupError(f"cannot open CAN bus {p.interface}:{p.channel}: {e}") from e
-        self._listen(self._bus)
-        network = canopen.Network(self._bus)
+        bus = self._open_bus()
+        self._listen(bus)
+        network = canopen.Network(bus)
         network.NOTIFIER_CYCLE = 0.1  # bounds how long stop() waits for the receive thread
         if echoes_own_frames(p.interface):
             self._ledger = OwnFrameLedger(self._clock)
@@ -797,23 +729,21 @@ class Cia402Backend(ThrusterBackend):
                 m.clear()
                 m.cob_id = base + 0x100 * (k - 1) + n
                 m.enabled = False
-        rpdo = drive.rpdo[1]
-        rpdo.clear()
-        rpdo.add_variable(0x6040)
-        rpdo.add_variable(0x6071)
-        rpdo.cob_id = od.RPDO1_BASE + n
-        rpdo.trans_type = 255
-        # RPDO event timer = deadline monitoring: the drive zeroes current without setpoints.
-        rpdo.event_timer = round(self.bus_params.command_timeout * 1000)
-        rpdo.enabled = True
-        tpdo = drive.tpdo[1]
-        tpdo.clear()
-        tpdo.add_variable(0x6041)
-        tpdo.add_variable(0x6078)
-        tpdo.cob_id = od.TPDO1_BASE + n
-        tpdo.trans_type = 255
-        tpdo.event_timer = max(1, round(self.status_period * 1000))
-        tpdo.enabled = True
+        # RPDO1 (controlword, target torque); its event timer is the drive's deadline
+        # monitoring: it zeroes current without setpoints. TPDO1 (statusword, actual current).
+        rx_ms = round(self.bus_params.command_timeout * 1000)
+        tx_ms = max(1, round(self.status_period * 1000))
+        for pdo, cob_id, variables, event_ms in (
+            (drive.rpdo[1], od.RPDO1_BASE + n, (0x6040, 0x6071), rx_ms),
+            (drive.tpdo[1], od.TPDO1_BASE + n, (0x6041, 0x6078), tx_ms),
+        ):
+            pdo.clear()
+            for index in variables:
+                pdo.add_variable(index)
+            pdo.cob_id = cob_id
+            pdo.trans_type = 255
+            pdo.event_timer = event_ms
+            pdo.enabled = True
         drive.rpdo.save()
         drive.tpdo.save()
 
@@ -849,7 +779,7 @@ class Cia402Backend(ThrusterBackend):
         now = self._clock()
         for n in self.nodes:
             h = self._heard[n]
-            if h.hb_time is None or now - h.hb_time > self._lost_after:
+            if self.heartbeat_age(n, now) > self.lost_after:
                 self._reinit_errors[n] = f"amplifier {n}: cannot re-initialise: no heartbeat"
                 continue
             try:

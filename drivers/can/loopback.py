@@ -1,57 +1,69 @@
-"""The loopback twin of a thruster backend: currents in, currents held for whoever reads them.
+"""The loopback twin of a thruster backend: currents in, currents held for whoever applies them.
 
-No bus: ``send`` validates like a real backend (same ``check_currents``) and keeps the setpoint
-in :attr:`currents`, which the lock-step bench applies to its plant. Used where the CAN
-transport is not under test (lock-step experiments faster than real time, unit tests).
+No bus: ``send`` validates and clips like a real backend (the base's checks and
+``current_limit`` clip) and keeps what it commanded. Used where the CAN transport is not under
+test (lock-step experiments faster than real time, unit tests).
+
+The contract for whoever stands in for the amplifiers (the lock-step bench's plant):
+:attr:`LoopbackBackend.applied` is the current [A] each amplifier is driving now, in
+configuration order: what the last :meth:`~LoopbackBackend.send` returned, and zeros before the
+first send, while disabled, after :meth:`~LoopbackBackend.zero` and after stop.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 
-from .base import (
-    AmplifierParams,
-    AmplifierStatus,
-    BusParams,
-    ThrusterBackend,
-    ThrusterError,
-    check_currents,
-)
+from .base import AmplifierParams, AmplifierStatus, BusParams, ThrusterBackend
 
 
 class LoopbackBackend(ThrusterBackend):
-    """Every amplifier always healthy; ``currents`` [A] is the last setpoint sent."""
+    """Every amplifier always healthy; :attr:`applied` [A] is what it was last commanded."""
 
-    def __init__(self, units: Sequence[AmplifierParams], bus: BusParams | None = None, **_: object):
-        super().__init__()
-        self.nodes = [u.node_id for u in units]
-        self.currents = [0.0] * len(self.nodes)
+    def __init__(
+        self,
+        units: Sequence[AmplifierParams],
+        bus: BusParams | None = None,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        super().__init__(units, bus, clock=clock)
+        self._applied = tuple(self._zeros)
+        #: How many setpoint vectors :meth:`send` accepted.
         self.sent = 0
-        self.started = False
 
-    async def start(self) -> None:
-        self.started = True
+    @property
+    def applied(self) -> tuple[float, ...]:
+        """The current [A] each amplifier drives now, in configuration order (see the module
+        docstring): the plant applies these."""
+        return self._applied
 
-    def send(self, currents: Sequence[float], enable: bool = True) -> Sequence[float]:
-        if not self.started:
-            raise ThrusterError("not started")
-        check_currents(currents, len(self.nodes))
-        self.currents = [float(c) for c in currents] if enable else [0.0] * len(self.nodes)
+    async def _start(self) -> None:
+        return None
+
+    def _send_checked(self, currents: Sequence[float], enable: bool) -> Sequence[float]:
+        if enable:
+            self._applied = tuple(
+                self.clip(n, float(c)) for n, c in zip(self.nodes, currents, strict=True)
+            )
+        else:
+            self._applied = tuple(self._zeros)
         self.sent += 1
-        return self.currents
+        return self._applied
 
     def zero(self) -> None:
-        self.currents = [0.0] * len(self.nodes)
+        self._applied = tuple(self._zeros)
 
     def status(self) -> list[AmplifierStatus]:
         return [
             AmplifierStatus(n, 0x27, "OPERATION ENABLED", c, 0.0, False, False, "OPERATIONAL")
-            for n, c in zip(self.nodes, self.currents, strict=True)
+            for n, c in zip(self.nodes, self._applied, strict=True)
         ]
 
     def lost(self, now: float) -> list[int]:
+        """None: there is no bus to lose an amplifier on."""
         return []
 
-    async def stop(self) -> None:
+    def _release(self) -> None:
         self.zero()
-        self.started = False

@@ -16,28 +16,16 @@ Tool. On udp_multicast our own SET_CURRENT frames come back: they are ignored by
 from __future__ import annotations
 
 import asyncio
-import math
 import struct
 import time
 from collections.abc import Callable, Sequence
 
 import can
 
-from .base import (
-    AmplifierParams,
-    AmplifierStatus,
-    BusParams,
-    StartupError,
-    ThrusterBackend,
-    ThrusterError,
-    check_currents,
-    send_error_kind,
-)
-from .bus import make_bus
+from .base import AmplifierParams, AmplifierStatus, BusParams, StartupError, ThrusterBackend
 
 CMD_SET_CURRENT = 1
 CMD_STATUS = 9
-LOST_PERIODS = 3.0
 
 _SET = struct.Struct(">i")
 _STATUS = struct.Struct(">ihh")
@@ -60,7 +48,13 @@ def decode_status(data: bytes) -> tuple[int, float, float]:
 
 
 class VescBackend(ThrusterBackend):
-    """VESC controllers (``node_id`` = VESC controller id) on one CAN bus."""
+    """VESC controllers (``node_id`` = VESC controller id) on one CAN bus.
+
+    The base owns the lifecycle, the setpoint checks and clip and the loss bookkeeping; here is
+    the VESC protocol: SET_CURRENT out, STATUS in (a STATUS counts as a heartbeat).
+    """
+
+    unit_noun = "controller"
 
     def __init__(
         self,
@@ -69,62 +63,42 @@ class VescBackend(ThrusterBackend):
         *,
         clock: Callable[[], float] = time.monotonic,
     ):
-        super().__init__()
-        if not units:
-            raise ValueError("no controllers configured")
-        self.nodes = [u.node_id for u in units]
-        self._limit = {u.node_id: float(u.current_limit) for u in units}
-        self.bus_params = bus
-        self._clock = clock
-        self._bus: can.BusABC | None = None
+        super().__init__(units, bus, clock=clock)
         self._notifier: can.Notifier | None = None
-        self._started = False
-        self._closed = False
         self._seen: dict[int, float] = {}
         self._current: dict[int, float] = {}
         self._ids = {n: vesc_id(CMD_SET_CURRENT, n) for n in self.nodes}
         self._status_ids = {vesc_id(CMD_STATUS, n): n for n in self.nodes}
 
-    async def start(self) -> None:
-        """Open the bus and wait (≤ ``startup_timeout``) for a STATUS from every controller.
+    async def _start(self) -> None:
+        """Open the bus and wait (≤ ``startup_timeout``) for a STATUS from every controller,
+        then zero them all.
 
         Raises:
             StartupError: naming the controllers that stayed silent.
         """
-        if self._started or self._closed:
-            raise ThrusterError("start() may be called once, before stop()")
-        p = self.bus_params
-        try:
-            self._bus = make_bus(p.interface, p.channel, p.bitrate)
-        except Exception as e:
-            self.close()
-            raise StartupError(f"cannot open CAN bus {p.interface}:{p.channel}: {e}") from e
-        self._notifier = can.Notifier(self._bus, [self._on_message], timeout=0.1)
-        deadline = time.monotonic() + p.startup_timeout
+        bus = self._open_bus()
+        self._notifier = can.Notifier(bus, [self._on_message], timeout=0.1)
+        deadline = time.monotonic() + self.bus_params.startup_timeout
         while any(n not in self._seen for n in self.nodes):
             if time.monotonic() > deadline:
                 silent = [n for n in self.nodes if n not in self._seen]
-                self.close()
                 raise StartupError(f"VESC {silent}: no STATUS (enable CAN status in VESC Tool)")
             await asyncio.sleep(0.005)
-        self._started = True
         self.zero()
 
-    def send(self, currents: Sequence[float], enable: bool = True) -> Sequence[float]:
+    def _send_checked(self, currents: Sequence[float], enable: bool) -> Sequence[float]:
         """One SET_CURRENT per controller [A], clipped; zeros for all if one is lost or the
         loop commands nothing (``enable`` false: a VESC has no disabled state to put it in, so
         zero current every tick is what keeps it still). Returns the currents sent."""
-        check_currents(currents, len(self.nodes))
-        if not self._started:
-            raise ThrusterError("thruster backend not started")
         if not enable:
-            currents = [0.0] * len(self.nodes)
+            currents = self._zeros
         elif self.lost(self._clock()):
             self.count("unhealthy_zeroed")
-            currents = [0.0] * len(self.nodes)
+            currents = self._zeros
         out = []
         for n, c in zip(self.nodes, currents, strict=True):
-            c = max(-self._limit[n], min(self._limit[n], c))
+            c = self.clip(n, c)
             self._send(n, c)
             out.append(c)
         return out
@@ -139,8 +113,8 @@ class VescBackend(ThrusterBackend):
         now = self._clock()
         out = []
         for n in self.nodes:
-            age = now - self._seen[n] if n in self._seen else math.inf
-            lost = age > self._lost_after
+            age = self.heartbeat_age(n, now)
+            lost = age > self.lost_after
             out.append(
                 AmplifierStatus(
                     node=n,
@@ -155,49 +129,21 @@ class VescBackend(ThrusterBackend):
             )
         return out
 
-    def lost(self, now: float) -> list[int]:
-        """Controllers whose last STATUS is older than three periods at ``now`` [s]."""
-        return [
-            n for n in self.nodes if n not in self._seen or now - self._seen[n] > self._lost_after
-        ]
+    def last_heard(self, node: int) -> float | None:
+        """When ``node``'s last STATUS arrived (the STATUS period stands in for a heartbeat's)."""
+        return self._seen.get(node)
 
-    async def stop(self) -> None:
-        """Zero every controller and close the bus (idempotent)."""
-        self.close()
-
-    def close(self) -> None:
-        """Synchronous :meth:`stop`."""
-        if self._closed:
-            return
-        self._closed = True
-        self._started = False
+    def _release(self) -> None:
+        """Zero every controller, stop listening, close the bus."""
         self.zero()
         if self._notifier is not None:
             self._notifier.stop()
         if self._bus is not None:
             self._bus.shutdown()
-        self._bus = None
         self._notifier = None
 
-    @property
-    def started(self) -> bool:
-        return self._started
-
-    @property
-    def _lost_after(self) -> float:
-        return LOST_PERIODS * self.bus_params.heartbeat_period
-
     def _send(self, n: int, current: float) -> None:
-        bus = self._bus
-        if bus is None:
-            return
-        msg = can.Message(
-            arbitration_id=self._ids[n], data=encode_set_current(current), is_extended_id=True
-        )
-        try:
-            bus.send(msg)
-        except Exception as e:
-            self.count(send_error_kind(e))
+        self._transmit(self._ids[n], encode_set_current(current), extended=True)
 
     def _on_message(self, msg: can.Message) -> None:
         if msg.is_error_frame:

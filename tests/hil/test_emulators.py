@@ -14,7 +14,8 @@ from rovd.config import load_config
 
 def run(cfg: HilConfig, seconds: float, eta=(1.0, -2.0, 3.0, 0.4)):
     emus = make_emulators(cfg)
-    emus["paro"].device.streaming = True
+    for emu in emus.values():
+        emu.start_streaming()
     vcfg = load_config("config/jhurov.toml")
     drivers = {}
     for n in emus:

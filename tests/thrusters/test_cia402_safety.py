@@ -210,6 +210,9 @@ def test_enabling_is_bounded_in_time(rig):
     clock = FakeClock()
     backend = started(cfg, clock=clock, enable_timeout=0.5)
     try:
+        end = time.monotonic() + 2.0  # its first heartbeat, or the fault names no NMT state
+        while backend.last_heard(3) is None and time.monotonic() < end:
+            time.sleep(0.005)
         emu.set_lost(3, True)  # deaf: never answers NMT start
         for _ in range(10):
             backend.send([1.0] * 5)
