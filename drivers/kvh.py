@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Unpack
 
-from .framing import LineFramer, RateGate, nmea_checksum, split_nmea
+from .framing import RateGate, nmea_checksum, split_nmea
 from .measurement import Measurement
-from .serial_base import SerialSensorDriver
+from .serial_base import LineSensorDriver, PortOptions
 
 MAX_LINE = 82  # NMEA 0183 sentence limit, CR LF included
 
@@ -30,7 +31,7 @@ _TALKERS = ("HC", "HE", "GP")
 _UNIT_LETTER = {"HDT": "T", "HDM": "M"}
 
 
-class KvhDriver(SerialSensorDriver):
+class KvhDriver(LineSensorDriver):
     """Decoder of KVH heading sentences and ``%`` attitude frames.
 
     Options: ``sentences`` (accepted NMEA heading sentence types, default ``("HDT", "HDM")``),
@@ -41,49 +42,24 @@ class KvhDriver(SerialSensorDriver):
 
     name = "kvh"
     default_baudrate = 9600
+    frame_starts = b"$%"
+    max_line = MAX_LINE
 
     def __init__(
         self,
         url: str,
         *,
-        baudrate: int | None = None,
-        reconnect_delay_s: float = 0.5,
         sentences: tuple[str, ...] = ("HDT", "HDM"),
         attitude: bool = True,
         max_turn_rate: float | None = math.radians(60.0),
+        **port: Unpack[PortOptions],
     ) -> None:
-        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
+        super().__init__(url, **port)
         self.sentences = tuple(sentences)
         self.attitude = attitude
-        self._framer = LineFramer(b"$%", MAX_LINE, self.health)
         # allowance: 3 deg, above the compass's 1 deg precision; min period: one 20 Hz frame
-        self._gate = (
-            RateGate(max_turn_rate, math.radians(3.0), 0.05, wrap=2 * math.pi)
-            if max_turn_rate is not None
-            else None
-        )
-
-    def _reset_decoder(self) -> None:
-        self._framer.reset()
-        if self._gate is not None:
-            for reason in self._gate.reset():
-                self.health.reject(reason)
-
-    def _admit(self, m: Measurement, trusted: bool) -> list[Measurement]:
-        if self._gate is None:
-            return [m]
-        released, refused = self._gate.admit(m.t, m.values["heading"], m, trusted=trusted)
-        for reason in refused:
-            self.health.reject(reason)
-        return released
-
-    def _decode(self, data: bytes, t: float) -> list[Measurement]:
-        out = []
-        before = self._framer.skipped
-        for frame, t0 in self._framer.push(data, t):
-            out += self.parse(frame, t0)
-        self.skipped_bytes += self._framer.skipped - before
-        return out
+        if max_turn_rate is not None:
+            self._gate = RateGate(max_turn_rate, math.radians(3.0), 0.05, wrap=2 * math.pi)
 
     def parse(self, frame: bytes, t: float) -> list[Measurement]:
         """Decode one frame without CR/LF: the measurements it releases (see the rate gate)."""
@@ -110,7 +86,7 @@ class KvhDriver(SerialSensorDriver):
             self.health.reject("range")
             return []
         m = Measurement(t=t, sensor=self.name, values={"heading": math.radians(deg)})
-        return self._admit(m, trusted=True)  # checksummed: seeds the gate at once
+        return self._admit(m, m.values["heading"], trusted=True)  # checksummed: seeds at once
 
     def _parse_attitude(self, frame: bytes, t: float) -> list[Measurement]:
         if not self.attitude:
@@ -129,7 +105,8 @@ class KvhDriver(SerialSensorDriver):
             "pitch": math.radians(pitch / 10.0),
             "roll": math.radians(roll / 10.0),
         }
-        return self._admit(Measurement(t=t, sensor=self.name, values=values), trusted=False)
+        m = Measurement(t=t, sensor=self.name, values=values)
+        return self._admit(m, values["heading"])
 
 
 def encode_hdt(heading: float, *, sentence: str = "HDT", talker: str = "HC") -> bytes:

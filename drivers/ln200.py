@@ -39,9 +39,10 @@ from __future__ import annotations
 import binascii
 import math
 import struct
+from typing import Unpack
 
 from .measurement import Measurement
-from .serial_base import SerialSensorDriver
+from .serial_base import PortOptions, SerialSensorDriver
 
 SYNC = b"\xa5\x4c"
 FRAME_TYPE = 0x01
@@ -101,13 +102,12 @@ class Ln200Driver(SerialSensorDriver):
         self,
         url: str,
         *,
-        baudrate: int | None = None,
-        reconnect_delay_s: float = 0.5,
         initial_heading: float = 0.0,
         heading_sign: float = 1.0,
         max_bridge_frames: int = 5,
+        **port: Unpack[PortOptions],
     ) -> None:
-        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
+        super().__init__(url, **port)
         self.heading = float(initial_heading)
         self.heading_sign = 1.0 if heading_sign >= 0 else -1.0
         self.max_bridge_frames = int(max_bridge_frames)

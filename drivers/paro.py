@@ -26,11 +26,11 @@ import math
 import re
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Unpack
 
-from .framing import LineFramer, RateGate
+from .framing import RateGate
 from .measurement import Measurement
-from .serial_base import SerialSensorDriver
+from .serial_base import LineSensorDriver, PortOptions
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +54,7 @@ _NUMBER = re.compile(rb"[+-]?\d+(?:\.\d*)?")
 _PARAM = re.compile(rb"([A-Z][A-Z0-9])=([ -~]*)")
 
 
-class ParoDriver(SerialSensorDriver):
+class ParoDriver(LineSensorDriver):
     """Decoder and start-up of a Digiquartz in ``P4`` mode; values ``depth`` [m], ``pressure`` [Pa].
 
     Options: ``address`` (unit 1–98), ``host`` (0), ``unit`` (UN code, default 2 = hPa),
@@ -67,13 +67,13 @@ class ParoDriver(SerialSensorDriver):
 
     name = "paro"
     default_baudrate = 9600
+    frame_starts = b"*"
+    max_line = MAX_LINE
 
     def __init__(
         self,
         url: str,
         *,
-        baudrate: int | None = None,
-        reconnect_delay_s: float = 0.5,
         address: int = 1,
         host: int = 0,
         unit: int = 2,
@@ -84,10 +84,11 @@ class ParoDriver(SerialSensorDriver):
         integration: int | None = None,
         reply_timeout_s: float = 1.0,
         max_depth_rate_m_s: float | None = 5.0,
+        **port: Unpack[PortOptions],
     ) -> None:
-        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
         if unit not in UNIT_PA:
             raise ValueError(f"unsupported Paroscientific unit code UN={unit}")
+        super().__init__(url, **port)
         self.address = int(address)
         self.host = int(host)
         self.unit = int(unit)
@@ -100,29 +101,13 @@ class ParoDriver(SerialSensorDriver):
         self.params: dict[str, str] = {}
         """Parameter replies seen (``UN``, ``SN``, ``VR``, ...), latest value by name."""
         self._src = f"{self.host:02d}{self.address:02d}".encode()
-        self._framer = LineFramer(b"*", MAX_LINE, self.health)
         # allowance: 10 cm, far above the 7 mm precision; min period: one 8 Hz sample
-        self._gate = (
-            RateGate(max_depth_rate_m_s, 0.1, 0.125) if max_depth_rate_m_s is not None else None
-        )
-
-    def _reset_decoder(self) -> None:
-        self._framer.reset()
-        if self._gate is not None:
-            for reason in self._gate.reset():
-                self.health.reject(reason)
+        if max_depth_rate_m_s is not None:
+            self._gate = RateGate(max_depth_rate_m_s, 0.1, 0.125)
 
     def depth_from_pressure(self, pressure_pa: float) -> float:
         """Hydrostatic depth [m] below the surface for absolute pressure [Pa]."""
         return (pressure_pa - self.atmosphere_pa) / (self.water_density * self.gravity)
-
-    def _decode(self, data: bytes, t: float) -> list[Measurement]:
-        out = []
-        before = self._framer.skipped
-        for frame, t0 in self._framer.push(data, t):
-            out += self.parse(frame, t0)
-        self.skipped_bytes += self._framer.skipped - before
-        return out
 
     def parse(self, frame: bytes, t: float) -> list[Measurement]:
         """Decode one reply line without CR/LF; parameters go to ``params``, not a measurement.
@@ -147,12 +132,7 @@ class ParoDriver(SerialSensorDriver):
                 self.health.reject("range")
                 return []
             meas = Measurement(t=t, sensor=self.name, values={"depth": depth, "pressure": pressure})
-            if self._gate is None:
-                return [meas]
-            released, refused = self._gate.admit(t, depth, meas)
-            for reason in refused:
-                self.health.reject(reason)
-            return released
+            return self._admit(meas, depth)
         p = _PARAM.fullmatch(payload)
         if p is not None:
             self.params[p.group(1).decode()] = p.group(2).decode().strip()

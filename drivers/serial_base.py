@@ -1,9 +1,16 @@
 """The shared serial sensor driver: port handling, reconnects, health.
 
 Subclasses implement only the byte-level protocol (``_decode``) and, where the device needs it,
-a start-up exchange (``startup``). Everything else lives here once: the monotonic time stamps, the
-health counters, the non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8).
-The byte-level framing helpers the protocols share are in :mod:`rovd.drivers.framing`.
+a start-up exchange (``startup``). Everything else lives here once: the port options every
+driver takes (:class:`PortOptions`), the monotonic time stamps, the health counters, the
+non-blocking read loop and the reconnect loop (HARDWARE_PROTOCOLS.md §8). Line protocols
+(NMEA, Paroscientific, KVH ``%``) derive from :class:`LineSensorDriver`, which owns the
+framer's decode loop and the optional rate gate, and parse one line at a time. The byte-level
+framing helpers the protocols share are in :mod:`rovd.drivers.framing`.
+
+Bytes reach a driver's decoder through one entry point, :meth:`SerialSensorDriver.feed`: the
+read loop calls it for what arrives on the port, and anything that delivers the instrument's
+bytes by other means (the lock-step bench, a network bridge, tests) calls it directly.
 
 A driver reports ages and counts (``health``); it never decides whether its sensor is usable:
 that is the daemon's one freshness rule (``rovd/estimation/freshness.py``).
@@ -28,8 +35,9 @@ import os
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypedDict, Unpack
 
+from .framing import LineFramer, RateGate
 from .measurement import Measurement, SensorHealth
 
 log = logging.getLogger(__name__)
@@ -52,6 +60,14 @@ class PortHeld(OSError):
     """The port is locked by another process (a second daemon, a terminal program that locks)."""
 
 
+class PortOptions(TypedDict, total=False):
+    """The keyword arguments every driver takes for its port (see :class:`SerialSensorDriver`);
+    a driver's own options come beside them: ``Driver(url, **port, **options)``."""
+
+    baudrate: int | None
+    reconnect_delay_s: float
+
+
 class SerialSensorDriver:
     """Base of every serial sensor driver.
 
@@ -60,6 +76,10 @@ class SerialSensorDriver:
             ``loop://``, ``socket://host:port``.
         baudrate: line speed [baud]; the class default when omitted.
         reconnect_delay_s: pause between attempts to reopen a lost or absent port [s].
+
+    A subclass takes its own options by keyword and passes the port's on:
+    ``def __init__(self, url, *, option=..., **port: Unpack[PortOptions])`` then
+    ``super().__init__(url, **port)``.
 
     Attributes:
         health: counters (frames accepted/rejected by reason, reconnects, last good time).
@@ -91,11 +111,17 @@ class SerialSensorDriver:
     # ---- byte level -----------------------------------------------------------------------
 
     def feed(self, data: bytes, t: float) -> list[Measurement]:
-        """Decode ``data`` that arrived at monotonic time ``t`` [s]; never raises.
+        """Decode ``data`` that arrived at time ``t`` [s]; never raises. The one entry point of
+        the decoder: the read loop calls it with the port's bytes, and it is the public way in
+        for bytes that arrive by other means than the port (the lock-step bench hands the
+        emulators' bytes over with simulated time, a bridge, tests).
 
-        Returns the frames completed by these bytes, each stamped with the arrival time of its
-        first byte (``t`` of the chunk in which its start token arrived). Updates ``health`` and
-        ``latest``. Partial frames are kept for the next call, up to the protocol's buffer cap.
+        ``t`` is on the clock the consumer judges ages by (``time.monotonic`` on the vehicle);
+        calls must come in arrival order, from one thread (the one running the event loop while
+        :meth:`run` is reading). Returns the frames completed by these bytes, each stamped with
+        the arrival time of its first byte (``t`` of the chunk in which its start token
+        arrived). Updates ``health`` and ``latest``. Partial frames are kept for the next call,
+        up to the protocol's buffer cap.
         """
         try:
             out = self._decode(bytes(data), float(t))
@@ -301,3 +327,53 @@ class SerialSensorDriver:
         if port is not None:
             with contextlib.suppress(Exception):
                 port.close()
+
+
+class LineSensorDriver(SerialSensorDriver):
+    """Base of the drivers whose protocol is ASCII lines (NMEA, Paroscientific, KVH ``%``).
+
+    Owns the decode loop: the bytes go through a :class:`~rovd.drivers.framing.LineFramer`
+    (the class's ``frame_starts`` and ``max_line``), every complete line to :meth:`parse`, and
+    bytes outside any line to ``skipped_bytes``; a subclass parses one line. A subclass whose
+    lines carry no checksum sets ``self._gate`` (a :class:`~rovd.drivers.framing.RateGate`)
+    and passes its measurements through :meth:`_admit`; the gate is reset with the framer.
+    """
+
+    frame_starts: ClassVar[bytes] = b"$"
+    """Bytes that start a line."""
+    max_line: ClassVar[int] = 82
+    """Longest line kept [bytes]; a longer one is dropped (counted ``overflow``)."""
+
+    def __init__(self, url: str, **port: Unpack[PortOptions]) -> None:
+        super().__init__(url, **port)
+        self._framer = LineFramer(self.frame_starts, self.max_line, self.health)
+        self._gate: RateGate[Measurement] | None = None
+
+    def parse(self, frame: bytes, t: float) -> list[Measurement]:
+        """Decode one line without CR/LF that arrived at ``t`` [s]: the measurements it
+        releases (none, and a counted reason, when refused)."""
+        raise NotImplementedError
+
+    def _decode(self, data: bytes, t: float) -> list[Measurement]:
+        out: list[Measurement] = []
+        before = self._framer.skipped
+        for frame, t0 in self._framer.push(data, t):
+            out += self.parse(frame, t0)
+        self.skipped_bytes += self._framer.skipped - before
+        return out
+
+    def _reset_decoder(self) -> None:
+        self._framer.reset()
+        if self._gate is not None:
+            for reason in self._gate.reset():
+                self.health.reject(reason)
+
+    def _admit(self, m: Measurement, value: float, *, trusted: bool = False) -> list[Measurement]:
+        """``m`` (carrying ``value``) through the rate gate, if there is one: what it releases;
+        its refusals are counted."""
+        if self._gate is None:
+            return [m]
+        released, refused = self._gate.admit(m.t, value, m, trusted=trusted)
+        for reason in refused:
+            self.health.reject(reason)
+        return released

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Unpack
 
-from .framing import LineFramer, nmea_checksum, split_nmea
+from .framing import nmea_checksum, split_nmea
 from .measurement import Measurement
-from .serial_base import SerialSensorDriver
+from .serial_base import LineSensorDriver, PortOptions
 
 MAX_SENTENCE = 164
 """Longest sentence kept [bytes]; NMEA allows 82, ``$PSIMSSB`` with long add-info exceeds it."""
@@ -41,7 +42,7 @@ def _num(s: str) -> float | None:
     return v if math.isfinite(v) else None
 
 
-class SharpsDriver(SerialSensorDriver):
+class SharpsDriver(LineSensorDriver):
     """Decoder of ``$PSIMSSB`` position fixes; values ``x, y, z`` [m] world, ``accuracy`` [m].
 
     Options: ``require_checksum`` (default True; some bridges omit ``*hh``), ``accept_fix_types``
@@ -51,72 +52,59 @@ class SharpsDriver(SerialSensorDriver):
 
     name = "sharps"
     default_baudrate = 9600
+    frame_starts = b"$"
+    max_line = MAX_SENTENCE
 
     def __init__(
         self,
         url: str,
         *,
-        baudrate: int | None = None,
-        reconnect_delay_s: float = 0.5,
         require_checksum: bool = True,
         accept_fix_types: str = "MF",
         max_abs_xy_m: float = 10_000.0,
         depth_range_m: tuple[float, float] = (-20.0, 12_000.0),
+        **port: Unpack[PortOptions],
     ) -> None:
-        super().__init__(url, baudrate=baudrate, reconnect_delay_s=reconnect_delay_s)
+        super().__init__(url, **port)
         self.require_checksum = require_checksum
         self.accept_fix_types = accept_fix_types
         self.max_abs_xy_m = float(max_abs_xy_m)
         self.depth_range_m = (float(depth_range_m[0]), float(depth_range_m[1]))
-        self._framer = LineFramer(b"$", MAX_SENTENCE, self.health)
 
-    def _reset_decoder(self) -> None:
-        self._framer.reset()
-
-    def _decode(self, data: bytes, t: float) -> list[Measurement]:
-        out = []
-        before = self._framer.skipped
-        for frame, t0 in self._framer.push(data, t):
-            m = self.parse(frame, t0)
-            if m is not None:
-                out.append(m)
-        self.skipped_bytes += self._framer.skipped - before
-        return out
-
-    def parse(self, frame: bytes, t: float) -> Measurement | None:
-        """Decode one sentence without CR/LF; None (and a counted reason) when refused."""
+    def parse(self, frame: bytes, t: float) -> list[Measurement]:
+        """Decode one sentence without CR/LF: the fix, or none (and a counted reason)."""
         fields, reason = split_nmea(frame, require_checksum=self.require_checksum)
         if fields is None:
             self.health.reject(reason)
-            return None
+            return []
         if fields[0] != "PSIMSSB":
             self.health.reject("framing")  # another sentence on the line: not a position fix
-            return None
+            return []
         if len(fields) < 12:
             self.health.reject("framing")
-            return None
+            return []
         status, err, coord, orient, kind = fields[3], fields[4], fields[5], fields[6], fields[7]
         if coord != "C" or orient not in ("N", "E"):
             self.health.reject("framing")
-            return None
+            return []
         fix_ok = len(kind) == 1 and kind in self.accept_fix_types
         if status != "A" or err.strip() not in ("", "0") or not fix_ok:
             self.health.reject("status")
-            return None
+            return []
         a, b, z = _num(fields[8]), _num(fields[9]), _num(fields[10])
         if a is None or b is None or z is None:
             self.health.reject("field")
-            return None
+            return []
         x, y = (a, b) if orient == "N" else (b, a)
         lo, hi = self.depth_range_m
         if abs(x) > self.max_abs_xy_m or abs(y) > self.max_abs_xy_m or not lo <= z <= hi:
             self.health.reject("range")
-            return None
+            return []
         values = {"x": x, "y": y, "z": z}
         acc = _num(fields[11])
         if acc is not None:
             values["accuracy"] = acc
-        return Measurement(t=t, sensor=self.name, values=values)
+        return [Measurement(t=t, sensor=self.name, values=values)]
 
 
 def encode_psimssb(
