@@ -2,13 +2,17 @@
 
 CAN has no sender address: any node may send on any identifier. These are the attacks (or
 accidents: a second daemon, a misconfigured tool) the daemon must survive, each a function that
-takes a python-can bus, and a command line for the fault campaign::
+takes a python-can bus; :class:`RogueNode`, the same frames from a node with a bus of its own
+that counts what it sent (the fault campaign's hand on the bus); and a command line::
 
     python -m rovd.hil.rogue --interface udp_multicast --channel 239.74.163.2 flood --duration 5
     python -m rovd.hil.rogue ... status --node 3 --statusword 0x27 --current 400
     python -m rovd.hil.rogue ... heartbeat --node 127          # a second master heartbeat
     python -m rovd.hil.rogue ... nmt stop --node 3             # or reset, reset-comm, start, preop
     python -m rovd.hil.rogue ... master --duration 5           # a whole second master
+
+This module is the one place a rogue frame is made (:func:`rpdo_frame`, :func:`status_frame`,
+:func:`heartbeat_frame`, :func:`nmt_frame`) and sent (:func:`send`).
 
 Kinds: ``status`` spoofed status PDOs (TPDO1) of an amplifier; ``heartbeat`` spoofed heartbeats
 of an amplifier or of the master id (0x77F); ``nmt`` one NMT command; ``flood`` RPDO1 to every
@@ -23,7 +27,7 @@ import argparse
 import sys
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import can
 from rovd.drivers.can import cia402_od as od
@@ -39,8 +43,35 @@ NMT_KINDS = {
 NODES = (1, 2, 3, 4, 5)
 MASTER_NODE_ID = 127
 
+Frame = tuple[int, bytes]
+"""(11-bit CAN id, payload)."""
 
-def _send(bus: can.BusABC, can_id: int, data: bytes) -> bool:
+
+def rpdo_frame(node: int, controlword: int = od.CW_ENABLE_OPERATION, target: int = 1000) -> Frame:
+    """RPDO1 to ``node`` as if from the master: ``controlword`` and ``target`` [per mille]."""
+    return od.RPDO1_BASE + node, od.PDO_FORMAT.pack(controlword, target)
+
+
+def status_frame(node: int, statusword: int = 0x0237, current: int = 0) -> Frame:
+    """TPDO1 as if from ``node``: ``statusword`` (default OPERATION ENABLED) and actual
+    ``current`` [per mille]."""
+    return od.TPDO1_BASE + node, od.PDO_FORMAT.pack(statusword, current)
+
+
+def heartbeat_frame(node: int, state: int = od.NMT_CODES["OPERATIONAL"]) -> Frame:
+    """A heartbeat of ``node`` (an amplifier, or 127: the master) in NMT ``state``."""
+    return od.HEARTBEAT_BASE + node, bytes([state])
+
+
+def nmt_frame(command: str | int, node: int = 0) -> Frame:
+    """An NMT command (``start``, ``stop``, ``preop``, ``reset``, ``reset-comm`` or a code) to
+    ``node`` (0 = all)."""
+    code = NMT_KINDS[command] if isinstance(command, str) else command
+    return od.NMT_ID, bytes([code, node])
+
+
+def send(bus: can.BusABC, can_id: int, data: bytes) -> bool:
+    """One frame on ``bus``; False if the bus refused it (a rogue node does not care why)."""
     try:
         bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
         return True
@@ -61,16 +92,40 @@ def _repeat(
     stop = stop or threading.Event()
     while time.monotonic() < end and not stop.is_set():
         for cid, data in frames:
-            sent += _send(bus, cid, data)
+            sent += send(bus, cid, data)
         stop.wait(period)
     return sent
+
+
+def paced(
+    sender: Callable[[int, bytes], object],
+    frames: list[Frame],
+    duration: float,
+    rate_hz: float = 2000.0,
+) -> int:
+    """``frames`` one at a time, round-robin, at ``rate_hz`` for ``duration`` [s] through
+    ``sender(can_id, data)``; frames attempted. A sender that falls behind by more than 50 ms
+    does not burst to catch up (a steady rate is what the case asks for)."""
+    n = 0
+    period = 1.0 / rate_hz
+    t_next = time.monotonic()
+    end = t_next + duration
+    while (now := time.monotonic()) < end:
+        if now < t_next:
+            time.sleep(min(t_next - now, 0.002))
+            continue
+        sender(*frames[n % len(frames)])
+        n += 1
+        t_next += period
+        if now - t_next > 0.05:
+            t_next = now
+    return n
 
 
 def nmt(bus: can.BusABC, command: str | int, node: int = 0) -> None:
     """One NMT command (``start``, ``stop``, ``preop``, ``reset``, ``reset-comm`` or a code) to
     ``node`` (0 = all)."""
-    code = NMT_KINDS[command] if isinstance(command, str) else command
-    _send(bus, od.NMT_ID, bytes([code, node]))
+    send(bus, *nmt_frame(command, node))
 
 
 def spoof_status(
@@ -84,8 +139,7 @@ def spoof_status(
 ) -> int:
     """Status PDOs (TPDO1) as if from ``node``: ``statusword`` (default OPERATION ENABLED) and
     actual ``current`` [per mille]."""
-    frame = (od.TPDO1_BASE + node, od.PDO_FORMAT.pack(statusword, current))
-    return _repeat(bus, [frame], period, duration, stop)
+    return _repeat(bus, [status_frame(node, statusword, current)], period, duration, stop)
 
 
 def spoof_heartbeat(
@@ -97,7 +151,7 @@ def spoof_heartbeat(
     stop: threading.Event | None = None,
 ) -> int:
     """Heartbeats as if from ``node`` (an amplifier, or 127: the master) in NMT ``state``."""
-    return _repeat(bus, [(od.HEARTBEAT_BASE + node, bytes([state]))], period, duration, stop)
+    return _repeat(bus, [heartbeat_frame(node, state)], period, duration, stop)
 
 
 def rpdo_flood(
@@ -116,14 +170,8 @@ def rpdo_flood(
     sent = 0
     if walk:
         for cw in (od.CW_SHUTDOWN, od.CW_SWITCH_ON):
-            sent += _repeat(
-                bus,
-                [(od.RPDO1_BASE + n, od.PDO_FORMAT.pack(cw, 0)) for n in nodes],
-                0.002,
-                0.01,
-                stop,
-            )
-    frames = [(od.RPDO1_BASE + n, od.PDO_FORMAT.pack(controlword, target)) for n in nodes]
+            sent += _repeat(bus, [rpdo_frame(n, cw, 0) for n in nodes], 0.002, 0.01, stop)
+    frames = [rpdo_frame(n, controlword, target) for n in nodes]
     return sent + _repeat(bus, frames, period, duration, stop)
 
 
@@ -153,6 +201,62 @@ def second_master(
     )
     beat.join()
     return sent + len(nodes)
+
+
+class RogueNode:
+    """A node that is not rovd, with a bus of its own on ``interface``/``channel``: this
+    module's frames, counted (``sent``: frames the bus took, ``errors``: frames it refused).
+    The fault campaign's hand on the bench's bus."""
+
+    def __init__(self, interface: str, channel: str):
+        self.bus: can.BusABC = make_bus(interface, channel)
+        self.sent = 0
+        self.errors = 0
+
+    def send(self, can_id: int, data: bytes) -> bool:
+        """One frame; counted as sent or as an error."""
+        ok = send(self.bus, can_id, data)
+        if ok:
+            self.sent += 1
+        else:
+            self.errors += 1
+        return ok
+
+    def rpdo(
+        self, node: int, controlword: int = od.CW_ENABLE_OPERATION, permille: int = 1000
+    ) -> bool:
+        """A setpoint to ``node`` as if from the master: enable operation, ``permille`` torque."""
+        return self.send(*rpdo_frame(node, controlword, permille))
+
+    def status(self, node: int, statusword: int = 0x0237, actual: int = 0) -> bool:
+        """A spoofed TPDO1 of ``node``: OPERATION ENABLED, ``actual`` per mille."""
+        return self.send(*status_frame(node, statusword, actual))
+
+    def heartbeat(self, node: int, state: int = od.NMT_CODES["OPERATIONAL"]) -> bool:
+        """A heartbeat of ``node`` (``node`` = rovd's id: a second master)."""
+        return self.send(*heartbeat_frame(node, state))
+
+    def nmt(self, command: str | int, node: int = 0) -> bool:
+        """An NMT command (node 0: every node)."""
+        return self.send(*nmt_frame(command, node))
+
+    def flood(self, frames: list[Frame], duration_s: float, rate_hz: float = 2000.0) -> int:
+        """``frames`` round-robin at ``rate_hz`` for ``duration_s`` (:func:`paced`); how many
+        were attempted (``sent`` and ``errors`` say how they went)."""
+        return paced(self.send, frames, duration_s, rate_hz)
+
+    def flood_in_background(
+        self, frames: list[Frame], duration_s: float, rate_hz: float = 2000.0
+    ) -> threading.Thread:
+        """:meth:`flood` in a daemon thread, started."""
+        th = threading.Thread(
+            target=self.flood, args=(frames, duration_s, rate_hz), name="rogue-flood", daemon=True
+        )
+        th.start()
+        return th
+
+    def close(self) -> None:
+        self.bus.shutdown()
 
 
 def build_parser() -> argparse.ArgumentParser:

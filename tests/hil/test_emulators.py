@@ -206,3 +206,15 @@ def test_emulated_nmt_reset_reboots_with_default_configuration(amps):
     assert node.sdo[0x1017].raw == 100
     assert any(m.arbitration_id == 0x702 and bytes(m.data) == b"\x00" for m in rec.drain())
     assert emu.nmt_state(1) == "PRE-OPERATIONAL"  # only the node addressed
+
+
+def test_start_streaming_is_the_depth_sensors_p4_without_a_serial_line():
+    cfg = HilConfig()
+    truth = Truth(0.0, np.array([0.0, 0.0, 5.0, 0.0]), np.zeros(4))
+    emus = make_emulators(cfg)
+    assert emus["paro"].poll(truth) == b""  # waits for the host's start-up commands
+    for emu in emus.values():
+        emu.start_streaming()
+    later = Truth(1.0, truth.eta, truth.nu)
+    assert emus["paro"].poll(later).startswith(b"*0001")
+    assert emus["kvh"].poll(later).startswith(b"$HCHDT")  # the others stream as before
