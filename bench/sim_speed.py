@@ -65,7 +65,7 @@ def baseline_solve_ivp(plant: PlantParams, ctl: TrackingController, ref, duratio
     xs = np.empty((n, *ctl.shape))
     for k in range(n):
         r = ref.sample(k * dt)
-        out = ctl.step(r.x, r.v, r.a, x, v, dt if k else 0.0)
+        out = ctl.step(r.x - x, r.v, r.a, v, dt if k else 0.0)
         sum_dx += np.abs(out.dx)
         xs[k] = x
         tau = out.tau.ravel()

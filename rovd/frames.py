@@ -11,14 +11,21 @@ vehicle is passively stable in roll and pitch (§IV), so the rotation is about t
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
-def wrap_angle(a: ArrayLike) -> NDArray[np.float64]:
-    """Angles [rad] wrapped into [−π, π)."""
+@overload
+def wrap_angle(a: float) -> float: ...
+@overload
+def wrap_angle(a: ArrayLike) -> NDArray[np.float64]: ...
+def wrap_angle(a: Any) -> Any:
+    """Angles [rad] wrapped into [−π, π): a float for a float (plain arithmetic, the cost of a
+    tick's scalars), an array otherwise; both give the same bits for the same angle."""
+    if isinstance(a, float | int):
+        return (float(a) + math.pi) % (2.0 * math.pi) - math.pi
     return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
@@ -49,18 +56,31 @@ def body_to_world_rates(nu: Any, psi: Any) -> NDArray[np.float64]:
     return np.array([a, b, nu[2], nu[3]])
 
 
+def world_to_body_4(w: ArrayLike, psi: float) -> NDArray[np.float64]:
+    """A per-DOF world vector ``[x1, x2, x3, x4]`` (a rate, its derivative, an error) → body
+    ``[surge, sway, heave, yaw]`` at heading ψ: x1/x2 rotate, x3 and x4 pass (Table I)."""
+    return _rotate_4(w, psi, world_to_body)
+
+
+def body_to_world_4(b: ArrayLike, psi: float) -> NDArray[np.float64]:
+    """A per-DOF body vector ``[surge, sway, heave, yaw]`` → world ``[x1, x2, x3, x4]``."""
+    return _rotate_4(b, psi, body_to_world)
+
+
+def _rotate_4(vec: ArrayLike, psi: float, rotate: Any) -> NDArray[np.float64]:
+    a = np.asarray(vec, dtype=float)
+    h1, h2 = rotate(float(a[0]), float(a[1]), psi)
+    return np.array([h1, h2, a[2], a[3]])
+
+
 def world_to_body_velocity(x_dot: ArrayLike, psi: float) -> NDArray[np.float64]:
     """World rates ``[ẋ1, ẋ2, ẋ3, ẋ4]`` → body velocities ``[u, v, w, r]`` (Table I)."""
-    xd = np.asarray(x_dot, dtype=float)
-    u, v = world_to_body(float(xd[0]), float(xd[1]), psi)
-    return np.array([u, v, xd[2], xd[3]])
+    return world_to_body_4(x_dot, psi)
 
 
 def body_to_world_velocity(v_body: ArrayLike, psi: float) -> NDArray[np.float64]:
     """Body velocities ``[u, v, w, r]`` → world rates ``[ẋ1, ẋ2, ẋ3, ẋ4]``."""
-    vb = np.asarray(v_body, dtype=float)
-    a, b = body_to_world(float(vb[0]), float(vb[1]), psi)
-    return np.array([a, b, vb[2], vb[3]])
+    return body_to_world_4(v_body, psi)
 
 
 def position_error_body(x_d: ArrayLike, x_p: ArrayLike) -> NDArray[np.float64]:
@@ -70,4 +90,4 @@ def position_error_body(x_d: ArrayLike, x_p: ArrayLike) -> NDArray[np.float64]:
     d = np.asarray(x_d, dtype=float) - np.asarray(x_p, dtype=float)
     psi = float(np.asarray(x_p, dtype=float)[3])
     e1, e2 = world_to_body(float(d[0]), float(d[1]), psi)
-    return np.array([e1, e2, d[2], float(wrap_angle(d[3]))])
+    return np.array([e1, e2, d[2], wrap_angle(float(d[3]))])

@@ -82,7 +82,7 @@ def simulate(
     for k in range(n):
         r = reference.sample(k * dt)
         out = controller.step(
-            r.x, r.v, r.a, x, v, dt if k else 0.0, sat if freeze_on_saturation else None
+            r.x - x, r.v, r.a, v, dt if k else 0.0, sat if freeze_on_saturation else None
         )
         tau = out.tau
         if lim is not None:

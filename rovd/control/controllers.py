@@ -69,7 +69,7 @@ LAW_NAMES: tuple[str, ...] = tuple(law.name for law in Law)
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One step's result; every term of tau is kept for telemetry (all arrays shaped like x_p).
+    """One step's result; every term of tau is kept for telemetry (arrays shaped like the state).
 
     tau = tau_ff + tau_p + tau_d, with tau_ff = Psi^T X the model feedforward (zero for PD),
     tau_p = kp*dx, tau_d = kd*dv. ``valid`` is False where an input was not finite; there tau is
@@ -157,30 +157,32 @@ class TrackingController:
 
     def step(
         self,
-        x_d: Array,
+        dx: Array,
         v_d: Array,
         a_d: Array,
-        x_p: Array,
-        v_p: Array,
+        v: Array,
         dt: float,
         freeze: NDArray[np.bool_] | None = None,
     ) -> ControlOutput:
-        """One control step at the measured state.
+        """One control step: τ of eq. (8) (PD), (11) (EL), (13) (NL), (18) (AEL) or (25) (ANL,
+        εANL) at the measured velocity, the estimates first integrated over ``dt``.
 
-        The estimates are first integrated over ``dt`` (the actual time since the previous
-        step) with this step's regressor and error (forward Euler of eq. 23/29/32), then tau is
-        computed with them. Where ``freeze`` is True (saturated actuator, stale input) the
-        estimates are held.
+        The estimates move by forward Euler of eq. (23)/(29)/(32) over ``dt`` (the actual time
+        since the previous step) with this step's regressor and error, then τ is computed with
+        them. Where ``freeze`` is True (saturated actuator, stale input) they are held.
+
+        All vectors are in one frame, that of the velocities (the daemon's: the body frame,
+        ``rovd.frames``); a one-dimensional simulation uses its world axis.
 
         Args:
-            x_d, v_d, a_d: reference position, velocity, acceleration (eq. 9).
-            x_p, v_p: measured position and body velocity, positions already in the frame of
-                the velocities (the daemon rotates x1/x2 errors with heading).
+            dx: the position error Δx = x_d − x_p of eq. (9) (heading error wrapped).
+            v_d, a_d: the reference velocity and acceleration.
+            v: the measured velocity v_p (the drag regressor of EL and AEL, eq. 11).
             dt: seconds since the previous step (>= 0).
+            freeze: where to hold the estimates this step.
         """
-        dx = x_d - x_p
-        dv = v_d - v_p
-        s = v_d + self._exact_f * (v_p - v_d)
+        dv = v_d - v
+        s = v_d + self._exact_f * (v - v_d)
         X = self._regressor
         X[..., 0] = a_d
         np.multiply(s, np.abs(s), out=X[..., 1])
@@ -275,7 +277,8 @@ class TrackingController:
             self.gamma[index] = g
         if eps is not None:
             self.eps[index] = eps
-        self._refresh()
+        if g is not None or eps is not None:  # kp, kd enter nothing derived
+            self._refresh()
 
     def _refresh(self) -> None:
         """Recompute what __init__ derives from the law, Γ, ε and the bounds."""

@@ -34,21 +34,25 @@ force did, and adapting on it would blame the parameters for the actuators' limi
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import ValidationError
 
 from rovd import DOFS
-from rovd.config import HoldSpec, MoveSpec, RovdConfig, SinusoidSpec, TrajectorySpec
+from rovd.config import DofControl, HoldSpec, RovdConfig, TrajectorySpec
 from rovd.control.controllers import ControlOutput, Law, TrackingController
 from rovd.control.factory import controller_from_config
-from rovd.control.trajectory import Chain, Hold, Move, Reference, Sinusoid
+from rovd.control.references import Join, Limits, build_reference, check_finite
+from rovd.control.trajectory import Chain, Reference
+from rovd.frames import position_error_body, world_to_body_4
 
 Array = NDArray[np.float64]
 
@@ -74,11 +78,6 @@ class Allocating(Protocol):
     def allocate(self, tau: Array): ...
 
 
-def wrap(angle: float | Array) -> float | Array:
-    """Angle into [-pi, pi)."""
-    return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
-
-
 @dataclass(frozen=True, slots=True)
 class TickResult:
     """What one tick decided: the currents to send and everything telemetry needs."""
@@ -98,6 +97,51 @@ class TickResult:
     tracking: NDArray[np.bool_]  # the DOF follows its trajectory proper (approach finished)
 
 
+@dataclass(frozen=True, slots=True)
+class DofSettings:
+    """What the operator may change in one DOF, as in use now (kp, kd mid-ramp included)."""
+
+    law: Law
+    kp: float
+    kd: float
+    gamma: list[float]  # diag(Γ) for [m, d_q, d_l, b]
+    eps: float
+    psi: list[float]  # Ψ̂ = [m, d_q, d_l, b]
+    adaptive: bool
+    ramping: bool  # kp, kd still moving to the values last set
+
+
+@dataclass(frozen=True, slots=True)
+class Checkpoint:
+    """The core's control state at one moment, for ``ControlCore.restore``."""
+
+    core: dict[str, Any]
+    controller: dict[str, Any]
+    events: int
+
+
+@dataclass(frozen=True, slots=True)
+class _Ramp:
+    """kp and kd of one DOF moving linearly from (kp0, kd0) at t0 to (kp1, kd1) at t0 + T."""
+
+    t0: float | None  # set at the first step after the change
+    duration: float
+    kp0: float
+    kp1: float
+    kd0: float
+    kd1: float
+
+    def at(self, now: float) -> tuple[float, float, bool]:
+        """kp and kd at ``now`` [s], and whether the ramp is over."""
+        assert self.t0 is not None
+        a = min(max((now - self.t0) / self.duration, 0.0), 1.0)
+        # A convex combination, not kp0 + a*(kp1 - kp0): that cancels to 0 at a = 1 when kp1
+        # is tiny beside kp0, and kp must stay > 0 (eq. 8).
+        kp = (1.0 - a) * self.kp0 + a * self.kp1
+        kd = (1.0 - a) * self.kd0 + a * self.kd1
+        return kp, kd, a >= 1.0
+
+
 class ControlCore:
     """The loop's decisions for one vehicle (four DOFs), from a validated config."""
 
@@ -111,13 +155,13 @@ class ControlCore:
         self.reason = "not enabled"
         self.saturated = np.zeros(4, dtype=bool)
         self.zero_currents = np.zeros(allocator.n)
-        self._zeros4 = np.zeros(4)
         # (logging level, line) per failsafe or mode change, for the log: every failsafe at
         # WARNING, so ``journalctl -p warning`` shows them all.
         self.events: list[tuple[int, str]] = []
         self._adapt_hold_s = np.array([self._hold_time(dof) for dof in DOFS])
         self._adapt_hold_until = np.full(4, -np.inf)
         self._sat_since = np.full(4, np.inf)
+        self._ramps: dict[int, _Ramp] = {}
 
     def _hold_time(self, dof: str) -> float:
         """``control.dof.<dof>.adapt_hold_s``, or 2 m/kd: the e-folding time of the envelope of
@@ -139,6 +183,20 @@ class ControlCore:
     def laws(self) -> list[Law]:
         return [Law(int(v)) for v in self.controller.law]
 
+    def settings(self, dof: str) -> DofSettings:
+        """The law, gains and estimates ``dof`` runs with now."""
+        i, ctl = DOFS.index(dof), self.controller
+        return DofSettings(
+            law=Law(int(ctl.law[i])),
+            kp=float(ctl.kp[i]),
+            kd=float(ctl.kd[i]),
+            gamma=np.broadcast_to(ctl.gamma, ctl.psi.shape)[i].tolist(),
+            eps=float(np.broadcast_to(ctl.eps, ctl.law.shape)[i]),
+            psi=ctl.psi[i].tolist(),
+            adaptive=bool(ctl.adaptive[i]),
+            ramping=i in self._ramps,
+        )
+
     # ---- operator actions ---------------------------------------------------------------
 
     def enable(self, dofs: Iterable[str], state: State, now: float) -> None:
@@ -155,7 +213,8 @@ class ControlCore:
             raise RuntimeError(f"cannot enable {', '.join(bad)}: state not valid (sensor stale)")
         for i in idx:
             if not self.enabled[i]:
-                self.refs[i] = self._bumpless_reference(i, state, now)
+                x0, v0 = float(state.x[i]), float(state.x_dot[i])
+                self.refs[i] = self._reference(i, self._spec(i), x0, v0, 0.0, now, Join.STATE)
                 self.enabled[i] = True
         if self.enabled.any():
             self._set_mode(Mode.ACTIVE, "enabled " + ",".join(DOFS[i] for i in idx))
@@ -194,34 +253,15 @@ class ControlCore:
         spec = self.cfg.trajectory.get(DOFS[i])  # type: ignore[call-overload]
         return HoldSpec(kind="hold") if spec is None else spec
 
-    def _bumpless_reference(self, i: int, state: State, now: float) -> Reference:
-        x0 = float(state.x[i])
-        v0 = float(state.x_dot[i]) if math.isfinite(float(state.x_dot[i])) else 0.0
-        vmax = self.cfg.daemon.move_v_max[i]
-        amax = self.cfg.daemon.move_a_max[i]
-        spec = self._spec(i)
+    def _limits(self, i: int) -> Limits:
+        d = self.cfg.daemon
+        return Limits(d.move_v_max[i], d.move_a_max[i])
 
-        def approach(target: float, v1: float = 0.0, a1: float = 0.0) -> Move:
-            if i == 3:  # the nearest equivalent heading
-                target = x0 + float(wrap(target - x0))
-            v_start = float(np.clip(v0, -vmax, vmax))
-            return Move(x0, target, vmax, amax, t0=now, v0=v_start, v1=v1, a1=a1)
-
-        if isinstance(spec, HoldSpec):
-            return Hold(x0) if spec.setpoint is None else approach(spec.setpoint)
-        if isinstance(spec, MoveSpec):
-            return approach(spec.target)
-        assert isinstance(spec, SinusoidSpec)
-        centre = x0 if spec.offset is None else spec.offset
-        start = centre + spec.amplitude * math.cos(spec.phase)
-        # End the approach in the sinusoid's own start state (velocity and acceleration), so
-        # the feedforward m*a_d does not step at the hand-over.
-        v1 = -spec.amplitude * spec.omega * math.sin(spec.phase)
-        a1 = -spec.amplitude * spec.omega**2 * math.cos(spec.phase)
-        mv = approach(start, v1, a1)
-        t1 = now + mv.duration
-        offset = centre + (mv.target - start)  # keep the heading's winding from approach
-        return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
+    def _reference(
+        self, i: int, spec: TrajectorySpec, x0: float, v0: float, a0: float, now: float, join: Join
+    ) -> Reference:
+        """DOF ``i``'s reference to ``spec`` within the daemon's move limits (x4: a heading)."""
+        return build_reference(spec, x0, v0, a0, self._limits(i), now, heading=i == 3, join=join)
 
     # ---- the tick -----------------------------------------------------------------------
 
@@ -236,7 +276,87 @@ class ControlCore:
     ) -> TickResult:
         """Decide this tick's currents from the state at ``now``; ``dt`` is the time since the
         previous tick (the controllers integrate their estimates over it). ``amplifier_faults``:
-        the thruster backend's reasons to stop, each naming the amplifier and what was seen."""
+        the thruster backend's reasons to stop, each naming the amplifier and what was seen.
+
+        The tick of §III: failsafes on the inputs; the references sampled (x_d, v_d, a_d of
+        eq. 9); the errors taken to the body frame, where the velocities are (Table I); the
+        control law of each DOF (eqs. 8-32); allocation to the thrusters, with a saturated
+        tick's adaptation taken back on the same tick; the result.
+        """
+        self._advance_ramps(now)
+        self._failsafes(state, stale_sensors, amplifier_faults, lateness)
+        x = [float(e) for e in state.x]
+        x_d, v_d, a_d, tracking = self._sample_references(now, x)
+        dx_body = position_error_body(x_d, x)
+        v_d_body = world_to_body_4(v_d, x[3])
+        a_d_body = world_to_body_4(a_d, x[3])
+        valid = np.asarray(state.valid, dtype=bool)
+        freeze = ~self.enabled | (now < self._adapt_hold_until) | ~valid
+        v = np.asarray(state.v, dtype=float)
+        out = self.controller.step(dx_body, v_d_body, a_d_body, v, dt, freeze)
+        self._check_output(out)
+        out, tau, currents, saturated = self._allocate_and_freeze(out, freeze)
+        if self.mode is Mode.ACTIVE:
+            self._track_saturation(now, saturated)
+        if self.mode is not Mode.ACTIVE:
+            currents = self.zero_currents
+            tau = np.zeros(4)
+        self.saturated = saturated
+        return TickResult(
+            now,
+            self.mode,
+            self.reason,
+            self.enabled.copy(),
+            currents,
+            tau,
+            np.array(x_d),
+            np.array(v_d),
+            dx_body,
+            out,
+            saturated,
+            self.controller.psi.copy(),
+            np.array(tracking),
+        )
+
+    def _sample_references(
+        self, now: float, x: list[float]
+    ) -> tuple[list[float], list[float], list[float], list[bool]]:
+        """x_d, v_d, a_d (world frame) and whether each DOF is past its approach; a disabled
+        DOF's reference is where it is, at rest."""
+        # Plain floats: four numbers do not pay numpy's call overhead.
+        x_d = list(x)
+        v_d = [0.0] * 4
+        a_d = [0.0] * 4
+        tracking = [False] * 4
+        enabled = self.enabled.tolist()
+        for i in range(4):
+            if enabled[i]:
+                ref = self.refs[i]
+                r = ref.sample(now)  # type: ignore[union-attr]
+                x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
+                tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
+        return x_d, v_d, a_d, tracking
+
+    def _advance_ramps(self, now: float) -> None:
+        """kp and kd of a ramping DOF at ``now`` (τ moves continuously to the new gains)."""
+        for i, r in list(self._ramps.items()):
+            if r.t0 is None:
+                r = self._ramps[i] = replace(r, t0=now)
+            kp, kd, done = r.at(now)
+            self.controller.set_gains(i, kp=kp, kd=kd)
+            if done:
+                del self._ramps[i]
+
+    # ---- failsafes of the tick ----------------------------------------------------------
+
+    def _failsafes(
+        self,
+        state: State,
+        stale_sensors: Sequence[str],
+        amplifier_faults: Sequence[str],
+        lateness: float,
+    ) -> None:
+        """Failsafes 1-4 of the module docstring, on the tick's inputs."""
         d = self.cfg.daemon
         # A stall first: it is the cause when the amplifiers' own watchdogs then drop out.
         if lateness > d.overrun_limit_s:
@@ -262,33 +382,9 @@ class ControlCore:
         if self.mode is Mode.ACTIVE:
             self._check_depth(state)
 
-        # Per-DOF bookkeeping in plain floats: four numbers do not pay numpy's call overhead.
-        x = [float(e) for e in state.x]
-        x_d = list(x)
-        v_d = [0.0] * 4
-        a_d = [0.0] * 4
-        tracking = [False] * 4
-        enabled = self.enabled.tolist()
-        for i in range(4):
-            if enabled[i]:
-                ref = self.refs[i]
-                r = ref.sample(now)  # type: ignore[union-attr]
-                x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
-                tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
-        dx = [x_d[i] - x[i] for i in range(4)]
-        dx[3] = (dx[3] + math.pi) % (2 * math.pi) - math.pi
-        # World -> body (Table I): x1/x2 errors and reference rates rotate with the heading.
-        c, s = math.cos(x[3]), math.sin(x[3])
-        dxb = np.array([c * dx[0] + s * dx[1], -s * dx[0] + c * dx[1], dx[2], dx[3]])
-        vdb = np.array([c * v_d[0] + s * v_d[1], -s * v_d[0] + c * v_d[1], v_d[2], v_d[3]])
-        adb = np.array([c * a_d[0] + s * a_d[1], -s * a_d[0] + c * a_d[1], a_d[2], a_d[3]])
-        v = np.asarray(state.v, dtype=float)
-        held = now < self._adapt_hold_until
-        freeze = ~self.enabled | held | ~np.asarray(state.valid, dtype=bool)
-        out = self.controller.step(dxb, vdb, adb, self._zeros4, v, dt, freeze)
-        tau = np.where(self.enabled, out.tau, 0.0)
-        currents = self.zero_currents
-        saturated = np.zeros(4, dtype=bool)
+    def _check_output(self, out: ControlOutput) -> None:
+        """Failsafes 5 and 6 on the control law's output: non-finite input or estimate,
+        tracking error beyond the envelope."""
         bad = self.enabled & ~out.valid
         if self.mode is Mode.ACTIVE and bad.any():
             names = ", ".join(DOFS[i] for i in np.flatnonzero(bad))
@@ -297,47 +393,35 @@ class ControlCore:
             self._check_envelope(out)
         if self.mode is Mode.ACTIVE:
             self._check_estimates()
-        if self.mode is Mode.ACTIVE:
-            if not np.all(np.isfinite(tau)):
-                self.fault("non-finite force: " + np.array2string(tau))
-            else:
+
+    def _allocate_and_freeze(
+        self, out: ControlOutput, freeze: NDArray[np.bool_]
+    ) -> tuple[ControlOutput, Array, Array, NDArray[np.bool_]]:
+        """The enabled DOFs' τ allocated to currents; where that saturates a DOF that adapted
+        on this tick, the update is taken back and τ recomputed and allocated again with the
+        held estimates, so the freeze acts on the tick that saturated. Returns the (possibly
+        recomputed) output, τ, the currents and the saturated DOFs; zero currents on a fault."""
+        tau = np.where(self.enabled, out.tau, 0.0)
+        currents = self.zero_currents
+        saturated = np.zeros(4, dtype=bool)
+        if self.mode is not Mode.ACTIVE:
+            return out, tau, currents, saturated
+        if not np.all(np.isfinite(tau)):
+            self.fault("non-finite force: " + np.array2string(tau))
+            return out, tau, currents, saturated
+        alloc = self._allocate(tau)
+        if alloc is not None:
+            saturated = np.asarray(alloc.saturated, dtype=bool) & self.enabled
+            undo = saturated & ~freeze & self.controller.adaptive
+            if undo.any():
+                out = self.controller.undo_adaptation(undo)
+                tau = np.where(self.enabled, out.tau, 0.0)
                 alloc = self._allocate(tau)
                 if alloc is not None:
-                    saturated = np.asarray(alloc.saturated, dtype=bool) & self.enabled
-                    undo = saturated & ~freeze & self.controller.adaptive
-                    if undo.any():
-                        # Saturated on this very tick: the update just made is taken back and
-                        # the force recomputed (and allocated again) with the held estimates.
-                        out = self.controller.undo_adaptation(undo)
-                        tau = np.where(self.enabled, out.tau, 0.0)
-                        alloc = self._allocate(tau)
-                        if alloc is not None:
-                            saturated |= np.asarray(alloc.saturated, dtype=bool) & self.enabled
-                    if alloc is not None:
-                        currents = alloc.currents
-        if self.mode is Mode.ACTIVE:
-            self._track_saturation(now, saturated)
-        if self.mode is not Mode.ACTIVE:
-            currents = self.zero_currents
-            tau = np.zeros(4)
-        self.saturated = saturated
-        return TickResult(
-            now,
-            self.mode,
-            self.reason,
-            self.enabled.copy(),
-            currents,
-            tau,
-            np.array(x_d),
-            np.array(v_d),
-            dxb,
-            out,
-            saturated,
-            self.controller.psi.copy(),
-            np.array(tracking),
-        )
-
-    # ---- failsafes of the tick ----------------------------------------------------------
+                    saturated |= np.asarray(alloc.saturated, dtype=bool) & self.enabled
+            if alloc is not None:
+                currents = alloc.currents
+        return out, tau, currents, saturated
 
     def _allocate(self, tau: Array) -> Any:
         """The allocation of ``tau``, or None after a fault when it has no usable currents."""
@@ -401,14 +485,67 @@ class ControlCore:
                     f"{DOFS[i]} saturated for {now - self._sat_since[i]:.1f} s > {limit:g} s"
                 )
 
-    # ---- operator changes from the command interface (issue 6) ------------------------
-    # Called at a tick boundary, between two steps; each is all-or-nothing.
+    # ---- operator changes (the command interface's public API) --------------------------
+    # Called at a tick boundary, between two steps; each is validated and all-or-nothing.
 
     def set_law(self, dof: str, law: Law) -> None:
-        """Select the controller of ``dof`` (see ``TrackingController.set_law`` for Ψ)."""
+        """Select the controller of ``dof`` (see ``TrackingController.set_law`` for Ψ).
+
+        Raises:
+            ValueError: an unknown DOF or law; nothing is changed.
+        """
         i = DOFS.index(dof)
+        law = Law(law)
+        new = self._dof_cfg_with(dof, controller=law.name)
         self.controller.set_law(i, law, self.cfg.vehicle.model[dof].psi)  # type: ignore[index]
-        self._update_dof_cfg(dof, controller=Law(law).name)
+        self._store_dof_cfg(dof, new)
+
+    def set_gains(
+        self,
+        dof: str,
+        kp: float | None = None,
+        kd: float | None = None,
+        gamma: Sequence[float] | None = None,
+        eps: float | None = None,
+        ramp_s: float = 0.0,
+    ) -> None:
+        """Set gains of ``dof``: kp, kd of eq. (8), diag(Γ) and ε of eqs. (23)/(29)/(32).
+
+        Γ and ε apply at once (they change dΨ̂/dt, not τ). kp and kd of an enabled DOF move
+        linearly from their values now to the new ones over ``ramp_s`` [s], from the next
+        step on, so τ does not jump; a gain not given keeps its value now. In a disabled DOF
+        (no force is applied, so no jump to avoid) or with ``ramp_s = 0`` they apply at once,
+        ending any ramp under way. ``cfg`` (what ``config`` reports) has the new values at once.
+
+        Raises:
+            ValueError: nothing to set, a gain out of its range (kp, kd > 0, γ_i, ε >= 0, all
+                finite; ``DofControl``) or ``ramp_s`` not a finite value >= 0; nothing is
+                changed.
+        """
+        i = DOFS.index(dof)
+        if kp is None and kd is None and gamma is None and eps is None:
+            raise ValueError("give at least one of kp, kd, gamma, eps")
+        if not (math.isfinite(ramp_s) and ramp_s >= 0):
+            raise ValueError(f"ramp_s = {ramp_s!r}: must be a finite time >= 0 s")
+        ctl = self.controller
+        kp0, kd0 = float(ctl.kp[i]), float(ctl.kd[i])
+        changes: dict[str, Any] = {
+            "kp": kp0 if kp is None else kp,
+            "kd": kd0 if kd is None else kd,
+        }
+        if gamma is not None:
+            changes["gamma"] = tuple(gamma)
+        if eps is not None:
+            changes["eps"] = eps
+        new = self._dof_cfg_with(dof, **changes)  # validates before anything changes
+        ctl.set_gains(i, gamma=gamma, eps=eps)
+        kp1, kd1 = float(new.kp), float(new.kd)
+        if self.enabled[i] and ramp_s > 0:
+            self._ramps[i] = _Ramp(None, ramp_s, kp0, kp1, kd0, kd1)
+        else:
+            self._ramps.pop(i, None)
+            ctl.set_gains(i, kp=kp1, kd=kd1)
+        self._store_dof_cfg(dof, new)
 
     def set_trajectory(self, dof: str, spec: TrajectorySpec, now: float) -> None:
         """Give ``dof`` a new trajectory. An enabled DOF moves to it from where its reference is
@@ -425,24 +562,33 @@ class ControlCore:
         ref = None
         if self.enabled[i]:
             r = self.refs[i].sample(now)  # type: ignore[union-attr]
+            x0, v0, a0 = float(r.x), float(r.v), float(r.a)
             try:
-                ref = self._reference_from(i, spec, float(r.x), float(r.v), float(r.a), now)
+                ref = self._reference(i, spec, x0, v0, a0, now, Join.REFERENCE)
             except (ArithmeticError, ValueError) as e:
                 raise ValueError(f"no reference reaches it from here ({e})") from None
-            self._check_finite(ref, now)
+            check_finite(ref, now)
         self.cfg = self.cfg.model_copy(update={"trajectory": {**self.cfg.trajectory, dof: spec}})
         if ref is not None:
             self.refs[i] = ref
 
     def hold_station(self, now: float) -> None:
-        """Every enabled DOF stops smoothly (within the move limits) and holds where it stops."""
+        """Every enabled DOF stops smoothly (within the move limits) and holds where it stops.
+
+        Raises:
+            ValueError: a stop that cannot be reached; nothing is changed.
+        """
+        new = {}
         for i in np.flatnonzero(self.enabled):
             r = self.refs[i].sample(now)  # type: ignore[union-attr]
             x, v = float(r.x), float(r.v)
-            a_max = self.cfg.daemon.move_a_max[i]
-            stop = x + v * abs(v) / (2 * a_max)  # where a constant a_max brakes to rest
-            v_max = max(self.cfg.daemon.move_v_max[i], abs(v))
-            self.refs[i] = Move(x, stop, v_max, a_max, t0=now, v0=v, a0=float(r.a))
+            stop = x + v * abs(v) / (2 * self.cfg.daemon.move_a_max[i])  # braking at a_max
+            spec = HoldSpec(kind="hold", setpoint=stop)
+            # Not as a heading: the stop lies on this reference's own winding already.
+            limits = self._limits(i)
+            new[i] = build_reference(spec, x, v, float(r.a), limits, now, join=Join.REFERENCE)
+        for i, ref in new.items():
+            self.refs[i] = ref
 
     def set_psi(self, dof: str, psi: Sequence[float]) -> None:
         """Set the adaptive estimates Ψ̂ = [m, d_q, d_l, b] of ``dof``.
@@ -456,47 +602,51 @@ class ControlCore:
             raise ValueError(f"{dof}: {problem}")
         self.controller.psi[DOFS.index(dof)] = np.asarray(psi, dtype=float)
 
-    def _reference_from(
-        self, i: int, spec: TrajectorySpec, x0: float, v0: float, a0: float, now: float
-    ) -> Reference:
-        """The reference of DOF ``i`` from reference state (x0, v0, a0) at ``now`` to ``spec``."""
-        vmax = max(self.cfg.daemon.move_v_max[i], abs(v0))
-        amax = max(self.cfg.daemon.move_a_max[i], abs(a0))
+    def checkpoint(self) -> Checkpoint:
+        """The control state (mode, enables, references, controller, estimates, ramps, cfg)
+        now, for ``restore``: a command that fails half-way is undone with it."""
+        ctl = self.controller
+        return Checkpoint(
+            {k: _copy(v) for k, v in vars(self).items() if k not in ("controller", "events")},
+            {k: _copy(v) for k, v in vars(ctl).items()},
+            len(self.events),
+        )
 
-        def approach(target: float) -> Move:
-            if i == 3:  # the nearest equivalent heading
-                target = x0 + float(wrap(target - x0))
-            return Move(x0, target, vmax, amax, t0=now, v0=v0, a0=a0)
+    def restore(self, cp: Checkpoint) -> None:
+        """Back to ``cp``; the events logged since are dropped (nothing to log of a change
+        undone)."""
+        events = self.events[: cp.events]
+        vars(self).update({k: _copy(v) for k, v in cp.core.items()})
+        self.events = events
+        vars(self.controller).clear()
+        vars(self.controller).update({k: _copy(v) for k, v in cp.controller.items()})
 
-        if isinstance(spec, HoldSpec):
-            return approach(x0 if spec.setpoint is None else spec.setpoint)
-        if isinstance(spec, MoveSpec):
-            # A move uses its own limits (``approach`` reads vmax, amax when called).
-            vmax, amax = max(spec.v_max, abs(v0)), max(spec.a_max, abs(a0))
-            return approach(spec.target)
-        assert isinstance(spec, SinusoidSpec)
-        centre = x0 if spec.offset is None else spec.offset  # none: about the reference now
-        start = centre + spec.amplitude * math.cos(spec.phase)
-        mv = approach(start)
-        t1 = now + mv.duration
-        offset = centre + (mv.target - start)
-        return Chain(mv, Sinusoid(spec.amplitude, spec.omega, offset, spec.phase, t1), t1)
+    def _dof_cfg_with(self, dof: str, **changes: Any) -> DofControl:
+        """``control.dof.<dof>`` with ``changes``, validated.
 
-    @staticmethod
-    def _check_finite(ref: Reference, now: float) -> None:
-        """Raise ValueError unless ``ref`` is finite now, at its hand-over and after it."""
-        times = [now]
-        if isinstance(ref, Chain):
-            times += [ref.switch_t, ref.switch_t + 1.0]
-        elif isinstance(ref, Move):
-            times.append(now + ref.duration)
-        for t in times:
-            if not math.isfinite(t) or not all(math.isfinite(float(v)) for v in ref.sample(t)):
-                raise ValueError(f"no finite reference at t = {t:g} s")
+        Raises:
+            ValueError: a value the config would refuse, named.
+        """
+        old = self.cfg.control.dof[dof]  # type: ignore[index]
+        try:
+            return DofControl.model_validate({**old.model_dump(), **changes})
+        except ValidationError as e:
+            first = e.errors(include_url=False)[0]
+            where = ".".join(map(str, first["loc"]))
+            raise ValueError(f"{where}: {first['msg']}") from None
 
-    def _update_dof_cfg(self, dof: str, **changes: object) -> None:
+    def _store_dof_cfg(self, dof: str, new: DofControl) -> None:
         """Keep ``cfg`` (what ``config`` reports) in step with a change made while running."""
-        dofs = dict(self.cfg.control.dof)
-        dofs[dof] = dofs[dof].model_copy(update=changes)  # type: ignore[index]
+        dofs = {**self.cfg.control.dof, dof: new}
         control = self.cfg.control.model_copy(update={"dof": dofs})
         self.cfg = self.cfg.model_copy(update={"control": control})
+
+
+def _copy(v: Any) -> Any:
+    """A copy deep enough that an in-place change to the original does not reach it; immutable
+    values (the frozen config, references, numbers, ramps) are shared."""
+    if isinstance(v, np.ndarray):
+        return v.copy()
+    if isinstance(v, list | dict | set):
+        return copy.copy(v)
+    return v

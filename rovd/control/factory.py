@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from rovd.config import DofControl, DofModel, HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
+from rovd.config import DofControl, DofModel, TrajectorySpec
 from rovd.control.controllers import Law, TrackingController
 from rovd.control.model import PlantParams
-from rovd.control.trajectory import Hold, Move, PerDof, Reference, Sinusoid
+from rovd.control.references import Join, Limits, build_reference, stack
+from rovd.control.trajectory import Reference
 
 
 def plant_from_models(models: Sequence[DofModel]) -> PlantParams:
@@ -48,35 +50,19 @@ def controller_from_config(
     return TrackingController(law, kp, kd, gamma, eps, model, psi0, lo, hi)
 
 
+# A direct reference approaches nothing: only a move spec's own limits are used.
+_NO_LIMITS = Limits(math.inf, math.inf)
+
+
 def reference_from_specs(
     specs: Sequence[TrajectorySpec], x0: Sequence[float], t0: float = 0.0
 ) -> Reference:
-    """A reference for ``len(specs)`` DOFs starting at ``t0`` from positions ``x0``.
-
-    All-sinusoid sets become one vectorized ``Sinusoid``; otherwise one reference per DOF. A
-    hold without a setpoint and a move start from ``x0`` (bumpless); a sinusoid without an
-    offset is centred on ``x0``.
+    """A reference for ``len(specs)`` DOFs starting at ``t0`` from positions ``x0``: each DOF's
+    trajectory itself (``Join.DIRECT`` of ``rovd.control.references``), the vehicle assumed
+    at rest on it; all-sinusoid sets sample as one vectorized ``Sinusoid``.
     """
-
-    def centre(spec: SinusoidSpec, x: float) -> float:
-        return x if spec.offset is None else spec.offset
-
-    if all(isinstance(s, SinusoidSpec) for s in specs):
-        return Sinusoid(
-            amplitude=np.array([s.amplitude for s in specs]),
-            omega=np.array([s.omega for s in specs]),
-            offset=np.array([centre(s, x) for s, x in zip(specs, x0, strict=True)]),  # type: ignore[arg-type]
-            phase=np.array([s.phase for s in specs]),
-            t0=t0,
-        )
-    refs: list[Reference] = []
-    for spec, x in zip(specs, x0, strict=True):
-        if isinstance(spec, SinusoidSpec):
-            refs.append(Sinusoid(spec.amplitude, spec.omega, centre(spec, x), spec.phase, t0))
-        elif isinstance(spec, HoldSpec):
-            refs.append(Hold(x if spec.setpoint is None else spec.setpoint))
-        elif isinstance(spec, MoveSpec):
-            refs.append(Move(x, spec.target, spec.v_max, spec.a_max, t0=t0))
-        else:  # pragma: no cover - the config union is closed
-            raise TypeError(f"unknown trajectory {spec!r}")
-    return PerDof(refs)
+    refs = [
+        build_reference(spec, float(x), 0.0, 0.0, _NO_LIMITS, t0, join=Join.DIRECT)
+        for spec, x in zip(specs, x0, strict=True)
+    ]
+    return stack(refs)

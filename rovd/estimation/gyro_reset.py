@@ -25,10 +25,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-
-def wrap(a: float) -> float:
-    """Angle in [−π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+from rovd.frames import wrap_angle as wrap
 
 
 class GyroDriftReset:

@@ -3,12 +3,13 @@
 ``CommandHandler.admit(raw)`` validates a request and checks its sequence number (done as the
 request arrives, outside the tick); ``apply(req, state, now)`` makes the change and returns the
 reply (done at a tick boundary, with the tick's state estimate and time [s]); ``tick(now)``
-advances gain ramps and watches the operator heartbeat, once per tick. Every request gets a
-reply.
+watches the operator heartbeat, once per tick. Every change goes through ``ControlCore``'s
+public operations (``enable``, ``set_law``, ``set_gains``, ``set_trajectory``, ``set_psi`` ...),
+which validate it; the core owns the gain ramps. Every request gets a reply.
 
-``apply`` is a transaction: the control state (the core, its controller, the gain ramps) is
-checkpointed before the change and restored if the change raises, so a refused request, or one
-that fails inside, changes nothing.
+``apply`` is a transaction: the core's control state is checkpointed (``ControlCore.checkpoint``)
+before the change and restored if the change raises, so a refused request, or one that fails
+inside, changes nothing.
 
 Sequence numbers are per session (``Sessions``): a change's ``seq`` must be above the last one
 applied in its session and above any still queued from it; only an applied change advances it
@@ -19,7 +20,6 @@ sessions.
 
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import os
@@ -37,7 +37,7 @@ from rovd.config import OpsConfig
 from rovd.config.base import Finite
 from rovd.config.vehicle import DofName
 from rovd.control.controllers import Law
-from rovd.control.core import ControlCore, Mode, State
+from rovd.control.core import Checkpoint, ControlCore, Mode, State
 from rovd.ops.messages import (
     READ_ONLY,
     UNSEQUENCED,
@@ -70,18 +70,6 @@ class ParamsFile(BaseModel):
     version: int = 1
     vehicle: str
     psi: dict[DofName, tuple[Finite, Finite, Finite, Finite]]
-
-
-@dataclass
-class _Ramp:
-    """kp and kd of one DOF moving linearly from (kp0, kd0) at t0 to (kp1, kd1) at t0 + T."""
-
-    t0: float | None  # set at the first tick after the request
-    duration: float
-    kp0: float
-    kp1: float
-    kd0: float
-    kd1: float
 
 
 @dataclass
@@ -145,7 +133,6 @@ class CommandHandler:
         self.target = target
         self.cfg = cfg
         self.sessions = Sessions(cfg.max_sessions)
-        self.ramps: dict[int, _Ramp] = {}
         self.heartbeat_t: float | None = None
         self.heartbeat_lost = False
         self.applied = 0
@@ -222,53 +209,37 @@ class CommandHandler:
             log.info("applied %s from %s", _summary(req), req.client or "anonymous")
         return ok_reply(req, {**self.snapshot(), **(extra or {})})
 
-    def _checkpoint(self) -> dict[str, Any]:
-        """Everything a change may touch: the core's attributes (its lists and arrays copied),
-        the controller's arrays, the gain ramps and the heartbeat watch."""
-        core = self.core
-        return {
-            "core": {k: _copy(v) for k, v in vars(core).items() if k != "controller"},
-            "controller": {k: _copy(v) for k, v in vars(core.controller).items()},
-            "events": len(core.events),
-            "ramps": copy.deepcopy(self.ramps),
-            "heartbeat": (self.heartbeat_t, self.heartbeat_lost),
-        }
+    def _checkpoint(self) -> tuple[Checkpoint, tuple[float | None, bool]]:
+        """Everything a change may touch: the core's control state and the heartbeat watch."""
+        return self.core.checkpoint(), (self.heartbeat_t, self.heartbeat_lost)
 
-    def _rollback(self, saved: dict[str, Any] | None) -> None:
+    def _rollback(self, saved: tuple[Checkpoint, tuple[float | None, bool]] | None) -> None:
         if saved is None:
             return
-        core = self.core
-        events = core.events
-        vars(core).update(saved["core"])
-        core.events = events[: saved["events"]]  # nothing to log of a change undone
-        vars(core.controller).clear()
-        vars(core.controller).update(saved["controller"])
-        self.ramps = saved["ramps"]
-        self.heartbeat_t, self.heartbeat_lost = saved["heartbeat"]
+        self.core.restore(saved[0])
+        self.heartbeat_t, self.heartbeat_lost = saved[1]
 
     def snapshot(self) -> dict[str, Any]:
         """The control state every reply carries."""
-        core, ctl = self.core, self.core.controller
-        gamma = np.broadcast_to(ctl.gamma, ctl.psi.shape).tolist()
-        eps = np.broadcast_to(ctl.eps, ctl.law.shape).tolist()
-        psi = ctl.psi.tolist()
+        core = self.core
+        dofs = {}
+        for d in DOFS:
+            g = core.settings(d)
+            dofs[d] = {
+                "law": g.law.label,
+                "kp": g.kp,
+                "kd": g.kd,
+                "gamma": g.gamma,
+                "eps": g.eps,
+                "psi": g.psi,
+                "trajectory": _spec_dump(core, d),
+                "ramping": g.ramping,
+            }
         return {
             "mode": core.mode.value,
             "reason": core.reason,
             "enabled": [DOFS[i] for i in range(4) if core.enabled[i]],
-            "dof": {
-                d: {
-                    "law": Law(int(ctl.law[i])).label,
-                    "kp": float(ctl.kp[i]),
-                    "kd": float(ctl.kd[i]),
-                    "gamma": gamma[i],
-                    "eps": eps[i],
-                    "psi": psi[i],
-                    "trajectory": _spec_dump(core, d),
-                    "ramping": i in self.ramps,
-                }
-                for i, d in enumerate(DOFS)
-            },
+            "dof": dofs,
         }
 
     def _do_status(self, req: Any, state: Any, now: float) -> dict[str, Any]:
@@ -310,27 +281,12 @@ class CommandHandler:
             self.core.set_law(d, law)
 
     def _do_gains(self, req: GainsReq, state: Any, now: float) -> None:
-        if req.kp is None and req.kd is None and req.gamma is None and req.eps is None:
-            raise CommandError(
-                ErrorCode.BAD_REQUEST, "gains: give at least one of kp, kd, gamma, eps"
+        try:
+            self.core.set_gains(
+                req.dof, req.kp, req.kd, req.gamma, req.eps, ramp_s=self.cfg.gain_ramp_s
             )
-        i = DOFS.index(req.dof)
-        ctl = self.core.controller
-        ctl.set_gains(i, gamma=req.gamma, eps=req.eps)  # these change dΨ̂/dt, not τ
-        kp1 = float(ctl.kp[i]) if req.kp is None else req.kp
-        kd1 = float(ctl.kd[i]) if req.kd is None else req.kd
-        if self.core.enabled[i] and self.cfg.gain_ramp_s > 0:
-            kp0, kd0 = float(ctl.kp[i]), float(ctl.kd[i])
-            self.ramps[i] = _Ramp(None, self.cfg.gain_ramp_s, kp0, kp1, kd0, kd1)
-        else:  # no force is applied, so no jump to avoid
-            self.ramps.pop(i, None)
-            ctl.set_gains(i, kp=kp1, kd=kd1)
-        changes = {"kp": kp1, "kd": kd1}
-        if req.gamma is not None:
-            changes["gamma"] = tuple(req.gamma)
-        if req.eps is not None:
-            changes["eps"] = req.eps
-        self.core._update_dof_cfg(req.dof, **changes)
+        except ValueError as e:
+            raise CommandError(ErrorCode.BAD_REQUEST, f"gains: {e}") from None
 
     def _do_trajectory(self, req: Any, state: Any, now: float) -> None:
         try:
@@ -377,19 +333,19 @@ class CommandHandler:
                 log.warning("refused params set %s: %s", req.dof, problem)
                 raise CommandError(ErrorCode.REFUSED, f"{req.dof}: {problem}", "psi")
         for d in dofs:
-            i = DOFS.index(d)
             psi = req.psi if req.action == "set" else self.core.cfg.control.dof[d].psi0  # type: ignore[index]
             self.core.set_psi(d, psi)  # type: ignore[arg-type]
-            log.info("%s Ψ̂ of %s: %s", req.action, d, list(self.core.controller.psi[i]))
+            log.info("%s Ψ̂ of %s: %s", req.action, d, self.core.settings(d).psi)
         return None
 
     def _adaptive_dofs(self) -> list[str]:
-        return [d for i, d in enumerate(DOFS) if self.core.controller.adaptive[i]]
+        return [d for d in DOFS if self.core.settings(d).adaptive]
 
     def _check_params_target(self, dof: str) -> None:
         i = DOFS.index(dof)
-        if not self.core.controller.adaptive[i]:
-            law = Law(int(self.core.controller.law[i])).label
+        g = self.core.settings(dof)
+        if not g.adaptive:
+            law = g.law.label
             raise CommandError(
                 ErrorCode.REFUSED,
                 f"{dof} runs {law}, which has no adaptive estimates (AEL, ANL, εANL do)",
@@ -409,7 +365,7 @@ class CommandHandler:
         """Write every DOF's Ψ̂ to ``path`` atomically (a crash leaves the old file or the new)."""
         doc = ParamsFile(
             vehicle=self.core.cfg.vehicle.name,
-            psi={d: tuple(self.core.controller.psi[i].tolist()) for i, d in enumerate(DOFS)},
+            psi={d: tuple(self.core.settings(d).psi) for d in DOFS},
         )
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
@@ -457,8 +413,7 @@ class CommandHandler:
             self._refuse_params(path, problem)
         done = []
         for d, psi in doc.psi.items():
-            i = DOFS.index(d)
-            if self.core.controller.adaptive[i] and not self.core.enabled[i]:
+            if self.core.settings(d).adaptive and not self.core.enabled[DOFS.index(d)]:
                 self.core.set_psi(d, psi)
                 done.append(d)
         log.info("loaded Ψ̂ of %s from %s", ",".join(done) or "no DOF", path)
@@ -466,11 +421,10 @@ class CommandHandler:
 
     def _refuse_params(self, path: Path, problem: str) -> None:
         """Log and raise the refusal of a parameter file; nothing has been set."""
-        ctl = self.core.controller
         at_psi0 = all(
-            np.array_equal(ctl.psi[i], self.core.cfg.control.dof[d].psi0)  # type: ignore[index]
-            for i, d in enumerate(DOFS)
-            if ctl.adaptive[i]
+            np.array_equal(g.psi, self.core.cfg.control.dof[d].psi0)  # type: ignore[index]
+            for d in DOFS
+            if (g := self.core.settings(d)).adaptive
         )
         keep = (
             "starting from the configured initial estimates (control.dof.*.psi0)"
@@ -483,18 +437,7 @@ class CommandHandler:
     # ---- once per tick -------------------------------------------------------------------
 
     def tick(self, now: float) -> None:
-        """Advance kp/kd ramps (τ moves continuously) and act on a lost operator heartbeat."""
-        ctl = self.core.controller
-        for i, r in list(self.ramps.items()):
-            if r.t0 is None:
-                r.t0 = now
-            a = min(max((now - r.t0) / r.duration, 0.0), 1.0)
-            # A convex combination, not kp0 + a*(kp1 - kp0): that cancels to 0 at a = 1 when
-            # kp1 is tiny beside kp0, and kp must stay > 0 (eq. 8).
-            ctl.kp[i] = (1.0 - a) * r.kp0 + a * r.kp1
-            ctl.kd[i] = (1.0 - a) * r.kd0 + a * r.kd1
-            if a >= 1.0:
-                del self.ramps[i]
+        """Act on a lost operator heartbeat (the gain ramps advance in the core's step)."""
         hb = self.cfg.heartbeat
         if (
             hb.timeout_s is not None
@@ -510,16 +453,6 @@ class CommandHandler:
                 else:
                     self.core.disable(None, "operator heartbeat lost")
             log.warning("operator heartbeat lost: none for %.1f s; action %s", gap, hb.action)
-
-
-def _copy(v: Any) -> Any:
-    """A copy deep enough that an in-place change to the original does not reach it; immutable
-    values (the frozen config, references, numbers) are shared."""
-    if isinstance(v, np.ndarray):
-        return v.copy()
-    if isinstance(v, list | dict | set):
-        return copy.copy(v)
-    return v
 
 
 def _spec_dump(core: ControlCore, dof: str) -> dict[str, Any] | None:

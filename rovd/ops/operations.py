@@ -10,6 +10,8 @@
   ``STATUS=`` on a mode change, ``WATCHDOG=1`` while the tick is on time;
 - ``stopping(reason)`` and ``await close()`` in the shutdown path.
 
+``NullOps`` has the same hooks doing nothing, so the daemon calls them unconditionally.
+
 Validation happens as a request arrives (in the server task, between ticks); the tick only
 applies requests already validated, so a flood costs a tick at most a bounded number of
 cheap applications. An ``estop`` is the exception: it is applied as it arrives (never queued,
@@ -46,7 +48,37 @@ TELEMETRY_HWM = 100  # records queued per subscriber: 1 s at 100 Hz
 Reply = Callable[[dict[str, Any]], None]
 
 
+class NullOps:
+    """The operations hooks doing nothing: the daemon's until ``Operations`` starts, and for a
+    daemon stepped without them (the lock-step bench)."""
+
+    async def start(self) -> None:
+        return None
+
+    def stopping(self, reason: str) -> None:
+        return None
+
+    async def close(self) -> None:
+        return None
+
+    def before_tick(self, state: Any, now: float) -> None:
+        return None
+
+    def after_tick(
+        self,
+        res: TickResult,
+        state: Any,
+        lateness_s: float,
+        missed: int,
+        compute_s: float,
+        stale: Sequence[str],
+    ) -> None:
+        return None
+
+
 class Operations:
+    """Commands, telemetry and sd_notify of one daemon (the hooks above)."""
+
     def __init__(self, daemon: Target, cfg: RovdConfig, notifier: SdNotifier | None = None):
         self.daemon = daemon
         self.cfg = cfg

@@ -31,7 +31,7 @@ from rovd.control.core import ControlCore, Mode, TickResult
 from rovd.drivers import sensor_driver_class
 from rovd.drivers.can.factory import make_backend
 from rovd.estimation import Estimator
-from rovd.ops.operations import Operations
+from rovd.ops.operations import NullOps, Operations
 from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
 from rovd.runtime.realtime import GcWatch, apply_realtime, freeze_heap
 from rovd.runtime.runlog import RunLog
@@ -83,7 +83,8 @@ class Daemon:
         self.gc = GcWatch()
         self._seen: dict[str, float] = {}
         self.worst_tick: tuple[float, float, int] = (0.0, 0.0, 0)  # lateness, compute, tick
-        self.ops: Operations | None = None  # ops hook (issue 6): commands, telemetry, sd_notify
+        # Commands, telemetry, sd_notify: hooks that do nothing until ``run`` starts them.
+        self.ops: Operations | NullOps = NullOps()
 
     # ---- lifecycle ----------------------------------------------------------------------
 
@@ -177,8 +178,8 @@ class Daemon:
                 self.runlog = RunLog(
                     lc.path, self.allocator.n, lc.flush_interval_s, rotate, lc.keep_parts
                 )
-            self.ops = Operations(self, self.cfg)  # ops hook (issue 6)
-            await self.ops.start()  # ops hook (issue 6)
+            self.ops = Operations(self, self.cfg)
+            await self.ops.start()
             # Freeze before the clock is armed: the collection it runs must not make tick 0 late.
             frozen = freeze_heap(self.cfg.daemon.realtime)
             if frozen:
@@ -216,8 +217,7 @@ class Daemon:
         return code
 
     async def _shutdown(self, tasks: list[asyncio.Task]) -> None:
-        if self.ops is not None:  # ops hook (issue 6): STOPPING=1, refuse queued requests
-            self.ops.stopping(self.stop_reason or "done")
+        self.ops.stopping(self.stop_reason or "done")  # STOPPING=1, refuse queued requests
         with contextlib.suppress(Exception):
             self.backend.zero()
         with contextlib.suppress(Exception):
@@ -233,9 +233,8 @@ class Daemon:
         if self.runlog is not None:
             with contextlib.suppress(Exception):  # best-effort: close() does not raise anyway
                 self.runlog.close()
-        if self.ops is not None:  # ops hook (issue 6)
-            with contextlib.suppress(Exception):
-                await self.ops.close()
+        with contextlib.suppress(Exception):
+            await self.ops.close()
 
     # ---- the loop -----------------------------------------------------------------------
 
@@ -276,8 +275,7 @@ class Daemon:
         stale = self.estimator.stale_sensors(self.drivers, now)  # the one freshness rule
         if self._enable_pending and self.core.mode is not Mode.FAULT:
             self._try_enable(state, now)
-        if self.ops is not None:  # ops hook (issue 6): apply queued requests at the boundary
-            self.ops.before_tick(state, now)
+        self.ops.before_tick(state, now)  # queued requests apply at the tick boundary
         lateness = tick.lateness + tick.missed * self.period
         if self.last is not None and self.last.mode is Mode.FAULT and self.core.mode is Mode.OFF:
             self.backend.reinit()  # the operator's reset: bring back drives that dropped out
@@ -312,8 +310,7 @@ class Daemon:
         if self.runlog is not None and self.ticks % self.cfg.daemon.log.decimation == 0:
             self._log_row(res, state, tick, compute, send, age_ms)
         self.last = res
-        if self.ops is not None:  # ops hook (issue 6): telemetry, sd_notify watchdog
-            self.ops.after_tick(res, state, tick.lateness, tick.missed, compute, stale)
+        self.ops.after_tick(res, state, tick.lateness, tick.missed, compute, stale)
         return res
 
     def _log_row(

@@ -41,7 +41,7 @@ def make(law, psi0=None):
     ids=lambda v: v.name if isinstance(v, Law) else "",
 )
 def test_fixed_laws_match_the_paper(law, expected):
-    out = make(law).step(XD, VD, AD, XP, VP, 0.01)
+    out = make(law).step(XD - XP, VD, AD, VP, 0.01)
     assert float(out.tau) == pytest.approx(expected, rel=1e-12)
     assert float(out.tau_ff + out.tau_p + out.tau_d) == pytest.approx(expected, rel=1e-12)
     assert float(out.tau_p) == pytest.approx(KP * (XD - XP))
@@ -57,7 +57,7 @@ def test_adaptive_update_laws(law, s, eps):
     psi0 = np.array([100.0, 500.0, 1.0, 0.5])
     ctl = make(law, psi0)
     dt = 0.02
-    out = ctl.step(XD, VD, AD, XP, VP, dt)
+    out = ctl.step(XD - XP, VD, AD, VP, dt)
     X = np.array([AD, s * abs(s), VD, 1.0])  # (23) / (29) / (33)
     psi1 = psi0 + dt * GAMMA * X * ((VD - VP) + eps * (XD - XP))  # (23) / (29) / (32)
     np.testing.assert_allclose(ctl.psi, psi1, rtol=1e-12)
@@ -66,10 +66,10 @@ def test_adaptive_update_laws(law, s, eps):
 
 def test_fixed_laws_ignore_initial_estimates_and_do_not_adapt():
     ctl = make(Law.NL, psi0=[1.0, 1.0, 1.0, 1.0])
-    ctl.step(XD, VD, AD, XP, VP, 0.01)
+    ctl.step(XD - XP, VD, AD, VP, 0.01)
     np.testing.assert_array_equal(ctl.psi, PSI)
     pd = make(Law.PD)
-    pd.step(XD, VD, AD, XP, VP, 0.01)
+    pd.step(XD - XP, VD, AD, VP, 0.01)
     np.testing.assert_array_equal(pd.psi, 0.0)
 
 
@@ -80,9 +80,9 @@ def test_vectorized_per_dof_laws_equal_separate_scalar_controllers():
     rng = np.random.default_rng(1)
     for _ in range(20):
         xd, vd, ad, xp, vp = rng.normal(size=(5, len(laws)))
-        out = bank.step(xd, vd, ad, xp, vp, 0.01)
+        out = bank.step(xd - xp, vd, ad, vp, 0.01)
         for i, c in enumerate(singles):
-            o = c.step(xd[i], vd[i], ad[i], xp[i], vp[i], 0.01)
+            o = c.step(xd[i] - xp[i], vd[i], ad[i], vp[i], 0.01)
             assert float(o.tau) == pytest.approx(out.tau[i], rel=1e-12, abs=1e-12)
             np.testing.assert_allclose(c.psi, bank.psi[i], rtol=1e-12)
 
@@ -93,7 +93,7 @@ def test_non_finite_input_gives_zero_force_and_keeps_estimates():
     before = ctl.psi.copy()
     xp = np.array([0.1, np.nan, 0.1, 0.1])
     vd = np.array([0.2, 0.2, np.inf, 0.2])
-    out = ctl.step(np.full(4, XD), vd, np.full(4, AD), xp, np.full(4, VP), 0.01)
+    out = ctl.step(XD - xp, vd, np.full(4, AD), np.full(4, VP), 0.01)
     assert np.all(np.isfinite(out.tau))
     assert list(out.valid) == [True, False, False, True]
     assert out.tau[1] == 0.0 and out.tau[2] == 0.0
@@ -105,10 +105,9 @@ def test_freeze_holds_estimates_of_flagged_dofs_only():
     ctl = TrackingController(np.full(2, int(Law.EANL)), KP, KD, GAMMA, EPS, PSI, PSI)
     before = ctl.psi.copy()
     ctl.step(
-        np.full(2, XD),
+        np.full(2, XD - XP),
         np.full(2, VD),
         np.full(2, AD),
-        np.full(2, XP),
         np.full(2, VP),
         0.01,
         freeze=np.array([True, False]),
@@ -119,7 +118,7 @@ def test_freeze_holds_estimates_of_flagged_dofs_only():
 
 def test_zero_dt_does_not_adapt():
     ctl = make(Law.ANL, PSI)
-    ctl.step(XD, VD, AD, XP, VP, 0.0)
+    ctl.step(XD - XP, VD, AD, VP, 0.0)
     np.testing.assert_array_equal(ctl.psi, PSI)
 
 

@@ -71,17 +71,17 @@ def test_projection_keeps_an_adapting_estimate_in_range():
         psi_min=[0.0, 0.0, 0.0, -50.0], psi_max=[500.0, 2000.0, 0.0, 50.0],
     )  # fmt: skip
     for _ in range(2000):  # a persistent error drives every estimate one way
-        ctl.step(0.0, 0.5, 2.0, 0.0, -1.0, 0.01)
+        ctl.step(0.0, 0.5, 2.0, -1.0, 0.01)
     np.testing.assert_array_equal(ctl.psi, [500.0, 2000.0, 0.0, 50.0])
     for _ in range(4000):
-        ctl.step(0.0, 0.5, -2.0, 0.0, 1.0, 0.01)  # dv < 0: d_q and b fall, m (a_d dv > 0) not
+        ctl.step(0.0, 0.5, -2.0, 1.0, 0.01)  # dv < 0: d_q and b fall, m (a_d dv > 0) not
     np.testing.assert_array_equal(ctl.psi, [500.0, 0.0, 0.0, -50.0])
 
 
 def test_undo_adaptation_takes_back_the_last_update_and_recomputes_tau():
     ctl = TrackingController(int(Law.ANL), 500.0, 200.0, [5000.0, 1e5, 0.0, 1.0], 0.0, [1, 1, 0, 0])
     before = ctl.psi.copy()
-    out = ctl.step(0.1, 0.2, 0.3, 0.0, 0.0, 0.01)
+    out = ctl.step(0.1, 0.2, 0.3, 0.0, 0.01)
     assert not np.array_equal(ctl.psi, before)
     held = ctl.undo_adaptation(np.array(True))
     np.testing.assert_array_equal(ctl.psi, before)

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from rovd import DOFS
 from rovd.control.core import Mode
 from rovd.ops.handler import CommandHandler
 from rovd.ops.messages import command_schema
@@ -33,7 +34,7 @@ def frozen_view(daemon: FakeDaemon, handler: CommandHandler) -> dict:
             "gamma": np.asarray(ctl.gamma).tolist(),
             "eps_eff": ctl.eps_eff.tolist(),
             "mode": core.mode.value,
-            "ramps": sorted(handler.ramps),
+            "ramping": [core.settings(d).ramping for d in DOFS],
         }
     )
 
@@ -151,7 +152,7 @@ def test_gains_ramp_so_tau_does_not_jump(handler, daemon):
     assert steps.max() < 0.02 * jump
     assert taus[-1][0] == pytest.approx(taus[0][0] + jump, rel=1e-3)
     assert daemon.core.controller.kp[0] == 5000.0 and daemon.core.controller.kd[0] == 300.0
-    assert not handler.ramps
+    assert not daemon.core.settings("x1").ramping
     assert daemon.core.cfg.control.dof["x1"].kp == 5000.0
 
 

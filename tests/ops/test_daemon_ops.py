@@ -13,6 +13,7 @@ import zmq.asyncio
 from rovd.hil.amplifier import AmplifierEmulator
 
 from rovd.config.base import deep_merge
+from rovd.ops.operations import Operations
 from rovd.ops.telemetry import decode
 from rovd.runtime.daemon import Daemon
 
@@ -50,7 +51,7 @@ def test_daemon_with_operations(jhurov_path, tmp_path, monkeypatch):
         sub = ctx.socket(zmq.SUB)
         sub.subscribe(b"tick")
         try:
-            while daemon.ops is None or daemon.ops.server is None:
+            while not isinstance(daemon.ops, Operations) or daemon.ops.server is None:
                 await asyncio.sleep(0.01)
             sub.connect(tel)
             c = ctx.socket(zmq.REQ)

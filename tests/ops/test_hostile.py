@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 
+from rovd.control import core as core_module
 from rovd.control.core import Mode
 from rovd.ops.handler import CommandHandler
 from rovd.ops.messages import MAX_REQUEST_BYTES, parse_request
@@ -94,7 +95,7 @@ def test_unrealisable_reference_refused_and_changes_nothing(handler, daemon, sta
     def broken(*a, **k):
         raise OverflowError("math range error")
 
-    monkeypatch.setattr("rovd.control.core.Move", broken)
+    monkeypatch.setattr("rovd.control.references.Move", broken)
     spec = {"kind": "hold", "setpoint": 3.0}
     r = handler.handle(req(cmd="trajectory", dof="x3", spec=spec), state, 1.0)
     assert r["error"]["code"] == "refused" and r["error"]["field"] == "spec"
@@ -128,7 +129,7 @@ def test_refused_trajectory_is_not_kept(handler, daemon, state, monkeypatch):
     def broken(*a, **k):
         raise ValueError("simulated failure")
 
-    monkeypatch.setattr(daemon.core, "_reference_from", broken)
+    monkeypatch.setattr(core_module, "build_reference", broken)
     sin = {"kind": "sinusoid", "amplitude": 0.3, "omega": 0.5}
     r = handler.handle(req(cmd="trajectory", dof="x3", spec=sin), state, 1.0)
     assert not r["ok"]
@@ -164,14 +165,16 @@ def test_a_change_failing_half_way_is_undone(handler, daemon, state, monkeypatch
 
 def test_an_enable_failing_half_way_is_undone(handler, daemon, state, monkeypatch):
     before = frozen_view(daemon, handler)
-    real = daemon.core._bumpless_reference
+    real = core_module.build_reference
+    calls = []
 
-    def flaky(i, st, now):
-        if i == 2:
+    def flaky(*a, **k):
+        calls.append(a)
+        if len(calls) == 3:  # x3, after x1 and x2 were enabled
             raise ZeroDivisionError("simulated failure")
-        return real(i, st, now)
+        return real(*a, **k)
 
-    monkeypatch.setattr(daemon.core, "_bumpless_reference", flaky)
+    monkeypatch.setattr(core_module, "build_reference", flaky)
     r = handler.handle(req(cmd="enable", dofs="all"), state, 0.0)
     assert not r["ok"]
     assert frozen_view(daemon, handler) == before
