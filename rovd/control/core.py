@@ -30,6 +30,12 @@ ranges (``RovdConfig.psi_bounds``) and frozen in a DOF that is disabled, invalid
 this tick (the allocation runs first; a saturated tick's update is taken back) or saturated
 less than ``adapt_hold_s`` ago: right after saturation the error still holds what the missing
 force did, and adapting on it would blame the parameters for the actuators' limit.
+
+References come from the one builder, ``rovd.control.references.build_reference``; angles and
+the world -> body rotation from ``rovd.frames``. The operator's changes (``enable``,
+``set_law``, ``set_gains`` with its ramp, ``set_trajectory``, ``hold_station``, ``set_psi``)
+are this class's public API, each validated and all or nothing, made between two steps;
+``checkpoint`` and ``restore`` undo a command that fails half-way.
 """
 
 from __future__ import annotations
@@ -283,39 +289,38 @@ class ControlCore:
         control law of each DOF (eqs. 8-32); allocation to the thrusters, with a saturated
         tick's adaptation taken back on the same tick; the result.
         """
-        self._advance_ramps(now)
+        self._advance_ramps(now)  # gains on their way to new values
         self._failsafes(state, stale_sensors, amplifier_faults, lateness)
         x = [float(e) for e in state.x]
-        x_d, v_d, a_d, tracking = self._sample_references(now, x)
+        x_d, v_d, a_d, tracking = self._sample_references(now, x)  # world frame, eq. (9)
+        # Errors to the frame of the velocities: x1/x2 rotate with heading, x4 wraps.
         dx_body = position_error_body(x_d, x)
-        v_d_body = world_to_body_4(v_d, x[3])
-        a_d_body = world_to_body_4(a_d, x[3])
+        v_d_body, a_d_body = world_to_body_4(v_d, x[3]), world_to_body_4(a_d, x[3])
+        v = np.asarray(state.v, dtype=float)
         valid = np.asarray(state.valid, dtype=bool)
         freeze = ~self.enabled | (now < self._adapt_hold_until) | ~valid
-        v = np.asarray(state.v, dtype=float)
-        out = self.controller.step(dx_body, v_d_body, a_d_body, v, dt, freeze)
+        out = self.controller.step(dx_body, v_d_body, a_d_body, v, dt, freeze)  # the law
         self._check_output(out)
         out, tau, currents, saturated = self._allocate_and_freeze(out, freeze)
         if self.mode is Mode.ACTIVE:
             self._track_saturation(now, saturated)
-        if self.mode is not Mode.ACTIVE:
-            currents = self.zero_currents
-            tau = np.zeros(4)
+        if self.mode is not Mode.ACTIVE:  # a failsafe of this tick included
+            currents, tau = self.zero_currents, np.zeros(4)
         self.saturated = saturated
         return TickResult(
-            now,
-            self.mode,
-            self.reason,
-            self.enabled.copy(),
-            currents,
-            tau,
-            np.array(x_d),
-            np.array(v_d),
-            dx_body,
-            out,
-            saturated,
-            self.controller.psi.copy(),
-            np.array(tracking),
+            t=now,
+            mode=self.mode,
+            reason=self.reason,
+            enabled=self.enabled.copy(),
+            currents=currents,
+            tau=tau,
+            x_d=np.array(x_d),
+            v_d=np.array(v_d),
+            dx_body=dx_body,
+            control=out,
+            saturated=saturated,
+            psi=self.controller.psi.copy(),
+            tracking=np.array(tracking),
         )
 
     def _sample_references(

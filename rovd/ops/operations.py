@@ -50,29 +50,21 @@ Reply = Callable[[dict[str, Any]], None]
 
 class NullOps:
     """The operations hooks doing nothing: the daemon's until ``Operations`` starts, and for a
-    daemon stepped without them (the lock-step bench)."""
+    daemon stepped without them (the lock-step bench). Each takes what its namesake takes."""
 
     async def start(self) -> None:
         return None
 
-    def stopping(self, reason: str) -> None:
+    def stopping(self, *_: Any) -> None:
         return None
 
     async def close(self) -> None:
         return None
 
-    def before_tick(self, state: Any, now: float) -> None:
+    def before_tick(self, *_: Any) -> None:
         return None
 
-    def after_tick(
-        self,
-        res: TickResult,
-        state: Any,
-        lateness_s: float,
-        missed: int,
-        compute_s: float,
-        stale: Sequence[str],
-    ) -> None:
+    def after_tick(self, *_: Any) -> None:
         return None
 
 

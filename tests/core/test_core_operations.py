@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,14 +14,10 @@ from rovd.control.controllers import Law
 from rovd.control.core import ControlCore, Mode
 
 
-@dataclass
-class Still:
-    """A vehicle held at x with the reference 0.2 m off in x1 (so τ_p = kp * 0.2)."""
-
-    x: np.ndarray = field(default_factory=lambda: np.array([-0.2, 0.0, 2.0, 0.0]))
-    v: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    valid: np.ndarray = field(default_factory=lambda: np.ones(4, dtype=bool))
-    x_dot: np.ndarray = field(default_factory=lambda: np.zeros(4))
+def still(x: tuple[float, ...] = (-0.2, 0.0, 2.0, 0.0)) -> SimpleNamespace:
+    """A vehicle at rest at ``x`` with every state valid."""
+    z = np.zeros(4)
+    return SimpleNamespace(x=np.array(x), v=z, valid=np.ones(4, dtype=bool), x_dot=z)
 
 
 @pytest.fixture
@@ -59,7 +55,7 @@ def view(core: ControlCore) -> dict:
     ],
 )
 def test_bad_gains_are_refused_and_change_nothing(core, bad):
-    core.enable(["x1"], Still(), 0.0)
+    core.enable(["x1"], still(), 0.0)
     before = view(core)
     with pytest.raises(ValueError):
         core.set_gains("x1", **bad)
@@ -67,9 +63,9 @@ def test_bad_gains_are_refused_and_change_nothing(core, bad):
 
 
 def test_the_core_ramps_kp_in_its_own_step(core):
-    st = Still()
+    st = still()
     core.set_trajectory("x1", SinusoidSpec(kind="sinusoid", amplitude=0.0, omega=1.0), 0.0)
-    core.enable(["x1"], Still(x=np.zeros(4)), 0.0)  # reference at 0, the vehicle 0.2 m short
+    core.enable(["x1"], still((0.0,) * 4), 0.0)  # reference at 0, the vehicle 0.2 m short
     kp0 = core.settings("x1").kp
     taus = [core.step(t, 0.01, st).tau[0] for t in np.arange(0.01, 1.0, 0.01)]
     core.set_gains("x1", kp=kp0 + 4500.0, ramp_s=1.0)
@@ -103,7 +99,7 @@ def test_set_law_validates_and_reports(core):
 
 
 def test_checkpoint_restore_undoes_every_operation(core):
-    st = Still()
+    st = still()
     core.enable(["x1", "x3"], st, 0.0)
     core.step(0.01, 0.01, st)
     cp = core.checkpoint()
