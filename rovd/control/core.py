@@ -145,6 +145,9 @@ class _Ramp:
         # is tiny beside kp0, and kp must stay > 0 (eq. 8).
         kp = (1.0 - a) * self.kp0 + a * self.kp1
         kd = (1.0 - a) * self.kd0 + a * self.kd1
+        # Gains near the smallest float can still round to 0 half-way: keep the smaller end.
+        kp = kp if kp > 0 else min(self.kp0, self.kp1)
+        kd = kd if kd > 0 else min(self.kd0, self.kd1)
         return kp, kd, a >= 1.0
 
 

@@ -120,3 +120,14 @@ def test_checkpoint_restore_undoes_every_operation(core):
     core.set_gains("x3", kp=1000.0)
     core.restore(cp)
     assert view(core) == before
+
+
+def test_a_ramp_between_the_smallest_gains_never_reaches_zero(core):
+    """Half of the smallest float rounds to 0: (1 - a) kp + a kp at a = 0.5 was kp = 0."""
+    st = still()
+    core.set_gains("x4", kp=5e-324)  # disabled: at once
+    core.enable(["x4"], st, 0.0)
+    core.set_gains("x4", kd=80.0, ramp_s=1.0)  # kp stays, and ramps from itself to itself
+    for t in (0.0, 0.5, 1.0):
+        core.step(t, 0.01, st)
+        assert core.settings("x4").kp == 5e-324
