@@ -54,6 +54,7 @@ from pydantic import ValidationError
 
 from rovd import DOFS
 from rovd.config import DofControl, HoldSpec, RovdConfig, TrajectorySpec
+from rovd.config.base import validation_problems
 from rovd.control.controllers import ControlOutput, Law, TrackingController
 from rovd.control.factory import controller_from_config
 from rovd.control.references import Join, Limits, build_reference, check_finite
@@ -639,9 +640,8 @@ class ControlCore:
         try:
             return DofControl.model_validate({**old.model_dump(), **changes})
         except ValidationError as e:
-            first = e.errors(include_url=False)[0]
-            where = ".".join(map(str, first["loc"]))
-            raise ValueError(f"{where}: {first['msg']}") from None
+            where, why = validation_problems(e, f"control.dof.{dof}")[0]
+            raise ValueError(f"{where}: {why}") from None
 
     def _store_dof_cfg(self, dof: str, new: DofControl) -> None:
         """Keep ``cfg`` (what ``config`` reports) in step with a change made while running."""
