@@ -67,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
     from .faults.campaign import add_arguments
 
     add_arguments(f)
+    e = sub.add_parser(
+        "experiment",
+        help="re-run an experiment of the paper's section V (lock-step, or --realtime)",
+    )
+    from .experiments.cli import add_arguments as add_experiment_arguments
+
+    add_experiment_arguments(e)
     return p
 
 
@@ -77,6 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         from .faults import campaign
 
         return campaign.main(argv[argv.index("faults") + 1 :])
+    if args.command == "experiment":
+        from .experiments import cli as experiment_cli
+
+        return experiment_cli.main(argv[argv.index("experiment") + 1 :])
     try:
         extra: dict[str, Any] = {}
         if args.fault:

@@ -58,3 +58,27 @@ def tracking_norms(run: dict[str, np.ndarray], truth: dict[str, np.ndarray]) -> 
             "seconds": float(run["t"][on][-1] - run["t"][on][0]),
         }
     return out
+
+
+def paper_norms(
+    x_d: np.ndarray,
+    x_p: np.ndarray,
+    v_d: np.ndarray,
+    v_p: np.ndarray,
+    angular: bool = False,
+) -> tuple[float, float]:
+    """The §V-A norms of one DOF over the samples given: ``X_err = mean|x_d - x_p|``,
+    ``V_err = mean|v_d - v_p|`` (positions world, velocities body, Table I; an angle's error is
+    wrapped into [-pi, pi) so a heading that wound once more is not a 2 pi error).
+
+    Raises:
+        ValueError: no samples, or arrays of different lengths.
+    """
+    x_d, x_p, v_d, v_p = (np.asarray(a, dtype=float) for a in (x_d, x_p, v_d, v_p))
+    n = x_d.shape[0]
+    if n == 0 or any(a.shape != (n,) for a in (x_p, v_d, v_p)):
+        raise ValueError("paper_norms needs four 1-D arrays of one non-zero length")
+    dx = x_d - x_p
+    if angular:
+        dx = wrap_angle(dx)
+    return float(np.mean(np.abs(dx))), float(np.mean(np.abs(v_d - v_p)))

@@ -1,0 +1,139 @@
+"""``rov-hil experiment NAME``: re-run an experiment of the paper's §V on the bench.
+
+Lock-step by default (the daemon's own tick on simulated time; deterministic for a seed);
+``--realtime`` runs each case as the two-process bench (``rovd.hil.experiment``) instead.
+Prints the paper's norms per case, controller and DOF (against the daemon's logged estimate,
+as the paper could, and against the bench's truth, which it could not), writes the rows as
+JSON, the time series as CSV and the bar charts into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .runner import SERIES, Outcome, run_case
+from .specs import EXPERIMENTS, Case, cases
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", choices=[*EXPERIMENTS, "all"], help="the experiment of §V")
+    p.add_argument("--config", default="config/hil.toml", help="the bench's config")
+    p.add_argument(
+        "--duration",
+        type=float,
+        help="tracked seconds per case (default: the experiment's own, "
+        + ", ".join(f"{k} {v:g} s" for k, (_, v) in EXPERIMENTS.items())
+        + ")",
+    )
+    p.add_argument("--seed", type=int, help="the bench's noise seed (default: the config's)")
+    p.add_argument("--out", type=Path, default=Path("out/experiments"), help="results folder")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON, not a table")
+    p.add_argument("--realtime", action="store_true", help="two-process bench in real time")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cases in parallel")
+    p.add_argument("--no-charts", action="store_true", help="skip the PNG charts")
+
+
+def _duration(case: Case, given: float | None) -> float:
+    return given if given is not None else EXPERIMENTS[case.experiment][1]
+
+
+def _one(args: tuple[Case, str, float, int | None, bool, Path]) -> Outcome:
+    case, config, duration, seed, realtime, out = args
+    if realtime:
+        from .realtime import run_case_realtime
+
+        return run_case_realtime(case, config, duration, seed, out / "realtime" / case.key)
+    return run_case(case, config, duration, seed)
+
+
+def run_all(
+    todo: list[Case],
+    config: str,
+    duration: float | None,
+    seed: int | None,
+    jobs: int,
+    realtime: bool = False,
+    out: Path = Path("out/experiments"),
+) -> list[Outcome]:
+    """Every case of ``todo``, in order; lock-step cases in ``jobs`` processes."""
+    work = [(c, config, _duration(c, duration), seed, realtime, out) for c in todo]
+    if jobs <= 1 or len(work) == 1 or realtime:  # real-time trials must not share the CPU
+        return [_one(w) for w in work]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        return list(pool.map(_one, work))
+
+
+def write_outputs(outcomes: list[Outcome], out: Path) -> None:
+    """``out/<experiment>/<case>.csv`` time series and ``out/results.json``."""
+    for o in outcomes:
+        folder = out / o.row["experiment"]
+        folder.mkdir(parents=True, exist_ok=True)
+        key = f"{o.row['case']}_{o.row['label']}_{o.row['dof']}"
+        np.savetxt(
+            folder / f"{key}.csv", o.series, delimiter=",", header=",".join(SERIES), comments=""
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps([o.row for o in outcomes], indent=1) + "\n")
+
+
+def _fmt(v: Any) -> str:
+    return "—" if v is None else f"{v:.4g}"
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    """The paper's norms as a plain-text table, one line per run."""
+    head = ("experiment", "case", "controller", "dof", "X_err", "V_err", "X_err true", "V_err true")
+    lines = ["  ".join(f"{h:>11}" for h in head) + "  stable / units"]
+    for r in rows:
+        vals = [r["experiment"], r["case"], r["label"], r["dof"]]
+        vals += [_fmt(r[k]) for k in ("x_err", "v_err", "x_err_truth", "v_err_truth")]
+        tail = ", ".join(r["units"]) if r["stable"] else f"UNSTABLE: {r['reason']}"
+        lines.append("  ".join(f"{v:>11}" for v in vals) + "  " + tail)
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="rov-hil experiment", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    args = p.parse_args(argv)
+    if args.duration is not None and not args.duration > 0:
+        p.error("--duration must be > 0")
+    if args.jobs < 1:
+        p.error("--jobs must be >= 1")
+    todo = cases(args.name)
+    t0 = time.perf_counter()
+    outcomes = run_all(
+        todo, args.config, args.duration, args.seed, args.jobs, args.realtime, args.out
+    )
+    wall = time.perf_counter() - t0
+    write_outputs(outcomes, args.out)
+    if not args.no_charts:
+        from .charts import write_charts
+
+        write_charts(outcomes, args.out)
+    rows = [o.row for o in outcomes]
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        print(table(rows))
+    sys.stdout.flush()
+    mode = "real time" if args.realtime else "lock-step"
+    print(
+        f"rov-hil experiment {args.name}: {len(rows)} runs ({mode}) in {wall:.1f} s wall; "
+        f"results in {args.out}",
+        file=sys.stderr,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
