@@ -15,10 +15,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .runner import SERIES, Outcome  # noqa: E402
+from .runner import SERIES, Outcome
 
 DPI = 300
 PSI_NAMES = (r"$\hat m$", r"$\hat d_Q$", r"$\hat d_L$", r"$\hat b$")
@@ -125,7 +125,10 @@ def write_charts(outcomes: list[Outcome], out: Path) -> list[Path]:
         if outs:
             fig = 14 + int(dof[1]) - 1
             r = outs[0].row
-            t = f"Fig. {fig}: {dof}, {r['amplitude']:g} cos({r['omega']:g} t), kp {r['kp']:g}, kd {r['kd']:g}"
+            t = (
+                f"Fig. {fig}: {dof}, {r['amplitude']:g} cos({r['omega']:g} t), "
+                f"kp {r['kp']:g}, kd {r['kd']:g}"
+            )
             bars(outs, [o.row["label"] for o in outs], t, f"fig{fig}_{dof}.png")
             errors(outs, t, f"fig{fig}_{dof}_errors.png")
     if by["trajectories"]:

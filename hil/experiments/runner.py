@@ -29,10 +29,24 @@ from .stability import StabilityWatch
 # Seconds allowed, beyond the tracked time, for start-up (fresh sensors, gyro alignment) and the
 # bumpless approach to the sinusoid's start.
 SETTLE_CAP_S = 60.0
-SERIES = (
-    "t x_d v_d x_est v_est vb_d_est x_true v_true vb_d_true tau saturated tracking "
-    "psi_m psi_dq psi_dl psi_b"
-).split()
+SERIES = [
+    "t",
+    "x_d",
+    "v_d",
+    "x_est",
+    "v_est",
+    "vb_d_est",
+    "x_true",
+    "v_true",
+    "vb_d_true",
+    "tau",
+    "saturated",
+    "tracking",
+    "psi_m",
+    "psi_dq",
+    "psi_dl",
+    "psi_b",
+]
 
 
 @dataclass

@@ -17,6 +17,7 @@ and reports them unstable, never averaged in.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -73,4 +74,4 @@ class StabilityWatch:
         if len(p) < self.windows + 1 or p[-1] <= self.floor:
             return False
         last = p[-self.windows - 1 :]
-        return all(b > self.growth * a for a, b in zip(last, last[1:], strict=False))
+        return all(b > self.growth * a for a, b in itertools.pairwise(last))
