@@ -109,6 +109,17 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--duration must be > 0")
     if args.jobs < 1:
         p.error("--jobs must be >= 1")
+    if args.realtime:  # CAN over udp_multicast only inside a private network namespace
+        from .. import netns
+        from ..experiment import _can_interface
+
+        code = netns.reexec_inside(
+            "rovd.hil.experiments.cli",
+            sys.argv[1:] if argv is None else argv,
+            _can_interface(args.config),
+        )
+        if code is not None:
+            return code
     todo = cases(args.name)
     t0 = time.perf_counter()
     outcomes = run_all(
