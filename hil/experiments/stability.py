@@ -55,9 +55,9 @@ class StabilityWatch:
         if not (math.isfinite(t) and math.isfinite(ex) and math.isfinite(ev)):
             return "non-finite true state or reference"
         if abs(ex) > self.max_x:
-            return f"diverged: true position error {abs(ex):.3g} > {self.max_x:g}"
+            return f"diverged: true position error {abs(ex):.4g} > {self.max_x:g}"
         if abs(ev) > self.max_v:
-            return f"diverged: true velocity error {abs(ev):.3g} > {self.max_v:g}"
+            return f"diverged: true velocity error {abs(ev):.4g} > {self.max_v:g}"
         if self._start is None:
             self._start = t
         if t - self._start >= self.window_s:
