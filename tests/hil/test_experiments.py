@@ -24,7 +24,18 @@ NORMS = ("x_err", "v_err", "x_err_truth", "v_err_truth")
 
 def test_all_experiments_short(tmp_path, capsys):
     code = hil_main(
-        ["experiment", "all", "--duration", "1", "--json", "--out", str(tmp_path), "--jobs", "2"]
+        [
+            "experiment",
+            "all",
+            "--duration",
+            "1",
+            "--json",
+            "--out",
+            str(tmp_path),
+            "--jobs",
+            "2",
+            "--no-charts",
+        ]
     )
     assert code == 0
     rows = json.loads(capsys.readouterr().out)
@@ -42,10 +53,8 @@ def test_all_experiments_short(tmp_path, capsys):
                 assert isinstance(r[k], float) and np.isfinite(r[k]) and r[k] >= 0, (k, r)
         else:  # never averaged in
             assert all(r[k] is None for k in NORMS) and r["reason"]
-    # Charts and time series for each experiment.
-    for e in want:
-        assert list((tmp_path / e).glob("*.png")), e
-        assert list((tmp_path / e).glob("*.csv")), e
+    for e in want:  # a time series per run
+        assert len(list((tmp_path / e).glob("*.csv"))) == len(specs.cases(e)), e
     # The comparative set is the paper's: six laws on each of x1-x4.
     comp = [(r["controller"], r["dof"]) for r in rows if r["experiment"] == "comparative"]
     assert sorted(comp) == sorted((c, d) for c in specs.CONTROLLERS for d in specs.TABLE_VI)
@@ -72,3 +81,10 @@ def test_unstable_run_is_stopped_at_zero_current_and_not_averaged():
     assert r["stopped_at_zero_current"] is True
     assert all(r[k] is None for k in NORMS)
     assert r["seconds"] < 30.0
+
+
+def test_charts_of_one_experiment(tmp_path, capsys):
+    assert hil_main(["experiment", "bad-model", "--duration", "1", "--out", str(tmp_path)]) == 0
+    assert "NL-bad" in capsys.readouterr().out  # the table
+    pngs = sorted(p.name for p in (tmp_path / "bad-model").glob("*.png"))
+    assert pngs == ["table10_x4.png", "table10_x4_errors.png"]
