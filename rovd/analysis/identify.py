@@ -566,7 +566,7 @@ def identify_dof(
     else:
         raise IdentifyError(f"unknown method {method!r} (lsq or adaptive)")
     phys = lumped_to_physical(*fit.phi)
-    psi = np.array([phys.m, phys.d_q, phys.d_l, phys.b], dtype=float)
+    psi = np.array([phys.m, phys.d_q, phys.d_l, phys.b], dtype=float) + 0.0  # no -0.0
     params: dict[str, Any] = {}
     lumped: dict[str, Any] = {}
     pcov = physical_covariance(fit.phi, fit.cov) if fit.cov is not None else None
