@@ -38,8 +38,9 @@ gradient law), run over the data in several passes,
     v̂̇ = Φ̂ᵀ f − a (v̂ − v),   Φ̂̇ = −Γ f (v̂ − v),   f = [τ, v|v|, v, 1],
 
 for which ``V = ½(v̂ − v)² + ½ Φ̃ᵀΓ⁻¹Φ̃`` has ``V̇ = −a (v̂ − v)² ≤ 0``; with persistent
-excitation Φ̂ → Φ. Γ is normalised by each regressor's RMS so one gain fits every DOF. The
-estimate is the mean of Φ̂ over the last pass; its spread over that pass is reported, not a
+excitation Φ̂ → Φ. The law is projected onto eq. (3)'s set (α > 0, β ≤ 0, μ ≤ 0), which keeps
+``V̇ ≤ 0`` (the set is convex). Γ is normalised by each regressor's RMS so one gain fits every
+DOF. The estimate is the mean of Φ̂ over the last pass; its spread over that pass is reported, not a
 statistical interval.
 
 Validation: the last ``holdout`` fraction of every segment is not used for fitting; the fitted
@@ -499,6 +500,10 @@ def fit_adaptive(
                 hk = float(h[k])
                 rate = gamma * a / (1.0 + gamma * a * hk * hk * float(gk @ gk))
                 phi_n = phi_n - hk * rate * gk * dv
+                # Projection onto eq. (3)'s set (α > 0; β, μ ≤ 0): convex, so V̇ ≤ 0 still holds.
+                phi_n[0] = max(phi_n[0], 1e-9 * scale[0])
+                phi_n[1] = min(phi_n[1], 0.0)
+                phi_n[2] = min(phi_n[2], 0.0)
                 v_hat = v_hat + hk * (float(phi_n @ gk) - a * dv)
                 if last:
                     history.append(phi_n / scale)
@@ -565,6 +570,10 @@ def identify_dof(
         fit = fit_adaptive(fit_part)
     else:
         raise IdentifyError(f"unknown method {method!r} (lsq or adaptive)")
+    if not (
+        fit.phi[0] > 0 and fit.phi[1] <= 0 and fit.phi[2] <= 0 and np.all(np.isfinite(fit.phi))
+    ):
+        raise IdentifyError(f"{dof}: the {method} fit is not a model of eq. (3): Φ = {fit.phi}")
     phys = lumped_to_physical(*fit.phi)
     psi = np.array([phys.m, phys.d_q, phys.d_l, phys.b], dtype=float) + 0.0  # no -0.0
     params: dict[str, Any] = {}
