@@ -442,6 +442,7 @@ GUEST_ENV = {
     "PATH": "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
     "HOME": "/tmp",
     "LANG": "C.UTF-8",
+    "TERM": "dumb",  # the output is a serial line: no colour codes
     "PYTHONUNBUFFERED": "1",
     "PYTHONDONTWRITEBYTECODE": "1",  # the host's tree is read-only in the guest
     "ROVD_IN_VM": "1",
