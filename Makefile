@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test lint format bench clean vcan-e2e
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,3 +29,11 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache
+
+# The bench on real SocketCAN: Debian's kernel in a qemu VM with vcan0 (hil/vm.py; root, apt).
+# VCAN_E2E_OPTIONAL=1 (CI): a machine that cannot make the VM says so and passes.
+vcan-e2e: $(STAMP)
+	@$(PY) -m hil.vm --install --timeout 900 --work out/vm --env ROVD_VCAN_KEEP=$(CURDIR)/out/vm/trials -- \
+		$(PY) -m pytest -q -p no:cacheprovider -o addopts='-ra' tests/e2e/vcan; rc=$$?; \
+	if [ $$rc -eq 3 ] && [ -n "$(VCAN_E2E_OPTIONAL)" ]; then \
+		echo "vcan-e2e: NOT RUN: no VM on this machine (reason above)"; exit 0; fi; exit $$rc

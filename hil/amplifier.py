@@ -27,6 +27,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 
+import can
 import canopen
 
 from drivers.can import cia402_od as od
@@ -74,6 +75,23 @@ def next_state(state: str, cw: int, last_cw: int) -> str:
             return _OE
         return state
     return state
+
+
+class _KeepReceiving(can.Listener):
+    """Handles receive errors so python-can's Notifier thread goes on after one.
+
+    Unhandled, the first error (ENETDOWN while a SocketCAN link is down) ends the thread and
+    the emulated drives stay deaf after the link is back, which no real drive does.
+    """
+
+    def __init__(self) -> None:
+        self.errors = 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        pass
+
+    def on_error(self, exc: Exception) -> None:
+        self.errors += 1
 
 
 class _Drive:
@@ -167,6 +185,7 @@ class AmplifierEmulator:
             node.add_write_callback(self._make_write(drive))
             network.subscribe(od.RPDO1_BASE + n, self._make_rpdo(drive))
         network.subscribe(0x000, self._on_nmt)
+        network.listeners.append(_KeepReceiving())
         network.connect()
         self._network = network
         for n in self.node_ids:

@@ -543,12 +543,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cwd", type=Path, default=ROOT, help="the command's folder")
     p.add_argument("--smp", type=int, default=2)
     p.add_argument("--memory", type=int, default=2048, help="[MiB]")
+    p.add_argument("--env", action="append", default=[], metavar="K=V", help="guest variable")
     p.add_argument("cmd", nargs="+")
     a = p.parse_args(argv)
     try:
         r = run(
             a.cmd,
             a.work,
+            env=dict(kv.split("=", 1) for kv in a.env),
             cwd=a.cwd,
             timeout=a.timeout,
             install=a.install,

@@ -8,7 +8,6 @@ full transmit queue, ENETDOWN from an interface that is down.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import subprocess
 import time
 from pathlib import Path
@@ -72,10 +71,7 @@ def rig(thr, vcan):
         yield backend, emu, monitor
     finally:
         backend.close()
-        # After a link was down the emulator's receive thread has ended with ENETDOWN (see
-        # the xfail below), and stopping it re-raises that error.
-        with contextlib.suppress(can.CanOperationError):
-            emu.stop()
+        emu.stop()
         monitor.shutdown()
         if _has_root_qdisc(vcan):
             ip("tc", "qdisc", "del", "dev", vcan, "root")
