@@ -36,6 +36,8 @@ class Trial:
     vehicle_config: str = "config/jhurov.toml"
     rate_hz: float | None = None
     extra_rovd: list[str] = field(default_factory=list)
+    # The bench outlives the daemon's run by this much [s]: room for the daemon's start-up.
+    bench_margin_s: float = 30.0
 
 
 REALTIME = """[daemon.realtime]
@@ -114,7 +116,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         "--truth-log",
         str(out / "truth.csv"),
         "--duration",
-        str(run_for + 30),
+        str(run_for + trial.bench_margin_s),
         "--sched-fifo",
         "30",  # below the daemon's 40: the emulated hardware is not slowed by CPU load
     ]
