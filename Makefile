@@ -34,6 +34,6 @@ clean:
 # VCAN_E2E_OPTIONAL=1 (CI): a machine that cannot make the VM says so and passes.
 vcan-e2e: $(STAMP)
 	@$(PY) -m hil.vm --install --timeout 900 --work out/vm --env ROVD_VCAN_KEEP=$(CURDIR)/out/vm/trials -- \
-		$(PY) -m pytest -q -p no:cacheprovider -o addopts='-ra' tests/e2e/vcan; rc=$$?; \
+		$(PY) -m pytest -q -s -p no:cacheprovider -o addopts='-ra' tests/e2e/vcan; rc=$$?; \
 	if [ $$rc -eq 3 ] && [ -n "$(VCAN_E2E_OPTIONAL)" ]; then \
 		echo "vcan-e2e: NOT RUN: no VM on this machine (reason above)"; exit 0; fi; exit $$rc

@@ -81,10 +81,12 @@ class _KeepReceiving(can.Listener):
     """Handles receive errors so python-can's Notifier thread goes on after one.
 
     Unhandled, the first error (ENETDOWN while a SocketCAN link is down) ends the thread and
-    the emulated drives stay deaf after the link is back, which no real drive does.
+    the emulated drives stay deaf after the link is back, which no real drive does. Handled, it
+    is counted and forgotten: canopen re-raises a notifier's stored error on every send.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, network: canopen.Network) -> None:
+        self.network = network
         self.errors = 0
 
     def on_message_received(self, msg: can.Message) -> None:
@@ -92,6 +94,8 @@ class _KeepReceiving(can.Listener):
 
     def on_error(self, exc: Exception) -> None:
         self.errors += 1
+        if self.network.notifier is not None:
+            self.network.notifier.exception = None
 
 
 class _Drive:
@@ -185,7 +189,7 @@ class AmplifierEmulator:
             node.add_write_callback(self._make_write(drive))
             network.subscribe(od.RPDO1_BASE + n, self._make_rpdo(drive))
         network.subscribe(0x000, self._on_nmt)
-        network.listeners.append(_KeepReceiving())
+        network.listeners.append(_KeepReceiving(network))
         network.connect()
         self._network = network
         for n in self.node_ids:

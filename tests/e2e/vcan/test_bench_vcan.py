@@ -104,7 +104,18 @@ def test_nl_tracks_on_socketcan_and_candump_sees_the_session(tmp_path, vcan):
     # candump on vcan0 saw the session: our setpoints at the loop rate, the drives' status
     # and heartbeats at the rates the daemon configured, our heartbeat.
     assert frames, "candump captured nothing"
-    print(f"candump: {len(frames)} frames, ids {sorted({hex(m.arbitration_id) for m in frames})}")
+    print(f"candump -L {vcan}: {len(frames)} frames of the session, e.g.:")
+    for base, what in (
+        (od.RPDO1_BASE, "RPDO1 (controlword, target per mille)"),
+        (od.TPDO1_BASE, "TPDO1 (statusword, actual per mille)"),
+        (od.HEARTBEAT_BASE, "heartbeat (NMT state)"),
+    ):
+        m = next(m for m in reversed(frames) if m.arbitration_id == base + 1)
+        body = od.PDO_FORMAT.unpack(bytes(m.data)) if base != od.HEARTBEAT_BASE else m.data[0]
+        print(
+            f"  {m.timestamp:.3f} {vcan} {m.arbitration_id:03X}#{m.data.hex().upper()}  "
+            f"{what}: {body}"
+        )
     mid = 0.5 * (frames[0].timestamp + frames[-1].timestamp)
     f = rates(frames, mid - 10.0, mid + 10.0)  # 20 s in the middle: running, not starting
     for n in range(1, 6):
