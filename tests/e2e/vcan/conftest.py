@@ -26,3 +26,9 @@ def vcan() -> str:
         pytest.fail(f"{VCAN} missing: run these tests with `make vcan-e2e` (hil.vm)")
     subprocess.run(["ip", "link", "set", VCAN, "up"], check=True)
     return VCAN
+
+
+def pytest_report_header() -> str:
+    from canopen.sdo.client import SdoClient
+
+    return f"vcan e2e in hil.vm: canopen SDO answer timeout {SdoClient.RESPONSE_TIMEOUT:.2f} s"

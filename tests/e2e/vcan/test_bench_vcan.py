@@ -79,7 +79,12 @@ def trial(out: Path, iface: str, duration: float, faults=()) -> tuple[dict, list
         dump.send_signal(signal.SIGINT)
         dump.wait(10)
         if keep := os.environ.get("ROVD_VCAN_KEEP"):  # a folder on the work share
-            shutil.copytree(out, Path(keep) / out.name, ignore=shutil.ignore_patterns("*.sock"))
+            shutil.copytree(
+                out,
+                Path(keep) / out.name,
+                ignore=shutil.ignore_patterns("*.sock"),
+                dirs_exist_ok=True,
+            )
     frames = list(can.CanutilsLogReader(log))
     return r, frames
 
@@ -136,6 +141,7 @@ def test_nl_tracks_on_socketcan_and_candump_sees_the_session(tmp_path, vcan):
 def test_lost_amplifier_on_socketcan_trips_the_failsafe(tmp_path, vcan):
     # The daemon takes ~20 s to start here (imports, SDO set-up): node 3 drops out after that.
     r, frames = trial(tmp_path / "amp", vcan, 20.0, faults=["amplifier_loss:3@30"])
+    print(json.dumps({k: r[k] for k in ("cpu_s", "wall_s", "rovd_rc")}))
     log = (Path(r["out"]) / "rovd.log").read_text()
     assert "fault: amplifier lost: node(s) 3" in log, log[-2000:]
     assert r["final_truth_currents"] == [0.0] * 5
