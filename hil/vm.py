@@ -190,19 +190,27 @@ arg() { tr ' ' '\n' </proc/cmdline | sed -n "s/^$1=//p"; }
 WORK=$(arg rovd_work)
 o=trans=virtio,version=9p2000.L,msize=512000
 mount -t 9p -o $o,ro,cache=loose hostroot /host || echo "rovd-vm: no host root"
-mount -t 9p -o $o,cache=mmap work "/host$WORK" || echo "rovd-vm: no work share"
 mount -t proc proc /host/proc
 mount -t sysfs sys /host/sys
 mount -t devtmpfs dev /host/dev
-mkdir -p /host/dev/pts /host/dev/shm
+mkdir -p /host/dev/pts /host/dev/shm /keep
 mount -t devpts -o ptmxmode=0666,mode=0620 devpts /host/dev/pts
 mount -t tmpfs tmp /host/dev/shm
-mount -t tmpfs tmp /host/tmp
 mount -t tmpfs run /host/run
+# /tmp becomes the guest's own tmpfs; a project or work folder under the host's /tmp is bound
+# back from the host's tree first.
+mount -o bind /host/tmp /keep
+mount -t tmpfs tmp /host/tmp
+for p in $(arg rovd_cwd) "$WORK"; do
+    case "$p" in /tmp/*) mkdir -p "/host$p" && mount -o bind "/keep${p#/tmp}" "/host$p";; esac
+done
+mount -t 9p -o $o,cache=mmap work "/host$WORK" || echo "rovd-vm: no work share"
 rc=1
 if [ -x /host/bin/sh ] && [ -f "/host$WORK/.rovd-vm/job.sh" ]; then
     chroot /host /bin/sh "$WORK/.rovd-vm/job.sh" </dev/null >/dev/ttyS1 2>&1
     rc=$?
+else
+    echo "rovd-vm: no shell or no job in the guest (host root or work share not mounted)"
 fi
 echo "rovd-vm: exit $rc"
 sync
@@ -400,10 +408,24 @@ def _in_module_dirs(name: str) -> bool:
 
 
 def qemu_command(
-    qemu: str, image: Image, work: Path, consolelog: Path, outlog: Path, smp: int, memory_mb: int
+    qemu: str,
+    image: Image,
+    work: Path,
+    consolelog: Path,
+    outlog: Path,
+    smp: int,
+    memory_mb: int,
+    cwd: Path = ROOT,
 ) -> list[str]:
-    """The qemu command line: TCG, no network, host root read-only, ``work`` read-write."""
-    append = f"console=ttyS0 quiet loglevel=3 panic=-1 rovd_work={work}"
+    """The qemu command line: TCG, no network, host root read-only, ``work`` read-write.
+
+    Raises:
+        ValueError: a path with white space (the kernel command line carries them).
+    """
+    for p in (work, cwd):
+        if any(c.isspace() for c in str(p)):
+            raise ValueError(f"hil.vm cannot share a path with white space: {p!r}")
+    append = f"console=ttyS0 quiet loglevel=3 panic=-1 rovd_work={work} rovd_cwd={cwd}"
     return [
         qemu,
         "-accel",
@@ -486,7 +508,7 @@ def run(
     with tempfile.TemporaryDirectory(prefix="rovd-vm-") as tmp:
         consolelog, outlog = Path(tmp) / "console.log", Path(tmp) / "output.log"
         outlog.touch()
-        argv = qemu_command(qemu, image, work, consolelog, outlog, smp, memory_mb)
+        argv = qemu_command(qemu, image, work, consolelog, outlog, smp, memory_mb, cwd.resolve())
         proc = subprocess.Popen(
             argv,
             stdin=subprocess.DEVNULL,
@@ -568,6 +590,9 @@ def main(argv: list[str] | None = None) -> int:
         print("hil.vm: the guest stopped without an exit code; its console:", file=sys.stderr)
         print(r.console[-3000:], file=sys.stderr)
         return 1
+    if r.rc != 0 and not r.output.strip():
+        print("hil.vm: the command printed nothing; the guest's console:", file=sys.stderr)
+        print(r.console[-3000:], file=sys.stderr)
     print(f"hil.vm: exit {r.rc} after {r.wall_s:.1f} s", file=sys.stderr)
     return r.rc
 
