@@ -38,6 +38,7 @@ class Trial:
     extra_rovd: list[str] = field(default_factory=list)
     # The bench outlives the daemon's run by this much [s]: room for the daemon's start-up.
     bench_margin_s: float = 30.0
+    bench_start_s: float = 20.0  # [s] bound on the bench writing its overlay
 
 
 REALTIME = """[daemon.realtime]
@@ -125,7 +126,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     with open(out / "hil.log", "w") as hil_log:
         bench = subprocess.Popen(hil_cmd, stdout=hil_log, stderr=subprocess.STDOUT)
         try:
-            deadline = time.monotonic() + 20
+            deadline = time.monotonic() + trial.bench_start_s
             while not overlay.exists():
                 if not proc_alive(bench) or time.monotonic() > deadline:
                     raise RuntimeError(f"bench did not start: see {out / 'hil.log'}")

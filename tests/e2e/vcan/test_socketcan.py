@@ -30,7 +30,11 @@ def ip(*args: str) -> None:
     subprocess.run(list(args), check=True, capture_output=True, text=True)
 
 
-def wait_for(cond, timeout: float) -> bool:
+WAIT_S = 20.0
+"""Bound on waiting for the emulated drives: generous, the host may be busy."""
+
+
+def wait_for(cond, timeout: float = WAIT_S) -> bool:
     """Poll ``cond`` until true or ``timeout`` [s] (a bound on waiting, not a timing claim)."""
     end = time.monotonic() + timeout
     while not cond():
@@ -155,14 +159,14 @@ def test_full_transmit_queue_is_counted_and_does_not_stall_the_sender(rig, vcan)
         "limit",
         "64",
     )
-    ticks = 100
+    ticks = 200
     t0 = time.monotonic()
     for _ in range(ticks):
         backend.send([0.5] * 5)
     spent = time.monotonic() - t0
     assert backend.errors.get("send_buffer_full", 0) > ticks, backend.errors
-    # 100 ticks of 5 frames at ~60 frames/s would take ~8 s if send() waited for room.
-    assert spent < 4.0, spent
+    # 200 ticks of 5 frames at ~60 frames/s would take ~16 s if send() waited for room.
+    assert spent < 8.0, spent
     ip("tc", "qdisc", "del", "dev", vcan, "root")
     full = backend.errors["send_buffer_full"]
     for _ in range(20):
@@ -171,10 +175,10 @@ def test_full_transmit_queue_is_counted_and_does_not_stall_the_sender(rig, vcan)
     assert backend.errors["send_buffer_full"] == full  # an empty queue takes every frame
     # Our heartbeat may have been among the dropped frames, and a drive that misses it
     # disables itself (0x6007): status must then say so, and no current may flow.
-    assert wait_for(lambda: [s.state for s in backend.status()] == [emu.state(n) for n in NODES], 5)
+    assert wait_for(lambda: [s.state for s in backend.status()] == [emu.state(n) for n in NODES])
     for n in NODES:
         enabled = emu.state(n) == "OPERATION ENABLED"
-        assert wait_for(lambda n=n, e=enabled: emu.applied_current(n) == (0.5 if e else 0.0), 5)
+        assert wait_for(lambda n=n, e=enabled: emu.applied_current(n) == (0.5 if e else 0.0))
 
 
 def _down_then_up(backend, vcan: str) -> None:
@@ -196,9 +200,9 @@ def test_interface_down_is_counted_lost_and_zeroed_then_heard_again(rig, vcan):
     backend, emu, _monitor = rig
     _down_then_up(backend, vcan)
     # The amplifiers heard nothing either: their own command timeout zeroed them.
-    assert wait_for(lambda: all(emu.applied_current(n) == 0.0 for n in NODES), 5)
+    assert wait_for(lambda: all(emu.applied_current(n) == 0.0 for n in NODES))
     period = backend.bus_params.heartbeat_period
-    assert wait_for(lambda: backend.lost(time.monotonic()) == [], 10 * period + 5)
+    assert wait_for(lambda: backend.lost(time.monotonic()) == [], 10 * period + WAIT_S)
     bus_down = backend.errors["send_bus_down"]
     backend.send([1.0] * 5)
     assert backend.errors["send_bus_down"] == bus_down  # the link takes frames again
@@ -207,7 +211,7 @@ def test_interface_down_is_counted_lost_and_zeroed_then_heard_again(rig, vcan):
     for _ in range(10):
         backend.send([1.0] * 5)
         time.sleep(0.05)
-    assert wait_for(lambda: [s.state for s in backend.status()] == [emu.state(n) for n in NODES], 5)
+    assert wait_for(lambda: [s.state for s in backend.status()] == [emu.state(n) for n in NODES])
     for n in NODES:
         want = 1.0 if emu.state(n) == "OPERATION ENABLED" else 0.0
-        assert wait_for(lambda n=n, w=want: emu.applied_current(n) == w, 5), (n, emu.state(n))
+        assert wait_for(lambda n=n, w=want: emu.applied_current(n) == w), (n, emu.state(n))
