@@ -123,11 +123,12 @@ def test_backend_drives_the_amplifiers_and_never_sees_its_own_frames(rig):
         backend.send(currents)
         time.sleep(0.05)
     assert wait_for(
-        lambda: all(emu.applied_current(n) == c for n, c in zip(NODES, currents, strict=True)), 5
+        lambda: all(emu.applied_current(n) == c for n, c in zip(NODES, currents, strict=True))
     )
+    # TPDO1 carries the actual current back.
+    assert wait_for(lambda: [round(s.current, 3) for s in backend.status()] == currents)
     st = backend.status()
     assert all(s.state == "OPERATION ENABLED" and not s.lost for s in st), st
-    assert [round(s.current, 3) for s in st] == currents  # TPDO1 actual current, read back
     assert backend.errors == {}, backend.errors
     assert not own & set(heard.ids), sorted(own & set(heard.ids))
     assert set(heard.ids) >= {od.TPDO1_BASE + n for n in NODES}
