@@ -39,6 +39,7 @@ class Trial:
     # The bench outlives the daemon's run by this much [s]: room for the daemon's start-up.
     bench_margin_s: float = 30.0
     bench_start_s: float = 20.0  # [s] bound on the bench writing its overlay
+    daemon_margin_s: float = 60.0  # [s] the daemon is killed this long after its run should end
 
 
 REALTIME = """[daemon.realtime]
@@ -155,7 +156,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
             t_start = time.monotonic()
             with open(out / "rovd.log", "w") as rlog:
                 daemon = subprocess.Popen(rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT)
-                rc, rovd_cpu = _wait_cpu(daemon, run_for + 60)
+                rc, rovd_cpu = _wait_cpu(daemon, run_for + trial.daemon_margin_s)
             wall = time.monotonic() - t_start
             time.sleep(0.3)  # let the bench log the amplifiers' state after the daemon left
         finally:

@@ -74,6 +74,7 @@ def trial(out: Path, iface: str, duration: float, faults=()) -> tuple[dict, list
                 extra_rovd=["--overlay", str(VM_OVERLAY)],
                 bench_margin_s=120.0,  # the daemon's start-up takes ~45 s here
                 bench_start_s=120.0,  # and the bench's ~15 s, more on a busy host
+                daemon_margin_s=150.0,
             )
         )
     finally:
