@@ -32,9 +32,11 @@ clean:
 
 # The bench on real SocketCAN: Debian's kernel in a qemu VM with vcan0 (hil/vm.py; root, apt).
 # VCAN_E2E_OPTIONAL=1 (CI): a machine that cannot make the VM says so and passes.
+# VCAN_TESTS: which of tests/e2e/vcan to run (default all).
+VCAN_TESTS ?= tests/e2e/vcan
 vcan-e2e: $(STAMP)
 	@rm -rf out/vm/trials; $(PY) -m hil.vm --install --timeout 900 --work out/vm --env ROVD_VCAN_KEEP=$(CURDIR)/out/vm/trials \
 		--env PYTHONPATH=$(CURDIR)/tests/e2e/vcan/guest -- \
-		$(PY) -m pytest -q -s -p no:cacheprovider -o addopts='-ra' tests/e2e/vcan; rc=$$?; \
+		$(PY) -m pytest -q -s -p no:cacheprovider -o addopts='-ra' $(VCAN_TESTS); rc=$$?; \
 	if [ $$rc -eq 3 ] && [ -n "$(VCAN_E2E_OPTIONAL)" ]; then \
 		echo "vcan-e2e: NOT RUN: no VM on this machine (reason above)"; exit 0; fi; exit $$rc
