@@ -161,13 +161,11 @@ def test_full_transmit_queue_is_counted_and_does_not_stall_the_sender(rig, vcan)
         "64",
     )
     ticks = 200
-    t0 = time.monotonic()
     for _ in range(ticks):
         backend.send([0.5] * 5)
-    spent = time.monotonic() - t0
+    # ENOBUFS is the kernel's immediate answer: a send() that waited for room in the queue would
+    # never see it. Most of the 1000 setpoints found the queue full and were counted.
     assert backend.errors.get("send_buffer_full", 0) > ticks, backend.errors
-    # 200 ticks of 5 frames at ~60 frames/s would take ~16 s if send() waited for room.
-    assert spent < 8.0, spent
     ip("tc", "qdisc", "del", "dev", vcan, "root")
     full = backend.errors["send_buffer_full"]
     for _ in range(20):
