@@ -36,6 +36,10 @@ class Trial:
     vehicle_config: str = "config/jhurov.toml"
     rate_hz: float | None = None
     extra_rovd: list[str] = field(default_factory=list)
+    # The bench outlives the daemon's run by this much [s]: room for the daemon's start-up.
+    bench_margin_s: float = 30.0
+    bench_start_s: float = 20.0  # [s] bound on the bench writing its overlay
+    daemon_margin_s: float = 60.0  # [s] the daemon is killed this long after its run should end
 
 
 REALTIME = """[daemon.realtime]
@@ -114,7 +118,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         "--truth-log",
         str(out / "truth.csv"),
         "--duration",
-        str(run_for + 30),
+        str(run_for + trial.bench_margin_s),
         "--sched-fifo",
         "30",  # below the daemon's 40: the emulated hardware is not slowed by CPU load
     ]
@@ -123,7 +127,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     with open(out / "hil.log", "w") as hil_log:
         bench = subprocess.Popen(hil_cmd, stdout=hil_log, stderr=subprocess.STDOUT)
         try:
-            deadline = time.monotonic() + 20
+            deadline = time.monotonic() + trial.bench_start_s
             while not overlay.exists():
                 if not proc_alive(bench) or time.monotonic() > deadline:
                     raise RuntimeError(f"bench did not start: see {out / 'hil.log'}")
@@ -152,7 +156,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
             t_start = time.monotonic()
             with open(out / "rovd.log", "w") as rlog:
                 daemon = subprocess.Popen(rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT)
-                rc, rovd_cpu = _wait_cpu(daemon, run_for + 60)
+                rc, rovd_cpu = _wait_cpu(daemon, run_for + trial.daemon_margin_s)
             wall = time.monotonic() - t_start
             time.sleep(0.3)  # let the bench log the amplifiers' state after the daemon left
         finally:
