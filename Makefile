@@ -35,7 +35,7 @@ clean:
 # VCAN_TESTS: which of tests/e2e/vcan to run (default all).
 VCAN_TESTS ?= tests/e2e/vcan
 vcan-e2e: $(STAMP)
-	@rm -rf out/vm/trials; $(PY) -m hil.vm --install --timeout 900 --work out/vm --env ROVD_VCAN_KEEP=$(CURDIR)/out/vm/trials \
+	@rm -rf out/vm/trials; $(PY) -m rovd.hil.vm --install --timeout 900 --work out/vm --env ROVD_VCAN_KEEP=$(CURDIR)/out/vm/trials \
 		--env PYTHONPATH=$(CURDIR)/tests/e2e/vcan/guest -- \
 		$(PY) -m pytest -q -s -p no:cacheprovider -o addopts='-ra' $(VCAN_TESTS); rc=$$?; \
 	if [ $$rc -eq 3 ] && [ -n "$(VCAN_E2E_OPTIONAL)" ]; then \

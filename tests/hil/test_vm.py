@@ -7,8 +7,7 @@ import struct
 from pathlib import Path
 
 import pytest
-
-from hil import vm
+from rovd.hil import vm
 
 
 def fake_module(info: dict[str, str]) -> bytes:

@@ -1,4 +1,4 @@
-"""The bench and the daemon as two processes on the kernel's vcan0 (inside ``hil.vm``).
+"""The bench and the daemon as two processes on the kernel's vcan0 (inside ``rovd.hil.vm``).
 
 The cases of ``tests/e2e/test_bench_e2e.py`` (NL tracking, an amplifier lost) on
 ``interface = "socketcan"``, with ``candump`` capturing every frame of the session. Rates are
@@ -21,10 +21,10 @@ from pathlib import Path
 
 import can
 import numpy as np
+from rovd.drivers.can import cia402_od as od
+from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.metrics import read_csv
 
-from drivers.can import cia402_od as od
-from hil.experiment import Trial, run_trial
-from hil.metrics import read_csv
 from rovd.config import read_toml
 
 ROOT = Path(__file__).resolve().parents[3]

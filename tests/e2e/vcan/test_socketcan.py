@@ -1,7 +1,7 @@
-"""python-can and the CiA 402 backend on the kernel's own CAN stack (vcan0 in ``hil.vm``).
+"""python-can and the CiA 402 backend on the kernel's own CAN stack (vcan0 in ``rovd.hil.vm``).
 
 What only a kernel shows: frame queues per socket, no self-echo on ``receive_own_messages=False``
-(so the backend must not need :class:`drivers.can.bus.DropOwnFrames` there), ENOBUFS from a
+(so the backend must not need :class:`rovd.drivers.can.bus.DropOwnFrames` there), ENOBUFS from a
 full transmit queue, ENETDOWN from an interface that is down.
 """
 
@@ -14,11 +14,11 @@ from pathlib import Path
 
 import can
 import pytest
+from rovd.drivers.can import cia402_od as od
+from rovd.drivers.can.bus import DropOwnFrames, make_bus
+from rovd.drivers.can.cia402 import Cia402Backend
+from rovd.hil.amplifier import AmplifierEmulator
 
-from drivers.can import cia402_od as od
-from drivers.can.bus import DropOwnFrames, make_bus
-from drivers.can.cia402 import Cia402Backend
-from hil.amplifier import AmplifierEmulator
 from rovd.config import load_config
 
 ROOT = Path(__file__).resolve().parents[3]
