@@ -1,4 +1,4 @@
-"""Tests that need a kernel with SocketCAN: they run inside ``rovd.hil.vm``'s VM (``make vcan-e2e``).
+"""Tests that need a kernel with SocketCAN: they run in ``rovd.hil.vm``'s VM (``make vcan-e2e``).
 
 Outside the VM this folder is not collected (the default ``make test`` runs on a kernel without
 CAN); inside it, a missing ``vcan0`` fails every test instead of skipping it.
