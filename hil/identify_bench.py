@@ -104,7 +104,7 @@ def _drive(
             _, spec = pending.pop(0)
             d.core.set_trajectory(dof, spec, tick.now)
         d.step(tick)
-        currents = np.asarray(run.backend.currents)
+        currents = np.asarray(run.backend.applied)
         for _ in range(run.substeps):
             tau = d.allocator.b @ run.lag.step(d.allocator.forces_for(currents), h)
             run.plant.step(tau, h)

@@ -157,7 +157,7 @@ def run_case(
                 break
             if tracked >= need:
                 break
-        currents = np.asarray(run.backend.currents)
+        currents = np.asarray(run.backend.applied)
         for _ in range(run.substeps):
             tau = d.allocator.b @ run.lag.step(d.allocator.forces_for(currents), h)
             plant.step(tau, h)
@@ -171,7 +171,7 @@ def run_case(
     if reason is None and tracked < need:
         reason = f"tracked only {tracked * period:.1f} s of {duration:g} s"
     series = np.array(rows, dtype=float)
-    zero = bool(np.all(np.asarray(run.backend.currents) == 0.0)) if reason else None
+    zero = bool(np.all(np.asarray(run.backend.applied) == 0.0)) if reason else None
     return Outcome(
         _row(case, series, period, reason, zero, stopped_by_watch, wall, bench.seed, angular),
         series,
