@@ -344,6 +344,11 @@ class Session:
 
     def restart_bench(self) -> None:
         """Power-cycle the emulated hardware: daemon and bench stopped, both started again."""
+        self.restart_bench_only()
+        self.start_daemon()
+
+    def restart_bench_only(self) -> None:
+        """The bench power-cycled with no daemon started after it."""
         self.stop_daemon()
         if self._bench_sock is not None:
             with contextlib.suppress(OSError):
@@ -359,7 +364,6 @@ class Session:
         if self.truth is not None:
             self.truth.close()
         self.start_bench()
-        self.start_daemon()
 
     def bench_request(self, req: dict[str, Any], timeout: float = 2.0) -> dict[str, Any]:
         if self._bench_sock is None:
@@ -419,6 +423,7 @@ class Session:
         wait_active: bool = True,
         extra: list[str] | None = None,
         read_path: Path | None = None,
+        _retried: bool = False,
     ) -> DaemonRun:
         k = len(self.runs)
         log_path = log_path or (self.out / f"run-{k}" / "run.csv")
@@ -457,6 +462,15 @@ class Session:
         self.daemon = run
         if wait_active and not self.wait_active(45):
             tail = " | ".join(ln for _, ln in run.log.lines[-4:])
+            if not _retried:
+                # The emulated vehicle may have drifted out of the envelope while nothing held
+                # it (sunk below the depth band, say): power-cycle the bench once, as a crew
+                # would recover the vehicle, and say so.
+                print(f"bench power-cycled: daemon not active ({tail[:200]})", flush=True)
+                self.restart_bench_only()
+                return self.start_daemon(
+                    log_path, log, enable, wait_active, extra, read_path, _retried=True
+                )
             raise RuntimeError(f"daemon not active after 45 s (alive: {run.alive()}): {tail}")
         return run
 
