@@ -350,17 +350,7 @@ class Session:
     def restart_bench_only(self) -> None:
         """The bench power-cycled with no daemon started after it."""
         self.stop_daemon()
-        if self._bench_sock is not None:
-            with contextlib.suppress(OSError):
-                self._bench_sock.close()
-            self._bench_sock = None
-        if self.bench is not None and self.bench.poll() is None:
-            self.bench.send_signal(signal.SIGTERM)
-            try:
-                self.bench.wait(10)
-            except subprocess.TimeoutExpired:
-                self.bench.kill()
-                self.bench.wait(5)
+        self._stop_bench()
         if self.truth is not None:
             self.truth.close()
         self.start_bench()
@@ -541,13 +531,18 @@ class Session:
     def close(self) -> None:
         with contextlib.suppress(Exception):
             self.stop_daemon()
+        self._stop_bench()
+        self.ctl.close()
+
+    def _stop_bench(self) -> None:
         if self._bench_sock is not None:
             with contextlib.suppress(OSError):
                 self._bench_sock.close()
+            self._bench_sock = None
         if self.bench is not None and self.bench.poll() is None:
             self.bench.send_signal(signal.SIGTERM)
             try:
                 self.bench.wait(10)
             except subprocess.TimeoutExpired:
                 self.bench.kill()
-        self.ctl.close()
+                self.bench.wait(5)
