@@ -28,15 +28,27 @@ class RealtimeConfig(StrictModel):
 
 
 class RunLogConfig(StrictModel):
-    """Per-tick CSV run log: ``path`` (none = no log), every ``decimation``-th tick, flushed at
+    """Per-tick run log: ``path`` (none = no log), every ``decimation``-th tick, flushed at
     least every ``flush_interval_s`` [s] so a crash loses at most that much; a new part every
-    ``rotate_mb`` [MB] (``run.001.csv``, ...), at most ``keep_parts`` kept."""
+    ``rotate_mb`` [MB] (``run.001.csv``, ...), at most ``keep_parts`` kept.
+
+    format: "csv", "mcap" (Foxglove, with events and the config as metadata) or "both"; none
+    follows the path's suffix (``.mcap``: MCAP, else CSV). With both, the CSV is ``path`` and
+    the MCAP ``path`` with the suffix ``.mcap``.
+    """
 
     path: str | None = None
+    format: Literal["csv", "mcap", "both"] | None = None
     decimation: Annotated[int, Field(ge=1)] = 1
     flush_interval_s: Positive = 0.5
     rotate_mb: Positive | None = 64.0
     keep_parts: Annotated[int, Field(ge=2)] = 100
+
+    @model_validator(mode="after")
+    def _format_matches_path(self) -> RunLogConfig:
+        if self.format == "csv" and self.path is not None and self.path.endswith(".mcap"):
+            raise ValueError('path ends in .mcap but format is "csv"; set format = "mcap"')
+        return self
 
 
 Limit4 = tuple[Positive, Positive, Positive, Positive]

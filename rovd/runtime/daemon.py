@@ -34,7 +34,7 @@ from rovd.estimation import Estimator
 from rovd.ops.operations import Operations
 from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
 from rovd.runtime.realtime import GcWatch, apply_realtime, freeze_heap
-from rovd.runtime.runlog import RunLog
+from rovd.runtime.runlog import RunLogs, TickRecord, open_run_logs
 from rovd.runtime.signals import SignalPlan, exit_status, signal_name
 
 log = logging.getLogger("rovd")
@@ -67,7 +67,7 @@ class Daemon:
         )
         self.backend = make_backend(cfg.thrusters, **kw)
         self.clock = clock
-        self.runlog: RunLog | None = None
+        self.runlog: RunLogs | None = None
         self.realtime: dict[str, str] = {}
         self.stop_reason: str | None = None
         self.stop_signal: int | None = None
@@ -171,12 +171,7 @@ class Daemon:
                 "amplifiers ready, out of operation until a DOF is enabled: nodes %s",
                 self.allocator.node_ids,
             )
-            if self.cfg.daemon.log.path:
-                lc = self.cfg.daemon.log
-                rotate = None if lc.rotate_mb is None else int(lc.rotate_mb * 1e6)
-                self.runlog = RunLog(
-                    lc.path, self.allocator.n, lc.flush_interval_s, rotate, lc.keep_parts
-                )
+            self.runlog = open_run_logs(self.cfg, isinstance(self.clock, LockstepClock))
             self.ops = Operations(self, self.cfg)  # ops hook (issue 6)
             await self.ops.start()  # ops hook (issue 6)
             # Freeze before the clock is armed: the collection it runs must not make tick 0 late.
@@ -319,33 +314,8 @@ class Daemon:
     def _log_row(
         self, res: TickResult, state: Any, tick: Tick, compute: float, send: float, age_ms: float
     ) -> None:
-        out = res.control
-        row: list[object] = [
-            f"{res.t:.6f}",
-            res.mode.value,
-            f"{(tick.lateness + tick.missed * self.period) * 1e6:.1f}",
-            f"{compute * 1e6:.1f}",
-            f"{send * 1e6:.1f}",
-            f"{age_ms:.3f}",
-            tick.missed,
-        ]
-        for i in range(4):
-            row += [
-                int(res.enabled[i]),
-                int(res.tracking[i]),
-                f"{res.x_d[i]:.6g}",
-                f"{res.v_d[i]:.6g}",
-                f"{state.x[i]:.6g}",
-                f"{state.v[i]:.6g}",
-                f"{out.dx[i]:.6g}",
-                f"{out.dv[i]:.6g}",
-                f"{res.tau[i]:.6g}",
-                f"{out.tau_ff[i]:.6g}",
-                f"{out.tau_p[i]:.6g}",
-                f"{out.tau_d[i]:.6g}",
-                int(res.saturated[i]),
-                *(f"{p:.6g}" for p in res.psi[i]),
-            ]
-        row += [f"{c:.4f}" for c in res.currents]
+        # Numbers only, here on the loop's thread; the writer threads format them.
+        lateness = tick.lateness + tick.missed * self.period
+        rec = TickRecord.of(res, state, lateness, tick.missed, compute, send, age_ms)
         assert self.runlog is not None
-        self.runlog.write(tick.now, row)
+        self.runlog.write(tick.now, rec)

@@ -3,10 +3,13 @@
 One header line, then one row per logged tick. The log is a record, not a safety function: the
 loop never waits for the disk and never stops because of it.
 
-- ``write`` (on the loop's thread) only formats the line and puts it in a bounded queue; a
-  writer thread takes what is queued and writes it with plain ``os.write`` at most every
+- ``write`` (on the loop's thread) only puts the tick's record in a bounded queue; a writer
+  thread formats what is queued and writes it with plain ``os.write`` at most every
   ``flush_interval_s``, so a crash loses at most that much (plus what the OS still buffers,
   which a power cut can also take).
+- Every row carries the loop's monotonic time ``t`` and UTC wall-clock time ``t_utc``
+  (:class:`WallClock`: the offset between the two clocks, sampled at start and again whenever
+  the system clock steps), so a run lines up with a DVL, a camera or a ROS log.
 - A slow or stuck disk fills the queue; rows that do not fit are dropped and counted.
 - A failed write (ENOSPC, EIO, EFBIG, ...) drops that batch, counted; the file is cut back to
   its last whole row so it stays valid CSV, and the next batch tries again, so writing resumes
@@ -14,7 +17,9 @@ loop never waits for the disk and never stops because of it.
   per ``report_interval_s`` until it writes again.
 - ``close`` never raises.
 
-``stats()`` gives the counters for the daemon's status.
+``stats()`` gives the counters for the daemon's status. :class:`RunLog` is the queue, the
+writer thread, the counters and rotation; the file format is its subclass's business
+(``rovd.runtime.mcaplog`` writes the same records as MCAP).
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import queue
 import threading
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -56,14 +62,169 @@ PER_DOF = (
 
 
 def columns(n_thrusters: int) -> list[str]:
-    """Header of the run log. lateness_us: wake-up minus the first grid point not yet served
+    """Header of the run log. t: the loop's monotonic time [s]; t_utc: the same instant as UTC
+    wall-clock time [s since 1970, POSIX]; lateness_us: wake-up minus the first grid point not yet served
     (missed ticks included); compute_us: wake-up to the last setpoint sent; send_us: the CAN
     send alone; sample_age_ms: age, when the setpoints leave, of the oldest sample that arrived
     since the previous tick (NaN when none did)."""
-    cols = ["t", "mode", "lateness_us", "compute_us", "send_us", "sample_age_ms", "missed"]
+    cols = ["t", "t_utc", "mode", "lateness_us", "compute_us", "send_us", "sample_age_ms"]
+    cols += ["missed"]
     cols += [f"{d}_{c}" for d in DOFS for c in PER_DOF]
     cols += [f"i{j}" for j in range(n_thrusters)]
     return cols
+
+
+class WallClock:
+    """UTC for the loop's monotonic times: ``utc(t) = t + offset``.
+
+    The offset between ``time.time()`` and ``time.monotonic()`` is sampled at start (the
+    tightest of a few back-to-back readings) and checked at every record: when the two clocks
+    have drifted apart by more than ``resample_s`` (an NTP step, a slew that has added up, an
+    operator's ``date -s``) it is sampled again, so UTC stays within ``resample_s`` of the system
+    clock while monotonic time, and so the control loop, never jumps. ``simulated``: the loop's
+    times are a lock-step clock's, not ``time.monotonic()``; UTC then starts at the wall-clock
+    time of the first record and follows the real clocks' steps.
+    """
+
+    def __init__(self, simulated: bool = False, resample_s: float = 1e-3):
+        self.simulated = simulated
+        self.resample_s = resample_s
+        self.steps = 0  # re-samples after the start
+        self._real = self._sample()  # time.time() - time.monotonic()
+        self.offset: float | None = None if simulated else self._real
+
+    @staticmethod
+    def _sample(tries: int = 3) -> float:
+        best_gap, best = float("inf"), 0.0
+        for _ in range(tries):
+            m0 = time.monotonic()
+            w = time.time()
+            m1 = time.monotonic()
+            if m1 - m0 < best_gap:
+                best_gap, best = m1 - m0, w - (m0 + m1) / 2
+        return best
+
+    def utc(self, t: float) -> float:
+        """UTC [s since 1970] of the loop's time ``t`` [s]; re-samples on a clock step."""
+        real = time.time() - time.monotonic()
+        if abs(real - self._real) > self.resample_s:
+            real = self._sample()  # confirm: one reading can be split by a preemption
+            if abs(real - self._real) > self.resample_s:
+                step = real - self._real
+                self._real = real
+                if self.offset is not None:
+                    self.offset += step
+                self.steps += 1
+                (log.warning if abs(step) >= 0.05 else log.debug)(
+                    "run log: the wall clock moved by %+.3f s against monotonic time; UTC "
+                    "offset sampled again",
+                    step,
+                )
+        if self.offset is None:  # lock-step: the first record is "now"
+            self.offset = time.time() - t
+        return t + self.offset
+
+
+@dataclass(slots=True)
+class TickRecord:
+    """One logged tick as plain numbers, taken on the loop's thread (copies: the arrays it came
+    from change on the next tick); formatted by the writer thread. Per-DOF lists are in
+    ``DOFS`` order; ``psi`` rows are ``[m̂, d̂_Q, d̂_L, b̂]`` (paper eq. 9); currents [A] in
+    ``thrusters.unit`` order."""
+
+    t: float
+    mode: str
+    reason: str
+    lateness_us: float
+    compute_us: float
+    send_us: float
+    sample_age_ms: float
+    missed: int
+    enabled: list[bool]
+    tracking: list[bool]
+    x_d: list[float]
+    v_d: list[float]
+    x: list[float]
+    v: list[float]
+    dx: list[float]
+    dv: list[float]
+    tau: list[float]
+    tau_ff: list[float]
+    tau_p: list[float]
+    tau_d: list[float]
+    saturated: list[bool]
+    psi: list[list[float]]
+    currents: list[float]
+    t_utc: float | None = None
+
+    @classmethod
+    def of(
+        cls,
+        res: Any,
+        state: Any,
+        lateness_s: float,
+        missed: int,
+        compute_s: float,
+        send_s: float,
+        age_ms: float,
+    ) -> TickRecord:
+        """From a ``TickResult`` and the estimator's state (``x``, ``v``)."""
+        out = res.control
+        return cls(
+            t=float(res.t),
+            mode=res.mode.value,
+            reason=str(res.reason),
+            lateness_us=lateness_s * 1e6,
+            compute_us=compute_s * 1e6,
+            send_us=send_s * 1e6,
+            sample_age_ms=float(age_ms),
+            missed=int(missed),
+            enabled=[bool(b) for b in res.enabled],
+            tracking=[bool(b) for b in res.tracking],
+            x_d=[float(a) for a in res.x_d],
+            v_d=[float(a) for a in res.v_d],
+            x=[float(a) for a in state.x],
+            v=[float(a) for a in state.v],
+            dx=[float(a) for a in out.dx],
+            dv=[float(a) for a in out.dv],
+            tau=[float(a) for a in res.tau],
+            tau_ff=[float(a) for a in out.tau_ff],
+            tau_p=[float(a) for a in out.tau_p],
+            tau_d=[float(a) for a in out.tau_d],
+            saturated=[bool(b) for b in res.saturated],
+            psi=[[float(p) for p in row] for row in res.psi],
+            currents=[float(c) for c in res.currents],
+        )
+
+
+def csv_fields(rec: TickRecord) -> list[str]:
+    """The CSV row of a record, in :func:`columns` order."""
+    row = [
+        f"{rec.t:.6f}",
+        "nan" if rec.t_utc is None else f"{rec.t_utc:.6f}",
+        rec.mode,
+        f"{rec.lateness_us:.1f}",
+        f"{rec.compute_us:.1f}",
+        f"{rec.send_us:.1f}",
+        f"{rec.sample_age_ms:.3f}",
+        str(rec.missed),
+    ]
+    for i in range(4):
+        row += [
+            str(int(rec.enabled[i])),
+            str(int(rec.tracking[i])),
+            *(
+                f"{a[i]:.6g}"
+                for a in (
+                    rec.x_d, rec.v_d, rec.x, rec.v, rec.dx, rec.dv,
+                    rec.tau, rec.tau_ff, rec.tau_p, rec.tau_d,
+                )
+            ),  # fmt: skip
+            str(int(rec.saturated[i])),
+            *(f"{p:.6g}" for p in rec.psi[i]),
+        ]
+    row += [f"{c:.4f}" for c in rec.currents]
+    return row
 
 
 def part_path(path: Path, index: int) -> Path:
@@ -82,6 +243,10 @@ class RunLog:
     ``rovd report run.csv run.*.csv`` reads the whole run; at most ``keep_parts`` are kept (the
     oldest after the first is deleted), bounding the disk a long mission can use.
     ``queue_rows``: rows that may wait for the disk (8192: ~40 s at 200 Hz, ~8 MB).
+    ``wall``: the UTC clock of the rows (shared when several logs write the same records).
+
+    Subclasses write another format by overriding ``_part_start`` (the bytes that open a part),
+    ``_write_batch`` and ``_part_end`` (the bytes that close one).
     """
 
     def __init__(
@@ -93,8 +258,10 @@ class RunLog:
         keep_parts: int = 100,
         queue_rows: int = 8192,
         report_interval_s: float = 10.0,
+        wall: WallClock | None = None,
     ):
         self.path = Path(path)
+        self.wall = wall if wall is not None else WallClock()
         self.header = (",".join(columns(n_thrusters)) + "\n").encode()
         self.flush_interval_s = flush_interval_s
         self.rotate_bytes = rotate_bytes
@@ -122,13 +289,24 @@ class RunLog:
 
     # ---- the loop's side -----------------------------------------------------------------
 
-    def write(self, now: float, values: Sequence[object]) -> None:
-        """Queue one row (``now`` is the tick's time, kept for the call's shape)."""
+    def write(self, now: float, values: TickRecord | Sequence[object]) -> None:
+        """Queue one row: a :class:`TickRecord` of the tick at monotonic time ``now`` [s]
+        (formatted by the writer thread), or a row of values as they are to appear."""
         self.rows += 1
         if self._closed:
             return
+        item: object
+        if isinstance(values, TickRecord):
+            if values.t_utc is None:
+                values.t_utc = self.wall.utc(now)
+            item = values
+        else:
+            item = ",".join(map(str, values)) + "\n"
+        self._put(item)
+
+    def _put(self, item: object) -> None:
         try:
-            self._q.put_nowait(",".join(map(str, values)) + "\n")
+            self._q.put_nowait(item)
         except queue.Full:
             with self._lock:
                 self.dropped_full += 1
@@ -167,6 +345,7 @@ class RunLog:
                 "dropped_queue_full": self.dropped_full,
                 "dropped_write_error": self.dropped_error,
                 "error": self.error,
+                "utc_resamples": self.wall.steps,
             }
 
     def close(self, timeout_s: float = 2.0) -> None:
@@ -181,6 +360,7 @@ class RunLog:
         if self._thread.is_alive():
             log.warning("run log: writer still blocked after %.1f s; closing without it", timeout_s)
         else:
+            self._end_part()
             self._close_fd()
         st = self.stats()
         level = logging.WARNING if st["lost"] or st["queued"] else logging.INFO
@@ -200,7 +380,7 @@ class RunLog:
         stop = False
         while not stop:
             item = self._q.get()
-            batch: list[str] = []
+            batch: list[object] = []
             t_end = time.monotonic() + self.flush_interval_s
             # Gather what arrives within the flush interval into one write: one syscall per
             # interval rather than per row, and never more than the interval late.
@@ -208,7 +388,7 @@ class RunLog:
                 if item is _STOP:
                     stop = True
                     break
-                batch.append(item)  # type: ignore[arg-type]
+                batch.append(item)
                 timeout = t_end - time.monotonic()
                 if timeout <= 0:
                     break
@@ -223,12 +403,16 @@ class RunLog:
                     except queue.Empty:
                         break
                     if item is not _STOP:
-                        batch.append(item)  # type: ignore[arg-type]
+                        batch.append(item)
             if batch:
                 self._write_batch(batch)
 
-    def _write_batch(self, batch: list[str]) -> None:
-        pending = batch
+    @staticmethod
+    def _line(item: object) -> str:
+        return (",".join(csv_fields(item)) + "\n") if isinstance(item, TickRecord) else str(item)
+
+    def _write_batch(self, batch: list[object]) -> None:
+        pending = [self._line(item) for item in batch]
         try:
             if self._fd is None:
                 self._open(part_path(self.path, self.part))
@@ -283,13 +467,31 @@ class RunLog:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
         self._fd, self._bytes = fd, 0
         try:
-            self._write_all(self.header)
+            self._write_all(self._part_start())
         except OSError:
             # A part without its header is no CSV: start it again on the next batch.
             self._close_fd()
             raise
 
+    def _part_start(self) -> bytes:
+        """What opens every part: the CSV header."""
+        return self.header
+
+    def _part_end(self) -> bytes:
+        """What closes a part (nothing for CSV)."""
+        return b""
+
+    def _end_part(self) -> None:
+        """Write what closes the current part; a failure leaves the part as it is."""
+        if self._fd is None:
+            return
+        data = self._part_end()
+        if data:
+            with contextlib.suppress(OSError):
+                self._write_all(data)
+
     def _rotate(self) -> None:
+        self._end_part()
         self._close_fd()
         with self._lock:
             self.part += 1
@@ -323,3 +525,90 @@ class RunLog:
         elif now - self._last_report >= self.report_interval_s:
             log.warning("run log: still failing (%s); %d rows lost so far", self.error, self.lost)
             self._last_report = now
+
+
+class RunLogs:
+    """The daemon's run logs (CSV, MCAP or both) fed the same records, with one UTC clock."""
+
+    def __init__(self, logs: Sequence[RunLog], wall: WallClock):
+        self.logs = list(logs)
+        self.wall = wall
+
+    def write(self, now: float, rec: TickRecord) -> None:
+        rec.t_utc = self.wall.utc(now)  # once, so every format carries the same instant
+        for lg in self.logs:
+            lg.write(now, rec)
+
+    def stats(self) -> dict[str, Any]:
+        """The first log's counters; with both formats, the MCAP's under ``mcap``."""
+        st = self.logs[0].stats()
+        if len(self.logs) > 1:
+            st["mcap"] = self.logs[1].stats()
+        return st
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        for lg in self.logs:
+            lg.close(timeout_s)
+
+
+def log_paths(path: str | Path, fmt: str | None) -> tuple[Path | None, Path | None]:
+    """``(csv, mcap)`` paths of ``daemon.log``: ``fmt`` none follows the suffix (``.mcap``:
+    MCAP, else CSV); with both, the CSV is ``path`` (``.csv`` for a ``.mcap`` path) and the
+    MCAP is ``path`` with the suffix ``.mcap``."""
+    p = Path(path)
+    fmt = fmt or ("mcap" if p.suffix == ".mcap" else "csv")
+    csv_p = p if p.suffix != ".mcap" else p.with_suffix(".csv")
+    mcap_p = p.with_suffix(".mcap")
+    return (csv_p if fmt in ("csv", "both") else None, mcap_p if fmt in ("mcap", "both") else None)
+
+
+def run_metadata(cfg: Any) -> dict[str, str]:
+    """What a run log records once per part: version, config, thruster names, start time."""
+    import json
+    import socket
+    from datetime import UTC, datetime
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ver = version("rovd")
+    except PackageNotFoundError:
+        ver = "unknown"
+    return {
+        "version": ver,
+        "started_utc": datetime.now(UTC).isoformat(timespec="microseconds"),
+        "host": socket.gethostname(),
+        "thrusters": json.dumps([u.name for u in cfg.thrusters.unit]),
+        "controllers": json.dumps({d: c.controller for d, c in cfg.control.dof.items()}),
+        "config": cfg.model_dump_json(),
+    }
+
+
+def open_run_logs(cfg: Any, simulated: bool = False) -> RunLogs | None:
+    """The run logs ``cfg.daemon.log`` asks for (none without a path); ``simulated``: the loop
+    runs on a lock-step clock."""
+    lc = cfg.daemon.log
+    if not lc.path:
+        return None
+    csv_p, mcap_p = log_paths(lc.path, lc.format)
+    rotate = None if lc.rotate_mb is None else int(lc.rotate_mb * 1e6)
+    wall = WallClock(simulated=simulated)
+    names = [u.name for u in cfg.thrusters.unit]
+    logs: list[RunLog] = []
+    if csv_p is not None:
+        logs.append(RunLog(csv_p, len(names), lc.flush_interval_s, rotate, lc.keep_parts, wall=wall))
+    if mcap_p is not None:
+        from rovd.runtime.mcaplog import McapLog  # mcap and zstd load only when asked for
+
+        logs.append(
+            McapLog(
+                mcap_p,
+                names,
+                run_metadata(cfg),
+                lc.flush_interval_s,
+                rotate,
+                lc.keep_parts,
+                wall=wall,
+                events_from=logging.getLogger("rovd"),
+            )
+        )
+    return RunLogs(logs, wall)
