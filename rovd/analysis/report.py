@@ -7,9 +7,11 @@ proper (the ``trk`` column; ``en`` in older logs) in active mode:
     V_err = mean|Δv|        [m/s | rad/s]  (Δv as the controller saw it, body frame)
 
 with x and v the daemon's estimate (a log has no truth; the bench's ``rovd.hil.metrics`` compares
-with the plant), plus the largest |Δx|, the saturated fraction and mean |τ|. Writes PNGs to
-``--out``: tracking and estimates per DOF, errors, τ by term, thruster currents. Several logs
-(rotated parts of one run) are read in order as one.
+with the plant), plus the largest |Δx|, the saturated fraction and mean |τ|. Writes figures
+(300 dpi PNG and PDF) to ``--out``: tracking and estimates per DOF, errors, τ by term, thruster
+currents, each over the time the DOFs were enabled (before that the reference is not yet the
+vehicle's: x_d logs 0 while the vehicle sits elsewhere). Reads the CSV and the MCAP run log alike
+(the same norms from either); several logs (rotated parts of one run) are read in order as one.
 """
 
 from __future__ import annotations
@@ -29,14 +31,35 @@ from rovd import DOFS
 from rovd.frames import wrap_angle
 
 UNITS = {"x1": ("m", "m/s"), "x2": ("m", "m/s"), "x3": ("m", "m/s"), "x4": ("rad", "rad/s")}
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def is_mcap(path: str | Path) -> bool:
+    """By content, not name: the MCAP magic."""
+    with open(path, "rb") as f:
+        return f.read(8) == MCAP_MAGIC
 
 
 def read_log(paths: Sequence[str | Path]) -> dict[str, np.ndarray]:
-    """Columns of one or more run-log CSV files (same header) as arrays; ``mode`` as strings.
+    """Columns of one or more run logs (CSV with the same header, or MCAP) as arrays, named as
+    the CSV's (``rovd.runtime.runlog.columns``); ``mode`` as strings.
 
     Raises:
-        ValueError: a file is empty or its header differs from the first file's.
+        ValueError: a file is empty, not a run log, or its columns differ from the first's.
     """
+    return read_run(paths)[0]
+
+
+def read_run(paths: Sequence[str | Path]) -> tuple[dict[str, np.ndarray], RunInfo]:
+    """:func:`read_log` and what the files say of the run (thruster names, MCAP metadata)."""
+    if paths and all(is_mcap(p) for p in paths):
+        return _read_mcap(paths)
+    if any(is_mcap(p) for p in paths):
+        raise ValueError("give either CSV or MCAP files, not both")
+    return _read_csv(paths), RunInfo()
+
+
+def _read_csv(paths: Sequence[str | Path]) -> dict[str, np.ndarray]:
     head: list[str] | None = None
     rows: list[list[str]] = []
     for p in paths:
@@ -60,6 +83,104 @@ def read_log(paths: Sequence[str | Path]) -> dict[str, np.ndarray]:
         except ValueError:
             out[name] = np.array(col)
     return out
+
+
+class RunInfo:
+    """What a log says of its run besides the ticks: thruster names and metadata, events."""
+
+    def __init__(
+        self,
+        thrusters: list[str] | None = None,
+        metadata: dict[str, str] | None = None,
+        events: list[dict[str, Any]] | None = None,
+    ):
+        self.thrusters = thrusters
+        self.metadata = metadata or {}
+        self.events = events or []
+
+
+_TICK_TOPICS = (
+    "/rovd/health",
+    "/rovd/state",
+    "/rovd/reference",
+    "/rovd/error",
+    "/rovd/tau",
+    "/rovd/estimates",
+    "/rovd/currents",
+)
+
+
+def _f(v: Any) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _read_mcap(paths: Sequence[str | Path]) -> tuple[dict[str, np.ndarray], RunInfo]:
+    from rovd.runtime.mcaplog import PSI_KEYS, read_mcap  # mcap only when one is read
+
+    rows: list[dict[str, Any]] = []
+    info = RunInfo()
+    for p in paths:
+        meta, messages = read_mcap(p)
+        rovd_meta = meta.get("rovd", {})
+        if not info.metadata:
+            info.metadata = rovd_meta
+        if info.thrusters is None and "thrusters" in rovd_meta:
+            info.thrusters = list(json.loads(rovd_meta["thrusters"]))
+        # A tick's messages go into one chunk, so a whole chunk holds whole ticks; a tick is
+        # kept when every topic has it (a file cut short drops its last, incomplete chunk).
+        pending: dict[float, dict[str, Any]] = {}
+        order: list[float] = []
+        for topic, _, body in messages:
+            if topic == "/rovd/events":
+                info.events.append(body)
+                continue
+            if topic not in _TICK_TOPICS:
+                continue
+            t = body["t"]
+            if t not in pending:
+                pending[t] = {}
+                order.append(t)
+            pending[t][topic] = body
+        rows += [pending[t] for t in order if len(pending[t]) == len(_TICK_TOPICS)]
+    if info.thrusters is None and rows:
+        info.thrusters = list(rows[0]["/rovd/currents"]["current_A"])
+    names = info.thrusters or []
+    out: dict[str, list[Any]] = {}
+
+    def put(name: str, value: Any) -> None:
+        out.setdefault(name, []).append(value)
+
+    for r in rows:
+        h = r["/rovd/health"]
+        put("t", h["t"])
+        put("t_utc", h["t_utc"])
+        put("mode", h["mode"])
+        for k in ("lateness_us", "compute_us", "send_us", "sample_age_ms"):
+            put(k, _f(h[k]))
+        put("missed", float(h["missed"]))
+        for d in DOFS:
+            st, ref, err = r["/rovd/state"][d], r["/rovd/reference"][d], r["/rovd/error"][d]
+            tau, est = r["/rovd/tau"][d], r["/rovd/estimates"][d]
+            put(f"{d}_en", float(st["enabled"]))
+            put(f"{d}_trk", float(st["tracking"]))
+            put(f"{d}_x_d", _f(ref["x_d"]))
+            put(f"{d}_v_d", _f(ref["v_d"]))
+            put(f"{d}_x", _f(st["x"]))
+            put(f"{d}_v", _f(st["v"]))
+            put(f"{d}_dx", _f(err["dx"]))
+            put(f"{d}_dv", _f(err["dv"]))
+            for k in ("tau", "tau_ff", "tau_p", "tau_d"):
+                put(f"{d}_{k}", _f(tau[k]))
+            put(f"{d}_sat", float(tau["saturated"]))
+            for k in PSI_KEYS:
+                put(f"{d}_{k}", _f(est[k]))
+        cur = r["/rovd/currents"]["current_A"]
+        for j, n in enumerate(names):
+            put(f"i{j}", _f(cur.get(n)))
+    if not rows:
+        raise ValueError(f"{paths[0]}: no whole tick in this MCAP file")
+    cols = {k: (np.array(v) if k == "mode" else np.array(v, dtype=float)) for k, v in out.items()}
+    return cols, info
 
 
 def norms(log: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
@@ -100,78 +221,121 @@ def loop_stats(log: dict[str, np.ndarray]) -> dict[str, float]:
     }
 
 
-def write_plots(log: dict[str, np.ndarray], out: Path, title: str) -> list[Path]:
-    """The report's PNGs in ``out``; the paths written."""
+def enabled_window(log: dict[str, np.ndarray], dof: str | None = None) -> np.ndarray:
+    """Indices from the first to the last tick where ``dof`` (any DOF when none) was enabled;
+    every tick when none was."""
+    dofs = [dof] if dof else list(DOFS)
+    on = np.zeros(len(log["t"]), dtype=bool)
+    for d in dofs:
+        on |= log[f"{d}_en"] > 0
+    idx = np.flatnonzero(on)
+    return np.arange(len(on)) if idx.size == 0 else np.arange(idx[0], idx[-1] + 1)
+
+
+def write_plots(
+    log: dict[str, np.ndarray], out: Path, title: str, thrusters: Sequence[str] | None = None
+) -> list[Path]:
+    """The report's figures in ``out`` (PNG at 300 dpi and PDF); the paths written.
+
+    Time runs from the first tick any DOF was enabled; each DOF's curves cover its own enabled
+    ticks only (gaps where it was disabled), so the approach from a reference logged as 0 before
+    enabling never sets the scale. The state is the daemon's estimate, labelled so.
+    """
     from rovd.analysis import plots  # matplotlib only when plotting
-    from rovd.analysis.plots import plt
 
     out.mkdir(parents=True, exist_ok=True)
-    t = log["t"] - log["t"][0]
+    win = enabled_window(log)
+    t0 = log["t"][win[0]]
+    xlabel = (
+        "time since enabling [s]"
+        if np.any(np.column_stack([log[f"{d}_en"] for d in DOFS]) > 0)
+        else plots.TIME_LABEL
+    )
     written: list[Path] = []
     used = [d for d in DOFS if np.any(log[f"{d}_en"] > 0)] or list(DOFS)
+
+    def col(name: str, d: str, idx: np.ndarray) -> np.ndarray:
+        """Column ``name`` over ``idx``, NaN where ``d`` was not enabled."""
+        on = log[f"{d}_en"][idx] > 0 if np.any(log[f"{d}_en"] > 0) else np.ones(idx.size, bool)
+        return np.where(on, log[name][idx], np.nan)
+
     for d in used:
+        idx = enabled_window(log, d)
+        t = log["t"][idx] - t0
         # tracking_figure plots v_d - v_p; pass v_p = v_d - Δv so that is the controller's Δv.
         series = {
-            "x_d": log[f"{d}_x_d"],
-            "x_p": log[f"{d}_x"],
-            "v_d": log[f"{d}_v_d"],
-            "v_p": log[f"{d}_v_d"] - log[f"{d}_dv"],
+            "x_d": col(f"{d}_x_d", d, idx),
+            "x_p": col(f"{d}_x", d, idx),
+            "v_d": col(f"{d}_v_d", d, idx),
+            "v_p": col(f"{d}_v_d", d, idx) - col(f"{d}_dv", d, idx),
             "psi": np.column_stack(
-                [log[f"{d}_{k}"] for k in ("m_hat", "d_q_hat", "d_l_hat", "b_hat")]
+                [col(f"{d}_{k}", d, idx) for k in ("m_hat", "d_q_hat", "d_l_hat", "b_hat")]
             ),
         }
-        p = out / f"tracking_{d}.png"
-        plots.tracking_figure(p, f"{title}: {d}", d, t, series)
-        written.append(p)
-        p = out / f"estimates_{d}.png"
-        plots.estimates_figure(p, f"{title}: {d} estimates", d, t, series)
-        written.append(p)
+        written += plots.tracking_figure(
+            out / f"tracking_{d}.png",
+            f"{title}: {d}, estimate vs reference",
+            d,
+            t,
+            series,
+            actual="estimate",
+            xlabel=xlabel,
+        )
+        written += plots.estimates_figure(
+            out / f"estimates_{d}.png",
+            f"{title}: {d}, controller's parameters",
+            d,
+            t,
+            series,
+            actual="estimate",
+            xlabel=xlabel,
+        )
 
-    def grid(name: str, draw) -> None:
-        fig, ax = plt.subplots(len(used), 1, figsize=(9, 2.2 * len(used) + 1), sharex=True)
-        ax = np.atleast_1d(ax)
-        for a, d in zip(ax, used, strict=True):
-            draw(a, d)
-            a.grid(alpha=0.3)
-            a.legend(loc="upper right", fontsize=7)
-        ax[-1].set_xlabel("time [s]")
-        fig.suptitle(f"{title}: {name}")
-        fig.tight_layout()
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        written.append(path)
-
-    def errors(a, d):
+    t = log["t"][win] - t0
+    n = len(used)
+    fig, ax = plots.figure(n, 2, (7.0, 1.7 * n + 0.8), sharex=True, squeeze=False)
+    for k, d in enumerate(used):
         ux, uv = UNITS[d]
-        a.plot(t, log[f"{d}_dx"], "r", lw=1, label=f"Δx [{ux}]")
-        a.plot(t, log[f"{d}_dv"], "b", lw=1, label=f"Δv [{uv}]")
-        a.set_ylabel(d)
+        ax[k, 0].plot(t, col(f"{d}_dx", d, win), "tab:red")
+        ax[k, 0].set_ylabel(rf"{d}: $\Delta x$ [{ux}]")
+        ax[k, 1].plot(t, col(f"{d}_dv", d, win), "tab:blue")
+        ax[k, 1].set_ylabel(rf"{d}: $\Delta v$ [{uv}]")
+    for a in ax[-1]:
+        a.set_xlabel(xlabel)
+    fig.suptitle(f"{title}: tracking errors (controller's, body frame)")
+    written += plots.save(fig, out / "errors.png")
 
-    def tau(a, d):
-        for k, style in (("tau", "k"), ("tau_ff", "g"), ("tau_p", "r"), ("tau_d", "b")):
-            a.plot(t, log[f"{d}_{k}"], style, lw=1, label=k)
-        a.set_ylabel(f"{d} [{'N m' if d == 'x4' else 'N'}]")
+    fig, ax = plots.figure(n, 1, (7.0, 1.7 * n + 1.0), sharex=True, squeeze=False)
+    terms = (
+        ("tau", "k", r"$\tau$"),
+        ("tau_ff", "tab:green", r"$\tau_{ff}$ (feedforward)"),
+        ("tau_p", "tab:red", r"$\tau_p$ (position)"),
+        ("tau_d", "tab:blue", r"$\tau_d$ (velocity)"),
+    )
+    handles = []
+    for k, d in enumerate(used):
+        for name, color, _ in terms:
+            h = ax[k, 0].plot(t, col(f"{d}_{name}", d, win), color=color)[0]
+            if k == 0:
+                handles.append(h)
+        ax[k, 0].set_ylabel(rf"{d}: $\tau$ [{plots.FORCE_UNIT[d]}]")
+    ax[-1, 0].set_xlabel(xlabel)
+    fig.suptitle(f"{title}: control force by term")
+    plots.legend_above(fig, handles, [lbl for _, _, lbl in terms])
+    written += plots.save(fig, out / "tau.png")
 
-    grid("errors", errors)
-    grid("tau", tau)
     currents = sorted(
         (c for c in log if c[:1] == "i" and c[1:].isdigit()), key=lambda c: int(c[1:])
     )
     if currents:
-        fig, a = plt.subplots(figsize=(9, 3.5))
-        for c in currents:
-            a.plot(t, log[c], lw=1, label=c)
-        a.set_ylabel("current [A]")
-        a.set_xlabel("time [s]")
-        a.grid(alpha=0.3)
-        a.legend(loc="upper right", fontsize=7)
+        names = list(thrusters) if thrusters and len(thrusters) == len(currents) else currents
+        fig, a = plots.figure(1, 1, (7.0, 3.0))
+        hs = [a.plot(t, log[c][win])[0] for c in currents]
+        a.set_ylabel("commanded current [A]")
+        a.set_xlabel(xlabel)
         fig.suptitle(f"{title}: thruster currents")
-        fig.tight_layout()
-        path = out / "currents.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        written.append(path)
+        plots.legend_above(fig, hs, names)
+        written += plots.save(fig, out / "currents.png")
     return written
 
 
@@ -190,18 +354,44 @@ def format_table(result: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def thruster_names(config: str | None, n: int) -> list[str] | None:
+    """Thruster names of ``config`` (else the config ``rovd run`` would find), when it has ``n``
+    thrusters; none otherwise (a CSV names currents only i0, i1, ...)."""
+    from rovd.config import ConfigError, load_config
+    from rovd.config.locate import find_config
+
+    try:
+        cfg = load_config(str(find_config(config)))
+    except (ConfigError, OSError, ValueError):
+        return None
+    names = [u.name for u in cfg.thrusters.unit]
+    return names if len(names) == n else None
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="tracking norms and plots of a run log")
-    p.add_argument("log", nargs="+", help="run-log CSV (several: rotated parts, in order)")
-    p.add_argument("--out", help="directory for the PNGs (default: LOG without .csv)")
-    p.add_argument("--no-plots", action="store_true")
+    p = sub.add_parser(
+        "report",
+        help="tracking norms and figures of a run log (CSV or MCAP)",
+        description="The paper's norms (§V-B) per DOF over the ticks it tracked its trajectory, "
+        "loop timing, and figures (300 dpi PNG + PDF). Exit status: 0 done, 2 unreadable or not "
+        "a run log.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("log", nargs="+", help="run log, CSV or MCAP (several: rotated parts, in order)")
+    p.add_argument("--out", help="directory for the figures (default: LOG without its suffix)")
+    p.add_argument(
+        "--config",
+        help="vehicle config naming the thrusters of a CSV log (default: the one `rovd run` "
+        "finds; an MCAP log names them itself)",
+    )
+    p.add_argument("--no-plots", action="store_true", help="norms only")
     p.add_argument("--json", action="store_true", help="print the norms as JSON")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        log = read_log(args.log)
+        log, info = read_run(args.log)
     except (OSError, ValueError, StopIteration) as e:
         print(f"rovd report: {e}", file=sys.stderr)
         return 2
@@ -225,8 +415,13 @@ def run(args: argparse.Namespace) -> int:
             f"(max {stats['lateness_max_us']:.0f}), compute p99 {stats['compute_p99_us']:.0f} µs, "
             f"{stats['missed']} missed"
         )
+        if info.events:
+            warn = sum(1 for e in info.events if e.get("level", 0) >= 3)
+            print(f"events: {len(info.events)} ({warn} warnings or errors)")
     if not args.no_plots:
         out = Path(args.out) if args.out else Path(args.log[0]).with_suffix("")
-        written = write_plots(log, out, Path(args.log[0]).stem)
-        print(f"{len(written)} plots in {out}", file=sys.stderr)
+        n = sum(1 for c in log if c[:1] == "i" and c[1:].isdigit())
+        names = info.thrusters or thruster_names(args.config, n)
+        written = write_plots(log, out, Path(args.log[0]).stem, names)
+        print(f"{len(written)} figures in {out}", file=sys.stderr)
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rovd.analysis import report
+from rovd.analysis import logconvert, report
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
 from rovd.cli.probe import add_probe_parser
@@ -19,6 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim_cli.add_parser(sub)
     run_cli.add_parser(sub)
     report.add_parser(sub)
+    logconvert.add_parser(sub)
     add_probe_parser(sub)
     return parser
 

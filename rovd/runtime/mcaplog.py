@@ -110,10 +110,10 @@ def _schemas(names: Sequence[str]) -> dict[str, tuple[str, dict[str, Any]]]:
             {"current_A": {"type": "object", "properties": dict.fromkeys(names, _NUM)}},
         ),
     )
-    xyz = {"type": "object", "properties": dict.fromkeys(("x", "y", "z"), {"type": "number"})}
+    xyz = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
     quat = {
         "type": "object",
-        "properties": dict.fromkeys(("x", "y", "z", "w"), {"type": "number"}),
+        "properties": {k: {"type": "number"} for k in "xyzw"},
     }
     out["/rovd/pose"] = (
         "foxglove.PoseInFrame",

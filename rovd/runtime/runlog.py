@@ -63,10 +63,10 @@ PER_DOF = (
 
 def columns(n_thrusters: int) -> list[str]:
     """Header of the run log. t: the loop's monotonic time [s]; t_utc: the same instant as UTC
-    wall-clock time [s since 1970, POSIX]; lateness_us: wake-up minus the first grid point not yet served
-    (missed ticks included); compute_us: wake-up to the last setpoint sent; send_us: the CAN
-    send alone; sample_age_ms: age, when the setpoints leave, of the oldest sample that arrived
-    since the previous tick (NaN when none did)."""
+    wall-clock time [s since 1970, POSIX]; lateness_us: wake-up minus the first grid point not
+    yet served (missed ticks included); compute_us: wake-up to the last setpoint sent; send_us:
+    the CAN send alone; sample_age_ms: age, when the setpoints leave, of the oldest sample that
+    arrived since the previous tick (NaN when none did)."""
     cols = ["t", "t_utc", "mode", "lateness_us", "compute_us", "send_us", "sample_age_ms"]
     cols += ["missed"]
     cols += [f"{d}_{c}" for d in DOFS for c in PER_DOF]
@@ -216,10 +216,18 @@ def csv_fields(rec: TickRecord) -> list[str]:
             *(
                 f"{a[i]:.6g}"
                 for a in (
-                    rec.x_d, rec.v_d, rec.x, rec.v, rec.dx, rec.dv,
-                    rec.tau, rec.tau_ff, rec.tau_p, rec.tau_d,
+                    rec.x_d,
+                    rec.v_d,
+                    rec.x,
+                    rec.v,
+                    rec.dx,
+                    rec.dv,
+                    rec.tau,
+                    rec.tau_ff,
+                    rec.tau_p,
+                    rec.tau_d,
                 )
-            ),  # fmt: skip
+            ),
             str(int(rec.saturated[i])),
             *(f"{p:.6g}" for p in rec.psi[i]),
         ]
@@ -595,7 +603,9 @@ def open_run_logs(cfg: Any, simulated: bool = False) -> RunLogs | None:
     names = [u.name for u in cfg.thrusters.unit]
     logs: list[RunLog] = []
     if csv_p is not None:
-        logs.append(RunLog(csv_p, len(names), lc.flush_interval_s, rotate, lc.keep_parts, wall=wall))
+        logs.append(
+            RunLog(csv_p, len(names), lc.flush_interval_s, rotate, lc.keep_parts, wall=wall)
+        )
     if mcap_p is not None:
         from rovd.runtime.mcaplog import McapLog  # mcap and zstd load only when asked for
 

@@ -1,0 +1,157 @@
+"""``rovd log convert IN... OUT``: a run log from CSV to MCAP or back (by OUT's suffix).
+
+The ticks carry over whole (the CSV keeps 6 significant digits, so CSV -> MCAP -> CSV gives the
+same file); what only MCAP has (events, metadata, the mode's reason) does not fit a CSV and is
+left out, said on stderr. A CSV without ``t_utc`` (from before it was logged) gives MCAP log times
+of monotonic seconds, said in the metadata.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from rovd import DOFS
+from rovd.analysis.report import read_run, thruster_names
+from rovd.runtime.runlog import TickRecord, columns, csv_fields
+
+
+def records(cols: dict[str, np.ndarray]) -> Iterator[TickRecord]:
+    """The ticks of a run log's columns (:func:`rovd.analysis.report.read_log`) as records."""
+    n_thr = sum(1 for c in cols if c[:1] == "i" and c[1:].isdigit())
+    has_utc = "t_utc" in cols
+
+    def per(name: str, k: int) -> list[float]:
+        return [float(cols[f"{d}_{name}"][k]) for d in DOFS]
+
+    def flag(name: str, k: int) -> list[bool]:
+        return [bool(cols[f"{d}_{name}"][k] > 0) for d in DOFS]
+
+    for k in range(len(cols["t"])):
+        t = float(cols["t"][k])
+        utc = float(cols["t_utc"][k]) if has_utc else math.nan
+        yield TickRecord(
+            t=t,
+            mode=str(cols["mode"][k]),
+            reason="",
+            lateness_us=float(cols["lateness_us"][k]),
+            compute_us=float(cols["compute_us"][k]),
+            send_us=float(cols["send_us"][k]),
+            sample_age_ms=float(cols["sample_age_ms"][k]),
+            missed=int(cols["missed"][k]),
+            enabled=flag("en", k),
+            tracking=flag("trk", k) if "x1_trk" in cols else flag("en", k),
+            x_d=per("x_d", k),
+            v_d=per("v_d", k),
+            x=per("x", k),
+            v=per("v", k),
+            dx=per("dx", k),
+            dv=per("dv", k),
+            tau=per("tau", k),
+            tau_ff=per("tau_ff", k),
+            tau_p=per("tau_p", k),
+            tau_d=per("tau_d", k),
+            saturated=flag("sat", k),
+            psi=[
+                [float(cols[f"{d}_{p}"][k]) for p in ("m_hat", "d_q_hat", "d_l_hat", "b_hat")]
+                for d in DOFS
+            ],
+            currents=[float(cols[f"i{j}"][k]) for j in range(n_thr)],
+            t_utc=utc if math.isfinite(utc) else t,
+        )
+
+
+def write_csv(path: Path, recs: Iterator[TickRecord], n_thrusters: int) -> int:
+    n = 0
+    with open(path, "w") as f:
+        f.write(",".join(columns(n_thrusters)) + "\n")
+        for r in recs:
+            f.write(",".join(csv_fields(r)) + "\n")
+            n += 1
+    return n
+
+
+def write_mcap(
+    path: Path, recs: Iterator[TickRecord], names: Sequence[str], metadata: dict[str, str]
+) -> int:
+    from rovd.runtime.mcaplog import McapEncoder
+
+    enc = McapEncoder(names, metadata)
+    n = 0
+    with open(path, "wb") as f:
+        f.write(enc.start())
+        for r in recs:
+            enc.add_tick(r)
+            n += 1
+            if n % 1000 == 0:  # chunks of 1000 ticks: bounded memory, like the daemon's
+                f.write(enc.chunk())
+        f.write(enc.finish())
+    return n
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "log",
+        help="run-log tools (convert CSV <-> MCAP)",
+        description="Tools for the daemon's run logs.",
+    )
+    lsub = p.add_subparsers(dest="log_command", required=True)
+    c = lsub.add_parser(
+        "convert",
+        help="CSV to MCAP or MCAP to CSV, by OUT's suffix",
+        description="Convert a run log (several IN: rotated parts of one run, in order) to the "
+        "format OUT's suffix names (.csv or .mcap). Exit status: 0 done, 2 bad input.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    c.add_argument("inputs", nargs="+", metavar="IN", help="run log(s), CSV or MCAP")
+    c.add_argument("output", metavar="OUT", help="file to write: .csv or .mcap")
+    c.add_argument(
+        "--config",
+        help="vehicle config naming the thrusters of a CSV input (default: the one `rovd run` "
+        "finds; else i0, i1, ...)",
+    )
+    c.set_defaults(func=run_convert)
+
+
+def run_convert(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    if out.suffix not in (".csv", ".mcap"):
+        print(f"rovd log convert: {out}: the suffix must be .csv or .mcap", file=sys.stderr)
+        return 2
+    if any(Path(i).resolve() == out.resolve() for i in args.inputs):
+        print(f"rovd log convert: {out}: is also an input", file=sys.stderr)
+        return 2
+    try:
+        cols, info = read_run(args.inputs)
+        if "x1_x_d" not in cols or "lateness_us" not in cols:
+            raise ValueError(f"{args.inputs[0]}: not a run log")
+    except (OSError, ValueError) as e:
+        print(f"rovd log convert: {e}", file=sys.stderr)
+        return 2
+    n_thr = sum(1 for c in cols if c[:1] == "i" and c[1:].isdigit())
+    if out.suffix == ".csv":
+        n = write_csv(out, records(cols), n_thr)
+        if info.events or info.metadata:
+            print(
+                f"rovd log convert: {len(info.events)} events and the metadata have no place in "
+                "a CSV: left out",
+                file=sys.stderr,
+            )
+    else:
+        names = info.thrusters or thruster_names(args.config, n_thr)
+        names = names or [f"i{j}" for j in range(n_thr)]
+        meta = {
+            "converted_from": json.dumps([str(i) for i in args.inputs]),
+            "thrusters": json.dumps(list(names)),
+        }
+        if "t_utc" not in cols:
+            meta["utc"] = "unknown: the CSV has no t_utc; log times are monotonic seconds"
+        n = write_mcap(out, records(cols), names, meta)
+    print(f"{n} ticks written to {out}", file=sys.stderr)
+    return 0
