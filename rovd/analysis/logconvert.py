@@ -107,7 +107,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="CSV to MCAP or MCAP to CSV, by OUT's suffix",
         description="Convert a run log (several IN: rotated parts of one run, in order) to the "
         "format OUT's suffix names (.csv or .mcap). Exit status: 0 done, 2 bad input.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     c.add_argument("inputs", nargs="+", metavar="IN", help="run log(s), CSV or MCAP")
     c.add_argument("output", metavar="OUT", help="file to write: .csv or .mcap")

@@ -375,7 +375,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="The paper's norms (§V-B) per DOF over the ticks it tracked its trajectory, "
         "loop timing, and figures (300 dpi PNG + PDF). Exit status: 0 done, 2 unreadable or not "
         "a run log.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("log", nargs="+", help="run log, CSV or MCAP (several: rotated parts, in order)")
     p.add_argument("--out", help="directory for the figures (default: LOG without its suffix)")

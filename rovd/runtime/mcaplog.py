@@ -367,6 +367,7 @@ class McapLog(RunLog):
 
     def event(self, record: logging.LogRecord) -> None:
         """Queue a log record for ``/rovd/events`` (never blocks, never raises)."""
+        self.rows += 1  # rows: every record handed over, ticks and events
         if self._closed:
             return
         # A lock-step run's time is the simulated clock's: an event gets the last tick's.

@@ -31,7 +31,7 @@ import os
 import queue
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -86,19 +86,25 @@ class WallClock:
     time of the first record and follows the real clocks' steps.
     """
 
-    def __init__(self, simulated: bool = False, resample_s: float = 1e-3):
+    def __init__(
+        self,
+        simulated: bool = False,
+        resample_s: float = 1e-3,
+        wall_time: Callable[[], float] = time.time,
+    ):
         self.simulated = simulated
         self.resample_s = resample_s
         self.steps = 0  # re-samples after the start
+        self._time = wall_time
+        self._lock = threading.Lock()  # the loop's thread and any thread that logs an event
         self._real = self._sample()  # time.time() - time.monotonic()
         self.offset: float | None = None if simulated else self._real
 
-    @staticmethod
-    def _sample(tries: int = 3) -> float:
+    def _sample(self, tries: int = 3) -> float:
         best_gap, best = float("inf"), 0.0
         for _ in range(tries):
             m0 = time.monotonic()
-            w = time.time()
+            w = self._time()
             m1 = time.monotonic()
             if m1 - m0 < best_gap:
                 best_gap, best = m1 - m0, w - (m0 + m1) / 2
@@ -106,23 +112,24 @@ class WallClock:
 
     def utc(self, t: float) -> float:
         """UTC [s since 1970] of the loop's time ``t`` [s]; re-samples on a clock step."""
-        real = time.time() - time.monotonic()
-        if abs(real - self._real) > self.resample_s:
-            real = self._sample()  # confirm: one reading can be split by a preemption
+        with self._lock:
+            real = self._time() - time.monotonic()
             if abs(real - self._real) > self.resample_s:
-                step = real - self._real
-                self._real = real
-                if self.offset is not None:
-                    self.offset += step
-                self.steps += 1
-                (log.warning if abs(step) >= 0.05 else log.debug)(
-                    "run log: the wall clock moved by %+.3f s against monotonic time; UTC "
-                    "offset sampled again",
-                    step,
-                )
-        if self.offset is None:  # lock-step: the first record is "now"
-            self.offset = time.time() - t
-        return t + self.offset
+                real = self._sample()  # confirm: one reading can be split by a preemption
+                if abs(real - self._real) > self.resample_s:
+                    step = real - self._real
+                    self._real = real
+                    if self.offset is not None:
+                        self.offset += step
+                    self.steps += 1
+                    (log.warning if abs(step) >= 0.05 else log.debug)(
+                        "run log: the wall clock moved by %+.3f s against monotonic time; UTC "
+                        "offset sampled again",
+                        step,
+                    )
+            if self.offset is None:  # lock-step: the first record is "now"
+                self.offset = self._time() - t
+            return t + self.offset
 
 
 @dataclass(slots=True)
