@@ -14,8 +14,8 @@
     rovctl heartbeat [--every S]          operator link keep-alive (until Ctrl-C)
     rovctl watch [--count N]              live view of errors, τ, currents, health
 
-Tables by default, ``--json`` for scripts. Exit status: 0 done, 1 refused by the daemon (the
-reason on one line), 2 bad command line, 3 no daemon answering.
+Tables by default, ``--json`` (before or after the command) for scripts. Exit status: 0 done,
+1 refused by the daemon (the reason on one line), 2 bad command line, 3 no daemon answering.
 """
 
 from __future__ import annotations
@@ -314,59 +314,104 @@ def _heartbeat(client: Client, a: argparse.Namespace) -> int:
         return EXIT_OK
 
 
+EXIT_HELP = (
+    "exit status: 0 done, 1 refused by the daemon, 2 bad command line, 3 no daemon answering"
+)
+
+
+def _global_options(p: argparse.ArgumentParser, suppress: bool) -> None:
+    """The options every command takes, before or after its name (``rovctl status --json``).
+    On the subcommands they default to SUPPRESS, so that leaving them out there keeps what was
+    given before the command name."""
+
+    def d(value: object) -> object:
+        return argparse.SUPPRESS if suppress else value
+
+    p.add_argument("--config", default=d(None), help="rovd config whose [ops] endpoints to use")
+    p.add_argument("--endpoint", default=d(None), help="command endpoint (default: the config's)")
+    p.add_argument(
+        "--telemetry", default=d(None), help="telemetry endpoint for watch (default: the config's)"
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=d(2.0),
+        help="seconds to wait for the daemon (default: 2)",
+    )
+    p.add_argument("--json", action="store_true", default=d(False), help="print replies as JSON")
+    p.add_argument(
+        "--server-key", default=d(None), help="CURVE: the daemon's public key (Z85 or cert file)"
+    )
+    p.add_argument(
+        "--client-cert", default=d(None), help="CURVE: this client's secret certificate file"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rovctl", description="Drive and watch a running rovd.")
-    p.add_argument("--config", help="rovd config whose [ops] endpoints to use")
-    p.add_argument("--endpoint", help="command endpoint (default: the config's)")
-    p.add_argument("--telemetry", help="telemetry endpoint for watch (default: the config's)")
-    p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the daemon")
-    p.add_argument("--json", action="store_true", help="print replies as JSON")
-    p.add_argument("--server-key", help="CURVE: the daemon's public key (Z85 or cert file)")
-    p.add_argument("--client-cert", help="CURVE: this client's secret certificate file")
-    sub = p.add_subparsers(dest="command", required=True)
-    for name in ("status", "reset", "config"):
-        sub.add_parser(name)
-    for name in ("enable", "disable"):
-        sp = sub.add_parser(name)
-        sp.add_argument("dofs", nargs="?", default="all", help="x1,x3 or all")
-    sp = sub.add_parser("estop")
-    sp.add_argument("reason", nargs="*")
-    sp = sub.add_parser("controller")
-    sp.add_argument("dofs")
-    sp.add_argument("law")
-    sp = sub.add_parser("gains")
-    sp.add_argument("dof")
-    sp.add_argument("--kp", type=float)
-    sp.add_argument("--kd", type=float)
-    sp.add_argument("--gamma", help="g1,g2,g3,g4 for [m, d_q, d_l, b]")
-    sp.add_argument("--eps", type=float)
-    sp = sub.add_parser("traj")
-    sp.add_argument("dof")
-    kinds = sp.add_subparsers(dest="kind", required=True)
-    k = kinds.add_parser("sinusoid")
-    k.add_argument("amplitude", type=float)
-    k.add_argument("omega", type=float)
+    p = argparse.ArgumentParser(
+        prog="rovctl", description="Drive and watch a running rovd.", epilog=EXIT_HELP
+    )
+    _global_options(p, suppress=False)
+    common = argparse.ArgumentParser(add_help=False)
+    _global_options(common, suppress=True)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def cmd(parent: Any, name: str, text: str) -> argparse.ArgumentParser:
+        return parent.add_parser(
+            name, help=text, description=text, epilog=EXIT_HELP, parents=[common]
+        )
+
+    cmd(sub, "status", "mode, enables, laws, gains, Ψ̂, sensors, amplifiers, log")
+    cmd(sub, "reset", "clear a latched fault or e-stop (thrusters stay off until enabled)")
+    cmd(sub, "config", "the running configuration (JSON)")
+    sp = cmd(sub, "enable", "enable DOFs, bumpless from the current state")
+    sp.add_argument("dofs", nargs="?", default="all", help="x1,x3 or all (default: all)")
+    sp = cmd(sub, "disable", "disable DOFs: zero force on them")
+    sp.add_argument("dofs", nargs="?", default="all", help="x1,x3 or all (default: all)")
+    sp = cmd(sub, "estop", "emergency stop: zero current, latched until reset")
+    sp.add_argument("reason", nargs="*", help="why, for the log")
+    sp = cmd(sub, "controller", "switch the control law of DOFs")
+    sp.add_argument("dofs", help="x1,x3 or all")
+    sp.add_argument("law", help="PD, EL, NL, AEL, ANL or EANL")
+    sp = cmd(sub, "gains", "set the gains of one DOF (those given; the others stay)")
+    sp.add_argument("dof", help="x1..x4")
+    sp.add_argument("--kp", type=float, help="position gain")
+    sp.add_argument("--kd", type=float, help="velocity gain")
+    sp.add_argument("--gamma", help="adaptation gains g1,g2,g3,g4 for [m, d_q, d_l, b]")
+    sp.add_argument("--eps", type=float, help="εANL's ε")
+    sp = cmd(sub, "traj", "give a DOF a trajectory: sinusoid, hold or move")
+    sp.add_argument("dof", help="x1..x4")
+    kinds = sp.add_subparsers(dest="kind", required=True, metavar="KIND")
+    k = cmd(kinds, "sinusoid", "x_d = offset + A sin(ω t + φ)")
+    k.add_argument("amplitude", type=float, help="A [m | rad]")
+    k.add_argument("omega", type=float, help="ω [rad/s]")
     k.add_argument(
         "--offset", type=float, help="centre [m | rad] (default: where the DOF is when it starts)"
     )
-    k.add_argument("--phase", type=float, default=0.0)
-    k = kinds.add_parser("hold")
-    k.add_argument("setpoint", type=float, nargs="?")
-    k = kinds.add_parser("move")
-    k.add_argument("target", type=float)
-    k.add_argument("--v-max", type=float, required=True)
-    k.add_argument("--a-max", type=float, required=True)
-    sp = sub.add_parser("params")
+    k.add_argument("--phase", type=float, default=0.0, help="φ [rad] (default: 0)")
+    k = cmd(kinds, "hold", "hold a setpoint")
+    k.add_argument("setpoint", type=float, nargs="?", help="[m | rad] (default: where it is)")
+    k = cmd(kinds, "move", "move to a target with bounded velocity and acceleration")
+    k.add_argument("target", type=float, help="[m | rad]")
+    k.add_argument("--v-max", type=float, required=True, help="[m/s | rad/s]")
+    k.add_argument("--a-max", type=float, required=True, help="[m/s² | rad/s²]")
+    sp = cmd(sub, "params", "the adaptive estimates Ψ̂: get, reset, set, save, load")
     sp.add_argument(
-        "action", nargs="?", default="get", choices=["get", "reset", "set", "save", "load"]
+        "action",
+        nargs="?",
+        default="get",
+        choices=["get", "reset", "set", "save", "load"],
+        help="(default: get)",
     )
-    sp.add_argument("--dof")
-    sp.add_argument("--psi", help="m,d_q,d_l,b")
-    sp = sub.add_parser("heartbeat")
-    sp.add_argument("--every", type=float, default=1.0, help="seconds between heartbeats")
-    sp.add_argument("--once", action="store_true")
-    sp = sub.add_parser("watch")
-    sp.add_argument("--count", type=int, help="stop after this many records")
+    sp.add_argument("--dof", help="x1..x4 (default: all, where it applies)")
+    sp.add_argument("--psi", help="m,d_q,d_l,b for set")
+    sp = cmd(sub, "heartbeat", "operator link keep-alive (until Ctrl-C)")
+    sp.add_argument(
+        "--every", type=float, default=1.0, help="seconds between heartbeats (default: 1)"
+    )
+    sp.add_argument("--once", action="store_true", help="send one and exit")
+    sp = cmd(sub, "watch", "live view of errors, τ, currents, health")
+    sp.add_argument("--count", type=int, help="stop after this many records (default: never)")
     return p
 
 

@@ -181,3 +181,26 @@ def test_each_client_is_a_session_counting_from_one(monkeypatch):
     assert [m["seq"] for m in sent] == [1, 2, 3]
     assert len({m["session"] for m in sent}) == 1 and sent[0]["session"] != d.session
     d.close()
+
+
+def test_options_after_the_command_name(live, capsys):
+    # `rovctl status --json` as well as `rovctl --json status`; a global option given before
+    # the command is not reset by the command's own (absent) copy of it.
+    assert rovctl.main(["--endpoint", live.cmd, "status", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True
+    assert rovctl.main(["status", "--endpoint", live.cmd, "--timeout", "5", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True
+    a = rovctl.build_parser().parse_args(["--json", "--timeout", "7", "traj", "x1", "hold"])
+    assert a.json is True and a.timeout == 7.0
+    a = rovctl.build_parser().parse_args(["traj", "x1", "hold", "0.5", "--json"])
+    assert a.json is True and a.setpoint == 0.5 and a.timeout == 2.0
+
+
+def test_every_command_has_help_and_the_exit_codes(capsys):
+    parser = rovctl.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, rovctl.argparse._SubParsersAction))
+    helps = {c.dest: c.help for c in sub._choices_actions}
+    assert set(helps) == set(sub.choices) and all(helps.values())
+    with pytest.raises(SystemExit):
+        parser.parse_args(["status", "--help"])
+    assert "exit status: 0 done" in capsys.readouterr().out
