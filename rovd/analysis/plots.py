@@ -34,6 +34,7 @@ STYLE: dict[str, Any] = {
     "axes.grid": True,
     "grid.alpha": 0.3,
     "legend.frameon": False,
+    "axes.formatter.useoffset": False,  # tick labels in the unit on the axis, no "1e-6+1e-2"
     "savefig.dpi": DPI,
     "pdf.fonttype": 42,  # TrueType in the PDF: text stays text for a journal's checks
 }
@@ -82,10 +83,14 @@ def save(fig: Any, path: Path) -> list[Path]:
     return written
 
 
-def legend_above(fig: Any, handles: Sequence[Any], labels: Sequence[str]) -> None:
-    """One legend for the figure, below the axes (clear of every curve and of the title), one
-    row."""
-    fig.legend(handles, labels, loc="outside lower center", ncol=max(1, len(labels)))
+def legend_below(
+    fig: Any, handles: Sequence[Any], labels: Sequence[str], ncol: int | None = None
+) -> None:
+    """One legend for the figure, below the axes (clear of every curve and of the title), in
+    rows of ``ncol`` (default: all in one row up to four)."""
+    with plt.rc_context(STYLE):
+        n = ncol or (len(labels) if len(labels) <= 4 else 3)
+        fig.legend(handles, labels, loc="outside lower center", ncol=max(1, n))
 
 
 def _styled(draw: Callable[[], None]) -> None:
@@ -125,7 +130,7 @@ def tracking_figure(
         for a in ax[1]:
             a.set_xlabel(xlabel)
         fig.suptitle(title)
-        legend_above(fig, [hd, ha], [r"desired ($x_d$, $v_d$)", f"{name} ({xs}, {vs})"])
+        legend_below(fig, [hd, ha], [r"desired ($x_d$, $v_d$)", f"{name} ({xs}, {vs})"])
 
     _styled(draw)
     return save(fig, path)
@@ -168,7 +173,7 @@ def estimates_figure(
         fig.align_ylabels(ax)
         fig.suptitle(title)
         if truth is not None:  # one curve per axis needs no legend
-            legend_above(fig, handles, labels)
+            legend_below(fig, handles, labels)
 
     _styled(draw)
     return save(fig, path)

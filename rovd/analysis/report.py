@@ -243,6 +243,17 @@ def write_plots(
     """
     from rovd.analysis import plots  # matplotlib only when plotting
 
+    with plots.plt.rc_context(plots.STYLE):
+        return _write_plots(plots, log, out, title, thrusters)
+
+
+def _write_plots(
+    plots: Any,
+    log: dict[str, np.ndarray],
+    out: Path,
+    title: str,
+    thrusters: Sequence[str] | None,
+) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     win = enabled_window(log)
     t0 = log["t"][win[0]]
@@ -321,7 +332,7 @@ def write_plots(
         ax[k, 0].set_ylabel(rf"{d}: $\tau$ [{plots.FORCE_UNIT[d]}]")
     ax[-1, 0].set_xlabel(xlabel)
     fig.suptitle(f"{title}: control force by term")
-    plots.legend_above(fig, handles, [lbl for _, _, lbl in terms])
+    plots.legend_below(fig, handles, [lbl for _, _, lbl in terms])
     written += plots.save(fig, out / "tau.png")
 
     currents = sorted(
@@ -334,7 +345,7 @@ def write_plots(
         a.set_ylabel("commanded current [A]")
         a.set_xlabel(xlabel)
         fig.suptitle(f"{title}: thruster currents")
-        plots.legend_above(fig, hs, names)
+        plots.legend_below(fig, hs, names)
         written += plots.save(fig, out / "currents.png")
     return written
 
