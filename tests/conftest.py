@@ -15,3 +15,11 @@ def root() -> Path:
 @pytest.fixture(scope="session")
 def jhurov_path() -> Path:
     return ROOT / "config" / "jhurov.toml"
+
+
+@pytest.fixture(scope="session")
+def thr_cfg():
+    """The shipped JHUROV thruster configuration."""
+    from rovd.config import load_config
+
+    return load_config(ROOT / "config" / "jhurov.toml").thrusters

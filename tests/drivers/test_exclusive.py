@@ -8,11 +8,11 @@ import contextlib
 import logging
 
 import pytest
-from pty_helpers import Pty, wait_for
 from rovd.drivers.kvh import KvhDriver
 from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
 from rovd.config import RovdConfig, deep_merge, load_config
+from tests.drivers.pty_helpers import Pty, wait_for
 
 
 def test_second_driver_on_a_held_port_is_refused() -> None:

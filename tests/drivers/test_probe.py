@@ -12,9 +12,9 @@ import time
 from pathlib import Path
 
 import pytest
-from pty_helpers import Pty
 
 from rovd.cli import main
+from tests.drivers.pty_helpers import Pty
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD = b"$HCHDT,123.4,T*2D\r\n"

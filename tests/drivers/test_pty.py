@@ -14,12 +14,13 @@ import os
 from pathlib import Path
 
 import pytest
-from pty_helpers import Pty, wait_for
 from rovd.drivers.kvh import KvhDriver
 from rovd.drivers.ln200 import Ln200Driver, encode_frame
 from rovd.drivers.measurement import Measurement
 from rovd.drivers.paro import UNIT_PA, ParoDriver, ParoEmulator
 from rovd.drivers.sharps import SharpsDriver, encode_psimssb
+
+from tests.drivers.pty_helpers import Pty, wait_for
 
 PSIMSSB = b"$PSIMSSB,180554.432,M44,A,,C,N,M,-61.300,39.017,34.026,0.072,T,0.050576,*47\r\n"
 

@@ -13,12 +13,13 @@ import math
 import random
 
 import pytest
-from pty_helpers import Pty, wait_for
 from rovd.drivers.kvh import KvhDriver, encode_attitude, encode_hdt
 from rovd.drivers.ln200 import GYRO_SCALE, Ln200Driver, encode_frame
 from rovd.drivers.measurement import Measurement
 from rovd.drivers.paro import ParoDriver, encode_reply
 from rovd.drivers.sharps import SharpsDriver, encode_psimssb
+
+from tests.drivers.pty_helpers import Pty, wait_for
 
 N = 150
 

@@ -145,7 +145,7 @@ def amps():
     from rovd.hil import rogue
     from rovd.hil.amplifier import AmplifierEmulator
 
-    from tests.thrusters.harness import Recorder, fresh_channel
+    from tests.drivers.can.harness import Recorder, fresh_channel
 
     ch = fresh_channel()
     emu = AmplifierEmulator([1, 2], channel=ch)
@@ -161,7 +161,7 @@ def amps():
 def test_emulated_drive_applies_targets_only_when_operational_and_enabled(amps):
     from rovd.hil import rogue
 
-    from tests.thrusters.harness import wait_until
+    from tests.drivers.can.harness import wait_until
 
     emu, bus, _rec = amps
     rogue.rpdo_flood(bus, [1, 2], duration=0.05, walk=True)  # pre-operational: all ignored
@@ -178,7 +178,7 @@ def test_emulated_drive_applies_targets_only_when_operational_and_enabled(amps):
 def test_emulated_quick_stop_ends_in_switch_on_disabled(amps):
     from rovd.hil import rogue
 
-    from tests.thrusters.harness import wait_until
+    from tests.drivers.can.harness import wait_until
 
     emu, bus, _rec = amps
     rogue.nmt(bus, "start", 1)
@@ -193,7 +193,7 @@ def test_emulated_quick_stop_ends_in_switch_on_disabled(amps):
 def test_emulated_nmt_reset_reboots_with_default_configuration(amps):
     from rovd.hil import rogue
 
-    from tests.thrusters.harness import wait_until
+    from tests.drivers.can.harness import wait_until
 
     emu, bus, rec = amps
     node = emu._drives[2].node

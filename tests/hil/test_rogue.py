@@ -6,7 +6,7 @@ import pytest
 from rovd.drivers.can import cia402_od as od
 from rovd.hil import rogue
 
-from tests.thrusters.harness import Recorder, fresh_channel
+from tests.drivers.can.harness import Recorder, fresh_channel
 
 
 @pytest.fixture

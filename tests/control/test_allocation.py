@@ -10,8 +10,7 @@ from hypothesis import strategies as st
 
 from rovd.config import ConfigError, ThrustersConfig, load_config
 from rovd.control.allocation import Allocator, configuration_matrix, weighted_pinv
-
-from .conftest import ROOT
+from tests.conftest import ROOT
 
 finite = st.floats(-500.0, 500.0, allow_nan=False, allow_infinity=False)
 tau4 = st.tuples(finite, finite, finite, finite).map(np.array)

@@ -22,7 +22,7 @@ from rovd.config import load_config
 from rovd.config.base import deep_merge
 from rovd.runtime.daemon import Daemon
 from rovd.runtime.logfmt import configure_logging
-from tests.thrusters.harness import Recorder, wait_until
+from tests.drivers.can.harness import Recorder, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 DEMAND = [3.0, 3.0, -2.0, 1.0, 1.0]

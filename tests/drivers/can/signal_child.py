@@ -19,10 +19,10 @@ from rovd.hil.amplifier import AmplifierEmulator
 
 from rovd.config import load_config
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from tests.thrusters.harness import Recorder, virtual_cfg, wait_until
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))
+from tests.drivers.can.harness import Recorder, virtual_cfg, wait_until
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 async def control(cfg, emu) -> None:
