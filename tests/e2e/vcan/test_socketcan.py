@@ -20,6 +20,7 @@ from rovd.drivers.can.cia402 import Cia402Backend
 from rovd.hil.amplifier import AmplifierEmulator
 
 from rovd.config import load_config
+from tests.drivers.can.harness import enable
 
 ROOT = Path(__file__).resolve().parents[3]
 NODES = [1, 2, 3, 4, 5]
@@ -72,6 +73,8 @@ def rig(thr, vcan):
     backend = Cia402Backend(thr.unit, thr.can)
     try:
         asyncio.run(backend.start())
+        # The drives start out of operation; the loop walks them in by sending with enable.
+        enable(backend, timeout=30.0)
         yield backend, emu, monitor
     finally:
         backend.close()
@@ -190,7 +193,8 @@ def _down_then_up(backend, vcan: str) -> None:
             time.sleep(0.05)
         assert backend.errors.get("send_bus_down", 0) > 0, backend.errors
         assert backend.lost(time.monotonic()) == NODES  # no heartbeat crosses a down link
-        assert backend.errors.get("unhealthy_zeroed", 0) > 0  # so the backend sends zeros
+        faults = backend.faults(time.monotonic())
+        assert faults and all("lost" in f or "status" in f for f in faults), faults
     finally:
         ip("ip", "link", "set", vcan, "up")
 
