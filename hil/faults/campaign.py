@@ -267,7 +267,9 @@ def active_at_zero(rows: list, truth: list, lag: float = 0.1, grid: float = 0.02
         if any(a != 0.0 for a in tr.applied):
             continue
         i = bisect.bisect_right(times, tr.t - lag) - 1
-        if i >= 0 and rows[i].mode == "active" and any(abs(c) > 0.05 for c in rows[i].currents):
+        if i < 0 or tr.t - lag - rows[i].t > lag:
+            continue  # no run-log row that recent (a gap in what was read): nothing to compare
+        if rows[i].mode == "active" and any(abs(c) > 0.05 for c in rows[i].currents):
             n += 1
     return n * grid
 

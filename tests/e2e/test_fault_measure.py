@@ -61,3 +61,5 @@ def test_active_at_zero_counts_only_zero_thrust_while_active_and_sending():
     assert active_at_zero(run("active", 2.0), live) == 0.0  # current applied
     assert active_at_zero(run("fault", 0.0), zero) == 0.0  # zero because rovd said so
     assert active_at_zero(run("active", 0.0), zero) == 0.0  # active, asking for nothing
+    late = [TruthRow(5.0 + 0.02 * k, (0.0,) * 4, (0.0,) * 5) for k in range(10)]
+    assert active_at_zero(run("active", 2.0), late) == 0.0  # no run-log row: not known
