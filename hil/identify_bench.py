@@ -37,7 +37,6 @@ from rovd.runtime.runlog import RunLog
 from .config import HilConfig, load_hil_config
 from .lockstep import LockstepRun, norms
 from .plant import plant_from_config
-from .sensors import Truth
 
 SCHEDULE: tuple[tuple[float, float], ...] = (
     (1.0, 1.0),
@@ -104,16 +103,7 @@ def _drive(
             _, spec = pending.pop(0)
             d.core.set_trajectory(dof, spec, tick.now)
         d.step(tick)
-        currents = np.asarray(run.backend.applied)
-        for _ in range(run.substeps):
-            tau = d.allocator.b @ run.lag.step(d.allocator.forces_for(currents), h)
-            run.plant.step(tau, h)
-            t_bench += h
-            truth = Truth(t_bench, run.plant.eta, run.plant.nu)
-            for name, emu in run.emulators.items():
-                data = emu.poll(truth)
-                if data and name in d.drivers:
-                    d.drivers[name].feed(data, t_bench)
+        t_bench = run.advance_bench(np.asarray(run.backend.applied), t_bench, h)
 
 
 def nl_norms(vehicle: RovdConfig, bench: HilConfig, duration: float) -> dict[str, dict[str, float]]:

@@ -65,7 +65,6 @@ class LockstepRun:
         rec = {k: np.zeros((n, 4)) for k in ("x_d", "v_d", "eta", "vel", "tracking", "tau")}
         rec["t"] = np.zeros(n)
         rec["active"] = np.zeros(n, dtype=bool)
-        b = d.allocator.b
         t_bench = 0.0
         for k in range(n):
             tick = self.clock.advance()
@@ -77,16 +76,25 @@ class LockstepRun:
             rec["tracking"][k] = res.tracking
             rec["tau"][k] = res.tau
             rec["active"][k] = res.mode.value == "active"
-            for _ in range(self.substeps):
-                tau = b @ self.lag.step(d.allocator.forces_for(currents), h)
-                self.plant.step(tau, h)
-                t_bench += h
-                truth = Truth(t_bench, self.plant.eta, self.plant.nu)
-                for name, emu in self.emulators.items():
-                    data = emu.poll(truth)
-                    if data and name in d.drivers:
-                        d.drivers[name].feed(data, t_bench)
+            t_bench = self.advance_bench(currents, t_bench, h)
         return rec
+
+    def advance_bench(self, currents: np.ndarray, t_bench: float, h: float) -> float:
+        """One control period of the bench after a tick: the amplifiers' ``currents`` through the
+        thrust lag into the plant, ``substeps`` steps of ``h`` [s], each followed by the sensor
+        emulators' bytes fed to the daemon's drivers. Returns the bench time [s] after it."""
+        d = self.daemon
+        b = d.allocator.b
+        for _ in range(self.substeps):
+            tau = b @ self.lag.step(d.allocator.forces_for(currents), h)
+            self.plant.step(tau, h)
+            t_bench += h
+            truth = Truth(t_bench, self.plant.eta, self.plant.nu)
+            for name, emu in self.emulators.items():
+                data = emu.poll(truth)
+                if data and name in d.drivers:
+                    d.drivers[name].feed(data, t_bench)
+        return t_bench
 
 
 def norms(rec: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
