@@ -142,6 +142,11 @@ class _Drive:
         return self.params[key]
 
 
+STALL_REPORT_S = 0.05
+"""[s] a gap in the emulator thread longer than this (one status period of the daemon's drives)
+is recorded in :attr:`AmplifierEmulator.stalls`: the emulated drives said nothing meanwhile."""
+
+
 class AmplifierEmulator:
     """A set of emulated CiA 402 amplifiers on one CAN bus.
 
@@ -175,6 +180,7 @@ class AmplifierEmulator:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._watched: set[int] = set()
+        self.stalls: list[tuple[float, float]] = []
 
     # -- public -----------------------------------------------------------------------------
 
@@ -388,8 +394,14 @@ class AmplifierEmulator:
         d.last_rpdo = d.next_hb = d.next_tpdo = now
 
     def _run(self) -> None:
+        last = self._clock()
         while not self._stop.wait(self.tick):
             now = self._clock()
+            if now - last > STALL_REPORT_S and len(self.stalls) < 1000:
+                # Real drives have their own processors; these share the host with the daemon,
+                # so a host stall silences them: recorded, so that a run can be judged void.
+                self.stalls.append((last, now - last))
+            last = now
             for d in self._drives.values():
                 with d.lock:
                     self._step(d, now)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import csv
+import gc
 import json
 import signal
 import sys
@@ -86,6 +87,10 @@ class Bench:
                 loop.add_reader(port.master, lambda p=port, e=emu: p.write(e.service(p.read())))
             if overlay_out is not None:
                 overlay_out.write_text(self.overlay_toml())
+            # The start-up heap (object dictionaries, numpy) is never scanned again: a full
+            # collection would pause the emulated hardware's thread with the rest.
+            gc.collect()
+            gc.freeze()
             print(
                 json.dumps(
                     {
@@ -170,7 +175,13 @@ async def run_bench(bench: Bench, duration: float | None, overlay_out: Path | No
     frames = {k: e.frames for k, e in bench.emulators.items()}
     print(
         json.dumps(
-            {"stopped": True, "ticks": bench.ticks, "missed": bench.missed, "frames": frames}
+            {
+                "stopped": True,
+                "ticks": bench.ticks,
+                "missed": bench.missed,
+                "frames": frames,
+                "amplifier_stalls_s": [round(gap, 4) for _, gap in bench.amps.stalls],
+            }
         ),
         file=sys.stderr,
         flush=True,

@@ -177,7 +177,20 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         "norms": tracking_norms(run, truth),
         "out": str(out),
         "final_truth_currents": [float(truth[k][-1]) for k in truth if k.startswith("i")],
+        "bench": bench_summary(out / "hil.log"),
     }
+
+
+def bench_summary(hil_log: Path) -> dict:
+    """The bench's own stop line (ticks, missed, frames, ``amplifier_stalls_s``: gaps in the
+    emulated drives' thread, during which they sent nothing); empty if it never got there."""
+    for line in reversed(hil_log.read_text(errors="replace").splitlines()):
+        if line.startswith('{"stopped"'):
+            try:
+                return json.loads(line)
+            except ValueError:
+                break
+    return {}
 
 
 def _can_interface(hil_config: str) -> str:

@@ -19,7 +19,27 @@ from rovd.hil.metrics import read_csv
 ROOT = Path(__file__).resolve().parents[2]
 
 
+# The emulated drives share this host with the daemon: a host stall this long silences them for
+# as long as the daemon's amplifier watch allows (3 status periods of 50 ms, less the phase of
+# one), so the daemon's fault would be right and the run says nothing about what it tests.
+VOID_STALL_S = 0.08
+
+
 def experiment(out: Path, controller: str, traj: str, duration: float, faults=()) -> dict:
+    """One two-process trial; run once more if the bench reports that its emulated drives
+    stalled (the run is void, not failed); a second void run fails the test."""
+    r = _experiment_once(out, controller, traj, duration, faults)
+    stalls = r["bench"].get("amplifier_stalls_s", [])
+    if any(s >= VOID_STALL_S for s in stalls):
+        r = _experiment_once(out.with_name(out.name + "-again"), controller, traj, duration, faults)
+        again = r["bench"].get("amplifier_stalls_s", [])
+        assert not any(s >= VOID_STALL_S for s in again), (
+            f"the emulated drives stalled in both runs ({stalls}, {again} s): host overloaded"
+        )
+    return r
+
+
+def _experiment_once(out: Path, controller: str, traj: str, duration: float, faults) -> dict:
     if os.geteuid() != 0:
         pytest.fail("the end-to-end tests need root for a private network namespace (unshare -n)")
     cmd = [

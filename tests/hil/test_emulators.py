@@ -218,3 +218,24 @@ def test_start_streaming_is_the_depth_sensors_p4_without_a_serial_line():
     later = Truth(1.0, truth.eta, truth.nu)
     assert emus["paro"].poll(later).startswith(b"*0001")
     assert emus["kvh"].poll(later).startswith(b"$HCHDT")  # the others stream as before
+
+
+def test_emulator_records_its_own_stalls_so_a_bench_run_can_be_judged_void():
+    import time
+
+    from rovd.hil.amplifier import STALL_REPORT_S, AmplifierEmulator
+
+    from tests.drivers.can.harness import fresh_channel, wait_until
+
+    skew = [0.0]
+    emu = AmplifierEmulator([1], channel=fresh_channel(), clock=lambda: time.monotonic() + skew[0])
+    emu.start()
+    try:
+        time.sleep(0.05)
+        assert emu.stalls == []  # a thread that keeps its 1 ms tick records nothing
+        skew[0] = 0.25  # the host froze for 0.25 s, as the emulator's clock sees it
+        assert wait_until(lambda: emu.stalls)
+        (_, gap), *rest = emu.stalls
+        assert rest == [] and 0.25 <= gap < 0.25 + STALL_REPORT_S
+    finally:
+        emu.stop()
