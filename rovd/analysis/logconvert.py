@@ -1,9 +1,16 @@
-"""``rovd log convert IN... OUT``: a run log from CSV to MCAP or back (by OUT's suffix).
+"""``rovd log convert IN... OUT``: a run log from CSV, MCAP or Parquet to another of them (by
+OUT's suffix).
 
 The ticks carry over whole (the CSV keeps 6 significant digits, so CSV -> MCAP -> CSV gives the
 same file); what only MCAP has (events, metadata, the mode's reason) does not fit a CSV and is
 left out, said on stderr. A CSV without ``t_utc`` (from before it was logged) gives MCAP log times
 of monotonic seconds, said in the metadata.
+
+Parquet (for pandas: ``pandas.read_parquet(path)``) holds the CSV's columns, named as in the CSV
+(``rovd.runtime.runlog.columns``), as doubles (``mode`` as a string), and in its schema
+metadata the MCAP's ``rovd`` metadata plus ``thrusters`` (JSON: the names of ``i0``, ``i1``,
+...). It needs ``pyarrow`` (``pip install 'rovd[parquet]'``), loaded only when a Parquet file
+is read or written.
 """
 
 from __future__ import annotations
@@ -18,8 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from rovd import DOFS
-from rovd.analysis.report import read_run, thruster_names
+from rovd.analysis.report import PARQUET_HINT, read_run, thruster_names
 from rovd.runtime.runlog import TickRecord, columns, csv_fields
+
+SUFFIXES = (".csv", ".mcap", ".parquet")
+EXIT_HELP = "exit status: 0 done, 2 bad input (unreadable, not a run log, unknown suffix)"
 
 
 def records(cols: dict[str, np.ndarray]) -> Iterator[TickRecord]:
@@ -95,21 +105,40 @@ def write_mcap(
     return n
 
 
+def write_parquet(
+    path: Path, cols: dict[str, np.ndarray], names: Sequence[str], metadata: dict[str, str]
+) -> int:
+    """The columns as one Parquet table; ``metadata`` and the thruster names in its schema."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ValueError(PARQUET_HINT) from None
+    order = list(cols)  # the CSV's column order
+    table = pa.table({k: cols[k] for k in order})
+    meta = {**metadata, "thrusters": json.dumps(list(names))}
+    table = table.replace_schema_metadata({k.encode(): v.encode() for k, v in meta.items()})
+    pq.write_table(table, path, compression="zstd")
+    return len(cols["t"])
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "log",
-        help="run-log tools (convert CSV <-> MCAP)",
+        help="run-log tools (convert between CSV, MCAP and Parquet)",
         description="Tools for the daemon's run logs.",
     )
     lsub = p.add_subparsers(dest="log_command", required=True)
     c = lsub.add_parser(
         "convert",
-        help="CSV to MCAP or MCAP to CSV, by OUT's suffix",
+        help="a run log to CSV, MCAP or Parquet, by OUT's suffix",
         description="Convert a run log (several IN: rotated parts of one run, in order) to the "
-        "format OUT's suffix names (.csv or .mcap). Exit status: 0 done, 2 bad input.",
+        "format OUT's suffix names (.csv, .mcap, or .parquet for pandas, which needs pyarrow: "
+        "pip install 'rovd[parquet]').",
+        epilog=EXIT_HELP,
     )
-    c.add_argument("inputs", nargs="+", metavar="IN", help="run log(s), CSV or MCAP")
-    c.add_argument("output", metavar="OUT", help="file to write: .csv or .mcap")
+    c.add_argument("inputs", nargs="+", metavar="IN", help="run log(s): CSV, MCAP or Parquet")
+    c.add_argument("output", metavar="OUT", help="file to write: .csv, .mcap or .parquet")
     c.add_argument(
         "--config",
         help="vehicle config naming the thrusters of a CSV input (default: the one `rovd run` "
@@ -120,8 +149,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run_convert(args: argparse.Namespace) -> int:
     out = Path(args.output)
-    if out.suffix not in (".csv", ".mcap"):
-        print(f"rovd log convert: {out}: the suffix must be .csv or .mcap", file=sys.stderr)
+    if out.suffix not in SUFFIXES:
+        print(
+            f"rovd log convert: {out}: the suffix must be one of {', '.join(SUFFIXES)}",
+            file=sys.stderr,
+        )
         return 2
     if any(Path(i).resolve() == out.resolve() for i in args.inputs):
         print(f"rovd log convert: {out}: is also an input", file=sys.stderr)
@@ -146,11 +178,19 @@ def run_convert(args: argparse.Namespace) -> int:
         names = info.thrusters or thruster_names(args.config, n_thr)
         names = names or [f"i{j}" for j in range(n_thr)]
         meta = {
+            **info.metadata,
             "converted_from": json.dumps([str(i) for i in args.inputs]),
             "thrusters": json.dumps(list(names)),
         }
         if "t_utc" not in cols:
-            meta["utc"] = "unknown: the CSV has no t_utc; log times are monotonic seconds"
-        n = write_mcap(out, records(cols), names, meta)
+            meta["utc"] = "unknown: the input has no t_utc; times are monotonic seconds"
+        try:
+            if out.suffix == ".parquet":
+                n = write_parquet(out, cols, names, meta)
+            else:
+                n = write_mcap(out, records(cols), names, meta)
+        except ValueError as e:  # pyarrow missing: nothing written
+            print(f"rovd log convert: {e}", file=sys.stderr)
+            return 2
     print(f"{n} ticks written to {out}", file=sys.stderr)
     return 0

@@ -32,6 +32,8 @@ from rovd.frames import wrap_angle
 
 UNITS = {"x1": ("m", "m/s"), "x2": ("m", "m/s"), "x3": ("m", "m/s"), "x4": ("rad", "rad/s")}
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+PARQUET_MAGIC = b"PAR1"
+PARQUET_HINT = "Parquet needs pyarrow: pip install 'rovd[parquet]'"
 
 
 def is_mcap(path: str | Path) -> bool:
@@ -50,13 +52,46 @@ def read_log(paths: Sequence[str | Path]) -> dict[str, np.ndarray]:
     return read_run(paths)[0]
 
 
+def is_parquet(path: str | Path) -> bool:
+    """By content, not name: Parquet's magic."""
+    with open(path, "rb") as f:
+        return f.read(4) == PARQUET_MAGIC
+
+
 def read_run(paths: Sequence[str | Path]) -> tuple[dict[str, np.ndarray], RunInfo]:
     """:func:`read_log` and what the files say of the run (thruster names, MCAP metadata)."""
-    if paths and all(is_mcap(p) for p in paths):
+    kinds = {("mcap" if is_mcap(p) else "parquet" if is_parquet(p) else "csv") for p in paths}
+    if len(kinds) > 1:
+        raise ValueError("give run logs of one format (CSV, MCAP or Parquet), not a mix")
+    if kinds == {"mcap"}:
         return _read_mcap(paths)
-    if any(is_mcap(p) for p in paths):
-        raise ValueError("give either CSV or MCAP files, not both")
+    if kinds == {"parquet"}:
+        return _read_parquet(paths)
     return _read_csv(paths), RunInfo()
+
+
+def _read_parquet(paths: Sequence[str | Path]) -> tuple[dict[str, np.ndarray], RunInfo]:
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ValueError(PARQUET_HINT) from None
+    parts: list[dict[str, np.ndarray]] = []
+    info = RunInfo()
+    for p in paths:
+        table = pq.read_table(p)
+        meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+        if not info.metadata:
+            info.metadata = meta
+        if info.thrusters is None and "thrusters" in meta:
+            info.thrusters = list(json.loads(meta["thrusters"]))
+        cols = {name: table.column(name).to_numpy() for name in table.column_names}
+        if parts and list(cols) != list(parts[0]):
+            raise ValueError(f"{p}: columns differ from {paths[0]}")
+        parts.append(cols)
+    out = {k: np.concatenate([c[k] for c in parts]) for k in parts[0]}
+    if "mode" in out:
+        out["mode"] = out["mode"].astype(str)
+    return out, info
 
 
 def _read_csv(paths: Sequence[str | Path]) -> dict[str, np.ndarray]:
