@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from rovd.analysis import identify, logconvert, report
+from rovd.cli import foxglove as foxglove_cli
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
 from rovd.cli import version
@@ -24,6 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_parser(sub)
     logconvert.add_parser(sub)
     add_probe_parser(sub)
+    foxglove_cli.add_parser(sub)
     return parser
 
 

@@ -84,7 +84,7 @@ def _obj(title: str, props: dict[str, Any]) -> dict[str, Any]:
     return {"title": title, "type": "object", "properties": {**_TIME, **props}}
 
 
-def _schemas(names: Sequence[str]) -> dict[str, tuple[str, dict[str, Any]]]:
+def topic_schemas(names: Sequence[str]) -> dict[str, tuple[str, dict[str, Any]]]:
     """topic -> (schema name, JSON Schema)."""
     out: dict[str, tuple[str, dict[str, Any]]] = {}
     out["/rovd/health"] = (
@@ -271,7 +271,7 @@ class McapEncoder:
 
     def start(self) -> bytes:
         self._w.start(profile="", library=f"rovd {self.metadata.get('version', '?')}")
-        for topic, (name, schema) in _schemas(self.names).items():
+        for topic, (name, schema) in topic_schemas(self.names).items():
             sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
             self._ch[topic] = self._w.register_channel(topic, "json", sid)
         self._w.add_metadata("rovd", self.metadata)

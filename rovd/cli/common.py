@@ -1,0 +1,68 @@
+"""What every command line of rovd, rovctl and rov-hil shares: help with defaults and exit
+codes, and configuration errors as ``prog: file: field: message``, one line per problem."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+from typing import Any, TextIO
+
+from pydantic import ValidationError
+
+from rovd.config.base import ConfigError, validation_problems
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def exit_help(**codes: str) -> str:
+    """The ``--help`` epilog: ``exit status: 0 done, 2 bad config or option``; keys ``e0``,
+    ``e1``, ... (argparse's %-formatting is left alone: ``%`` is doubled)."""
+    parts = [f"{k.removeprefix('e')} {v}" for k, v in sorted(codes.items())]
+    text = textwrap.fill("exit status: " + ", ".join(parts), width=78, break_on_hyphens=False)
+    return text.replace("%", "%%")
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; every option's default in its help, unless the
+    help already says it (``default: ...``) or there is none worth saying (a flag that is off,
+    an empty list, an option that is required)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or "%(default)" in text:
+            return text
+        d = action.default
+        if d is None or d is argparse.SUPPRESS or d is False or d == [] or action.required:
+            return text
+        if isinstance(action, argparse._HelpAction | argparse._VersionAction):
+            return text
+        if not action.option_strings and action.nargs not in ("?", "*"):
+            return text  # a required positional has no default
+        return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
+
+
+def parser_kwargs(text: str, epilog: str | None = None) -> dict[str, Any]:
+    """Keyword arguments of ``add_parser`` / ``ArgumentParser`` for a (sub)command: its help
+    line, description, epilog (the exit codes) and :class:`HelpFormatter`."""
+    out: dict[str, Any] = {"help": text, "description": text, "formatter_class": HelpFormatter}
+    if epilog:
+        out["epilog"] = epilog
+    return out
+
+
+def config_error(prog: str, err: Exception, stream: TextIO | None = None) -> int:
+    """Print a configuration error, one line per problem, each ``prog: file: field: message``
+    (a pydantic error from the command line: ``prog: command line: field: message``); returns
+    the exit status of a bad configuration (2)."""
+    out = stream if stream is not None else sys.stderr
+    if isinstance(err, ConfigError):
+        lines = [f"{err.source}: {loc}: {msg}" if loc else f"{err.source}: {msg}"
+                 for loc, msg in err.problems]  # fmt: skip
+    elif isinstance(err, ValidationError):
+        lines = [f"command line: {loc}: {msg}" for loc, msg in validation_problems(err)]
+    else:
+        lines = str(err).splitlines() or [type(err).__name__]
+    for line in lines:
+        print(f"{prog}: {line}", file=out)
+    return EXIT_USAGE
