@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from rovd.cli import version
+from rovd.cli.common import HelpFormatter, config_error, exit_help
+from rovd.cli.progress import Progress, add_quiet
 from rovd.config import ConfigError, load_config
 from rovd.config.locate import BENCH
 
@@ -42,30 +44,60 @@ def parse_fault(spec: str) -> dict[str, Any]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rov-hil", description="Hardware-in-the-loop bench for rovd.")
+    p = argparse.ArgumentParser(
+        prog="rov-hil",
+        description="Hardware-in-the-loop bench for rovd.",
+        epilog=exit_help(e0="done", e1="failed at run time", e2="bad command line or config"),
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--version", action="version", version=f"rov-hil {version()}")
-    sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run the plant and the sensor and amplifier emulators")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    r = sub.add_parser(
+        "run",
+        help="run the plant and the sensor and amplifier emulators",
+        description="Run the plant and the sensor and amplifier emulators, standing in for the "
+        "vehicle; writes the daemon's config overlay (ports, CAN bus).",
+        epilog=exit_help(
+            e0="stopped (SIGTERM, SIGINT or --duration)",
+            e1="the bench failed (e.g. CAN multicast outside a private network namespace)",
+            e2="bad config or option",
+        ),
+        formatter_class=HelpFormatter,
+    )
     r.add_argument("--config", help=f"the bench's config ({BENCH.help})")
-    r.add_argument("--duration", type=float, help="stop after this many seconds")
+    r.add_argument(
+        "--duration", type=float, help="stop after this many seconds (default: until stopped)"
+    )
     r.add_argument(
         "--overlay-out",
         type=Path,
         default=Path("out/hil-overlay.toml"),
         help="where to write the daemon's config overlay (ports, CAN bus)",
     )
-    r.add_argument("--truth-log", help="CSV of the true state")
-    r.add_argument("--fault", action="append", default=[], help="KIND:TARGET@START[+DURATION]")
+    r.add_argument("--truth-log", help="CSV of the true state (default: none)")
+    r.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        help="KIND:TARGET@START[+DURATION], e.g. dropout:sharps@10+5 (repeatable; added to "
+        "the config's)",
+    )
     r.add_argument(
         "--sched-fifo",
         type=int,
         metavar="PRIO",
         help="run the bench under SCHED_FIFO (below the daemon's priority): it stands in for "
-        "hardware, which CPU load on the vehicle computer does not slow down",
+        "hardware, which CPU load on the vehicle computer does not slow down (default: normal "
+        "scheduling)",
     )
+    add_quiet(r)
     f = sub.add_parser(
         "faults",
         help="the fault campaign: every fault case through the real daemon on the bench",
+        description="The fault campaign: every fault case through the real daemon on the "
+        "bench, in a private network and mount namespace.",
+        epilog=exit_help(e0="done (the verdicts are in the table)", e2="cannot run here"),
+        formatter_class=HelpFormatter,
     )
     from .faults.campaign import add_arguments
 
@@ -73,6 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser(
         "experiment",
         help="re-run an experiment of the paper's section V (lock-step, or --realtime)",
+        description="Re-run an experiment of the paper's section V on the bench: lock-step "
+        "(deterministic for a seed) or --realtime (bench and daemon as two processes).",
+        epilog=exit_help(e0="done", e2="bad config or option"),
+        formatter_class=HelpFormatter,
     )
     from .experiments.cli import add_arguments as add_experiment_arguments
 
@@ -103,9 +139,8 @@ def main(argv: list[str] | None = None) -> int:
             cfg = cfg.model_copy(update={"faults": [*base.faults, *cfg.faults]})
         vehicle = load_config(vehicle_path)
         bench = Bench(cfg, vehicle)
-    except (ConfigError, ValueError) as e:
-        print(f"rov-hil: {e}", file=sys.stderr)
-        return 2
+    except (ConfigError, ValueError) as e:  # one line per problem
+        return config_error("rov-hil run", e)
     if args.overlay_out is not None:
         args.overlay_out.parent.mkdir(parents=True, exist_ok=True)
     if args.sched_fifo is not None:
@@ -115,7 +150,11 @@ def main(argv: list[str] | None = None) -> int:
         for k, v in apply_realtime(RealtimeConfig(sched_fifo_priority=args.sched_fifo)).items():
             print(f"rov-hil: realtime {k}: {v}", file=sys.stderr)
     try:
-        return asyncio.run(run_bench(bench, args.duration, args.overlay_out))
+        prog = Progress("rov-hil run", args.duration, "s of bench time", quiet=args.quiet)
+        with prog.follow(
+            lambda: bench.ticks / bench.cfg.rate_hz, lambda: f"{bench.missed} ticks missed"
+        ):
+            return asyncio.run(run_bench(bench, args.duration, args.overlay_out))
     except (RuntimeError, OSError) as e:  # e.g. udp_multicast outside a private namespace
         print(f"rov-hil: {e}", file=sys.stderr)
         return 1

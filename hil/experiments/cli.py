@@ -20,6 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from rovd.cli.common import config_error
+from rovd.cli.progress import Progress, add_quiet
+from rovd.config import ConfigError
+
 from .runner import SERIES, Outcome, run_case
 from .specs import EXPERIMENTS, Case, cases
 
@@ -40,6 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="two-process bench in real time")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cases in parallel")
     p.add_argument("--no-charts", action="store_true", help="skip the PNG charts")
+    add_quiet(p)
 
 
 def _duration(case: Case, given: float | None) -> float:
@@ -63,13 +68,18 @@ def run_all(
     jobs: int,
     realtime: bool = False,
     out: Path = Path("out/experiments"),
+    done: list[Outcome] | None = None,
 ) -> list[Outcome]:
-    """Every case of ``todo``, in order; lock-step cases in ``jobs`` processes."""
+    """Every case of ``todo``, in order; lock-step cases in ``jobs`` processes. ``done``: a
+    list the outcomes are appended to as they come (a progress line counts it)."""
     work = [(c, config, _duration(c, duration), seed, realtime, out) for c in todo]
+    results = [] if done is None else done
     if jobs <= 1 or len(work) == 1 or realtime:  # real-time trials must not share the CPU
-        return [_one(w) for w in work]
+        results += (_one(w) for w in work)
+        return list(results)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        return list(pool.map(_one, work))
+        results += pool.map(_one, work)
+    return list(results)
 
 
 def write_outputs(outcomes: list[Outcome], out: Path) -> None:
@@ -120,11 +130,22 @@ def main(argv: list[str] | None = None) -> int:
         )
         if code is not None:
             return code
+    try:  # a bad config is one line per problem here, not a traceback from every worker
+        from rovd.config import load_config
+
+        from ..config import load_hil_config
+
+        load_config(load_hil_config(args.config)[1])
+    except ConfigError as e:
+        return config_error("rov-hil experiment", e)
     todo = cases(args.name)
     t0 = time.perf_counter()
-    outcomes = run_all(
-        todo, args.config, args.duration, args.seed, args.jobs, args.realtime, args.out
-    )
+    done: list[Outcome] = []
+    prog = Progress("rov-hil experiment", len(todo), "cases", quiet=args.quiet)
+    with prog.follow(lambda: len(done)):
+        outcomes = run_all(
+            todo, args.config, args.duration, args.seed, args.jobs, args.realtime, args.out, done
+        )
     wall = time.perf_counter() - t0
     write_outputs(outcomes, args.out)
     if not args.no_charts:

@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rovd.cli.progress import Progress, add_quiet
+
 from .. import netns
 from ..config import load_hil_config
 from .cases import Case, FifoReader, all_cases
@@ -275,7 +277,11 @@ def active_at_zero(rows: list, truth: list, lag: float = 0.1, grid: float = 0.02
 
 
 def run_campaign(
-    out: Path, quick: bool = False, names: list[str] | None = None, soak_minutes: float = 0.0
+    out: Path,
+    quick: bool = False,
+    names: list[str] | None = None,
+    soak_minutes: float = 0.0,
+    quiet: bool = False,
 ) -> dict[str, Any]:
     cases = select(all_cases(), quick, names or [])
     hil_cfg, vehicle_path = load_hil_config("config/hil.toml")
@@ -285,10 +291,15 @@ def run_campaign(
     s = Session(out, can_channel=hil_cfg.can.channel)
     rows: list[Row] = []
     t_start = time.monotonic()
+    current = ""
+    prog = Progress("rov-hil faults", len(cases), "cases", quiet=quiet)
+    following = contextlib.ExitStack()  # the progress line, while the cases run
     try:
         s.start_bench()
         s.start_daemon()
+        following.enter_context(prog.follow(lambda: len(rows), lambda: f"running {current}"))
         for case in cases:
+            current = case.name
             t = time.monotonic()
             try:
                 row = run_case(s, case, period)
@@ -304,8 +315,10 @@ def run_campaign(
                 file=sys.stderr,
                 flush=True,
             )
+        following.close()
         soak_rows = soak(s, soak_minutes, period) if soak_minutes else []
     finally:
+        following.close()
         s.close()
     return {
         "cases": [r.as_dict() for r in rows],
@@ -329,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
         print("rov-hil faults: needs `ip` (iproute2)", file=sys.stderr)
         return 2
     a.out.mkdir(parents=True, exist_ok=True)
-    res = run_campaign(a.out, a.quick, a.case, a.soak_minutes)
+    res = run_campaign(a.out, a.quick, a.case, a.soak_minutes, a.quiet)
     (a.out / "faults.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
     rows = [Row(**{k: v for k, v in r.items()}) for r in res["cases"]]
     (a.out / "faults.md").write_text(table(rows) + "\n")
@@ -345,8 +358,11 @@ def add_arguments(p: Any) -> None:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--out", type=Path, default=Path("out/faults"), help="logs and results")
     p.add_argument("--quick", action="store_true", help="the short list (a few minutes)")
-    p.add_argument("--case", action="append", default=[], help="only these (name or part)")
+    p.add_argument(
+        "--case", action="append", default=[], help="only these (name or part; repeatable)"
+    )
     p.add_argument("--soak-minutes", type=float, default=0.0, help="then soak this long")
+    add_quiet(p)
 
 
 if __name__ == "__main__":

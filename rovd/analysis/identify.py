@@ -58,7 +58,7 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -618,10 +618,12 @@ def identify_logs(
     method: str = "lsq",
     holdout: float = 0.25,
     allocator: Any = None,
+    progress: Callable[[float, str], object] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Identify every DOF in ``dofs`` (default: every DOF enabled somewhere in the logs) from
     the run logs ``paths``; each file is its own trial. ``allocator``: a
     :class:`rovd.control.allocation.Allocator` to take the thrust from the logged currents.
+    ``progress``: told the number of DOFs fitted so far and the one being fitted.
 
     Raises:
         IdentifyError: a log cannot be read, or a requested DOF cannot be identified.
@@ -645,7 +647,9 @@ def identify_logs(
         if not dofs:
             raise IdentifyError("no DOF was enabled in these logs")
     out = {}
-    for d in dofs:
+    for k, d in enumerate(dofs):
+        if progress is not None:
+            progress(k, f"fitting {d}")
         segs: list[Segment] = []
         sat_on, n_on = 0, 0
         for name, lg in logs:
@@ -700,18 +704,35 @@ def format_table(results: dict[str, dict[str, Any]]) -> str:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("identify", help="fit the plant model (eq. 3) per DOF from run logs")
-    p.add_argument("log", nargs="+", help="run-log CSV files, each one trial")
+    from rovd.cli.common import HelpFormatter, exit_help
+    from rovd.cli.progress import add_quiet
+
+    p = sub.add_parser(
+        "identify",
+        help="fit the plant model (eq. 3) per DOF from run logs",
+        description="Fit the plant model (eq. 3) per DOF from run logs.",
+        epilog=exit_help(e0="done", e2="bad option or config, unreadable log, no fit"),
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument("log", nargs="+", help="run logs (CSV, MCAP or Parquet), each one trial")
     p.add_argument("--dof", help="DOFs to identify, e.g. x1 or x1,x3 (default: every enabled)")
-    p.add_argument("--method", choices=("lsq", "adaptive"), default="lsq")
-    p.add_argument("--holdout", type=float, default=0.25, help="held-out end of each segment")
+    p.add_argument(
+        "--method",
+        choices=("lsq", "adaptive"),
+        default="lsq",
+        help="output-error least squares or the stable adaptive identifier",
+    )
+    p.add_argument(
+        "--holdout", type=float, default=0.25, help="held-out end of each segment (fraction)"
+    )
     p.add_argument(
         "--config",
         help="vehicle config: thrust from the logged currents and its k_t and geometry "
         "(default: the logged force, saturated ticks left out)",
     )
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--out", help="write the [vehicle.model.xN] overlay TOML here")
+    p.add_argument("--json", action="store_true", help="print the fits as JSON")
+    p.add_argument("--out", help="write the [vehicle.model.xN] overlay TOML here (default: none)")
+    add_quiet(p)
     p.set_defaults(func=run)
 
 
@@ -725,16 +746,22 @@ def run(args: argparse.Namespace) -> int:
         return 2
     allocator = None
     if args.config:
+        from rovd.cli.common import config_error
         from rovd.config import ConfigError, load_config
         from rovd.control.allocation import Allocator
 
         try:
             allocator = Allocator(load_config(args.config).thrusters)
         except (ConfigError, OSError, ValueError) as e:
-            print(f"rovd identify: {e}", file=sys.stderr)
-            return 2
+            return config_error("rovd identify", e)
+    from rovd.cli.progress import Progress
+
     try:
-        results = identify_logs(args.log, dofs, args.method, args.holdout, allocator)
+        with Progress("rovd identify", len(dofs) if dofs else None, "DOFs fitted",
+                      quiet=args.quiet) as prog:  # fmt: skip
+            results = identify_logs(
+                args.log, dofs, args.method, args.holdout, allocator, prog.update
+            )
     except IdentifyError as e:
         print(f"rovd identify: {e}", file=sys.stderr)
         return 2

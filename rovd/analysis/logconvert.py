@@ -26,10 +26,11 @@ import numpy as np
 
 from rovd import DOFS
 from rovd.analysis.report import PARQUET_HINT, read_run, thruster_names
+from rovd.cli.common import HelpFormatter, config_error, exit_help
 from rovd.runtime.runlog import TickRecord, columns, csv_fields
 
 SUFFIXES = (".csv", ".mcap", ".parquet")
-EXIT_HELP = "exit status: 0 done, 2 bad input (unreadable, not a run log, unknown suffix)"
+EXIT_HELP = exit_help(e0="done", e2="bad input (unreadable, not a run log, unknown suffix)")
 
 
 def records(cols: dict[str, np.ndarray]) -> Iterator[TickRecord]:
@@ -127,8 +128,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "log",
         help="run-log tools (convert between CSV, MCAP and Parquet)",
         description="Tools for the daemon's run logs.",
+        epilog=EXIT_HELP,
+        formatter_class=HelpFormatter,
     )
-    lsub = p.add_subparsers(dest="log_command", required=True)
+    lsub = p.add_subparsers(dest="log_command", required=True, metavar="TOOL")
     c = lsub.add_parser(
         "convert",
         help="a run log to CSV, MCAP or Parquet, by OUT's suffix",
@@ -136,6 +139,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "format OUT's suffix names (.csv, .mcap, or .parquet for pandas, which needs pyarrow: "
         "pip install 'rovd[parquet]').",
         epilog=EXIT_HELP,
+        formatter_class=HelpFormatter,
     )
     c.add_argument("inputs", nargs="+", metavar="IN", help="run log(s): CSV, MCAP or Parquet")
     c.add_argument("output", metavar="OUT", help="file to write: .csv, .mcap or .parquet")
@@ -175,7 +179,10 @@ def run_convert(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
     else:
-        names = info.thrusters or thruster_names(args.config, n_thr)
+        try:
+            names = info.thrusters or thruster_names(args.config, n_thr)
+        except (OSError, ValueError) as e:  # ConfigError: one line per problem
+            return config_error("rovd log convert", e)
         names = names or [f"i{j}" for j in range(n_thr)]
         meta = {
             **info.metadata,

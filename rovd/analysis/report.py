@@ -21,13 +21,15 @@ import csv
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rovd import DOFS
+from rovd.cli.common import HelpFormatter, config_error, exit_help
+from rovd.cli.progress import Progress, add_quiet
 from rovd.frames import wrap_angle
 
 UNITS = {"x1": ("m", "m/s"), "x2": ("m", "m/s"), "x3": ("m", "m/s"), "x4": ("rad", "rad/s")}
@@ -268,9 +270,14 @@ def enabled_window(log: dict[str, np.ndarray], dof: str | None = None) -> np.nda
 
 
 def write_plots(
-    log: dict[str, np.ndarray], out: Path, title: str, thrusters: Sequence[str] | None = None
+    log: dict[str, np.ndarray],
+    out: Path,
+    title: str,
+    thrusters: Sequence[str] | None = None,
+    progress: Callable[[float, str], object] | None = None,
 ) -> list[Path]:
     """The report's figures in ``out`` (PNG at 300 dpi and PDF); the paths written.
+    ``progress`` is told the number of figures written so far and the last one's name.
 
     Time runs from the first tick any DOF was enabled; each DOF's curves cover its own enabled
     ticks only (gaps where it was disabled), so the approach from a reference logged as 0 before
@@ -279,7 +286,14 @@ def write_plots(
     from rovd.analysis import plots  # matplotlib only when plotting
 
     with plots.plt.rc_context(plots.STYLE):
-        return _write_plots(plots, log, out, title, thrusters)
+        return _write_plots(plots, log, out, title, thrusters, progress)
+
+
+def figure_count(log: dict[str, np.ndarray]) -> int:
+    """How many figures :func:`write_plots` writes for ``log``."""
+    used = [d for d in DOFS if np.any(log[f"{d}_en"] > 0)] or list(DOFS)
+    has_currents = any(c[:1] == "i" and c[1:].isdigit() for c in log)
+    return 2 * len(used) + 2 + int(has_currents)
 
 
 def _write_plots(
@@ -288,8 +302,18 @@ def _write_plots(
     out: Path,
     title: str,
     thrusters: Sequence[str] | None,
+    progress: Callable[[float, str], object] | None,
 ) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
+    figures = 0
+
+    def done(paths: list[Path]) -> list[Path]:
+        nonlocal figures
+        figures += 1
+        if progress is not None:
+            progress(figures, paths[0].stem)
+        return paths
+
     win = enabled_window(log)
     t0 = log["t"][win[0]]
     xlabel = (
@@ -318,23 +342,27 @@ def _write_plots(
                 [col(f"{d}_{k}", d, idx) for k in ("m_hat", "d_q_hat", "d_l_hat", "b_hat")]
             ),
         }
-        written += plots.tracking_figure(
-            out / f"tracking_{d}.png",
-            f"{title}: {d}, estimate vs reference",
-            d,
-            t,
-            series,
-            actual="estimate",
-            xlabel=xlabel,
+        written += done(
+            plots.tracking_figure(
+                out / f"tracking_{d}.png",
+                f"{title}: {d}, estimate vs reference",
+                d,
+                t,
+                series,
+                actual="estimate",
+                xlabel=xlabel,
+            )
         )
-        written += plots.estimates_figure(
-            out / f"estimates_{d}.png",
-            f"{title}: {d}, controller's parameters",
-            d,
-            t,
-            series,
-            actual="estimate",
-            xlabel=xlabel,
+        written += done(
+            plots.estimates_figure(
+                out / f"estimates_{d}.png",
+                f"{title}: {d}, controller's parameters",
+                d,
+                t,
+                series,
+                actual="estimate",
+                xlabel=xlabel,
+            )
         )
 
     t = log["t"][win] - t0
@@ -349,7 +377,7 @@ def _write_plots(
     for a in ax[-1]:
         a.set_xlabel(xlabel)
     fig.suptitle(f"{title}: tracking errors (controller's, body frame)")
-    written += plots.save(fig, out / "errors.png")
+    written += done(plots.save(fig, out / "errors.png"))
 
     fig, ax = plots.figure(n, 1, (7.0, 1.7 * n + 1.0), sharex=True, squeeze=False)
     terms = (
@@ -368,7 +396,7 @@ def _write_plots(
     ax[-1, 0].set_xlabel(xlabel)
     fig.suptitle(f"{title}: control force by term")
     plots.legend_below(fig, handles, [lbl for _, _, lbl in terms])
-    written += plots.save(fig, out / "tau.png")
+    written += done(plots.save(fig, out / "tau.png"))
 
     currents = sorted(
         (c for c in log if c[:1] == "i" and c[1:].isdigit()), key=lambda c: int(c[1:])
@@ -381,7 +409,7 @@ def _write_plots(
         a.set_xlabel(xlabel)
         fig.suptitle(f"{title}: thruster currents")
         plots.legend_below(fig, hs, names)
-        written += plots.save(fig, out / "currents.png")
+        written += done(plots.save(fig, out / "currents.png"))
     return written
 
 
@@ -402,13 +430,20 @@ def format_table(result: dict[str, dict[str, Any]]) -> str:
 
 def thruster_names(config: str | None, n: int) -> list[str] | None:
     """Thruster names of ``config`` (else the config ``rovd run`` would find), when it has ``n``
-    thrusters; none otherwise (a CSV names currents only i0, i1, ...)."""
+    thrusters; none otherwise (a CSV names currents only i0, i1, ...).
+
+    Raises:
+        ConfigError: ``config`` was given and cannot be read or is not valid (one found by
+            the lookup that cannot be read only means no names).
+    """
     from rovd.config import ConfigError, load_config
     from rovd.config.locate import find_config
 
     try:
         cfg = load_config(str(find_config(config)))
     except (ConfigError, OSError, ValueError):
+        if config is not None:
+            raise
         return None
     names = [u.name for u in cfg.thrusters.unit]
     return names if len(names) == n else None
@@ -417,12 +452,15 @@ def thruster_names(config: str | None, n: int) -> list[str] | None:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "report",
-        help="tracking norms and figures of a run log (CSV or MCAP)",
+        help="tracking norms and figures of a run log (CSV, MCAP or Parquet)",
         description="The paper's norms (§V-B) per DOF over the ticks it tracked its trajectory, "
-        "loop timing, and figures (300 dpi PNG + PDF). Exit status: 0 done, 2 unreadable or not "
-        "a run log.",
+        "loop timing, and figures (300 dpi PNG + PDF).",
+        epilog=exit_help(e0="done", e2="unreadable, or not a run log"),
+        formatter_class=HelpFormatter,
     )
-    p.add_argument("log", nargs="+", help="run log, CSV or MCAP (several: rotated parts, in order)")
+    p.add_argument(
+        "log", nargs="+", help="run log: CSV, MCAP or Parquet (several: rotated parts, in order)"
+    )
     p.add_argument("--out", help="directory for the figures (default: LOG without its suffix)")
     p.add_argument(
         "--config",
@@ -431,6 +469,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-plots", action="store_true", help="norms only")
     p.add_argument("--json", action="store_true", help="print the norms as JSON")
+    add_quiet(p)
     p.set_defaults(func=run)
 
 
@@ -466,7 +505,12 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_plots:
         out = Path(args.out) if args.out else Path(args.log[0]).with_suffix("")
         n = sum(1 for c in log if c[:1] == "i" and c[1:].isdigit())
-        names = info.thrusters or thruster_names(args.config, n)
-        written = write_plots(log, out, Path(args.log[0]).stem, names)
+        try:
+            names = info.thrusters or thruster_names(args.config, n)
+        except (OSError, ValueError) as e:  # ConfigError: one line per problem
+            return config_error("rovd report", e)
+        total = figure_count(log)
+        with Progress("rovd report", total, "figures", quiet=args.quiet) as prog:
+            written = write_plots(log, out, Path(args.log[0]).stem, names, prog.update)
         print(f"{len(written)} figures in {out}", file=sys.stderr)
     return 0

@@ -7,6 +7,7 @@ over a leading batch of trials, so a gain or parameter sweep is one call.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +52,7 @@ def simulate(
     tau_limit: ArrayLike | None = None,
     freeze_on_saturation: bool = True,
     record: bool = True,
+    progress: Callable[[float], object] | None = None,
 ) -> SimResult:
     """Run the closed loop from ``(x0, v0)`` at t = 0 for ``duration`` seconds.
 
@@ -61,6 +63,7 @@ def simulate(
         tau_limit: symmetric per-DOF force limit [N | N m] of the actuators, none if ``None``;
             where it clips, adaptation is frozen on the next tick if ``freeze_on_saturation``.
         record: keep the time series (memory ``n_ticks * batch * n_dof``); norms are always kept.
+        progress: told the simulated time [s] now and then (a progress line; it rate-limits).
     """
     if substeps < 1:
         raise ValueError("substeps must be >= 1")
@@ -80,6 +83,8 @@ def simulate(
         series["psi"] = np.empty((n, *shape, 4))
     h = dt / substeps
     for k in range(n):
+        if progress is not None and k % 256 == 0:
+            progress(k * dt)
         r = reference.sample(k * dt)
         out = controller.step(
             r.x - x, r.v, r.a, v, dt if k else 0.0, sat if freeze_on_saturation else None

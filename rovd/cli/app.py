@@ -10,15 +10,23 @@ from rovd.cli import foxglove as foxglove_cli
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
 from rovd.cli import version
+from rovd.cli.common import HelpFormatter, exit_help
 from rovd.cli.probe import add_probe_parser
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="rovd", description="Model-based dynamic positioning for underwater vehicles."
+        prog="rovd",
+        description="Model-based dynamic positioning for underwater vehicles.",
+        epilog=exit_help(
+            e0="done",
+            e1="failed at run time (see the command's --help)",
+            e2="bad command line or configuration",
+        ),
+        formatter_class=HelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"rovd {version()}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sim_cli.add_parser(sub)
     run_cli.add_parser(sub)
     report.add_parser(sub)

@@ -18,13 +18,14 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 def exit_help(**codes: str) -> str:
     """The ``--help`` epilog: ``exit status: 0 done, 2 bad config or option``; keys ``e0``,
     ``e1``, ... (argparse's %-formatting is left alone: ``%`` is doubled)."""
-    parts = [f"{k.removeprefix('e')} {v}" for k, v in sorted(codes.items())]
+    order = sorted(codes.items(), key=lambda kv: int(kv[0][1:]))
+    parts = [f"{k[1:]} {v}" for k, v in order]
     text = textwrap.fill("exit status: " + ", ".join(parts), width=78, break_on_hyphens=False)
     return text.replace("%", "%%")
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """Descriptions and epilogs as written; every option's default in its help, unless the
+class HelpFormatter(argparse.HelpFormatter):
+    """Every option's default in its help, unless the
     help already says it (``default: ...``) or there is none worth saying (a flag that is off,
     an empty list, an option that is required)."""
 

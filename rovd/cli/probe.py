@@ -15,10 +15,10 @@ import asyncio
 import contextlib
 import json
 import math
-import sys
 import time
 from typing import Any
 
+from rovd.cli.common import HelpFormatter, config_error, exit_help
 from rovd.config import ConfigError, SensorsConfig, load_config
 from rovd.config.locate import VEHICLE
 from rovd.drivers import SENSORS, Measurement, sensor_driver_class
@@ -34,6 +34,8 @@ def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
         help="read one sensor and report what arrives",
         description="Open one sensor with its configured driver, print readings as they "
         "arrive, then the rate, frames accepted/rejected and the last values.",
+        epilog=exit_help(e0="frames accepted", e1="no frame accepted", e2="bad config or option"),
+        formatter_class=HelpFormatter,
     )
     p.add_argument("sensor", choices=sorted(SENSORS), help="which sensor driver")
     p.add_argument("--port", help="pyserial URL (device, /dev/pts/N, loop://); default: config")
@@ -42,7 +44,7 @@ def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
         "--config",
         help=f"config file for the sensor settings ({VEHICLE.help})",
     )
-    p.add_argument("--duration", type=float, default=10.0, help="seconds to listen (default 10)")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds to listen")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.set_defaults(func=run_probe)
     return p
@@ -83,8 +85,7 @@ def run_probe(args: argparse.Namespace) -> int:
     try:
         sensors = _sensors_config(args.config)
     except ConfigError as e:
-        print(e, file=sys.stderr)
-        return 2
+        return config_error("rovd probe", e)
     settings = sensors.get(args.sensor)
     kwargs = settings.driver_kwargs()
     if args.baudrate is not None:

@@ -38,6 +38,7 @@ import zmq.auth
 
 from rovd import DOFS
 from rovd.cli import version
+from rovd.cli.common import HelpFormatter, config_error
 from rovd.config import ConfigError, OpsConfig, load_config, resolve_endpoint
 from rovd.ops.telemetry import TOPIC, decode
 
@@ -328,7 +329,11 @@ def _global_options(p: argparse.ArgumentParser, suppress: bool) -> None:
     def d(value: object) -> object:
         return argparse.SUPPRESS if suppress else value
 
-    p.add_argument("--config", default=d(None), help="rovd config whose [ops] endpoints to use")
+    p.add_argument(
+        "--config",
+        default=d(None),
+        help="rovd config whose [ops] endpoints to use (default: the built-in endpoints)",
+    )
     p.add_argument("--endpoint", default=d(None), help="command endpoint (default: the config's)")
     p.add_argument(
         "--telemetry", default=d(None), help="telemetry endpoint for watch (default: the config's)"
@@ -337,20 +342,27 @@ def _global_options(p: argparse.ArgumentParser, suppress: bool) -> None:
         "--timeout",
         type=float,
         default=d(2.0),
-        help="seconds to wait for the daemon (default: 2)",
+        help="seconds to wait for the daemon",
     )
     p.add_argument("--json", action="store_true", default=d(False), help="print replies as JSON")
     p.add_argument(
-        "--server-key", default=d(None), help="CURVE: the daemon's public key (Z85 or cert file)"
+        "--server-key",
+        default=d(None),
+        help="CURVE: the daemon's public key, Z85 or cert file (default: none, no CURVE)",
     )
     p.add_argument(
-        "--client-cert", default=d(None), help="CURVE: this client's secret certificate file"
+        "--client-cert",
+        default=d(None),
+        help="CURVE: this client's secret certificate file (default: none, no CURVE)",
     )
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="rovctl", description="Drive and watch a running rovd.", epilog=EXIT_HELP
+        prog="rovctl",
+        description="Drive and watch a running rovd.",
+        epilog=EXIT_HELP,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--version", action="version", version=f"rovctl {version()}")
     _global_options(p, suppress=False)
@@ -360,7 +372,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     def cmd(parent: Any, name: str, text: str) -> argparse.ArgumentParser:
         return parent.add_parser(
-            name, help=text, description=text, epilog=EXIT_HELP, parents=[common]
+            name,
+            help=text,
+            description=text,
+            epilog=EXIT_HELP,
+            parents=[common],
+            formatter_class=HelpFormatter,
         )
 
     cmd(sub, "status", "mode, enables, laws, gains, Ψ̂, sensors, amplifiers, log")
@@ -371,16 +388,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp = cmd(sub, "disable", "disable DOFs: zero force on them")
     sp.add_argument("dofs", nargs="?", default="all", help="x1,x3 or all (default: all)")
     sp = cmd(sub, "estop", "emergency stop: zero current, latched until reset")
-    sp.add_argument("reason", nargs="*", help="why, for the log")
+    sp.add_argument("reason", nargs="*", help="why, for the log (default: none given)")
     sp = cmd(sub, "controller", "switch the control law of DOFs")
     sp.add_argument("dofs", help="x1,x3 or all")
     sp.add_argument("law", help="PD, EL, NL, AEL, ANL or EANL")
     sp = cmd(sub, "gains", "set the gains of one DOF (those given; the others stay)")
     sp.add_argument("dof", help="x1..x4")
-    sp.add_argument("--kp", type=float, help="position gain")
-    sp.add_argument("--kd", type=float, help="velocity gain")
-    sp.add_argument("--gamma", help="adaptation gains g1,g2,g3,g4 for [m, d_q, d_l, b]")
-    sp.add_argument("--eps", type=float, help="εANL's ε")
+    sp.add_argument("--kp", type=float, help="position gain (default: unchanged)")
+    sp.add_argument("--kd", type=float, help="velocity gain (default: unchanged)")
+    sp.add_argument(
+        "--gamma",
+        help="adaptation gains g1,g2,g3,g4 for [m, d_q, d_l, b] (default: unchanged)",
+    )
+    sp.add_argument("--eps", type=float, help="εANL's ε (default: unchanged)")
     sp = cmd(sub, "traj", "give a DOF a trajectory: sinusoid, hold or move")
     sp.add_argument("dof", help="x1..x4")
     kinds = sp.add_subparsers(dest="kind", required=True, metavar="KIND")
@@ -406,11 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="(default: get)",
     )
     sp.add_argument("--dof", help="x1..x4 (default: all, where it applies)")
-    sp.add_argument("--psi", help="m,d_q,d_l,b for set")
+    sp.add_argument("--psi", help="m,d_q,d_l,b: the values for set (default: none)")
     sp = cmd(sub, "heartbeat", "operator link keep-alive (until Ctrl-C)")
-    sp.add_argument(
-        "--every", type=float, default=1.0, help="seconds between heartbeats (default: 1)"
-    )
+    sp.add_argument("--every", type=float, default=1.0, help="seconds between heartbeats")
     sp.add_argument("--once", action="store_true", help="send one and exit")
     sp = cmd(sub, "watch", "live view of errors, τ, currents, health")
     sp.add_argument("--count", type=int, help="stop after this many records (default: never)")
@@ -435,8 +453,7 @@ def main(argv: list[str] | None = None) -> int:
             curve = (_key(a.server_key), public, secret)
         body = None if a.command == "watch" else build_request(a)
     except (ConfigError, ValueError, OSError) as e:
-        print(f"rovctl: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        return config_error("rovctl", e)
     except argparse.ArgumentTypeError as e:
         parser.error(str(e))
     client = Client(endpoint, a.timeout, curve)

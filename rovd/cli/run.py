@@ -5,27 +5,54 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
-import sys
 from typing import Any
 
 from pydantic import ValidationError
 
 from rovd import DOFS
+from rovd.cli.common import HelpFormatter, config_error, exit_help
 from rovd.config import CONTROLLERS, ConfigError, load_config
-from rovd.config.base import deep_merge, validation_problems
+from rovd.config.base import deep_merge
 from rovd.config.control import _controller_name
 from rovd.config.locate import VEHICLE
 from rovd.runtime.logfmt import configure_logging
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="run the control daemon")
+    p = sub.add_parser(
+        "run",
+        help="run the control daemon",
+        description="Run the control daemon: sensors, estimator, controllers, amplifiers, the "
+        "command and telemetry sockets and the run log, as the config says.",
+        epilog=exit_help(
+            e0="stopped on request (SIGTERM, SIGINT, --run-for)",
+            e1="stopped on an error (zero current; the reason is logged)",
+            e2="bad config or option, or a serial port in use by another process",
+            e128="+ N: stopped on signal N other than a requested stop (zero current)",
+        ),
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--config", help=f"vehicle config (TOML; {VEHICLE.help})")
     p.add_argument("--overlay", action="append", default=[], help="TOML merged on top (repeatable)")
-    p.add_argument("--log", help="per-tick CSV run log (overrides daemon.log.path)")
-    p.add_argument("--run-for", type=float, help="stop after this many seconds (zero current)")
-    p.add_argument("--enable", help="DOFs to enable once their sensors are fresh, e.g. x1,x2")
-    p.add_argument("--controller", help="one law for every DOF (PD, EL, NL, AEL, ANL, EANL)")
+    p.add_argument(
+        "--log",
+        help="run log path, .csv or .mcap (default: daemon.log.path of the config)",
+    )
+    p.add_argument(
+        "--run-for",
+        type=float,
+        help="stop after this many seconds, at zero current (default: daemon.run_for_s, "
+        "else until stopped)",
+    )
+    p.add_argument(
+        "--enable",
+        help="DOFs to enable once their sensors are fresh, e.g. x1,x2 or all "
+        "(default: daemon.enable_on_start)",
+    )
+    p.add_argument(
+        "--controller",
+        help="one law for every DOF: PD, EL, NL, AEL, ANL or EANL (default: the config's)",
+    )
     p.set_defaults(func=run)
 
 
@@ -71,16 +98,8 @@ def run(args: argparse.Namespace) -> int:
         base = load_config(args.config, args.overlay)
         over = _cli_overrides(args)
         cfg = base if not over else type(base).model_validate(deep_merge(base.model_dump(), over))
-    except ConfigError as e:
-        print(f"rovd run: {e}", file=sys.stderr)
-        return 2
-    except ValidationError as e:  # a command-line value the config refuses: one line
-        loc, msg = validation_problems(e)[0]
-        print(f"rovd run: command line: {loc}: {msg}", file=sys.stderr)
-        return 2
-    except ValueError as e:  # a bad command-line value, already one line
-        print(f"rovd run: {e}", file=sys.stderr)
-        return 2
+    except (ConfigError, ValidationError, ValueError) as e:  # one line per problem
+        return config_error("rovd run", e)
     # After the arguments are known good: a bad one is one line on stderr, nothing else.
     configure_logging(logging.INFO)  # journald priorities under systemd (rovd.runtime.logfmt)
     logging.getLogger("canopen").setLevel(logging.WARNING)  # per-PDO chatter at start-up

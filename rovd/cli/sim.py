@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +11,8 @@ import numpy as np
 
 from rovd import DOFS
 from rovd.analysis.sim import SimResult, simulate
+from rovd.cli.common import HelpFormatter, config_error, exit_help
+from rovd.cli.progress import Progress, add_quiet
 from rovd.config import ConfigError, RovdConfig, load_config
 from rovd.config.locate import VEHICLE
 from rovd.control.controllers import LAW_NAMES, Law
@@ -24,6 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="simulate the controllers against the model plant (paper §III-G)",
         description="Closed loop of the controllers and the decoupled plant model. The defaults "
         "reproduce §III-G: x1, Table IV, 160 s, from rest at the origin, all six controllers.",
+        epilog=exit_help(e0="done", e2="bad config or option"),
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--config", help=f"vehicle config (TOML; {VEHICLE.help})")
     p.add_argument(
@@ -36,7 +39,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="simulated seconds (default: sim.duration_s)")
     p.add_argument("--rate", type=float, help="control rate [Hz] (default: control.rate_hz)")
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
-    p.add_argument("--out", type=Path, help="write CSV time series and PNG figures here")
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="write CSV time series, PNG (300 dpi) and PDF figures here (default: none)",
+    )
+    add_quiet(p)
     p.set_defaults(func=run)
 
 
@@ -59,8 +67,10 @@ def run_sim(
     duration: float,
     rate_hz: float,
     record: bool,
+    progress: Progress | None = None,
 ) -> SimResult:
-    """All ``laws`` x ``dofs`` as one vectorized batch (trial axis = law)."""
+    """All ``laws`` x ``dofs`` as one vectorized batch (trial axis = law); ``progress`` is told
+    the simulated time as it goes."""
     controls = [cfg.sim_control(d) for d in dofs]
     controller = controller_from_config(controls, [cfg.vehicle.model[d] for d in dofs], laws)
     plant = plant_from_models([cfg.sim_plant(d) for d in dofs])
@@ -89,6 +99,7 @@ def run_sim(
         tau_limit=tau_limit,
         freeze_on_saturation=cfg.sim.freeze_adaptation_on_saturation,
         record=record,
+        progress=None if progress is None else progress.update,
     )
 
 
@@ -169,10 +180,10 @@ def run(args: argparse.Namespace) -> int:
         rate = cfg.control.rate_hz if args.rate is None else args.rate
         if not (duration > 0 and rate > 0):
             raise ValueError("--duration and --rate must be > 0")
-        res = run_sim(cfg, dofs, laws, duration, rate, record=args.out is not None)
+        with Progress("rovd sim", duration, "s simulated", quiet=args.quiet) as prog:
+            res = run_sim(cfg, dofs, laws, duration, rate, args.out is not None, prog)
     except (ConfigError, ValueError) as e:
-        print(f"rovd sim: {e}", file=sys.stderr)
-        return 2
+        return config_error("rovd sim", e)
     rows = summary(res, dofs, laws)
     if args.out is not None:
         write_outputs(args.out, cfg, res, dofs, laws)
