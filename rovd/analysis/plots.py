@@ -71,9 +71,22 @@ def figure(nrows: int, ncols: int, size: tuple[float, float], **kw: Any) -> tupl
         return plt.subplots(nrows, ncols, figsize=size, layout="constrained", **kw)
 
 
+def readable_limits(ax: Any, rel: float = 1e-9) -> None:
+    """Widen a y axis whose span is only rounding noise (a held value that wobbles in its last
+    bits: ticks would read 0.002000000000002) to ±5 % around it, as for a constant."""
+    lo, hi = ax.get_ylim()
+    mid, scale = (lo + hi) / 2, max(abs(lo), abs(hi))
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi - lo > rel * scale:
+        return
+    half = 0.05 * abs(mid) if mid != 0 else 0.05
+    ax.set_ylim(mid - half, mid + half)
+
+
 def save(fig: Any, path: Path) -> list[Path]:
     """``path`` (PNG, 300 dpi) and the same figure as PDF beside it; closes the figure."""
     path = Path(path)
+    for ax in fig.axes:
+        readable_limits(ax)
     written = []
     with plt.rc_context(STYLE):
         for p in (path.with_suffix(".png"), path.with_suffix(".pdf")):

@@ -512,5 +512,5 @@ def run(args: argparse.Namespace) -> int:
         total = figure_count(log)
         with Progress("rovd report", total, "figures", quiet=args.quiet) as prog:
             written = write_plots(log, out, Path(args.log[0]).stem, names, prog.update)
-        print(f"{len(written)} figures in {out}", file=sys.stderr)
+        print(f"{len(written) // 2} figures (PNG and PDF) in {out}", file=sys.stderr)
     return 0
