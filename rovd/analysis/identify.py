@@ -756,11 +756,17 @@ def run(args: argparse.Namespace) -> int:
             return config_error("rovd identify", e)
     from rovd.cli.progress import Progress
 
-    try:
-        with Progress("rovd identify", len(dofs) if dofs else None, "DOFs fitted",
-                      quiet=args.quiet) as prog:  # fmt: skip
+    prog = Progress("rovd identify", len(dofs) if dofs else None, "DOFs fitted", quiet=args.quiet)
+    now = {"done": 0.0, "note": "reading the logs"}
+
+    def on_progress(done: float, note: str) -> None:
+        now.update(done=done, note=note)
+        prog.update(done, note)
+
+    try:  # a fit can take a while: a line a second from a thread, the fit's own in between
+        with prog.follow(lambda: now["done"], lambda: str(now["note"])):
             results = identify_logs(
-                args.log, dofs, args.method, args.holdout, allocator, prog.update
+                args.log, dofs, args.method, args.holdout, allocator, on_progress
             )
     except IdentifyError as e:
         print(f"rovd identify: {e}", file=sys.stderr)

@@ -74,13 +74,14 @@ def test_an_unknown_total_shows_the_count_and_a_broken_stderr_stops_nothing():
 
 
 @pytest.fixture
-def fast_clock(monkeypatch):
-    """Every read of the progress module's clock is 0.4 s after the last: a long command
-    without the wait."""
+def fast_clock(monkeypatch, request):
+    """Every read of the progress module's clock is ``step`` (0.4 s unless the test is marked
+    otherwise) after the last: a long command without the wait."""
+    step = getattr(request, "param", 0.4)
     state = {"t": 0.0}
 
     def monotonic() -> float:
-        state["t"] += 0.4
+        state["t"] += step
         return state["t"]
 
     fake = types.SimpleNamespace(monotonic=monotonic, sleep=lambda s: None)
@@ -120,3 +121,19 @@ def test_rovd_report_counts_its_figures(fast_clock, cfg, tmp_path, capsys, monke
     assert shown and "/7 figures" in shown[-1], err
     assert main(["report", str(path), "--out", str(tmp_path / "fig"), "--quiet"]) == 0
     assert not [ln for ln in capsys.readouterr().err.splitlines() if "rovd report:" in ln]
+
+
+@pytest.mark.parametrize("fast_clock", [1.5], indirect=True)  # one fit: one update is due
+def test_rovd_identify_reports_its_fits_and_quiet_silences_it(fast_clock, tmp_path, capsys):
+    from rovd.cli import main
+    from tests.analysis.test_identify import X1, simulate, write_log
+
+    t, _, v, tau = simulate(X1, 30.0, 60.0)
+    log = write_log(tmp_path / "trial.csv", t, v, tau)
+    assert main(["identify", str(log), "--dof", "x1", "--json"]) == 0
+    loud = capsys.readouterr()
+    assert any(ln.startswith("rovd identify: ") and "fitting x1" in ln
+               for ln in loud.err.splitlines()), loud.err  # fmt: skip
+    assert main(["identify", str(log), "--dof", "x1", "--json", "--quiet"]) == 0
+    quiet = capsys.readouterr()
+    assert quiet.err == "" and quiet.out == loud.out
