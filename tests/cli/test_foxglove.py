@@ -188,3 +188,24 @@ def test_the_layout_in_docs_is_the_bridges_and_plots_only_fields_that_exist(root
         for f in fields:
             assert f in node.get("properties", {}), path
             node = node["properties"][f]
+
+
+def test_without_a_daemon_the_viewers_are_told_and_the_bridge_waits(tmp_path, jhurov_path):
+    endpoint = f"ipc://{tmp_path}/nobody.sock"  # no daemon (yet): the bridge keeps waiting
+    proc, port = _start_bridge(endpoint, jhurov_path)
+    try:
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
+            status = None
+            deadline = time.monotonic() + 20
+            while status is None and time.monotonic() < deadline:
+                msg = json.loads(ws.recv(timeout=20))
+                if msg["op"] == "status":
+                    status = msg
+            assert status is not None
+            assert status["level"] == 1 and "no telemetry from" in status["message"]  # warning
+        assert proc.poll() is None  # still serving, waiting for the daemon
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert "0 records served" in err
