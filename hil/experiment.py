@@ -121,6 +121,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         str(run_for + trial.bench_margin_s),
         "--sched-fifo",
         "30",  # below the daemon's 40: the emulated hardware is not slowed by CPU load
+        "--quiet",
     ]
     for f in trial.faults:
         hil_cmd += ["--fault", f]
