@@ -25,7 +25,7 @@ from rovd.runtime.clock import TimerfdClock
 
 from .amplifier import AmplifierEmulator
 from .config import HilConfig
-from .plant import ThrustLag, plant_from_config
+from .plant import ThrusterTruth, plant_from_config
 from .sensors import PtyPort, Truth, make_emulators
 
 
@@ -41,7 +41,7 @@ class Bench:
         self.vehicle = vehicle
         self.allocator = Allocator(vehicle.thrusters)
         self.plant = plant_from_config(cfg, vehicle)
-        self.lag = ThrustLag(self.allocator.n, cfg.actuators.lag_s)
+        self.thrust = ThrusterTruth.of(self.allocator, cfg.actuators)
         self.emulators = make_emulators(cfg)
         self.ports = {name: PtyPort() for name in self.emulators}
         self.nodes = self.allocator.node_ids
@@ -138,7 +138,7 @@ class Bench:
                 self._apply_faults(t)
                 self.currents = np.array([self.amps.applied_current(n) for n in self.nodes])
                 h = period * (1 + tick.missed)
-                f = self.lag.step(self.allocator.forces_for(self.currents), h)
+                f = self.thrust.step(self.currents, h)
                 self.tau = b @ f
                 self.plant.step(self.tau, h)
                 self.ticks += 1

@@ -25,10 +25,16 @@ class PlantConfig(StrictModel):
 
 
 class ActuatorConfig(StrictModel):
-    """Thrust ``f = k_t * i_c`` from the emulated amplifiers' applied currents; ``lag_s`` [s] is
-    an optional first-order lag of the thrust (0 = none)."""
+    """The true thrusters: ``f = k_t * i_e`` from the emulated amplifiers' applied currents, with
+    the vehicle config's ``k_t`` forward and ``k_t_reverse * reverse_ratio`` in reverse, and
+    ``i_e = sign(i) max(|i| - dead_band_a, 0)`` (the current below which the propeller does not
+    turn: shaft-seal and bearing friction); ``lag_s`` [s] a first-order lag of the thrust (the
+    propeller's spin-up; 0 = none). With the defaults the truth is the static thrust model of
+    §IV, exactly what the daemon allocates with."""
 
     lag_s: NonNegative = 0.0
+    dead_band_a: NonNegative = 0.0
+    reverse_ratio: Positive = 1.0
 
 
 class CanConfig(StrictModel):
@@ -39,10 +45,12 @@ class CanConfig(StrictModel):
 
 
 class SharpsEmu(StrictModel):
-    """SHARPS $PSIMSSB at ``rate_hz`` [Hz] with Gaussian noise ``sigma_m`` [m] (Table V: 5 mm)."""
+    """SHARPS $PSIMSSB at ``rate_hz`` [Hz] with Gaussian noise ``sigma_m`` [m] (Table V: 5 mm);
+    each fix is sent ``latency_s`` [s] after the moment it measures (0 = at once)."""
 
     rate_hz: Positive = 10.0
     sigma_m: NonNegative = 0.005
+    latency_s: NonNegative = 0.0
 
 
 class ParoEmu(StrictModel):
@@ -52,7 +60,7 @@ class ParoEmu(StrictModel):
     rate_hz: Positive = 8.0
     sigma_ppm_fs: NonNegative = 10.0
     full_scale_m: Positive = 700.0
-    water_density: Positive = 1025.0
+    water_density: Positive = 998.0
     gravity: Positive = 9.80665
     atmosphere_pa: Positive = 101_325.0
 

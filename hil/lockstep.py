@@ -29,7 +29,7 @@ from rovd.runtime.clock import LockstepClock
 from rovd.runtime.daemon import Daemon
 
 from .config import HilConfig, load_hil_config
-from .plant import ThrustLag, plant_from_config
+from .plant import ThrusterTruth, plant_from_config
 from .sensors import Truth, make_emulators
 
 
@@ -49,7 +49,7 @@ class LockstepRun:
         asyncio.run(backend.start())
         self.backend = backend
         self.plant = plant_from_config(bench, vehicle)
-        self.lag = ThrustLag(self.daemon.allocator.n, bench.actuators.lag_s)
+        self.thrust = ThrusterTruth.of(self.daemon.allocator, bench.actuators)
         self.emulators = make_emulators(bench)
         for emu in self.emulators.values():
             emu.start_streaming()  # no serial start-up exchange here
@@ -86,7 +86,7 @@ class LockstepRun:
         d = self.daemon
         b = d.allocator.b
         for _ in range(self.substeps):
-            tau = b @ self.lag.step(d.allocator.forces_for(currents), h)
+            tau = b @ self.thrust.step(currents, h)
             self.plant.step(tau, h)
             t_bench += h
             truth = Truth(t_bench, self.plant.eta, self.plant.nu)

@@ -19,7 +19,7 @@ from rovd.config import RovdConfig
 from rovd.control.model import PlantParams, acceleration
 from rovd.frames import body_to_world_rates
 
-from .config import HilConfig
+from .config import ActuatorConfig, HilConfig
 
 Array = NDArray[np.float64]
 
@@ -73,3 +73,31 @@ class ThrustLag:
         else:
             self.f = self.f + (1.0 - math.exp(-h / self.lag_s)) * (f_cmd - self.f)
         return self.f
+
+
+class ThrusterTruth:
+    """The thrusters as the bench applies them: the amplifiers' currents [A] to forces [N].
+
+    ``[actuators]`` of the bench config: below ``dead_band_a`` a current turns no propeller and
+    above it only the excess pushes; forward ``k_t``, reverse ``k_t_reverse * reverse_ratio`` of
+    the vehicle config; then the spin-up ``ThrustLag``. With the defaults (0, 1, 0) this is the
+    allocator's own inverse model ``forces_for`` (the paper's static thrust model, §IV).
+    """
+
+    def __init__(self, k_t: ArrayLike, k_t_reverse: ArrayLike, act: ActuatorConfig):
+        self.k_t = np.asarray(k_t, dtype=float)
+        self.k_t_rev = np.asarray(k_t_reverse, dtype=float) * act.reverse_ratio
+        self.dead_band = act.dead_band_a
+        self.lag = ThrustLag(self.k_t.size, act.lag_s)
+
+    @classmethod
+    def of(cls, allocator, act: ActuatorConfig) -> ThrusterTruth:
+        """The truth for the thrusters ``allocator`` allocates to."""
+        return cls(allocator.k_t, allocator.k_t_rev, act)
+
+    def step(self, currents: ArrayLike, h: float) -> Array:
+        """The forces [N] after ``h`` [s] more of the applied ``currents`` [A]."""
+        i = np.asarray(currents, dtype=float)
+        if self.dead_band > 0:
+            i = np.sign(i) * np.maximum(np.abs(i) - self.dead_band, 0.0)
+        return self.lag.step(np.where(i >= 0.0, i * self.k_t, i * self.k_t_rev), h)

@@ -13,6 +13,7 @@ blocked USB adapter or bridge flushing its backlog).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 import os
@@ -142,6 +143,20 @@ class SharpsEmulator(Emulator):
     def __init__(self, cfg: HilConfig, rng: np.random.Generator):
         super().__init__(cfg.sensors.sharps.rate_hz, cfg.faults, rng)
         self.sigma = cfg.sensors.sharps.sigma_m
+        self.latency = cfg.sensors.sharps.latency_s
+        self._late: collections.deque[tuple[float, bytes]] = collections.deque()
+
+    def poll(self, truth: Truth) -> bytes:
+        """As ``Emulator.poll``, each frame held back ``latency_s`` after the moment it measures."""
+        data = super().poll(truth)
+        if self.latency <= 0:
+            return data
+        if data:
+            self._late.append((truth.t + self.latency, data))
+        out = b""
+        while self._late and self._late[0][0] <= truth.t + 1e-9:
+            out += self._late.popleft()[1]
+        return out
 
     def encode(self, truth: Truth) -> bytes:
         x, y, z = truth.eta[:3] + self.rng.normal(0.0, self.sigma, 3)

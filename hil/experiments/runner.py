@@ -22,7 +22,6 @@ from rovd.control.core import Mode
 from ..config import HilConfig, load_hil_config
 from ..lockstep import LockstepRun
 from ..metrics import paper_norms
-from ..sensors import Truth
 from .specs import ADAPTIVE, TABLE_III, Case
 from .stability import StabilityWatch
 
@@ -157,16 +156,7 @@ def run_case(
                 break
             if tracked >= need:
                 break
-        currents = np.asarray(run.backend.applied)
-        for _ in range(run.substeps):
-            tau = d.allocator.b @ run.lag.step(d.allocator.forces_for(currents), h)
-            plant.step(tau, h)
-            t_bench += h
-            truth = Truth(t_bench, plant.eta, plant.nu)
-            for name, emu in run.emulators.items():
-                data = emu.poll(truth)
-                if data and name in d.drivers:
-                    d.drivers[name].feed(data, t_bench)
+        t_bench = run.advance_bench(np.asarray(run.backend.applied), t_bench, h)
     wall = time.perf_counter() - t0
     if reason is None and tracked < need:
         reason = f"tracked only {tracked * period:.1f} s of {duration:g} s"
