@@ -177,4 +177,44 @@ def write_charts(outcomes: list[Outcome], out: Path) -> list[Path]:
         t = "Fig. 22: x3, 0.5 cos(0.785 t), kp 600, kd 800, thruster current limits"
         bars(outs, [o.row["label"] for o in outs], t, "fig22_x3_saturation.png")
         errors(outs, t, "fig22_x3_errors.png")
+    if by["safeguards"]:
+        outs = by["safeguards"]
+        for case, name, title in (
+            ("x3-sat", "safeguards_x3_saturation.png", "Safeguards on Fig. 22's case (x3)"),
+            ("x2", "safeguards_x2_projection.png", "Projection, ANL on x2 (Table VI)"),
+            ("x4", "safeguards_x4_projection.png", "Projection, ANL on x4 (Table VI)"),
+        ):
+            sub = [o for o in outs if o.row["case"] == case]
+            if sub:
+                bars(sub, [o.row["label"].replace(" ", "\n", 1) for o in sub], title, name)
+        enable = [o for o in outs if o.row["case"].startswith("enable-")]
+        if enable:
+            p = out / "safeguards" / "safeguards_enable_tau.png"
+            enable_chart(enable, p)
+            made.append(p)
     return made
+
+
+def enable_chart(outs: list[Outcome], path: Path) -> None:
+    """The tracked DOF's commanded force over the first seconds after the enable, bumpless
+    against a step onto the sinusoid; one panel per enable case."""
+    cases = list(dict.fromkeys(o.row["case"] for o in outs))
+    fig, axes = plt.subplots(len(cases), 1, figsize=(7, 2.4 * len(cases)), squeeze=False)
+    for ax, case in zip(axes[:, 0], cases, strict=True):
+        for o in (o for o in outs if o.row["case"] == case):
+            s = _series(o)
+            on = np.flatnonzero(s["tau"] != 0.0)
+            if not on.size:
+                continue
+            t0 = s["t"][on[0]]
+            keep = (s["t"] >= t0 - 0.5) & (s["t"] <= t0 + 20.0)
+            ax.plot(s["t"][keep] - t0, s["tau"][keep], lw=0.8, label=o.row["label"])
+        unit = "N m" if case.endswith("x4") else "N"
+        ax.set_ylabel(f"τ [{unit}]")
+        ax.set_title(f"{case}: commanded force after the enable", fontsize=9)
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t after the enable [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)

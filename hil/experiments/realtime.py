@@ -19,7 +19,7 @@ from rovd import DOFS
 
 from ..experiment import Trial, run_trial
 from ..metrics import read_csv, truth_at
-from .runner import Outcome, _row
+from .runner import UNPROJECTED, Outcome, _row
 from .stability import StabilityWatch
 
 
@@ -30,6 +30,8 @@ def _overlay(case, path: Path) -> None:
         f"kd = {case.kd!r}",
         f"gamma = {json.dumps(list(case.gamma))}",
         f"eps = {case.eps!r}",
+        f"freeze_on_saturation = {json.dumps(case.freeze)}",
+        f"bumpless_enable = {json.dumps(case.bumpless)}",
         "",
         f"[trajectory.{case.dof}]",
         'kind = "sinusoid"',
@@ -40,6 +42,9 @@ def _overlay(case, path: Path) -> None:
     if case.model is not None:
         lines += [f"[vehicle.model.{case.dof}]"]
         lines += [f"{k} = {v!r}" for k, v in zip(("m", "d_q", "d_l", "b"), case.model, strict=True)]
+    if not case.project:
+        lines += ["", f"[vehicle.bounds.{case.dof}]"]
+        lines += [f"{k} = {json.dumps(list(r))}" for k, r in UNPROJECTED.items()]
     path.write_text("\n".join(lines) + "\n")
 
 

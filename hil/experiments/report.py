@@ -23,6 +23,9 @@ def markdown(rows: list[dict]) -> str:
         by[r["experiment"]].append(r)
     out = []
     for exp, rs in by.items():
+        if exp == "safeguards":
+            out += _safeguards(rs)
+            continue
         out += [
             f"#### {exp}",
             "",
@@ -42,6 +45,35 @@ def markdown(rows: list[dict]) -> str:
             )
         out += ["", "Units: m, m/s (x1-x3); rad, rad/s (x4). sat.: tracked ticks saturated.", ""]
     return "\n".join(out)
+
+
+def _on(v: bool) -> str:
+    return "on" if v else "**off**"
+
+
+def _safeguards(rs: list[dict]) -> list[str]:
+    """One line per run with the safeguards it ran with and the thrusters' load from the enable
+    on (peak |τ|, largest one-tick change of τ, seconds saturated, approach included)."""
+    out = [
+        "#### safeguards",
+        "",
+        "| case | run | freeze | projection | bumpless | X_err | X_err truth | V_err truth "
+        "| peak \\|τ\\| | max τ step | sat. [s] | notes |",
+        "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in rs:
+        g = r["safeguards"]
+        note = "" if r["stable"] else f"**unstable**: {r['reason']}"
+        if r["stable"] and r.get("psi_final"):
+            note = "Ψ̂ end " + ", ".join(f"{v:.4g}" for v in r["psi_final"])
+        out.append(
+            f"| {r['case']} | {r['label']} | {_on(g['freeze_on_saturation'])} | "
+            f"{_on(g['projection'])} | {_on(g['bumpless_enable'])} | {_f(r['x_err'])} | "
+            f"{_f(r['x_err_truth'])} | {_f(r['v_err_truth'])} | {r['peak_tau']:.4g} | "
+            f"{r['max_tau_step']:.4g} | {r['saturated_s']:.2f} | {note} |"
+        )
+    out += ["", "Units: m, m/s (x1-x3); rad, rad/s (x4); τ in N (N m for x4).", ""]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -48,6 +48,10 @@ SERIES = [
 ]
 
 
+# The projection switched off: ranges no estimate reaches (the config wants finite bounds).
+UNPROJECTED = {k: (-1.0e12, 1.0e12) for k in ("m", "d_q", "d_l", "b")}
+
+
 @dataclass
 class Outcome:
     """One case's result: the JSON row and its time series (``SERIES`` columns)."""
@@ -61,6 +65,7 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
     other DOF holding station under ``base``'s own controller."""
     ctl = {"controller": case.controller, "kp": case.kp, "kd": case.kd}
     ctl |= {"gamma": list(case.gamma), "eps": case.eps}
+    ctl |= {"freeze_on_saturation": case.freeze, "bumpless_enable": case.bumpless}
     over: dict[str, Any] = {
         "control": {"dof": {case.dof: ctl}},
         "trajectory": {d: {"kind": "hold"} for d in DOFS if d != case.dof}
@@ -70,6 +75,8 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
     if case.model is not None:
         m = dict(zip(("m", "d_q", "d_l", "b"), case.model, strict=True))
         over["vehicle"] = {"model": {case.dof: m}}
+    if not case.project:
+        over.setdefault("vehicle", {})["bounds"] = {case.dof: UNPROJECTED}
     return RovdConfig.model_validate(deep_merge(base.model_dump(), over))
 
 
@@ -203,6 +210,15 @@ def _row(
         "gamma": list(case.gamma),
         "eps": case.eps,
         "controller_model": list(case.model or TABLE_III[case.dof]),
+        "safeguards": {
+            "freeze_on_saturation": case.freeze,
+            "projection": case.project,
+            "bumpless_enable": case.bumpless,
+        },
+        # The enable's bump and the thrusters' load over the whole run, approach included.
+        "peak_tau": float(np.max(np.abs(col["tau"]))) if len(s) else None,
+        "max_tau_step": float(np.max(np.abs(np.diff(col["tau"])))) if len(s) > 1 else None,
+        "saturated_s": float(col["saturated"].sum() * period),
         "seed": seed,
         "wall_s": wall,
     }

@@ -7,7 +7,7 @@ repeated here only where an experiment sets them apart, so a case reads on its o
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 CONTROLLERS = ("PD", "EL", "NL", "AEL", "ANL", "EANL")
 ADAPTIVE = ("AEL", "ANL", "EANL")
@@ -57,7 +57,9 @@ class Case:
     holds station under the vehicle config's own controller.
 
     model: the controller's [m, d_q, d_l, b] for ``dof`` when it differs from Table III (the
-    bench's truth stays Table III); label: the case's name in tables and charts.
+    bench's truth stays Table III); label: the case's name in tables and charts; freeze,
+    project, bumpless: rovd's safeguards on ``dof`` (adaptation frozen on saturation, estimates
+    projected onto their physical ranges, bumpless enable), all on unless a case measures one.
     """
 
     experiment: str
@@ -72,7 +74,9 @@ class Case:
     eps: float = 0.0
     model: tuple[float, float, float, float] | None = None
     label: str = ""
-    extra: dict = field(default_factory=dict, compare=False, hash=False)
+    freeze: bool = True
+    project: bool = True
+    bumpless: bool = True
 
     @property
     def key(self) -> str:
@@ -154,6 +158,37 @@ def saturation() -> list[Case]:
     ]
 
 
+def safeguards() -> list[Case]:
+    """Beyond the paper: rovd's safeguards on and off, one at a time, on the paper's own cases.
+
+    - ``x3-sat`` (Fig. 22's saturation case, AEL and ANL): adaptation frozen on saturation
+      (``freeze``) and the projection of the estimates (``project``) on, each off, both off;
+    - ``x2``, ``x4`` (Table VI, ANL, where the projection holds d_Q at 0): projection off;
+    - ``enable-x1``, ``-x3``, ``-x4`` (Table VI, from rest): the bumpless enable (the reference
+      starts at the vehicle and approaches the sinusoid) against an enable straight onto the
+      sinusoid, a step of its amplitude.
+    """
+    sat = {c.controller: c for c in saturation()}
+    out: list[Case] = []
+    for c in ("AEL", "ANL"):
+        base = sat[c]
+        out.append(replace(base, experiment="safeguards", label=c))
+        for label, kw in (
+            ("freeze off", {"freeze": False}),
+            ("projection off", {"project": False}),
+            ("both off", {"freeze": False, "project": False}),
+        ):
+            out.append(replace(base, experiment="safeguards", label=f"{c} {label}", **kw))
+    for d in ("x2", "x4"):
+        base = _table_vi("safeguards", d, d, "ANL", label="ANL")
+        out += [base, replace(base, project=False, label="ANL projection off")]
+    for d, ctls in (("x1", ("PD", "NL")), ("x3", ("NL",)), ("x4", ("NL",))):
+        for c in ctls:
+            base = _table_vi("safeguards", f"enable-{d}", d, c, label=c)
+            out += [base, replace(base, bumpless=False, label=f"{c} step")]
+    return out
+
+
 # Default tracked seconds per experiment: whole periods of the reference where the paper's
 # figures show steady tracking, longer where they show the estimates converging.
 EXPERIMENTS = {
@@ -163,6 +198,7 @@ EXPERIMENTS = {
     "gains": (gains, 48.0),
     "adaptation": (adaptation, 96.0),
     "saturation": (saturation, 48.0),
+    "safeguards": (safeguards, 48.0),
 }
 
 

@@ -38,7 +38,11 @@ class DofControl(StrictModel):
     the vehicle model; tau_limit = symmetric force/torque limit [N | N m], none by default;
     adapt_hold_s [s]: after a tick whose force saturated, adaptation stays frozen this long,
     while the error wound up by the missing force decays (none: 2 m/kd, the decay time
-    constant of the PD error dynamics m de'' + kd de' + kp e = 0, with m from the model).
+    constant of the PD error dynamics m de'' + kd de' + kp e = 0, with m from the model);
+    freeze_on_saturation: hold the adaptation on a saturated tick and for adapt_hold_s after;
+    bumpless_enable: an enable starts the reference from the DOF's state and approaches the
+    trajectory within the move limits (false: the trajectory from the enable on, a step).
+    Both safeguards are on by default; off only to measure what they do.
     """
 
     controller: ControllerName = "PD"
@@ -49,6 +53,8 @@ class DofControl(StrictModel):
     psi0: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.0, 0.0)
     tau_limit: Positive | None = None
     adapt_hold_s: NonNegative | None = None
+    freeze_on_saturation: bool = True
+    bumpless_enable: bool = True
 
 
 class ControlConfig(StrictModel):

@@ -170,6 +170,7 @@ class ControlCore:
         self.events: list[tuple[int, str]] = []
         self._adapt_hold_s = np.array([self._hold_time(dof) for dof in DOFS])
         self._adapt_hold_until = np.full(4, -np.inf)
+        self._sat_freeze = np.array([cfg.control.dof[d].freeze_on_saturation for d in DOFS])  # type: ignore[index]
         self._sat_since = np.full(4, np.inf)
         self._ramps: dict[int, _Ramp] = {}
 
@@ -224,7 +225,9 @@ class ControlCore:
         for i in idx:
             if not self.enabled[i]:
                 x0, v0 = float(state.x[i]), float(state.x_dot[i])
-                self.refs[i] = self._reference(i, self._spec(i), x0, v0, 0.0, now, Join.STATE)
+                bumpless = self.cfg.control.dof[DOFS[i]].bumpless_enable  # type: ignore[index]
+                join = Join.STATE if bumpless else Join.DIRECT
+                self.refs[i] = self._reference(i, self._spec(i), x0, v0, 0.0, now, join)
                 self.enabled[i] = True
         if self.enabled.any():
             self._set_mode(Mode.ACTIVE, "enabled " + ",".join(DOFS[i] for i in idx))
@@ -421,7 +424,7 @@ class ControlCore:
         alloc = self._allocate(tau)
         if alloc is not None:
             saturated = np.asarray(alloc.saturated, dtype=bool) & self.enabled
-            undo = saturated & ~freeze & self.controller.adaptive
+            undo = saturated & ~freeze & self.controller.adaptive & self._sat_freeze
             if undo.any():
                 out = self.controller.undo_adaptation(undo)
                 tau = np.where(self.enabled, out.tau, 0.0)
@@ -482,7 +485,7 @@ class ControlCore:
 
     def _track_saturation(self, now: float, saturated: NDArray[np.bool_]) -> None:
         """Hold adaptation after saturation; saturation without a break for too long -> fault."""
-        for i in np.flatnonzero(saturated):
+        for i in np.flatnonzero(saturated & self._sat_freeze):
             self._adapt_hold_until[i] = now + self._adapt_hold_s[i]
         self._sat_since = np.where(saturated, np.minimum(self._sat_since, now), np.inf)
         limit = self.cfg.daemon.envelope.max_saturated_s
