@@ -90,16 +90,22 @@ def bench_for(base: HilConfig, vehicle: RovdConfig, seed: int | None) -> HilConf
     return base.model_copy(update=upd)
 
 
-def load(config: str) -> tuple[HilConfig, RovdConfig]:
-    bench, vehicle_path = load_hil_config(config)
+def load(config: str, bench_extra: dict | None = None) -> tuple[HilConfig, RovdConfig]:
+    """The bench config ``config`` with ``bench_extra`` merged on top, and its vehicle config."""
+    bench, vehicle_path = load_hil_config(config, bench_extra)
     return bench, load_config(vehicle_path)
 
 
 def run_case(
-    case: Case, config: str = "config/hil.toml", duration: float = 48.0, seed: int | None = None
+    case: Case,
+    config: str = "config/hil.toml",
+    duration: float = 48.0,
+    seed: int | None = None,
+    bench_extra: dict | None = None,
 ) -> Outcome:
-    """Run ``case`` for ``duration`` tracked seconds (lock-step, deterministic for a seed)."""
-    bench0, base = load(config)
+    """Run ``case`` for ``duration`` tracked seconds (lock-step, deterministic for a seed);
+    ``bench_extra``: bench config keys set apart from ``config`` (a sensitivity run)."""
+    bench0, base = load(config, bench_extra)
     bench = bench_for(bench0, base, seed)
     vehicle = vehicle_for(case, base)
     i = DOFS.index(case.dof)
