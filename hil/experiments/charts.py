@@ -186,13 +186,22 @@ def write_charts(outcomes: list[Outcome], out: Path) -> list[Path]:
         ):
             sub = [o for o in outs if o.row["case"] == case]
             if sub:
-                bars(sub, [o.row["label"].replace(" ", "\n", 1) for o in sub], title, name)
+                bars(sub, [_short(o.row["label"]) for o in sub], title, name)
         enable = [o for o in outs if o.row["case"].startswith("enable-")]
         if enable:
             p = out / "safeguards" / "safeguards_enable_tau.png"
             enable_chart(enable, p)
             made.append(p)
     return made
+
+
+def _short(label: str) -> str:
+    """A safeguard run's label short enough for a bar: "ANL freeze off" -> "ANL\n-freeze"."""
+    name, _, rest = label.partition(" ")
+    rest = {"freeze off": "-freeze", "projection off": "-proj.", "both off": "-both"}.get(
+        rest, rest
+    )
+    return f"{name}\n{rest}" if rest else name
 
 
 def enable_chart(outs: list[Outcome], path: Path) -> None:

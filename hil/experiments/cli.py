@@ -77,7 +77,7 @@ def write_outputs(outcomes: list[Outcome], out: Path) -> None:
     for o in outcomes:
         folder = out / o.row["experiment"]
         folder.mkdir(parents=True, exist_ok=True)
-        key = f"{o.row['case']}_{o.row['label']}_{o.row['dof']}"
+        key = f"{o.row['case']}_{o.row['label']}_{o.row['dof']}".replace(" ", "-")
         np.savetxt(
             folder / f"{key}.csv", o.series, delimiter=",", header=",".join(SERIES), comments=""
         )
