@@ -11,6 +11,9 @@ from rovd.hil.config import ActuatorConfig, HilConfig
 from rovd.hil.plant import ThrusterTruth
 from rovd.hil.sensors import SharpsEmulator, Truth
 
+from rovd.config import load_config
+from rovd.control.allocation import Allocator
+
 FILE = Path(__file__).resolve().parents[2] / "config" / "hil.toml"
 
 
@@ -51,12 +54,14 @@ def test_every_value_in_the_file_has_its_source_beside_it():
         assert "#" in s, f"line {n + 1}: {key} has no source beside it"
 
 
-def test_default_thruster_truth_is_the_allocators_model_exactly():
+def test_default_thruster_truth_is_the_allocators_model_exactly(jhurov_path):
     """With dead band 0, ratio 1 and no lag, the truth is the static model the daemon uses."""
-    k_t, k_r = np.array([10.0, 10.0]), np.array([7.5, 7.5])
-    truth = ThrusterTruth(k_t, k_r, ActuatorConfig())
-    i = np.array([3.0, -4.0])
-    np.testing.assert_array_equal(truth.step(i, 0.005), [30.0, -30.0])
+    allocator = Allocator(load_config(jhurov_path).thrusters)
+    truth = ThrusterTruth.of(allocator, HilConfig().actuators)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        i = rng.uniform(-12.0, 12.0, allocator.n)
+        np.testing.assert_array_equal(truth.step(i, 0.005), allocator.forces_for(i))
 
 
 def test_dead_band_and_reverse_ratio_act_on_the_truth():
