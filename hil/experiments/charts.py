@@ -198,9 +198,12 @@ def write_charts(outcomes: list[Outcome], out: Path) -> list[Path]:
 def _short(label: str) -> str:
     """A safeguard run's label short enough for a bar: "ANL freeze off" -> "ANL\n-freeze"."""
     name, _, rest = label.partition(" ")
-    rest = {"freeze off": "-freeze", "projection off": "-proj.", "both off": "-both"}.get(
-        rest, rest
-    )
+    rest = {
+        "freeze off": "-freeze",
+        "hold off": "-hold",
+        "projection off": "-proj.",
+        "both off": "-both",
+    }.get(rest, rest)
     return f"{name}\n{rest}" if rest else name
 
 

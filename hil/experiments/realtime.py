@@ -32,6 +32,7 @@ def _overlay(case, path: Path) -> None:
         f"eps = {case.eps!r}",
         f"freeze_on_saturation = {json.dumps(case.freeze)}",
         f"bumpless_enable = {json.dumps(case.bumpless)}",
+        *([] if case.adapt_hold_s is None else [f"adapt_hold_s = {case.adapt_hold_s!r}"]),
         "",
         f"[trajectory.{case.dof}]",
         'kind = "sinusoid"',

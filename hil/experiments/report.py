@@ -51,6 +51,12 @@ def _on(v: bool) -> str:
     return "on" if v else "**off**"
 
 
+def _freeze(g: dict) -> str:
+    if g["freeze_on_saturation"] and g.get("adapt_hold_s") == 0.0:
+        return "on, **no hold**"
+    return _on(g["freeze_on_saturation"])
+
+
 def _safeguards(rs: list[dict]) -> list[str]:
     """One line per run with the safeguards it ran with and the thrusters' load from the enable
     on (peak |τ|, largest one-tick change of τ, seconds saturated, approach included)."""
@@ -67,7 +73,7 @@ def _safeguards(rs: list[dict]) -> list[str]:
         if r["stable"] and r.get("psi_final"):
             note = "Ψ̂ end " + ", ".join(f"{v:.4g}" for v in r["psi_final"])
         out.append(
-            f"| {r['case']} | {r['label']} | {_on(g['freeze_on_saturation'])} | "
+            f"| {r['case']} | {r['label']} | {_freeze(g)} | "
             f"{_on(g['projection'])} | {_on(g['bumpless_enable'])} | {_f(r['x_err'])} | "
             f"{_f(r['x_err_truth'])} | {_f(r['v_err_truth'])} | {r['peak_tau']:.4g} | "
             f"{r['max_tau_step']:.4g} | {r['saturated_s']:.2f} | {note} |"

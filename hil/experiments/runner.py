@@ -66,6 +66,8 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
     ctl = {"controller": case.controller, "kp": case.kp, "kd": case.kd}
     ctl |= {"gamma": list(case.gamma), "eps": case.eps}
     ctl |= {"freeze_on_saturation": case.freeze, "bumpless_enable": case.bumpless}
+    if case.adapt_hold_s is not None:
+        ctl["adapt_hold_s"] = case.adapt_hold_s
     over: dict[str, Any] = {
         "control": {"dof": {case.dof: ctl}},
         "trajectory": {d: {"kind": "hold"} for d in DOFS if d != case.dof}
@@ -218,6 +220,7 @@ def _row(
         "controller_model": list(case.model or TABLE_III[case.dof]),
         "safeguards": {
             "freeze_on_saturation": case.freeze,
+            "adapt_hold_s": case.adapt_hold_s,
             "projection": case.project,
             "bumpless_enable": case.bumpless,
         },

@@ -59,7 +59,8 @@ class Case:
     model: the controller's [m, d_q, d_l, b] for ``dof`` when it differs from Table III (the
     bench's truth stays Table III); label: the case's name in tables and charts; freeze,
     project, bumpless: rovd's safeguards on ``dof`` (adaptation frozen on saturation, estimates
-    projected onto their physical ranges, bumpless enable), all on unless a case measures one.
+    projected onto their physical ranges, bumpless enable), all on unless a case measures one;
+    adapt_hold_s: the freeze's hold after a saturated tick (none: the config's, 2 m/kd).
     """
 
     experiment: str
@@ -75,6 +76,7 @@ class Case:
     model: tuple[float, float, float, float] | None = None
     label: str = ""
     freeze: bool = True
+    adapt_hold_s: float | None = None
     project: bool = True
     bumpless: bool = True
 
@@ -162,7 +164,8 @@ def safeguards() -> list[Case]:
     """Beyond the paper: rovd's safeguards on and off, one at a time, on the paper's own cases.
 
     - ``x3-sat`` (Fig. 22's saturation case, AEL and ANL): adaptation frozen on saturation
-      (``freeze``) and the projection of the estimates (``project``) on, each off, both off;
+      (``freeze``) and the projection of the estimates (``project``) on, each off, both off,
+      and the freeze without its hold (the saturated tick's update taken back, no more);
     - ``x2``, ``x4`` (Table VI, ANL, where the projection holds d_Q at 0): projection off;
     - ``enable-x1``, ``-x3``, ``-x4`` (Table VI, from rest): the bumpless enable (the reference
       starts at the vehicle and approaches the sinusoid) against an enable straight onto the
@@ -175,6 +178,7 @@ def safeguards() -> list[Case]:
         out.append(replace(base, experiment="safeguards", label=c))
         for label, kw in (
             ("freeze off", {"freeze": False}),
+            ("hold off", {"adapt_hold_s": 0.0}),
             ("projection off", {"project": False}),
             ("both off", {"freeze": False, "project": False}),
         ):

@@ -71,6 +71,8 @@ def test_cases_reach_the_vehicle_config():
     lo, hi = v.psi_bounds("x3")
     assert max(hi) >= 1e12 and min(lo) <= -1e12  # no projection
     assert v.control.dof["x1"].freeze_on_saturation is True  # only the case's DOF
+    v = vehicle_for(by["x3-sat", "AEL hold off"], base)
+    assert v.control.dof["x3"].adapt_hold_s == 0.0 and v.control.dof["x3"].freeze_on_saturation
     v = vehicle_for(by["enable-x1", "NL step"], base)
     assert v.control.dof["x1"].bumpless_enable is False
     d = vehicle_for(by["x3-sat", "ANL"], base)
@@ -80,7 +82,7 @@ def test_cases_reach_the_vehicle_config():
     for (case, label), c in by.items():
         if label.endswith(("off", "step")):
             ref = by[case, label.split()[0]]
-            assert (c.freeze, c.project, c.bumpless) != (True, True, True)
+            assert (c.freeze, c.adapt_hold_s, c.project, c.bumpless) != (True, None, True, True)
             assert (c.controller, c.amplitude, c.kp, c.gamma) == (
                 ref.controller,
                 ref.amplitude,
@@ -108,7 +110,12 @@ def test_safeguards_experiment_short(tmp_path, capsys):
         for k, t in {"experiment": str, "case": str, "controller": str, "dof": str}.items():
             assert isinstance(r[k], t)
         assert r["experiment"] == "safeguards" and isinstance(r["stable"], bool)
-        assert set(r["safeguards"]) == {"freeze_on_saturation", "projection", "bumpless_enable"}
+        assert set(r["safeguards"]) == {
+            "freeze_on_saturation",
+            "adapt_hold_s",
+            "projection",
+            "bumpless_enable",
+        }
         for k in ("peak_tau", "max_tau_step", "saturated_s"):
             assert isinstance(r[k], float) and np.isfinite(r[k]) and r[k] >= 0
         if r["stable"]:
@@ -118,11 +125,12 @@ def test_safeguards_experiment_short(tmp_path, capsys):
             assert r["x_err"] is None and r["reason"]
     combos = {tuple(r["safeguards"].values()) for r in rows}
     assert combos == {
-        (True, True, True),
-        (False, True, True),
-        (True, False, True),
-        (False, False, True),
-        (True, True, False),
+        (True, None, True, True),
+        (False, None, True, True),
+        (True, 0.0, True, True),
+        (True, None, False, True),
+        (False, None, False, True),
+        (True, None, True, False),
     }
     pngs = {p.name for p in (tmp_path / "safeguards").glob("*.png")}
     assert "safeguards_enable_tau.png" in pngs and "safeguards_x3_saturation.png" in pngs
