@@ -22,7 +22,6 @@ from rovd.control.core import Mode
 from ..config import HilConfig, load_hil_config
 from ..lockstep import LockstepRun
 from ..metrics import paper_norms
-from ..sensors import Truth
 from .specs import ADAPTIVE, TABLE_III, Case
 from .stability import StabilityWatch
 
@@ -49,6 +48,10 @@ SERIES = [
 ]
 
 
+# The projection switched off: ranges no estimate reaches (the config wants finite bounds).
+UNPROJECTED = {k: (-1.0e12, 1.0e12) for k in ("m", "d_q", "d_l", "b")}
+
+
 @dataclass
 class Outcome:
     """One case's result: the JSON row and its time series (``SERIES`` columns)."""
@@ -62,6 +65,9 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
     other DOF holding station under ``base``'s own controller."""
     ctl = {"controller": case.controller, "kp": case.kp, "kd": case.kd}
     ctl |= {"gamma": list(case.gamma), "eps": case.eps}
+    ctl |= {"freeze_on_saturation": case.freeze, "bumpless_enable": case.bumpless}
+    if case.adapt_hold_s is not None:
+        ctl["adapt_hold_s"] = case.adapt_hold_s
     over: dict[str, Any] = {
         "control": {"dof": {case.dof: ctl}},
         "trajectory": {d: {"kind": "hold"} for d in DOFS if d != case.dof}
@@ -71,6 +77,8 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
     if case.model is not None:
         m = dict(zip(("m", "d_q", "d_l", "b"), case.model, strict=True))
         over["vehicle"] = {"model": {case.dof: m}}
+    if not case.project:
+        over.setdefault("vehicle", {})["bounds"] = {case.dof: UNPROJECTED}
     return RovdConfig.model_validate(deep_merge(base.model_dump(), over))
 
 
@@ -84,16 +92,22 @@ def bench_for(base: HilConfig, vehicle: RovdConfig, seed: int | None) -> HilConf
     return base.model_copy(update=upd)
 
 
-def load(config: str) -> tuple[HilConfig, RovdConfig]:
-    bench, vehicle_path = load_hil_config(config)
+def load(config: str, bench_extra: dict | None = None) -> tuple[HilConfig, RovdConfig]:
+    """The bench config ``config`` with ``bench_extra`` merged on top, and its vehicle config."""
+    bench, vehicle_path = load_hil_config(config, bench_extra)
     return bench, load_config(vehicle_path)
 
 
 def run_case(
-    case: Case, config: str = "config/hil.toml", duration: float = 48.0, seed: int | None = None
+    case: Case,
+    config: str = "config/hil.toml",
+    duration: float = 48.0,
+    seed: int | None = None,
+    bench_extra: dict | None = None,
 ) -> Outcome:
-    """Run ``case`` for ``duration`` tracked seconds (lock-step, deterministic for a seed)."""
-    bench0, base = load(config)
+    """Run ``case`` for ``duration`` tracked seconds (lock-step, deterministic for a seed);
+    ``bench_extra``: bench config keys set apart from ``config`` (a sensitivity run)."""
+    bench0, base = load(config, bench_extra)
     bench = bench_for(bench0, base, seed)
     vehicle = vehicle_for(case, base)
     i = DOFS.index(case.dof)
@@ -157,16 +171,7 @@ def run_case(
                 break
             if tracked >= need:
                 break
-        currents = np.asarray(run.backend.applied)
-        for _ in range(run.substeps):
-            tau = d.allocator.b @ run.lag.step(d.allocator.forces_for(currents), h)
-            plant.step(tau, h)
-            t_bench += h
-            truth = Truth(t_bench, plant.eta, plant.nu)
-            for name, emu in run.emulators.items():
-                data = emu.poll(truth)
-                if data and name in d.drivers:
-                    d.drivers[name].feed(data, t_bench)
+        t_bench = run.advance_bench(np.asarray(run.backend.applied), t_bench, h)
     wall = time.perf_counter() - t0
     if reason is None and tracked < need:
         reason = f"tracked only {tracked * period:.1f} s of {duration:g} s"
@@ -213,6 +218,16 @@ def _row(
         "gamma": list(case.gamma),
         "eps": case.eps,
         "controller_model": list(case.model or TABLE_III[case.dof]),
+        "safeguards": {
+            "freeze_on_saturation": case.freeze,
+            "adapt_hold_s": case.adapt_hold_s,
+            "projection": case.project,
+            "bumpless_enable": case.bumpless,
+        },
+        # The enable's bump and the thrusters' load over the whole run, approach included.
+        "peak_tau": float(np.max(np.abs(col["tau"]))) if len(s) else None,
+        "max_tau_step": float(np.max(np.abs(np.diff(col["tau"])))) if len(s) > 1 else None,
+        "saturated_s": float(col["saturated"].sum() * period),
         "seed": seed,
         "wall_s": wall,
     }
