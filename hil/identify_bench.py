@@ -21,17 +21,26 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rovd import DOFS
-from rovd.analysis.identify import IdentifyError, fragment_toml, identify_logs
+from rovd.analysis.identify import (
+    VELOCITY_SOURCES,
+    IdentifyError,
+    fragment_toml,
+    identify_logs,
+)
 from rovd.config import RovdConfig, deep_merge, load_config
 from rovd.config.trajectory import SinusoidSpec
 from rovd.control.allocation import Allocator
+from rovd.ops.operations import Operations
+from rovd.ops.sdnotify import SdNotifier
 from rovd.runtime.runlog import RunLog
 
 from .config import HilConfig, load_hil_config
@@ -106,6 +115,88 @@ def _drive(
         t_bench = run.advance_bench(np.asarray(run.backend.applied), t_bench, h)
 
 
+PROFILES = {"x1": "surge", "x2": "sway", "x3": "heave", "x4": "yaw"}
+"""The vehicle config's identification profile per DOF (``config/jhurov.toml``)."""
+
+
+class _Events(logging.Handler):
+    """The daemon's identification events, as logged."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.lines: list[tuple[int, str]] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        msg = record.getMessage()
+        if "identification" in msg or msg.startswith("fault"):
+            self.lines.append((record.levelno, msg))
+
+
+def daemon_trial(
+    vehicle: RovdConfig,
+    bench: HilConfig,
+    dof: str,
+    profile: str,
+    log_path: Path,
+    settle_s: float = 2.0,
+    after_s: float = 2.0,
+    commands: Sequence[tuple[float, dict[str, Any]]] = (),
+) -> dict[str, Any]:
+    """An identification trial run by the daemon itself: every DOF holds station under PD (no
+    model), then ``identify-mode on`` and ``identify DOF --profile PROFILE`` go through the
+    daemon's command path (``Operations``: queued, applied at a tick boundary) and the
+    daemon's tick runs the trial until it ends, then ``after_s`` more. ``commands``: further
+    requests at given times [s] (an e-stop, a stop). The daemon's run log goes to ``log_path``.
+    Returns the replies, the identification events logged and the trial's span [s]."""
+    over = {
+        "control": {"dof": {d: {"controller": "PD"} for d in DOFS}},
+        "trajectory": {d: {"kind": "hold"} for d in DOFS},
+    }
+    run = LockstepRun(_with(vehicle, over), bench, enable=list(DOFS))
+    d = run.daemon
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    d.runlog = RunLog(log_path, d.allocator.n)
+    ops = Operations(d, d.cfg, notifier=SdNotifier(None))
+    d.ops = ops
+    replies: list[dict[str, Any]] = []
+    todo = sorted(
+        [
+            (settle_s, {"cmd": "identify_mode", "on": True}),
+            (settle_s, {"cmd": "identify", "dof": dof, "profile": profile}),
+            *commands,
+        ],
+        key=lambda c: c[0],
+    )
+    events = _Events()
+    logger = logging.getLogger("rovd")
+    logger.addHandler(events)
+    old_level = logger.level
+    logger.setLevel(logging.INFO)
+    h = run.clock.period / run.substeps
+    t_bench, started, ended = 0.0, None, None
+    limit = settle_s + vehicle.identify.profiles[profile].duration_s + 10.0
+    try:
+        while True:
+            tick = run.clock.advance()
+            while todo and tick.now >= todo[0][0]:
+                ops.submit(json.dumps(todo.pop(0)[1]).encode(), replies.append)
+            d.step(tick)
+            if started is None and d.core.trial is not None:
+                started = tick.now
+            if started is not None and ended is None and d.core.trial is None:
+                ended = tick.now
+            if (ended is not None and tick.now >= ended + after_s and not todo) or (
+                tick.now > limit
+            ):
+                break
+            t_bench = run.advance_bench(np.asarray(run.backend.applied), t_bench, h)
+    finally:
+        logger.removeHandler(events)
+        logger.setLevel(old_level)
+        d.runlog.close()
+    return {"replies": replies, "events": events.lines, "started_t": started, "ended_t": ended}
+
+
 def nl_norms(vehicle: RovdConfig, bench: HilConfig, duration: float) -> dict[str, dict[str, float]]:
     """NL on Table VI's trajectories, x1-x4 at once, against the bench's truth."""
     over = {"control": {"dof": {d: {"controller": "NL"} for d in DOFS}}}
@@ -120,6 +211,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", default="config/hil.toml", help="the bench config")
     p.add_argument("--dofs", default="x1,x2,x3,x4")
     p.add_argument("--method", choices=("lsq", "adaptive"), default="lsq")
+    p.add_argument(
+        "--trials",
+        choices=("daemon", "pd"),
+        default="daemon",
+        help="daemon: the vehicle config's identification profiles run by the daemon "
+        "(identify-mode on, identify DOF --profile, open-loop thrust); pd: PD tracking "
+        "sinusoids about the start (SCHEDULE)",
+    )
+    p.add_argument("--velocity", choices=VELOCITY_SOURCES, default="positions")
     p.add_argument("--out", default="out/identify", help="trial logs and the overlay go here")
     p.add_argument("--nl-duration", type=float, default=60.0, help="NL check [simulated s]")
     p.add_argument("--tolerance", type=float, default=0.25, help="allowed NL degradation")
@@ -143,20 +243,38 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     logs = {}
     results: dict[str, Any] = {}
+    trials: dict[str, Any] = {}
     for d in dofs:
         log = out / f"trial_{d}.csv"
-        excitation_trial(vehicle, bench, d, log)
+        if args.trials == "daemon":
+            r = daemon_trial(vehicle, bench, d, PROFILES[d], log)
+            trials[d] = {"profile": PROFILES[d], "events": [m for _, m in r["events"]]}
+            if not all(x["ok"] for x in r["replies"]) or r["ended_t"] is None:
+                print(f"identify_bench: the {d} trial did not run: {r}", file=sys.stderr)
+                return 1
+        else:
+            excitation_trial(vehicle, bench, d, log)
         logs[d] = log
         try:
             results |= identify_logs(
-                [log], [d], args.method, allocator=Allocator(vehicle.thrusters)
+                [log],
+                [d],
+                args.method,
+                allocator=Allocator(vehicle.thrusters),
+                velocity=args.velocity,
             )
         except IdentifyError as e:
             print(f"identify_bench: {e}", file=sys.stderr)
             return 1
     fragment = out / "identified.toml"
     fragment.write_text(fragment_toml(results, f"identified on the bench ({args.method})"))
-    report: dict[str, Any] = {"method": args.method, "fragment": str(fragment), "dofs": {}}
+    report: dict[str, Any] = {
+        "method": args.method,
+        "trials": args.trials,
+        "velocity": args.velocity,
+        "fragment": str(fragment),
+        "dofs": {},
+    }
     ident_vehicle = _with(
         vehicle,
         {
@@ -195,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
             "nl_ratio": ratio,
             "pass": passed,
             "log": str(logs[d]),
+            **({"trial": trials[d]} if d in trials else {}),
         }
     report["pass"] = ok
     if args.json:

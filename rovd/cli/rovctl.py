@@ -168,6 +168,12 @@ def build_request(a: argparse.Namespace) -> dict[str, Any]:
         if a.psi is not None:
             body["psi"] = _floats(a.psi, 4, "--psi")
         return body
+    if c == "identify":
+        if a.stop:
+            return {"cmd": "identify", "dof": a.dof, "stop": True}
+        return {"cmd": "identify", "dof": a.dof, "profile": a.profile}
+    if c == "identify-mode":
+        return {"cmd": "identify_mode", "on": a.state == "on"}
     raise AssertionError(c)
 
 
@@ -407,6 +413,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--dof", help="x1..x4 (default: all, where it applies)")
     sp.add_argument("--psi", help="m,d_q,d_l,b for set")
+    sp = cmd(sub, "identify", "run an identification trial on one DOF (identify-mode on first)")
+    sp.add_argument("dof", help="x1..x4")
+    what = sp.add_mutually_exclusive_group(required=True)
+    what.add_argument("--profile", help="a profile of the config's [identify.profiles]")
+    what.add_argument("--stop", action="store_true", help="end the trial; the DOF holds")
+    sp = cmd(sub, "identify-mode", "allow identification trials (on) or not (off)")
+    sp.add_argument("state", choices=["on", "off"])
     sp = cmd(sub, "heartbeat", "operator link keep-alive (until Ctrl-C)")
     sp.add_argument(
         "--every", type=float, default=1.0, help="seconds between heartbeats (default: 1)"

@@ -13,6 +13,7 @@ from rovd.config.base import ConfigError, StrictModel, deep_merge, read_toml, va
 from rovd.config.control import ControlConfig, DofControl
 from rovd.config.daemon import DaemonConfig
 from rovd.config.estimation import EstimationConfig
+from rovd.config.identify import IdentifyConfig
 from rovd.config.locate import VEHICLE, find_config
 from rovd.config.ops import OpsConfig
 from rovd.config.sensors import SensorsConfig
@@ -39,6 +40,7 @@ class RovdConfig(StrictModel):
     estimation: EstimationConfig = EstimationConfig()
     thrusters: ThrustersConfig = ThrustersConfig()
     ops: OpsConfig = OpsConfig()
+    identify: IdentifyConfig = IdentifyConfig()
 
     @model_validator(mode="after")
     def _complete(self) -> RovdConfig:
@@ -47,6 +49,7 @@ class RovdConfig(StrictModel):
             raise ValueError(f"control.dof is missing DOF(s) {', '.join(missing)}")
         for dof in _ALL:
             self._check_bounds(dof)
+        self._check_identify_envelope()
         for dof, override in self.sim.control.items():
             try:
                 self._merged_control(dof, override)
@@ -69,6 +72,20 @@ class RovdConfig(StrictModel):
                     f"control.dof.{dof}.gamma adapts {name} but its range is "
                     f"[{lo[k]:g}, {hi[k]:g}]: set vehicle.bounds.{dof}.{name}"
                 )
+
+    def _check_identify_envelope(self) -> None:
+        """A trial must end (zero thrust on its DOF) before the vehicle's failsafe faults it."""
+        env, ident = self.daemon.envelope, self.identify
+        for k, dof in enumerate(_ALL):
+            for mine, theirs, a, b in (
+                (ident.max_excursion, env.max_position_error, "max_excursion", "position"),
+                (ident.max_speed, env.max_velocity_error, "max_speed", "velocity"),
+            ):
+                if not mine[k] < theirs[k]:
+                    raise ValueError(
+                        f"identify.{a} of {dof} ({mine[k]:g}) must be below "
+                        f"daemon.envelope.max_{b}_error ({theirs[k]:g})"
+                    )
 
     def psi_bounds(self, dof: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(low, high)`` of ``[m, d_q, d_l, b]`` for ``dof``: ``vehicle.bounds`` where set,

@@ -56,9 +56,10 @@ from rovd import DOFS
 from rovd.config import DofControl, HoldSpec, RovdConfig, TrajectorySpec
 from rovd.config.base import validation_problems
 from rovd.control.controllers import ControlOutput, Law, TrackingController
+from rovd.control.excitation import Trial, plan_trial
 from rovd.control.factory import controller_from_config
 from rovd.control.references import Join, Limits, build_reference, check_finite
-from rovd.control.trajectory import Chain, Reference
+from rovd.control.trajectory import Chain, Hold, Reference
 from rovd.frames import position_error_body, world_to_body_4
 
 Array = NDArray[np.float64]
@@ -172,6 +173,9 @@ class ControlCore:
         self._adapt_hold_until = np.full(4, -np.inf)
         self._sat_since = np.full(4, np.inf)
         self._ramps: dict[int, _Ramp] = {}
+        self.identify_mode = False  # identification trials allowed; the operator turns it on
+        self.trial: Trial | None = None
+        self._trial_state = (0.0, 0.0)  # the trial DOF's x and x_dot at its last tick
 
     def _hold_time(self, dof: str) -> float:
         """``control.dof.<dof>.adapt_hold_s``, or 2 m/kd: the e-folding time of the envelope of
@@ -241,6 +245,8 @@ class ControlCore:
         """Trip the failsafe: everything disabled, zero current, ``reason`` kept until reset."""
         self.enabled[:] = False
         self.refs = [None] * 4
+        if self.trial is not None or self.identify_mode:
+            self._end_identification(f"fault: {reason}")
         if self.mode is not Mode.FAULT:
             self._set_mode(Mode.FAULT, reason)
 
@@ -295,6 +301,8 @@ class ControlCore:
         """
         self._advance_ramps(now)  # gains on their way to new values
         self._failsafes(state, stale_sensors, amplifier_faults, lateness)
+        if self.trial is not None:
+            self._trial_tick(now, state)
         x = [float(e) for e in state.x]
         x_d, v_d, a_d, tracking = self._sample_references(now, x)  # world frame, eq. (9)
         # Errors to the frame of the velocities: x1/x2 rotate with heading, x4 wraps.
@@ -303,7 +311,12 @@ class ControlCore:
         v = np.asarray(state.v, dtype=float)
         valid = np.asarray(state.valid, dtype=bool)
         freeze = ~self.enabled | (now < self._adapt_hold_until) | ~valid
+        trial = self.trial
+        if trial is not None and trial.open_loop:
+            freeze[trial.index] = True  # its law's τ is not applied: nothing to adapt on
         out = self.controller.step(dx_body, v_d_body, a_d_body, v, dt, freeze)  # the law
+        if trial is not None and trial.open_loop:
+            out = _open_loop(out, trial.index, trial.thrust(now))
         self._check_output(out)
         out, tau, currents, saturated = self._allocate_and_freeze(out, freeze)
         if self.mode is Mode.ACTIVE:
@@ -568,6 +581,8 @@ class ControlCore:
             ValueError: no finite reference reaches ``spec`` from the current one.
         """
         i = DOFS.index(dof)
+        if self.trial is not None and self.trial.index == i:
+            raise ValueError(f"{dof} is in an identification trial: stop it first")
         ref = None
         if self.enabled[i]:
             r = self.refs[i].sample(now)  # type: ignore[union-attr]
@@ -587,6 +602,8 @@ class ControlCore:
         Raises:
             ValueError: a stop that cannot be reached; nothing is changed.
         """
+        if self.trial is not None:
+            self._finish_trial(now, "station held")
         new = {}
         for i in np.flatnonzero(self.enabled):
             r = self.refs[i].sample(now)  # type: ignore[union-attr]
@@ -610,6 +627,129 @@ class ControlCore:
         if problem is not None:
             raise ValueError(f"{dof}: {problem}")
         self.controller.psi[DOFS.index(dof)] = np.asarray(psi, dtype=float)
+
+    # ---- identification trials (paper §II; rovd.control.excitation) ----------------------
+
+    def set_identify_mode(self, on: bool, now: float) -> None:
+        """Allow identification trials, or not; turning it off ends a trial under way (its DOF
+        holds station). A fault turns it off.
+
+        Raises:
+            ValueError: turned on in fault, or with no profile configured.
+        """
+        if on and self.mode is Mode.FAULT:
+            raise ValueError(f"in fault ({self.reason}); reset first")
+        if on and not self.cfg.identify.profiles:
+            raise ValueError("no identification profiles configured ([identify.profiles.NAME])")
+        if not on and self.trial is not None:
+            self._finish_trial(now, "identification mode turned off")
+        if on != self.identify_mode:
+            self._event(logging.INFO, f"identification mode {'on' if on else 'off'}")
+        self.identify_mode = on
+
+    def start_trial(self, dof: str, profile: str, state: State, now: float) -> Trial:
+        """Start identification profile ``profile`` on ``dof``: a thrust profile sets its
+        controller aside (open loop), a chirp gives it the chirp to track; every other enabled
+        DOF holds station. The trial ends at its duration (the DOF then holds station where it
+        is), or early at zero thrust on the DOF (disabled) when it leaves the trial's envelope.
+
+        Raises:
+            RuntimeError: identification mode off, the DOF not enabled or its state invalid,
+                its reference moving, or a trial already running.
+            ValueError: see ``rovd.control.excitation.plan_trial``; nothing is changed.
+        """
+        i = DOFS.index(dof)
+        if not self.identify_mode:
+            raise RuntimeError("identification mode is off: turn it on first (identify-mode on)")
+        if self.trial is not None:
+            raise RuntimeError(f"a trial is running on {self.trial.dof} ({self.trial.name!r})")
+        if self.mode is not Mode.ACTIVE or not self.enabled[i]:
+            raise RuntimeError(f"{dof} is not enabled: a trial starts from station keeping")
+        if not bool(state.valid[i]):
+            raise RuntimeError(f"{dof}: state not valid (sensor stale)")
+        r = self.refs[i].sample(now)  # type: ignore[union-attr]
+        if abs(float(r.v)) > 1e-9:
+            raise RuntimeError(f"{dof} is moving on its trajectory: hold station first")
+        x0, v0 = float(state.x[i]), float(state.v[i])
+        trial = plan_trial(self.cfg, dof, profile, x0, float(r.x), now)
+        problem = trial.envelope_problem(x0, v0)
+        if problem is not None:
+            raise RuntimeError(f"already outside the trial's envelope: {problem}")
+        self.hold_station(now)  # the other DOFs keep station under their controllers
+        self.refs[i] = Hold(x0) if trial.reference is None else trial.reference
+        self.trial = trial
+        self._trial_state = (x0, float(state.x_dot[i]))
+        self._event(
+            logging.INFO,
+            f"identification {dof} {profile!r} ({trial.profile.kind}) started for "
+            f"{trial.profile.duration_s:g} s",
+        )
+        return trial
+
+    def stop_trial(self, dof: str, now: float) -> None:
+        """End the trial on ``dof`` now; the DOF holds station where it is.
+
+        Raises:
+            RuntimeError: no trial running on ``dof``.
+        """
+        if self.trial is None or self.trial.dof != dof:
+            raise RuntimeError(f"no identification trial running on {dof}")
+        self._finish_trial(now, "stopped by operator")
+
+    def identification_status(self) -> dict[str, Any]:
+        """Identification mode, the trial under way (or None) and the profiles configured."""
+        t = self.trial
+        return {
+            "mode": self.identify_mode,
+            "trial": None if t is None else t.describe(),
+            "profiles": sorted(self.cfg.identify.profiles),
+        }
+
+    def _trial_tick(self, now: float, state: State) -> None:
+        """The trial's rules at ``now``: it ends with its DOF (disabled, or the vehicle not
+        active), early at zero thrust when the DOF leaves its envelope, or at its duration."""
+        t = self.trial
+        assert t is not None
+        i = t.index
+        self._trial_state = (float(state.x[i]), float(state.x_dot[i]))
+        if self.mode is not Mode.ACTIVE or not self.enabled[i]:
+            self._end_identification(f"{t.dof} disabled ({self.reason})", keep_mode=True)
+            return
+        problem = t.envelope_problem(float(state.x[i]), float(state.v[i]))
+        if problem is not None:
+            self.trial = None
+            self._event(
+                logging.WARNING,
+                f"identification {t.dof} {t.name!r} ended early: {problem}; zero thrust on {t.dof}",
+            )
+            self.disable([t.dof], f"identification envelope: {problem}")
+        elif t.over(now):
+            self._finish_trial(now, f"done after {t.profile.duration_s:g} s")
+
+    def _finish_trial(self, now: float, why: str) -> None:
+        """End the trial; its DOF goes back to its controller, holding where it is (bumpless
+        from its state after open loop, from the chirp's reference after a chirp)."""
+        t = self.trial
+        assert t is not None
+        self.trial = None
+        i = t.index
+        if self.enabled[i]:
+            ref = self.refs[i].sample(now)  # type: ignore[union-attr]
+            if t.open_loop:
+                (x0, v0), a0, join = self._trial_state, 0.0, Join.STATE
+            else:
+                x0, v0, a0, join = float(ref.x), float(ref.v), float(ref.a), Join.REFERENCE
+            self.refs[i] = self._reference(i, HoldSpec(kind="hold"), x0, v0, a0, now, join)
+        self._event(logging.INFO, f"identification {t.dof} {t.name!r} ended: {why}")
+
+    def _end_identification(self, why: str, keep_mode: bool = False) -> None:
+        """The trial (if any) ends without handing its DOF back; identification mode off."""
+        if self.trial is not None:
+            t, self.trial = self.trial, None
+            self._event(logging.WARNING, f"identification {t.dof} {t.name!r} ended: {why}")
+        if not keep_mode and self.identify_mode:
+            self.identify_mode = False
+            self._event(logging.INFO, "identification mode off")
 
     def checkpoint(self) -> Checkpoint:
         """The control state (mode, enables, references, controller, estimates, ramps, cfg)
@@ -648,6 +788,13 @@ class ControlCore:
         dofs = {**self.cfg.control.dof, dof: new}
         control = self.cfg.control.model_copy(update={"dof": dofs})
         self.cfg = self.cfg.model_copy(update={"control": control})
+
+
+def _open_loop(out: ControlOutput, i: int, thrust: float) -> ControlOutput:
+    """``out`` with DOF ``i``'s τ replaced by an open-loop thrust (all of it feedforward)."""
+    tau, ff, p, d = (np.array(a, dtype=float) for a in (out.tau, out.tau_ff, out.tau_p, out.tau_d))
+    tau[i], ff[i], p[i], d[i] = thrust, thrust, 0.0, 0.0
+    return replace(out, tau=tau, tau_ff=ff, tau_p=p, tau_d=d)
 
 
 def _copy(v: Any) -> Any:

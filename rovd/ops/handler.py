@@ -240,6 +240,7 @@ class CommandHandler:
             "reason": core.reason,
             "enabled": [DOFS[i] for i in range(4) if core.enabled[i]],
             "dof": dofs,
+            "identify": core.identification_status(),
         }
 
     def _do_status(self, req: Any, state: Any, now: float) -> dict[str, Any]:
@@ -293,6 +294,23 @@ class CommandHandler:
             self.core.set_trajectory(req.dof, req.spec, now)
         except ValueError as e:  # no finite reference reaches that trajectory
             raise CommandError(ErrorCode.REFUSED, f"spec: {e}", "spec") from None
+
+    def _do_identify_mode(self, req: Any, state: Any, now: float) -> None:
+        try:
+            self.core.set_identify_mode(req.on, now)
+        except ValueError as e:
+            raise CommandError(ErrorCode.REFUSED, str(e), "on") from None
+
+    def _do_identify(self, req: Any, state: State | None, now: float) -> None:
+        try:
+            if req.stop:
+                self.core.stop_trial(req.dof, now)
+            elif state is None:
+                raise RuntimeError("no state estimate yet")
+            else:
+                self.core.start_trial(req.dof, req.profile, state, now)
+        except (RuntimeError, ValueError) as e:
+            raise CommandError(ErrorCode.REFUSED, str(e), "profile") from None
 
     def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
         if self.heartbeat_lost:

@@ -41,6 +41,7 @@ from pydantic import (
 from rovd import DOFS
 from rovd.config.base import Finite, format_loc
 from rovd.config.control import ControllerName
+from rovd.config.identify import ProfileName
 from rovd.config.trajectory import TrajectorySpec
 from rovd.config.vehicle import DofName
 
@@ -229,6 +230,29 @@ class ParamsReq(_Req):
     psi: tuple[Finite, Finite, Finite, Finite] | None = None
 
 
+class IdentifyModeReq(_Req):
+    """Allow identification trials (``on``), or not; off ends a trial under way."""
+
+    cmd: Literal["identify_mode"]
+    on: bool
+
+
+class IdentifyReq(_Req):
+    """Start identification profile ``profile`` (``[identify.profiles.NAME]``) on ``dof``, or
+    ``stop`` the trial running on it; only in identification mode."""
+
+    cmd: Literal["identify"]
+    dof: DofName
+    profile: ProfileName | None = None
+    stop: bool = False
+
+    @model_validator(mode="after")
+    def _one_action(self) -> IdentifyReq:
+        if (self.profile is None) == (not self.stop):
+            raise ValueError("profile: give a profile to start, or stop: true (not both)")
+        return self
+
+
 class HeartbeatReq(_Req):
     """Operator link keep-alive (see ``ops.heartbeat``)."""
 
@@ -246,6 +270,8 @@ Request = Annotated[
     | GainsReq
     | TrajectoryReq
     | ParamsReq
+    | IdentifyModeReq
+    | IdentifyReq
     | HeartbeatReq,
     Field(discriminator="cmd"),
 ]
@@ -261,6 +287,8 @@ COMMANDS: tuple[str, ...] = (
     "gains",
     "trajectory",
     "params",
+    "identify_mode",
+    "identify",
     "heartbeat",
 )
 READ_ONLY = frozenset({"status", "config"})
