@@ -68,6 +68,7 @@ from numpy.typing import NDArray
 
 from rovd import DOFS
 from rovd.control.model import Lumped, lumped_to_physical, rk4_step
+from rovd.frames import world_to_body
 
 Array = NDArray[np.float64]
 
@@ -83,9 +84,16 @@ MIN_SAMPLES = 200
 MIN_SPEED = 1e-3
 """A DOF whose |v| never exceeds this [m/s | rad/s] did not move (Table V noise is below it
 after the velocity filter, so a still vehicle's estimate stays under it)."""
-MAX_CONDITION = 1e8
+SMOOTH_S = 0.6
+"""Window of the zero-phase velocity [s] (``--smooth``): a local cubic over 0.6 s passes the
+trials' content (profiles up to 0.5 Hz: derivative gain 0.998; 1 Hz: 0.97) and averages the
+10 Hz SHARPS fixes six at a time."""
+VELOCITY_SOURCES = ("positions", "estimate")
+MAX_CONDITION = 1e3
 """Largest condition number of the column-normalised regressor before the data is called
-too poor to separate m, d_q, d_l, b."""
+too poor to separate m, d_q, d_l, b. A trial of the shipped profiles gives 5-7; thrust exactly
+proportional to velocity gives ~1e4 through the zero-phase derivative (its ends differ) and
+more through an exact one."""
 
 
 class IdentifyError(ValueError):
@@ -131,20 +139,87 @@ def thrust_from_currents(log: dict[str, np.ndarray], allocator: Any) -> Array | 
     return (allocator.b @ allocator.forces_for(currents).T).T
 
 
+def smooth_derivative(t: Array, x: Array, window_s: float = SMOOTH_S, order: int = 3) -> Array:
+    """dx/dt by a zero-phase local polynomial (Savitzky-Golay) fit: at each sample a
+    polynomial of ``order`` is fitted by least squares to the samples within ``window_s``
+    around it (at the ends, the first or last whole window) and differentiated there.
+
+    Zero-phase because the window is symmetric: unlike the daemon's causal estimate it neither
+    lags nor flattens the velocity's peaks, which is where eq. (3)'s quadratic drag shows; it
+    needs the future, which offline is there. Fitted in the samples' own times, so a tick's
+    jitter does not bias it. numpy only, in blocks of rows to bound memory."""
+    n = t.size
+    if n < 2:
+        return np.zeros(n)
+    h = float(np.median(np.diff(t)))
+    half = round(0.5 * window_s / h) if h > 0 else 0
+    half = min(max(half, order), (n - 1) // 2)
+    if half < 1:
+        return np.gradient(x, t)
+    p = min(order, 2 * half)
+    offsets = np.arange(-half, half + 1)
+    centres = np.clip(np.arange(n), half, n - 1 - half)
+    scale = half * h
+    out = np.empty(n)
+    powers = np.arange(p + 1)
+    for a in range(0, n, 4096):
+        b = min(n, a + 4096)
+        idx = centres[a:b, None] + offsets[None, :]
+        u = (t[idx] - t[a:b, None]) / scale  # local time about the sample, O(1)
+        vand = u[..., None] ** powers  # (rows, window, p + 1)
+        vt = np.swapaxes(vand, 1, 2)
+        coef = np.linalg.solve(vt @ vand, vt @ x[idx][..., None])[..., 0]
+        out[a:b] = coef[:, 1] / scale
+    return out
+
+
+def _position_columns(dof: str) -> list[str]:
+    """The logged world positions a DOF's body velocity comes from: x1 and x2 need both
+    horizontal positions and the heading (they rotate with it, Table I)."""
+    return ["x1_x", "x2_x", "x4_x"] if dof in ("x1", "x2") else [f"{dof}_x"]
+
+
+def velocity_from_positions(
+    t: Array, cols: dict[str, Array], dof: str, window_s: float = SMOOTH_S
+) -> Array:
+    """The body velocity of ``dof`` from the logged world positions ``cols`` (the columns of
+    :func:`_position_columns`) by :func:`smooth_derivative`: x1, x2 differentiated in the world
+    frame and turned into the body frame at the logged heading (``rovd.frames``); headings
+    unwrapped first."""
+    d = {
+        k: smooth_derivative(t, np.unwrap(x) if k == "x4_x" else x, window_s)
+        for k, x in cols.items()
+    }
+    if dof in ("x1", "x2"):
+        u, w = world_to_body(d["x1_x"], d["x2_x"], cols["x4_x"])
+        return u if dof == "x1" else w
+    return d[f"{dof}_x"]
+
+
 def segments_from_log(
-    log: dict[str, np.ndarray], dof: str, source: str = "", thrust: Array | None = None
+    log: dict[str, np.ndarray],
+    dof: str,
+    source: str = "",
+    thrust: Array | None = None,
+    velocity: str = "positions",
+    window_s: float = SMOOTH_S,
 ) -> list[Segment]:
     """The stretches of ``log`` where ``dof`` was enabled in active mode, cut at time gaps.
 
     ``thrust`` (N, 4): the delivered wrench (:func:`thrust_from_currents`); without it the
     logged τ is used and ticks where the DOF saturated are left out (τ there is what was asked,
-    not what was delivered).
+    not what was delivered). ``velocity``: ``"positions"`` (default), the zero-phase derivative
+    of the logged positions over each segment (:func:`velocity_from_positions`, window
+    ``window_s``); ``"estimate"``, the daemon's logged estimate ``xN_v`` (causal: it lags).
 
     Raises:
         IdentifyError: the log lacks the DOF's columns, or NaN/inf in the used rows.
     """
     i = DOFS.index(dof)
-    need = ["t", f"{dof}_en", f"{dof}_v", f"{dof}_tau"]
+    if velocity not in VELOCITY_SOURCES:
+        raise IdentifyError(f"unknown velocity source {velocity!r} (positions or estimate)")
+    pos_cols = _position_columns(dof) if velocity == "positions" else []
+    need = ["t", f"{dof}_en", f"{dof}_v", f"{dof}_tau", *pos_cols]
     missing = [c for c in need if c not in log]
     if missing:
         raise IdentifyError(f"{source}: not a run log with {dof} (no {', '.join(missing)})")
@@ -154,12 +229,18 @@ def segments_from_log(
         on &= np.asarray(log["mode"]) == "active"
     tau = thrust[:, i] if thrust is not None else np.asarray(log[f"{dof}_tau"], dtype=float)
     v = np.asarray(log[f"{dof}_v"], dtype=float)
+    pos = {c: np.asarray(log[c], dtype=float) for c in pos_cols}
     sat = np.asarray(log.get(f"{dof}_sat", np.zeros(t.size)), dtype=float) > 0
-    bad = on & ~(np.isfinite(t) & np.isfinite(v) & np.isfinite(tau))
+    finite = np.isfinite(t) & np.isfinite(tau)
+    finite &= (
+        np.isfinite(v) if not pos else np.logical_and.reduce([np.isfinite(x) for x in pos.values()])
+    )
+    bad = on & ~finite
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
+        what = f"{dof}_v" if not pos else ", ".join(pos_cols)
         raise IdentifyError(
-            f"{dof}: {int(bad.sum())} row(s) with NaN or inf in t, {dof}_v or thrust while "
+            f"{dof}: {int(bad.sum())} row(s) with NaN or inf in t, {what} or thrust while "
             f"enabled ({source}, first at t = {t[k]:.3f} s)"
         )
     if thrust is None:
@@ -182,9 +263,14 @@ def segments_from_log(
         while j < n - 1 and joined[j]:
             j += 1
         # rows k..j, τ of rows k..j-1 used
-        segs.append(
-            Segment(t[k : j + 1].copy(), v[k : j + 1].copy(), tau[k : j + 1].copy(), source)
-        )
+        tk = t[k : j + 1].copy()
+        if pos:
+            vk = velocity_from_positions(
+                tk, {c: x[k : j + 1] for c, x in pos.items()}, dof, window_s
+            )
+        else:
+            vk = v[k : j + 1].copy()
+        segs.append(Segment(tk, vk, tau[k : j + 1].copy(), source))
         k = j + 1
     return segs
 
@@ -618,10 +704,13 @@ def identify_logs(
     method: str = "lsq",
     holdout: float = 0.25,
     allocator: Any = None,
+    velocity: str = "positions",
+    window_s: float = SMOOTH_S,
 ) -> dict[str, dict[str, Any]]:
     """Identify every DOF in ``dofs`` (default: every DOF enabled somewhere in the logs) from
     the run logs ``paths``; each file is its own trial. ``allocator``: a
-    :class:`rovd.control.allocation.Allocator` to take the thrust from the logged currents.
+    :class:`rovd.control.allocation.Allocator` to take the thrust from the logged currents;
+    ``velocity``, ``window_s``: see :func:`segments_from_log`.
 
     Raises:
         IdentifyError: a log cannot be read, or a requested DOF cannot be identified.
@@ -650,13 +739,14 @@ def identify_logs(
         sat_on, n_on = 0, 0
         for name, lg in logs:
             thrust = thrust_from_currents(lg, allocator) if allocator is not None else None
-            segs += segments_from_log(lg, d, name, thrust)
+            segs += segments_from_log(lg, d, name, thrust, velocity, window_s)
             if f"{d}_en" in lg:
                 on = np.asarray(lg[f"{d}_en"], float) > 0
                 n_on += int(on.sum())
                 if f"{d}_sat" in lg:
                     sat_on += int((on & (np.asarray(lg[f"{d}_sat"], float) > 0)).sum())
         out[d] = identify_dof(segs, d, method, holdout, sat_on / n_on if n_on else None)
+        out[d]["velocity"] = velocity if velocity == "estimate" else f"positions, {window_s:g} s"
     return out
 
 
@@ -710,6 +800,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="vehicle config: thrust from the logged currents and its k_t and geometry "
         "(default: the logged force, saturated ticks left out)",
     )
+    p.add_argument(
+        "--velocity",
+        choices=VELOCITY_SOURCES,
+        default="positions",
+        help="positions: zero-phase derivative of the logged positions (default); estimate: "
+        "the daemon's causal estimate xN_v (lags, biasing the drag low)",
+    )
+    p.add_argument("--smooth", type=float, default=SMOOTH_S, help="zero-phase velocity window [s]")
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", help="write the [vehicle.model.xN] overlay TOML here")
     p.set_defaults(func=run)
@@ -723,6 +821,9 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.holdout < 1.0:
         print("rovd identify: --holdout must be in [0, 1)", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.smooth) and args.smooth > 0):
+        print("rovd identify: --smooth must be a time > 0 s", file=sys.stderr)
+        return 2
     allocator = None
     if args.config:
         from rovd.config import ConfigError, load_config
@@ -734,7 +835,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"rovd identify: {e}", file=sys.stderr)
             return 2
     try:
-        results = identify_logs(args.log, dofs, args.method, args.holdout, allocator)
+        results = identify_logs(
+            args.log, dofs, args.method, args.holdout, allocator, args.velocity, args.smooth
+        )
     except IdentifyError as e:
         print(f"rovd identify: {e}", file=sys.stderr)
         return 2
