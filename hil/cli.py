@@ -82,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:2] == ["experiment", "identify"]:  # the identification bench, with its own options
+        from .identify_bench import main as identify_main
+
+        return identify_main(argv[2:])
     args = build_parser().parse_args(argv)
     if args.command == "faults":
         from .faults import campaign

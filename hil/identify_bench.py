@@ -1,20 +1,25 @@
 """Bench check of ``rovd identify``: trials on the lock-step bench, identification, NL tracking.
 
-For each DOF in turn (the others holding station), PD tracks a sequence of sinusoids of varied
-amplitude and frequency about the start position (``SCHEDULE``, scaled from Table VI), two
-periods each. PD uses no model, so the trial does not depend on the model being identified.
-The daemon writes its ordinary run log (``OUT/trial_xN.csv``); ``rovd identify`` reads it with
-the thrust from the logged currents, ``k_t`` and the thruster geometry; the bench has Table V's
-sensor noise (``config/hil.toml``). The identified parameters are compared with the bench's
-truth (relative errors, the validation error ``e``) and written as an overlay
-(``OUT/identified.toml``). Then NL tracks Table VI's trajectories on x1-x4 at once, with the
-identified model and with the true one; the check passes when the identified model's X_err and
-V_err are within ``--tolerance`` (25 %) of the truth's on every DOF.
+    rov-hil experiment identify [--dofs x1,x2,x3,x4] [--trials daemon|pd] [--out DIR] [--json]
 
-    python -m rovd.hil.identify_bench [--dofs x1,x2,x3,x4] [--out out/identify] [--json]
+For each DOF in turn the daemon runs an identification trial (``--trials daemon``, the
+default): every DOF holds station under PD, then ``identify-mode on`` and ``identify xN
+--profile P`` go through the daemon's own command path and its tick applies the vehicle
+config's open-loop profile (``PROFILES``: surge, sway, heave, yaw of ``config/jhurov.toml``)
+while the other DOFs keep station. ``--trials pd`` instead has PD track a sequence of
+sinusoids about the start (``SCHEDULE``, scaled from Table VI). The daemon writes its ordinary
+run log (``OUT/trial_xN.csv``); ``rovd identify`` reads it with the thrust from the logged
+currents, ``k_t`` and the thruster geometry, and the velocity from the logged positions
+(``--velocity``); the bench has Table V's sensor noise (``config/hil.toml``). The identified
+parameters are compared with the bench's truth (relative errors, the validation error ``e``)
+and written as an overlay (``OUT/identified.toml``). Then NL tracks Table VI's trajectories on
+x1-x4 at once, with the identified model and with the true one; the check passes when the
+identified model's X_err and V_err are within ``--tolerance`` (25 %) of the truth's on every
+DOF.
 
-The two commands of a real vehicle are the trial (``rovd run --log ...``) and
-``rovd identify LOG --config VEHICLE --out FRAGMENT.toml``; this runs both on the bench.
+The two commands of a real vehicle are the trial (``rovctl identify-mode on``, ``rovctl
+identify xN --profile P`` with ``daemon.log`` set) and ``rovd identify LOG --config VEHICLE
+--out FRAGMENT.toml``; this runs both on the bench.
 """
 
 from __future__ import annotations
@@ -206,7 +211,7 @@ def nl_norms(vehicle: RovdConfig, bench: HilConfig, duration: float) -> dict[str
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m rovd.hil.identify_bench", description=__doc__.splitlines()[0]
+        prog="rov-hil experiment identify", description=__doc__.splitlines()[0]
     )
     p.add_argument("--config", default="config/hil.toml", help="the bench config")
     p.add_argument("--dofs", default="x1,x2,x3,x4")

@@ -25,7 +25,12 @@ from .specs import EXPERIMENTS, Case, cases
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("name", choices=[*EXPERIMENTS, "all"], help="the experiment of §V")
+    p.add_argument(
+        "name",
+        choices=[*EXPERIMENTS, "all", "identify"],
+        help="the experiment of §V; identify: the bench check of rovd identify "
+        "(rovd.hil.identify_bench, its own options: identify --help)",
+    )
     p.add_argument("--config", default="config/hil.toml", help="the bench's config")
     p.add_argument(
         "--duration",
@@ -102,6 +107,11 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    given = sys.argv[1:] if argv is None else argv
+    if given[:1] == ["identify"]:
+        from ..identify_bench import main as identify_main
+
+        return identify_main(given[1:])
     p = argparse.ArgumentParser(prog="rov-hil experiment", description=__doc__.splitlines()[0])
     add_arguments(p)
     args = p.parse_args(argv)

@@ -7,8 +7,9 @@ import logging
 
 import numpy as np
 import pytest
+from rovd.hil.cli import main as hil_main
 from rovd.hil.config import load_hil_config
-from rovd.hil.identify_bench import _physical, _with, daemon_trial, main
+from rovd.hil.identify_bench import _physical, _with, daemon_trial
 from rovd.hil.plant import plant_from_config
 
 from rovd import DOFS
@@ -18,7 +19,8 @@ from rovd.config import load_config
 
 
 def test_heading_model_from_a_bench_trial_tracks_like_the_truth(tmp_path, capsys):
-    code = main(["--dofs", "x4", "--out", str(tmp_path), "--nl-duration", "20", "--json"])
+    argv = ["--dofs", "x4", "--out", str(tmp_path), "--nl-duration", "20", "--json"]
+    code = hil_main(["experiment", "identify", *argv])  # rov-hil experiment identify
     report = json.loads(capsys.readouterr().out)
     r = report["dofs"]["x4"]
     assert code == 0 and report["pass"], r
