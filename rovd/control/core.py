@@ -235,6 +235,8 @@ class ControlCore:
 
     def disable(self, dofs: Iterable[str] | None = None, reason: str = "disabled") -> None:
         idx = range(4) if dofs is None else [DOFS.index(d) for d in dofs]
+        if self.trial is not None and self.trial.index in idx:
+            self._end_identification(reason, keep_mode=True)  # zero force: the trial is over
         for i in idx:
             self.enabled[i] = False
             self.refs[i] = None

@@ -310,7 +310,9 @@ class CommandHandler:
             else:
                 self.core.start_trial(req.dof, req.profile, state, now)
         except (RuntimeError, ValueError) as e:
-            raise CommandError(ErrorCode.REFUSED, str(e), "profile") from None
+            raise CommandError(
+                ErrorCode.REFUSED, str(e), "stop" if req.stop else "profile"
+            ) from None
 
     def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
         if self.heartbeat_lost:

@@ -228,3 +228,15 @@ def test_a_chirp_is_tracked_by_the_dof_own_controller(core):
     ref = trial.reference.sample(20.0)
     assert res.x_d[0] == pytest.approx(ref.x) and res.v_d[0] == pytest.approx(ref.v)
     assert res.control.tau_p[0] != 0.0  # the law acts on the chirp's error
+
+
+def test_disabling_the_trial_dof_ends_the_trial_at_once(core):
+    s = FakeState()
+    holding(core, s)
+    core.set_identify_mode(True, 0.0)
+    core.start_trial("x1", "surge", s, 0.0)
+    core.disable(["x1"], "disabled by operator")
+    core.enable(["x1"], s, 0.5)  # in the same tick boundary: back under its controller
+    assert core.trial is None
+    res = core.step(1.5625, 0.01, s)
+    assert res.tau[0] == pytest.approx(-1.96)  # its law, not the profile's 38 N
