@@ -50,6 +50,7 @@ class Bench:
             rated_current={t.node_id: t.rated_current for t in vehicle.thrusters.unit},
             interface=cfg.can.interface,
             channel=cfg.can.channel,
+            tick=cfg.can.tick_s,
         )
         self.tau = np.zeros(4)
         self.currents = np.zeros(self.allocator.n)

@@ -32,10 +32,13 @@ class ActuatorConfig(StrictModel):
 
 
 class CanConfig(StrictModel):
-    """The bus the amplifier emulators sit on; written into the daemon's overlay."""
+    """The bus the amplifier emulators sit on; written into the daemon's overlay.
+    ``tick_s`` [s]: the emulated drives' timer resolution (heartbeat, status PDO, command
+    timeout); their thread wakes this often."""
 
     interface: Literal["virtual", "udp_multicast", "socketcan"] = "udp_multicast"
     channel: str = "239.74.163.2"
+    tick_s: Annotated[Positive, Field(le=0.1)] = 0.001
 
 
 class SharpsEmu(StrictModel):

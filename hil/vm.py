@@ -25,6 +25,7 @@ import gzip
 import hashlib
 import io
 import os
+import resource
 import shlex
 import shutil
 import signal
@@ -44,7 +45,20 @@ KERNEL_META = "linux-image-amd64"
 BUSYBOX_PKG = "busybox-static"
 # What the guest needs from the kernel package; dependencies are added from each module's
 # own modinfo (the package has no modules.dep: depmod runs only when it is installed).
-WANTED_MODULES = ("virtio_pci", "9pnet_virtio", "9p", "can_raw", "vcan", "sch_tbf")
+# sch_tbf: a slow queue (a full transmit queue); sch_ingress (clsact), cls_basic, em_canid,
+# act_gact: dropping one node's frames by CAN id (a node falls silent).
+WANTED_MODULES = (
+    "virtio_pci",
+    "9pnet_virtio",
+    "9p",
+    "can_raw",
+    "vcan",
+    "sch_tbf",
+    "sch_ingress",
+    "cls_basic",
+    "em_canid",
+    "act_gact",
+)
 # Only these folders of the package are unpacked: a whole kernel's modules are ~400 MB.
 MODULE_DIRS = (
     "kernel/drivers/virtio/",
@@ -75,6 +89,17 @@ class VmResult:
     console: str
     wall_s: float
     timed_out: bool = False
+    cpu_s: float = float("nan")  # host CPU time qemu used (all its threads)
+    load: tuple[float, float] = (float("nan"), float("nan"))  # host 1-min load, start and end
+
+    def summary(self) -> str:
+        """Wall time, and how much of the host the VM got: an emulated CPU that is starved by
+        other work on the host shows it here, not inside the guest."""
+        return (
+            f"{self.wall_s:.1f} s; qemu used {self.cpu_s:.0f} CPU-s "
+            f"({self.cpu_s / self.wall_s:.2f} of {os.cpu_count()} host cores), host load "
+            f"{self.load[0]:.1f} -> {self.load[1]:.1f}"
+        )
 
 
 @dataclass(frozen=True)
@@ -505,6 +530,8 @@ def run(
         _job_script(cmd, cwd.resolve(), {**GUEST_ENV, **(env or {})}, link)
     )
     t0 = time.monotonic()
+    load0 = os.getloadavg()[0]
+    cpu0 = _children_cpu()
     with tempfile.TemporaryDirectory(prefix="rovd-vm-") as tmp:
         consolelog, outlog = Path(tmp) / "console.log", Path(tmp) / "output.log"
         outlog.touch()
@@ -539,7 +566,20 @@ def run(
     for line in console.splitlines():
         if line.startswith(_MARK):
             rc = int(line[len(_MARK) :].strip())
-    return VmResult(rc, output, console, time.monotonic() - t0, timed_out)
+    return VmResult(
+        rc,
+        output,
+        console,
+        time.monotonic() - t0,
+        timed_out,
+        cpu_s=_children_cpu() - cpu0,
+        load=(load0, os.getloadavg()[0]),
+    )
+
+
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 def _echo_new(path: Path, shown: int, echo: io.TextIOBase | None) -> int:
@@ -584,7 +624,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rovd.hil.vm: no VM here: {e}", file=sys.stderr)
         return EXIT_UNAVAILABLE
     if r.timed_out:
-        print(f"rovd.hil.vm: killed after {a.timeout:.0f} s", file=sys.stderr)
+        print(f"rovd.hil.vm: killed after {a.timeout:.0f} s: {r.summary()}", file=sys.stderr)
         return EXIT_TIMEOUT
     if r.rc is None:
         print("rovd.hil.vm: the guest stopped without an exit code; its console:", file=sys.stderr)
@@ -593,7 +633,7 @@ def main(argv: list[str] | None = None) -> int:
     if r.rc != 0 and not r.output.strip():
         print("rovd.hil.vm: the command printed nothing; the guest's console:", file=sys.stderr)
         print(r.console[-3000:], file=sys.stderr)
-    print(f"rovd.hil.vm: exit {r.rc} after {r.wall_s:.1f} s", file=sys.stderr)
+    print(f"rovd.hil.vm: exit {r.rc} after {r.summary()}", file=sys.stderr)
     return r.rc
 
 

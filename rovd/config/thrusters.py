@@ -85,7 +85,9 @@ class CanBusConfig(StrictModel):
     the control loop and watched by each amplifier's consumer heartbeat 0x1016;
     command_timeout [s]: each amplifier zeroes its current when no setpoint arrived for this long
     (RPDO deadline, 0x1400 sub 5); startup_timeout [s]: bound on bringing every amplifier to
-    Operation Enabled.
+    Operation Enabled; status_period [s]: TPDO1 (statusword, actual current) event timer asked
+    of each drive, status older than 3 periods = stopped; enable_timeout [s]: bound on taking
+    every drive into operation once a DOF is enabled (one transition per control tick).
     """
 
     interface: Literal["socketcan", "virtual", "udp_multicast"] = "socketcan"
@@ -96,6 +98,8 @@ class CanBusConfig(StrictModel):
     master_heartbeat_period: Annotated[Positive, Field(ge=0.001, le=65.535)] = 0.05
     command_timeout: Annotated[Positive, Field(ge=0.001, le=65.535)] = 0.1
     startup_timeout: Positive = 10.0
+    status_period: Annotated[Positive, Field(ge=0.001, le=65.535)] = 0.05
+    enable_timeout: Positive = 1.0
 
     @model_validator(mode="after")
     def _check(self) -> CanBusConfig:

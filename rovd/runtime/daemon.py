@@ -56,12 +56,18 @@ class Daemon:
             s = cfg.sensors.get(name)
             if s.enabled:
                 self.drivers[name] = sensor_driver_class(name)(s.port, **s.driver_kwargs())
-        # Amplifier status at 20 Hz, not every tick: each received frame costs the CAN
-        # notifier thread ~100 µs of GIL time that the loop then waits for; faults still
-        # arrive at once by EMCY and loss by the heartbeat deadline.
-        # The drives' heartbeat watch outlasts any stall the loop itself accepts.
+        # Amplifier status every few ticks (thrusters.can.status_period, 20 Hz by default),
+        # not every tick: each received frame costs the CAN notifier thread ~100 µs of GIL
+        # time that the loop then waits for; faults still arrive at once by EMCY and loss by
+        # the heartbeat deadline. The drives' heartbeat watch outlasts any stall the loop
+        # itself accepts.
+        can_cfg = cfg.thrusters.can
         kw = (
-            {"status_period": 0.05, "stall_tolerance": cfg.daemon.overrun_limit_s}
+            {
+                "status_period": can_cfg.status_period,
+                "enable_timeout": can_cfg.enable_timeout,
+                "stall_tolerance": cfg.daemon.overrun_limit_s,
+            }
             if cfg.thrusters.backend == "cia402"
             else {}
         )

@@ -111,3 +111,28 @@ def test_qemu_runs_without_network_or_kvm(tmp_path: Path):
     shares = [argv[i + 1] for i, a in enumerate(argv) if a == "-virtfs"]
     assert "readonly=on" in shares[0] and "path=/," in shares[0]
     assert f"path={tmp_path}," in shares[1] and "readonly" not in shares[1]
+
+
+def test_vm_config_scales_every_tick_counted_time_by_one_factor():
+    from tests.e2e.vcan import rates
+
+    host, vm_cfg, k = rates.HOST, rates.VM, rates.K
+    assert k == 5.0
+    # Each supervision keeps the number of control ticks of slack it has on the vehicle.
+    for name in (
+        "heartbeat_period",
+        "master_heartbeat_period",
+        "command_timeout",
+        "status_period",
+        "enable_timeout",
+        "startup_timeout",
+    ):
+        want = getattr(host.thrusters.can, name) * k
+        assert getattr(vm_cfg.thrusters.can, name) == pytest.approx(want), name
+    assert vm_cfg.daemon.overrun_limit_s == pytest.approx(host.daemon.overrun_limit_s * k)
+    # What the bench sends stays at Table V rates, and the daemon's staleness bounds with it.
+    assert vm_cfg.sensors.stale_after() == host.sensors.stale_after()
+    assert rates.BENCH_RATE_HZ == 40.0
+    assert pytest.approx(0.005) == rates.DRIVE_TICK_S
+    assert vm_cfg.thrusters.can.interface == "socketcan"
+    assert vm_cfg.thrusters.can.channel == vm.vcan_link().name

@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import subprocess
 import time
-from pathlib import Path
 
 import can
 import pytest
@@ -22,7 +21,8 @@ from rovd.hil.amplifier import AmplifierEmulator
 from rovd.config import load_config
 from tests.drivers.can.harness import enable
 
-ROOT = Path(__file__).resolve().parents[3]
+from .rates import DRIVE_TICK_S, ROOT, backend_kwargs
+
 NODES = [1, 2, 3, 4, 5]
 
 
@@ -64,13 +64,13 @@ def thr():
 @pytest.fixture
 def rig(thr, vcan):
     """(backend started against five emulated amplifiers on vcan0, emulator, monitor bus)."""
-    emu = AmplifierEmulator(NODES, interface="socketcan", channel=vcan)
+    emu = AmplifierEmulator(NODES, interface="socketcan", channel=vcan, tick=DRIVE_TICK_S)
     monitor = make_bus("socketcan", vcan)
     # Only RPDO1s (0x201-0x27F) reach the monitor: the kernel's filter, so that TPDOs and
     # heartbeats do not overflow its socket's queue while the test is not reading it.
     monitor.set_filters([{"can_id": od.RPDO1_BASE, "can_mask": 0x780, "extended": False}])
     emu.start()
-    backend = Cia402Backend(thr.unit, thr.can)
+    backend = Cia402Backend(thr.unit, thr.can, **backend_kwargs())
     try:
         asyncio.run(backend.start())
         # The drives start out of operation; the loop walks them in by sending with enable.
@@ -111,8 +111,10 @@ def test_backend_drives_the_amplifiers_and_never_sees_its_own_frames(rig):
     backend, emu, monitor = rig
     net = backend._network
     assert net is not None
-    # socketcan does not echo: no own-frame filter, so nothing of ours is dropped or doubled.
+    # socketcan does not echo: no own-frame filter and no ledger of echoes due, so nothing of
+    # ours is dropped, and nothing of ours comes back to be counted twice.
     assert not any(isinstance(lst, DropOwnFrames) for lst in net.listeners)
+    assert backend.diagnostics()["own_frames_sent"] == {}
     heard = Ids()
     assert net.notifier is not None
     net.notifier.add_listener(heard)
@@ -134,6 +136,11 @@ def test_backend_drives_the_amplifiers_and_never_sees_its_own_frames(rig):
     assert all(s.state == "OPERATION ENABLED" and not s.lost for s in st), st
     assert backend.errors == {}, backend.errors
     assert not own & set(heard.ids), sorted(own & set(heard.ids))
+    # Had the kernel echoed our frames, the bus watch would count them as a second master on
+    # our identifiers, and our heartbeat at twice its rate: neither happened.
+    diag = backend.diagnostics()
+    assert diag["foreign_frames"] == {}, diag
+    assert backend.faults(time.monotonic()) == []
     assert set(heard.ids) >= {od.TPDO1_BASE + n for n in NODES}
     # A third socket sees each of our setpoints exactly once per send.
     frames = []
