@@ -91,14 +91,15 @@ class VmResult:
     timed_out: bool = False
     cpu_s: float = float("nan")  # host CPU time qemu used (all its threads)
     load: tuple[float, float] = (float("nan"), float("nan"))  # host 1-min load, start and end
+    nice: int = 0
 
     def summary(self) -> str:
         """Wall time, and how much of the host the VM got: an emulated CPU that is starved by
         other work on the host shows it here, not inside the guest."""
         return (
             f"{self.wall_s:.1f} s; qemu used {self.cpu_s:.0f} CPU-s "
-            f"({self.cpu_s / self.wall_s:.2f} of {os.cpu_count()} host cores), host load "
-            f"{self.load[0]:.1f} -> {self.load[1]:.1f}"
+            f"({self.cpu_s / self.wall_s:.2f} of {os.cpu_count()} host cores at nice "
+            f"{self.nice}), host load {self.load[0]:.1f} -> {self.load[1]:.1f}"
         )
 
 
@@ -485,6 +486,14 @@ def qemu_command(
     ]
 
 
+NICE = -10
+"""qemu's niceness on the host. The guest's emulated hardware and daemon need about one host
+core without pause (a guest stall longer than 0.2 s makes a 20 Hz sensor stale); on a shared
+host the scheduler otherwise hands that core to other work in slices of 0.2-0.6 s (measured in
+the bench's stall record). At -10 the fair scheduler weighs each vCPU thread like ~9 ordinary
+tasks, so the VM gets the CPU it needs while other work still runs; never a real-time policy,
+which would let two busy vCPU threads lock the host out."""
+
 GUEST_ENV = {
     "PATH": "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
     "HOME": "/tmp",
@@ -507,12 +516,14 @@ def run(
     cache: Path = CACHE,
     smp: int = 2,
     memory_mb: int = 2048,
+    nice: int = NICE,
     echo: io.TextIOBase | None = None,
 ) -> VmResult:
     """Run ``cmd`` in the VM with ``cwd`` as its folder and ``work`` shared read-write.
 
     Paths are the host's: the guest sees the host's tree read-only at the same paths, and
     ``work`` writable at its own. ``echo``: a stream that gets the output as it comes.
+    ``nice``: qemu's (and so every vCPU thread's) niceness on the host, see :data:`NICE`.
 
     Raises:
         VmUnavailable: qemu or the kernel cannot be had here (the message says why).
@@ -542,6 +553,8 @@ def run(
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            # Before exec: every thread qemu starts inherits it.
+            preexec_fn=lambda: os.setpriority(os.PRIO_PROCESS, 0, nice),
         )
         timed_out = False
         shown = 0
@@ -574,6 +587,7 @@ def run(
         timed_out,
         cpu_s=_children_cpu() - cpu0,
         load=(load0, os.getloadavg()[0]),
+        nice=nice,
     )
 
 
@@ -605,6 +619,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cwd", type=Path, default=ROOT, help="the command's folder")
     p.add_argument("--smp", type=int, default=2)
     p.add_argument("--memory", type=int, default=2048, help="[MiB]")
+    p.add_argument("--nice", type=int, default=NICE, help="qemu's niceness on the host")
     p.add_argument("--env", action="append", default=[], metavar="K=V", help="guest variable")
     p.add_argument("cmd", nargs="+")
     a = p.parse_args(argv)
@@ -618,6 +633,7 @@ def main(argv: list[str] | None = None) -> int:
             install=a.install,
             smp=a.smp,
             memory_mb=a.memory,
+            nice=a.nice,
             echo=sys.stdout,
         )
     except VmUnavailable as e:

@@ -328,13 +328,12 @@ def test_candump_shows_every_frame_at_its_configured_rate(run):
         m = next(m for m in frames if m.timestamp == t)
         print(f"  ({t:.6f}) vcan0 {m.arbitration_id:03X}#{m.data.hex().upper()}  {name} {sig}")
     # Steady operation: from 5 s after every drive went into operation (the first RPDO with
-    # "enable operation" to node 5) to 2 s before node 3 fell off.
-    enabled = [
-        t
-        for t, name, s in decoded
-        if name == "RPDO1_amp5" and s["controlword"] == od.CW_ENABLE_OPERATION
-    ]
-    t0, t1 = enabled[0] + 5.0, _fault_t(decoded) - 2.0
+    # "enable operation" to node 5) to 2 s before the drives were taken out of it (NMT
+    # pre-operational) or node 3 fell off, whichever came first.
+    enable = od.CW_ENABLE_OPERATION
+    t_on = min(t for t, name, s in decoded if name == "RPDO1_amp5" and s["controlword"] == enable)
+    pre_op = [t for t, name, s in decoded if name == "NMT" and s["command"] == 0x80 and t > t_on]
+    t0, t1 = t_on + 5.0, min([_fault_t(decoded), *pre_op]) - 2.0
     assert t1 - t0 >= 15.0, (t0, t1)
     f = per_second(decoded, t0, t1)
     want = {}
