@@ -113,6 +113,10 @@ class Timeline(threading.Thread):
                 t = time.monotonic() - self.t0
                 self.lines += [(t, name, ln) for ln in new[:cut].splitlines()]
 
+    def say(self, what: str) -> None:
+        """A progress line on the VM's output (a run that hangs shows where)."""
+        print(f"vcan session: {time.monotonic() - self.t0:6.1f} s {what}", flush=True)
+
     def first(self, name: str, pattern: str) -> float | None:
         """When a line of ``name`` matching ``pattern`` first appeared [s]."""
         return next((t for t, n, ln in self.lines if n == name and re.search(pattern, ln)), None)
@@ -141,13 +145,20 @@ class Cut(threading.Thread):
         self.stop = threading.Event()
 
     def run(self) -> None:
-        while (t_loop := self.timeline.first("rovd", r"control loop at")) is None:
+        tl = self.timeline
+        while (t_ready := tl.first("bench", r"^\{\"ports\"")) is None:
             if self.stop.wait(0.2):
                 return
+        tl.say(f"bench ready ({t_ready:.1f} s)")
+        while (t_loop := tl.first("rovd", r"control loop at")) is None:
+            if self.stop.wait(0.2):
+                return
+        tl.say(f"daemon's loop started ({t_loop:.1f} s)")
         delay = t_loop + APPROACH_S + TRACK_S - (time.monotonic() - self.timeline.t0)
         if not self.stop.wait(max(0.0, delay)):
             silence(self.iface, SILENT_IDS)
-            self.at = time.monotonic() - self.timeline.t0
+            self.at = time.monotonic() - tl.t0
+            tl.say(f"node {SILENT} silenced")
 
 
 def session(out: Path, iface: str) -> dict:
@@ -178,6 +189,7 @@ def session(out: Path, iface: str) -> dict:
             approach_s=APPROACH_S,
         )
     finally:
+        timeline.say("daemon and bench done")
         cut.stop.set()
         cut.join()
         unsilence(iface)
