@@ -117,7 +117,7 @@ def test_vm_config_scales_every_tick_counted_time_by_one_factor():
     from tests.e2e.vcan import rates
 
     host, vm_cfg, k = rates.HOST, rates.VM, rates.K
-    assert k == 5.0
+    assert k == 10.0
     # Each supervision keeps the number of control ticks of slack it has on the vehicle.
     for name in (
         "heartbeat_period",
@@ -132,7 +132,7 @@ def test_vm_config_scales_every_tick_counted_time_by_one_factor():
     assert vm_cfg.daemon.overrun_limit_s == pytest.approx(host.daemon.overrun_limit_s * k)
     # What the bench sends stays at Table V rates, and the daemon's staleness bounds with it.
     assert vm_cfg.sensors.stale_after() == host.sensors.stale_after()
-    assert rates.BENCH_RATE_HZ == 40.0
-    assert pytest.approx(0.005) == rates.DRIVE_TICK_S
+    assert rates.BENCH_RATE_HZ == 20.0
+    assert pytest.approx(0.01) == rates.DRIVE_TICK_S
     assert vm_cfg.thrusters.can.interface == "socketcan"
     assert vm_cfg.thrusters.can.channel == vm.vcan_link().name

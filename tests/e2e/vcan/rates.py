@@ -1,7 +1,7 @@
 """The VM's rates, all from one factor: ``K`` = the host's control rate over the VM's.
 
 Under qemu's software emulation Python runs 15-20x slower, so ``config/vcan-vm.toml`` runs the
-loop at 20 Hz instead of 100 Hz (``K = 5``) and multiplies every time that counts in control
+loop at 10 Hz instead of 100 Hz (``K = 10``) and multiplies every time that counts in control
 ticks by ``K`` (``tests/hil/test_vm.py`` checks it). The bench follows the same factor: its grid
 (200 Hz on the host) and its emulated drives' timer resolution (1 ms). What does not scale: the
 sensors' rates and staleness bounds (Table V), which the bench keeps whatever the CPU.
@@ -21,8 +21,8 @@ HOST = load_config(ROOT / "config" / "jhurov.toml")
 VM = load_config(ROOT / "config" / "jhurov.toml", [VM_OVERLAY])
 K = HOST.control.rate_hz / VM.control.rate_hz
 HIL = read_toml(ROOT / "config" / "hil.toml")
-BENCH_RATE_HZ = HIL["rate_hz"] / K  # 200 Hz / K = 40 Hz: two grid points per 20 Hz sample
-DRIVE_TICK_S = CanConfig().tick_s * K  # 1 ms x K = 5 ms: 2 % of a 250 ms drive period
+BENCH_RATE_HZ = HIL["rate_hz"] / K  # 200 Hz / K = 20 Hz: the fastest sensor's rate
+DRIVE_TICK_S = CanConfig().tick_s * K  # 1 ms x K = 10 ms: 2 % of a 500 ms drive period
 
 
 def backend_kwargs() -> dict[str, float]:

@@ -7,7 +7,7 @@ capture is decoded with the project's DBC and must show the RPDOs, TPDOs and hea
 rates the configuration asks for.
 
 Rates are the VM's: every period and timeout that counts in control ticks is the host's times
-``K = 100 Hz / 20 Hz`` (``config/vcan-vm.toml``), the bench's grid and its drives' timer
+``K = 100 Hz / 10 Hz`` (``config/vcan-vm.toml``), the bench's grid and its drives' timer
 resolution too (:data:`BENCH_RATE_HZ`, :data:`DRIVE_TICK_S`).
 
 Each trial's folder must be on the guest's tmpfs (pytest's default ``tmp_path``), not on the 9p
@@ -325,8 +325,8 @@ def test_nl_tracks_on_socketcan_until_the_amplifier_is_lost(run):
     print(json.dumps(norms))
     assert set(modes[:first_fault]) <= {"off", "active"}, set(modes[:first_fault])
     assert norms["x1"]["seconds"] >= MIN_TRACKED_S, norms
-    # Looser than the 100 Hz bound (20 mm) of the host e2e: at 20 Hz the estimate is up to
-    # 50 ms old (~10 mm at the 0.2 m/s peak speed of Table VI x1) besides SHARPS' 5 mm noise.
+    # Looser than the 100 Hz bound (20 mm) of the host e2e: at 10 Hz the estimate is up to
+    # 100 ms old (~20 mm at the 0.2 m/s peak speed of Table VI x1) besides SHARPS' 5 mm noise.
     assert norms["x1"]["x_err"] < 0.04, norms
 
 
@@ -356,7 +356,7 @@ def test_candump_shows_every_frame_at_its_configured_rate(run):
     got = {k: round(f.get(k, 0.0), 2) for k in want}
     print(f"frames/s from {t1 - t0:.0f} s of steady operation: {got}")
     for k, rate in want.items():
-        # 5 %: one drive-timer tick (5 ms) in a 250 ms period is 2 %; the rest is the loop's
+        # 5 %: one drive-timer tick (10 ms) in a 500 ms period is 2 %; the rest is the loop's
         # missed ticks (at most 2 %, above) and the window's edges.
         assert abs(got[k] / rate - 1) < 0.05, (k, got[k], rate)
     # Our heartbeat goes out from the loop at the first tick its period has passed: every
@@ -386,7 +386,8 @@ def test_lost_amplifier_on_socketcan_trips_the_failsafe(run):
     # every drive out of operation (NMT pre-operational) and sends no current after that.
     decoded = decode(run["frames"])
     t_lost = _fault_t(decoded)
-    bound = t_lost + 3 * CAN.heartbeat_period + 0.25  # + 5 ticks: the check's and the disarm's
+    # + 3 ticks: the tick that checks, the one that disarms, one of slack.
+    bound = t_lost + 3 * CAN.heartbeat_period + 3.0 / LOOP_HZ
     nmt = [t for t, name, s in decoded if name == "NMT" and t > t_lost and s["command"] == 0x80]
     assert nmt and nmt[0] <= bound, (nmt[:1], t_lost, bound)
     late = [s for t, name, s in decoded if name.startswith("RPDO1_") and t > nmt[0]]

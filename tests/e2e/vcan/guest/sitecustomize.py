@@ -17,7 +17,7 @@ _CONFIG = Path(__file__).resolve().parents[4] / "config"
 
 
 def scale() -> float:
-    """``K``: the host's control rate over the VM's (5 for 100 Hz and 20 Hz)."""
+    """``K``: the host's control rate over the VM's (10 for 100 Hz and 10 Hz)."""
 
     def rate(name: str) -> float:
         with open(_CONFIG / name, "rb") as f:
