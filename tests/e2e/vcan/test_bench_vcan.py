@@ -168,7 +168,10 @@ def session(out: Path, iface: str) -> dict:
     timeline = Timeline({"rovd": out / "rovd.log", "bench": out / "hil.log"})
     cut = Cut(timeline, iface)
     with open(log, "w") as f:
-        dump = subprocess.Popen(["candump", "-L", iface], stdout=f, stderr=subprocess.PIPE)
+        # Line-buffered: a block-buffered candump lost its last ~4 kB (2-3 s) when stopped.
+        dump = subprocess.Popen(
+            ["stdbuf", "-oL", "candump", "-L", iface], stdout=f, stderr=subprocess.PIPE
+        )
     timeline.start()
     cut.start()
     try:
@@ -301,8 +304,10 @@ def per_second(decoded, t0: float, t1: float) -> dict[str, float]:
 
 
 def _fault_t(decoded) -> float:
-    """Capture time of the silenced node's last frame: it fell off the bus there."""
-    return max(t for t, name, _ in decoded if name.endswith(f"_amp{SILENT}"))
+    """Capture time of the silenced node's last frame (status or heartbeat): it fell off the
+    bus there (our setpoints to it go on until the daemon notices)."""
+    sent = {f"HEARTBEAT_amp{SILENT}", f"TPDO1_amp{SILENT}"}
+    return max(t for t, name, _ in decoded if name in sent)
 
 
 def test_the_emulated_cpu_keeps_the_loop_rate(run):
@@ -334,11 +339,6 @@ def test_candump_shows_every_frame_at_its_configured_rate(run):
     frames = run["frames"]
     assert frames, "candump captured nothing"
     decoded = decode(frames)
-    print(f"candump -L vcan0: {len(frames)} frames of the session, decoded with {DBC.name}:")
-    for name in ("RPDO1_amp1", "TPDO1_amp1", "HEARTBEAT_amp1", "HEARTBEAT_rovd"):
-        t, _, sig = next(d for d in reversed(decoded) if d[1] == name)
-        m = next(m for m in frames if m.timestamp == t)
-        print(f"  ({t:.6f}) vcan0 {m.arbitration_id:03X}#{m.data.hex().upper()}  {name} {sig}")
     # Steady operation: from 5 s after every drive went into operation (the first RPDO with
     # "enable operation" to node 5) to 2 s before the drives were taken out of it (NMT
     # pre-operational) or node 3 fell off, whichever came first.
@@ -347,6 +347,16 @@ def test_candump_shows_every_frame_at_its_configured_rate(run):
     pre_op = [t for t, name, s in decoded if name == "NMT" and s["command"] == 0x80 and t > t_on]
     t0, t1 = t_on + 5.0, min([_fault_t(decoded), *pre_op]) - 2.0
     assert t1 - t0 >= 15.0, (t0, t1)
+    mid = 0.5 * (t0 + t1)
+    print(f"candump -L vcan0: {len(frames)} frames of the session, decoded with {DBC.name}:")
+    for name in ("RPDO1_amp1", "TPDO1_amp1", "HEARTBEAT_amp1", "HEARTBEAT_rovd"):
+        k = min(
+            (k for k, d in enumerate(decoded) if d[1] == name),
+            key=lambda k: abs(decoded[k][0] - mid),
+        )
+        m = frames[k]
+        line = f"({m.timestamp:.6f}) vcan0 {m.arbitration_id:03X}#{m.data.hex().upper()}"
+        print(f"  {line}  {name} {decoded[k][2]}")
     f = per_second(decoded, t0, t1)
     want = {}
     for n in range(1, 6):
