@@ -25,6 +25,7 @@ import gzip
 import hashlib
 import io
 import os
+import resource
 import shlex
 import shutil
 import signal
@@ -44,7 +45,20 @@ KERNEL_META = "linux-image-amd64"
 BUSYBOX_PKG = "busybox-static"
 # What the guest needs from the kernel package; dependencies are added from each module's
 # own modinfo (the package has no modules.dep: depmod runs only when it is installed).
-WANTED_MODULES = ("virtio_pci", "9pnet_virtio", "9p", "can_raw", "vcan", "sch_tbf")
+# sch_tbf: a slow queue (a full transmit queue); sch_ingress (clsact), cls_basic, em_canid,
+# act_gact: dropping one node's frames by CAN id (a node falls silent).
+WANTED_MODULES = (
+    "virtio_pci",
+    "9pnet_virtio",
+    "9p",
+    "can_raw",
+    "vcan",
+    "sch_tbf",
+    "sch_ingress",
+    "cls_basic",
+    "em_canid",
+    "act_gact",
+)
 # Only these folders of the package are unpacked: a whole kernel's modules are ~400 MB.
 MODULE_DIRS = (
     "kernel/drivers/virtio/",
@@ -75,6 +89,18 @@ class VmResult:
     console: str
     wall_s: float
     timed_out: bool = False
+    cpu_s: float = float("nan")  # host CPU time qemu used (all its threads)
+    load: tuple[float, float] = (float("nan"), float("nan"))  # host 1-min load, start and end
+    nice: int = 0
+
+    def summary(self) -> str:
+        """Wall time, and how much of the host the VM got: an emulated CPU that is starved by
+        other work on the host shows it here, not inside the guest."""
+        return (
+            f"{self.wall_s:.1f} s; qemu used {self.cpu_s:.0f} CPU-s "
+            f"({self.cpu_s / self.wall_s:.2f} of {os.cpu_count()} host cores at nice "
+            f"{self.nice}), host load {self.load[0]:.1f} -> {self.load[1]:.1f}"
+        )
 
 
 @dataclass(frozen=True)
@@ -460,6 +486,14 @@ def qemu_command(
     ]
 
 
+NICE = -10
+"""qemu's niceness on the host. The guest's emulated hardware and daemon need about one host
+core without pause (a guest stall longer than 0.2 s makes a 20 Hz sensor stale); on a shared
+host the scheduler otherwise hands that core to other work in slices of 0.2-0.6 s (measured in
+the bench's stall record). At -10 the fair scheduler weighs each vCPU thread like ~9 ordinary
+tasks, so the VM gets the CPU it needs while other work still runs; never a real-time policy,
+which would let two busy vCPU threads lock the host out."""
+
 GUEST_ENV = {
     "PATH": "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
     "HOME": "/tmp",
@@ -482,12 +516,14 @@ def run(
     cache: Path = CACHE,
     smp: int = 2,
     memory_mb: int = 2048,
+    nice: int = NICE,
     echo: io.TextIOBase | None = None,
 ) -> VmResult:
     """Run ``cmd`` in the VM with ``cwd`` as its folder and ``work`` shared read-write.
 
     Paths are the host's: the guest sees the host's tree read-only at the same paths, and
     ``work`` writable at its own. ``echo``: a stream that gets the output as it comes.
+    ``nice``: qemu's (and so every vCPU thread's) niceness on the host, see :data:`NICE`.
 
     Raises:
         VmUnavailable: qemu or the kernel cannot be had here (the message says why).
@@ -505,6 +541,8 @@ def run(
         _job_script(cmd, cwd.resolve(), {**GUEST_ENV, **(env or {})}, link)
     )
     t0 = time.monotonic()
+    load0 = os.getloadavg()[0]
+    cpu0 = _children_cpu()
     with tempfile.TemporaryDirectory(prefix="rovd-vm-") as tmp:
         consolelog, outlog = Path(tmp) / "console.log", Path(tmp) / "output.log"
         outlog.touch()
@@ -515,6 +553,8 @@ def run(
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            # Before exec: every thread qemu starts inherits it.
+            preexec_fn=lambda: os.setpriority(os.PRIO_PROCESS, 0, nice),
         )
         timed_out = False
         shown = 0
@@ -539,7 +579,21 @@ def run(
     for line in console.splitlines():
         if line.startswith(_MARK):
             rc = int(line[len(_MARK) :].strip())
-    return VmResult(rc, output, console, time.monotonic() - t0, timed_out)
+    return VmResult(
+        rc,
+        output,
+        console,
+        time.monotonic() - t0,
+        timed_out,
+        cpu_s=_children_cpu() - cpu0,
+        load=(load0, os.getloadavg()[0]),
+        nice=nice,
+    )
+
+
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
 
 
 def _echo_new(path: Path, shown: int, echo: io.TextIOBase | None) -> int:
@@ -565,6 +619,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cwd", type=Path, default=ROOT, help="the command's folder")
     p.add_argument("--smp", type=int, default=2)
     p.add_argument("--memory", type=int, default=2048, help="[MiB]")
+    p.add_argument("--nice", type=int, default=NICE, help="qemu's niceness on the host")
     p.add_argument("--env", action="append", default=[], metavar="K=V", help="guest variable")
     p.add_argument("cmd", nargs="+")
     a = p.parse_args(argv)
@@ -578,13 +633,14 @@ def main(argv: list[str] | None = None) -> int:
             install=a.install,
             smp=a.smp,
             memory_mb=a.memory,
+            nice=a.nice,
             echo=sys.stdout,
         )
     except VmUnavailable as e:
         print(f"rovd.hil.vm: no VM here: {e}", file=sys.stderr)
         return EXIT_UNAVAILABLE
     if r.timed_out:
-        print(f"rovd.hil.vm: killed after {a.timeout:.0f} s", file=sys.stderr)
+        print(f"rovd.hil.vm: killed after {a.timeout:.0f} s: {r.summary()}", file=sys.stderr)
         return EXIT_TIMEOUT
     if r.rc is None:
         print("rovd.hil.vm: the guest stopped without an exit code; its console:", file=sys.stderr)
@@ -593,7 +649,7 @@ def main(argv: list[str] | None = None) -> int:
     if r.rc != 0 and not r.output.strip():
         print("rovd.hil.vm: the command printed nothing; the guest's console:", file=sys.stderr)
         print(r.console[-3000:], file=sys.stderr)
-    print(f"rovd.hil.vm: exit {r.rc} after {r.wall_s:.1f} s", file=sys.stderr)
+    print(f"rovd.hil.vm: exit {r.rc} after {r.summary()}", file=sys.stderr)
     return r.rc
 
 
