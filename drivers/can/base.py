@@ -171,6 +171,7 @@ class ThrusterBackend(ABC):
         self._started = False
         self._closed = False
         self._lock = threading.Lock()  # one close() wins against a concurrent one
+        self.transmit_ns = 0  # time spent in bus.send since start [ns]
 
     def count(self, kind: str) -> None:
         """Count one error of ``kind``."""
@@ -324,11 +325,15 @@ class ThrusterBackend(ABC):
         bus = self._bus
         if bus is None:
             return False
+        t0 = time.perf_counter_ns()
         try:
             bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=extended))
             return True
         except Exception as e:
             self.count(send_error_kind(e))
+        finally:
+            # The bus's share of the tick (the daemon's "send" stage), summed over frames.
+            self.transmit_ns += time.perf_counter_ns() - t0
         return False
 
     async def __aenter__(self) -> ThrusterBackend:

@@ -43,6 +43,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
@@ -172,6 +173,9 @@ class ControlCore:
         self._adapt_hold_until = np.full(4, -np.inf)
         self._sat_since = np.full(4, np.inf)
         self._ramps: dict[int, _Ramp] = {}
+        # perf_counter_ns at the end of the references and of the control law, last step
+        # (the daemon's per-stage timing; two integers, no cost worth a switch).
+        self.marks = [0, 0]
 
     def _hold_time(self, dof: str) -> float:
         """``control.dof.<dof>.adapt_hold_s``, or 2 m/kd: the e-folding time of the envelope of
@@ -303,8 +307,10 @@ class ControlCore:
         v = np.asarray(state.v, dtype=float)
         valid = np.asarray(state.valid, dtype=bool)
         freeze = ~self.enabled | (now < self._adapt_hold_until) | ~valid
+        self.marks[0] = time.perf_counter_ns()
         out = self.controller.step(dx_body, v_d_body, a_d_body, v, dt, freeze)  # the law
         self._check_output(out)
+        self.marks[1] = time.perf_counter_ns()
         out, tau, currents, saturated = self._allocate_and_freeze(out, freeze)
         if self.mode is Mode.ACTIVE:
             self._track_saturation(now, saturated)

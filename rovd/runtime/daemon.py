@@ -36,6 +36,7 @@ from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
 from rovd.runtime.realtime import GcWatch, apply_realtime, freeze_heap
 from rovd.runtime.runlog import RunLogs, TickRecord, open_run_logs
 from rovd.runtime.signals import SignalPlan, exit_status, signal_name
+from rovd.runtime.stages import StageTimes, format_summary
 
 log = logging.getLogger("rovd")
 
@@ -83,6 +84,8 @@ class Daemon:
         self.gc = GcWatch()
         self._seen: dict[str, float] = {}
         self.worst_tick: tuple[float, float, int] = (0.0, 0.0, 0)  # lateness, compute, tick
+        # Where each tick's time goes, by stage (rovctl status, the run's summary).
+        self.stages = StageTimes()
         # Commands, telemetry, sd_notify: hooks that do nothing until ``run`` starts them.
         self.ops: Operations | NullOps = NullOps()
 
@@ -130,6 +133,7 @@ class Daemon:
             "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
             "backend": self.backend.diagnostics(),
             "log": None if self.runlog is None else self.runlog.stats(),
+            "tick_stages": self.stages.status(),
             "signals": dict(self.signals_seen),
         }
 
@@ -207,6 +211,10 @@ class Daemon:
             self.gc.summary(),
         )
         log.info(
+            "tick stages p50/p99/max [µs] over the run: %s",
+            format_summary(self.stages.summary("run")),
+        )
+        log.info(
             "stopped (%s); thrusters at zero current; exit %d", self.stop_reason or "done", code
         )
         return code
@@ -227,6 +235,7 @@ class Daemon:
             self.clock.close()
         if self.runlog is not None:
             with contextlib.suppress(Exception):  # best-effort: close() does not raise anyway
+                self.runlog.write_summary("stages", self.stages.summary("run"))
                 self.runlog.close()
         with contextlib.suppress(Exception):
             await self.ops.close()
@@ -261,31 +270,40 @@ class Daemon:
 
     def step(self, tick: Tick) -> TickResult:
         """One tick: the whole path from measurements to amplifier setpoints."""
-        t_wake = time.perf_counter()
+        ns = time.perf_counter_ns
+        marks = self.stages.marks  # stage boundaries, see rovd.runtime.stages.STAGES
+        marks[0] = t_wake = ns()
         now = tick.now
         dt = 0.0 if self._prev_now is None else now - self._prev_now
         self._prev_now = now
         latest = {n: d.latest for n, d in self.drivers.items()}
+        marks[1] = ns()
         state = self.estimator.update(latest, now)
         stale = self.estimator.stale_sensors(self.drivers, now)  # the one freshness rule
+        marks[2] = ns()
         if self._enable_pending and self.core.mode is not Mode.FAULT:
             self._try_enable(state, now)
         self.ops.before_tick(state, now)  # queued requests apply at the tick boundary
+        marks[3] = ns()
         lateness = tick.lateness + tick.missed * self.period
         if self.last is not None and self.last.mode is Mode.FAULT and self.core.mode is Mode.OFF:
             self.backend.reinit()  # the operator's reset: bring back drives that dropped out
         amp_faults = self.backend.faults(now, lateness)
+        marks[4] = ns()
         res = self.core.step(now, dt, state, stale, amp_faults, lateness)
-        t_send = time.perf_counter()
+        marks[7] = t_send = ns()
+        marks[5], marks[6] = self.core.marks
+        tx0 = getattr(self.backend, "transmit_ns", 0)
         sent = self.backend.send(res.currents, enable=res.mode is Mode.ACTIVE)
         if any(a != b for a, b in zip(sent, res.currents, strict=True)):
             # Log and telemetry show what the amplifiers were sent (zeros while they are
             # being enabled or are unhealthy), not what the controllers asked for.
             res = dataclasses.replace(res, currents=np.asarray(sent, dtype=float))
         t_sent = time.monotonic()
-        t_done = time.perf_counter()
-        compute = t_done - t_wake
-        send = t_done - t_send
+        marks[8] = marks[9] = t_done = ns()
+        send_ns = getattr(self.backend, "transmit_ns", 0) - tx0
+        compute = (t_done - t_wake) * 1e-9
+        send = (t_done - t_send) * 1e-9
         self.ticks += 1
         if lateness > self.worst_tick[0]:
             self.worst_tick = (lateness, compute, self.ticks)
@@ -305,7 +323,10 @@ class Daemon:
         if self.runlog is not None and self.ticks % self.cfg.daemon.log.decimation == 0:
             self._log_row(res, state, tick, compute, send, age_ms)
         self.last = res
+        marks[10] = ns()
         self.ops.after_tick(res, state, tick.lateness, tick.missed, compute, stale)
+        marks[11] = ns()
+        self.stages.record(send_ns, lateness, now)
         return res
 
     def _log_row(

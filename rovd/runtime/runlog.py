@@ -561,6 +561,20 @@ class RunLogs:
             st["mcap"] = self.logs[1].stats()
         return st
 
+    def write_summary(self, name: str, data: dict[str, Any]) -> Path | None:
+        """``data`` as JSON beside the first log (``run.csv`` -> ``run.<name>.json``), once at
+        the end of a run; best-effort (None when it could not be written)."""
+        import json
+
+        path = self.logs[0].path
+        out = path.with_name(f"{path.stem}.{name}.json")
+        try:
+            out.write_text(json.dumps(data, indent=1) + "\n")
+        except OSError as e:
+            log.warning("run log: %s not written: %s", out, e)
+            return None
+        return out
+
     def close(self, timeout_s: float = 2.0) -> None:
         for lg in self.logs:
             lg.close(timeout_s)

@@ -1,0 +1,158 @@
+"""Where the daemon's tick goes, beside the bench: per-stage breakdown, lateness, CPU.
+
+One trial = ``rov-hil`` and ``rovd run`` as two processes in a private network namespace (as
+``bench/loop_timing.py``: CAN over udp_multicast on loopback, sensors over ptys, Table VI
+sinusoids on x1-x4, NL), ``--seconds`` after a 5 s start. From the daemon's run log: lateness of
+each wake-up, overruns (woke more than a period late or skipped grid points), compute (wake-up
+to the last setpoint frame) and compute without the transport (less the backend's ``send``);
+from the daemon's own stage histograms (``run.stages.json``, ``rovd.runtime.stages``): p50/p99 of
+each stage; CPU of the daemon from its rusage over the trial.
+
+Several code trees in one invocation, alternating (``--tree name=path``, each path with its own
+``.venv``; default: this tree only), so a before/after comparison sees the same load on this
+shared machine. The bench emulator runs from the same tree as the daemon.
+
+Run (as root): ``.venv/bin/python bench/tick_breakdown.py --seconds 60 --rates 100,250
+--tree before=/work/wt/lean-base --tree after=.``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from rovd.hil import experiment, netns
+from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.metrics import read_csv
+
+from rovd.runtime.stages import STAGES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def pct(a: np.ndarray, q: float) -> float:
+    return float(np.percentile(a, q)) if a.size else float("nan")
+
+
+def trial_stats(res: dict, rate: float, skip_s: float) -> dict:
+    out = Path(res["out"])
+    run = read_csv(out / "run.csv")
+    t = run["t"]
+    keep = t >= t[0] + skip_s  # leave out start-up and the enable tick
+    lat = run["lateness_us"][keep]
+    comp = run["compute_us"][keep]
+    send = run["send_us"][keep]
+    missed = run["missed"][keep]
+    period_us = 1e6 / rate
+    stages_path = out / "run.stages.json"
+    stages = json.loads(stages_path.read_text()) if stages_path.exists() else {}
+    return {
+        "ticks": int(keep.sum()),
+        "lateness_us": {
+            "p50": pct(lat, 50),
+            "p99": pct(lat, 99),
+            "p99.9": pct(lat, 99.9),
+            "max": float(lat.max()),
+        },
+        "overruns": int(np.sum((lat > period_us) | (missed > 0))),
+        "compute_us": {"p50": pct(comp, 50), "p99": pct(comp, 99)},
+        "compute_without_send_us": {"p50": pct(comp - send, 50), "p99": pct(comp - send, 99)},
+        "backend_send_us": {"p50": pct(send, 50), "p99": pct(send, 99)},
+        "cpu_percent": {k: 100.0 * v / res["wall_s"] for k, v in res["cpu_s"].items()},
+        "faulted": bool(np.any(run["mode"] == "fault")),
+        "stages": stages,
+    }
+
+
+def one_trial(tree: Path, rate: float, seconds: float, out: Path) -> dict:
+    """A trial with the daemon (and the bench) of ``tree``."""
+    experiment.PY = str(tree / ".venv" / "bin" / "python")
+    trial = Trial("NL", ["x1", "x2", "x3", "x4"], seconds, out, rate_hz=rate)
+    res = run_trial(trial, approach_s=5.0)
+    return trial_stats(res, rate, skip_s=5.0)
+
+
+def _cell(s: dict, key: str = "p50_us", key2: str = "p99_us") -> str:
+    if not s or not s.get("n"):
+        return "—"
+    return f"{s[key]:.0f} / {s[key2]:.0f}"
+
+
+def markdown(results: list[dict]) -> str:
+    head = [
+        "tree",
+        "rate",
+        "lateness p50 / p99 / p99.9 / max [µs]",
+        "overruns",
+        "compute p50 / p99 [µs]",
+        "without send p50 / p99 [µs]",
+        "CPU daemon",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        lat, comp, ws = r["lateness_us"], r["compute_us"], r["compute_without_send_us"]
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    r["tree"],
+                    f"{r['rate_hz']:.0f} Hz",
+                    f"{lat['p50']:.0f} / {lat['p99']:.0f} / {lat['p99.9']:.0f} / {lat['max']:.0f}",
+                    f"{r['overruns']} of {r['ticks']}",
+                    f"{comp['p50']:.0f} / {comp['p99']:.0f}",
+                    f"{ws['p50']:.0f} / {ws['p99']:.0f}",
+                    f"{r['cpu_percent']['rovd']:.1f} %",
+                ]
+            )
+            + " |"
+        )
+    lines.append("")
+    names = [*STAGES, "compute", "tick"]
+    lines.append("| tree | rate | " + " | ".join(names) + " |")
+    lines.append("|" + "---|" * (len(names) + 2))
+    for r in results:
+        st = r["stages"]
+        cells = [_cell(st.get(n, {})) for n in names]
+        lines.append(f"| {r['tree']} | {r['rate_hz']:.0f} Hz | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("(stage cells: p50 / p99 [µs] over the whole run, from the daemon's histograms)")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--rates", default="100,250")
+    ap.add_argument("--rounds", type=int, default=1, help="alternations of the trees")
+    ap.add_argument(
+        "--tree", action="append", default=[], help="name=path of a tree with a .venv (repeat)"
+    )
+    ap.add_argument("--out", type=Path, default=ROOT / "out" / "tick_breakdown")
+    args = ap.parse_args()
+    code = netns.reexec_inside("bench.tick_breakdown", sys.argv[1:])
+    if code is not None:
+        return code
+    trees = [(n, Path(p).resolve()) for n, p in (t.split("=", 1) for t in args.tree)] or [
+        ("this", ROOT)
+    ]
+    results = []
+    for rnd in range(args.rounds):
+        for rate in [float(r) for r in args.rates.split(",")]:
+            for name, tree in trees:
+                out = args.out / f"{name}-{int(rate)}hz-{rnd}"
+                stats = one_trial(tree, rate, args.seconds, out)
+                row = {"tree": name, "round": rnd, "rate_hz": rate, **stats}
+                results.append(row)
+                print(json.dumps({k: v for k, v in row.items() if k != "stages"}), flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    print()
+    print(markdown(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
