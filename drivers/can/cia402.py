@@ -166,6 +166,7 @@ class Cia402Backend(ThrusterBackend):
         self._needs_config: set[int] = set()
         self._reinit_thread: threading.Thread | None = None
         self._reinit_errors: dict[int, str] = {}
+        self.receiving = "notifier thread"  # where received frames are handled
 
     # -- the contract -----------------------------------------------------------------------
 
@@ -178,7 +179,28 @@ class Cia402Backend(ThrusterBackend):
                 answer, lacks profile torque, disagrees with config on its rated current or
                 could not be brought to SWITCH ON DISABLED before ``startup_timeout``.
         """
-        await asyncio.get_running_loop().run_in_executor(None, self._start_blocking)
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(None, self._start_blocking)
+        self._receive_in_loop(loop)
+
+    def _receive_in_loop(self, loop: asyncio.AbstractEventLoop) -> None:
+        """From here on, frames are read by the event loop between ticks (``add_reader`` on the
+        bus's file descriptor), not by canopen's notifier thread: a receive thread could hold
+        the GIL when the loop's timer fires and make the tick late. Start-up kept the thread
+        (the blocking SDO client runs in the executor meanwhile); frames that arrive during the
+        change wait in the socket. A bus without a file descriptor keeps its thread."""
+        network, bus = self._network, self._bus
+        if network is None or bus is None or network.notifier is None:
+            return
+        try:
+            fd = bus.fileno()
+        except NotImplementedError:
+            return
+        if fd < 0:
+            return
+        network.notifier.stop(network.NOTIFIER_SHUTDOWN_TIMEOUT)
+        network.notifier = can.Notifier(bus, network.listeners, network.NOTIFIER_CYCLE, loop=loop)
+        self.receiving = "event loop"
 
     def _send_checked(self, currents: Sequence[float], enable: bool) -> Sequence[float]:
         """This tick's frames: see the module docstring. Returns the currents [A] commanded.
@@ -290,6 +312,7 @@ class Cia402Backend(ThrusterBackend):
         own = self._ledger
         return {
             "drives": self.drive_state,
+            "receiving": self.receiving,
             "errors": dict(self.errors),
             "foreign_frames": dict(self._event_counts),
             "own_frames_sent": {f"0x{k:03X}": v for k, v in own.sent.items()} if own else {},

@@ -29,6 +29,7 @@ forces and currents, ``valid=False`` and every DOF flagged saturated. Pure: no I
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -116,6 +117,12 @@ class Allocator:
         self.mode = cfg.saturation
         self.order = [DOF_INDEX[d] for d in cfg.priority]
         n = len(cfg.unit)
+        # The same numbers as plain floats, for allocate's per-tick path.
+        self._pinv_cols = self.pinv.T.tolist()  # column k: the forces of 1 unit of DOF k
+        self._b_rows = self.b.tolist()
+        self._f_min_l, self._f_max_l = self.f_min.tolist(), self.f_max.tolist()
+        self._k_t_l, self._k_t_rev_l = self.k_t.tolist(), self.k_t_rev.tolist()
+        self._i_limit_l = self.i_limit.tolist()
         self._zero = Allocation(
             currents=np.zeros(n),
             forces=np.zeros(n),
@@ -153,31 +160,59 @@ class Allocator:
         t = np.asarray(tau, dtype=float)
         if t.shape != (4,):
             raise ValueError(f"tau must have shape (4,), got {t.shape}")
-        if not np.all(np.isfinite(t)):
+        tl = t.tolist()
+        if not all(math.isfinite(v) for v in tl):
             return self._zero
+        # Plain floats: a 4 x n problem does not pay numpy's per-call overhead (~40 calls), and
+        # this runs every tick of the loop. The same arithmetic as the matrix form in the
+        # module docstring; the tests hold it to the matrix form to 1e-12.
+        n, pinv, f_min, f_max = self.n, self._pinv_cols, self._f_min_l, self._f_max_l
         if self.mode == "scale":
-            f = self.pinv @ t
-            s = _max_step(np.zeros(self.n), f, self.f_min, self.f_max)
-            f = s * f
-            scale = np.where(t != 0.0, s, 1.0)
+            f = [0.0] * n
+            for k in range(4):
+                tk = tl[k]
+                if tk != 0.0:
+                    col = pinv[k]
+                    for j in range(n):
+                        f[j] += col[j] * tk
+            s = _max_step_l([0.0] * n, f, f_min, f_max)
+            f = [s * fj for fj in f]
+            scale = [s if tk != 0.0 else 1.0 for tk in tl]
         else:
-            f = np.zeros(self.n)
-            scale = np.ones(4)
+            f = [0.0] * n
+            scale = [1.0] * 4
             for k in self.order:
-                if t[k] == 0.0:
+                tk = tl[k]
+                if tk == 0.0:
                     continue
-                step = self.pinv[:, k] * t[k]
-                s = _max_step(f, step, self.f_min, self.f_max)
-                f = f + s * step
+                step = [c * tk for c in pinv[k]]
+                s = _max_step_l(f, step, f_min, f_max)
+                f = [fj + s * sj for fj, sj in zip(f, step, strict=True)]
                 scale[k] = s
         # Round-off can leave f a hair outside its box; the current clip below is the hard limit.
-        f = np.clip(f, self.f_min, self.f_max)
-        currents = self.currents_for(f)
-        saturated = (scale < 1.0 - 1e-9) & (t != 0.0)
+        f = [min(max(fj, lo), hi) for fj, lo, hi in zip(f, f_min, f_max, strict=True)]
+        cur = []
+        for fj, kf, kr, lim in zip(f, self._k_t_l, self._k_t_rev_l, self._i_limit_l, strict=True):
+            i = fj / kf if fj >= 0.0 else fj / kr
+            cur.append(min(max(i, -lim), lim))
+        delivered = [sum(r * fj for r, fj in zip(row, f, strict=True)) for row in self._b_rows]
+        saturated = [sc < 1.0 - 1e-9 and tk != 0.0 for sc, tk in zip(scale, tl, strict=True)]
         return Allocation(
-            currents=currents,
-            forces=f,
-            tau_delivered=self.b @ f,
-            saturated=saturated,
-            scale=scale,
+            currents=np.array(cur),
+            forces=np.array(f),
+            tau_delivered=np.array(delivered),
+            saturated=np.array(saturated),
+            scale=np.array(scale),
         )
+
+
+def _max_step_l(base: list[float], step: list[float], f_min: list[float], f_max: list[float]):
+    """:func:`_max_step` in plain floats (the allocation's per-tick path)."""
+    a = 1.0
+    for b, st, lo, hi in zip(base, step, f_min, f_max, strict=True):
+        # Steps below 1 µN cannot move a thruster to its limit; ignoring them avoids 1/0.
+        if st > 1e-6:
+            a = min(a, (hi - b) / st)
+        elif st < -1e-6:
+            a = min(a, (lo - b) / st)
+    return max(a, 0.0)

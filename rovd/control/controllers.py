@@ -30,6 +30,8 @@ each step, measured by the caller.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -181,6 +183,8 @@ class TrackingController:
             dt: seconds since the previous step (>= 0).
             freeze: where to hold the estimates this step.
         """
+        if self.law.ndim == 1:  # one vehicle: plain floats (see ``step_floats``)
+            return self._step_small(dx, v_d, a_d, v, dt, freeze)
         dv = v_d - v
         s = v_d + self._exact_f * (v - v_d)
         X = self._regressor
@@ -209,6 +213,54 @@ class TrackingController:
             tau[~valid] = 0.0
         self._last = ControlOutput(tau, tau_ff, tau_p, tau_d, dx, dv, valid)
         return self._last
+
+    def _step_small(self, dx, v_d, a_d, v, dt, freeze) -> ControlOutput:
+        """``step`` for one vehicle (shape ``(n,)``): the law of ``step_floats`` on plain
+        floats, ~10x cheaper than numpy's per-call overhead on 4-element arrays; the estimates
+        stay in ``psi`` (numpy) for everyone else. Agrees with the vectorized form to 1e-12
+        (tests/control/test_controllers.py)."""
+        psi_old = self.psi.tolist()
+        n = self.law.shape[0]
+        adapt = dt > 0 and self._any_adaptive
+        bounds = (self._lo_eff.tolist(), self._hi_eff.tolist()) if adapt and self._bounded else None
+        dxl = _vec(dx, n)
+        r = step_floats(
+            dxl,
+            _vec(v_d, n),
+            _vec(a_d, n),
+            _vec(v, n),
+            dt if adapt else 0.0,
+            None if freeze is None else [bool(b) for b in _vec(freeze, n)],
+            psi_old,
+            _vec(self.kp, n),
+            _vec(self.kd, n),
+            self._exact_f.tolist(),
+            self.eps_eff.tolist(),
+            self._gamma_eff.tolist() if adapt else None,
+            bounds,
+            self._vecdot,
+        )
+        tau, tau_ff, tau_p, tau_d, dv, valid, _, _ = r  # Ψ̂ and X stored by _vecdot
+        out = ControlOutput(
+            np.array(tau),
+            np.array(tau_ff),
+            np.array(tau_p),
+            np.array(tau_d),
+            np.array(dxl, dtype=float),
+            np.array(dv),
+            np.array(valid),
+        )
+        self._last = out
+        return out
+
+    def _vecdot(self, psi: list[list[float]], X: list[list[float]]) -> list[float]:
+        """Ψ̂ᵀX by numpy's dot, as the vectorized path takes it, so that one vehicle's τ is
+        bit for bit the batch's (a plain sum rounds differently in the last bit); the
+        estimates and the regressor are stored on the way."""
+        np.copyto(self._psi_prev, self.psi)
+        self.psi[...] = psi
+        self._regressor[...] = X
+        return np.vecdot(self.psi, self._regressor).tolist()
 
     def undo_adaptation(self, mask: NDArray[np.bool_]) -> ControlOutput:
         """Take back the last step's estimate update where ``mask`` (e.g. the allocation found
@@ -295,3 +347,87 @@ class TrackingController:
         a = self.adaptive[..., None]
         self._lo_eff = np.where(a, self.psi_min, -np.inf)
         self._hi_eff = np.where(a, self.psi_max, np.inf)
+
+
+def _vec(a, n: int) -> list:
+    """``a`` as a list of ``n`` Python numbers (a scalar is broadcast, as numpy would)."""
+    if isinstance(a, np.ndarray):
+        if a.shape == (n,):
+            return a.tolist()
+        return np.broadcast_to(a, (n,)).tolist()
+    if isinstance(a, int | float | np.generic):
+        return [a] * n
+    out = list(a)
+    if len(out) != n:
+        raise ValueError(f"expected {n} values, got {len(out)}")
+    return out
+
+
+def step_floats(
+    dx: list[float],
+    v_d: list[float],
+    a_d: list[float],
+    v: list[float],
+    dt: float,
+    freeze: list[bool] | None,
+    psi: list[list[float]],
+    kp: list[float],
+    kd: list[float],
+    exact: list[float],
+    eps_eff: list[float],
+    gamma_eff: list[list[float]] | None,
+    bounds: tuple[list[list[float]], list[list[float]]] | None,
+    dot: Callable[[list[list[float]], list[list[float]]], list[float]] | None = None,
+):
+    """One step of the laws of ``TrackingController.step`` for one vehicle, in plain floats.
+
+    The same arithmetic, term by term: ``s = v_d + exact (v_p - v_d)`` (v_p for EL/AEL, v_d for
+    the others, eqs. 11/13), ``X = [a_d, s|s|, v_d, 1]``; where ``dt > 0`` and ``gamma_eff`` is
+    given, forward Euler of ``dΨ̂/dt = Γ X (dv + ε dx)`` (eqs. 23/29/32) except where held
+    (``freeze`` or a non-finite input), then clipped to ``bounds``; ``τ = Ψ̂ᵀX + kp dx + kd dv``
+    (zero where an input is not finite). ``psi`` is not changed: the estimates after the step
+    are returned (the same list when nothing adapted). ``dot(psi, X)``: Ψ̂ᵀX per DOF, if not
+    the plain sum.
+
+    Returns:
+        ``(tau, tau_ff, tau_p, tau_d, dv, valid, psi, X)`` as lists.
+    """
+    n = len(dx)
+    dv = [v_d[i] - v[i] for i in range(n)]
+    X = []
+    valid = []
+    for i in range(n):
+        vd = v_d[i]
+        s = vd + exact[i] * (v[i] - vd)
+        X.append([a_d[i], s * abs(s), vd, 1.0])
+        valid.append(math.isfinite(dx[i] + dv[i] + a_d[i]))
+    if gamma_eff is not None and dt > 0:
+        new = []
+        for i in range(n):
+            row = psi[i]
+            if valid[i] and not (freeze is not None and freeze[i]):
+                w = dt * (dv[i] + eps_eff[i] * dx[i])
+                g, x = gamma_eff[i], X[i]
+                row = [row[j] + g[j] * x[j] * w for j in range(4)]
+            if bounds is not None:  # every row, held ones too (as the vectorized clip does)
+                lo, hi = bounds[0][i], bounds[1][i]
+                row = [min(max(row[j], lo[j]), hi[j]) for j in range(4)]
+            new.append(row)
+        psi = new
+    if dot is None:
+        ffs = [
+            p[0] * x[0] + p[1] * x[1] + p[2] * x[2] + p[3] * x[3]
+            for p, x in zip(psi, X, strict=True)
+        ]
+    else:
+        ffs = dot(psi, X)
+    tau, tau_ff, tau_p, tau_d = [], [], [], []
+    for i in range(n):
+        ff = ffs[i]
+        tp = kp[i] * dx[i]
+        td = kd[i] * dv[i]
+        tau_ff.append(ff)
+        tau_p.append(tp)
+        tau_d.append(td)
+        tau.append(ff + tp + td if valid[i] else 0.0)
+    return tau, tau_ff, tau_p, tau_d, dv, valid, psi, X

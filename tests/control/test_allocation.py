@@ -154,3 +154,46 @@ def test_configs_without_thrusters_still_validate(tmp_path):
     assert cfg.thrusters.unit == [] and cfg.thrusters.backend == "cia402"
     with pytest.raises(ValueError, match="no thrusters configured"):
         Allocator(cfg.thrusters)
+
+
+def _matrix_form(a: Allocator, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """The allocation in matrix form (numpy, as the module docstring writes it): the reference
+    the per-tick plain-float path is held to."""
+    from rovd.control.allocation import _max_step
+
+    if a.mode == "scale":
+        f = a.pinv @ tau
+        s = _max_step(np.zeros(a.n), f, a.f_min, a.f_max)
+        f = s * f
+        scale = np.where(tau != 0.0, s, 1.0)
+    else:
+        f = np.zeros(a.n)
+        scale = np.ones(4)
+        for k in a.order:
+            if tau[k] == 0.0:
+                continue
+            step = a.pinv[:, k] * tau[k]
+            s = _max_step(f, step, a.f_min, a.f_max)
+            f = f + s * step
+            scale[k] = s
+    f = np.clip(f, a.f_min, a.f_max)
+    return {
+        "currents": a.currents_for(f),
+        "forces": f,
+        "tau_delivered": a.b @ f,
+        "scale": scale,
+        "saturated": (scale < 1.0 - 1e-9) & (tau != 0.0),
+    }
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    tau4.map(lambda t: t * np.array([1.0, 1.0, 1.0, 0.3])), st.sampled_from(["scale", "priority"])
+)
+def test_plain_float_path_agrees_with_the_matrix_form(thr_cfg, tau, mode):
+    a = Allocator(thr_cfg.model_copy(update={"saturation": mode}))
+    got = a.allocate(tau)
+    want = _matrix_form(a, tau)
+    for k in ("currents", "forces", "tau_delivered", "scale"):
+        np.testing.assert_allclose(getattr(got, k), want[k], rtol=1e-12, atol=1e-12, err_msg=k)
+    np.testing.assert_array_equal(got.saturated, want["saturated"])

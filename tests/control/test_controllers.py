@@ -135,3 +135,59 @@ def test_law_names_parse():
     assert Law.parse("nl") is Law.NL
     with pytest.raises(ValueError, match="unknown controller"):
         Law.parse("PID")
+
+
+def _pair(law, rng, bounded):
+    """The same four-DOF controller twice: shape (4,) (the plain-float path of one vehicle)
+    and shape (1, 4) (the vectorized path of a batch)."""
+    kp = rng.uniform(10, 500, 4)
+    kd = rng.uniform(10, 500, 4)
+    gamma = rng.uniform(0, 50, (4, 4))
+    eps = rng.uniform(0, 2, 4)
+    model = rng.uniform(-5, 300, (4, 4))
+    psi0 = rng.uniform(-5, 300, (4, 4))
+    lo, hi = (model - 50, model + 50) if bounded else (None, None)
+
+    def make(shape):
+        def b(a):
+            return None if a is None else np.reshape(a, shape + np.shape(a)[1:])
+
+        return TrackingController(
+            np.reshape(law, shape), b(kp), b(kd), b(gamma), b(eps), b(model), b(psi0), b(lo), b(hi)
+        )
+
+    return make((4,)), make((1, 4))
+
+
+@pytest.mark.parametrize("bounded", [False, True])
+def test_one_vehicle_float_path_agrees_with_the_vectorized_path(bounded):
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        law = rng.integers(0, len(Law), 4)
+        small, batch = _pair(law, rng, bounded)
+        for k in range(40):
+            dx, v_d, a_d, v = (rng.normal(0, 1.5, 4) for _ in range(4))
+            if k % 13 == 5:
+                dx[rng.integers(4)] = np.nan
+            freeze = rng.random(4) < 0.3 if k % 3 else None
+            dt = 0.0 if k == 0 else 0.01
+            a = small.step(dx, v_d, a_d, v, dt, freeze)
+            b = batch.step(
+                dx[None],
+                v_d[None],
+                a_d[None],
+                v[None],
+                dt,
+                None if freeze is None else freeze[None],
+            )
+            for name in ("tau", "tau_ff", "tau_p", "tau_d", "dx", "dv"):
+                np.testing.assert_allclose(
+                    getattr(a, name), getattr(b, name)[0], rtol=1e-12, atol=1e-9, err_msg=name
+                )
+            np.testing.assert_array_equal(a.valid, b.valid[0])
+            np.testing.assert_allclose(small.psi, batch.psi[0], rtol=1e-12, atol=1e-9)
+            if k % 7 == 6:  # a saturated tick's update taken back, both ways
+                mask = rng.random(4) < 0.5
+                ua, ub = small.undo_adaptation(mask), batch.undo_adaptation(mask[None])
+                np.testing.assert_allclose(ua.tau, ub.tau[0], rtol=1e-12, atol=1e-9)
+                np.testing.assert_allclose(small.psi, batch.psi[0], rtol=1e-12, atol=1e-9)
