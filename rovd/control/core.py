@@ -172,6 +172,7 @@ class ControlCore:
         self._adapt_hold_s = np.array([self._hold_time(dof) for dof in DOFS])
         self._adapt_hold_until = np.full(4, -np.inf)
         self._sat_since = np.full(4, np.inf)
+        self._sat_clear = True  # _sat_since is all inf
         self._ramps: dict[int, _Ramp] = {}
         # perf_counter_ns at the end of the references and of the control law, last step
         # (the daemon's per-stage timing; two integers, no cost worth a switch).
@@ -381,7 +382,9 @@ class ControlCore:
         elif self.mode is Mode.ACTIVE and all(s in stale_sensors for s in d.position_sensors):
             self.fault("all position sensors stale: " + ", ".join(d.position_sensors))
         if self.mode is Mode.ACTIVE:
-            lost_state = np.flatnonzero(self.enabled & ~np.asarray(state.valid, dtype=bool))
+            valid = state.valid.tolist() if isinstance(state.valid, np.ndarray) else state.valid
+            en = self.enabled.tolist()
+            lost_state = [i for i in range(4) if en[i] and not valid[i]]
             whys = []
             for i in lost_state:
                 dof = DOFS[i]
@@ -392,7 +395,7 @@ class ControlCore:
                 self._event(logging.WARNING, f"{dof} disabled: {', '.join(why)} stale")
             # The DOFs' states can go invalid a tick before the drivers call their sensors
             # stale; when that empties the vehicle it is the same failure: fault, not just off.
-            if lost_state.size and not self.enabled.any():
+            if lost_state and not self.enabled.any():
                 self.fault("no DOF left with a valid state (" + "; ".join(whys) + ")")
         if self.mode is Mode.ACTIVE:
             self._check_depth(state)
@@ -448,7 +451,7 @@ class ControlCore:
         if not getattr(alloc, "valid", True):
             self.fault("allocation refused the force " + np.array2string(tau))
             return None
-        if not np.all(np.isfinite(alloc.currents)):
+        if not all(map(math.isfinite, alloc.currents.tolist())):
             self.fault("non-finite current from allocation")
             return None
         return alloc
@@ -467,8 +470,9 @@ class ControlCore:
     def _check_envelope(self, out: ControlOutput) -> None:
         """A tracking error beyond ``daemon.envelope`` in an enabled DOF -> fault."""
         env = self.cfg.daemon.envelope
-        for i in np.flatnonzero(self.enabled):
-            ex, ev = abs(float(out.dx[i])), abs(float(out.dv[i]))
+        dx, dv, en = out.dx.tolist(), out.dv.tolist(), self.enabled.tolist()
+        for i in (i for i in range(4) if en[i]):
+            ex, ev = abs(dx[i]), abs(dv[i])
             ux, uv = ("rad", "rad/s") if i == 3 else ("m", "m/s")
             if ex > env.max_position_error[i]:
                 lim = env.max_position_error[i]
@@ -482,17 +486,23 @@ class ControlCore:
     def _check_estimates(self) -> None:
         """A non-finite estimate in an enabled DOF -> fault (it would make τ NaN next)."""
         psi = self.controller.psi
-        bad = [DOFS[i] for i in np.flatnonzero(self.enabled) if not np.all(np.isfinite(psi[i]))]
+        rows, en = psi.tolist(), self.enabled.tolist()
+        bad = [DOFS[i] for i in range(4) if en[i] and not all(map(math.isfinite, rows[i]))]
         if bad:
             self.fault(f"non-finite estimate in {', '.join(bad)}: " + np.array2string(psi))
 
     def _track_saturation(self, now: float, saturated: NDArray[np.bool_]) -> None:
         """Hold adaptation after saturation; saturation without a break for too long -> fault."""
-        for i in np.flatnonzero(saturated):
-            self._adapt_hold_until[i] = now + self._adapt_hold_s[i]
-        self._sat_since = np.where(saturated, np.minimum(self._sat_since, now), np.inf)
+        sat = saturated.tolist()
+        if any(sat):
+            for i in (i for i in range(4) if sat[i]):
+                self._adapt_hold_until[i] = now + self._adapt_hold_s[i]
+            self._sat_since = np.where(saturated, np.minimum(self._sat_since, now), np.inf)
+        elif not self._sat_clear:  # nothing saturated: every clock stops (the usual tick)
+            self._sat_since = np.full(4, np.inf)
+        self._sat_clear = not any(sat)
         limit = self.cfg.daemon.envelope.max_saturated_s
-        if limit is not None:
+        if limit is not None and not self._sat_clear:
             long = np.flatnonzero(now - self._sat_since > limit)
             if long.size:
                 i = int(long[0])

@@ -234,10 +234,11 @@ class Estimator:
 
     def state(self, now: float) -> VehicleState:
         """The state at ``now`` [s], every filter extrapolated to it (no filter is changed)."""
-        x = np.zeros(4)
-        xd = np.zeros(4)
-        valid = np.zeros(4, dtype=bool)
-        age = np.full(4, math.inf)
+        # Plain floats, arrays once at the end: this runs every tick on four numbers.
+        x = [0.0] * 4
+        xd = [0.0] * 4
+        valid = [False] * 4
+        age = [math.inf] * 4
         for i, dof in enumerate(_DOFS):
             kf = self.kf[dof]
             if kf.initialized:
@@ -259,17 +260,18 @@ class Estimator:
             x[3] += offset
             valid[3] = valid[3] and self.gyro_reset.aligned
         u, v = world_to_body(xd[0], xd[1], x[3])
-        vb = np.array([u, v, xd[2], xd[3]])
-        finite = np.isfinite(x) & np.isfinite(vb)
-        valid &= finite
-        valid[:2] &= valid[3]
+        vb = [u, v, xd[2], xd[3]]
+        fin = math.isfinite
+        valid = [valid[i] and fin(x[i]) and fin(vb[i]) for i in range(4)]
+        valid[0] = valid[0] and valid[3]
+        valid[1] = valid[1] and valid[3]
         return VehicleState(
             t=now,
-            x=x,
-            v=vb,
-            valid=valid,
-            age=age,
-            x_dot=xd,
+            x=np.array(x, dtype=float),
+            v=np.array(vb, dtype=float),
+            valid=np.array(valid, dtype=bool),
+            age=np.array(age, dtype=float),
+            x_dot=np.array(xd, dtype=float),
             pitch=self.pitch,
             roll=self.roll,
             heading_offset=offset,
