@@ -26,6 +26,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 import zmq
 
 from rovd.control.core import TickResult
@@ -35,8 +36,24 @@ _PREFIX = TOPIC + b" "
 
 
 def encode(record: dict[str, Any]) -> bytes:
-    """One telemetry message: topic, a space, the JSON record."""
-    return _PREFIX + json.dumps(record, separators=(",", ":"), allow_nan=False).encode()
+    """One telemetry message: topic, a space, the JSON record (NaN and infinities as null)."""
+    text = json.dumps(record, separators=(",", ":"))
+    # Almost every record is finite: encode once, and only when a non-finite number slipped
+    # through (or a text holds the word) take the slow road that nulls them.
+    if "NaN" in text or "Infinity" in text:
+        text = json.dumps(_finite(record), separators=(",", ":"), allow_nan=False)
+    return _PREFIX + text.encode()
+
+
+def _finite(v: Any) -> Any:
+    """``v`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite(x) for x in v]
+    return v
 
 
 def decode(message: bytes) -> dict[str, Any]:
@@ -50,8 +67,8 @@ def decode(message: bytes) -> dict[str, Any]:
     return json.loads(message[len(_PREFIX) :])
 
 
-def _floats(a: Any) -> list[float | None]:
-    return [float(v) if math.isfinite(v) else None for v in a.tolist()]
+def _list(a: Any) -> list:
+    return a.tolist() if isinstance(a, np.ndarray) else list(a)
 
 
 def tick_record(
@@ -63,30 +80,32 @@ def tick_record(
     compute_s: float,
     missed: int,
 ) -> dict[str, Any]:
-    """The telemetry record of one tick (see the module docstring)."""
+    """The telemetry record of one tick (see the module docstring); non-finite numbers stay
+    floats here and become null in ``encode``."""
     out = res.control
+    age = getattr(state, "age", None)
     return {
         "seq": seq,
         "t": res.t,
         "wall": time.time(),
         "mode": res.mode.value,
         "reason": res.reason,
-        "enabled": res.enabled.tolist(),
-        "x_d": _floats(res.x_d),
-        "v_d": _floats(res.v_d),
-        "x": _floats(state.x),
-        "v": _floats(state.v),
-        "valid": [bool(v) for v in state.valid],
-        "age": _floats(getattr(state, "age", res.x_d * math.nan)),
-        "dx": _floats(out.dx),
-        "dv": _floats(out.dv),
-        "tau": _floats(res.tau),
-        "tau_ff": _floats(out.tau_ff),
-        "tau_p": _floats(out.tau_p),
-        "tau_d": _floats(out.tau_d),
-        "currents": _floats(res.currents),
-        "saturated": res.saturated.tolist(),
-        "psi": [_floats(p) for p in res.psi],
+        "enabled": _list(res.enabled),
+        "x_d": _list(res.x_d),
+        "v_d": _list(res.v_d),
+        "x": _list(state.x),
+        "v": _list(state.v),
+        "valid": [bool(v) for v in _list(state.valid)],
+        "age": [math.nan] * len(res.x_d) if age is None else _list(age),
+        "dx": _list(out.dx),
+        "dv": _list(out.dv),
+        "tau": _list(res.tau),
+        "tau_ff": _list(out.tau_ff),
+        "tau_p": _list(out.tau_p),
+        "tau_d": _list(out.tau_d),
+        "currents": _list(res.currents),
+        "saturated": _list(res.saturated),
+        "psi": _list(res.psi),
         "stale": list(stale),
         "lateness_us": lateness_s * 1e6,
         "compute_us": compute_s * 1e6,

@@ -36,6 +36,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from rovd import DOFS
 
 log = logging.getLogger("rovd.runlog")
@@ -177,6 +179,8 @@ class TickRecord:
     ) -> TickRecord:
         """From a ``TickResult`` and the estimator's state (``x``, ``v``)."""
         out = res.control
+        # tolist(): one call per array for the same Python floats and bools as float()/bool()
+        # per element; this is on the loop's thread.
         return cls(
             t=float(res.t),
             mode=res.mode.value,
@@ -186,22 +190,29 @@ class TickRecord:
             send_us=send_s * 1e6,
             sample_age_ms=float(age_ms),
             missed=int(missed),
-            enabled=[bool(b) for b in res.enabled],
-            tracking=[bool(b) for b in res.tracking],
-            x_d=[float(a) for a in res.x_d],
-            v_d=[float(a) for a in res.v_d],
-            x=[float(a) for a in state.x],
-            v=[float(a) for a in state.v],
-            dx=[float(a) for a in out.dx],
-            dv=[float(a) for a in out.dv],
-            tau=[float(a) for a in res.tau],
-            tau_ff=[float(a) for a in out.tau_ff],
-            tau_p=[float(a) for a in out.tau_p],
-            tau_d=[float(a) for a in out.tau_d],
-            saturated=[bool(b) for b in res.saturated],
-            psi=[[float(p) for p in row] for row in res.psi],
-            currents=[float(c) for c in res.currents],
+            enabled=_list(res.enabled, bool),
+            tracking=_list(res.tracking, bool),
+            x_d=_list(res.x_d),
+            v_d=_list(res.v_d),
+            x=_list(state.x),
+            v=_list(state.v),
+            dx=_list(out.dx),
+            dv=_list(out.dv),
+            tau=_list(res.tau),
+            tau_ff=_list(out.tau_ff),
+            tau_p=_list(out.tau_p),
+            tau_d=_list(out.tau_d),
+            saturated=_list(res.saturated, bool),
+            psi=[_list(row) for row in res.psi],
+            currents=_list(res.currents),
         )
+
+
+def _list(a: Any, kind: type = float) -> list:
+    """``a`` as a list of Python ``kind`` (floats or bools)."""
+    if isinstance(a, np.ndarray):
+        return a.astype(kind, copy=False).tolist()
+    return [kind(v) for v in a]
 
 
 def csv_fields(rec: TickRecord) -> list[str]:
@@ -289,6 +300,7 @@ class RunLog:
         self.dropped_error = 0  # rows lost to failed writes
         self.error: str | None = None  # the last write error while it lasts
         self._q: queue.Queue[object] = queue.Queue(maxsize=max(1, queue_rows))
+        self._wake = threading.Event()  # close(): stop waiting out the flush interval
         self._fd: int | None = None
         self._bytes = 0  # size of the current part (whole rows only)
         self._lock = threading.Lock()  # counters read by stats() from the loop's thread
@@ -371,6 +383,7 @@ class RunLog:
         self._closed = True
         with contextlib.suppress(Exception):
             self._q.put(_STOP, timeout=timeout_s)
+        self._wake.set()
         self._thread.join(timeout_s)
         if self._thread.is_alive():
             log.warning("run log: writer still blocked after %.1f s; closing without it", timeout_s)
@@ -394,31 +407,25 @@ class RunLog:
     def _run(self) -> None:
         stop = False
         while not stop:
-            item = self._q.get()
+            item = self._q.get()  # the first row of a batch wakes us ...
             batch: list[object] = []
-            t_end = time.monotonic() + self.flush_interval_s
-            # Gather what arrives within the flush interval into one write: one syscall per
-            # interval rather than per row, and never more than the interval late.
-            while True:
-                if item is _STOP:
-                    stop = True
-                    break
+            if item is _STOP:
+                stop = True
+            else:
                 batch.append(item)
-                timeout = t_end - time.monotonic()
-                if timeout <= 0:
-                    break
+                # ... then one sleep for the flush interval, not a wake-up per row: every row
+                # put while we wait in get() would hand us the GIL, and the loop waits for it.
+                self._wake.wait(self.flush_interval_s)
+            # One write per interval rather than per row, and never more than the interval late.
+            while True:
                 try:
-                    item = self._q.get(timeout=timeout)
+                    item = self._q.get_nowait()
                 except queue.Empty:
                     break
-            if stop:  # close(): take everything still queued without waiting
-                while True:
-                    try:
-                        item = self._q.get_nowait()
-                    except queue.Empty:
-                        break
-                    if item is not _STOP:
-                        batch.append(item)
+                if item is _STOP:
+                    stop = True
+                else:
+                    batch.append(item)
             if batch:
                 self._write_batch(batch)
 
@@ -427,7 +434,14 @@ class RunLog:
         return (",".join(csv_fields(item)) + "\n") if isinstance(item, TickRecord) else str(item)
 
     def _write_batch(self, batch: list[object]) -> None:
-        pending = [self._line(item) for item in batch]
+        pending = []
+        for k, item in enumerate(batch):
+            pending.append(self._line(item))
+            if k % 8 == 7:
+                # Let the loop's thread have the GIL: formatting a batch takes milliseconds,
+                # and a tick whose timer fires meanwhile would wait for the switch interval.
+                time.sleep(0)
+
         try:
             if self._fd is None:
                 self._open(part_path(self.path, self.part))
