@@ -166,19 +166,14 @@ class Allocator:
         # Plain floats: a 4 x n problem does not pay numpy's per-call overhead (~40 calls), and
         # this runs every tick of the loop. The same arithmetic as the matrix form in the
         # module docstring; the tests hold it to the matrix form to 1e-12.
-        n, pinv, f_min, f_max = self.n, self._pinv_cols, self._f_min_l, self._f_max_l
+        n, f_min, f_max = self.n, self._f_min_l, self._f_max_l
         if self.mode == "scale":
-            f = [0.0] * n
-            for k in range(4):
-                tk = tl[k]
-                if tk != 0.0:
-                    col = pinv[k]
-                    for j in range(n):
-                        f[j] += col[j] * tk
+            f = (self.pinv @ t).tolist()  # one matrix-vector call beats 20 float products
             s = _max_step_l([0.0] * n, f, f_min, f_max)
             f = [s * fj for fj in f]
             scale = [s if tk != 0.0 else 1.0 for tk in tl]
         else:
+            pinv = self._pinv_cols
             f = [0.0] * n
             scale = [1.0] * 4
             for k in self.order:
@@ -190,17 +185,22 @@ class Allocator:
                 f = [fj + s * sj for fj, sj in zip(f, step, strict=True)]
                 scale[k] = s
         # Round-off can leave f a hair outside its box; the current clip below is the hard limit.
-        f = [min(max(fj, lo), hi) for fj, lo, hi in zip(f, f_min, f_max, strict=True)]
         cur = []
-        for fj, kf, kr, lim in zip(f, self._k_t_l, self._k_t_rev_l, self._i_limit_l, strict=True):
-            i = fj / kf if fj >= 0.0 else fj / kr
-            cur.append(min(max(i, -lim), lim))
-        delivered = [sum(r * fj for r, fj in zip(row, f, strict=True)) for row in self._b_rows]
+        for j in range(n):
+            fj = f[j]
+            if fj < f_min[j]:
+                fj = f[j] = f_min[j]
+            elif fj > f_max[j]:
+                fj = f[j] = f_max[j]
+            i = fj / self._k_t_l[j] if fj >= 0.0 else fj / self._k_t_rev_l[j]
+            lim = self._i_limit_l[j]
+            cur.append(-lim if i < -lim else (lim if i > lim else i))
+        forces = np.array(f)
         saturated = [sc < 1.0 - 1e-9 and tk != 0.0 for sc, tk in zip(scale, tl, strict=True)]
         return Allocation(
             currents=np.array(cur),
-            forces=np.array(f),
-            tau_delivered=np.array(delivered),
+            forces=forces,
+            tau_delivered=self.b @ forces,
             saturated=np.array(saturated),
             scale=np.array(scale),
         )
