@@ -40,7 +40,17 @@ def setup():
     ref = reference_from_specs([cfg.trajectory[d] for d in DOFS], [0.0] * 4)
 
     def controller():
-        return controller_from_config(controls, models, [Law.EANL])
+        # One vehicle: shape (4,), as the daemon runs it (a batch of one trial is (1, 4)).
+        c = controller_from_config(controls, models, [Law.EANL])
+        return TrackingController(
+            c.law[0],
+            c.kp,
+            c.kd,
+            np.array([d.gamma for d in controls]),
+            np.array([d.eps for d in controls]),
+            np.array([m.psi for m in models]),
+            np.array([d.psi0 for d in controls]),
+        )
 
     return cfg, plant, ref, controller
 

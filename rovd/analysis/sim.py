@@ -12,11 +12,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rovd.control.controllers import TrackingController
-from rovd.control.model import PlantParams, rk4_step
-from rovd.control.trajectory import Reference
+from rovd.control.controllers import TrackingController, step_floats
+from rovd.control.model import Lumped, PlantParams, rk4_step
+from rovd.control.trajectory import Reference, Sinusoid
 
 Array = NDArray[np.float64]
+
+_BLOCK = 1024  # reference samples taken at once by the one-vehicle loop
 
 RECORDED = ("x_d", "v_d", "a_d", "x_p", "v_p", "tau", "tau_ff", "tau_p", "tau_d")
 
@@ -64,6 +66,20 @@ def simulate(
     """
     if substeps < 1:
         raise ValueError("substeps must be >= 1")
+    if controller.law.ndim == 1:  # one vehicle: plain floats, see _simulate_one
+        return _simulate_one(
+            plant,
+            controller,
+            reference,
+            duration=duration,
+            rate_hz=rate_hz,
+            x0=x0,
+            v0=v0,
+            substeps=substeps,
+            tau_limit=tau_limit,
+            freeze_on_saturation=freeze_on_saturation,
+            record=record,
+        )
     dt = 1.0 / rate_hz
     n = round(duration * rate_hz)
     shape = controller.shape
@@ -115,3 +131,130 @@ def simulate(
         saturated_fraction=sat_count / max(n, 1),
         series=series,
     )
+
+
+def _simulate_one(
+    plant: PlantParams,
+    controller: TrackingController,
+    reference: Reference,
+    *,
+    duration: float,
+    rate_hz: float,
+    x0: ArrayLike,
+    v0: ArrayLike,
+    substeps: int,
+    tau_limit: ArrayLike | None,
+    freeze_on_saturation: bool,
+    record: bool,
+) -> SimResult:
+    """``simulate`` for one vehicle (controller shape ``(n,)``): the same loop on plain floats.
+
+    The laws are ``controllers.step_floats`` (the float form of ``TrackingController.step``)
+    with the controller's gains and estimates, the plant the same ``rk4_step`` per DOF on
+    floats: numpy's per-call overhead on 4-element arrays would be most of the cost. Agrees with
+    the vectorized loop to 1e-12 (tests/analysis/test_sim.py); the controller's estimates are
+    written back at the end.
+    """
+    n_dof = controller.law.shape[0]
+    dt = 1.0 / rate_hz
+    n = round(duration * rate_hz)
+    lp = plant.lumped()
+    par = [
+        np.broadcast_to(np.asarray(a, dtype=float), (n_dof,)).tolist()
+        for a in (lp.alpha, lp.beta, lp.mu, lp.nu)
+    ]
+    dofs = [Lumped(*p) for p in zip(*par, strict=True)]
+    x = np.broadcast_to(np.asarray(x0, dtype=float), (n_dof,)).tolist()
+    v = np.broadcast_to(np.asarray(v0, dtype=float), (n_dof,)).tolist()
+    lim = None
+    if tau_limit is not None:
+        lim = np.broadcast_to(np.asarray(tau_limit, dtype=float), (n_dof,)).tolist()
+    ctl = controller
+    kp = np.broadcast_to(ctl.kp, (n_dof,)).tolist()
+    kd = np.broadcast_to(ctl.kd, (n_dof,)).tolist()
+    exact, eps_eff = ctl._exact_f.tolist(), ctl.eps_eff.tolist()
+    gamma = ctl._gamma_eff.tolist() if ctl._any_adaptive else None
+    bounds = (ctl._lo_eff.tolist(), ctl._hi_eff.tolist()) if ctl._bounded else None
+    psi = ctl.psi.tolist()
+    sat = [False] * n_dof
+    sat_count = [0] * n_dof
+    sum_dx = [0.0] * n_dof
+    sum_dv = [0.0] * n_dof
+    series = {k: np.empty((n, n_dof)) for k in RECORDED} if record else {}
+    if record:
+        series["psi"] = np.empty((n, n_dof, 4))
+    h = dt / substeps
+    rng = range(n_dof)
+    block: list = []
+    for k in range(n):
+        if isinstance(reference, Sinusoid) and reference._floats is None:
+            # Sampled a block of ticks at a time: one numpy call for 1024 ticks, not one per
+            # tick (the sinusoid broadcasts over time as over DOFs).
+            j = k % _BLOCK
+            if j == 0:
+                ts = (np.arange(k, min(k + _BLOCK, n)) * dt)[:, None]
+                r = reference.sample(ts)  # type: ignore[arg-type]
+                block = [np.broadcast_to(a, (len(ts), n_dof)).tolist() for a in r]
+            rx, rv, ra = block[0][j], block[1][j], block[2][j]
+        else:
+            r = reference.sample(k * dt)
+            rx, rv, ra = _vals(r.x, n_dof), _vals(r.v, n_dof), _vals(r.a, n_dof)
+        dx = [rx[i] - x[i] for i in rng]
+        out = step_floats(
+            dx,
+            rv,
+            ra,
+            v,
+            dt if k else 0.0,
+            sat if freeze_on_saturation else None,
+            psi,
+            kp,
+            kd,
+            exact,
+            eps_eff,
+            gamma,
+            bounds,
+        )
+        tau, tau_ff, tau_p, tau_d, dv, _, psi, _ = out
+        if lim is not None:
+            sat = [abs(tau[i]) > lim[i] for i in rng]
+            tau = [min(max(tau[i], -lim[i]), lim[i]) for i in rng]
+            for i in rng:
+                sat_count[i] += sat[i]
+        for i in rng:
+            sum_dx[i] += abs(dx[i])
+            sum_dv[i] += abs(dv[i])
+        if record:
+            for name, val in (
+                ("x_d", rx),
+                ("v_d", rv),
+                ("a_d", ra),
+                ("x_p", x),
+                ("v_p", v),
+                ("tau", tau),
+                ("tau_ff", tau_ff),
+                ("tau_p", tau_p),
+                ("tau_d", tau_d),
+            ):
+                series[name][k] = val
+            series["psi"][k] = psi
+        for _ in range(substeps):
+            for i in rng:
+                x[i], v[i] = rk4_step(dofs[i], x[i], v[i], tau[i], h)
+    ctl.psi[...] = psi
+    m = max(n, 1)
+    return SimResult(
+        t=np.arange(n) * dt,
+        x_err=np.array(sum_dx) / m,
+        v_err=np.array(sum_dv) / m,
+        psi_final=ctl.psi.copy(),
+        saturated_fraction=np.array(sat_count, dtype=float) / m,
+        series=series,
+    )
+
+
+def _vals(a: ArrayLike, n: int) -> list[float]:
+    """A reference sample's values as ``n`` floats (a scalar is broadcast)."""
+    if isinstance(a, np.ndarray) and a.shape == (n,):
+        return a.tolist()
+    return np.broadcast_to(np.asarray(a, dtype=float), (n,)).tolist()

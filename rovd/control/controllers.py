@@ -392,42 +392,42 @@ def step_floats(
     Returns:
         ``(tau, tau_ff, tau_p, tau_d, dv, valid, psi, X)`` as lists.
     """
-    n = len(dx)
-    dv = [v_d[i] - v[i] for i in range(n)]
+    isfinite = math.isfinite
+    dv = [vd - vp for vd, vp in zip(v_d, v, strict=True)]
     X = []
     valid = []
-    for i in range(n):
-        vd = v_d[i]
-        s = vd + exact[i] * (v[i] - vd)
-        X.append([a_d[i], s * abs(s), vd, 1.0])
-        valid.append(math.isfinite(dx[i] + dv[i] + a_d[i]))
+    for vd, vp, ad, ex, e, d in zip(v_d, v, a_d, exact, dx, dv, strict=True):
+        s = vd + ex * (vp - vd)
+        X.append([ad, s * abs(s), vd, 1.0])
+        valid.append(isfinite(e + d + ad))
     if gamma_eff is not None and dt > 0:
         new = []
-        for i in range(n):
-            row = psi[i]
+        for i, row in enumerate(psi):
             if valid[i] and not (freeze is not None and freeze[i]):
                 w = dt * (dv[i] + eps_eff[i] * dx[i])
                 g, x = gamma_eff[i], X[i]
-                row = [row[j] + g[j] * x[j] * w for j in range(4)]
+                row = [
+                    row[0] + g[0] * x[0] * w,
+                    row[1] + g[1] * x[1] * w,
+                    row[2] + g[2] * x[2] * w,
+                    row[3] + g[3] * x[3] * w,
+                ]
             if bounds is not None:  # every row, held ones too (as the vectorized clip does)
                 lo, hi = bounds[0][i], bounds[1][i]
-                row = [min(max(row[j], lo[j]), hi[j]) for j in range(4)]
+                row = [min(max(p, a), b) for p, a, b in zip(row, lo, hi, strict=True)]
             new.append(row)
         psi = new
     if dot is None:
-        ffs = [
+        tau_ff = [
             p[0] * x[0] + p[1] * x[1] + p[2] * x[2] + p[3] * x[3]
             for p, x in zip(psi, X, strict=True)
         ]
     else:
-        ffs = dot(psi, X)
-    tau, tau_ff, tau_p, tau_d = [], [], [], []
-    for i in range(n):
-        ff = ffs[i]
-        tp = kp[i] * dx[i]
-        td = kd[i] * dv[i]
-        tau_ff.append(ff)
-        tau_p.append(tp)
-        tau_d.append(td)
-        tau.append(ff + tp + td if valid[i] else 0.0)
+        tau_ff = dot(psi, X)
+    tau_p = [k * e for k, e in zip(kp, dx, strict=True)]
+    tau_d = [k * d for k, d in zip(kd, dv, strict=True)]
+    tau = [
+        ff + tp + td if ok else 0.0
+        for ff, tp, td, ok in zip(tau_ff, tau_p, tau_d, valid, strict=True)
+    ]
     return tau, tau_ff, tau_p, tau_d, dv, valid, psi, X

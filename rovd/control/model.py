@@ -99,17 +99,20 @@ def rk4_step(lp: Lumped, x: Array, v: Array, tau: Array, h: float) -> tuple[Arra
     """One classical Runge-Kutta step of ``dx/dt = v``, eq. (5), with ``tau`` held constant.
 
     The per-DOF kinematics ``dx/dt = v`` is the decoupled model of §II; the world-frame rotation
-    of x1/x2 with heading is the bench's job (``hil``). Returns new ``(x, v)``.
+    of x1/x2 with heading is the bench's job (``hil``). Arrays that broadcast, or floats (then
+    ``lp`` holds floats too). Returns new ``(x, v)``.
     """
     c = lp.alpha * tau + lp.nu  # the part of eq. (5) that is constant over the step
     beta, mu, hh = lp.beta, lp.mu, 0.5 * h
-    k1 = c + v * (beta * np.abs(v) + mu)
+    # abs(), not np.abs: the same ufunc on arrays, and plain floats stay floats (one DOF of
+    # the one-vehicle simulation, rovd.analysis.sim).
+    k1 = c + v * (beta * abs(v) + mu)
     u = v + hh * k1
-    k2 = c + u * (beta * np.abs(u) + mu)
+    k2 = c + u * (beta * abs(u) + mu)
     u = v + hh * k2
-    k3 = c + u * (beta * np.abs(u) + mu)
+    k3 = c + u * (beta * abs(u) + mu)
     u = v + h * k3
-    k4 = c + u * (beta * np.abs(u) + mu)
+    k4 = c + u * (beta * abs(u) + mu)
     # Position: the RK4 weights applied to the stage velocities v, v + h/2 k1, v + h/2 k2,
     # v + h k3 collapse to x + h v + h^2/6 (k1 + k2 + k3).
     x_new = x + h * v + (h * h / 6.0) * (k1 + k2 + k3)

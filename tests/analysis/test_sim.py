@@ -103,3 +103,55 @@ def test_rovd_sim_writes_csv_and_figures(tmp_path, capsys):
 def test_rovd_sim_bad_arguments_exit_2_with_a_message(args, capsys):
     assert main(["sim", *args]) == 2
     assert "rovd sim:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["sinusoids", "hold"])
+def test_one_vehicle_float_loop_agrees_with_the_vectorized_loop(kind):
+    """A controller of shape (4,) runs the plain-float loop; the same one as a batch of one,
+    shape (1, 4), the vectorized loop: the same closed loop to 1e-12."""
+    from rovd.control.trajectory import Hold
+
+    rng = np.random.default_rng(11)
+    model = PSI * rng.uniform(0.5, 2.0, (4, 4))
+    model[:, 0] = np.abs(model[:, 0]) + 1.0
+    plant = PlantParams.from_psi(model * rng.uniform(0.8, 1.2, (4, 4)))
+    law = np.array([Law.EANL, Law.AEL, Law.NL, Law.PD])
+    kp, kd = rng.uniform(100, 600, 4), rng.uniform(50, 300, 4)
+    gamma = np.array([(5000, 1e5, 0, 0.1)] * 4) * rng.uniform(0.5, 2, (4, 4))
+    lo, hi = model * 0.5 - 5, model * 1.5 + 5
+    if kind == "sinusoids":
+        ref = Sinusoid([0.5, 0.4, 0.3, 0.6], [0.3925, 0.5, 0.2, 0.3], [0.1, 0, 0.2, 0], 0.3)
+    else:
+        ref = Hold(np.array([2.0, -1.5, 1.0, 0.5]))
+
+    def run(shape):
+        c = TrackingController(
+            law.reshape(shape),
+            kp.reshape(shape),
+            kd.reshape(shape),
+            gamma.reshape(*shape, 4),
+            1.0,
+            model.reshape(*shape, 4),
+            model.reshape(*shape, 4),
+            lo.reshape(*shape, 4),
+            hi.reshape(*shape, 4),
+        )
+        r = simulate(
+            plant,
+            c,
+            ref,
+            duration=20.0,
+            rate_hz=100.0,
+            substeps=2,
+            tau_limit=np.array([150.0, 150.0, 150.0, 40.0]),
+            record=True,
+        )
+        return r, c
+
+    (a, ca), (b, cb) = run((4,)), run((1, 4))
+    assert a.saturated_fraction.max() > 0  # the limit is exercised
+    for name in ("x_err", "v_err", "psi_final", "saturated_fraction"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name)[0], rtol=1e-12, atol=1e-12)
+    for name, s in a.series.items():
+        np.testing.assert_allclose(s, b.series[name][:, 0], rtol=1e-10, atol=1e-10, err_msg=name)
+    np.testing.assert_allclose(ca.psi, cb.psi[0], rtol=1e-12, atol=1e-12)
