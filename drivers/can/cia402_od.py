@@ -13,6 +13,7 @@ PDO layout (written by the backend at start-up, decoded with ``struct`` every ti
 
 from __future__ import annotations
 
+import functools
 import struct
 
 from canopen import ObjectDictionary
@@ -91,6 +92,7 @@ def step_to_enabled(state: str) -> int | None:
     return _STEP_TO_ENABLED.get(state, CW_DISABLE_VOLTAGE)
 
 
+@functools.lru_cache(maxsize=1024)  # asked per drive and tick; a drive shows few words
 def state_name(statusword: int) -> str:
     """CiA 402 state of a statusword (``'UNKNOWN'`` if none matches)."""
     for name, mask, value in SW_STATES:

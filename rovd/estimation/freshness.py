@@ -141,17 +141,27 @@ class Freshness:
 
     def __init__(self, rules: Mapping[str, FreshnessRule]) -> None:
         self.sensors = {n: SensorFreshness(n, r) for n, r in rules.items()}
+        # A tick asks for the same sensors several times at one ``now`` (the state, then the
+        # stale list): verdicts are kept for the latest ``now`` until a measurement comes.
+        self._memo_now: float | None = None
+        self._memo: dict[str, Verdict] = {}
 
     def observe(self, m: Measurement, reference: float | None = None) -> None:
         s = self.sensors.get(m.sensor)
         if s is not None:
+            self._memo.clear()
             s.observe(m, reference)
 
     def verdict(self, name: str, now: float) -> Verdict:
-        s = self.sensors.get(name)
-        if s is None:
-            return Verdict(True, "never", math.inf, 0.0)
-        return s.verdict(now)
+        if now != self._memo_now:
+            self._memo.clear()
+            self._memo_now = now
+        v = self._memo.get(name)
+        if v is None:
+            s = self.sensors.get(name)
+            v = Verdict(True, "never", math.inf, 0.0) if s is None else s.verdict(now)
+            self._memo[name] = v
+        return v
 
     def is_stale(self, name: str, now: float) -> bool:
         return self.verdict(name, now).stale

@@ -416,8 +416,9 @@ class RunLog:
                 # ... then one sleep for the flush interval, not a wake-up per row: every row
                 # put while we wait in get() would hand us the GIL, and the loop waits for it.
                 self._wake.wait(self.flush_interval_s)
-            # One write per interval rather than per row, and never more than the interval late.
-            while True:
+            # One write per interval rather than per row, and never more than the interval late
+            # (no interval: one row per write, as it comes; close() takes what is left).
+            while stop or self.flush_interval_s > 0:
                 try:
                     item = self._q.get_nowait()
                 except queue.Empty:

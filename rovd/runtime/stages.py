@@ -37,7 +37,6 @@ the tick (log and telemetry included); lateness: wake-up minus its grid point.""
 
 NAMES = STAGES + TOTALS
 BINS = 2000  # 1 µs bins, [0, 2 ms); one more for everything above
-_ZEROS = [0] * (BINS + 1)
 
 
 class _Hist:
@@ -49,9 +48,9 @@ class _Hist:
         self.sum_ns = 0
         self.max_ns = 0
 
-    def clear(self) -> None:
-        self.bins[:] = _ZEROS  # one C-level copy: this runs on the loop's thread
-        self.n = self.sum_ns = self.max_ns = 0
+    def copy_from(self, other: _Hist) -> None:
+        self.bins[:] = other.bins  # one C-level copy: this runs on the loop's thread
+        self.n, self.sum_ns, self.max_ns = other.n, other.sum_ns, other.max_ns
 
     def add(self, ns: int) -> None:
         if ns < 0:
@@ -87,14 +86,6 @@ class _Hist:
             "max_us": round(self.max_ns / 1e3, 1),
         }
 
-    def merge_from(self, other: _Hist) -> None:
-        b, o = self.bins, other.bins
-        for k in range(len(b)):
-            b[k] += o[k]
-        self.n += other.n
-        self.sum_ns += other.sum_ns
-        self.max_ns = max(self.max_ns, other.max_ns)
-
 
 class StageTimes:
     """Per-stage histograms of the ticks: the run so far and the last ``window_s``.
@@ -103,6 +94,10 @@ class StageTimes:
     index k+1 the end of stage k) and calls :meth:`record` once per tick. ``send`` is the one
     stage measured inside another (the bus calls within the backend's work): pass its summed
     nanoseconds, and ``encode`` is the backend's time less that.
+
+    Only the run's histograms are counted per tick; a window is the run's histogram now less
+    its copy at the window's start (its maximum is kept on the side), so a tick adds each
+    stage once.
     """
 
     def __init__(self, window_s: float = 10.0, clock=time.monotonic) -> None:
@@ -110,10 +105,10 @@ class StageTimes:
         self.window_s = window_s
         self._clock = clock
         self.run = [_Hist() for _ in NAMES]
-        self._cur = [_Hist() for _ in NAMES]
-        self._last = [_Hist() for _ in NAMES]
+        self._at_start = [_Hist() for _ in NAMES]  # the run's histograms when the window began
+        self._win_max = [0] * len(NAMES)  # the current window's maxima [ns]
+        self._last: list[_Hist] | None = None  # the last completed window
         self._window_t0 = clock()
-        self._last_span: tuple[float, float] | None = None
         self._i_encode = STAGES.index("encode")
         self._i_send = STAGES.index("send")
         self._i_compute = NAMES.index("compute")
@@ -121,7 +116,7 @@ class StageTimes:
     def record(self, send_ns: int, lateness_s: float, now: float | None = None) -> None:
         """Add this tick's stages (from ``marks``) to the histograms."""
         m = self.marks
-        run, cur = self.run, self._cur
+        run, wmax = self.run, self._win_max
         ie, isend = self._i_encode, self._i_send
         for k in range(len(STAGES)):
             d = m[k + 1] - m[k]
@@ -130,28 +125,40 @@ class StageTimes:
             elif k == isend:
                 d = send_ns
             run[k].add(d)
-            cur[k].add(d)
+            if d > wmax[k]:
+                wmax[k] = d
         ic = self._i_compute
         for j, d in enumerate(
             (m[isend + 1] - m[0], m[len(STAGES)] - m[0], int(lateness_s * 1e9)), start=ic
         ):
             run[j].add(d)
-            cur[j].add(d)
+            if d > wmax[j]:
+                wmax[j] = d
         t = self._clock() if now is None else now
         if t - self._window_t0 >= self.window_s:
-            self._cur, self._last = self._last, self._cur
-            self._cur_clear()
-            self._last_span = (self._window_t0, t)
+            self._last = self._window()
+            for h, s in zip(self._at_start, run, strict=True):
+                h.copy_from(s)
+            self._win_max = [0] * len(NAMES)
             self._window_t0 = t
 
-    def _cur_clear(self) -> None:
-        for h in self._cur:
-            h.clear()
+    def _window(self) -> list[_Hist]:
+        """The current window's histograms (the run's less their copy at its start)."""
+        out = []
+        for h, s, mx in zip(self.run, self._at_start, self._win_max, strict=True):
+            w = _Hist()
+            w.bins = [a - b for a, b in zip(h.bins, s.bins, strict=True)]
+            w.n, w.sum_ns, w.max_ns = h.n - s.n, h.sum_ns - s.sum_ns, mx
+            out.append(w)
+        return out
 
     def summary(self, which: str = "run") -> dict[str, Any]:
         """``{stage: {n, mean_us, p50_us, p99_us, p999_us, max_us}}`` over ``which`` = "run"
         (since start) or "window" (the last completed window; the current one before)."""
-        hs = self.run if which == "run" else (self._last if self._last_span else self._cur)
+        if which == "run":
+            hs = self.run
+        else:
+            hs = self._last if self._last is not None else self._window()
         return {name: h.summary() for name, h in zip(NAMES, hs, strict=True)}
 
     def status(self) -> dict[str, Any]:
