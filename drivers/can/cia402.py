@@ -75,6 +75,22 @@ _HINT = {
 }
 
 
+class _DrainingNotifier(can.Notifier):
+    """python-can's notifier on the event loop, reading every frame that is waiting when the
+    bus's descriptor is readable (up to ``DRAIN_MAX``), not one per pass of the loop: our
+    five setpoints' echoes and the drives' status frames come in bursts, and each pass of the
+    loop costs as much as a frame."""
+
+    DRAIN_MAX = 64
+
+    def _on_message_available(self, bus: can.BusABC) -> None:
+        for _ in range(self.DRAIN_MAX):
+            msg = bus.recv(0)
+            if msg is None:
+                return
+            self._on_message_received(msg)
+
+
 class _ErrorFrameCounter(can.Listener):
     """Counts CAN error frames (socketcan delivers them when error reporting is on)."""
 
@@ -199,7 +215,9 @@ class Cia402Backend(ThrusterBackend):
         if fd < 0:
             return
         network.notifier.stop(network.NOTIFIER_SHUTDOWN_TIMEOUT)
-        network.notifier = can.Notifier(bus, network.listeners, network.NOTIFIER_CYCLE, loop=loop)
+        network.notifier = _DrainingNotifier(
+            bus, network.listeners, network.NOTIFIER_CYCLE, loop=loop
+        )
         self.receiving = "event loop"
 
     def _send_checked(self, currents: Sequence[float], enable: bool) -> Sequence[float]:
