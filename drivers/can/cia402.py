@@ -442,11 +442,13 @@ class Cia402Backend(ThrusterBackend):
         return cws
 
     def _send_enabled(self, now: float, currents: Sequence[float]) -> Sequence[float]:
+        lost_after, heard, state_name, oe = self.lost_after, self._heard, od.state_name, od.OE
         bad = [
             n
             for n in self.nodes
-            if od.state_name(self._heard[n].statusword) != od.OE
-            or self.heartbeat_age(n, now) > self.lost_after
+            if state_name((h := heard[n]).statusword) != oe
+            or h.hb_time is None  # never heard: lost (heartbeat_age is inf)
+            or now - h.hb_time > lost_after
         ]
         pack = od.PDO_FORMAT.pack
         if bad:
@@ -458,11 +460,13 @@ class Cia402Backend(ThrusterBackend):
                 self._command(n, now, 0.0)
             return self._zeros
         out = []
+        cw, to_pm, to_amps = od.CW_ENABLE_OPERATION, od.amps_to_permille, od.permille_to_amps
+        rated_of, cob, limit = self._rated, self._cob, self._limit
         for n, c in zip(self.nodes, currents, strict=True):
-            rated = self._rated[n]
-            pm = od.amps_to_permille(self.clip(n, c), rated)
-            self._send_raw(self._cob[n], pack(od.CW_ENABLE_OPERATION, pm))
-            amps = od.permille_to_amps(pm, rated)
+            rated, lim = rated_of[n], limit[n]
+            pm = to_pm(-lim if c < -lim else (lim if c > lim else c), rated)  # clip()
+            self._send_raw(cob[n], pack(cw, pm))
+            amps = to_amps(pm, rated)
             self._command(n, now, amps)
             out.append(amps)
         return out

@@ -40,6 +40,7 @@ from rovd import DOFS
 from rovd.cli import version
 from rovd.config import ConfigError, OpsConfig, load_config, resolve_endpoint
 from rovd.ops.telemetry import TOPIC, decode
+from rovd.runtime.stages import format_summary
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
 
@@ -233,6 +234,9 @@ def render(reply: dict[str, Any]) -> str:
             f"ticks {daemon.get('ticks')}, late {daemon.get('late_ticks', 0)}, "
             f"missed {daemon.get('missed_ticks', 0)}"
         )
+        stages = (daemon.get("tick_stages") or {}).get("window") or {}
+        if stages.get("tick", {}).get("n"):
+            out.append("tick stages p50/p99/max [µs], last window: " + format_summary(stages))
         sensors = daemon.get("sensors") or {}
         if sensors:
             srows = [

@@ -63,7 +63,8 @@ class _Hist:
             self.max_ns = ns
 
     def quantile_us(self, q: float) -> float:
-        """The ``q`` quantile [µs] (the upper edge of its bin; the maximum beyond 2 ms)."""
+        """The ``q`` quantile [µs] (the upper edge of its bin, or the maximum if smaller; the
+        maximum beyond 2 ms)."""
         if self.n == 0:
             return float("nan")
         want = q * self.n
@@ -71,7 +72,8 @@ class _Hist:
         for k, c in enumerate(self.bins):
             acc += c
             if acc >= want and c:
-                return float(k + 1) if k < BINS else self.max_ns / 1e3
+                # The bin's upper edge, never above the largest value seen.
+                return min(float(k + 1), self.max_ns / 1e3) if k < BINS else self.max_ns / 1e3
         return self.max_ns / 1e3
 
     def summary(self) -> dict[str, float | int]:

@@ -20,15 +20,15 @@ def test_stages_quantiles_and_totals_from_marks():
         _tick(st, durations, 20, 50e-6 if k < 99 else 3e-3, 0.0)
     s = st.summary("run")
     assert set(s) == set(NAMES)
-    assert s["read"]["p50_us"] == 2.0  # the upper edge of the 1 µs bin
+    assert s["read"]["p50_us"] == 1.0  # its bin's upper edge (2 µs) capped by the maximum
     assert s["encode"]["mean_us"] == 10.0 and s["send"]["mean_us"] == 20.0
     compute = sum(durations[: STAGES.index("send") + 1])
     assert s["compute"]["mean_us"] == compute
     assert s["tick"]["mean_us"] == sum(durations)
-    assert s["lateness"]["p50_us"] == 51.0
+    assert s["lateness"]["p50_us"] == 51.0  # the upper edge of the 50 µs bin
     assert s["lateness"]["max_us"] == 3000.0  # beyond the bins: the exact maximum
     assert s["lateness"]["p999_us"] == 3000.0
-    assert "read 2/2/1" in format_summary(s)
+    assert "read 1/1/1" in format_summary(s)
 
 
 def test_window_swaps_and_keeps_the_run():
@@ -44,3 +44,34 @@ def test_window_swaps_and_keeps_the_run():
     assert status["window"]["read"]["n"] == 6
     assert status["window"]["read"]["max_us"] == float(BINS + 5)
     assert status["run"]["read"]["n"] == 7
+
+
+def test_rovctl_status_shows_the_last_window():
+    from rovd.cli.rovctl import render
+
+    st = StageTimes(window_s=1e9, clock=lambda: 0.0)
+    _tick(st, [3] * len(STAGES), 1, 20e-6, 0.0)
+    reply = {
+        "cmd": "status",
+        "state": {
+            "mode": "off",
+            "reason": "not enabled",
+            "enabled": [],
+            "dof": {
+                d: {
+                    "law": "NL",
+                    "ramping": False,
+                    "kp": 1,
+                    "kd": 1,
+                    "gamma": [0] * 4,
+                    "eps": 0,
+                    "psi": [0] * 4,
+                    "trajectory": None,
+                }
+                for d in ("x1", "x2", "x3", "x4")
+            },
+            "daemon": {"ticks": 1, "tick_stages": st.status()},
+        },
+    }
+    text = render(reply)
+    assert "tick stages p50/p99/max [µs], last window: read 3/3/3" in text
