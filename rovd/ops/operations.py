@@ -113,7 +113,8 @@ class Operations:
         if self.ops.telemetry_endpoint is not None:
             ep = resolve_endpoint(self.ops.telemetry_endpoint)
             # A plain (blocking-API) socket on the same context: sent from the tick, NOBLOCK.
-            pub = zmq.Context.shadow(self.ctx.underlying).socket(zmq.PUB)
+            # XPUB: the publisher sees whether anyone subscribes (no record built otherwise).
+            pub = zmq.Context.shadow(self.ctx.underlying).socket(zmq.XPUB)
             pub.setsockopt(zmq.LINGER, 0)
             # A small queue per subscriber: one that cannot keep up loses old records rather
             # than reading ever older ones (``rovctl watch`` also conflates on its side).

@@ -114,7 +114,12 @@ def tick_record(
 
 
 class TelemetryPublisher:
-    """A PUB socket bound to ``endpoint``; ``publish`` every ``decimation``-th call."""
+    """A PUB (or XPUB) socket bound to ``endpoint``; ``publish`` every ``decimation``-th call.
+
+    On an XPUB socket the subscriptions are read as they come, and a tick with no subscriber
+    for ``tick`` builds no record at all (a vehicle runs unwatched most of the time; the
+    record and its JSON are most of the telemetry's cost). A PUB socket publishes always.
+    """
 
     def __init__(self, sock: zmq.Socket, decimation: int = 1):
         self.sock = sock
@@ -122,11 +127,36 @@ class TelemetryPublisher:
         self.count = 0
         self.sent = 0
         self.dropped = 0
+        self._xpub = sock.socket_type == zmq.XPUB
+        self._topics: set[bytes] = set()  # subscribed prefixes (XPUB passes each once)
+        self._watched = not self._xpub
+
+    def _poll_subscriptions(self) -> None:
+        changed = False
+        while True:
+            try:
+                msg = self.sock.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            if msg[:1] == b"\x01":
+                self._topics.add(msg[1:])
+            elif msg[:1] == b"\x00":
+                self._topics.discard(msg[1:])
+            changed = True
+        if changed:
+            self._watched = any(_PREFIX.startswith(t) for t in self._topics)
+
+    @property
+    def watched(self) -> bool:
+        """Someone subscribes to the records (always True on a PUB socket)."""
+        if self._xpub:
+            self._poll_subscriptions()
+        return self._watched
 
     def due(self) -> bool:
         """Count one tick; True if this tick's record should be built and published."""
         self.count += 1
-        return self.count % self.decimation == 0
+        return self.count % self.decimation == 0 and self.watched
 
     def publish(self, record: dict[str, Any]) -> None:
         data = encode(record)
