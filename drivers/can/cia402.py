@@ -85,10 +85,17 @@ class _DrainingNotifier(can.Notifier):
 
     def _on_message_available(self, bus: can.BusABC) -> None:
         for _ in range(self.DRAIN_MAX):
-            msg = bus.recv(0)
-            if msg is None:
-                return
-            self._on_message_received(msg)
+            try:
+                msg = bus.recv(0)
+                if msg is None:
+                    return
+                self._on_message_received(msg)
+            except Exception as exc:
+                # As the receive thread does: the listeners' on_error counts it (a malformed
+                # datagram, a bus error) and reception goes on; an error nobody handles is
+                # raised to the event loop's handler, which logs it and keeps the reader.
+                if not self._on_error(exc):
+                    raise
 
 
 class _ErrorFrameCounter(can.Listener):

@@ -410,3 +410,42 @@ def test_startup_refuses_when_another_master_is_on_the_bus(rig, attack, what):
     finally:
         stop.set()
         t.join()
+
+
+def test_reception_on_the_event_loop_counts_a_receive_error_and_goes_on():
+    import asyncio
+
+    import can
+    from rovd.drivers.can.cia402 import _DrainingNotifier, _ErrorFrameCounter
+
+    class Backend:
+        def __init__(self):
+            self.errors = {}
+
+        def count(self, kind):
+            self.errors[kind] = self.errors.get(kind, 0) + 1
+
+    class Bus:  # recv fails once (a malformed datagram), then delivers one frame
+        def __init__(self):
+            self.items = [can.CanOperationError("bad datagram"), can.Message(arbitration_id=1)]
+
+        def recv(self, timeout=None):
+            if not self.items:
+                return None
+            item = self.items.pop(0)
+            if isinstance(item, Exception):
+                raise item
+            return item
+
+    got = []
+    backend = Backend()
+    loop = asyncio.new_event_loop()
+    try:
+        n = _DrainingNotifier.__new__(_DrainingNotifier)  # no reader registered: called directly
+        n.listeners = [got.append, _ErrorFrameCounter(backend)]
+        n._loop = loop
+        n._on_message_available(Bus())
+    finally:
+        loop.close()
+    assert backend.errors == {"receive_failed": 1}
+    assert [m.arbitration_id for m in got] == [1]
