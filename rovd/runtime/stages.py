@@ -16,6 +16,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 STAGES: tuple[str, ...] = (
     "read",  # the drivers' latest measurements
     "estimate",  # estimator update and the freshness verdicts
@@ -62,29 +64,33 @@ class _Hist:
         if ns > self.max_ns:
             self.max_ns = ns
 
-    def quantile_us(self, q: float) -> float:
-        """The ``q`` quantile [µs] (the upper edge of its bin, or the maximum if smaller; the
-        maximum beyond 2 ms)."""
+    def quantiles_us(self, qs: Sequence[float]) -> list[float]:
+        """The ``qs`` quantiles [µs]: the upper edge of each one's bin, or the maximum if
+        smaller; the maximum beyond 2 ms. One numpy pass (a status request runs on the loop's
+        thread)."""
         if self.n == 0:
-            return float("nan")
-        want = q * self.n
-        acc = 0
-        for k, c in enumerate(self.bins):
-            acc += c
-            if acc >= want and c:
-                # The bin's upper edge, never above the largest value seen.
-                return min(float(k + 1), self.max_ns / 1e3) if k < BINS else self.max_ns / 1e3
-        return self.max_ns / 1e3
+            return [float("nan")] * len(qs)
+        cum = np.cumsum(np.asarray(self.bins, dtype=np.int64))
+        mx = self.max_ns / 1e3
+        out = []
+        for k in np.searchsorted(cum, [q * self.n for q in qs]).tolist():
+            out.append(min(float(k + 1), mx) if k < BINS else mx)
+        return out
+
+    def quantile_us(self, q: float) -> float:
+        """The ``q`` quantile [µs] (see :meth:`quantiles_us`)."""
+        return self.quantiles_us([q])[0]
 
     def summary(self) -> dict[str, float | int]:
         if self.n == 0:
             return {"n": 0}
+        p50, p99, p999 = self.quantiles_us((0.5, 0.99, 0.999))
         return {
             "n": self.n,
             "mean_us": round(self.sum_ns / self.n / 1e3, 2),
-            "p50_us": self.quantile_us(0.5),
-            "p99_us": self.quantile_us(0.99),
-            "p999_us": self.quantile_us(0.999),
+            "p50_us": p50,
+            "p99_us": p99,
+            "p999_us": p999,
             "max_us": round(self.max_ns / 1e3, 1),
         }
 
@@ -111,6 +117,7 @@ class StageTimes:
         self._win_max = [0] * len(NAMES)  # the current window's maxima [ns]
         self._last: list[_Hist] | None = None  # the last completed window
         self._window_t0 = clock()
+        self._status: tuple[float | None, dict[str, Any]] | None = None
         self._i_encode = STAGES.index("encode")
         self._i_send = STAGES.index("send")
         self._i_compute = NAMES.index("compute")
@@ -149,7 +156,7 @@ class StageTimes:
         out = []
         for h, s, mx in zip(self.run, self._at_start, self._win_max, strict=True):
             w = _Hist()
-            w.bins = [a - b for a, b in zip(h.bins, s.bins, strict=True)]
+            w.bins = (np.asarray(h.bins) - np.asarray(s.bins)).tolist()
             w.n, w.sum_ns, w.max_ns = h.n - s.n, h.sum_ns - s.sum_ns, mx
             out.append(w)
         return out
@@ -164,12 +171,21 @@ class StageTimes:
         return {name: h.summary() for name, h in zip(NAMES, hs, strict=True)}
 
     def status(self) -> dict[str, Any]:
-        """For ``rovctl status``: the last window and the whole run."""
-        return {
-            "window_s": self.window_s,
-            "window": self.summary("window"),
-            "run": self.summary("run"),
-        }
+        """For ``rovctl status``: the last completed window, and the whole run as of the first
+        request after that window closed (before the first window closes: both up to now).
+        Computed once per window (~1 ms) and kept, so a client polling status does not cost
+        the loop that each time."""
+        key = self._window_t0 if self._last is not None else None
+        if self._status is None or self._status[0] != key or key is None:
+            self._status = (
+                key,
+                {
+                    "window_s": self.window_s,
+                    "window": self.summary("window"),
+                    "run": self.summary("run"),
+                },
+            )
+        return self._status[1]
 
 
 def format_summary(summary: dict[str, Any], names: Sequence[str] = NAMES) -> str:

@@ -44,6 +44,10 @@ def test_window_swaps_and_keeps_the_run():
     assert status["window"]["read"]["n"] == 6
     assert status["window"]["read"]["max_us"] == float(BINS + 5)
     assert status["run"]["read"]["n"] == 7
+    _tick(st, d, 0, 0.0, 13.0)
+    assert st.status() is status  # kept until the next window closes
+    _tick(st, d, 0, 0.0, 22.0)
+    assert st.status()["window"]["read"]["n"] == 3
 
 
 def test_rovctl_status_shows_the_last_window():
