@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 
 from rovd.hil import lockstep
+
 from rovd.runtime.stages import format_summary
 
 
