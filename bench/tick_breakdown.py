@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -68,10 +69,19 @@ def trial_stats(res: dict, rate: float, skip_s: float) -> dict:
 
 
 def one_trial(tree: Path, rate: float, seconds: float, out: Path) -> dict:
-    """A trial with the daemon (and the bench) of ``tree``."""
+    """A trial with the daemon (and the bench) of ``tree``.
+
+    The processes start in ``tree``: ``python -m`` puts the working directory first on the
+    module path, so started anywhere else a tree's ``rovd`` folder there would shadow the
+    interpreter's own install."""
     experiment.PY = str(tree / ".venv" / "bin" / "python")
-    trial = Trial("NL", ["x1", "x2", "x3", "x4"], seconds, out, rate_hz=rate)
-    res = run_trial(trial, approach_s=5.0)
+    trial = Trial("NL", ["x1", "x2", "x3", "x4"], seconds, out.resolve(), rate_hz=rate)
+    cwd = Path.cwd()
+    os.chdir(tree)
+    try:
+        res = run_trial(trial, approach_s=5.0)
+    finally:
+        os.chdir(cwd)
     return trial_stats(res, rate, skip_s=5.0)
 
 
