@@ -75,6 +75,29 @@ _HINT = {
 }
 
 
+class _DrainingNotifier(can.Notifier):
+    """python-can's notifier on the event loop, reading every frame that is waiting when the
+    bus's descriptor is readable (up to ``DRAIN_MAX``), not one per pass of the loop: our
+    five setpoints' echoes and the drives' status frames come in bursts, and each pass of the
+    loop costs as much as a frame."""
+
+    DRAIN_MAX = 64
+
+    def _on_message_available(self, bus: can.BusABC) -> None:
+        for _ in range(self.DRAIN_MAX):
+            try:
+                msg = bus.recv(0)
+                if msg is None:
+                    return
+                self._on_message_received(msg)
+            except Exception as exc:
+                # As the receive thread does: the listeners' on_error counts it (a malformed
+                # datagram, a bus error) and reception goes on; an error nobody handles is
+                # raised to the event loop's handler, which logs it and keeps the reader.
+                if not self._on_error(exc):
+                    raise
+
+
 class _ErrorFrameCounter(can.Listener):
     """Counts CAN error frames (socketcan delivers them when error reporting is on)."""
 
@@ -166,6 +189,7 @@ class Cia402Backend(ThrusterBackend):
         self._needs_config: set[int] = set()
         self._reinit_thread: threading.Thread | None = None
         self._reinit_errors: dict[int, str] = {}
+        self.receiving = "notifier thread"  # where received frames are handled
 
     # -- the contract -----------------------------------------------------------------------
 
@@ -178,7 +202,30 @@ class Cia402Backend(ThrusterBackend):
                 answer, lacks profile torque, disagrees with config on its rated current or
                 could not be brought to SWITCH ON DISABLED before ``startup_timeout``.
         """
-        await asyncio.get_running_loop().run_in_executor(None, self._start_blocking)
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(None, self._start_blocking)
+        self._receive_in_loop(loop)
+
+    def _receive_in_loop(self, loop: asyncio.AbstractEventLoop) -> None:
+        """From here on, frames are read by the event loop between ticks (``add_reader`` on the
+        bus's file descriptor), not by canopen's notifier thread: a receive thread could hold
+        the GIL when the loop's timer fires and make the tick late. Start-up kept the thread
+        (the blocking SDO client runs in the executor meanwhile); frames that arrive during the
+        change wait in the socket. A bus without a file descriptor keeps its thread."""
+        network, bus = self._network, self._bus
+        if network is None or bus is None or network.notifier is None:
+            return
+        try:
+            fd = bus.fileno()
+        except NotImplementedError:
+            return
+        if fd < 0:
+            return
+        network.notifier.stop(network.NOTIFIER_SHUTDOWN_TIMEOUT)
+        network.notifier = _DrainingNotifier(
+            bus, network.listeners, network.NOTIFIER_CYCLE, loop=loop
+        )
+        self.receiving = "event loop"
 
     def _send_checked(self, currents: Sequence[float], enable: bool) -> Sequence[float]:
         """This tick's frames: see the module docstring. Returns the currents [A] commanded.
@@ -290,6 +337,7 @@ class Cia402Backend(ThrusterBackend):
         own = self._ledger
         return {
             "drives": self.drive_state,
+            "receiving": self.receiving,
             "errors": dict(self.errors),
             "foreign_frames": dict(self._event_counts),
             "own_frames_sent": {f"0x{k:03X}": v for k, v in own.sent.items()} if own else {},
@@ -401,11 +449,13 @@ class Cia402Backend(ThrusterBackend):
         return cws
 
     def _send_enabled(self, now: float, currents: Sequence[float]) -> Sequence[float]:
+        lost_after, heard, state_name, oe = self.lost_after, self._heard, od.state_name, od.OE
         bad = [
             n
             for n in self.nodes
-            if od.state_name(self._heard[n].statusword) != od.OE
-            or self.heartbeat_age(n, now) > self.lost_after
+            if state_name((h := heard[n]).statusword) != oe
+            or h.hb_time is None  # never heard: lost (heartbeat_age is inf)
+            or now - h.hb_time > lost_after
         ]
         pack = od.PDO_FORMAT.pack
         if bad:
@@ -417,11 +467,13 @@ class Cia402Backend(ThrusterBackend):
                 self._command(n, now, 0.0)
             return self._zeros
         out = []
+        cw, to_pm, to_amps = od.CW_ENABLE_OPERATION, od.amps_to_permille, od.permille_to_amps
+        rated_of, cob, limit = self._rated, self._cob, self._limit
         for n, c in zip(self.nodes, currents, strict=True):
-            rated = self._rated[n]
-            pm = od.amps_to_permille(self.clip(n, c), rated)
-            self._send_raw(self._cob[n], pack(od.CW_ENABLE_OPERATION, pm))
-            amps = od.permille_to_amps(pm, rated)
+            rated, lim = rated_of[n], limit[n]
+            pm = to_pm(-lim if c < -lim else (lim if c > lim else c), rated)  # clip()
+            self._send_raw(cob[n], pack(cw, pm))
+            amps = to_amps(pm, rated)
             self._command(n, now, amps)
             out.append(amps)
         return out
