@@ -24,48 +24,21 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
+from loop_timing import daemon_stats  # the same directory: one owner of the tick statistics
 from rovd.hil import experiment, netns
 from rovd.hil.experiment import Trial, run_trial
-from rovd.hil.metrics import read_csv
 
 from rovd.runtime.stages import STAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def pct(a: np.ndarray, q: float) -> float:
-    return float(np.percentile(a, q)) if a.size else float("nan")
-
-
 def trial_stats(res: dict, rate: float, skip_s: float) -> dict:
-    out = Path(res["out"])
-    run = read_csv(out / "run.csv")
-    t = run["t"]
-    keep = t >= t[0] + skip_s  # leave out start-up and the enable tick
-    lat = run["lateness_us"][keep]
-    comp = run["compute_us"][keep]
-    send = run["send_us"][keep]
-    missed = run["missed"][keep]
-    period_us = 1e6 / rate
-    stages_path = out / "run.stages.json"
-    stages = json.loads(stages_path.read_text()) if stages_path.exists() else {}
-    return {
-        "ticks": int(keep.sum()),
-        "lateness_us": {
-            "p50": pct(lat, 50),
-            "p99": pct(lat, 99),
-            "p99.9": pct(lat, 99.9),
-            "max": float(lat.max()),
-        },
-        "overruns": int(np.sum((lat > period_us) | (missed > 0))),
-        "compute_us": {"p50": pct(comp, 50), "p99": pct(comp, 99)},
-        "compute_without_send_us": {"p50": pct(comp - send, 50), "p99": pct(comp - send, 99)},
-        "backend_send_us": {"p50": pct(send, 50), "p99": pct(send, 99)},
-        "cpu_percent": {k: 100.0 * v / res["wall_s"] for k, v in res["cpu_s"].items()},
-        "faulted": bool(np.any(run["mode"] == "fault")),
-        "stages": stages,
-    }
+    """The loop statistics of :func:`loop_timing.daemon_stats` plus the daemon's stages."""
+    stats = daemon_stats(res, rate, skip_s)
+    stages_path = Path(res["out"]) / "run.stages.json"
+    stats["stages"] = json.loads(stages_path.read_text()) if stages_path.exists() else {}
+    return stats
 
 
 def one_trial(tree: Path, rate: float, seconds: float, out: Path) -> dict:
@@ -103,7 +76,7 @@ def markdown(results: list[dict]) -> str:
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
-        lat, comp, ws = r["lateness_us"], r["compute_us"], r["compute_without_send_us"]
+        lat, comp, ws = r["lateness_us"], r["compute_us"], r["compute_without_can_send_us"]
         lines.append(
             "| "
             + " | ".join(
