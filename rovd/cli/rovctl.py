@@ -235,6 +235,13 @@ def render(reply: dict[str, Any]) -> str:
         head,
         table(rows, ["DOF", "en", "law", "kp", "kd", "Γ", "ε", "Ψ̂ [m d_q d_l b]", "trajectory"]),
     ]
+    ident = st.get("identify")
+    if ident and (ident.get("mode") or ident.get("trial")):
+        t = ident.get("trial")
+        what = "no trial"
+        if t is not None:
+            what = f"trial {t['profile']!r} ({t['kind']}) on {t['dof']} until t={_fmt(t['ends_t'])}"
+        out.append(f"identification mode {'on' if ident.get('mode') else 'off'}; {what}")
     daemon = st.get("daemon")
     if daemon:
         out.append(

@@ -70,3 +70,16 @@ def test_rovctl_builds_the_identify_requests():
     assert req("identify", "x3", "--stop") == {"cmd": "identify", "dof": "x3", "stop": True}
     assert req("identify-mode", "on") == {"cmd": "identify_mode", "on": True}
     assert req("identify-mode", "off") == {"cmd": "identify_mode", "on": False}
+
+
+def test_rovctl_status_table_shows_the_mode_and_the_trial(handler, state):
+    from rovd.cli.rovctl import render
+
+    assert send(handler, state, 0.0, cmd="trajectory", dof="x4", spec={"kind": "hold"})["ok"]
+    assert send(handler, state, 0.0, cmd="enable", dofs="all")["ok"]
+    off = render(send(handler, state, 0.05, cmd="status"))
+    assert "identification" not in off  # mode off, no trial: nothing to say
+    on = render(send(handler, state, 0.1, cmd="identify_mode", on=True))
+    assert "identification mode on; no trial" in on
+    running = render(send(handler, state, 0.2, cmd="identify", dof="x4", profile="yaw"))
+    assert "identification mode on; trial 'yaw' (thrust) on x4 until t=60.6" in running
