@@ -43,8 +43,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
-import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Any, Protocol
@@ -64,6 +63,10 @@ from rovd.control.trajectory import Chain, Hold, Reference
 from rovd.frames import position_error_body, world_to_body_4
 
 Array = NDArray[np.float64]
+
+
+def _no_clock() -> int:
+    return 0
 
 
 class Mode(StrEnum):
@@ -179,9 +182,11 @@ class ControlCore:
         self.identify_mode = False  # identification trials allowed; the operator turns it on
         self.trial: Trial | None = None
         self._trial_state = (0.0, 0.0)  # the trial DOF's x and x_dot at its last tick
-        # perf_counter_ns at the end of the references and of the control law, last step
-        # (the daemon's per-stage timing; two integers, no cost worth a switch).
+        # The stage clock [ns] at the end of the references and of the control law, last
+        # step: the daemon's per-stage timing. The daemon hands in the clock (this module
+        # reads none); unset, the marks stay 0.
         self.marks = [0, 0]
+        self.mark_clock: Callable[[], int] = _no_clock
 
     def _hold_time(self, dof: str) -> float:
         """``control.dof.<dof>.adapt_hold_s``, or 2 m/kd: the e-folding time of the envelope of
@@ -324,12 +329,12 @@ class ControlCore:
         trial = self.trial
         if trial is not None and trial.open_loop:
             freeze[trial.index] = True  # its law's τ is not applied: nothing to adapt on
-        self.marks[0] = time.perf_counter_ns()
+        self.marks[0] = self.mark_clock()
         out = self.controller.step(dx_body, v_d_body, a_d_body, v, dt, freeze)  # the law
         if trial is not None and trial.open_loop:
             out = _open_loop(out, trial.index, trial.thrust(now))
         self._check_output(out)
-        self.marks[1] = time.perf_counter_ns()
+        self.marks[1] = self.mark_clock()
         out, tau, currents, saturated = self._allocate_and_freeze(out, freeze)
         if self.mode is Mode.ACTIVE:
             self._track_saturation(now, saturated)

@@ -127,7 +127,7 @@ class TelemetryPublisher:
         self.count = 0
         self.sent = 0
         self.dropped = 0
-        self._xpub = sock.socket_type == zmq.XPUB
+        self._xpub = sock.type == zmq.XPUB
         self._topics: set[bytes] = set()  # subscribed prefixes (XPUB passes each once)
         self._watched = not self._xpub
 

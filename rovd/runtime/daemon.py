@@ -51,6 +51,7 @@ class Daemon:
         self.period = 1.0 / cfg.control.rate_hz
         self.allocator = Allocator(cfg.thrusters)
         self.core = ControlCore(cfg, self.allocator)
+        self.core.mark_clock = time.perf_counter_ns  # the stages' clock, see rovd.runtime.stages
         self.estimator = Estimator.from_config(cfg)
         self.drivers = {}
         for name in SENSOR_NAMES:
