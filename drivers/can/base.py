@@ -28,6 +28,7 @@ subclass keeps only its protocol: ``_start``, ``_send_checked``, ``_release``, `
 
 from __future__ import annotations
 
+import asyncio
 import errno
 import math
 import threading
@@ -289,6 +290,11 @@ class ThrusterBackend(ABC):
         or bus identifier and what was seen; empty when all is well. ``lateness`` [s]: how late
         the calling tick is (a stalled caller has not heard the bus either)."""
         return [f"amplifier {n}: lost" for n in self.lost(now)]
+
+    def receive_in(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Hand reception to ``loop``, the control loop's own, which runs for as long as the
+        backend is used (called after :meth:`start`). Default: the backend keeps its own."""
+        return None
 
     def reinit(self) -> None:
         """After an operator reset: bring amplifiers that rebooted, dropped out or faulted back

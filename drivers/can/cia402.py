@@ -204,14 +204,13 @@ class Cia402Backend(ThrusterBackend):
         """
         loop = asyncio.get_running_loop()
         await loop.run_in_executor(None, self._start_blocking)
-        self._receive_in_loop(loop)
 
-    def _receive_in_loop(self, loop: asyncio.AbstractEventLoop) -> None:
-        """From here on, frames are read by the event loop between ticks (``add_reader`` on the
-        bus's file descriptor), not by canopen's notifier thread: a receive thread could hold
-        the GIL when the loop's timer fires and make the tick late. Start-up kept the thread
-        (the blocking SDO client runs in the executor meanwhile); frames that arrive during the
-        change wait in the socket. A bus without a file descriptor keeps its thread."""
+    def receive_in(self, loop: asyncio.AbstractEventLoop) -> None:
+        """From here on, frames are read by ``loop`` between ticks (``add_reader`` on the bus's
+        file descriptor), not by canopen's notifier thread: a receive thread could hold the GIL
+        when the loop's timer fires and make the tick late. ``loop`` must run for as long as
+        the backend is used (the control loop's own); frames that arrive during the change wait
+        in the socket. A bus without a file descriptor keeps its thread."""
         network, bus = self._network, self._bus
         if network is None or bus is None or network.notifier is None:
             return

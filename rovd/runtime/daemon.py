@@ -179,6 +179,7 @@ class Daemon:
         code = 0
         try:
             await self.backend.start()
+            self.backend.receive_in(asyncio.get_running_loop())
             log.info(
                 "amplifiers ready, out of operation until a DOF is enabled: nodes %s",
                 self.allocator.node_ids,

@@ -403,3 +403,24 @@ def test_lost_before_any_heartbeat_is_everyone(thr_cfg):
     backend = make_backend(virtual_cfg(thr_cfg, fresh_channel()))
     assert backend.lost(0.0) == NODES
     assert all(s.lost and s.heartbeat_age == math.inf for s in backend.status())
+
+
+def test_reception_outlives_the_loop_that_ran_start(rig, monkeypatch):
+    # A bus with a file descriptor (socketcan, udp_multicast) could be read by an event loop;
+    # start() must not hand reception to the loop that ran it, which may end (here: at once,
+    # as asyncio.run does): the backend would go deaf, every drive "lost". Only the control
+    # loop, which runs for as long as the backend, takes reception over (receive_in).
+    import os
+
+    r, w = os.pipe()  # a descriptor that never becomes readable: frames come only by thread
+    monkeypatch.setattr(can.interfaces.virtual.VirtualBus, "fileno", lambda self: r, raising=False)
+    cfg, _emu, _rec = rig
+    backend = started(cfg)
+    try:
+        assert backend.diagnostics()["receiving"] == "notifier thread"
+        enable(backend)  # heartbeats and status PDOs are heard: the drives come into operation
+        assert backend.faults(backend._clock()) == []
+    finally:
+        stop(backend)
+        os.close(r)
+        os.close(w)
