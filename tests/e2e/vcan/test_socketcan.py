@@ -183,11 +183,26 @@ def test_full_transmit_queue_is_counted_and_does_not_stall_the_sender(rig, vcan)
         time.sleep(0.05)
     assert backend.errors["send_buffer_full"] == full  # an empty queue takes every frame
     # Our heartbeat may have been among the dropped frames, and a drive that misses it
-    # disables itself (0x6007): status must then say so, and no current may flow.
-    assert wait_for(lambda: [s.state for s in backend.status()] == [emu.state(n) for n in NODES])
-    for n in NODES:
-        enabled = emu.state(n) == "OPERATION ENABLED"
-        assert wait_for(lambda n=n, e=enabled: emu.applied_current(n) == (0.5 if e else 0.0))
+    # disables itself (0x6007). The loop goes on ticking (a drive left without setpoints would
+    # zero itself on its command timeout, which is not what is tested here): status must say
+    # what the drives are in, and current flows only while every drive is in operation (one
+    # that left makes the wrench unpredictable, so every drive gets zero).
+    seen: dict[str, object] = {}
+
+    def tick_agrees() -> bool:
+        backend.send([0.5] * 5)
+        time.sleep(0.02)
+        states = [emu.state(n) for n in NODES]
+        want = 0.5 if all(st == "OPERATION ENABLED" for st in states) else 0.0
+        seen.update(
+            drives=states,
+            status=[st.state for st in backend.status()],
+            applied=[emu.applied_current(n) for n in NODES],
+            want=want,
+        )
+        return seen["status"] == states and all(a == want for a in seen["applied"])
+
+    assert wait_for(tick_agrees), seen
 
 
 def _down_then_up(backend, vcan: str) -> None:
