@@ -24,7 +24,10 @@ import os
 import sys
 from pathlib import Path
 
-from loop_timing import daemon_stats  # the same directory: one owner of the tick statistics
+if __package__:  # re-executed inside the namespace as ``python -m bench.tick_breakdown``
+    from bench.loop_timing import daemon_stats  # one owner of the tick statistics
+else:
+    from loop_timing import daemon_stats
 from rovd.hil import experiment, netns
 from rovd.hil.experiment import Trial, run_trial
 

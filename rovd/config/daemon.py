@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from rovd.config.base import Finite, Positive, StrictModel
+from rovd.config.base import Finite, NonNegative, Positive, StrictModel
 from rovd.config.vehicle import DofName
 
 
@@ -17,7 +17,12 @@ class RealtimeConfig(StrictModel):
     current and future pages; gc_freeze: ``gc.freeze()`` after start-up so the start-up heap is
     never scanned again; cpu_affinity: CPUs the daemon may run on (none = all);
     gil_switch_interval_s [s]: how long another thread (the CAN notifier) may hold the GIL
-    before the loop's thread gets it (Python's default is 5 ms, a whole 200 Hz period).
+    before the loop's thread gets it (Python's default is 5 ms, a whole 200 Hz period);
+    wake_early_s [s]: the loop's timer fires this long before each tick and the loop spins the
+    rest of the way, so a wake-up late by less starts the tick on time (costs up to this much
+    CPU per tick; 0 = off; below half a period); gc_after_tick: the garbage collector runs only
+    in the loop's slack, after a tick's setpoints and log row, never inside a tick (the same
+    generations and thresholds as Python's own collector).
     """
 
     sched_fifo_priority: Annotated[int, Field(ge=1, le=99)] | None = None
@@ -25,6 +30,8 @@ class RealtimeConfig(StrictModel):
     gc_freeze: bool = True
     cpu_affinity: list[Annotated[int, Field(ge=0)]] | None = None
     gil_switch_interval_s: Annotated[Positive, Field(le=0.1)] = 0.0005
+    wake_early_s: Annotated[NonNegative, Field(le=0.005)] = 0.0003
+    gc_after_tick: bool = True
 
 
 class RunLogConfig(StrictModel):

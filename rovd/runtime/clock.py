@@ -8,6 +8,12 @@ Why timerfd: asyncio rounds every selector timeout up to a whole millisecond, so
 on ``asyncio.sleep`` wakes 0-1 ms late and, with relative sleeps, drifts. A periodic timerfd armed
 on CLOCK_MONOTONIC with an absolute first expiry wakes on the grid ``t0 + k*period`` and counts
 expirations the process slept through (REALTIME_NOTES.md).
+
+Why wake early: on a VM (and on any core that idles), the wake-up itself is late by the time
+the core takes to leave its idle state and the event loop to reach the tick, 0.1-0.4 ms here;
+arming the timer ``wake_early`` before each grid point and spinning the rest of the way makes
+the tick start on the grid whenever the wake-up is late by less than that, at the price of at
+most ``wake_early`` of CPU per tick.
 """
 
 from __future__ import annotations
@@ -81,15 +87,22 @@ class TimerfdClock:
     Drift-free by construction: the kernel keeps the grid; a late wake-up does not shift later
     deadlines. When several expirations are read at once, the ticks in between are *skipped*
     (not replayed) and reported as ``missed``: the loop's policy for a very late tick.
+
+    ``wake_early`` [s], below half a period: the timer fires that long before each grid point
+    and :meth:`next_tick` spins on the clock until the grid point itself (module docstring).
     """
 
-    def __init__(self, period: float, start: float | None = None):
+    def __init__(self, period: float, start: float | None = None, wake_early: float = 0.0):
         if not period > 0:
             raise ValueError("period must be > 0")
+        if not 0.0 <= wake_early < period / 2:
+            raise ValueError("wake_early must be >= 0 and below half a period")
         self.period = period
+        self.wake_early = wake_early
         self.start = (time.monotonic() + period) if start is None else start
+        self.spun_s = 0.0  # CPU time spent waiting for grid points [s], for the run's summary
         self._fd = _timerfd_create()
-        _timerfd_settime_abs(self._fd, self.start, period)
+        _timerfd_settime_abs(self._fd, self.start - wake_early, period)
         self._index = -1
         self._pending = 0
         self._waiter: asyncio.Future[int] | None = None
@@ -120,6 +133,12 @@ class TimerfdClock:
         now = time.monotonic()
         self._index += count
         deadline = self.start + self._index * self.period
+        if now < deadline:  # woke early as armed: the rest of the way on the CPU
+            t0 = now
+            clock = time.monotonic
+            while now < deadline:
+                now = clock()
+            self.spun_s += now - t0
         return Tick(self._index, deadline, now, count - 1)
 
     def close(self) -> None:

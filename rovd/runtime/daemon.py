@@ -33,7 +33,7 @@ from rovd.drivers.can.factory import make_backend
 from rovd.estimation import Estimator
 from rovd.ops.operations import NullOps, Operations
 from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
-from rovd.runtime.realtime import GcWatch, apply_realtime, freeze_heap
+from rovd.runtime.realtime import GcWatch, SlackCollector, apply_realtime, freeze_heap
 from rovd.runtime.runlog import RunLogs, TickRecord, open_run_logs
 from rovd.runtime.signals import SignalPlan, exit_status, signal_name
 from rovd.runtime.stages import StageTimes, format_summary
@@ -89,6 +89,7 @@ class Daemon:
         self._enable_pending = list(cfg.daemon.enable_on_start)
         self.last: TickResult | None = None
         self.gc = GcWatch()
+        self.slack_gc = SlackCollector()
         self._seen: dict[str, float] = {}
         self.worst_tick: tuple[float, float, int] = (0.0, 0.0, 0)  # lateness, compute, tick
         # Where each tick's time goes, by stage (rovctl status, the run's summary).
@@ -191,8 +192,16 @@ class Daemon:
             frozen = freeze_heap(self.cfg.daemon.realtime)
             if frozen:
                 self.realtime["gc_freeze"] = frozen
+            if self.cfg.daemon.realtime.gc_after_tick:
+                self.slack_gc.start()
+                self.realtime["gc_after_tick"] = "ok" if self.slack_gc.active else "off (gc off)"
+                log.info("realtime gc_after_tick: %s", self.realtime["gc_after_tick"])
             if self.clock is None:
-                self.clock = TimerfdClock(self.period)
+                early = self.cfg.daemon.realtime.wake_early_s
+                self.clock = TimerfdClock(self.period, wake_early=early)
+                if early:
+                    self.realtime["wake_early"] = f"ok {early * 1e6:.0f} µs"
+                    log.info("realtime wake_early: %s", self.realtime["wake_early"])
             self._start_t = time.monotonic()
             log.info("control loop at %.0f Hz", self.cfg.control.rate_hz)
             await self._loop()
@@ -202,6 +211,7 @@ class Daemon:
             self.stop_reason = self.stop_reason or f"exception: {e!r}"
             code = 1
         finally:
+            self.slack_gc.stop()
             await self._shutdown(tasks)
             signals.restore()
         if code == 0 and self.stop_signal is not None:
@@ -209,13 +219,14 @@ class Daemon:
         self.gc.close()
         log.info(
             "loop: %d ticks, %d late, %d missed; worst lateness %.2f ms (compute %.2f ms, tick %d);"
-            " gc %s",
+            " spun %.2f s waiting for grid points; gc %s",
             self.ticks,
             self.late_ticks,
             self.missed_ticks,
             self.worst_tick[0] * 1e3,
             self.worst_tick[1] * 1e3,
             self.worst_tick[2],
+            getattr(self.clock, "spun_s", 0.0),
             self.gc.summary(),
         )
         log.info(
@@ -258,7 +269,10 @@ class Daemon:
             if run_for is not None and tick.now - self._start_t >= run_for:
                 self.request_stop(f"run_for_s = {run_for:g} s elapsed")
                 break
+            self.gc.in_tick = True
             self.step(tick)
+            self.gc.in_tick = False
+            self.slack_gc.collect_due()  # after the setpoints went: never inside a tick
 
     def _try_enable(self, state: Any, now: float) -> None:
         want = self._enable_pending

@@ -55,11 +55,14 @@ def freeze_heap(cfg: RealtimeConfig) -> str | None:
 
 class GcWatch:
     """Times every garbage collection through ``gc.callbacks``: count and longest pause [s] per
-    generation, so a loop stall can be told apart from a collector pause."""
+    generation, so a loop stall can be told apart from a collector pause; ``in_tick`` (set by
+    the loop around each tick) counts the collections that ran inside a tick."""
 
     def __init__(self) -> None:
         self.count = [0, 0, 0]
         self.longest = [0.0, 0.0, 0.0]
+        self.in_tick = False
+        self.inside_ticks = 0
         self._t0 = 0.0
         gc.callbacks.append(self._cb)
 
@@ -70,10 +73,56 @@ class GcWatch:
             g = info.get("generation", 0)
             self.count[g] += 1
             self.longest[g] = max(self.longest[g], time.perf_counter() - self._t0)
+            self.inside_ticks += self.in_tick
 
-    def summary(self) -> dict[str, list]:
-        return {"collections": list(self.count), "longest_ms": [x * 1e3 for x in self.longest]}
+    def summary(self) -> dict[str, list | int]:
+        return {
+            "collections": list(self.count),
+            "longest_ms": [x * 1e3 for x in self.longest],
+            "inside_ticks": self.inside_ticks,
+        }
 
     def close(self) -> None:
         if self._cb in gc.callbacks:
             gc.callbacks.remove(self._cb)
+
+
+class SlackCollector:
+    """Python's generational collector, run by the loop in its slack instead of by allocation.
+
+    Automatic collection starts whenever an allocation pushes the young generation over its
+    threshold, i.e. in the middle of whatever runs then: a tick, 0.4-1.6 ms here per young
+    collection, a few per second. :meth:`start` turns it off; the loop calls :meth:`collect_due`
+    after each tick has sent its setpoints, which runs the collection Python would have run by
+    then (same generations, same thresholds: ``gc.get_count`` keeps counting while disabled),
+    so cycles are still freed, at a moment the loop chooses. :meth:`stop` gives it back.
+    One difference: Python skips a due full collection while few objects have survived since
+    the last one; here it runs (after ``gc.freeze`` the heap it scans is small).
+    """
+
+    def __init__(self) -> None:
+        self.thresholds = gc.get_threshold()
+        self.active = False
+
+    def start(self) -> None:
+        self.thresholds = gc.get_threshold()
+        self.active = gc.isenabled() and self.thresholds[0] > 0
+        if self.active:
+            gc.disable()
+
+    def collect_due(self) -> int:
+        """Collect the oldest generation whose threshold is passed; its number, or -1."""
+        if not self.active:
+            return -1
+        c0, c1, c2 = gc.get_count()
+        t0, t1, t2 = self.thresholds
+        if c0 <= t0:
+            return -1
+        gen = (2 if c2 > t2 else 1) if c1 > t1 else 0
+        gc.collect(gen)
+        return gen
+
+    def stop(self) -> None:
+        if self.active:
+            gc.enable()
+            self.active = False

@@ -37,6 +37,29 @@ def test_timerfd_skips_ticks_it_slept_through_and_reports_them():
     assert late.deadline > first.deadline + 0.009  # the grid point just passed, not a replay
 
 
+def test_waking_early_still_never_returns_before_the_grid_point():
+    async def main():
+        clock = TimerfdClock(0.002, wake_early=0.0009)
+        ticks = [await clock.next_tick() for _ in range(50)]
+        clock.close()
+        return clock, ticks
+
+    clock, ticks = asyncio.run(main())
+    for tk in ticks:
+        assert tk.deadline == pytest.approx(clock.start + tk.index * 0.002, abs=1e-9)
+        assert tk.now >= tk.deadline
+    # The timer fired before the grid point (armed 0.9 ms early) and the clock spun the rest:
+    # a clock that armed the grid itself could never spin.
+    assert clock.spun_s > 0
+    assert ticks[-1].index == 49 + sum(t.missed for t in ticks)
+
+
+@pytest.mark.parametrize("early", [-0.0001, 0.001, 0.005])
+def test_waking_early_by_half_a_period_or_more_is_refused(early):
+    with pytest.raises(ValueError, match="wake_early"):
+        TimerfdClock(0.002, wake_early=early)
+
+
 def test_sleep_clock_is_the_drifting_baseline():
     async def main():
         clock = SleepClock(0.002)

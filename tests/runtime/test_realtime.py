@@ -1,0 +1,94 @@
+"""The loop's real-time options: the collector runs in the loop's slack, never inside a tick."""
+
+from __future__ import annotations
+
+import asyncio
+import gc
+from pathlib import Path
+
+import pytest
+
+from rovd.runtime.realtime import SlackCollector
+
+
+@pytest.fixture
+def small_gc_threshold():
+    """A young generation small enough that a second of ticks collects it many times."""
+    old = gc.get_threshold()
+    gc.set_threshold(50, old[1], old[2])
+    yield
+    gc.set_threshold(*old)
+    gc.enable()
+
+
+def _run_daemon(jhurov_path: Path, channel: str, after_tick: bool):
+    from rovd.hil.amplifier import AmplifierEmulator
+
+    from rovd.config import load_config
+    from rovd.config.base import deep_merge
+    from rovd.runtime.daemon import Daemon
+
+    base = load_config(jhurov_path)
+    over = {
+        "sensors": {n: {"enabled": False} for n in ("sharps", "paro", "kvh", "ln200")},
+        "thrusters": {"can": {"interface": "virtual", "channel": channel}},
+        "ops": {"command_endpoint": None, "telemetry_endpoint": None},
+        "daemon": {
+            "run_for_s": 1.0,
+            "overrun_limit_s": 5.0,  # not a timing test
+            "realtime": {"gc_freeze": False, "gc_after_tick": after_tick},
+        },
+    }
+    cfg = type(base).model_validate(deep_merge(base.model_dump(), over))
+    amps = AmplifierEmulator([u.node_id for u in cfg.thrusters.unit], channel=channel)
+    amps.start()
+    try:
+        daemon = Daemon(cfg)
+        code = asyncio.run(daemon.run())
+    finally:
+        amps.stop()
+    assert code == 0, daemon.stop_reason
+    return daemon
+
+
+def test_collections_run_between_ticks_not_inside_them(jhurov_path, tmp_path, small_gc_threshold):
+    daemon = _run_daemon(jhurov_path, f"rovd-gc-{tmp_path.name}", after_tick=True)
+    gcs = daemon.gc.summary()
+    assert sum(gcs["collections"]) > 5  # the loop did collect: cycles are still freed
+    assert gcs["inside_ticks"] == 0
+    assert daemon.realtime["gc_after_tick"] == "ok"
+    assert gc.isenabled()  # given back at the end of the run
+
+
+def test_without_it_the_collector_runs_inside_ticks(jhurov_path, tmp_path, small_gc_threshold):
+    """The control: Python's own collector, started by allocations, lands inside ticks."""
+    daemon = _run_daemon(jhurov_path, f"rovd-gc-{tmp_path.name}", after_tick=False)
+    assert daemon.gc.summary()["inside_ticks"] > 0
+
+
+def test_slack_collector_collects_what_python_would(small_gc_threshold):
+    sc = SlackCollector()
+    sc.start()
+    try:
+        assert not gc.isenabled()
+        sc.collect_due()  # whatever was pending at start
+        junk = [[] for _ in range(200)]  # 200 allocations: past the young threshold of 50
+        assert gc.get_count()[0] > 50  # still counted while automatic collection is off
+        assert sc.collect_due() >= 0
+        assert gc.get_count()[0] < 50
+        del junk
+    finally:
+        sc.stop()
+    assert gc.isenabled()
+
+
+def test_slack_collector_leaves_a_disabled_collector_alone():
+    gc.disable()
+    try:
+        sc = SlackCollector()
+        sc.start()
+        assert not sc.active and sc.collect_due() == -1
+        sc.stop()
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
