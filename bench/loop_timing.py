@@ -63,6 +63,8 @@ def daemon_stats(res: dict, rate: float, skip_s: float) -> dict:
         "can_send_us": {"p50": pct(send, 50), "p99": pct(send, 99)},
         "sample_age_ms": {"p50": pct(age, 50), "p99": pct(age, 99), "max": float(age.max())},
         "cpu_percent": {k: 100.0 * v / res["wall_s"] for k, v in res["cpu_s"].items()},
+        # the loop's steady state (SteadyCpu: after the approach, before the end), no start-up
+        "cpu_steady_percent": res.get("cpu_steady_percent", {}),
         "faulted": bool(np.any(run["mode"] == "fault")),
     }
 

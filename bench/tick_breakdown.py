@@ -24,27 +24,42 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 if __package__:  # re-executed inside the namespace as ``python -m bench.tick_breakdown``
+    from bench import stall_probe
     from bench.loop_timing import daemon_stats  # one owner of the tick statistics
 else:
+    import stall_probe
     from loop_timing import daemon_stats
 from rovd.hil import experiment, netns
 from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.metrics import read_csv
 
 from rovd.runtime.stages import STAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def trial_stats(res: dict, rate: float, skip_s: float) -> dict:
-    """The loop statistics of :func:`loop_timing.daemon_stats` plus the daemon's stages."""
+def trial_stats(res: dict, rate: float, skip_s: float, gaps: list | None = None) -> dict:
+    """The loop statistics of :func:`loop_timing.daemon_stats` plus the daemon's stages; with
+    ``gaps`` (:mod:`stall_probe`), how many overruns a probe's stall explains."""
     stats = daemon_stats(res, rate, skip_s)
     stages_path = Path(res["out"]) / "run.stages.json"
     stats["stages"] = json.loads(stages_path.read_text()) if stages_path.exists() else {}
+    if gaps is not None:
+        run = read_csv(Path(res["out"]) / "run.csv")
+        t, lat, missed = run["t"], run["lateness_us"] * 1e-6, run["missed"]
+        keep = t >= t[0] + skip_s
+        over = np.flatnonzero(keep & ((lat > 1.0 / rate) | (missed > 0)))
+        stats["overruns_in_host_stalls"] = sum(
+            stall_probe.explained(float(t[i]), float(lat[i]), gaps) for i in over
+        )
+        stats["host_stalls"] = len(gaps)
     return stats
 
 
-def one_trial(tree: Path, rate: float, seconds: float, out: Path) -> dict:
+def one_trial(tree: Path, rate: float, seconds: float, out: Path, probe: bool = False) -> dict:
     """A trial with the daemon (and the bench) of ``tree``.
 
     The processes start in ``tree``: ``python -m`` puts the working directory first on the
@@ -54,11 +69,15 @@ def one_trial(tree: Path, rate: float, seconds: float, out: Path) -> dict:
     trial = Trial("NL", ["x1", "x2", "x3", "x4"], seconds, out.resolve(), rate_hz=rate)
     cwd = Path.cwd()
     os.chdir(tree)
+    probes = stall_probe.start(seconds + 20.0) if probe else []
     try:
         res = run_trial(trial, approach_s=5.0)
     finally:
         os.chdir(cwd)
-    return trial_stats(res, rate, skip_s=5.0)
+        for p in probes:
+            p.terminate()
+    gaps = stall_probe.collect(probes) if probe else None
+    return trial_stats(res, rate, skip_s=5.0, gaps=gaps)
 
 
 def _cell(s: dict, key: str = "p50_us", key2: str = "p99_us") -> str:
@@ -75,7 +94,7 @@ def markdown(results: list[dict]) -> str:
         "overruns",
         "compute p50 / p99 [µs]",
         "without send p50 / p99 [µs]",
-        "CPU daemon",
+        "CPU daemon, whole run / steady",
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
@@ -90,7 +109,8 @@ def markdown(results: list[dict]) -> str:
                     f"{r['overruns']} of {r['ticks']}",
                     f"{comp['p50']:.0f} / {comp['p99']:.0f}",
                     f"{ws['p50']:.0f} / {ws['p99']:.0f}",
-                    f"{r['cpu_percent']['rovd']:.1f} %",
+                    f"{r['cpu_percent']['rovd']:.1f} % / "
+                    f"{r['cpu_steady_percent'].get('rovd', float('nan')):.1f} %",
                 ]
             )
             + " |"
@@ -117,6 +137,12 @@ def main() -> int:
         "--tree", action="append", default=[], help="name=path of a tree with a .venv (repeat)"
     )
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "tick_breakdown")
+    ap.add_argument(
+        "--stall-probe",
+        action="store_true",
+        help="run bench/stall_probe.py beside each trial and attribute overruns to host stalls "
+        "(the probes preempt the daemon briefly every ms: not for the before/after figures)",
+    )
     args = ap.parse_args()
     code = netns.reexec_inside("bench.tick_breakdown", sys.argv[1:])
     if code is not None:
@@ -129,7 +155,7 @@ def main() -> int:
         for rate in [float(r) for r in args.rates.split(",")]:
             for name, tree in trees:
                 out = args.out / f"{name}-{int(rate)}hz-{rnd}"
-                stats = one_trial(tree, rate, args.seconds, out)
+                stats = one_trial(tree, rate, args.seconds, out, args.stall_probe)
                 row = {"tree": name, "round": rnd, "rate_hz": rate, **stats}
                 results.append(row)
                 print(json.dumps({k: v for k, v in row.items() if k != "stages"}), flush=True)

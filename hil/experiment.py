@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -94,6 +95,42 @@ def _wait_cpu(proc: subprocess.Popen, timeout: float) -> tuple[int, float]:
         time.sleep(0.05)
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU [s] that process ``pid`` (all its threads) has used so far."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().split(") ", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class SteadyCpu(threading.Thread):
+    """CPU use of processes in the loop's steady state, not their start-up: from ``settle_s``
+    after the daemon's "control loop at" line in ``log_path`` for ``length_s`` seconds.
+
+    A whole-process figure (rusage at exit) also counts the imports and the start-up, a few
+    seconds of CPU that would dominate a short trial's percentage."""
+
+    def __init__(self, pids: dict[str, int], log_path: Path, settle_s: float, length_s: float):
+        super().__init__(daemon=True, name="steady-cpu")
+        self.pids, self.log_path = pids, log_path
+        self.settle_s, self.length_s = settle_s, length_s
+        self.percent: dict[str, float] = {}
+
+    def run(self) -> None:
+        deadline = time.monotonic() + 60.0
+        while "control loop at" not in self.log_path.read_text(errors="replace"):
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.05)
+        time.sleep(self.settle_s)
+        try:
+            t0, c0 = time.monotonic(), {k: cpu_seconds(p) for k, p in self.pids.items()}
+            time.sleep(self.length_s)
+            t1, c1 = time.monotonic(), {k: cpu_seconds(p) for k, p in self.pids.items()}
+        except (OSError, IndexError, ValueError):
+            return  # a process ended first: no figure rather than a wrong one
+        self.percent = {k: 100.0 * (c1[k] - c0[k]) / (t1 - t0) for k in self.pids}
+
+
 def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     """Run bench + daemon for one trial; returns norms, exit codes and file paths.
 
@@ -157,7 +194,15 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
             t_start = time.monotonic()
             with open(out / "rovd.log", "w") as rlog:
                 daemon = subprocess.Popen(rovd_cmd, stdout=rlog, stderr=subprocess.STDOUT)
+                steady = SteadyCpu(
+                    {"rovd": daemon.pid, "bench": bench.pid},
+                    out / "rovd.log",
+                    settle_s=approach_s,
+                    length_s=max(trial.duration - 1.0, 0.5),
+                )
+                steady.start()
                 rc, rovd_cpu = _wait_cpu(daemon, run_for + trial.daemon_margin_s)
+                steady.join(timeout=1.0)
             wall = time.monotonic() - t_start
             time.sleep(0.3)  # let the bench log the amplifiers' state after the daemon left
         finally:
@@ -172,6 +217,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     return {
         "cpu_s": {"rovd": rovd_cpu, "bench": bench_cpu},
         "wall_s": wall,
+        "cpu_steady_percent": dict(steady.percent),
         "controller": trial.controller,
         "rovd_rc": rc,
         "bench_rc": bench_rc,

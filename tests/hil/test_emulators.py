@@ -239,3 +239,28 @@ def test_emulator_records_its_own_stalls_so_a_bench_run_can_be_judged_void():
         assert rest == [] and 0.25 <= gap < 0.25 + STALL_REPORT_S
     finally:
         emu.stop()
+
+
+def test_steady_cpu_counts_from_the_loop_line_on(tmp_path):
+    """The steady-state CPU figure waits for the daemon's loop line, then measures a window."""
+    import os
+    import threading
+    import time
+
+    from rovd.hil.experiment import SteadyCpu, cpu_seconds
+
+    log = tmp_path / "rovd.log"
+    log.write_text("INFO rovd: starting\n")
+    sc = SteadyCpu({"me": os.getpid()}, log, settle_s=0.0, length_s=0.3)
+    sc.start()
+    time.sleep(0.2)
+    assert sc.is_alive() and not sc.percent  # no loop line yet: nothing measured
+    log.write_text("INFO rovd: starting\nINFO rovd: control loop at 100 Hz\n")
+    stop = threading.Event()
+    threading.Timer(0.6, stop.set).start()
+    c0 = cpu_seconds(os.getpid())
+    while not stop.is_set():  # this process burns CPU while the window is open
+        pass
+    sc.join(timeout=2.0)
+    assert cpu_seconds(os.getpid()) > c0
+    assert sc.percent["me"] > 0
