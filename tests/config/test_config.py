@@ -141,3 +141,13 @@ def test_overlay_merges_over_the_base(jhurov_path, tmp_path):
     assert cfg.sim_plant("x4").psi == (200.0, 100.0, 0.0, 0.0)
     assert cfg.vehicle.model["x4"].psi == (98.04, 187.1, 0.0, 0.1197)
     assert cfg.sim_plant("x1") == cfg.vehicle.model["x1"]
+
+
+def test_waking_early_by_half_a_period_is_refused_naming_the_field(jhurov_path, tmp_path):
+    over = write(
+        tmp_path, "[control]\nrate_hz = 2000.0\n[daemon.realtime]\nwake_early_s = 0.0003\n", "o.toml"
+    )
+    with pytest.raises(ConfigError, match=r"o\.toml.*daemon\.realtime\.wake_early_s"):
+        load_config(jhurov_path, [over])
+    ok = write(tmp_path, "[control]\nrate_hz = 2000.0\n[daemon.realtime]\nwake_early_s = 0.0001\n")
+    assert load_config(jhurov_path, [ok]).daemon.realtime.wake_early_s == 0.0001
