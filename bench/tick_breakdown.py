@@ -59,7 +59,9 @@ def trial_stats(res: dict, rate: float, skip_s: float, gaps: list | None = None)
     return stats
 
 
-def one_trial(tree: Path, rate: float, seconds: float, out: Path, probe: bool = False) -> dict:
+def one_trial(
+    tree: Path, rate: float, seconds: float, out: Path, probe: bool = False, pin: int | None = None
+) -> dict:
     """A trial with the daemon (and the bench) of ``tree``.
 
     The processes start in ``tree``: ``python -m`` puts the working directory first on the
@@ -67,6 +69,11 @@ def one_trial(tree: Path, rate: float, seconds: float, out: Path, probe: bool = 
     interpreter's own install."""
     experiment.PY = str(tree / ".venv" / "bin" / "python")
     trial = Trial("NL", ["x1", "x2", "x3", "x4"], seconds, out.resolve(), rate_hz=rate)
+    if pin is not None:  # the daemon on one CPU (its caches stay its own across sleeps)
+        out.mkdir(parents=True, exist_ok=True)
+        pin_toml = out.resolve() / "pin-overlay.toml"
+        pin_toml.write_text(f"[daemon.realtime]\ncpu_affinity = [{pin}]\n")
+        trial.extra_rovd = ["--overlay", str(pin_toml)]
     cwd = Path.cwd()
     os.chdir(tree)
     probes = stall_probe.start(seconds + 20.0) if probe else []
@@ -143,6 +150,7 @@ def main() -> int:
         help="run bench/stall_probe.py beside each trial and attribute overruns to host stalls "
         "(the probes preempt the daemon briefly every ms: not for the before/after figures)",
     )
+    ap.add_argument("--pin-daemon", type=int, default=None, help="CPU for the daemon alone")
     args = ap.parse_args()
     code = netns.reexec_inside("bench.tick_breakdown", sys.argv[1:])
     if code is not None:
@@ -155,7 +163,7 @@ def main() -> int:
         for rate in [float(r) for r in args.rates.split(",")]:
             for name, tree in trees:
                 out = args.out / f"{name}-{int(rate)}hz-{rnd}"
-                stats = one_trial(tree, rate, args.seconds, out, args.stall_probe)
+                stats = one_trial(tree, rate, args.seconds, out, args.stall_probe, args.pin_daemon)
                 row = {"tree": name, "round": rnd, "rate_hz": rate, **stats}
                 results.append(row)
                 print(json.dumps({k: v for k, v in row.items() if k != "stages"}), flush=True)

@@ -144,9 +144,8 @@ def test_overlay_merges_over_the_base(jhurov_path, tmp_path):
 
 
 def test_waking_early_by_half_a_period_is_refused_naming_the_field(jhurov_path, tmp_path):
-    over = write(
-        tmp_path, "[control]\nrate_hz = 2000.0\n[daemon.realtime]\nwake_early_s = 0.0003\n", "o.toml"
-    )
+    text = "[control]\nrate_hz = 2000.0\n[daemon.realtime]\nwake_early_s = 0.0003\n"
+    over = write(tmp_path, text, "o.toml")
     with pytest.raises(ConfigError, match=r"o\.toml.*daemon\.realtime\.wake_early_s"):
         load_config(jhurov_path, [over])
     ok = write(tmp_path, "[control]\nrate_hz = 2000.0\n[daemon.realtime]\nwake_early_s = 0.0001\n")
