@@ -67,9 +67,16 @@ def body_to_world_4(b: ArrayLike, psi: float) -> NDArray[np.float64]:
     return _rotate_4(b, psi, body_to_world)
 
 
+def _floats4(vec: Any) -> list[float]:
+    # A tick's four numbers as Python floats: the same values, without numpy's per-element cost.
+    if isinstance(vec, np.ndarray):
+        return vec.astype(float, copy=False).tolist()
+    return [float(e) for e in vec]
+
+
 def _rotate_4(vec: ArrayLike, psi: float, rotate: Any) -> NDArray[np.float64]:
-    a = np.asarray(vec, dtype=float)
-    h1, h2 = rotate(float(a[0]), float(a[1]), psi)
+    a = _floats4(vec)
+    h1, h2 = rotate(a[0], a[1], psi)
     return np.array([h1, h2, a[2], a[3]])
 
 
@@ -87,7 +94,7 @@ def position_error_body(x_d: ArrayLike, x_p: ArrayLike) -> NDArray[np.float64]:
     """``Δx = x_d − x_p`` with the x1/x2 part rotated into the body frame at ψ = x_p[3] and the
     heading error wrapped into [−π, π) (DESIGN.md: position errors reach the controller in the
     body frame)."""
-    d = np.asarray(x_d, dtype=float) - np.asarray(x_p, dtype=float)
-    psi = float(np.asarray(x_p, dtype=float)[3])
-    e1, e2 = world_to_body(float(d[0]), float(d[1]), psi)
-    return np.array([e1, e2, d[2], wrap_angle(float(d[3]))])
+    xd, xp = _floats4(x_d), _floats4(x_p)
+    d = [a - b for a, b in zip(xd, xp, strict=True)]  # the same IEEE differences as numpy's
+    e1, e2 = world_to_body(d[0], d[1], xp[3])
+    return np.array([e1, e2, d[2], wrap_angle(d[3])])

@@ -152,6 +152,7 @@ class TrackingController:
         self._set_projection()
         self._regressor = np.ones((*shape, 4))  # X of eqs. (21)/(27); last entry stays 1
         self._last: ControlOutput | None = None
+        self._small: tuple | None = None  # the gains as plain floats, see _small_params
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -219,10 +220,8 @@ class TrackingController:
         floats, ~10x cheaper than numpy's per-call overhead on 4-element arrays; the estimates
         stay in ``psi`` (numpy) for everyone else. Agrees with the vectorized form to 1e-12
         (tests/control/test_controllers.py)."""
-        psi_old = self.psi.tolist()
-        n = self.law.shape[0]
+        n, kp, kd, exact, eps_eff, gamma_eff, bounds = self._small_params()
         adapt = dt > 0 and self._any_adaptive
-        bounds = (self._lo_eff.tolist(), self._hi_eff.tolist()) if adapt and self._bounded else None
         dxl = _vec(dx, n)
         r = step_floats(
             dxl,
@@ -231,13 +230,13 @@ class TrackingController:
             _vec(v, n),
             dt if adapt else 0.0,
             None if freeze is None else [bool(b) for b in _vec(freeze, n)],
-            psi_old,
-            _vec(self.kp, n),
-            _vec(self.kd, n),
-            self._exact_f.tolist(),
-            self.eps_eff.tolist(),
-            self._gamma_eff.tolist() if adapt else None,
-            bounds,
+            self.psi.tolist(),
+            kp,
+            kd,
+            exact,
+            eps_eff,
+            gamma_eff if adapt else None,
+            bounds if adapt else None,
             self._vecdot,
         )
         tau, tau_ff, tau_p, tau_d, dv, valid, _, _ = r  # Ψ̂ and X stored by _vecdot
@@ -252,6 +251,23 @@ class TrackingController:
         )
         self._last = out
         return out
+
+    def _small_params(self) -> tuple:
+        """The gains of one vehicle as plain floats for ``step_floats``, converted once per
+        change (every setter clears them) instead of once per tick."""
+        if self._small is None:
+            n = self.law.shape[0]
+            bounds = (self._lo_eff.tolist(), self._hi_eff.tolist()) if self._bounded else None
+            self._small = (
+                n,
+                _vec(self.kp, n),
+                _vec(self.kd, n),
+                self._exact_f.tolist(),
+                self.eps_eff.tolist(),
+                self._gamma_eff.tolist(),
+                bounds,
+            )
+        return self._small
 
     def _vecdot(self, psi: list[list[float]], X: list[list[float]]) -> list[float]:
         """Ψ̂ᵀX by numpy's dot, as the vectorized path takes it, so that one vehicle's τ is
@@ -320,6 +336,7 @@ class TrackingController:
         g = None if gamma is None else np.asarray(gamma, dtype=float)
         if (g is not None and not np.all(g >= 0)) or (eps is not None and not eps >= 0):
             raise ValueError("gamma and eps must be >= 0 (eq. 33)")
+        self._small = None
         if kp is not None:
             self.kp[index] = kp
         if kd is not None:
@@ -334,6 +351,7 @@ class TrackingController:
 
     def _refresh(self) -> None:
         """Recompute what __init__ derives from the law, Γ, ε and the bounds."""
+        self._small = None
         self.exact = np.isin(self.law, (Law.EL, Law.AEL))
         self.adaptive = np.isin(self.law, (Law.AEL, Law.ANL, Law.EANL))
         self.eps_eff = np.where(self.law == Law.EANL, self.eps, 0.0)

@@ -318,19 +318,22 @@ class ControlCore:
         self._failsafes(state, stale_sensors, amplifier_faults, lateness)
         if self.trial is not None:
             self._trial_tick(now, state)
-        x = [float(e) for e in state.x]
+        x = _floats(state.x)
         x_d, v_d, a_d, tracking = self._sample_references(now, x)  # world frame, eq. (9)
         # Errors to the frame of the velocities: x1/x2 rotate with heading, x4 wraps.
         dx_body = position_error_body(x_d, x)
         v_d_body, a_d_body = world_to_body_4(v_d, x[3]), world_to_body_4(a_d, x[3])
-        v = np.asarray(state.v, dtype=float)
-        valid = np.asarray(state.valid, dtype=bool)
-        freeze = ~self.enabled | (now < self._adapt_hold_until) | ~valid
+        # Plain bools: four flags do not pay numpy's per-call overhead.
+        hold = self._adapt_hold_until.tolist()
+        freeze = [
+            not (e and ok) or now < h
+            for e, ok, h in zip(self.enabled.tolist(), _bools(state.valid), hold, strict=True)
+        ]
         trial = self.trial
         if trial is not None and trial.open_loop:
             freeze[trial.index] = True  # its law's τ is not applied: nothing to adapt on
         self.marks[0] = self.mark_clock()
-        out = self.controller.step(dx_body, v_d_body, a_d_body, v, dt, freeze)  # the law
+        out = self.controller.step(dx_body, v_d_body, a_d_body, state.v, dt, freeze)  # the law
         if trial is not None and trial.open_loop:
             out = _open_loop(out, trial.index, trial.thrust(now))
         self._check_output(out)
@@ -426,43 +429,53 @@ class ControlCore:
     def _check_output(self, out: ControlOutput) -> None:
         """Failsafes 5 and 6 on the control law's output: non-finite input or estimate,
         tracking error beyond the envelope."""
-        bad = self.enabled & ~out.valid
-        if self.mode is Mode.ACTIVE and bad.any():
-            names = ", ".join(DOFS[i] for i in np.flatnonzero(bad))
-            self.fault(f"non-finite state or reference in {names}")
+        if self.mode is Mode.ACTIVE:
+            en, ok = self.enabled.tolist(), out.valid.tolist()
+            bad = [DOFS[i] for i in range(4) if en[i] and not ok[i]]
+            if bad:
+                self.fault(f"non-finite state or reference in {', '.join(bad)}")
         if self.mode is Mode.ACTIVE:
             self._check_envelope(out)
         if self.mode is Mode.ACTIVE:
             self._check_estimates()
 
     def _allocate_and_freeze(
-        self, out: ControlOutput, freeze: NDArray[np.bool_]
+        self, out: ControlOutput, freeze: list[bool]
     ) -> tuple[ControlOutput, Array, Array, NDArray[np.bool_]]:
         """The enabled DOFs' τ allocated to currents; where that saturates a DOF that adapted
         on this tick, the update is taken back and τ recomputed and allocated again with the
         held estimates, so the freeze acts on the tick that saturated. Returns the (possibly
         recomputed) output, τ, the currents and the saturated DOFs; zero currents on a fault."""
-        tau = np.where(self.enabled, out.tau, 0.0)
+        en = self.enabled.tolist()
+        tau_l = [t if e else 0.0 for t, e in zip(out.tau.tolist(), en, strict=True)]
+        tau = np.array(tau_l)
         currents = self.zero_currents
-        saturated = np.zeros(4, dtype=bool)
         if self.mode is not Mode.ACTIVE:
-            return out, tau, currents, saturated
-        if not np.all(np.isfinite(tau)):
+            return out, tau, currents, np.zeros(4, dtype=bool)
+        if not all(map(math.isfinite, tau_l)):
             self.fault("non-finite force: " + np.array2string(tau))
-            return out, tau, currents, saturated
+            return out, tau, currents, np.zeros(4, dtype=bool)
+        sat = [False] * 4
         alloc = self._allocate(tau)
         if alloc is not None:
-            saturated = np.asarray(alloc.saturated, dtype=bool) & self.enabled
-            undo = saturated & ~freeze & self.controller.adaptive & self._sat_freeze
-            if undo.any():
-                out = self.controller.undo_adaptation(undo)
-                tau = np.where(self.enabled, out.tau, 0.0)
-                alloc = self._allocate(tau)
-                if alloc is not None:
-                    saturated |= np.asarray(alloc.saturated, dtype=bool) & self.enabled
+            sat = [s and e for s, e in zip(alloc.saturated.tolist(), en, strict=True)]
+            if any(sat):  # the usual tick saturates nothing: no undo to work out
+                adaptive, sat_freeze = self.controller.adaptive.tolist(), self._sat_freeze.tolist()
+                undo = [
+                    s and not f and a and z
+                    for s, f, a, z in zip(sat, freeze, adaptive, sat_freeze, strict=True)
+                ]
+                if any(undo):
+                    out = self.controller.undo_adaptation(np.array(undo))
+                    tau_l = [t if e else 0.0 for t, e in zip(out.tau.tolist(), en, strict=True)]
+                    tau = np.array(tau_l)
+                    alloc = self._allocate(tau)
+                    if alloc is not None:
+                        again = alloc.saturated.tolist()
+                        sat = [s or (a and e) for s, a, e in zip(sat, again, en, strict=True)]
             if alloc is not None:
                 currents = alloc.currents
-        return out, tau, currents, saturated
+        return out, tau, currents, np.array(sat, dtype=bool)
 
     def _allocate(self, tau: Array) -> Any:
         """The allocation of ``tau``, or None after a fault when it has no usable currents."""
@@ -831,3 +844,13 @@ def _copy(v: Any) -> Any:
     if isinstance(v, list | dict | set):
         return copy.copy(v)
     return v
+
+
+def _floats(a: Any) -> list[float]:
+    """Four numbers as Python floats (``tolist`` for an array: one call, the same values)."""
+    return a.tolist() if isinstance(a, np.ndarray) else [float(e) for e in a]
+
+
+def _bools(a: Any) -> list[bool]:
+    """Four flags as Python bools."""
+    return a.tolist() if isinstance(a, np.ndarray) else [bool(e) for e in a]

@@ -132,6 +132,8 @@ class TelemetryPublisher:
         self._watched = not self._xpub
 
     def _poll_subscriptions(self) -> None:
+        if not self.sock.getsockopt(zmq.EVENTS) & zmq.POLLIN:
+            return  # the usual tick: nothing came, and no zmq.Again raised and caught
         changed = False
         while True:
             try:

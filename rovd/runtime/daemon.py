@@ -316,8 +316,9 @@ class Daemon:
         marks[7] = t_send = ns()
         marks[5], marks[6] = self.core.marks
         tx0 = getattr(self.backend, "transmit_ns", 0)
-        sent = self.backend.send(res.currents, enable=res.mode is Mode.ACTIVE)
-        if any(a != b for a, b in zip(sent, res.currents, strict=True)):
+        asked = res.currents.tolist()  # Python floats: the backend does scalar work on them
+        sent = self.backend.send(asked, enable=res.mode is Mode.ACTIVE)
+        if list(sent) != asked:
             # Log and telemetry show what the amplifiers were sent (zeros while they are
             # being enabled or are unhealthy), not what the controllers asked for.
             res = dataclasses.replace(res, currents=np.asarray(sent, dtype=float))
