@@ -69,6 +69,8 @@ def one_trial(
     interpreter's own install."""
     experiment.PY = str(tree / ".venv" / "bin" / "python")
     trial = Trial("NL", ["x1", "x2", "x3", "x4"], seconds, out.resolve(), rate_hz=rate)
+    # A tree from before the bench's --quiet flag (the "before" of BENCHMARKS.md) runs without.
+    trial.bench_quiet = "--quiet" in (tree / "hil" / "cli.py").read_text()
     if pin is not None:  # the daemon on one CPU (its caches stay its own across sleeps)
         out.mkdir(parents=True, exist_ok=True)
         pin_toml = out.resolve() / "pin-overlay.toml"

@@ -37,6 +37,7 @@ class Trial:
     vehicle_config: str = "config/jhurov.toml"
     rate_hz: float | None = None
     extra_rovd: list[str] = field(default_factory=list)
+    bench_quiet: bool = True  # no progress lines from the bench (a bench older than the flag: off)
     # The bench outlives the daemon's run by this much [s]: room for the daemon's start-up.
     bench_margin_s: float = 30.0
     bench_start_s: float = 20.0  # [s] bound on the bench writing its overlay
@@ -158,7 +159,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         str(run_for + trial.bench_margin_s),
         "--sched-fifo",
         "30",  # below the daemon's 40: the emulated hardware is not slowed by CPU load
-        "--quiet",
+        *(["--quiet"] if trial.bench_quiet else []),
     ]
     for f in trial.faults:
         hil_cmd += ["--fault", f]
