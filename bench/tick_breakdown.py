@@ -60,7 +60,13 @@ def trial_stats(res: dict, rate: float, skip_s: float, gaps: list | None = None)
 
 
 def one_trial(
-    tree: Path, rate: float, seconds: float, out: Path, probe: bool = False, pin: int | None = None
+    tree: Path,
+    rate: float,
+    seconds: float,
+    out: Path,
+    probe: bool = False,
+    pin: int | None = None,
+    overlays: tuple[str, ...] = (),
 ) -> dict:
     """A trial with the daemon (and the bench) of ``tree``.
 
@@ -75,7 +81,9 @@ def one_trial(
         out.mkdir(parents=True, exist_ok=True)
         pin_toml = out.resolve() / "pin-overlay.toml"
         pin_toml.write_text(f"[daemon.realtime]\ncpu_affinity = [{pin}]\n")
-        trial.extra_rovd = ["--overlay", str(pin_toml)]
+        trial.extra_rovd += ["--overlay", str(pin_toml)]
+    for o in overlays:  # the daemon's own settings for this trial (e.g. wake_early_s = 0)
+        trial.extra_rovd += ["--overlay", str(Path(o).resolve())]
     cwd = Path.cwd()
     os.chdir(tree)
     probes = stall_probe.start(seconds + 20.0) if probe else []
@@ -153,6 +161,12 @@ def main() -> int:
         "(the probes preempt the daemon briefly every ms: not for the before/after figures)",
     )
     ap.add_argument("--pin-daemon", type=int, default=None, help="CPU for the daemon alone")
+    ap.add_argument(
+        "--daemon-overlay",
+        action="append",
+        default=[],
+        help="a vehicle-config overlay for every trial's daemon (repeat)",
+    )
     args = ap.parse_args()
     code = netns.reexec_inside("bench.tick_breakdown", sys.argv[1:])
     if code is not None:
