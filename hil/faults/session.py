@@ -119,8 +119,9 @@ class CsvTail:
                             continue
                         with contextlib.suppress(ValueError, IndexError):
                             self.rows.append(self._row(cells))
+                    continue  # read to the end of what is there before looking further
                 nxt = part_path(self.path, self.part + 1)
-                if not chunk and nxt.exists():  # this part is finished: on to the next
+                if nxt.exists():  # this part is finished: on to the next
                     self._f.close()
                     self._f = None
                     self.part += 1
