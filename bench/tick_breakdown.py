@@ -179,7 +179,15 @@ def main() -> int:
         for rate in [float(r) for r in args.rates.split(",")]:
             for name, tree in trees:
                 out = args.out / f"{name}-{int(rate)}hz-{rnd}"
-                stats = one_trial(tree, rate, args.seconds, out, args.stall_probe, args.pin_daemon)
+                stats = one_trial(
+                    tree,
+                    rate,
+                    args.seconds,
+                    out,
+                    args.stall_probe,
+                    args.pin_daemon,
+                    tuple(args.daemon_overlay),
+                )
                 row = {"tree": name, "round": rnd, "rate_hz": rate, **stats}
                 results.append(row)
                 print(json.dumps({k: v for k, v in row.items() if k != "stages"}), flush=True)
