@@ -7,7 +7,9 @@ not run us (the hypervisor or a higher-priority task took the CPU), not because 
 own work. ``bench/tick_breakdown.py`` runs the probes beside each trial and attributes each
 overrun that way.
 
-Run alone: ``python bench/stall_probe.py --seconds 10`` (JSON list of ``[cpu, t, gap_s]``).
+A late tick counts as the host's when the gaps cover all of its wait but a normal wake-up's
+latency (:func:`explained`). Run alone: ``python bench/stall_probe.py --seconds 10`` (JSON list
+of ``[cpu, t, gap_s]``; as root, for SCHED_FIFO).
 """
 
 from __future__ import annotations
@@ -23,15 +25,17 @@ PROBE = """
 import json, os, signal, sys, time
 cpu, seconds, gap = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 def done(*_):
-    print(json.dumps(out), flush=True)
+    print(json.dumps({"cpu": cpu, "fifo": fifo, "gaps": out}), flush=True)
     os._exit(0)
+out, fifo = [], False
 signal.signal(signal.SIGTERM, done)
 os.sched_setaffinity(0, {cpu})
 try:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    fifo = True
 except OSError:
     pass
-out, mono, end = [], time.monotonic, time.monotonic() + seconds
+mono, end = time.monotonic, time.monotonic() + seconds
 prev = mono()
 while prev < end:
     time.sleep(0.001)
@@ -55,20 +59,38 @@ def start(seconds: float, gap_s: float = 0.0025) -> list[subprocess.Popen]:
     ]
 
 
-def collect(probes: list[subprocess.Popen]) -> list[list[float]]:
-    """The gaps ``[cpu, t_start, gap_s]`` every probe saw (waits for them to end)."""
+def collect(probes: list[subprocess.Popen]) -> list[list[float]] | None:
+    """The gaps ``[cpu, t_start, gap_s]`` every probe saw (waits for them to end); None if a
+    probe could not run at SCHED_FIFO or reported nothing: then the daemon's own ticks can
+    hold it off, and its gaps would not tell the host's stalls from the daemon's."""
     gaps: list[list[float]] = []
+    ok = True
     for p in probes:
         out, _ = p.communicate()
-        gaps += json.loads(out or "[]")
-    return sorted(gaps, key=lambda g: g[1])
+        try:
+            rep = json.loads(out or "{}")
+        except ValueError:
+            rep = {}
+        ok = ok and bool(rep.get("fifo"))
+        gaps += rep.get("gaps", [])
+    return sorted(gaps, key=lambda g: g[1]) if ok and probes else None
 
 
-def explained(t_late: float, late_s: float, gaps: list[list[float]]) -> bool:
-    """True if a probe's gap overlaps the window in which a tick due at ``t_late - late_s``
-    was waiting to run (it woke at ``t_late``)."""
+def explained(
+    t_late: float, late_s: float, gaps: list[list[float]], residual_s: float = 0.001
+) -> bool:
+    """True if the probes' gaps cover all but ``residual_s`` (a normal wake-up's latency) of
+    the time a tick due at ``t_late - late_s`` waited until it woke at ``t_late``: without
+    those stalls it would have been on time. A short gap inside a long wait explains nothing."""
     t_due = t_late - late_s
-    return any(g0 < t_late and g0 + g > t_due for _, g0, g in gaps)
+    spans = sorted((max(g0, t_due), min(g0 + g, t_late)) for _, g0, g in gaps)
+    covered, end = 0.0, t_due  # the union of the gaps within the wait (probes may overlap)
+    for a, b in spans:
+        a = max(a, end)
+        if b > a:
+            covered += b - a
+            end = b
+    return covered >= late_s - residual_s
 
 
 def main() -> int:
@@ -78,6 +100,9 @@ def main() -> int:
     args = ap.parse_args()
     t0 = time.monotonic()
     gaps = collect(start(args.seconds, args.gap_ms / 1e3))
+    if gaps is None:
+        print("stall_probe: the probes could not run at SCHED_FIFO (run as root)", file=sys.stderr)
+        return 2
     print(json.dumps([[c, round(t - t0, 4), round(g, 6)] for c, t, g in gaps]))
     return 0
 

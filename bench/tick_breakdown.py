@@ -41,12 +41,16 @@ from rovd.runtime.stages import STAGES
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def trial_stats(res: dict, rate: float, skip_s: float, gaps: list | None = None) -> dict:
+def trial_stats(
+    res: dict, rate: float, skip_s: float, gaps: list | None = None, probe_used: bool = False
+) -> dict:
     """The loop statistics of :func:`loop_timing.daemon_stats` plus the daemon's stages; with
     ``gaps`` (:mod:`stall_probe`), how many overruns a probe's stall explains."""
     stats = daemon_stats(res, rate, skip_s)
     stages_path = Path(res["out"]) / "run.stages.json"
     stats["stages"] = json.loads(stages_path.read_text()) if stages_path.exists() else {}
+    if probe_used and gaps is None:
+        stats["overruns_in_host_stalls"] = None  # the probes could not run at SCHED_FIFO
     if gaps is not None:
         run = read_csv(Path(res["out"]) / "run.csv")
         t, lat, missed = run["t"], run["lateness_us"] * 1e-6, run["missed"]
@@ -94,7 +98,7 @@ def one_trial(
         for p in probes:
             p.terminate()
     gaps = stall_probe.collect(probes) if probe else None
-    return trial_stats(res, rate, skip_s=5.0, gaps=gaps)
+    return trial_stats(res, rate, skip_s=5.0, gaps=gaps, probe_used=probe)
 
 
 def _cell(s: dict, key: str = "p50_us", key2: str = "p99_us") -> str:

@@ -109,24 +109,28 @@ class CsvTail:
                         return
                     self._buf, self._row = b"", None
                 chunk = self._f.read()
-                if chunk:
-                    self._buf += chunk
-                    *done, self._buf = self._buf.split(b"\n")
-                    for ln in done:
-                        cells = ln.decode(errors="replace").split(",")
-                        if self._row is None:
-                            self._row = self._keep(cells)
-                            continue
-                        with contextlib.suppress(ValueError, IndexError):
-                            self.rows.append(self._row(cells))
-                    continue  # read to the end of what is there before looking further
                 nxt = part_path(self.path, self.part + 1)
-                if nxt.exists():  # this part is finished: on to the next
-                    self._f.close()
-                    self._f = None
-                    self.part += 1
-                    continue
-                return
+                if not chunk:
+                    if not nxt.exists():
+                        return
+                    # The writer finishes a part before it starts the next: what it added
+                    # between our last read and the next part's appearing is there now.
+                    chunk = self._f.read()
+                    if not chunk:  # this part is finished: on to the next
+                        self._f.close()
+                        self._f = None
+                        self.part += 1
+                        continue
+                self._buf += chunk
+                *done, self._buf = self._buf.split(b"\n")
+                for ln in done:
+                    cells = ln.decode(errors="replace").split(",")
+                    if self._row is None:
+                        self._row = self._keep(cells)
+                        continue
+                    with contextlib.suppress(ValueError, IndexError):
+                        self.rows.append(self._row(cells))
+                # and round again: read to the end of what is there before looking further
 
     def close(self) -> None:
         if self._f is not None:

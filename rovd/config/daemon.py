@@ -20,9 +20,10 @@ class RealtimeConfig(StrictModel):
     before the loop's thread gets it (Python's default is 5 ms, a whole 200 Hz period);
     wake_early_s [s]: the loop's timer fires this long before each tick and the loop spins the
     rest of the way, so a wake-up late by less starts the tick on time (costs up to this much
-    CPU per tick; 0 = off; below half a period); gc_after_tick: the garbage collector runs only
-    in the loop's slack, after a tick's setpoints and log row, never inside a tick (the same
-    generations and thresholds as Python's own collector).
+    CPU per tick; 0 = off; below half a period; none = 0.3 ms or a quarter period, whichever is
+    less); gc_after_tick: with gc_freeze, the garbage collector runs only in the loop's slack,
+    after a tick's setpoints and log row, never inside a tick (the same generations and
+    thresholds as Python's own collector).
     """
 
     sched_fifo_priority: Annotated[int, Field(ge=1, le=99)] | None = None
@@ -30,8 +31,14 @@ class RealtimeConfig(StrictModel):
     gc_freeze: bool = True
     cpu_affinity: list[Annotated[int, Field(ge=0)]] | None = None
     gil_switch_interval_s: Annotated[Positive, Field(le=0.1)] = 0.0005
-    wake_early_s: Annotated[NonNegative, Field(le=0.005)] = 0.0003
+    wake_early_s: Annotated[NonNegative, Field(le=0.005)] | None = None
     gc_after_tick: bool = True
+
+    def wake_early(self, period: float) -> float:
+        """``wake_early_s`` [s] for a loop of ``period`` [s] (its default resolved)."""
+        if self.wake_early_s is None:
+            return min(0.0003, period / 4)
+        return self.wake_early_s
 
 
 class RunLogConfig(StrictModel):

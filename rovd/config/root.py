@@ -51,7 +51,7 @@ class RovdConfig(StrictModel):
             self._check_bounds(dof)
         self._check_identify_envelope()
         period = 1.0 / self.control.rate_hz
-        if not self.daemon.realtime.wake_early_s < period / 2:
+        if not self.daemon.realtime.wake_early(period) < period / 2:
             raise ValueError(
                 f"daemon.realtime.wake_early_s ({self.daemon.realtime.wake_early_s:g} s) must be "
                 f"below half the control period ({period / 2:g} s at control.rate_hz)"

@@ -21,7 +21,6 @@ from __future__ import annotations
 import asyncio
 import ctypes
 import ctypes.util
-import math
 import os
 import struct
 import time
@@ -58,11 +57,6 @@ class _itimerspec(ctypes.Structure):
     _fields_ = (("it_interval", _timespec), ("it_value", _timespec))
 
 
-def _ts(seconds: float) -> _timespec:
-    sec = math.floor(seconds)
-    return _timespec(sec, round((seconds - sec) * 1e9))
-
-
 _libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
 
 
@@ -74,8 +68,12 @@ def _timerfd_create() -> int:
     return fd
 
 
-def _timerfd_settime_abs(fd: int, first: float, period: float) -> None:
-    spec = _itimerspec(_ts(period), _ts(first))
+def _ts_ns(ns: int) -> _timespec:
+    return _timespec(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def _timerfd_settime_abs(fd: int, first_ns: int, period_ns: int) -> None:
+    spec = _itimerspec(_ts_ns(period_ns), _ts_ns(first_ns))
     if _libc.timerfd_settime(fd, TFD_TIMER_ABSTIME, ctypes.byref(spec), None) != 0:
         err = ctypes.get_errno()
         raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
@@ -89,7 +87,9 @@ class TimerfdClock:
     (not replayed) and reported as ``missed``: the loop's policy for a very late tick.
 
     ``wake_early`` [s], below half a period: the timer fires that long before each grid point
-    and :meth:`next_tick` spins on the clock until the grid point itself (module docstring).
+    and :meth:`next_tick` spins on the clock until the grid point itself (module docstring). A
+    loop that was blocked until less than ``wake_early`` before the next grid point therefore
+    skips the tick it was late for (counted in ``missed``) and serves the next one on time.
     """
 
     def __init__(self, period: float, start: float | None = None, wake_early: float = 0.0):
@@ -99,10 +99,16 @@ class TimerfdClock:
             raise ValueError("wake_early must be >= 0 and below half a period")
         self.period = period
         self.wake_early = wake_early
-        self.start = (time.monotonic() + period) if start is None else start
+        # The grid in whole nanoseconds, as the kernel keeps it: deadlines computed in float
+        # seconds from a period the kernel rounded would drift from its expirations (0.3 ns per
+        # tick at 120 Hz, a millisecond an hour), and the early wake-up would absorb the drift.
+        self._period_ns = round(period * 1e9)
+        self._start_ns = round(((time.monotonic() + period) if start is None else start) * 1e9)
+        self.start = self._start_ns / 1e9
         self.spun_s = 0.0  # CPU time spent waiting for grid points [s], for the run's summary
         self._fd = _timerfd_create()
-        _timerfd_settime_abs(self._fd, self.start - wake_early, period)
+        early_ns = round(wake_early * 1e9)
+        _timerfd_settime_abs(self._fd, self._start_ns - early_ns, self._period_ns)
         self._index = -1
         self._pending = 0
         self._waiter: asyncio.Future[int] | None = None
@@ -132,7 +138,7 @@ class TimerfdClock:
             self._waiter = None
         now = time.monotonic()
         self._index += count
-        deadline = self.start + self._index * self.period
+        deadline = self.deadline(self._index)
         if now < deadline:  # woke early as armed: the rest of the way on the CPU
             t0 = now
             clock = time.monotonic
@@ -140,6 +146,11 @@ class TimerfdClock:
                 now = clock()
             self.spun_s += now - t0
         return Tick(self._index, deadline, now, count - 1)
+
+    def deadline(self, index: int) -> float:
+        """Grid point ``index`` [s]: ``start + index * period`` on the kernel's own nanosecond
+        grid."""
+        return (self._start_ns + index * self._period_ns) / 1e9
 
     def close(self) -> None:
         if self._fd >= 0:

@@ -193,16 +193,19 @@ class Daemon:
             if frozen:
                 self.realtime["gc_freeze"] = frozen
             if self.cfg.daemon.realtime.gc_after_tick:
-                self.slack_gc.start()
-                self.realtime["gc_after_tick"] = "ok" if self.slack_gc.active else "off (gc off)"
+                self.slack_gc.start(frozen=bool(frozen))
+                self.realtime["gc_after_tick"] = (
+                    "ok" if self.slack_gc.active else "off (needs gc_freeze and the collector on)"
+                )
                 log.info("realtime gc_after_tick: %s", self.realtime["gc_after_tick"])
             if self.clock is None:
-                early = self.cfg.daemon.realtime.wake_early_s
+                early = self.cfg.daemon.realtime.wake_early(self.period)
                 self.clock = TimerfdClock(self.period, wake_early=early)
                 if early:
                     self.realtime["wake_early"] = f"ok {early * 1e6:.0f} µs"
                     log.info("realtime wake_early: %s", self.realtime["wake_early"])
             self._start_t = time.monotonic()
+            self.gc.in_loop = True
             log.info("control loop at %.0f Hz", self.cfg.control.rate_hz)
             await self._loop()
         except Exception as e:  # every failure ends in zero current and a stated reason
@@ -270,8 +273,10 @@ class Daemon:
                 self.request_stop(f"run_for_s = {run_for:g} s elapsed")
                 break
             self.gc.in_tick = True
-            self.step(tick)
-            self.gc.in_tick = False
+            try:
+                self.step(tick)
+            finally:
+                self.gc.in_tick = False
             self.slack_gc.collect_due()  # after the setpoints went: never inside a tick
 
     def _try_enable(self, state: Any, now: float) -> None:

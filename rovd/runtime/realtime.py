@@ -63,6 +63,8 @@ class GcWatch:
         self.longest = [0.0, 0.0, 0.0]
         self.in_tick = False
         self.inside_ticks = 0
+        self.in_loop = False
+        self.longest_in_loop = [0.0, 0.0, 0.0]  # the same, once the loop runs (no start-up)
         self._t0 = 0.0
         gc.callbacks.append(self._cb)
 
@@ -72,13 +74,17 @@ class GcWatch:
         else:
             g = info.get("generation", 0)
             self.count[g] += 1
-            self.longest[g] = max(self.longest[g], time.perf_counter() - self._t0)
+            dt = time.perf_counter() - self._t0
+            self.longest[g] = max(self.longest[g], dt)
+            if self.in_loop:
+                self.longest_in_loop[g] = max(self.longest_in_loop[g], dt)
             self.inside_ticks += self.in_tick
 
     def summary(self) -> dict[str, list | int]:
         return {
             "collections": list(self.count),
             "longest_ms": [x * 1e3 for x in self.longest],
+            "longest_in_loop_ms": [x * 1e3 for x in self.longest_in_loop],
             "inside_ticks": self.inside_ticks,
         }
 
@@ -97,16 +103,21 @@ class SlackCollector:
     then (same generations, same thresholds: ``gc.get_count`` keeps counting while disabled),
     so cycles are still freed, at a moment the loop chooses. :meth:`stop` gives it back.
     One difference: Python skips a due full collection while few objects have survived since
-    the last one; here it runs (after ``gc.freeze`` the heap it scans is small).
+    the last one; here it runs, which is why it takes over only a frozen heap (:meth:`start`):
+    after ``gc.freeze`` the heap a full collection scans is what survived since start-up.
     """
 
     def __init__(self) -> None:
         self.thresholds = gc.get_threshold()
         self.active = False
 
-    def start(self) -> None:
+    def start(self, frozen: bool) -> None:
+        """Take collection over from allocation; only over a frozen start-up heap (``frozen``):
+        without ``gc.freeze`` a full collection scans the whole heap, longer than a tick's
+        slack (13-16 ms here), and Python's own rule that skips most of those cannot be
+        followed from Python."""
         self.thresholds = gc.get_threshold()
-        self.active = gc.isenabled() and self.thresholds[0] > 0
+        self.active = frozen and gc.isenabled() and self.thresholds[0] > 0
         if self.active:
             gc.disable()
 
@@ -118,7 +129,7 @@ class SlackCollector:
         t0, t1, t2 = self.thresholds
         if c0 <= t0:
             return -1
-        gen = (2 if c2 > t2 else 1) if c1 > t1 else 0
+        gen = 2 if c2 > t2 else (1 if c1 > t1 else 0)  # the oldest due, as Python picks
         gc.collect(gen)
         return gen
 

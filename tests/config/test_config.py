@@ -150,3 +150,8 @@ def test_waking_early_by_half_a_period_is_refused_naming_the_field(jhurov_path, 
         load_config(jhurov_path, [over])
     ok = write(tmp_path, "[control]\nrate_hz = 2000.0\n[daemon.realtime]\nwake_early_s = 0.0001\n")
     assert load_config(jhurov_path, [ok]).daemon.realtime.wake_early_s == 0.0001
+    # The default follows the rate: 0.3 ms, or a quarter period at the fastest rates allowed.
+    for rate, early in ((100.0, 0.0003), (5000.0, 0.00005)):
+        fast = write(tmp_path, f"[control]\nrate_hz = {rate}\n", "fast.toml")
+        cfg = load_config(jhurov_path, [fast])
+        assert cfg.daemon.realtime.wake_early(1.0 / rate) == pytest.approx(early)

@@ -76,3 +76,22 @@ def test_lockstep_clock_advances_simulated_time_only():
     ticks = [c.advance() for _ in range(3)]
     assert [t.now for t in ticks] == pytest.approx([0.0, 0.01, 0.02])
     assert all(t.lateness == 0 and t.missed == 0 for t in ticks)
+
+
+def test_deadlines_stay_on_the_kernels_grid_at_rates_with_no_whole_ns_period():
+    """At 120 Hz the period is 8 333 333.3 ns; the kernel keeps 8 333 333. Deadlines computed
+    from the float period would leave the kernel's expirations by 0.33 ns a tick (3.3 ms after
+    10^7 ticks, a day), and the early wake-up would absorb it."""
+    import ctypes
+
+    from rovd.runtime import clock as clk
+
+    c = TimerfdClock(1 / 120, wake_early=0.0003)
+    try:
+        cur = clk._itimerspec()
+        assert clk._libc.timerfd_gettime(c._fd, ctypes.byref(cur)) == 0
+        kernel_ns = cur.it_interval.tv_sec * 1_000_000_000 + cur.it_interval.tv_nsec
+        k = 10**7
+        assert round((c.deadline(k) - c.deadline(0)) * 1e9) == k * kernel_ns
+    finally:
+        c.close()

@@ -19,9 +19,10 @@ def small_gc_threshold():
     yield
     gc.set_threshold(*old)
     gc.enable()
+    gc.unfreeze()  # a daemon run with gc_freeze froze this test process's heap
 
 
-def _run_daemon(jhurov_path: Path, channel: str, after_tick: bool):
+def _run_daemon(jhurov_path: Path, channel: str, after_tick: bool, freeze: bool = True):
     from rovd.hil.amplifier import AmplifierEmulator
 
     from rovd.config import load_config
@@ -36,7 +37,7 @@ def _run_daemon(jhurov_path: Path, channel: str, after_tick: bool):
         "daemon": {
             "run_for_s": 1.0,
             "overrun_limit_s": 5.0,  # not a timing test
-            "realtime": {"gc_freeze": False, "gc_after_tick": after_tick},
+            "realtime": {"gc_freeze": freeze, "gc_after_tick": after_tick},
         },
     }
     cfg = type(base).model_validate(deep_merge(base.model_dump(), over))
@@ -66,9 +67,16 @@ def test_without_it_the_collector_runs_inside_ticks(jhurov_path, tmp_path, small
     assert daemon.gc.summary()["inside_ticks"] > 0
 
 
+def test_without_a_frozen_heap_python_keeps_collecting(jhurov_path, tmp_path, small_gc_threshold):
+    """A full collection of an unfrozen heap outlasts a tick's slack: no taking over then."""
+    daemon = _run_daemon(jhurov_path, f"rovd-gc-{tmp_path.name}", after_tick=True, freeze=False)
+    assert daemon.realtime["gc_after_tick"].startswith("off")
+    assert gc.isenabled()
+
+
 def test_slack_collector_collects_what_python_would(small_gc_threshold):
     sc = SlackCollector()
-    sc.start()
+    sc.start(frozen=True)
     try:
         assert not gc.isenabled()
         sc.collect_due()  # whatever was pending at start
@@ -86,9 +94,29 @@ def test_slack_collector_leaves_a_disabled_collector_alone():
     gc.disable()
     try:
         sc = SlackCollector()
-        sc.start()
+        sc.start(frozen=True)
         assert not sc.active and sc.collect_due() == -1
         sc.stop()
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+def test_the_oldest_generation_due_is_the_one_collected(monkeypatch):
+    """Python collects generation 2 when its count is over its threshold, whatever the count
+    of generation 1 (gc_collect_generations walks from the oldest down)."""
+    sc = SlackCollector()
+    sc.active, sc.thresholds = True, (700, 10, 10)
+    done = []
+    monkeypatch.setattr(gc, "collect", lambda g: done.append(g) or 0)
+    for counts, want in (
+        ((701, 3, 11), 2),
+        ((701, 11, 3), 1),
+        ((701, 11, 11), 2),
+        ((701, 3, 3), 0),
+        ((700, 11, 11), None),  # nothing is due until the young generation is over its own
+    ):
+        monkeypatch.setattr(gc, "get_count", lambda c=counts: c)
+        done.clear()
+        got = sc.collect_due()
+        assert done == ([] if want is None else [want]) and got == (-1 if want is None else want)
