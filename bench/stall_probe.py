@@ -7,9 +7,9 @@ not run us (the hypervisor or a higher-priority task took the CPU), not because 
 own work. ``bench/tick_breakdown.py`` runs the probes beside each trial and attributes each
 overrun that way.
 
-A late tick counts as the host's when the gaps cover all of its wait but a normal wake-up's
-latency (:func:`explained`). Run alone: ``python bench/stall_probe.py --seconds 10`` (JSON list
-of ``[cpu, t, gap_s]``; as root, for SCHED_FIFO).
+A late tick counts as the host's when, less the stalls the probes saw, it would have been on
+time within its period (:func:`explained`). Run alone: ``python bench/stall_probe.py --seconds
+10`` (JSON list of ``[cpu, t, gap_s]``; as root, for SCHED_FIFO).
 """
 
 from __future__ import annotations
@@ -77,20 +77,27 @@ def collect(probes: list[subprocess.Popen]) -> list[list[float]] | None:
 
 
 def explained(
-    t_late: float, late_s: float, gaps: list[list[float]], residual_s: float = 0.001
+    t_late: float,
+    late_s: float,
+    gaps: list[list[float]],
+    period: float,
+    t_from: float | None = None,
+    sleep_s: float = 0.001,
 ) -> bool:
-    """True if the probes' gaps cover all but ``residual_s`` (a normal wake-up's latency) of
-    the time a tick due at ``t_late - late_s`` waited until it woke at ``t_late``: without
-    those stalls it would have been on time. A short gap inside a long wait explains nothing."""
-    t_due = t_late - late_s
-    spans = sorted((max(g0, t_due), min(g0 + g, t_late)) for _, g0, g in gaps)
-    covered, end = 0.0, t_due  # the union of the gaps within the wait (probes may overlap)
+    """True if, without the stalls the probes saw, a tick that woke ``late_s`` late at
+    ``t_late`` would have been less than a ``period`` late: their gaps, each less the probe's
+    own ``sleep_s``, cover more than ``late_s - period`` of the time from ``t_from`` (the
+    previous tick's wake-up: a stall during that tick delays this one too; default the due
+    time) to ``t_late``. A short stall inside a long delay explains nothing."""
+    t0 = t_late - late_s if t_from is None else t_from
+    spans = sorted((max(g0 + sleep_s, t0), min(g0 + g, t_late)) for _, g0, g in gaps)
+    covered, end = 0.0, t0  # the union of the gaps in the window (probes may overlap)
     for a, b in spans:
         a = max(a, end)
         if b > a:
             covered += b - a
             end = b
-    return covered >= late_s - residual_s
+    return late_s - covered < period
 
 
 def main() -> int:

@@ -56,10 +56,13 @@ def trial_stats(
         t, lat, missed = run["t"], run["lateness_us"] * 1e-6, run["missed"]
         keep = t >= t[0] + skip_s
         over = np.flatnonzero(keep & ((lat > 1.0 / rate) | (missed > 0)))
+        period = 1.0 / rate
         stats["overruns_in_host_stalls"] = sum(
-            stall_probe.explained(float(t[i]), float(lat[i]), gaps) for i in over
+            stall_probe.explained(float(t[i]), float(lat[i]), gaps, period, float(t[i - 1]))
+            for i in over
         )
         stats["host_stalls"] = len(gaps)
+        (Path(res["out"]) / "stall_gaps.json").write_text(json.dumps(gaps) + "\n")
     return stats
 
 

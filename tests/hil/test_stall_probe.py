@@ -2,25 +2,29 @@
 
 from bench import stall_probe
 
-
-def test_a_gap_covering_the_wait_explains_the_overrun():
-    gaps = [[0, 10.000, 0.006]]  # CPU 0 did not run from 10.000 s to 10.006 s
-    # due at 10.002, woke at 10.0065: all of the wait but 0.5 ms (a wake-up) was the stall
-    assert stall_probe.explained(10.0065, 0.0045, gaps)
+P = 0.004  # a 250 Hz period
 
 
-def test_a_short_gap_inside_a_long_wait_explains_nothing():
-    # 12 ms late, 2.6 ms of it (1 ms the probe's own sleep) seen by a probe: the rest is ours
-    assert not stall_probe.explained(10.020, 0.012, [[1, 10.010, 0.0026]])
-    # two probes' gaps together (their union, not their sum) cover the wait
-    gaps = [[0, 10.008, 0.008], [1, 10.010, 0.004], [1, 10.015, 0.005]]
-    assert stall_probe.explained(10.020, 0.012, gaps)
+def test_a_stall_covering_the_delay_explains_the_overrun():
+    gaps = [[0, 10.000, 0.007]]  # a probe on CPU 0 slept at 10.000 and woke at 10.007
+    # due at 10.002, woke at 10.0075 (5.5 ms late): less the stall it would have been on time
+    assert stall_probe.explained(10.0075, 0.0055, gaps, P)
 
 
-def test_a_gap_before_or_after_the_late_window_explains_nothing():
-    gaps = [[1, 9.990, 0.005], [0, 10.010, 0.004]]  # 9.990-9.995 and 10.010-10.014
-    assert not stall_probe.explained(10.0065, 0.0045, gaps)  # waited 10.002-10.0065
-    assert not stall_probe.explained(10.0065, 0.0045, [])
+def test_a_stall_during_the_previous_tick_counts():
+    # the tick before woke at 9.998 and was stalled 10.000-10.006: this one woke late
+    gaps = [[1, 9.999, 0.007]]
+    assert stall_probe.explained(10.0065, 0.0045, gaps, P, t_from=9.998)
+    assert not stall_probe.explained(10.0065, 0.0045, [], P, t_from=9.998)
+
+
+def test_a_short_stall_inside_a_long_delay_explains_nothing():
+    # 12 ms late at 100 Hz, a 2.6 ms gap of which 1 ms is the probe's own sleep: 10.4 ms left
+    assert not stall_probe.explained(10.020, 0.012, [[1, 10.010, 0.0026]], 0.010)
+    # gaps on two CPUs count once where they overlap (their union, not their sum)
+    same = [[0, 10.004, 0.004], [1, 10.004, 0.004]]  # 3 ms each, the same 3 ms
+    assert not stall_probe.explained(10.010, 0.008, same, P)
+    assert stall_probe.explained(10.010, 0.008, [[0, 10.001, 0.004], [1, 10.004, 0.004]], P)
 
 
 def test_probes_report_their_gaps_when_stopped_early():
