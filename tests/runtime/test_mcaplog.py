@@ -246,37 +246,20 @@ def test_format_follows_the_suffix_and_refuses_a_contradiction(jhurov_path, tmp_
 
 def test_the_daemon_writes_both_formats_of_the_same_ticks(jhurov_path, tmp_path, caplog):
     # The whole daemon (emulated amplifiers on a virtual bus, no sensors), format "both".
-    import asyncio
-
-    from rovd.hil.amplifier import AmplifierEmulator
-
     from rovd.analysis.report import read_run
-    from rovd.config import load_config
-    from rovd.config.base import deep_merge
-    from rovd.runtime.daemon import Daemon
+
+    from .virtual_daemon import run_daemon_on_virtual_can
 
     caplog.set_level(logging.INFO, logger="rovd")  # as `rovd run` configures it
-    channel = f"rovd-mcap-{tmp_path.name}"
-    base = load_config(jhurov_path)
-    over = {
-        "sensors": {n: {"enabled": False} for n in ("sharps", "paro", "kvh", "ln200")},
-        "thrusters": {"can": {"interface": "virtual", "channel": channel}},
-        "ops": {"command_endpoint": None, "telemetry_endpoint": None},
-        "daemon": {
+    code, daemon, cfg = run_daemon_on_virtual_can(
+        jhurov_path,
+        f"rovd-mcap-{tmp_path.name}",
+        {
             "run_for_s": 1.0,
-            "overrun_limit_s": 5.0,  # not a timing test
             "realtime": {"gc_freeze": False},
             "log": {"path": str(tmp_path / "run.csv"), "format": "both"},
         },
-    }
-    cfg = type(base).model_validate(deep_merge(base.model_dump(), over))
-    amps = AmplifierEmulator([u.node_id for u in cfg.thrusters.unit], channel=channel)
-    amps.start()
-    try:
-        daemon = Daemon(cfg)
-        code = asyncio.run(daemon.run())
-    finally:
-        amps.stop()
+    )
     assert code == 0, daemon.stop_reason
     st = daemon.status()["log"]
     assert st["written"] == daemon.ticks and st["mcap"]["lost"] == 0

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import asyncio
 import gc
 from pathlib import Path
 
 import pytest
 
 from rovd.runtime.realtime import SlackCollector
+
+from .virtual_daemon import run_daemon_on_virtual_can
 
 
 @pytest.fixture
@@ -23,31 +24,10 @@ def small_gc_threshold():
 
 
 def _run_daemon(jhurov_path: Path, channel: str, after_tick: bool, freeze: bool = True):
-    from rovd.hil.amplifier import AmplifierEmulator
-
-    from rovd.config import load_config
-    from rovd.config.base import deep_merge
-    from rovd.runtime.daemon import Daemon
-
-    base = load_config(jhurov_path)
-    over = {
-        "sensors": {n: {"enabled": False} for n in ("sharps", "paro", "kvh", "ln200")},
-        "thrusters": {"can": {"interface": "virtual", "channel": channel}},
-        "ops": {"command_endpoint": None, "telemetry_endpoint": None},
-        "daemon": {
-            "run_for_s": 1.0,
-            "overrun_limit_s": 5.0,  # not a timing test
-            "realtime": {"gc_freeze": freeze, "gc_after_tick": after_tick},
-        },
-    }
-    cfg = type(base).model_validate(deep_merge(base.model_dump(), over))
-    amps = AmplifierEmulator([u.node_id for u in cfg.thrusters.unit], channel=channel)
-    amps.start()
-    try:
-        daemon = Daemon(cfg)
-        code = asyncio.run(daemon.run())
-    finally:
-        amps.stop()
+    realtime = {"gc_freeze": freeze, "gc_after_tick": after_tick}
+    code, daemon, _ = run_daemon_on_virtual_can(
+        jhurov_path, channel, {"run_for_s": 1.0, "realtime": realtime}
+    )
     assert code == 0, daemon.stop_reason
     return daemon
 

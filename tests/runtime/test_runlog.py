@@ -176,35 +176,17 @@ def test_close_twice_is_harmless(tmp_path):
 def test_the_daemon_runs_on_through_a_full_log_disk(jhurov_path, tmp_path):
     # The whole daemon (emulated amplifiers on a virtual bus, no sensors) with its run log on
     # /dev/full: it runs to its run_for_s, exits 0, and status counts the rows lost.
-    import asyncio
+    from .virtual_daemon import run_daemon_on_virtual_can
 
-    from rovd.hil.amplifier import AmplifierEmulator
-
-    from rovd.config import load_config
-    from rovd.config.base import deep_merge
-    from rovd.runtime.daemon import Daemon
-
-    channel = f"rovd-runlog-{tmp_path.name}"
-    base = load_config(jhurov_path)
-    over = {
-        "sensors": {n: {"enabled": False} for n in ("sharps", "paro", "kvh", "ln200")},
-        "thrusters": {"can": {"interface": "virtual", "channel": channel}},
-        "ops": {"command_endpoint": None, "telemetry_endpoint": None},
-        "daemon": {
+    code, daemon, _ = run_daemon_on_virtual_can(
+        jhurov_path,
+        f"rovd-runlog-{tmp_path.name}",
+        {
             "run_for_s": 1.5,
-            "overrun_limit_s": 5.0,  # not a timing test
             "realtime": {"gc_freeze": False},
             "log": {"path": "/dev/full", "flush_interval_s": 0.05},
         },
-    }
-    cfg = type(base).model_validate(deep_merge(base.model_dump(), over))
-    amps = AmplifierEmulator([u.node_id for u in cfg.thrusters.unit], channel=channel)
-    amps.start()
-    try:
-        daemon = Daemon(cfg)
-        code = asyncio.run(daemon.run())
-    finally:
-        amps.stop()
+    )
     assert code == 0, daemon.stop_reason
     assert daemon.stop_reason is not None and daemon.stop_reason.startswith("run_for_s")
     assert daemon.ticks > 10
