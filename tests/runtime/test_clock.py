@@ -8,9 +8,10 @@ import pytest
 from rovd.runtime.clock import LockstepClock, SleepClock, TimerfdClock
 
 
-def test_timerfd_ticks_lie_on_the_absolute_grid_and_never_early():
+@pytest.mark.parametrize("early", [0.0, 0.0009])
+def test_timerfd_ticks_lie_on_the_absolute_grid_and_never_early(early):
     async def main():
-        clock = TimerfdClock(0.002)
+        clock = TimerfdClock(0.002, wake_early=early)
         ticks = [await clock.next_tick() for _ in range(50)]
         clock.close()
         return clock, ticks
@@ -18,8 +19,11 @@ def test_timerfd_ticks_lie_on_the_absolute_grid_and_never_early():
     clock, ticks = asyncio.run(main())
     for tk in ticks:
         assert tk.deadline == pytest.approx(clock.start + tk.index * 0.002, abs=1e-9)
-        assert tk.now >= tk.deadline  # the kernel never wakes us before the deadline
+        assert tk.now >= tk.deadline  # never before the deadline, woken early or not
     assert ticks[-1].index == 49 + sum(t.missed for t in ticks)
+    # Armed 0.9 ms early, the timer fired before the grid point and the clock spun the rest:
+    # a clock that armed the grid itself could never spin.
+    assert (clock.spun_s > 0) == (early > 0)
 
 
 def test_timerfd_skips_ticks_it_slept_through_and_reports_them():
@@ -35,23 +39,6 @@ def test_timerfd_skips_ticks_it_slept_through_and_reports_them():
     assert late.missed >= 4
     assert late.index == first.index + late.missed + 1
     assert late.deadline > first.deadline + 0.009  # the grid point just passed, not a replay
-
-
-def test_waking_early_still_never_returns_before_the_grid_point():
-    async def main():
-        clock = TimerfdClock(0.002, wake_early=0.0009)
-        ticks = [await clock.next_tick() for _ in range(50)]
-        clock.close()
-        return clock, ticks
-
-    clock, ticks = asyncio.run(main())
-    for tk in ticks:
-        assert tk.deadline == pytest.approx(clock.start + tk.index * 0.002, abs=1e-9)
-        assert tk.now >= tk.deadline
-    # The timer fired before the grid point (armed 0.9 ms early) and the clock spun the rest:
-    # a clock that armed the grid itself could never spin.
-    assert clock.spun_s > 0
-    assert ticks[-1].index == 49 + sum(t.missed for t in ticks)
 
 
 @pytest.mark.parametrize("early", [-0.0001, 0.001, 0.005])
