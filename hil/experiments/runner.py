@@ -74,6 +74,8 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
         | {case.dof: {"kind": "sinusoid", "amplitude": case.amplitude, "omega": case.omega}},
         "daemon": {"log": {"path": None}},
     }
+    if case.experiment == "saturation":  # §V-F asks for more thrust than there is, on purpose
+        over["daemon"]["envelope"] = {"thrust_margin": None}
     if case.model is not None:
         m = dict(zip(("m", "d_q", "d_l", "b"), case.model, strict=True))
         over["vehicle"] = {"model": {case.dof: m}}
@@ -155,8 +157,8 @@ def run_case(
                 *res.psi[i],
             ]
         )
-        if res.mode is Mode.FAULT:
-            reason = f"daemon fault: {res.reason}"
+        if res.mode is Mode.FAULT or res.mode is Mode.SAFE:  # the daemon's failsafe ends it
+            reason = f"daemon {res.mode.value}: {res.reason}"
             break
         if trk:
             tracked += 1

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -68,31 +68,125 @@ class RunLogConfig(StrictModel):
 Limit4 = tuple[Positive, Positive, Positive, Positive]
 
 
+Range2 = tuple[Finite, Finite]
+
+
 class EnvelopeConfig(StrictModel):
-    """Bounds on how far the vehicle may be from where it should be; beyond any -> fault.
+    """Where the vehicle may be and how far from where it should be.
 
     max_position_error [m, m, m, rad] and max_velocity_error [m/s, m/s, m/s, rad/s]: per DOF,
     |reference - state| (body frame, as the controllers see it) while the DOF is enabled,
-    the bumpless approach included (it starts at zero error). The defaults are several times
-    the worst error of the paper's trajectories (Tables VI, VIII, X, XI) on the bench, the
-    badly tracking but stable cases included, and well below what a diverging loop reaches.
-    min_depth / max_depth [m, positive down]: the depth band while any DOF is enabled (none:
-    unbounded). max_saturated_s [s]: a DOF that gets less force than its law asks for this long
-    without a break is not under control (an infeasible trajectory or a failed thruster).
+    the bumpless approach included (it starts at zero error); beyond either: the ``tracking``
+    failsafe (``FailsafeConfig``). The defaults are several times the worst error of the
+    paper's trajectories (Tables VI, VIII, X, XI) on the bench, the badly tracking but stable
+    cases included, and well below what a diverging loop reaches. min_depth / max_depth [m,
+    positive down]: the depth band; box [[x1_min, x1_max], [x2_min, x2_max]] [m, world frame]:
+    the horizontal area (none: unbounded). A reference that would leave the band or the box is
+    refused when it is commanded; a vehicle found outside them with no reference bringing it
+    back gets the ``envelope`` failsafe. max_saturated_s [s]: a DOF that gets less force than
+    its law asks for this long without a break is not under control (an infeasible trajectory
+    or a failed thruster): the ``saturation`` failsafe. thrust_margin: the share of a DOF's
+    largest force (each direction) a commanded reference's model force may need (eq. 3, the
+    NL feedforward of eq. 13); the rest is the feedback's (none: no thrust check, for an
+    experiment that saturates on purpose, like the paper's §V-F).
     """
 
     max_position_error: Limit4 = (1.0, 1.0, 1.0, 1.0)
     max_velocity_error: Limit4 = (1.0, 1.0, 1.0, 2.0)
     min_depth: Finite | None = None
     max_depth: Finite | None = None
+    box: tuple[Range2, Range2] | None = None
     max_saturated_s: Positive | None = 10.0
+    thrust_margin: Annotated[Positive, Field(le=1.0)] | None = 0.8
+
+    @model_validator(mode="before")
+    @classmethod
+    def _box_rows(cls, data: Any) -> Any:
+        # TOML has no tuples: the box's rows arrive as arrays (the base turns only the outer one).
+        if isinstance(data, dict) and isinstance(data.get("box"), list | tuple):
+            box = data["box"]
+            data = {**data, "box": tuple(tuple(r) if isinstance(r, list) else r for r in box)}
+        return data
 
     @model_validator(mode="after")
     def _band(self) -> EnvelopeConfig:
         lo, hi = self.min_depth, self.max_depth
         if lo is not None and hi is not None and not lo < hi:
             raise ValueError("min_depth must be below max_depth")
+        for axis, (a, b) in zip(("x1", "x2"), self.box or (), strict=False):
+            if not a < b:
+                raise ValueError(f"box: the {axis} range [{a:g}, {b:g}] must have min < max")
         return self
+
+    def bounds(self, i: int) -> tuple[float, float]:
+        """The allowed range of world coordinate ``i`` (0..3: x1, x2, depth, heading) [m]
+        (``-inf``/``inf`` where unbounded; the heading always is)."""
+        inf = float("inf")
+        if i == 2:
+            lo, hi = self.min_depth, self.max_depth
+            return (-inf if lo is None else lo, inf if hi is None else hi)
+        if i in (0, 1) and self.box is not None:
+            return self.box[i]
+        return (-inf, inf)
+
+
+SoftAction = Literal["hold", "ascend", "stop"]
+
+
+class FailsafeConfig(StrictModel):
+    """What the vehicle does after each soft fault (``docs/RELIABILITY.md``, "Safe states").
+
+    A hard fault (e-stop, an amplifier or bus fault, a foreign master, a loop overrun, the
+    daemon's own arithmetic unsound) always ends at zero current. The soft ones:
+
+    position_lost: a DOF's position sensor (x1, x2) stale or suspect: "hold" (that DOF at zero
+    force, the others go on), "ascend" (the same, and depth ascends to ``safe_depth``) or
+    "stop" (zero current on every amplifier); heading_lost: the same for x4 (x1 and x2 need
+    the heading too, so they go with it); depth_lost: x3's sensor stale or suspect: "ascend"
+    (open loop: the steady force of eq. (3) that rises at ``ascent_rate``, for as long as the
+    rise from the last known depth to ``safe_depth`` takes at that rate, then the force that
+    cancels the net buoyancy), "neutral" (that force at once) or "stop"; envelope: the vehicle
+    outside the depth band or the box: "return" (back inside, ``return_margin`` from the
+    edge, within the daemon's move limits; the other DOFs stop and hold), "ascend" or "stop";
+    tracking / saturation: a tracking error beyond the envelope, or saturated too long:
+    "hold" (every DOF stops and holds where the vehicle is; a DOF that cannot even hold is
+    taken out, x3 to the open-loop ascent), "ascend" or "stop".
+
+    safe_depth [m, positive down]: where an ascent ends (none: ``envelope.min_depth``, else
+    the surface, 0 m); ascent_rate [m/s]: its speed; return_margin [m]: how far inside the edge
+    a return ends; allow_sinking: the config of a heavy vehicle (x3's model b < 0: it sinks at
+    zero thrust) refuses "stop" for a soft fault unless this is set, because zero current
+    lets it sink.
+    """
+
+    position_lost: SoftAction = "hold"
+    heading_lost: SoftAction = "hold"
+    depth_lost: Literal["ascend", "neutral", "stop"] = "ascend"
+    envelope: Literal["return", "ascend", "stop"] = "return"
+    tracking: SoftAction = "hold"
+    saturation: SoftAction = "hold"
+    safe_depth: Finite | None = None
+    ascent_rate: Annotated[Positive, Field(le=1.0)] = 0.1
+    return_margin: NonNegative = 0.2
+    allow_sinking: bool = False
+
+    def safe_depth_in(self, envelope: EnvelopeConfig) -> float:
+        """Where an ascent ends [m]: ``safe_depth``, else the band's top, else the surface."""
+        if self.safe_depth is not None:
+            return self.safe_depth
+        return 0.0 if envelope.min_depth is None else envelope.min_depth
+
+    def stops(self) -> list[str]:
+        """The soft classes set to "stop" (zero current on every amplifier)."""
+        names = (
+            "position_lost",
+            "heading_lost",
+            "depth_lost",
+            "envelope",
+            "tracking",
+            "saturation",
+        )
+        return [n for n in names if getattr(self, n) == "stop"]
 
 
 class DaemonConfig(StrictModel):
@@ -102,30 +196,29 @@ class DaemonConfig(StrictModel):
     point it missed) trips the failsafe. 0.25 s: far below the vehicle's time constants (m/k_d =
     1.3 s in surge) and ArduSub's 2 s locked-loop detector, above the 50-100 ms stalls seen on a
     shared VM; a daemon that hangs for good is caught sooner by the amplifiers' own command
-    timeout (``thrusters.can.command_timeout``); stale_action: what a DOF whose sensor is stale
-    gets ("zero": it is disabled, zero force, its adaptation frozen; the other DOFs go on);
-    depends_on: the sensors each DOF's state comes from; position_sensors: when all of these are
-    stale every amplifier gets zero current; enable_on_start: DOFs enabled once every sensor
+    timeout (``thrusters.can.command_timeout``); depends_on: the sensors each DOF's state
+    comes from (a DOF whose sensor is stale or suspect gets its ``failsafe`` action);
+    enable_on_start: DOFs enabled once every sensor
     they need is fresh (thrusters stay off otherwise until an operator enables them); run_for_s:
     stop after this long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s,
     rad/s^2]: limits of the bumpless approach from the current state to a trajectory's start;
-    envelope: tracking-error, depth and saturation bounds (``EnvelopeConfig``).
+    envelope: tracking-error, depth, area and saturation bounds (``EnvelopeConfig``);
+    failsafe: the safe state of each soft fault (``FailsafeConfig``).
     """
 
     overrun_limit_s: Positive = 0.25
-    stale_action: Literal["zero"] = "zero"
     depends_on: dict[DofName, list[str]] = {
         "x1": ["sharps", "ln200"],  # position, and heading to rotate it into the body frame
         "x2": ["sharps", "ln200"],
         "x3": ["paro"],
         "x4": ["ln200"],
     }
-    position_sensors: list[str] = ["sharps", "paro"]
     enable_on_start: list[DofName] = []
     start_timeout_s: Positive = 10.0
     run_for_s: Positive | None = None
     move_v_max: tuple[Positive, Positive, Positive, Positive] = (0.2, 0.2, 0.1, 0.3)
     move_a_max: tuple[Positive, Positive, Positive, Positive] = (0.1, 0.1, 0.05, 0.2)
     envelope: EnvelopeConfig = EnvelopeConfig()
+    failsafe: FailsafeConfig = FailsafeConfig()
     realtime: RealtimeConfig = RealtimeConfig()
     log: RunLogConfig = RunLogConfig()

@@ -50,6 +50,7 @@ class RovdConfig(StrictModel):
         for dof in _ALL:
             self._check_bounds(dof)
         self._check_identify_envelope()
+        self._check_failsafe()
         period = 1.0 / self.control.rate_hz
         if not self.daemon.realtime.wake_early(period) < period / 2:
             raise ValueError(
@@ -92,6 +93,25 @@ class RovdConfig(StrictModel):
                         f"identify.{a} of {dof} ({mine[k]:g}) must be below "
                         f"daemon.envelope.max_{b}_error ({theirs[k]:g})"
                     )
+
+    def _check_failsafe(self) -> None:
+        """A soft fault must not leave a heavy vehicle sinking; an ascent ends in the band."""
+        fs, env = self.daemon.failsafe, self.daemon.envelope
+        b3 = self.vehicle.model["x3"].b  # type: ignore[index]
+        stops = fs.stops()
+        if b3 < 0 and stops and not fs.allow_sinking:
+            raise ValueError(
+                f'daemon.failsafe.{stops[0]} = "stop" cuts every thruster on a soft fault, and '
+                f"this vehicle is heavy (vehicle.model.x3.b = {b3:g} N: it sinks at zero "
+                "thrust): choose another action or set daemon.failsafe.allow_sinking = true"
+            )
+        lo, hi = env.bounds(2)
+        depth = fs.safe_depth_in(env)
+        if not lo <= depth <= hi:
+            raise ValueError(
+                f"daemon.failsafe.safe_depth ({depth:g} m) must lie in the depth band "
+                f"[{lo:g}, {hi:g}] m (daemon.envelope.min_depth, max_depth)"
+            )
 
     def psi_bounds(self, dof: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(low, high)`` of ``[m, d_q, d_l, b]`` for ``dof``: ``vehicle.bounds`` where set,

@@ -4,28 +4,35 @@
 the asyncio daemon (``rovd.runtime.daemon``) feeds it the estimator's state and the amplifiers'
 health and sends what it returns. The same object runs against the bench in real time or lock-step.
 
-Modes (thrusters get zero current in every mode but ACTIVE):
+Modes (thrusters get zero current in every mode but ACTIVE and SAFE):
 
 - ``off``: nothing enabled (the start state: thrusters off until enabled);
 - ``active``: at least one DOF enabled and tracking;
-- ``fault``: a failsafe tripped; latched until ``reset()``; the reason is kept.
+- ``safe``: a soft fault's safe state is being flown (``daemon.failsafe``): thrust on, the
+  references the supervisor's; latched until ``reset()`` (the operator takes the DOFs back
+  where their references are), with the reason kept; adaptation frozen;
+- ``fault``: a hard failsafe tripped: zero current; latched until ``reset()``; the reason kept.
 
-Failsafes, checked every tick in this order:
+Failsafes, checked every tick in this order (``docs/RELIABILITY.md``, "Safe states"):
 
-1. an amplifier fault reported by the backend (lost, out of operation, not tracking its
-   command, a foreign frame on the bus), or a loop overrun past ``daemon.overrun_limit_s``
-   -> fault;
-2. every position sensor (``daemon.position_sensors``) stale -> fault;
-3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
-   disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on; if
-   none is left, fault;
-4. depth outside ``daemon.envelope``'s band while active -> fault;
-5. a non-finite state, reference, estimate, force or current in an enabled DOF, or an
+1. hard, zero current: an amplifier fault reported by the backend (lost, out of operation, not
+   tracking its command, a foreign frame on the bus), or a loop overrun past
+   ``daemon.overrun_limit_s``;
+2. an enabled DOF whose state is invalid (a sensor it depends on stale or suspect) or that
+   the thrust check doubts: taken out (zero force, adaptation frozen) and its class's action:
+   x3 ascends open loop (``depth_lost``), the others go on; none left -> fault;
+3. a position (x1, x2, depth) outside the envelope's box or band with no reference bringing it
+   back -> ``envelope``: return inside;
+4. hard: a non-finite state, reference, estimate, force or current in an enabled DOF, or an
    allocation that fails -> fault; NaN never reaches an amplifier;
-6. a tracking error beyond ``daemon.envelope`` in an enabled DOF, or a DOF saturated without a
-   break for longer than ``envelope.max_saturated_s`` -> fault.
+5. a tracking error beyond ``daemon.envelope`` in an enabled DOF, or a DOF saturated without a
+   break for longer than ``envelope.max_saturated_s`` -> ``tracking`` / ``saturation``: every
+   DOF holds where the vehicle is; a DOF that cannot hold even that is taken out as in 2.
 
-Every failsafe is an event at WARNING. Adaptation is projected onto the estimates' physical
+Every failsafe is an event at WARNING. A reference is checked against the envelope's area and
+the thrust when it is commanded (``rovd.control.envelope``): what would leave the area or
+needs more thrust than there is is refused, and so is an enable that the area failsafe would
+act on at once. Adaptation is projected onto the estimates' physical
 ranges (``RovdConfig.psi_bounds``) and frozen in a DOF that is disabled, invalid, saturated on
 this tick (the allocation runs first; a saturated tick's update is taken back) or saturated
 less than ``adapt_hold_s`` ago: right after saturation the error still holds what the missing
@@ -43,7 +50,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Any, Protocol
@@ -56,9 +63,22 @@ from rovd import DOFS
 from rovd.config import DofControl, HoldSpec, RovdConfig, TrajectorySpec
 from rovd.config.base import validation_problems
 from rovd.control.controllers import ControlOutput, Law, TrackingController
+from rovd.control.envelope import area_problem, course, excess, thrust_problem
 from rovd.control.excitation import Trial, plan_trial
 from rovd.control.factory import controller_from_config
 from rovd.control.references import Join, Limits, build_reference, check_finite
+from rovd.control.safe_state import (
+    ASCEND,
+    ASCEND_OPEN,
+    HOLD,
+    LOST_CLASS,
+    NEUTRAL,
+    RETURN,
+    ascent_force,
+    ascent_time,
+    return_target,
+    steady_force,
+)
 from rovd.control.trajectory import Chain, Hold, Reference
 from rovd.frames import position_error_body, world_to_body_4
 
@@ -69,10 +89,19 @@ def _no_clock() -> int:
     return 0
 
 
+_NONE: Mapping[str, str] = {}
+
+
 class Mode(StrEnum):
     OFF = "off"
     ACTIVE = "active"
+    SAFE = "safe"
     FAULT = "fault"
+
+    @property
+    def thrusting(self) -> bool:
+        """The thrusters get current in this mode."""
+        return self is Mode.ACTIVE or self is Mode.SAFE
 
 
 class State(Protocol):
@@ -107,6 +136,7 @@ class TickResult:
     saturated: NDArray[np.bool_]
     psi: Array
     tracking: NDArray[np.bool_]  # the DOF follows its trajectory proper (approach finished)
+    safe: tuple[str | None, ...] = (None, None, None, None)  # the supervisor's action per DOF
 
 
 @dataclass(frozen=True, slots=True)
@@ -179,6 +209,13 @@ class ControlCore:
         self._sat_since = np.full(4, np.inf)
         self._sat_clear = True  # _sat_since is all inf
         self._ramps: dict[int, _Ramp] = {}
+        # The supervisor's action flying each DOF after a soft fault (None: the operator's
+        # reference), and the force of a DOF flown open loop (no state to close the loop on).
+        self.safe: list[str | None] = [None] * 4
+        self.open_loop: list[float | None] = [None] * 4
+        self._open_until = [math.inf] * 4  # an open-loop ascent's end: then neutral
+        self._last_x = [math.nan] * 4  # each DOF's last valid position (an ascent starts there)
+        self._capacity: dict[tuple[int, float], float] = {}  # (DOF, sign) -> largest force
         self.identify_mode = False  # identification trials allowed; the operator turns it on
         self.trial: Trial | None = None
         self._trial_state = (0.0, 0.0)  # the trial DOF's x and x_dot at its last tick
@@ -227,53 +264,105 @@ class ControlCore:
     def enable(self, dofs: Iterable[str], state: State, now: float) -> None:
         """Enable DOFs; each reference starts from the DOF's current state (bumpless).
 
+        All or nothing: every new reference is built and checked against the envelope's area
+        and the thrust (``rovd.control.envelope``) first, and the enable is refused when the
+        area failsafe would act on its next tick (a position outside the box or band that no
+        enabled DOF's reference brings back). A DOF flown open loop by a safe state is taken
+        back under its law.
+
         Raises:
-            RuntimeError: in fault mode (``reset()`` first), or a DOF's state is invalid.
+            RuntimeError: in fault or in a safe state (``reset()`` first), a DOF's state is
+                invalid, or a reference the envelope refuses (the reason names it).
         """
         if self.mode is Mode.FAULT:
             raise RuntimeError(f"in fault ({self.reason}); reset first")
+        if self.mode is Mode.SAFE:
+            raise RuntimeError(f"in a safe state ({self.reason}); reset first")
         idx = [DOFS.index(d) for d in dofs]
         bad = [DOFS[i] for i in idx if not bool(state.valid[i])]
         if bad:
             raise RuntimeError(f"cannot enable {', '.join(bad)}: state not valid (sensor stale)")
+        new: dict[int, Reference] = {}
         for i in idx:
             if not self.enabled[i]:
                 x0, v0 = float(state.x[i]), float(state.x_dot[i])
                 bumpless = self.cfg.control.dof[DOFS[i]].bumpless_enable  # type: ignore[index]
                 join = Join.STATE if bumpless else Join.DIRECT
-                self.refs[i] = self._reference(i, self._spec(i), x0, v0, 0.0, now, join)
-                self.enabled[i] = True
+                ref = self._reference(i, self._spec(i), x0, v0, 0.0, now, join)
+                problem = self._reference_problem(i, ref, now)
+                if problem is not None:
+                    raise RuntimeError(f"cannot enable {DOFS[i]}: {problem}")
+                new[i] = ref
+        outside = self._outside_unreturned(state, now, set(idx))
+        if outside is not None:
+            j, why = outside
+            raise RuntimeError(
+                f"cannot enable {','.join(DOFS[i] for i in idx)}: {why}, and nothing brings it "
+                f"back: enable {DOFS[j]} too, with a trajectory back inside "
+                f"(traj {DOFS[j]} move ...)"
+            )
+        for i, ref in new.items():
+            self.refs[i] = ref
+            self.enabled[i] = True
+            self.open_loop[i] = None
+            self.safe[i] = None
+            self._last_x[i] = float(state.x[i])
         if self.enabled.any():
             self._set_mode(Mode.ACTIVE, "enabled " + ",".join(DOFS[i] for i in idx))
 
     def disable(self, dofs: Iterable[str] | None = None, reason: str = "disabled") -> None:
+        """Take DOFs out (zero force), an open-loop safe action on them included."""
         idx = range(4) if dofs is None else [DOFS.index(d) for d in dofs]
         if self.trial is not None and self.trial.index in idx:
             self._end_identification(reason, keep_mode=True)  # zero force: the trial is over
         for i in idx:
             self.enabled[i] = False
             self.refs[i] = None
-        if not self.enabled.any() and self.mode is Mode.ACTIVE:
+            self.safe[i] = None
+            self.open_loop[i] = None
+        if self.mode.thrusting and not self._thrusting_any():
             self._set_mode(Mode.OFF, reason)
 
     def fault(self, reason: str) -> None:
         """Trip the failsafe: everything disabled, zero current, ``reason`` kept until reset."""
         self.enabled[:] = False
         self.refs = [None] * 4
+        self.safe = [None] * 4
+        self.open_loop = [None] * 4
         if self.trial is not None or self.identify_mode:
             self._end_identification(f"fault: {reason}")
         if self.mode is not Mode.FAULT:
             self._set_mode(Mode.FAULT, reason)
 
     def reset(self) -> None:
+        """Acknowledge a fault (to off) or a safe state (to active: the DOFs the supervisor
+        flies closed loop are the operator's again, where their references are; a DOF flown
+        open loop stays so until it is enabled)."""
         if self.mode is Mode.FAULT:
             self._set_mode(Mode.OFF, "reset")
+        elif self.mode is Mode.SAFE:
+            for i in range(4):
+                if self.enabled[i]:
+                    self.safe[i] = None
+            self._sat_since = np.full(4, np.inf)
+            self._sat_clear = True
+            if self._thrusting_any():
+                left = [f"{DOFS[i]} {a}" for i, a in enumerate(self.safe) if a is not None]
+                why = "reset from the safe state" + (
+                    f" ({', '.join(left)} goes on)" if left else ""
+                )
+                self._set_mode(Mode.ACTIVE, why)
+            else:
+                self._set_mode(Mode.OFF, "reset")
+
+    def _thrusting_any(self) -> bool:
+        """Some DOF gets force: enabled under its law, or flown open loop."""
+        return bool(self.enabled.any()) or any(f is not None for f in self.open_loop)
 
     def _set_mode(self, mode: Mode, reason: str) -> None:
         self.mode, self.reason = mode, reason
-        self._event(
-            logging.WARNING if mode is Mode.FAULT else logging.INFO, f"{mode.value}: {reason}"
-        )
+        hard = mode is Mode.FAULT or mode is Mode.SAFE
+        self._event(logging.WARNING if hard else logging.INFO, f"{mode.value}: {reason}")
 
     def _event(self, level: int, line: str) -> None:
         self.events.append((level, line))
@@ -304,10 +393,14 @@ class ControlCore:
         stale_sensors: Sequence[str] = (),
         amplifier_faults: Sequence[str] = (),
         lateness: float = 0.0,
+        suspect_sensors: Mapping[str, str] = _NONE,
+        dof_faults: Mapping[str, str] = _NONE,
     ) -> TickResult:
         """Decide this tick's currents from the state at ``now``; ``dt`` is the time since the
         previous tick (the controllers integrate their estimates over it). ``amplifier_faults``:
-        the thruster backend's reasons to stop, each naming the amplifier and what was seen.
+        the thruster backend's reasons to stop, each naming the amplifier and what was seen;
+        ``suspect_sensors``: sensor -> why the estimator does not believe it (its DOFs are not
+        valid); ``dof_faults``: DOF -> why it cannot be flown (a thruster it needs in doubt).
 
         The tick of §III: failsafes on the inputs; the references sampled (x_d, v_d, a_d of
         eq. 9); the errors taken to the body frame, where the velocities are (Table I); the
@@ -315,7 +408,9 @@ class ControlCore:
         tick's adaptation taken back on the same tick; the result.
         """
         self._advance_ramps(now)  # gains on their way to new values
-        self._failsafes(state, stale_sensors, amplifier_faults, lateness)
+        self._failsafes(
+            now, state, stale_sensors, amplifier_faults, lateness, suspect_sensors, dof_faults
+        )
         if self.trial is not None:
             self._trial_tick(now, state)
         x = _floats(state.x)
@@ -325,8 +420,11 @@ class ControlCore:
         v_d_body, a_d_body = world_to_body_4(v_d, x[3]), world_to_body_4(a_d, x[3])
         # Plain bools: four flags do not pay numpy's per-call overhead.
         hold = self._adapt_hold_until.tolist()
+        # A safe state's motions are not the operator's to learn from, and its cause may be
+        # in the estimates: nothing adapts until the operator has reset it.
+        safe = self.mode is Mode.SAFE
         freeze = [
-            not (e and ok) or now < h
+            safe or not (e and ok) or now < h
             for e, ok, h in zip(self.enabled.tolist(), _bools(state.valid), hold, strict=True)
         ]
         trial = self.trial
@@ -336,12 +434,12 @@ class ControlCore:
         out = self.controller.step(dx_body, v_d_body, a_d_body, state.v, dt, freeze)  # the law
         if trial is not None and trial.open_loop:
             out = _open_loop(out, trial.index, trial.thrust(now))
-        self._check_output(out)
+        self._check_output(now, state, out)
         self.marks[1] = self.mark_clock()
         out, tau, currents, saturated = self._allocate_and_freeze(out, freeze)
-        if self.mode is Mode.ACTIVE:
-            self._track_saturation(now, saturated)
-        if self.mode is not Mode.ACTIVE:  # a failsafe of this tick included
+        if self.mode.thrusting:
+            self._track_saturation(now, state, saturated)
+        if not self.mode.thrusting:  # a failsafe of this tick included
             currents, tau = self.zero_currents, np.zeros(4)
         self.saturated = saturated
         return TickResult(
@@ -358,6 +456,7 @@ class ControlCore:
             saturated=saturated,
             psi=self.controller.psi.copy(),
             tracking=np.array(tracking),
+            safe=tuple(self.safe),
         )
 
     def _sample_references(
@@ -393,50 +492,245 @@ class ControlCore:
 
     def _failsafes(
         self,
+        now: float,
         state: State,
         stale_sensors: Sequence[str],
         amplifier_faults: Sequence[str],
         lateness: float,
+        suspect: Mapping[str, str],
+        dof_faults: Mapping[str, str],
     ) -> None:
-        """Failsafes 1-4 of the module docstring, on the tick's inputs."""
+        """Failsafes 1-3 of the module docstring, on the tick's inputs."""
         d = self.cfg.daemon
         # A stall first: it is the cause when the amplifiers' own watchdogs then drop out.
         if lateness > d.overrun_limit_s:
             self.fault(f"loop overrun: tick {lateness * 1e3:.1f} ms late")
         if amplifier_faults:
             self.fault("; ".join(amplifier_faults))
-        elif self.mode is Mode.ACTIVE and all(s in stale_sensors for s in d.position_sensors):
-            self.fault("all position sensors stale: " + ", ".join(d.position_sensors))
-        if self.mode is Mode.ACTIVE:
-            valid = state.valid.tolist() if isinstance(state.valid, np.ndarray) else state.valid
-            en = self.enabled.tolist()
-            lost_state = [i for i in range(4) if en[i] and not valid[i]]
-            whys = []
-            for i in lost_state:
-                dof = DOFS[i]
-                why = [s for s in d.depends_on.get(dof, []) if s in stale_sensors] or ["invalid"]
-                whys.append(f"{dof}: {', '.join(why)} stale")
-                self.enabled[i] = False
-                self.refs[i] = None
-                self._event(logging.WARNING, f"{dof} disabled: {', '.join(why)} stale")
-            # The DOFs' states can go invalid a tick before the drivers call their sensors
-            # stale; when that empties the vehicle it is the same failure: fault, not just off.
-            if lost_state and not self.enabled.any():
-                self.fault("no DOF left with a valid state (" + "; ".join(whys) + ")")
-        if self.mode is Mode.ACTIVE:
-            self._check_depth(state)
+        if not self.mode.thrusting:
+            return
+        x, valid = _floats(state.x), _bools(state.valid)
+        for i in range(4):
+            if valid[i]:
+                self._last_x[i] = x[i]
+        en = self.enabled.tolist()
+        lost = {}
+        for i in range(4):
+            if en[i] and DOFS[i] in dof_faults:
+                lost[i] = dof_faults[DOFS[i]]
+            elif en[i] and not valid[i]:
+                lost[i] = self._why_invalid(DOFS[i], stale_sensors, suspect)
+        if lost:
+            self._lose(now, lost)
+        if self.mode.thrusting:
+            self._open_loop_tick(now, state, valid)
+        if self.mode.thrusting:
+            self._check_area(now, state)
 
-    def _check_output(self, out: ControlOutput) -> None:
-        """Failsafes 5 and 6 on the control law's output: non-finite input or estimate,
+    def _why_invalid(self, dof: str, stale: Sequence[str], suspect: Mapping[str, str]) -> str:
+        """Why ``dof``'s state is not valid: its sensors that are stale or suspect."""
+        deps = self.cfg.daemon.depends_on.get(dof, [])  # type: ignore[call-overload]
+        why = [f"{s} suspect ({suspect[s]})" for s in deps if s in suspect]
+        why += [f"{s} stale" for s in deps if s in stale]
+        return ", ".join(why) or "invalid stale"
+
+    def _lose(self, now: float, lost: dict[int, str]) -> None:
+        """Enabled DOFs that can no longer be flown closed loop: each out, and its class's
+        action (``safe_state.LOST_CLASS``): x3 ascends open loop, a position or heading class
+        set to "ascend" sends depth up; "stop" on any: fault."""
+        fs = self.cfg.daemon.failsafe
+        for i, why in lost.items():
+            cls = LOST_CLASS[i]
+            if getattr(fs, cls) == "stop":
+                self.fault(f"{DOFS[i]}: {why} (daemon.failsafe.{cls} = stop)")
+                return
+        ascend = False
+        for i, why in lost.items():
+            self.enabled[i] = False
+            self.refs[i] = None
+            self.safe[i] = None
+            self._sat_since[i] = np.inf
+            self._event(logging.WARNING, f"{DOFS[i]} disabled: {why}")
+            ascend = ascend or (i != 2 and getattr(fs, LOST_CLASS[i]) == "ascend")
+        if 2 in lost:
+            self._fly_open_loop(now, lost[2])
+        elif ascend and self.enabled[2]:
+            self._ascend(now, "; ".join(f"{DOFS[i]}: {w}" for i, w in lost.items()))
+        if not self._thrusting_any():
+            whys = "; ".join(f"{DOFS[i]}: {w}" for i, w in lost.items())
+            self.fault(f"no DOF left with a valid state ({whys})")
+
+    def _fly_open_loop(self, now: float, why: str) -> None:
+        """Heave without its state: the ascent of eq. (3) at ``ascent_rate`` from the last
+        known depth to the safe depth, or the neutral force at once (``depth_lost``)."""
+        fs, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
+        psi = self.cfg.vehicle.model["x3"].psi  # type: ignore[index]
+        if fs.depth_lost == "neutral":
+            self.open_loop[2], self.safe[2] = steady_force(psi, 0.0), NEUTRAL
+            self._open_until[2] = math.inf
+            self._enter_safe(f"x3: {why}: buoyancy cancelled open loop")
+            return
+        self.open_loop[2], self.safe[2] = ascent_force(psi, fs.ascent_rate), ASCEND_OPEN
+        # From the last depth known, or, never known, from the deepest the band allows.
+        depth = self._last_x[2] if math.isfinite(self._last_x[2]) else env.bounds(2)[1]
+        dt = ascent_time(depth, fs.safe_depth_in(env), fs.ascent_rate)
+        self._open_until[2] = now + dt
+        self._enter_safe(
+            f"x3: {why}: ascending open loop at {fs.ascent_rate:g} m/s for {dt:.0f} s "
+            f"(from {depth:.2f} m)"
+        )
+
+    def _open_loop_tick(self, now: float, state: State, valid: list[bool]) -> None:
+        """An open-loop ascent ends in the neutral force; a heave whose state is valid again
+        goes on closed loop (the same ascent, from the measured state)."""
+        if self.open_loop[2] is None:
+            return
+        if valid[2]:
+            self.open_loop[2] = None
+            self._ascend(now, "x3 state valid again: the ascent goes on closed loop", state)
+        elif self.safe[2] == ASCEND_OPEN and now >= self._open_until[2]:
+            psi = self.cfg.vehicle.model["x3"].psi  # type: ignore[index]
+            self.open_loop[2], self.safe[2] = steady_force(psi, 0.0), NEUTRAL
+            self._event(logging.WARNING, "x3: open-loop ascent over: buoyancy cancelled")
+
+    def _ascend(self, now: float, why: str, state: State | None = None) -> None:
+        """x3 to the safe depth at ``ascent_rate`` and held there; from its reference, or from
+        ``state`` (bumpless) when it was not under its law; every other DOF holds."""
+        fs, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
+        target = fs.safe_depth_in(env)
+        limits = Limits(fs.ascent_rate, self.cfg.daemon.move_a_max[2])
+        spec = HoldSpec(kind="hold", setpoint=target)
+        if state is not None or not self.enabled[2]:
+            assert state is not None
+            x0, v0 = float(state.x[2]), float(state.x_dot[2])
+            ref = build_reference(spec, x0, v0, 0.0, limits, now, join=Join.STATE)
+        else:
+            r = self.refs[2].sample(now)  # type: ignore[union-attr]
+            ref = build_reference(spec, float(r.x), float(r.v), float(r.a), limits, now)
+        self._hold_others(now, keep=(2,))
+        self.refs[2], self.enabled[2], self.safe[2] = ref, True, ASCEND
+        self._enter_safe(f"{why}: ascending to {target:g} m at {fs.ascent_rate:g} m/s")
+
+    def _hold_others(self, now: float, keep: Sequence[int]) -> None:
+        """Every enabled DOF not in ``keep`` and not already in a safe action stops smoothly
+        (from its reference, within the move limits) and holds where it stops."""
+        for i in np.flatnonzero(self.enabled):
+            if i in keep or self.safe[i] is not None:
+                continue
+            self.refs[i] = self._stop_reference(int(i), now)
+            self.safe[i] = HOLD
+
+    def _stop_reference(self, i: int, now: float) -> Reference:
+        """DOF ``i`` brakes from its reference at the move limit and holds where it stops."""
+        r = self.refs[i].sample(now)  # type: ignore[union-attr]
+        x, v = float(r.x), float(r.v)
+        stop = x + v * abs(v) / (2 * self.cfg.daemon.move_a_max[i])  # braking at a_max
+        spec = HoldSpec(kind="hold", setpoint=stop)
+        # Not as a heading: the stop lies on this reference's own winding already.
+        return build_reference(spec, x, v, float(r.a), self._limits(i), now, join=Join.REFERENCE)
+
+    def _enter_safe(self, reason: str) -> None:
+        """A soft fault's safe state is flown: mode SAFE (latched until reset) with the reason;
+        an identification trial ends (its profile is no part of a safe state)."""
+        if self.trial is not None or self.identify_mode:
+            self._end_identification(f"safe state: {reason}")
+        if self.mode is Mode.SAFE:
+            self._event(logging.WARNING, f"safe: {reason}")
+        else:
+            self._set_mode(Mode.SAFE, reason)
+
+    def _check_area(self, now: float, state: State) -> None:
+        """Failsafe 3: a position outside the box or band that no reference brings back."""
+        found = self._outside_unreturned(state, now, set())
+        if found is None:
+            return
+        i, why = found
+        fs = self.cfg.daemon.failsafe
+        if fs.envelope == "stop":
+            self.fault(why)
+        elif fs.envelope == "ascend":
+            self._ascend(now, why, state if not self.enabled[2] else None)
+        else:
+            env = self.cfg.daemon.envelope
+            lo, hi = env.bounds(i)
+            target = return_target(float(state.x[i]), lo, hi, fs.return_margin)
+            spec = HoldSpec(kind="hold", setpoint=target)
+            x0, v0 = float(state.x[i]), float(state.x_dot[i])
+            ref = build_reference(spec, x0, v0, 0.0, self._limits(i), now, join=Join.STATE)
+            self._hold_others(now, keep=(i,))
+            self.refs[i], self.enabled[i], self.safe[i] = ref, True, RETURN
+            self._sat_since[i] = np.inf
+            self._enter_safe(f"{why}: returning to {target:.2f} m")
+
+    def _outside_unreturned(
+        self, state: State, now: float, enabling: set[int]
+    ) -> tuple[int, str] | None:
+        """The DOF and why, when the vehicle is outside the box or band with nothing bringing
+        it back (a position DOF outside, valid, and neither enabled nor in ``enabling``; an
+        enabled one whose reference is outside and not moving back in), or None."""
+        env = self.cfg.daemon.envelope
+        x, valid, en = _floats(state.x), _bools(state.valid), self.enabled.tolist()
+        for i in (2, 0, 1):
+            lo, hi = env.bounds(i)
+            e = excess(x[i], lo, hi)
+            if not valid[i] or e <= 0.0 or i in enabling:
+                continue
+            if en[i]:
+                ref = self.refs[i]
+                now_out = excess(float(ref.sample(now).x), lo, hi)  # type: ignore[union-attr]
+                # Inside, or closer a second on (a return starts at rest: look ahead).
+                if now_out <= 0.0 or excess(float(ref.sample(now + 1.0).x), lo, hi) < now_out:  # type: ignore[union-attr]
+                    continue
+            what = "the depth band" if i == 2 else f"the box's {DOFS[i]} range"
+            return i, f"{DOFS[i]} at {x[i]:.2f} m is outside {what} [{lo:g}, {hi:g}] m"
+        return None
+
+    def _reference_problem(self, i: int, ref: Reference, now: float) -> str | None:
+        """Why DOF ``i`` may not fly ``ref`` from ``now``: out of the envelope's area, or more
+        force than the thrusters have (``rovd.control.envelope``), or None."""
+        env = self.cfg.daemon.envelope
+        samples = course(ref, now)
+        if i < 3:
+            what = "the depth band" if i == 2 else f"the box's {DOFS[i]} range"
+            lo, hi = env.bounds(i)
+            problem = area_problem(samples, lo, hi, what)
+            if problem is not None:
+                return problem
+        if env.thrust_margin is None:
+            return None
+        psi = self.cfg.vehicle.model[DOFS[i]].psi  # type: ignore[index]
+        unit = "N m" if i == 3 else "N"
+        return thrust_problem(
+            samples, psi, lambda sign: self._thrust_capacity(i, sign), env.thrust_margin, unit
+        )
+
+    def _thrust_capacity(self, i: int, sign: float) -> float:
+        """The most force DOF ``i`` gets in direction ``sign`` with the others at zero [N | N m]
+        (the allocator, the one owner of the thrust limits, asked once)."""
+        key = (i, sign)
+        if key not in self._capacity:
+            tau = np.zeros(4)
+            tau[i] = sign * 1e9
+            try:
+                alloc = self.allocator.allocate(tau)
+                ok = getattr(alloc, "valid", True)
+                got = abs(float(alloc.tau_delivered[i])) if ok else math.inf
+            except Exception:  # no delivered wrench to read: no bound known here (the tick's
+                got = math.inf  # own allocation failsafe still catches a broken allocator)
+            self._capacity[key] = got
+        return self._capacity[key]
+
+    def _check_output(self, now: float, state: State, out: ControlOutput) -> None:
+        """Failsafes 4 and 5 on the control law's output: non-finite input or estimate,
         tracking error beyond the envelope."""
-        if self.mode is Mode.ACTIVE:
+        if self.mode.thrusting:
             en, ok = self.enabled.tolist(), out.valid.tolist()
             bad = [DOFS[i] for i in range(4) if en[i] and not ok[i]]
             if bad:
                 self.fault(f"non-finite state or reference in {', '.join(bad)}")
-        if self.mode is Mode.ACTIVE:
-            self._check_envelope(out)
-        if self.mode is Mode.ACTIVE:
+        if self.mode.thrusting:
+            self._check_envelope(now, state, out)
+        if self.mode.thrusting:
             self._check_estimates()
 
     def _allocate_and_freeze(
@@ -445,12 +739,14 @@ class ControlCore:
         """The enabled DOFs' τ allocated to currents; where that saturates a DOF that adapted
         on this tick, the update is taken back and τ recomputed and allocated again with the
         held estimates, so the freeze acts on the tick that saturated. Returns the (possibly
-        recomputed) output, τ, the currents and the saturated DOFs; zero currents on a fault."""
+        recomputed) output, τ, the currents and the saturated DOFs; zero currents on a fault.
+        A DOF flown open loop by a safe state gets its force in τ (never flagged saturated:
+        there is no law to tell)."""
         en = self.enabled.tolist()
-        tau_l = [t if e else 0.0 for t, e in zip(out.tau.tolist(), en, strict=True)]
+        tau_l = self._tau_applied(out, en)
         tau = np.array(tau_l)
         currents = self.zero_currents
-        if self.mode is not Mode.ACTIVE:
+        if not self.mode.thrusting:
             return out, tau, currents, np.zeros(4, dtype=bool)
         if not all(map(math.isfinite, tau_l)):
             self.fault("non-finite force: " + np.array2string(tau))
@@ -467,7 +763,7 @@ class ControlCore:
                 ]
                 if any(undo):
                     out = self.controller.undo_adaptation(np.array(undo))
-                    tau_l = [t if e else 0.0 for t, e in zip(out.tau.tolist(), en, strict=True)]
+                    tau_l = self._tau_applied(out, en)
                     tau = np.array(tau_l)
                     alloc = self._allocate(tau)
                     if alloc is not None:
@@ -476,6 +772,14 @@ class ControlCore:
             if alloc is not None:
                 currents = alloc.currents
         return out, tau, currents, np.array(sat, dtype=bool)
+
+    def _tau_applied(self, out: ControlOutput, en: list[bool]) -> list[float]:
+        """τ as applied: the law's in an enabled DOF, a safe state's open-loop force, else 0."""
+        ol = self.open_loop
+        return [
+            (t if e else 0.0) if f is None else f
+            for t, e, f in zip(out.tau.tolist(), en, ol, strict=True)
+        ]
 
     def _allocate(self, tau: Array) -> Any:
         """The allocation of ``tau``, or None after a fault when it has no usable currents."""
@@ -492,19 +796,8 @@ class ControlCore:
             return None
         return alloc
 
-    def _check_depth(self, state: State) -> None:
-        """Depth (x3, positive down) outside ``daemon.envelope``'s band -> fault."""
-        env = self.cfg.daemon.envelope
-        if not bool(state.valid[2]):
-            return
-        z = float(state.x[2])
-        if env.max_depth is not None and not z <= env.max_depth:
-            self.fault(f"depth {z:.2f} m below the band's limit {env.max_depth:g} m")
-        elif env.min_depth is not None and not z >= env.min_depth:
-            self.fault(f"depth {z:.2f} m above the band's limit {env.min_depth:g} m")
-
-    def _check_envelope(self, out: ControlOutput) -> None:
-        """A tracking error beyond ``daemon.envelope`` in an enabled DOF -> fault."""
+    def _check_envelope(self, now: float, state: State, out: ControlOutput) -> None:
+        """Failsafe 5: a tracking error beyond ``daemon.envelope`` in an enabled DOF."""
         env = self.cfg.daemon.envelope
         dx, dv, en = out.dx.tolist(), out.dv.tolist(), self.enabled.tolist()
         for i in (i for i in range(4) if en[i]):
@@ -512,12 +805,37 @@ class ControlCore:
             ux, uv = ("rad", "rad/s") if i == 3 else ("m", "m/s")
             if ex > env.max_position_error[i]:
                 lim = env.max_position_error[i]
-                self.fault(f"{DOFS[i]} tracking error {ex:.2f} {ux} > {lim:g} {ux}")
-                return
-            if ev > env.max_velocity_error[i]:
+                why = f"{DOFS[i]} tracking error {ex:.2f} {ux} > {lim:g} {ux}"
+            elif ev > env.max_velocity_error[i]:
                 lim = env.max_velocity_error[i]
-                self.fault(f"{DOFS[i]} velocity error {ev:.2f} {uv} > {lim:g} {uv}")
-                return
+                why = f"{DOFS[i]} velocity error {ev:.2f} {uv} > {lim:g} {uv}"
+            else:
+                continue
+            self._cannot_follow(now, state, i, why, self.cfg.daemon.failsafe.tracking)
+            return
+
+    def _cannot_follow(self, now: float, state: State, i: int, why: str, action: str) -> None:
+        """DOF ``i`` does not follow its reference (``why``): the class's ``action``. "hold":
+        every DOF stops and holds, ``i`` from where the vehicle is (bumpless from its state, so
+        its error starts again at zero); "ascend": the same with depth going up; "stop":
+        fault. A DOF that fails while already in a safe action cannot be held at all: it is
+        taken out (x3 to the open-loop ascent)."""
+        if action == "stop":
+            self.fault(why)
+            return
+        self._sat_since[i] = np.inf
+        if self.safe[i] is not None:
+            self._lose(now, {i: f"cannot hold ({why})"})
+            return
+        x0, v0 = float(state.x[i]), float(state.x_dot[i])
+        spec = HoldSpec(kind="hold")
+        self.refs[i] = self._reference(i, spec, x0, v0, 0.0, now, Join.STATE)
+        self.safe[i] = HOLD
+        self._hold_others(now, keep=(i,))
+        if action == "ascend" and i != 2 and self.enabled[2]:
+            self._ascend(now, why)
+        else:
+            self._enter_safe(f"{why}: holding station")
 
     def _check_estimates(self) -> None:
         """A non-finite estimate in an enabled DOF -> fault (it would make τ NaN next)."""
@@ -527,8 +845,9 @@ class ControlCore:
         if bad:
             self.fault(f"non-finite estimate in {', '.join(bad)}: " + np.array2string(psi))
 
-    def _track_saturation(self, now: float, saturated: NDArray[np.bool_]) -> None:
-        """Hold adaptation after saturation; saturation without a break for too long -> fault."""
+    def _track_saturation(self, now: float, state: State, saturated: NDArray[np.bool_]) -> None:
+        """Hold adaptation after saturation; saturation without a break for too long -> the
+        ``saturation`` failsafe (``_cannot_follow``)."""
         sat = saturated.tolist()
         if any(sat):
             for i in np.flatnonzero(saturated & self._sat_freeze):
@@ -542,9 +861,8 @@ class ControlCore:
             long = np.flatnonzero(now - self._sat_since > limit)
             if long.size:
                 i = int(long[0])
-                self.fault(
-                    f"{DOFS[i]} saturated for {now - self._sat_since[i]:.1f} s > {limit:g} s"
-                )
+                why = f"{DOFS[i]} saturated for {now - self._sat_since[i]:.1f} s > {limit:g} s"
+                self._cannot_follow(now, state, i, why, self.cfg.daemon.failsafe.saturation)
 
     # ---- operator changes (the command interface's public API) --------------------------
     # Called at a tick boundary, between two steps; each is validated and all-or-nothing.
@@ -614,12 +932,18 @@ class ControlCore:
         starts it when enabled (from its state, as always). A sinusoid without an offset is
         centred where the DOF's reference is now.
 
-        All or nothing: the new reference is built and checked before anything changes.
+        All or nothing: the new reference is built and checked before anything changes: it must
+        stay in the envelope's area and within the thrust (``rovd.control.envelope``); for a
+        disabled DOF what can be known before the start (a setpoint, a target, a sinusoid with
+        its offset) is checked now, the rest at the enable.
 
         Raises:
-            ValueError: no finite reference reaches ``spec`` from the current one.
+            ValueError: no finite reference reaches ``spec`` from the current one, it leaves the
+                envelope or no thrust can follow it, or a safe state is being flown.
         """
         i = DOFS.index(dof)
+        if self.mode is Mode.SAFE:
+            raise ValueError(f"in a safe state ({self.reason}); reset first")
         if self.trial is not None and self.trial.index == i:
             raise ValueError(f"{dof} is in an identification trial: stop it first")
         ref = None
@@ -631,9 +955,31 @@ class ControlCore:
             except (ArithmeticError, ValueError) as e:
                 raise ValueError(f"no reference reaches it from here ({e})") from None
             check_finite(ref, now)
+            problem = self._reference_problem(i, ref, now)
+        else:
+            problem = self._spec_problem(i, spec, now)
+        if problem is not None:
+            raise ValueError(problem)
         self.cfg = self.cfg.model_copy(update={"trajectory": {**self.cfg.trajectory, dof: spec}})
         if ref is not None:
             self.refs[i] = ref
+
+    def _spec_problem(self, i: int, spec: TrajectorySpec, now: float) -> str | None:
+        """What the envelope refuses in ``spec`` before it is known where DOF ``i`` will start
+        it: the trajectory itself (a hold at its setpoint, a move from rest at its target, a
+        sinusoid about its offset), or None when that needs the start (no setpoint or offset)."""
+        anchor = getattr(spec, "setpoint", None)
+        if anchor is None:
+            anchor = getattr(spec, "target", None)
+        if anchor is None:
+            anchor = getattr(spec, "offset", None)
+        if anchor is None:
+            return None
+        try:
+            ref = self._reference(i, spec, float(anchor), 0.0, 0.0, now, Join.DIRECT)
+        except (ArithmeticError, ValueError) as e:
+            return f"no reference follows it ({e})"
+        return self._reference_problem(i, ref, now)
 
     def hold_station(self, now: float) -> None:
         """Every enabled DOF stops smoothly (within the move limits) and holds where it stops.
@@ -643,15 +989,7 @@ class ControlCore:
         """
         if self.trial is not None:
             self._finish_trial(now, "station held")
-        new = {}
-        for i in np.flatnonzero(self.enabled):
-            r = self.refs[i].sample(now)  # type: ignore[union-attr]
-            x, v = float(r.x), float(r.v)
-            stop = x + v * abs(v) / (2 * self.cfg.daemon.move_a_max[i])  # braking at a_max
-            spec = HoldSpec(kind="hold", setpoint=stop)
-            # Not as a heading: the stop lies on this reference's own winding already.
-            limits = self._limits(i)
-            new[i] = build_reference(spec, x, v, float(r.a), limits, now, join=Join.REFERENCE)
+        new = {int(i): self._stop_reference(int(i), now) for i in np.flatnonzero(self.enabled)}
         for i, ref in new.items():
             self.refs[i] = ref
 

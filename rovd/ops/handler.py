@@ -239,6 +239,7 @@ class CommandHandler:
             "mode": core.mode.value,
             "reason": core.reason,
             "enabled": [DOFS[i] for i in range(4) if core.enabled[i]],
+            "safe": {DOFS[i]: a for i, a in enumerate(core.safe) if a is not None},
             "dof": dofs,
             "identify": core.identification_status(),
         }

@@ -6,7 +6,8 @@ A record (SI units, radians; per-DOF lists in DOF order x1..x4; NaN and infiniti
 
 - ``seq``: tick counter; ``t`` [s]: the tick's time on CLOCK_MONOTONIC (``time.monotonic()``,
   comparable by any process on the same computer); ``wall`` [s]: Unix time when the record was
-  built (for a subscriber on another computer); ``mode``, ``reason``; ``enabled`` [bool]
+  built (for a subscriber on another computer); ``mode`` (off, active, safe, fault),
+  ``reason``; ``enabled`` [bool]; ``safe``: per DOF the safe state's action flying it, or null
 - ``x_d``, ``v_d``: reference position [m | rad] and velocity [m/s | rad/s] (world frame)
 - ``x``, ``v``: estimated position (world) and velocity (body); ``valid`` [bool]; ``age`` [s]
 - ``dx``, ``dv``: errors as the controller sees them (body frame)
@@ -91,6 +92,7 @@ def tick_record(
         "mode": res.mode.value,
         "reason": res.reason,
         "enabled": _list(res.enabled),
+        "safe": list(res.safe),
         "x_d": _list(res.x_d),
         "v_d": _list(res.v_d),
         "x": _list(state.x),

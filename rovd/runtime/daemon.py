@@ -283,9 +283,13 @@ class Daemon:
         want = self._enable_pending
         idx = [DOFS.index(d) for d in want]
         if all(bool(state.valid[i]) for i in idx):
-            self.core.enable(want, state, now)
-            log.info("enabled %s (bumpless, from the current state)", ",".join(want))
             self._enable_pending = []
+            try:
+                self.core.enable(want, state, now)
+            except RuntimeError as e:  # the envelope refuses it: say why, stay off
+                log.error("not enabling %s: %s", ",".join(want), e)
+                return
+            log.info("enabled %s (bumpless, from the current state)", ",".join(want))
         elif now - self._start_t > self.cfg.daemon.start_timeout_s:
             bad = [DOFS[i] for i in idx if not state.valid[i]]
             log.error(
@@ -322,7 +326,7 @@ class Daemon:
         marks[5], marks[6] = self.core.marks
         tx0 = getattr(self.backend, "transmit_ns", 0)
         asked = res.currents.tolist()  # Python floats: the backend does scalar work on them
-        sent = self.backend.send(asked, enable=res.mode is Mode.ACTIVE)
+        sent = self.backend.send(asked, enable=res.mode.thrusting)
         if list(sent) != asked:
             # Log and telemetry show what the amplifiers were sent (zeros while they are
             # being enabled or are unhealthy), not what the controllers asked for.

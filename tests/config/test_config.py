@@ -155,3 +155,30 @@ def test_waking_early_by_half_a_period_is_refused_naming_the_field(jhurov_path, 
         fast = write(tmp_path, f"[control]\nrate_hz = {rate}\n", "fast.toml")
         cfg = load_config(jhurov_path, [fast])
         assert cfg.daemon.realtime.wake_early(1.0 / rate) == pytest.approx(early)
+
+
+def test_a_soft_fault_that_would_let_a_heavy_vehicle_sink_is_refused(jhurov_path, tmp_path):
+    over = write(tmp_path, '[daemon.failsafe]\ndepth_lost = "stop"\n', "o.toml")
+    with pytest.raises(ConfigError, match=r"o\.toml.*daemon\.failsafe\.depth_lost.*heavy"):
+        load_config(jhurov_path, [over])
+    ok = write(tmp_path, '[daemon.failsafe]\ndepth_lost = "stop"\nallow_sinking = true\n')
+    assert load_config(jhurov_path, [ok]).daemon.failsafe.depth_lost == "stop"
+    light = write(
+        tmp_path, '[vehicle.model.x3]\nb = 5.0\n[daemon.failsafe]\ntracking = "stop"\n', "l.toml"
+    )
+    assert load_config(jhurov_path, [light]).daemon.failsafe.tracking == "stop"
+
+
+def test_the_safe_depth_must_lie_in_the_band_and_the_box_be_ordered(jhurov_path, tmp_path):
+    over = write(tmp_path, "[daemon.failsafe]\nsafe_depth = 12.0\n", "o.toml")
+    with pytest.raises(ConfigError, match=r"daemon\.failsafe\.safe_depth \(12 m\)"):
+        load_config(jhurov_path, [over])
+    box = write(tmp_path, "[daemon.envelope]\nbox = [[5.0, -5.0], [-1.0, 1.0]]\n", "b.toml")
+    with pytest.raises(ConfigError, match=r"b\.toml.*box: the x1 range"):
+        load_config(jhurov_path, [box])
+    cfg = load_config(jhurov_path)
+    assert cfg.daemon.envelope.bounds(0) == (-20.0, 20.0) and cfg.daemon.envelope.bounds(2) == (
+        0.5,
+        10.0,
+    )
+    assert cfg.daemon.failsafe.safe_depth_in(cfg.daemon.envelope) == 0.5

@@ -65,7 +65,7 @@ def test_bad_gains_are_refused_and_change_nothing(core, bad):
 def test_the_core_ramps_kp_in_its_own_step(core):
     st = still()
     core.set_trajectory("x1", SinusoidSpec(kind="sinusoid", amplitude=0.0, omega=1.0), 0.0)
-    core.enable(["x1"], still((0.0,) * 4), 0.0)  # reference at 0, the vehicle 0.2 m short
+    core.enable(["x1"], still((0.0, 0.0, 2.0, 0.0)), 0.0)  # reference at 0, 0.2 m short
     kp0 = core.settings("x1").kp
     taus = [core.step(t, 0.01, st).tau[0] for t in np.arange(0.01, 1.0, 0.01)]
     core.set_gains("x1", kp=kp0 + 4500.0, ramp_s=1.0)

@@ -33,7 +33,8 @@ def heave_beyond_thrust(jhurov_path, law: str) -> RovdConfig:
         },
     }
     if "envelope" in DaemonConfig.model_fields:  # it would end the run; this is about the law
-        over["daemon"] = {"envelope": {"max_position_error": [50.0] * 4, "max_saturated_s": 1e6}}
+        env = {"max_position_error": [50.0] * 4, "max_saturated_s": 1e6, "thrust_margin": None}
+        over["daemon"] = {"envelope": env}
     over["control"]["dof"]["x3"].update(kp=600.0, kd=800.0, gamma=[5e4, 5e6, 0.0, 1.0])
     return RovdConfig.model_validate(deep_merge(load_config(jhurov_path).model_dump(), over))
 

@@ -11,6 +11,7 @@ from rovd.hil.lockstep import LockstepRun
 
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
+from rovd.control.safe_state import ascent_force
 
 
 def _run(
@@ -37,6 +38,11 @@ def _run(
     return run, rec, status
 
 
+def _psi3() -> tuple[float, ...]:
+    _bench, vehicle_path = load_hil_config("config/hil.toml")
+    return load_config(vehicle_path).vehicle.model["x3"].psi
+
+
 def _first_stale(status, sensor: str, after: float) -> tuple[float, str] | None:
     for t, s in status:
         if t >= after and s[sensor]["stale"]:
@@ -57,8 +63,10 @@ def test_frozen_sensor_is_flagged_during_the_freeze(sensor, dofs, bound) -> None
     # the bench's clock starts with the daemon's first tick: detection within the bound
     assert hit[0] - start < bound
     late = rec["t"] > start + bound
-    for i in dofs:  # its DOFs get zero force while the freeze lasts
-        assert np.all(rec["tau"][late, i] == 0.0), DOFS[i]
+    for i in dofs:  # its DOFs are out while the freeze lasts: zero force, but heave, which
+        # would sink (b3 < 0), ascends open loop at the model's force (daemon.failsafe)
+        want = ascent_force(_psi3(), 0.1) if i == 2 else 0.0
+        np.testing.assert_allclose(rec["tau"][late, i], want, err_msg=DOFS[i])
     others = [i for i in range(4) if i not in dofs]
     assert all(np.any(rec["tau"][late, i] != 0.0) for i in others)
 
@@ -92,7 +100,8 @@ def test_heading_gate_admits_what_the_vehicle_can_do() -> None:
     """x4 sinusoids of 0.75-1.25 rad at 0.785 rad/s with the exact model: beyond the vehicle's
     turn rate, so it saturates; the gate must not refuse the motion it then makes. (The tracking
     envelope would rightly fault the larger one, which the thrusters cannot follow: lifted.)"""
-    lifted = {"daemon": {"envelope": {"max_position_error": [1.0, 1.0, 1.0, 10.0]}}}
+    env = {"max_position_error": [1.0, 1.0, 1.0, 10.0], "thrust_margin": None}
+    lifted = {"daemon": {"envelope": env}}
     for amplitude in (0.75, 1.25):
         x4 = {"x4": {"kind": "sinusoid", "amplitude": amplitude, "omega": 0.785}}
         run, _rec, status = _run([], x4, seconds=25.0, overlay=lifted)

@@ -17,7 +17,8 @@ from rovd.ops.handler import CommandHandler
 
 @dataclass
 class FakeState:
-    x: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    # At 2 m: inside the shipped depth band (daemon.envelope.min_depth = 0.5 m).
+    x: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 2.0, 0.0]))
     v: np.ndarray = field(default_factory=lambda: np.zeros(4))
     valid: np.ndarray = field(default_factory=lambda: np.ones(4, dtype=bool))
     x_dot: np.ndarray = field(default_factory=lambda: np.zeros(4))

@@ -121,7 +121,7 @@ def test_sinusoid_without_offset_on_an_enabled_dof_is_centred_where_it_is(handle
 def test_refused_trajectory_is_not_kept(handler, daemon, state, monkeypatch):
     """A trajectory refused inside must not linger in status/config, nor run at the next
     enable (it did: the spec was stored before the reference failed)."""
-    spec = {"kind": "hold", "setpoint": 0.0}
+    spec = {"kind": "hold", "setpoint": 2.0}  # inside the depth band
     handler.handle(req(cmd="trajectory", dof="x3", spec=spec), state, 0.0)
     handler.handle(req(cmd="enable", dofs="x3"), state, 0.0)
     before = frozen_view(daemon, handler)
