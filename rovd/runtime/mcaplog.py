@@ -39,7 +39,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from rovd import DOFS
-from rovd.runtime.runlog import RunLog, TickRecord, WallClock, part_path
+from rovd.runtime.runlog import RunLog, TickRecord, WallClock
 
 log = logging.getLogger("rovd.runlog")
 
@@ -398,7 +398,7 @@ class McapLog(RunLog):
                     self._abandoned = False
                     self._rotate()
                 else:
-                    self._open(part_path(self.path, self.part))
+                    self._open(self.part)
             elif self.rotate_bytes is not None and self._bytes >= self.rotate_bytes:
                 self._rotate()
             opened = True

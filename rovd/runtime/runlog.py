@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from rovd import DOFS
+from rovd.runtime.logfiles import part_path, prune, set_aside
 
 log = logging.getLogger("rovd.runlog")
 
@@ -253,11 +254,6 @@ def csv_fields(rec: TickRecord) -> list[str]:
     return row
 
 
-def part_path(path: Path, index: int) -> Path:
-    """Part ``index`` of a rotated log: ``run.csv``, ``run.001.csv``, ``run.002.csv``, ..."""
-    return path if index == 0 else path.with_name(f"{path.stem}.{index:03d}{path.suffix}")
-
-
 _STOP = object()
 
 
@@ -266,8 +262,11 @@ class RunLog:
 
     Rotation: once a part reaches ``rotate_bytes`` the next row starts a new part
     (:func:`part_path`), each with its own header, so every part opens on its own and
-    ``rovd report run.csv run.*.csv`` reads the whole run; at most ``keep_parts`` are kept (the
-    oldest after the first is deleted), bounding the disk a long mission can use.
+    ``rovd report run.csv run.*.csv`` reads the whole run. A log never truncates a file it did
+    not create: a previous run at ``path`` is first set aside as ``run-NNNN.csv``, ... and at
+    most ``keep_parts`` parts are kept over this run and the ones set aside, the oldest deleted
+    first (:mod:`rovd.runtime.logfiles`), bounding the disk over a long mission and over any
+    number of restarts.
     ``queue_rows``: rows that may wait for the disk (8192: ~40 s at 200 Hz, ~8 MB).
     ``wall``: the UTC clock of the rows (shared when several logs write the same records).
 
@@ -307,8 +306,9 @@ class RunLog:
         self._last_report = -float("inf")
         self._closed = False
         self._last_full_report = -float("inf")
+        self._made = -1  # the highest part this log created (those it may cut and rewrite)
         try:  # at once, so a wrong path shows at start-up; a failure here is retried later
-            self._open(self.path)
+            self._open(0)
         except OSError as e:
             self._failed(e, 0)
         self._thread = threading.Thread(target=self._run, name="runlog-writer", daemon=True)
@@ -445,7 +445,7 @@ class RunLog:
 
         try:
             if self._fd is None:
-                self._open(part_path(self.path, self.part))
+                self._open(self.part)
             while pending:
                 take = self._fitting(pending)
                 if take == 0:
@@ -492,9 +492,27 @@ class RunLog:
             raise
         self._bytes += len(data)
 
-    def _open(self, path: Path) -> None:
+    def _open(self, index: int) -> None:
+        """Open part ``index`` and write what starts it. A part this log created before (a
+        retry after a failed header) is rewritten; any other file is never truncated: a
+        previous run is set aside first (part 0), and a part that is still there is refused."""
+        path = part_path(self.path, index)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o644)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC
+        if index <= self._made:
+            fd = os.open(path, flags | os.O_TRUNC, 0o644)
+        else:
+            if index == 0:
+                set_aside([self.path], self.keep_parts)
+            try:
+                fd = os.open(path, flags | os.O_EXCL, 0o644)
+            except FileExistsError:
+                if path.is_file():
+                    raise FileExistsError(
+                        errno.EEXIST, f"{path} is not this run's and is kept; not written"
+                    ) from None
+                fd = os.open(path, flags, 0o644)  # a FIFO or a device: opened as it is
+            self._made = index
         self._fd, self._bytes = fd, 0
         try:
             self._write_all(self._part_start())
@@ -525,10 +543,8 @@ class RunLog:
         self._close_fd()
         with self._lock:
             self.part += 1
-        old = self.part - (self.keep_parts - 1)
-        if old >= 1:
-            part_path(self.path, old).unlink(missing_ok=True)
-        self._open(part_path(self.path, self.part))
+        prune(self.path, self.keep_parts - 1)  # room for the part this opens
+        self._open(self.part)
 
     def _close_fd(self) -> None:
         fd, self._fd = self._fd, None
@@ -634,6 +650,10 @@ def open_run_logs(cfg: Any, simulated: bool = False) -> RunLogs | None:
     if not lc.path:
         return None
     csv_p, mcap_p = log_paths(lc.path, lc.format)
+    try:  # both formats of the previous run under one run number
+        set_aside([p for p in (csv_p, mcap_p) if p is not None], lc.keep_parts)
+    except OSError as e:  # each log tries again on its own and reports what it cannot do
+        log.warning("run log: the previous run could not be set aside: %s", e)
     rotate = None if lc.rotate_mb is None else int(lc.rotate_mb * 1e6)
     wall = WallClock(simulated=simulated)
     names = [u.name for u in cfg.thrusters.unit]

@@ -34,3 +34,17 @@ def run_daemon_on_virtual_can(jhurov_path: Path, channel: str, daemon: dict[str,
     finally:
         amps.stop()
     return code, d, cfg
+
+
+if __name__ == "__main__":
+    # A child process for tests that kill the daemon: ``virtual_daemon.py CONFIG CHANNEL JSON``
+    # (JSON: the ``[daemon]`` overlay); exits with the daemon's code.
+    import json
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+    from rovd.runtime.logfmt import configure_logging
+
+    configure_logging()
+    code, _, _ = run_daemon_on_virtual_can(Path(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3]))
+    sys.exit(code)
