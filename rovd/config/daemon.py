@@ -44,7 +44,9 @@ class RealtimeConfig(StrictModel):
 class RunLogConfig(StrictModel):
     """Per-tick run log: ``path`` (none = no log), every ``decimation``-th tick, flushed at
     least every ``flush_interval_s`` [s] so a crash loses at most that much; a new part every
-    ``rotate_mb`` [MB] (``run.001.csv``, ...), at most ``keep_parts`` kept.
+    ``rotate_mb`` [MB] (``run.001.csv``, ...). A start sets the previous run aside whole
+    (``run-0001.csv``, ...; never truncated) and at most ``keep_parts`` parts are kept over the
+    current run and those set aside, the oldest deleted first (``rovd.runtime.logfiles``).
 
     format: "csv", "mcap" (Foxglove, with events and the config as metadata) or "both"; none
     follows the path's suffix (``.mcap``: MCAP, else CSV). With both, the CSV is ``path`` and
