@@ -8,10 +8,6 @@ import sys
 import textwrap
 from typing import Any, TextIO
 
-from pydantic import ValidationError
-
-from rovd.config.base import ConfigError, validation_problems
-
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
@@ -57,11 +53,14 @@ def config_error(prog: str, err: Exception, stream: TextIO | None = None) -> int
     (a pydantic error from the command line: ``prog: command line: field: message``); returns
     the exit status of a bad configuration (2)."""
     out = stream if stream is not None else sys.stderr
-    if isinstance(err, ConfigError):
+    # The error classes are looked up where they were imported, not imported here: an error of
+    # a module never loaded cannot be raised, and rovctl's e-stop must not wait for pydantic.
+    base, pyd = sys.modules.get("rovd.config.base"), sys.modules.get("pydantic")
+    if base is not None and isinstance(err, base.ConfigError):
         lines = [f"{err.source}: {loc}: {msg}" if loc else f"{err.source}: {msg}"
                  for loc, msg in err.problems]  # fmt: skip
-    elif isinstance(err, ValidationError):
-        lines = [f"command line: {loc}: {msg}" for loc, msg in validation_problems(err)]
+    elif pyd is not None and base is not None and isinstance(err, pyd.ValidationError):
+        lines = [f"command line: {loc}: {msg}" for loc, msg in base.validation_problems(err)]
     else:
         lines = str(err).splitlines() or [type(err).__name__]
     for line in lines:

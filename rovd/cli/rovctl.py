@@ -16,6 +16,14 @@
 
 Tables by default, ``--json`` (before or after the command) for scripts. Exit status: 0 done,
 1 refused by the daemon (the reason on one line), 2 bad command line, 3 no daemon answering.
+
+The endpoints come from the command line, else from the ``[ops]`` of the configuration found as
+every rovd command finds it (``--config``, ``$ROVD_CONFIG``, ``/etc/rovd/rovd.toml``, the packaged
+example: :mod:`rovd.config.locate`). ``estop``, ``reset`` and ``status`` (:data:`LIGHT`) read
+only those two fields, with ``tomllib`` (:mod:`rovd.config.endpoints`), and import neither
+pydantic, numpy nor the models: an e-stop typed as a new process is sent in a fraction of the
+time, and a bad value elsewhere in the file never keeps it from being sent. Every other command
+validates the whole configuration it reads.
 """
 
 from __future__ import annotations
@@ -26,24 +34,24 @@ import itertools
 import json
 import math
 import os
-import secrets
-import socket
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import zmq
-import zmq.auth
 
 from rovd import DOFS
 from rovd.cli import version
 from rovd.cli.common import HelpFormatter, config_error
-from rovd.config import ConfigError, OpsConfig, load_config, resolve_endpoint
-from rovd.ops.telemetry import TOPIC, decode
+from rovd.config.endpoints import read_endpoints, resolve_endpoint
+from rovd.config.locate import VEHICLE, find_config
 from rovd.runtime.stages import format_summary
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
+
+LIGHT = frozenset({"estop", "reset", "status"})
+"""Commands that take from the configuration only its endpoints (see the module docstring)."""
 
 
 class NoDaemon(Exception):
@@ -55,6 +63,8 @@ class NoDaemon(Exception):
 
 def _key(value: str, secret: bool = False) -> bytes:
     """A Z85 key given inline or as a ZeroMQ certificate file."""
+    import zmq.auth
+
     if Path(value).is_file():
         public, sec = zmq.auth.load_certificate(value)
         key = sec if secret else public
@@ -76,8 +86,10 @@ class Client:
         self.timeout_s = timeout_s
         self.ctx = zmq.Context()
         self.curve = curve
-        self.client = f"rovctl:{getpass.getuser()}@{socket.gethostname()}"[:64]
-        self.session = secrets.token_hex(8)
+        # os.uname and os.urandom: what socket.gethostname and secrets.token_hex return, without
+        # importing those modules (milliseconds an e-stop would wait for)
+        self.client = f"rovctl:{getpass.getuser()}@{os.uname().nodename}"[:64]
+        self.session = os.urandom(8).hex()
         self._seq = itertools.count(1)
 
     def _socket(self, kind: int) -> zmq.Socket:
@@ -101,6 +113,8 @@ class Client:
             s.close(linger=0)
 
     def subscribe(self, endpoint: str) -> zmq.Socket:
+        from rovd.ops.telemetry import TOPIC
+
         _check_ipc(endpoint)
         s = self._socket(zmq.SUB)
         # Keep only the newest record: a slow reader sees the latest state, not a backlog.
@@ -295,6 +309,8 @@ def render_tick(r: dict[str, Any]) -> str:
 
 
 def _watch(client: Client, endpoint: str, a: argparse.Namespace) -> int:
+    from rovd.ops.telemetry import decode
+
     sub = client.subscribe(endpoint)
     tty = sys.stdout.isatty() and not a.json
     shown, last_draw = 0, -math.inf
@@ -349,7 +365,7 @@ def _global_options(p: argparse.ArgumentParser, suppress: bool) -> None:
     p.add_argument(
         "--config",
         default=d(None),
-        help="rovd config whose [ops] endpoints to use (default: the built-in endpoints)",
+        help=f"rovd config whose [ops] endpoints to use ({VEHICLE.help})",
     )
     p.add_argument("--endpoint", default=d(None), help="command endpoint (default: the config's)")
     p.add_argument(
@@ -463,24 +479,53 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def endpoints(a: argparse.Namespace) -> tuple[str, str]:
+    """The command and telemetry endpoints, ``{runtime}`` resolved: the command line's, else
+    the configuration's ``[ops]``. :data:`LIGHT` commands read no configuration when
+    ``--endpoint`` is given, and only the endpoints when it is not; the others validate the
+    whole configuration whenever one is named or an endpoint must come from it.
+
+    Raises:
+        ValueError: the configuration is refused (a ``ConfigError`` names file and field), or
+            it names no command endpoint.
+        OSError: it cannot be read.
+    """
+    need_tel = a.command == "watch" and not a.telemetry
+    cmd, tel = a.endpoint, a.telemetry
+    if a.command in LIGHT:
+        if not cmd:
+            found = read_endpoints(find_config(a.config, VEHICLE))
+            if found.note:
+                print(f"rovctl: warning: {found.note}", file=sys.stderr)
+            cmd = found.command
+    elif a.config or not cmd or need_tel:
+        from rovd.config import load_config
+
+        ops = load_config(a.config).ops
+        cmd, tel = cmd or ops.command_endpoint, tel or ops.telemetry_endpoint
+    if not cmd:
+        raise ValueError("no command endpoint: the configuration has none; give --endpoint")
+    return resolve_endpoint(cmd), resolve_endpoint(tel or "")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     a = parser.parse_args(argv)
     try:
-        ops = load_config(a.config).ops if a.config else OpsConfig()
-        endpoint = resolve_endpoint(a.endpoint or ops.command_endpoint or "")
-        tel = resolve_endpoint(a.telemetry or ops.telemetry_endpoint or "")
+        endpoint, tel = endpoints(a)
         curve = None
         if a.server_key or a.client_cert:
             if not (a.server_key and a.client_cert):
                 parser.error("CURVE needs both --server-key and --client-cert")
+            import zmq.auth
+
             secret_file = a.client_cert
             public, secret = zmq.auth.load_certificate(secret_file)
             if secret is None:
                 parser.error(f"{secret_file}: not a secret certificate")
             curve = (_key(a.server_key), public, secret)
         body = None if a.command == "watch" else build_request(a)
-    except (ConfigError, ValueError, OSError) as e:
+    except (ValueError, OSError) as e:  # a ConfigError is a ValueError
         return config_error("rovctl", e)
     except argparse.ArgumentTypeError as e:
         parser.error(str(e))

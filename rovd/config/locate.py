@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 ETC = Path("/etc/rovd")
@@ -36,6 +35,8 @@ BENCH = Kind("ROV_HIL_CONFIG", "hil.toml", "hil.toml")
 
 def example(name: str) -> Path:
     """The path of an example file shipped in the package (``jhurov.toml``, ``hil.toml``, ...)."""
+    from importlib import resources  # only when it is needed: rovctl estop may not wait for it
+
     return Path(str(resources.files("rovd.examples") / name))
 
 

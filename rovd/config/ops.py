@@ -2,45 +2,33 @@
 
 from __future__ import annotations
 
-import ipaddress
-import os
-from pathlib import Path
 from typing import Annotated, Literal
-from urllib.parse import urlsplit
 
 from pydantic import Field, field_validator, model_validator
 
 from rovd.config.base import Positive, StrictModel
+from rovd.config.endpoints import (  # the endpoint rules, shared with the light client path
+    COMMAND_ENDPOINT,
+    TELEMETRY_ENDPOINT,
+    check_endpoint,
+    is_loopback_endpoint,
+    resolve_endpoint,
+    runtime_dir,
+)
+
+__all__ = [
+    "CurveConfig",
+    "HeartbeatConfig",
+    "OpsConfig",
+    "Z85Key",
+    "is_loopback_endpoint",
+    "resolve_endpoint",
+    "runtime_dir",
+]
 
 _Z85 = r"^[0-9A-Za-z.\-:+=^!/*?&<>()\[\]{}@%$#]{40}$"  # ZeroMQ's Z85 alphabet (RFC 32)
 Z85Key = Annotated[str, Field(pattern=_Z85)]
 """A CURVE public key in Z85 text (40 characters), as ``zmq.curve_keypair()`` prints it."""
-
-
-def is_loopback_endpoint(endpoint: str) -> bool:
-    """True for ``ipc://``/``inproc://`` and ``tcp://`` on a loopback address (127.0.0.0/8, ::1,
-    ``localhost``); False for a wildcard (``*``, ``0.0.0.0``) or any other host."""
-    if endpoint.startswith(("ipc://", "inproc://")):
-        return True
-    if not endpoint.startswith("tcp://"):
-        return False
-    host = endpoint[len("tcp://") :].rsplit(":", 1)[0].strip("[]")
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:  # "*", an interface name or a DNS name: not provably loopback
-        return False
-
-
-def _endpoint(value: str) -> str:
-    if not value.startswith(("ipc://", "tcp://", "inproc://")):
-        raise ValueError("must be an ipc://, tcp:// or inproc:// endpoint")
-    if value.startswith("tcp://"):
-        rest = urlsplit(value).netloc or value[len("tcp://") :]
-        if ":" not in rest:
-            raise ValueError("a tcp:// endpoint needs a port, e.g. tcp://127.0.0.1:5570")
-    return value
 
 
 class CurveConfig(StrictModel):
@@ -94,8 +82,8 @@ class OpsConfig(StrictModel):
     daemon and ``rovctl``.
     """
 
-    command_endpoint: str | None = "ipc://{runtime}/command.sock"
-    telemetry_endpoint: str | None = "ipc://{runtime}/telemetry.sock"
+    command_endpoint: str | None = COMMAND_ENDPOINT
+    telemetry_endpoint: str | None = TELEMETRY_ENDPOINT
     telemetry_decimation: Annotated[int, Field(ge=1)] = 1
     max_requests_per_tick: Annotated[int, Field(ge=1, le=1000)] = 16
     apply_budget_s: Annotated[float, Field(gt=0, le=0.1)] = 0.002
@@ -110,7 +98,7 @@ class OpsConfig(StrictModel):
     @field_validator("command_endpoint", "telemetry_endpoint")
     @classmethod
     def _check_endpoint(cls, v: str | None) -> str | None:
-        return None if v is None else _endpoint(v)
+        return None if v is None else check_endpoint(v)
 
     @model_validator(mode="after")
     def _curve_off_loopback(self) -> OpsConfig:
@@ -122,24 +110,3 @@ class OpsConfig(StrictModel):
                     "client_public_keys) or bind to ipc:// or tcp://127.0.0.1"
                 )
         return self
-
-
-def runtime_dir(env: dict[str, str] | None = None) -> Path:
-    """Where the ipc sockets live: systemd's ``$RUNTIME_DIRECTORY`` (``RuntimeDirectory=rovd``),
-    else ``/run/rovd`` if it exists (a client of the service), else ``$XDG_RUNTIME_DIR/rovd``,
-    else ``/tmp/rovd-<uid>``."""
-    env = dict(os.environ) if env is None else env
-    if env.get("RUNTIME_DIRECTORY"):
-        return Path(env["RUNTIME_DIRECTORY"].split(":")[0])
-    if Path("/run/rovd").is_dir():
-        return Path("/run/rovd")
-    if env.get("XDG_RUNTIME_DIR"):
-        return Path(env["XDG_RUNTIME_DIR"]) / "rovd"
-    return Path(f"/tmp/rovd-{os.getuid()}")
-
-
-def resolve_endpoint(endpoint: str, env: dict[str, str] | None = None) -> str:
-    """``endpoint`` with ``{runtime}`` replaced by ``runtime_dir()``."""
-    if "{runtime}" not in endpoint:
-        return endpoint
-    return endpoint.replace("{runtime}", str(runtime_dir(env)))

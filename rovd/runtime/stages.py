@@ -16,8 +16,6 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
 STAGES: tuple[str, ...] = (
     "read",  # the drivers' latest measurements
     "estimate",  # estimator update and the freshness verdicts
@@ -70,6 +68,8 @@ class _Hist:
         thread)."""
         if self.n == 0:
             return [float("nan")] * len(qs)
+        import numpy as np  # here, not at the top: rovctl formats summaries without numpy
+
         cum = np.cumsum(np.asarray(self.bins, dtype=np.int64))
         mx = self.max_ns / 1e3
         out = []
@@ -153,6 +153,8 @@ class StageTimes:
 
     def _window(self) -> list[_Hist]:
         """The current window's histograms (the run's less their copy at its start)."""
+        import numpy as np  # see quantiles_us
+
         out = []
         for h, s, mx in zip(self.run, self._at_start, self._win_max, strict=True):
             w = _Hist()
