@@ -9,8 +9,7 @@ from rovd.analysis import identify, logconvert, report
 from rovd.cli import foxglove as foxglove_cli
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
-from rovd.cli import version
-from rovd.cli.common import HelpFormatter, exit_help
+from rovd.cli.common import HelpFormatter, VersionAction, exit_help
 from rovd.cli.probe import add_probe_parser
 
 
@@ -25,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=HelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"rovd {version()}")
+    parser.add_argument("--version", action=VersionAction, prog="rovd")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sim_cli.add_parser(sub)
     run_cli.add_parser(sub)

@@ -39,6 +39,23 @@ class HelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
 
 
+class VersionAction(argparse.Action):
+    """``--version``: the installed version, looked up only when asked (``importlib.metadata``
+    takes some 20 ms, which every ``rovctl estop`` would otherwise wait for)."""
+
+    def __init__(self, option_strings: list[str], prog: str, **kw: Any):
+        kw.setdefault("help", "show program's version number and exit")
+        kw.update(dest=argparse.SUPPRESS, default=argparse.SUPPRESS, nargs=0)
+        super().__init__(option_strings, **kw)
+        self.prog = prog
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from rovd.cli import version
+
+        print(f"{self.prog} {version()}")
+        parser.exit()
+
+
 def parser_kwargs(text: str, epilog: str | None = None) -> dict[str, Any]:
     """Keyword arguments of ``add_parser`` / ``ArgumentParser`` for a (sub)command: its help
     line, description, epilog (the exit codes) and :class:`HelpFormatter`."""

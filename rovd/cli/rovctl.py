@@ -42,8 +42,7 @@ from typing import Any
 import zmq
 
 from rovd import DOFS
-from rovd.cli import version
-from rovd.cli.common import HelpFormatter, config_error
+from rovd.cli.common import HelpFormatter, VersionAction, config_error
 from rovd.config.endpoints import read_endpoints, resolve_endpoint
 from rovd.config.locate import VEHICLE, find_config
 from rovd.runtime.stages import format_summary
@@ -397,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EXIT_HELP,
         formatter_class=HelpFormatter,
     )
-    p.add_argument("--version", action="version", version=f"rovctl {version()}")
+    p.add_argument("--version", action=VersionAction, prog="rovctl")
     _global_options(p, suppress=False)
     common = argparse.ArgumentParser(add_help=False)
     _global_options(common, suppress=True)

@@ -15,10 +15,8 @@ from __future__ import annotations
 import ipaddress
 import os
 import re
-import tomllib
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 from urllib.parse import urlsplit
 
 COMMAND_ENDPOINT = "ipc://{runtime}/command.sock"
@@ -81,8 +79,7 @@ class EndpointsError(ValueError):
     """The endpoints could not be read from a file; the message names it (and the field)."""
 
 
-@dataclass(frozen=True)
-class Endpoints:
+class Endpoints(NamedTuple):
     """``[ops]`` endpoints of a configuration file, ``{runtime}`` not yet resolved; ``note``:
     what was set aside to read them (a TOML error outside ``[ops]``), else empty."""
 
@@ -116,6 +113,8 @@ def read_endpoints(path: str | os.PathLike[str]) -> Endpoints:
         EndpointsError: the file cannot be read, its ``[ops]`` table is not valid TOML, or an
             endpoint there is refused.
     """
+    import tomllib  # here: with --endpoint, rovctl never reads a file
+
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")

@@ -9,15 +9,16 @@ the examples with no path at all.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 ETC = Path("/etc/rovd")
 
 
-@dataclass(frozen=True)
-class Kind:
-    """One kind of configuration file: its environment variable, system file and example."""
+class Kind(NamedTuple):
+    """One kind of configuration file: its environment variable, system file and example.
+    (A NamedTuple, not a dataclass: ``rovctl estop`` finds its config without importing
+    dataclasses.)"""
 
     env: str
     etc_name: str
