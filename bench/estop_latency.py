@@ -7,7 +7,8 @@ inside a private network namespace (``rovd.hil.netns``), started as the fault ca
 them (``rovd.hil.faults.session``). Each trial spawns a new client process and polls the
 bench's control socket until every emulated amplifier *applies* 0 A (the bench's view: its
 ``t_mono``, the same CLOCK_MONOTONIC as ours); the daemon's view is its run log's first tick
-out of mode ``active`` (the e-stop's fault). Then ``reset`` + ``enable`` and a wait until every DOF is active again.
+out of mode ``active`` (the e-stop's fault); the client's exit is an upper bound on its own
+time. Then ``reset`` + ``enable`` and a wait until every DOF is active again.
 
 Variants, interleaved round by round so that they share the machine's state:
 
@@ -39,6 +40,7 @@ from rovd.hil import netns  # noqa: E402
 PY = sys.executable
 OLD_IMPORTS = "import rovd.config.root, rovd.ops.telemetry, rovd.runtime.stages, numpy"
 VARIANTS = ("old", "new", "new-config")
+POLL_S = 0.005  # the bench's resolution; the daemon's view is exact to its tick
 
 
 def client_cmd(variant: str, s, config: Path) -> list[str]:
@@ -65,8 +67,11 @@ def trial(s, cmd: list[str]) -> dict[str, float | None]:
         if all(a["applied"] == 0.0 for a in r["amps"].values()):
             zero_at = r["t_mono"]
             break
-        time.sleep(0.001)
+        # 5 ms between looks: a tighter poll would take CPU from the client it times (two
+        # cores, shared with the bench's physics and the daemon)
+        time.sleep(POLL_S)
     rc = proc.wait(10)
+    exited = time.monotonic()
     err = proc.stderr.read().decode() if proc.stderr else ""
     if rc != 0:
         raise RuntimeError(f"rovctl estop exited {rc}: {err.strip()[-300:]}")
@@ -76,6 +81,7 @@ def trial(s, cmd: list[str]) -> dict[str, float | None]:
     return {
         "zero_ms": None if zero_at is None else (zero_at - t0) * 1e3,
         "daemon_ms": None if row_t is None else (row_t - t0) * 1e3,
+        "exit_ms": (exited - t0) * 1e3,  # an upper bound: seen after the bench said zero
     }
 
 
@@ -125,7 +131,8 @@ def inside(out: Path, rounds: int, as_json: bool) -> int:
                 results[v].append(r)
                 if not as_json:
                     print(f"round {k + 1} {v:10s} zero {r['zero_ms']:.0f} ms  "
-                          f"daemon e-stop {r['daemon_ms']:.0f} ms", flush=True)  # fmt: skip
+                          f"daemon e-stop {r['daemon_ms']:.0f} ms  client exit "
+                          f"{r['exit_ms']:.0f} ms", flush=True)  # fmt: skip
                 recover(s)
     finally:
         s.close()
@@ -133,18 +140,22 @@ def inside(out: Path, rounds: int, as_json: bool) -> int:
     for v in VARIANTS:
         zero = [r["zero_ms"] for r in results[v] if r["zero_ms"] is not None]
         daemon = [r["daemon_ms"] for r in results[v] if r["daemon_ms"] is not None]
-        report[v] = {"zero": summary(zero), "daemon": summary(daemon)}
+        exits = [r["exit_ms"] for r in results[v] if r["exit_ms"] is not None]
+        report[v] = {"zero": summary(zero), "daemon": summary(daemon), "exit": summary(exits)}
     old = report["old"]["zero"]["median_ms"]
     for v in VARIANTS:
         report[v]["zero"]["vs_old"] = round(report[v]["zero"]["median_ms"] / old, 2)
     if as_json:
         print(json.dumps(report, indent=1))
     else:
-        print("\nvariant     to zero current (bench) median [min, max]   to e-stop (daemon)  / old")
+        print("\nms from spawn, median [min, max]:")
+        print(f"{'variant':10s}  {'zero current (bench)':22s}  {'e-stop tick (daemon)':22s}"
+              f"  {'client exit':11s}  zero / old")  # fmt: skip
         for v in VARIANTS:
-            z, d = report[v]["zero"], report[v]["daemon"]
-            print(f"{v:10s}  {z['median_ms']:6.1f} ms [{z['min_ms']:.0f}, {z['max_ms']:.0f}]"
-                  f"                {d['median_ms']:6.1f} ms        {z['vs_old']:.2f}")  # fmt: skip
+            z, d, e = report[v]["zero"], report[v]["daemon"], report[v]["exit"]
+            zs = f"{z['median_ms']:.1f} [{z['min_ms']:.0f}, {z['max_ms']:.0f}]"
+            ds = f"{d['median_ms']:.1f} [{d['min_ms']:.0f}, {d['max_ms']:.0f}]"
+            print(f"{v:10s}  {zs:22s}  {ds:22s}  {e['median_ms']:<11.1f}  {z['vs_old']:.2f}")
     (out / "estop_latency.json").write_text(json.dumps(report, indent=1) + "\n")
     return 0
 
