@@ -12,9 +12,9 @@ time. Then ``reset`` + ``enable`` and a wait until every DOF is active again.
 
 Variants, interleaved round by round so that they share the machine's state:
 
-- ``old``: the client with the import set it had before its light path: ``rovd.config.root``
-  (pydantic and every model), ``rovd.ops.telemetry`` (numpy, the control core) imported before
-  ``main`` runs, as the old module's top-level imports did;
+- ``old``: the client with the work it did before its light path, done before ``main`` runs:
+  the old module's top-level imports (``rovd.config.root``: pydantic and every model;
+  ``rovd.ops.telemetry``: numpy, the control core) and the version lookup its parser made;
 - ``new``: ``rovctl estop`` as it is, endpoint on the command line;
 - ``new-config``: the same, the endpoint read from a config file's ``[ops]`` (tomllib).
 
@@ -38,7 +38,12 @@ sys.path.insert(0, str(ROOT))
 from rovd.hil import netns  # noqa: E402
 
 PY = sys.executable
-OLD_IMPORTS = "import rovd.config.root, rovd.ops.telemetry, rovd.runtime.stages, numpy"
+# What the client did before its light path, ahead of sending: its module's imports, and the
+# version looked up for --version while building the parser.
+OLD_IMPORTS = (
+    "import rovd.config.root, rovd.ops.telemetry, rovd.runtime.stages, numpy; "
+    "from rovd.cli import version; version()"
+)
 VARIANTS = ("old", "new", "new-config")
 POLL_S = 0.005  # the bench's resolution; the daemon's view is exact to its tick
 
