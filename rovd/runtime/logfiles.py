@@ -133,9 +133,11 @@ def prune(path: str | Path, keep: int) -> list[Path]:
         gone.append(p)
     for n, parts in earlier.items():  # a run with no part left takes its summaries along
         if all(p in gone for p in parts.values()):
-            dest = run_path(base, n)
-            summary = _summary_re(dest.stem)
-            for name in os.listdir(base.parent):
-                if summary.fullmatch(name):
-                    base.with_name(name).unlink(missing_ok=True)
+            stem = run_path(base, n).stem
+            names = os.listdir(base.parent)
+            summary = _summary_re(stem)
+            if any(m.startswith(stem + ".") and not summary.fullmatch(m) for m in names):
+                continue  # its other format (MCAP beside CSV) still has parts
+            for name in filter(summary.fullmatch, names):
+                base.with_name(name).unlink(missing_ok=True)
     return gone

@@ -232,3 +232,15 @@ def test_a_daemon_restarted_after_sigkill_keeps_both_runs(jhurov_path, tmp_path)
     assert mfirst["t"][-1] < second["t"][0] and msecond["t"][0] > first["t"][-1]
     n = min(len(mfirst["t"]), len(first["t"]))
     assert mfirst["t"][:n] == pytest.approx(first["t"][:n], abs=1e-6)  # the same run's ticks
+
+
+def test_a_runs_summary_goes_with_its_last_part_of_any_format(tmp_path):
+    csv_p, mcap_p = tmp_path / "run.csv", tmp_path / "run.mcap"
+    for p in (csv_p, mcap_p, tmp_path / "run.stages.json"):
+        p.write_text("x\n")
+    assert set_aside([csv_p, mcap_p], 10) == 1
+    summary = tmp_path / "run-0001.stages.json"
+    prune(csv_p, 0)  # the CSV of run 1 goes; its MCAP is still there
+    assert not run_path(csv_p, 1).exists() and summary.exists()
+    prune(mcap_p, 0)
+    assert not run_path(mcap_p, 1).exists() and not summary.exists()
