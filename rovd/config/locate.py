@@ -9,16 +9,16 @@ the examples with no path at all.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
+from typing import NamedTuple
 
 ETC = Path("/etc/rovd")
 
 
-@dataclass(frozen=True)
-class Kind:
-    """One kind of configuration file: its environment variable, system file and example."""
+class Kind(NamedTuple):
+    """One kind of configuration file: its environment variable, system file and example.
+    (A NamedTuple, not a dataclass: ``rovctl estop`` finds its config without importing
+    dataclasses.)"""
 
     env: str
     etc_name: str
@@ -36,6 +36,8 @@ BENCH = Kind("ROV_HIL_CONFIG", "hil.toml", "hil.toml")
 
 def example(name: str) -> Path:
     """The path of an example file shipped in the package (``jhurov.toml``, ``hil.toml``, ...)."""
+    from importlib import resources  # only when it is needed: rovctl estop may not wait for it
+
     return Path(str(resources.files("rovd.examples") / name))
 
 
