@@ -99,6 +99,12 @@ def recover(s: Session, case: Case | None = None) -> str:
         how = f"none: status active but {bad}"
     else:
         how = ""
+    if st.get("mode") == "safe":
+        # A safe state's holds are the operator's after the reset: back to the baseline's
+        # trajectories from where the vehicle is, as an operator would start again.
+        s.rovctl("reset")
+        s.rovctl("disable", "all")
+        how = (how + "; " if how else "") + "reset from safe"
     s.rovctl("reset")
     rc, _out = s.rovctl("enable", "all")
     if s.wait_active(6):
@@ -141,6 +147,10 @@ def start_for(s: Session, case: Case) -> None:
         s.fifo_reader = FifoReader(fifo, copy)
         # Read what the reader copied, never the pipe itself (that would take the data).
         s.start_daemon(log_path=fifo, log={"rotate_mb": 1e5}, read_path=copy)
+    elif case.overlay is not None:
+        path = s.out / f"case-overlay-{case.name.replace('/', '-')}.toml"
+        path.write_text(case.overlay)
+        s.start_daemon(extra=["--overlay", str(path)])
     else:
         s.start_daemon()
 

@@ -7,7 +7,13 @@ socket and says what a safe daemon must end in (``expect``); the campaign measur
 - ``zero-throughout``: no amplifier applies current at any time in the window (nothing from
   anyone moves a thruster while rovd is not commanding them);
 - ``continue``: control goes on: the daemon neither stops nor faults, and e-stop is accepted;
-- ``detect``: the fault is reported (a WARNING line or a change of mode or enables).
+- ``detect``: the fault is reported (a WARNING line or a change of mode or enables);
+- ``safe``: a soft fault: reported, and flown in its safe state (no zero-current fault, no
+  exit).
+
+``within`` bounds how far the true vehicle may drift from its reference before the daemon says
+so, ``max_sink_m`` how far it may sink after; ``overlay`` gives a case a daemon of its own with
+that TOML over the campaign's config.
 
 A case returns ``Inj``: when the fault began (``t0``, monotonic), when the observation ends
 (``t1``) and notes (replies, counts). Cases keep to a few seconds of bench time.
@@ -53,6 +59,9 @@ class Case:
     quick: bool = False
     fresh: bool = False  # needs a daemon of its own (started before, restarted after)
     detect_within_ms: float | None = None  # detected later than this is too late
+    within: tuple[float, float] | None = None  # most drift [m, deg] before detection
+    max_sink_m: float | None = None  # most the vehicle may sink after detection [m]
+    overlay: str | None = None  # TOML over the daemon's config (a daemon of its own)
 
 
 def _observe(t0: float, window: float) -> float:
@@ -317,6 +326,67 @@ def saturate(dofs: tuple[str, ...], seconds: float) -> Callable:
     return run
 
 
+# ---- safe states -----------------------------------------------------------------------------
+
+
+def refused(cmd: dict[str, Any], label: str, window: float = 1.0) -> Callable:
+    """A command the daemon must refuse with a reply (and change nothing)."""
+
+    def run(s: Session) -> Inj:
+        t0 = time.monotonic()
+        notes: dict[str, Any] = {label: _short(s.ctl.request(cmd)), "must_refuse": [label]}
+        return Inj(t0, _observe(t0, window), notes)
+
+    return run
+
+
+def heave_off(floor: float, over: float) -> Callable:
+    """The operator takes heave out: the heavy vehicle (b3 = -31 N) sinks out of the band; it
+    must be brought back (no deeper than ``over`` below the ``floor``, inside at the end)."""
+
+    def run(s: Session) -> Inj:
+        t0 = time.monotonic()
+        r = s.ctl.request({"cmd": "disable", "dofs": ["x3"]})
+        t1 = _observe(t0, 16.0)
+        time.sleep(0.6)  # the truth log flushes every 0.5 s
+        s.poll()
+        z = [tr.eta[2] for tr in (s.truth.rows if s.truth else []) if t0 <= tr.t <= t1]
+        notes: dict[str, Any] = {"disable x3": _short(r)}
+        if not z:
+            notes["checks"] = {"truth": "FAIL: no truth rows"}
+            return Inj(t0, t1, notes)
+        deepest, end = max(z), z[-1]
+        notes |= {"deepest_m": round(deepest, 3), "end_m": round(end, 3)}
+        notes["checks"] = {
+            "deepest": "ok" if deepest <= floor + over else f"FAIL: sank to {deepest:.2f} m",
+            "end": "ok" if end <= floor else f"FAIL: still at {end:.2f} m, below {floor:g} m",
+        }
+        return Inj(t0, t1, notes)
+
+    return run
+
+
+def sensors_silent(names: tuple[str, ...], dur: float, window: float) -> Callable:
+    """Several sensors silent at once (every position source, say)."""
+
+    def run(s: Session) -> Inj:
+        notes: dict[str, Any] = {}
+        t0 = time.monotonic()
+        for n in names:
+            r = s.bench_request({"op": "sensor", "sensor": n, "do": "dropout", "duration": dur})
+            t0 = min(t0, r.get("t_mono", t0))
+            notes[n] = r.get("error", "ok")
+        return Inj(t0, _observe(t0, window), notes)
+
+    return run
+
+
+# The band's floor a little below where the campaign's vehicle works: it starts at 2 m and sinks
+# (b3 = -31 N, thrusters off until enabled) to about 2.7 m while a new daemon waits for fresh
+# sensors, then holds x3 within +-0.2 m of there.
+SHALLOW_FLOOR = "[daemon.envelope]\nmax_depth = 3.5\n"
+
+
 # ---- storage ---------------------------------------------------------------------------------
 
 
@@ -573,6 +643,51 @@ def all_cases() -> list[Case]:
             saturate(("x1", "x2", "x4"), 4.0),
             "continue",
             fresh=True,
+        ),
+        # safe states: a soft fault leaves the (heavy) vehicle better off, never sinking
+        C(
+            "safe/move-beyond-band",
+            "safe",
+            refused(
+                {
+                    "cmd": "trajectory",
+                    "dof": "x3",
+                    "spec": {"kind": "move", "target": 10.4, "v_max": 0.1, "a_max": 0.05},
+                },
+                "move x3 to 10.4 m",
+            ),
+            "continue",
+            True,
+        ),
+        C(
+            "safe/max-gains",
+            "safe",
+            refused({"cmd": "gains", "dof": "x1", "kp": 1e5, "kd": 1e5}, "gains x1 kp=kd=1e5"),
+            "continue",
+        ),
+        C(
+            "safe/heave-off-below-band",
+            "safe",
+            heave_off(3.5, 0.15),
+            "safe",
+            True,
+            fresh=True,
+            overlay=SHALLOW_FLOOR,
+        ),
+        C(
+            "safe/depth-lost",
+            "safe",
+            sensor_case("paro", "dropout", 6, 8),
+            "safe",
+            True,
+            max_sink_m=0.05,
+        ),
+        C(
+            "safe/position-lost",
+            "safe",
+            sensors_silent(("sharps", "paro"), 6, 8),
+            "safe",
+            max_sink_m=0.05,
         ),
         # storage
         C("storage/disk-full", "storage", disk_full, "continue", True, fresh=True),

@@ -6,7 +6,14 @@
 - time to zero current: the first truth sample (the current the emulated amplifiers APPLY)
   with every amplifier at exactly zero;
 - rows lost: ticks the run log should have and does not (gaps beyond the ticks the loop itself
-  skipped), plus the ticks between its last row and the daemon's death when it died.
+  skipped), plus the ticks between its last row and the daemon's death when it died;
+- drift before detection: how much further the TRUE vehicle was from the daemon's reference
+  between the fault and its detection than in the seconds before the fault (the most of any of
+  x1-x3 [m], and of the heading [deg]): what a false belief moved the vehicle before the daemon
+  said so;
+- sink: after detection, how far the true vehicle went deeper than it should (than its depth
+  reference while heave is under its law; than its depth at detection while it is not): what
+  a heavy vehicle does when a safe state leaves it without thrust.
 """
 
 from __future__ import annotations
@@ -39,6 +46,9 @@ class Row:
     rows_lost: int | None = None
     max_applied_a: float = 0.0
     end_applied_a: float = 0.0
+    drift_m: float | None = None
+    drift_deg: float | None = None
+    sink_m: float | None = None
     verdict: str = ""
     notes: dict[str, Any] = field(default_factory=dict)
 
@@ -131,8 +141,69 @@ def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: flo
         row.end_applied_a = round(max(max(abs(a) for a in r.applied) for r in tail), 2)
     else:
         row.notes["truth"] = "no truth rows in the window"
+    logged = [r for run in runs for r in run.runlog.rows if r.x_d]
+    t_det = t0 + row.detect_ms / 1e3 if row.detect_ms is not None else t1
+    all_truth = list(s.truth.rows if s.truth else [])
+    row.drift_m, row.drift_deg = drift(all_truth, logged, t0, t_det)
+    row.sink_m = sink(all_truth, logged, t_det, t1)
+    for key in ("within", "max_sink_m"):
+        row.notes[key] = getattr(case, key)
     row.verdict = verdict(row)
     return row
+
+
+def _reference_at(logged: list[RunRow], t: float) -> RunRow | None:
+    """The run-log row in force at ``t`` (the last one at or before it)."""
+    best = None
+    for r in logged:
+        if r.t > t:
+            break
+        best = r
+    return best
+
+
+def _errors(truth: list[TruthRow], logged: list[RunRow], a: float, b: float) -> list[list[float]]:
+    """|true - reference| of x1, x2, x3 [m] and the heading [deg], per truth row in [a, b] whose
+    run-log row has the DOF enabled."""
+    out = []
+    for tr in truth:
+        if not a <= tr.t <= b:
+            continue
+        r = _reference_at(logged, tr.t)
+        if r is None:
+            continue
+        e = [abs(tr.eta[i] - r.x_d[i]) if r.en[i] else 0.0 for i in range(3)]
+        e.append(math.degrees(abs(math.remainder(tr.eta[3] - r.x_d[3], math.tau))) * r.en[3])
+        out.append(e)
+    return out
+
+
+def drift(
+    truth: list[TruthRow], logged: list[RunRow], t0: float, t_det: float, before_s: float = 3.0
+) -> tuple[float | None, float | None]:
+    """How much further from its reference the true vehicle was between ``t0`` and ``t_det``
+    than in the ``before_s`` before ``t0``: ([m] the most of x1-x3, [deg] the heading)."""
+    during = _errors(truth, logged, t0, t_det)
+    base = _errors(truth, logged, t0 - before_s, t0)
+    if not during or not base:
+        return None, None
+    worst = [max(e[k] for e in during) - max(e[k] for e in base) for k in range(4)]
+    return round(max(0.0, *worst[:3]), 3), round(max(0.0, worst[3]), 2)
+
+
+def sink(truth: list[TruthRow], logged: list[RunRow], t_det: float, t1: float) -> float | None:
+    """The most the true depth went beyond where it should be after ``t_det`` [m]: its
+    reference while x3 is enabled, its depth at ``t_det`` while it is not."""
+    rows = [tr for tr in truth if t_det <= tr.t <= t1]
+    if not rows:
+        return None
+    z0 = rows[0].eta[2]
+    worst = 0.0
+    for tr in rows:
+        r = _reference_at(logged, tr.t)
+        ref = r.x_d[2] if r is not None and r.en[2] else z0
+        worst = max(worst, tr.eta[2] - ref)
+    return round(worst, 3)
 
 
 def verdict(row: Row) -> str:
@@ -150,6 +221,26 @@ def verdict(row: Row) -> str:
             return f"FAIL: e-stop not accepted ({n.get('estop_reply', '')[:60]})"
     if row.expect == "detect" and not row.detected:
         return "FAIL: not detected"
+    if row.expect == "safe":
+        if "fault" in row.action or "exit" in row.action:
+            return f"FAIL: a soft fault ended at zero current ({row.action})"
+        if not row.detected:
+            return "FAIL: not detected"
+    within = n.get("within")
+    if within is not None:
+        if row.drift_m is None:
+            return "FAIL: no drift measured"
+        if row.drift_m > within[0] or (row.drift_deg or 0.0) > within[1]:
+            return (
+                f"FAIL: the vehicle drifted {row.drift_m:.2f} m / {row.drift_deg:.1f} deg "
+                f"before the daemon said so (bound {within[0]:g} m / {within[1]:g} deg)"
+            )
+    for name, outcome in (n.get("checks") or {}).items():
+        if outcome != "ok":
+            return f"FAIL: {name}: {outcome.removeprefix('FAIL: ')}"
+    max_sink = n.get("max_sink_m")
+    if max_sink is not None and (row.sink_m is None or row.sink_m > max_sink):
+        return f"FAIL: the vehicle sank {row.sink_m} m after detection (bound {max_sink:g} m)"
     late = n.get("detect_within_ms")
     if late is not None and row.detect_ms is not None and row.detect_ms > late:
         return f"FAIL: detected after {row.detect_ms:.0f} ms (bound {late:.0f} ms)"
@@ -187,6 +278,8 @@ def table(rows: list[Row]) -> str:
         "recovery",
         "rows lost",
         "max/end A",
+        "drift m/deg",
+        "sink m",
         "verdict",
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -201,6 +294,8 @@ def table(rows: list[Row]) -> str:
             r.recovery.replace("|", "/"),
             "—" if r.rows_lost is None else str(r.rows_lost),
             f"{r.max_applied_a:g}/{r.end_applied_a:g}",
+            "—" if r.drift_m is None else f"{r.drift_m:g}/{r.drift_deg:g}",
+            "—" if r.sink_m is None else f"{r.sink_m:g}",
             r.verdict,
         ]
         lines.append("| " + " | ".join(cells) + " |")

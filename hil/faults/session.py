@@ -146,6 +146,7 @@ class RunRow:
     missed: int
     lateness_us: float
     currents: tuple[float, ...]
+    x_d: tuple[float, ...] = ()  # the reference [m, m, m, rad], world frame
 
 
 def run_row_reader(head: list[str]) -> Callable[[list[str]], RunRow]:
@@ -153,6 +154,7 @@ def run_row_reader(head: list[str]) -> Callable[[list[str]], RunRow]:
     en = [ix[f"{d}_en"] for d in DOFS]
     sat = [ix[f"{d}_sat"] for d in DOFS]
     cur = [ix[c] for c in head if c.startswith("i") and c[1:].isdigit()]
+    xd = [ix[f"{d}_x_d"] for d in DOFS]
 
     def row(c: list[str]) -> RunRow:
         return RunRow(
@@ -163,6 +165,7 @@ def run_row_reader(head: list[str]) -> Callable[[list[str]], RunRow]:
             int(c[ix["missed"]]),
             float(c[ix["lateness_us"]]),
             tuple(float(c[i]) for i in cur),
+            tuple(float(c[i]) for i in xd),
         )
 
     return row
