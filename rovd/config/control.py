@@ -43,6 +43,11 @@ class DofControl(StrictModel):
     bumpless_enable: an enable starts the reference from the DOF's state and approaches the
     trajectory within the move limits (false: the trajectory from the enable on, a step).
     Both safeguards are on by default; off only to measure what they do.
+    gain_region: kp, kd, gamma, eps must lie in the DOF's stability region
+    (``rovd.control.stability``: the model, the loop and estimator rates, the thrust limits)
+    or the config is refused ("enforce"); "warn" accepts them with a WARNING at start, for
+    experiments that probe the region's edge on the bench (Table XI's gain sets C and D), never
+    for a vehicle in the water. Commands (``rovctl gains``) are always held to the region.
     """
 
     controller: ControllerName = "PD"
@@ -55,6 +60,7 @@ class DofControl(StrictModel):
     adapt_hold_s: NonNegative | None = None
     freeze_on_saturation: bool = True
     bumpless_enable: bool = True
+    gain_region: Literal["enforce", "warn"] = "enforce"
 
 
 class ControlConfig(StrictModel):

@@ -46,12 +46,15 @@ class KalmanDofConfig(StrictModel):
     ``jerk_psd`` = spectral density q of the jerk noise [m²/s⁵ | rad²/s⁵], ``meas_sigma`` =
     measurement standard deviation [m | rad], ``gate_sigma`` = innovation gate in standard
     deviations (fixes outside are outliers), ``max_rejects`` consecutive outliers before the
-    filter restarts at the fix."""
+    filter restarts at the fix, ``fix_rate_hz`` [Hz] the rate of the fixes it gets (none: Table
+    V's for the DOF's source, see ``EstimationConfig.fix_rate``); the gains' stability region
+    (``rovd.control.stability``) depends on it: a force shows in the estimate at the next fix."""
 
     jerk_psd: Positive
     meas_sigma: Positive
     gate_sigma: Positive = 5.0
     max_rejects: Annotated[int, Field(ge=1)] = 5
+    fix_rate_hz: Annotated[Positive, Field(le=1000)] | None = None
 
 
 def _default_kalman() -> dict[str, KalmanDofConfig]:
@@ -84,6 +87,17 @@ class EstimationConfig(StrictModel):
     depth_filter: DepthFilterConfig = DepthFilterConfig()
     gyro_reset: GyroResetConfig = GyroResetConfig()
     kalman: dict[DofName, KalmanDofConfig] = Field(default_factory=_default_kalman)
+
+    def fix_rate(self, dof: str) -> float:
+        """The rate [Hz] of the fixes ``dof``'s filter gets: ``kalman.<dof>.fix_rate_hz``, else
+        Table V's for its source: SHARPS 10 Hz (x1, x2, depth from the SHARPS), the depth
+        sensor's ``depth_filter.sample_rate_hz`` (8 Hz), LN-200 and KVH 20 Hz (x4)."""
+        given = self.kalman[dof].fix_rate_hz  # type: ignore[index]
+        if given is not None:
+            return given
+        if dof == "x3":
+            return self.depth_filter.sample_rate_hz if self.depth_source == "paro" else 10.0
+        return 20.0 if dof == "x4" else 10.0
 
     @model_validator(mode="after")
     def _all_dofs(self) -> EstimationConfig:

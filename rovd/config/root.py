@@ -49,6 +49,7 @@ class RovdConfig(StrictModel):
             raise ValueError(f"control.dof is missing DOF(s) {', '.join(missing)}")
         for dof in _ALL:
             self._check_bounds(dof)
+            self._check_gains(dof)
         self._check_identify_envelope()
         period = 1.0 / self.control.rate_hz
         if not self.daemon.realtime.wake_early(period) < period / 2:
@@ -78,6 +79,26 @@ class RovdConfig(StrictModel):
                     f"control.dof.{dof}.gamma adapts {name} but its range is "
                     f"[{lo[k]:g}, {hi[k]:g}]: set vehicle.bounds.{dof}.{name}"
                 )
+
+    def gains_problem(self, dof: str, ctl: DofControl | None = None):
+        """The stability bound (``rovd.control.stability.Bound``) that ``ctl`` (default
+        ``control.dof.<dof>``) breaks on this vehicle and its trajectory for ``dof``, or None."""
+        from rovd.control.stability import config_problem  # imports the allocation's owner
+
+        c = self.control.dof[dof] if ctl is None else ctl  # type: ignore[index]
+        return config_problem(self, dof, c.kp, c.kd, c.gamma, c.eps)
+
+    def _check_gains(self, dof: str) -> None:
+        """kp, kd, gamma, eps of ``dof`` inside its stability region, unless it says "warn"."""
+        ctl = self.control.dof[dof]  # type: ignore[index]
+        if ctl.gain_region == "warn":
+            return
+        bound = self.gains_problem(dof)
+        if bound is not None:
+            raise ValueError(
+                f"control.dof.{dof}: gains outside the stability region ({bound.name}): "
+                f"{bound.message}; lower them, or see docs/operations.md (gain limits)"
+            )
 
     def _check_identify_envelope(self) -> None:
         """A trial must end (zero thrust on its DOF) before the vehicle's failsafe faults it."""

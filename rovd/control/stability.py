@@ -1,0 +1,401 @@
+"""The gains a DOF may run with: a stability region from the model, the loop and the thrust.
+
+The one owner of the rule; the config (``RovdConfig``) and the command path
+(``ControlCore.set_gains``) both ask ``gains_problem``. Per DOF, linearised about station
+keeping, the plant of eq. (3) is ``m v̇ = τ − d_l v`` (quadratic drag has no slope at v = 0, so
+a vehicle holding station gets no damping from it: the worst case) and the law of eq. (8),
+``τ = kp Δx + kd Δv``, closes the loop through
+
+* the control loop: τ is held over a period ``T = 1/control.rate_hz`` (zero-order hold) and,
+  conservatively, applied one tick after the state it was computed from (compute and bus
+  transport; the lock-step bench has no such delay, a real bus up to one tick);
+* the estimator: Δx, Δv are not measured every tick but come from the DOF's Kalman filter
+  (``rovd.estimation.velocity``), updated at the sensor's fix rate
+  (``estimation.kalman.<dof>.fix_rate_hz``: SHARPS 10 Hz, depth 8 Hz, heading 20 Hz) with
+  its steady-state gain ``K`` and extrapolated (constant acceleration) to each tick between
+  fixes. The filter does not know τ: a force shows in the estimate only at the next fix.
+
+Adaptation (eqs. 23/29/32) with the regressor X frozen is more feedback of the same kind:
+``d/dt (Ψ̃ᵀX) = XᵀΓX (Δv + ε Δx)``, so it adds ``g = Σ γ_i X_i²`` to kp and an integral gain
+``ε g`` (εANL). X comes from the DOF's trajectory; the region is checked at phases of it with
+the quadratic drag linearised there, ``d = d_l + 2 d_q |v_d|`` (``regressor_phases``).
+
+Bounds, each named in a refusal (``Bound``):
+
+1. ``loop_rate`` (Jury, closed form): with perfect state every tick, the sampled loop
+   ``m ẍ = τ`` with a one-tick delay has the characteristic polynomial
+   ``z³ − 2z² + (1 + a/2 + b) z + (a/2 − b)``, ``a = kp T²/m``, ``b = kd T/m``. Jury's
+   conditions: P(1) = a > 0, −P(−1) = 4 + 2b > 0, ``|a/2 − b| < 1`` and
+   ``1 − (a/2 − b)² > |b − 3a/2 − 1|``; for small a, ``kd T/m < 1`` and
+   ``kp T²/m < b(1 − b)/(3/2 − b)``. A necessary outer bound (at 100 Hz, kd < 26 600 N s/m in
+   surge): the estimator's bound below is far inside it.
+2. ``estimator_loop``: the same loop with the estimator in it, a linear periodic system whose
+   map over one fix period (``N`` ticks) is the monodromy matrix Φ; stable iff its spectral
+   radius ρ(Φ) < 1 (Jury's test on det(zI − Φ), done numerically). At Table VI's surge gains
+   ρ = 0.983; the critical factor on (kp, kd) is 1.22; Table XI's sets C and D (ρ = 1.03, 1.08)
+   are outside, and on the lock-step bench they hold station in a limit cycle at the thrust
+   limits (10 % and 64 % of ticks saturated), as the linear model says.
+3. ``thrust_noise``: the force the estimator's own noise makes, ``3 √((kp σ_x)² + (kd σ_v)²)``
+   (σ of the filter's steady state), at most half the force the thrusters give the DOF in
+   either direction (``tau_max_per_dof`` over a box each thruster can push both ways): gains
+   that only chatter between the thrust limits on sensor noise are out, and half the force is
+   left for the feedforward, the buoyancy and the disturbances.
+
+Margin ``GAIN_MARGIN`` = 1.2: bounds 1 and 2 must hold with kp, kd and g all raised by it, i.e.
+with the true ``k_t / m`` up to 20 % above the model's (the static thrust model of §IV has no
+dynamical characterisation, m includes an added mass identified to some 10-20 %). Pure: no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rovd.estimation.motion import tau_max_per_dof
+from rovd.estimation.velocity import KalmanVelocity
+
+if TYPE_CHECKING:
+    from rovd.config import RovdConfig, TrajectorySpec
+
+GAIN_MARGIN = 1.1  # kp, kd, g raised by this must still be stable (see the module text)
+NOISE_SIGMAS = 3.0  # the noise force counted at this many σ ...
+NOISE_SHARE = 0.5  # ... must stay within this share of the DOF's force
+DELAY_TICKS = 1  # τ applied one tick after the state it came from (conservative)
+ArrayLikeF = float | np.ndarray
+_PHASES = 9  # points on a quarter period of a sinusoid (|v_d| and |a_d| are symmetric)
+
+
+@dataclass(frozen=True, slots=True)
+class DofLoop:
+    """What the region of one DOF depends on.
+
+    m [kg | kg m²/rad], d_q, d_l: eq. (3); period [s]: the control loop's; fix_period [s]: the
+    DOF's sensor; gain: the Kalman filter's steady-state gain (p, v, a) per unit innovation;
+    sigma_x [m | rad], sigma_v [m/s | rad/s]: its steady-state σ; tau_lim [N | N m]: the force
+    the thrusters give in either direction.
+    """
+
+    m: float
+    d_q: float
+    d_l: float
+    period: float
+    fix_period: float
+    gain: tuple[float, float, float]
+    sigma_x: float
+    sigma_v: float
+    tau_lim: float
+
+    @property
+    def ticks_per_fix(self) -> int:
+        """Ticks between two fixes, rounded up (a longer extrapolation is the less stable)."""
+        return max(1, math.ceil(self.fix_period / self.period - 1e-9))
+
+
+@dataclass(frozen=True, slots=True)
+class Bound:
+    """A violated bound: ``name`` (loop_rate, estimator_loop, thrust_noise), ``value`` and
+    ``limit`` in the bound's own measure, and ``message`` for an operator."""
+
+    name: str
+    value: float
+    limit: float
+    message: str
+
+
+@lru_cache(maxsize=64)
+def kalman_steady_state(
+    jerk_psd: float, meas_sigma: float, fix_period: float
+) -> tuple[tuple[float, float, float], float, float]:
+    """``(gain, sigma_x, sigma_v)`` of the DOF's filter in steady state: the filter itself
+    (``KalmanVelocity``) fed fixes at ``fix_period`` until its covariance settles; the gain is
+    its response to a small innovation (the covariance does not depend on the data)."""
+    k = KalmanVelocity(jerk_psd, meas_sigma)
+    t = 0.0
+    for _ in range(200):  # well past settling: the filter's time constant is a few fixes
+        k.update(t, 0.0)
+        t += fix_period
+    sigma_x, sigma_v = k.sigma
+    y = 1e-3 * meas_sigma  # far inside the gate
+    k.update(t, y)
+    return (k.p / y, k.v / y, k.a / y), sigma_x, sigma_v
+
+
+def dof_loop(cfg: RovdConfig, dof: str) -> DofLoop:
+    """The ``DofLoop`` of ``dof`` from a config: Table III model, control rate, Kalman settings
+    (the KVH's σ when it is the heading source) and the thrusters (``tau_max_per_dof`` of
+    ``rovd.estimation.motion`` over ``configuration_matrix``)."""
+    from rovd.control.allocation import configuration_matrix  # the thruster geometry's owner
+
+    model = cfg.vehicle.model[dof]  # type: ignore[index]
+    kal = cfg.estimation.kalman[dof]  # type: ignore[index]
+    sigma = kal.meas_sigma
+    if dof == "x4" and cfg.estimation.heading_source == "kvh":
+        sigma = max(sigma, cfg.estimation.kvh_heading_sigma)
+    fix_period = 1.0 / cfg.estimation.fix_rate(dof)
+    gain, sx, sv = kalman_steady_state(kal.jerk_psd, sigma, fix_period)
+    units = cfg.thrusters.unit
+    if units:
+        # Each thruster at the smaller of its two limits, both ways: the force of the weaker
+        # direction, which a chattering DOF hits first.
+        push = [min(u.f_max, -u.f_min) for u in units]
+        row = configuration_matrix(units)[("x1", "x2", "x3", "x4").index(dof)]
+        tau_lim = tau_max_per_dof([row.tolist()], push, [-p for p in push])[0]
+    else:
+        tau_lim = math.inf
+    return DofLoop(
+        m=float(model.m),  # type: ignore[arg-type]
+        d_q=float(model.d_q),  # type: ignore[arg-type]
+        d_l=float(model.d_l),  # type: ignore[arg-type]
+        period=1.0 / cfg.control.rate_hz,
+        fix_period=fix_period,
+        gain=gain,
+        sigma_x=sx,
+        sigma_v=sv,
+        tau_lim=tau_lim,
+    )
+
+
+def regressor_phases(
+    spec: TrajectorySpec | None, move_limits: tuple[float, float]
+) -> list[tuple[float, float]]:
+    """``(|a_d|, |v_d|)`` at the phases of a trajectory where the region is checked: a
+    sinusoid's quarter period; a hold's rest; a move's (and the bumpless approach's, within
+    ``move_limits`` = (v_max, a_max)) start, end of acceleration and cruise."""
+    v_m, a_m = move_limits
+    points = [(0.0, 0.0), (a_m, 0.0), (a_m, v_m), (0.0, v_m)]  # the approach to any reference
+    kind = getattr(spec, "kind", "hold")
+    if kind == "sinusoid":
+        amp, w = spec.amplitude, spec.omega  # type: ignore[union-attr]
+        for k in range(_PHASES):
+            phi = 0.5 * math.pi * k / (_PHASES - 1)
+            points.append((amp * w * w * math.cos(phi), amp * w * math.sin(phi)))
+    elif kind == "move":
+        v, a = spec.v_max, spec.a_max  # type: ignore[union-attr]
+        points += [(a, 0.0), (a, v), (0.0, v)]
+    return points
+
+
+def adaptation_gain(gamma: Sequence[float], a_d: float, v_d: float) -> float:
+    """``g = XᵀΓX`` [N/m | N m/rad] at ``X = [a_d, v_d|v_d|, v_d, 1]`` (eqs. 21/27): the
+    position gain the adaptation adds with X frozen (module text)."""
+    x = (a_d, v_d * abs(v_d), v_d, 1.0)
+    return float(sum(g * xi * xi for g, xi in zip(gamma, x, strict=True)))
+
+
+def jury_problem(loop: DofLoop, kp: float, kd: float) -> Bound | None:
+    """Bound 1: Jury's conditions of the delayed sampled PD loop at the loop rate."""
+    if bool(jury_ok(loop, kp, kd)):
+        return None
+    b = kd * loop.period / loop.m
+    return Bound(
+        "loop_rate",
+        GAIN_MARGIN * b,
+        1.0,
+        f"kd·T/m = {b:.3g}, kp·T²/m = {kp * loop.period**2 / loop.m:.3g} at "
+        f"{1 / loop.period:g} Hz fail Jury's conditions of the sampled loop with a "
+        f"{GAIN_MARGIN:g}x margin (kd·T/m below ~{1 / GAIN_MARGIN:.3g})",
+    )
+
+
+def loop_radius(
+    loop: DofLoop,
+    kp: ArrayLikeF,
+    kd: ArrayLikeF,
+    g: ArrayLikeF = 0.0,
+    ki: ArrayLikeF = 0.0,
+    d: ArrayLikeF | None = None,
+    delay: int = DELAY_TICKS,
+) -> np.ndarray:
+    """ρ(Φ): the spectral radius of the estimator-in-the-loop map over one fix period, for
+    arrays of gains (broadcast together): kp + g position gain, kd velocity gain, ki integral
+    gain (the adaptation's ε g), linear damping ``d`` [kg/s] (default the model's d_l),
+    ``delay`` ticks (0 or 1) between the state and its force. State: true x, v; the filter's
+    p, v, a at its last fix; the integral; the force in flight."""
+    damp = loop.d_l if d is None else d
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (kp, kd, g, ki, damp)))
+    shape = arrays[0].shape
+    kp_a, kd_a, g_a, ki_a, d_a = (a.ravel() for a in arrays)
+    m, t = loop.m, loop.period
+    # Exact zero-order hold of m v̇ = u − d v over one tick (d → 0: the double integrator).
+    small = d_a * t / m < 1e-9
+    ds = np.where(small, 1.0, d_a)
+    al = np.where(small, 1.0, np.exp(-d_a * t / m))
+    bv = np.where(small, t / m, (1 - al) / ds)
+    xv = np.where(small, t, (1 - al) * m / ds)
+    bx = np.where(small, t * t / (2 * m), (t - xv) / ds)
+    n, batch = 7, kp_a.size
+    phi = np.broadcast_to(np.eye(n), (batch, n, n)).copy()
+    a = np.zeros((batch, n, n))
+    a[:, 0, 0], a[:, 0, 1], a[:, 1, 1] = 1.0, xv, al
+    a[:, 2:5, 2:5] = np.eye(3)
+    a[:, 5, 5] = ki_a > 0  # no integral: a dead state, not an eigenvalue of 1
+    for j in range(loop.ticks_per_fix):
+        h = j * t
+        xh = np.array([1.0, h, 0.5 * h * h])  # the filter's p, v, a extrapolated h past the fix
+        vh = np.array([0.0, 1.0, h])
+        u = np.zeros((batch, n))
+        u[:, 2:5] = -(kp_a + g_a)[:, None] * xh - kd_a[:, None] * vh
+        u[:, 5] = -ki_a
+        step = a.copy()
+        step[:, 5, 2:5] = t * xh
+        if delay:
+            step[:, 0, 6], step[:, 1, 6] = bx, bv
+            step[:, 6, :] = u
+        else:
+            step[:, 0, :] += bx[:, None] * u
+            step[:, 1, :] += bv[:, None] * u
+        phi = step @ phi
+    hn = loop.ticks_per_fix * t
+    f = np.array([[1.0, hn, 0.5 * hn * hn], [0.0, 1.0, hn], [0.0, 0.0, 1.0]])
+    k = np.asarray(loop.gain)
+    fix = np.eye(n)
+    fix[2:5, 2:5] = f - np.outer(k, f[0])
+    fix[2:5, 0] = k
+    phi = fix @ phi
+    return np.abs(np.linalg.eigvals(phi)).max(axis=-1).reshape(shape)
+
+
+def jury_ok(loop: DofLoop, kp: ArrayLikeF, kd: ArrayLikeF) -> np.ndarray:
+    """Bound 1 for arrays of gains: Jury's conditions hold, with the margin."""
+    a = GAIN_MARGIN * np.asarray(kp, dtype=float) * loop.period**2 / loop.m
+    b = GAIN_MARGIN * np.asarray(kd, dtype=float) * loop.period / loop.m
+    a0 = a / 2 - b
+    return (a > 0) & (np.abs(a0) < 1.0) & (1.0 - a0 * a0 > np.abs(b - 1.5 * a - 1.0))
+
+
+def noise_force(loop: DofLoop, kp: float, kd: float) -> float:
+    """``NOISE_SIGMAS`` σ of the force the estimator's noise makes through kp and kd."""
+    return NOISE_SIGMAS * math.hypot(kp * loop.sigma_x, kd * loop.sigma_v)
+
+
+def _cases(
+    loop: DofLoop, gamma: Sequence[float], eps: float, phases: Sequence[tuple[float, float]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(g, ki, d) per distinct case: each phase's adaptation gain, its integral with ε (εANL)
+    and without (ANL), and the drag linearised at the phase's speed."""
+    rows = set()
+    for a_d, v_d in phases:
+        g = adaptation_gain(gamma, a_d, v_d)
+        d = loop.d_l + 2.0 * loop.d_q * v_d
+        rows.add((g, 0.0, d))
+        rows.add((g, eps * g, d))
+    g, ki, d = (np.array(c) for c in zip(*sorted(rows), strict=True))
+    return g, ki, d
+
+
+def _radii(loop: DofLoop, kp, kd, cases) -> np.ndarray:
+    """ρ for gains ``kp``, ``kd`` (arrays of one shape) at every case (last axis), margin in."""
+    g, ki, d = cases
+    kp, kd = np.asarray(kp, dtype=float)[..., None], np.asarray(kd, dtype=float)[..., None]
+    m = GAIN_MARGIN
+    return loop_radius(loop, m * kp, m * kd, m * g, ki, d=d)
+
+
+def gains_problem(
+    loop: DofLoop,
+    kp: float,
+    kd: float,
+    gamma: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    eps: float = 0.0,
+    phases: Sequence[tuple[float, float]] = ((0.0, 0.0),),
+) -> Bound | None:
+    """The first bound (1-3 of the module text) that ``kp, kd`` with adaptation gains
+    ``gamma`` (diag Γ for [m, d_q, d_l, b]) and ``eps`` break at any of the trajectory's
+    ``phases`` ((|a_d|, |v_d|), ``regressor_phases``), or None. The adaptation is counted
+    with ε (εANL) and without (ANL): either law may run these gains."""
+    cases = _cases(loop, gamma, eps, phases)
+    for g in np.unique(cases[0]):
+        problem = jury_problem(loop, kp + float(g), kd)
+        if problem is not None:
+            return problem
+    rho = _radii(loop, kp, kd, cases)
+    k = int(np.argmax(rho))
+    if rho[k] >= 1.0:
+        g, ki = float(cases[0][k]), float(cases[1][k])
+        adapt = f" with the adaptation's g = {g:.3g}, ε·g = {ki:.3g}" if g > 0 else ""
+        return Bound(
+            "estimator_loop",
+            float(rho[k]),
+            1.0,
+            f"kp = {kp:g}, kd = {kd:g}{adapt}: the loop through the "
+            f"{1 / loop.fix_period:g} Hz estimator is not stable with a {GAIN_MARGIN:g}x "
+            f"margin (spectral radius {rho[k]:.4f} >= 1 per fix)",
+        )
+    force = noise_force(loop, kp + adaptation_gain(gamma, 0.0, 0.0), kd)
+    limit = NOISE_SHARE * loop.tau_lim
+    if force > limit:
+        return Bound(
+            "thrust_noise",
+            force,
+            limit,
+            f"kp = {kp:g}, kd = {kd:g} turn the estimator's noise (σ_x = {loop.sigma_x:.3g}, "
+            f"σ_v = {loop.sigma_v:.3g}) into {force:.3g} ({NOISE_SIGMAS:g} σ), above "
+            f"{NOISE_SHARE:g} of the {loop.tau_lim:.3g} the thrusters give",
+        )
+    return None
+
+
+def gain_limits(
+    loop: DofLoop,
+    kp: float,
+    kd: float,
+    gamma: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+    eps: float = 0.0,
+    phases: Sequence[tuple[float, float]] = ((0.0, 0.0),),
+) -> dict[str, float | None]:
+    """What an operator sees before a refusal: the largest kp at this kd (``kp_max``) and the
+    largest kd at this kp (``kd_max``) inside the region, to ~1 % (None: the gains now are
+    outside it), and the margin. Every bound is checked; the estimator loop's on one batch."""
+    cases = _cases(loop, gamma, eps, phases)
+    g0 = adaptation_gain(gamma, 0.0, 0.0)
+    limit = NOISE_SHARE * loop.tau_lim
+
+    def inside(kps: np.ndarray, kds: np.ndarray) -> np.ndarray:
+        ok = (_radii(loop, kps, kds, cases) < 1.0).all(axis=-1)
+        noise = NOISE_SIGMAS * np.hypot((kps + g0) * loop.sigma_x, kds * loop.sigma_v)
+        ok &= noise <= limit
+        for g in np.unique(cases[0]):
+            ok &= jury_ok(loop, kps + g, kds)
+        return ok
+
+    def largest(now: float, scan) -> float | None:
+        f = np.geomspace(1.0, 1e3, 48)  # factors above the value now
+        ok = scan(now * f)
+        if not ok[0]:
+            return None
+        top = int(np.argmin(ok)) if not ok.all() else len(f) - 1
+        if ok.all():
+            return float(now * f[-1])
+        fine = np.geomspace(f[top - 1], f[top], 16)
+        ok = scan(now * fine)
+        return float(now * fine[int(np.argmin(ok)) - 1]) if not ok.all() else float(now * fine[-1])
+
+    return {
+        "kp_max": largest(kp, lambda x: inside(x, np.full_like(x, kd))),
+        "kd_max": largest(kd, lambda x: inside(np.full_like(x, kp), x)),
+        "margin": GAIN_MARGIN,
+    }
+
+
+def config_problem(cfg: RovdConfig, dof: str, kp: float, kd: float, gamma, eps) -> Bound | None:
+    """``gains_problem`` for ``dof`` of ``cfg`` on its configured trajectory (a hold if none)
+    and the daemon's bumpless approach."""
+    i = ("x1", "x2", "x3", "x4").index(dof)
+    d = cfg.daemon
+    spec = cfg.trajectory.get(dof)  # type: ignore[call-overload]
+    phases = regressor_phases(spec, (d.move_v_max[i], d.move_a_max[i]))
+    return gains_problem(dof_loop(cfg, dof), kp, kd, gamma, eps, phases)
+
+
+def config_limits(cfg: RovdConfig, dof: str) -> dict[str, float | None]:
+    """``gain_limits`` of ``dof`` at its configured gains and trajectory."""
+    i = ("x1", "x2", "x3", "x4").index(dof)
+    c, d = cfg.control.dof[dof], cfg.daemon  # type: ignore[index]
+    spec = cfg.trajectory.get(dof)  # type: ignore[call-overload]
+    phases = regressor_phases(spec, (d.move_v_max[i], d.move_a_max[i]))
+    return gain_limits(dof_loop(cfg, dof), c.kp, c.kd, c.gamma, c.eps, phases)
