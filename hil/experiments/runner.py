@@ -68,6 +68,8 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
     ctl |= {"freeze_on_saturation": case.freeze, "bumpless_enable": case.bumpless}
     if case.adapt_hold_s is not None:
         ctl["adapt_hold_s"] = case.adapt_hold_s
+    if case.probe_region:
+        ctl["gain_region"] = "warn"
     over: dict[str, Any] = {
         "control": {"dof": {case.dof: ctl}},
         "trajectory": {d: {"kind": "hold"} for d in DOFS if d != case.dof}

@@ -60,7 +60,10 @@ class Case:
     bench's truth stays Table III); label: the case's name in tables and charts; freeze,
     project, bumpless: rovd's safeguards on ``dof`` (adaptation frozen on saturation, estimates
     projected onto their physical ranges, bumpless enable), all on unless a case measures one;
-    adapt_hold_s: the freeze's hold after a saturated tick (none: the config's, 2 m/kd).
+    adapt_hold_s: the freeze's hold after a saturated tick (none: the config's, 2 m/kd);
+    probe_region: the gains may lie outside the DOF's stability region
+    (``control.dof.<dof>.gain_region = "warn"``): §V-D probes the edge on purpose (the paper's
+    EL went unstable at sets C and D), and the bench's ``StabilityWatch`` stops a diverging run.
     """
 
     experiment: str
@@ -79,6 +82,7 @@ class Case:
     adapt_hold_s: float | None = None
     project: bool = True
     bumpless: bool = True
+    probe_region: bool = False
 
     @property
     def key(self) -> str:
@@ -126,7 +130,7 @@ def gains() -> list[Case]:
     """§V-D, Table XI, Fig. 20: gain sets A-D on x1 with PD, EL, NL; 0.25 m at 0.785 rad/s."""
     a, w = TRAJ_B
     return [
-        Case("gains", s, c, "x1", a, w, kp, kd)
+        Case("gains", s, c, "x1", a, w, kp, kd, probe_region=True)
         for s, (kp, kd) in TABLE_XI.items()
         for c in ("PD", "EL", "NL")
     ]

@@ -578,7 +578,13 @@ class ControlCore:
         (no force is applied, so no jump to avoid) or with ``ramp_s = 0`` they apply at once,
         ending any ramp under way. ``cfg`` (what ``config`` reports) has the new values at once.
 
+        The new gains, and every point of the ramp to them, must lie in the DOF's stability
+        region (``rovd.control.stability``, on the DOF's trajectory), whatever the config's
+        ``gain_region``: an operator's command is refused, never clipped.
+
         Raises:
+            GainsOutsideRegion: the gains, or a point of the ramp, outside the region; it
+                names the bound; nothing is changed.
             ValueError: nothing to set, a gain out of its range (kp, kd > 0, γ_i, ε >= 0, all
                 finite; ``DofControl``) or ``ramp_s`` not a finite value >= 0; nothing is
                 changed.
@@ -599,14 +605,34 @@ class ControlCore:
         if eps is not None:
             changes["eps"] = eps
         new = self._dof_cfg_with(dof, **changes)  # validates before anything changes
-        ctl.set_gains(i, gamma=gamma, eps=eps)
         kp1, kd1 = float(new.kp), float(new.kd)
-        if self.enabled[i] and ramp_s > 0:
+        ramp = bool(self.enabled[i] and ramp_s > 0)
+        self._check_region(dof, new, (kp0, kd0) if ramp else None)
+        ctl.set_gains(i, gamma=gamma, eps=eps)
+        if ramp:
             self._ramps[i] = _Ramp(None, ramp_s, kp0, kp1, kd0, kd1)
         else:
             self._ramps.pop(i, None)
             ctl.set_gains(i, kp=kp1, kd=kd1)
         self._store_dof_cfg(dof, new)
+
+    def _check_region(
+        self, dof: str, new: DofControl, ramp_from: tuple[float, float] | None
+    ) -> None:
+        """``new`` inside ``dof``'s stability region, and the straight ramp to it from
+        ``ramp_from`` (kp, kd now) too (the region need not be convex): checked at its quarter
+        points. Raises ``GainsOutsideRegion``."""
+        points = [(new.kp, new.kd)]
+        if ramp_from is not None:
+            kp0, kd0 = ramp_from
+            points += [
+                ((1 - a) * kp0 + a * new.kp, (1 - a) * kd0 + a * new.kd) for a in (0.25, 0.5, 0.75)
+            ]
+        for kp, kd in points:
+            bound = self.cfg.gains_problem(dof, new.model_copy(update={"kp": kp, "kd": kd}))
+            if bound is not None:
+                where = "" if (kp, kd) == points[0] else f" on the ramp to them, at kp = {kp:g}"
+                raise GainsOutsideRegion(dof, bound, where, self.cfg)
 
     def set_trajectory(self, dof: str, spec: TrajectorySpec, now: float) -> None:
         """Give ``dof`` a new trajectory. An enabled DOF moves to it from where its reference is
@@ -827,6 +853,19 @@ class ControlCore:
         dofs = {**self.cfg.control.dof, dof: new}
         control = self.cfg.control.model_copy(update={"dof": dofs})
         self.cfg = self.cfg.model_copy(update={"control": control})
+
+
+class GainsOutsideRegion(ValueError):
+    """Gains refused by the stability region: ``dof``, the ``bound`` broken
+    (``rovd.control.stability.Bound``) and ``limits``, the largest kp and kd at the DOF's
+    configured gains (what the operator may ask instead)."""
+
+    def __init__(self, dof: str, bound: Any, where: str, cfg: RovdConfig):
+        from rovd.control.stability import config_limits
+
+        self.dof, self.bound = dof, bound
+        self.limits = config_limits(cfg, dof)
+        super().__init__(f"{dof}{where}: outside the stability region ({bound.name}): {bound.message}")
 
 
 def _open_loop(out: ControlOutput, i: int, thrust: float) -> ControlOutput:

@@ -65,6 +65,7 @@ if TYPE_CHECKING:
 GAIN_MARGIN = 1.1  # kp, kd, g raised by this must still be stable (see the module text)
 NOISE_SIGMAS = 3.0  # the noise force counted at this many σ ...
 NOISE_SHARE = 0.5  # ... must stay within this share of the DOF's force
+EPS_STEP = 0.1  # ε·T: the adaptation's position weight per tick
 DELAY_TICKS = 1  # τ applied one tick after the state it came from (conservative)
 ArrayLikeF = float | np.ndarray
 _PHASES = 9  # points on a quarter period of a sinusoid (|v_d| and |a_d| are symmetric)
@@ -187,21 +188,6 @@ def adaptation_gain(gamma: Sequence[float], a_d: float, v_d: float) -> float:
     return float(sum(g * xi * xi for g, xi in zip(gamma, x, strict=True)))
 
 
-def jury_problem(loop: DofLoop, kp: float, kd: float) -> Bound | None:
-    """Bound 1: Jury's conditions of the delayed sampled PD loop at the loop rate."""
-    if bool(jury_ok(loop, kp, kd)):
-        return None
-    b = kd * loop.period / loop.m
-    return Bound(
-        "loop_rate",
-        GAIN_MARGIN * b,
-        1.0,
-        f"kd·T/m = {b:.3g}, kp·T²/m = {kp * loop.period**2 / loop.m:.3g} at "
-        f"{1 / loop.period:g} Hz fail Jury's conditions of the sampled loop with a "
-        f"{GAIN_MARGIN:g}x margin (kd·T/m below ~{1 / GAIN_MARGIN:.3g})",
-    )
-
-
 def loop_radius(
     loop: DofLoop,
     kp: ArrayLikeF,
@@ -260,10 +246,11 @@ def loop_radius(
     return np.abs(np.linalg.eigvals(phi)).max(axis=-1).reshape(shape)
 
 
-def jury_ok(loop: DofLoop, kp: ArrayLikeF, kd: ArrayLikeF) -> np.ndarray:
-    """Bound 1 for arrays of gains: Jury's conditions hold, with the margin."""
+def jury_ok(loop: DofLoop, kp: ArrayLikeF, kd: ArrayLikeF, d: ArrayLikeF = 0.0) -> np.ndarray:
+    """Bound 1 for arrays of gains: Jury's conditions hold with the margin on kp, kd; the
+    plant's linear damping ``d`` [kg/s] counted as velocity feedback (without the margin)."""
     a = GAIN_MARGIN * np.asarray(kp, dtype=float) * loop.period**2 / loop.m
-    b = GAIN_MARGIN * np.asarray(kd, dtype=float) * loop.period / loop.m
+    b = (GAIN_MARGIN * np.asarray(kd, dtype=float) + d) * loop.period / loop.m
     a0 = a / 2 - b
     return (a > 0) & (np.abs(a0) < 1.0) & (1.0 - a0 * a0 > np.abs(b - 1.5 * a - 1.0))
 
@@ -273,27 +260,33 @@ def noise_force(loop: DofLoop, kp: float, kd: float) -> float:
     return NOISE_SIGMAS * math.hypot(kp * loop.sigma_x, kd * loop.sigma_v)
 
 
-def _cases(
-    loop: DofLoop, gamma: Sequence[float], eps: float, phases: Sequence[tuple[float, float]]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(g, ki, d) per distinct case: each phase's adaptation gain, its integral with ε (εANL)
-    and without (ANL), and the drag linearised at the phase's speed."""
-    rows = set()
-    for a_d, v_d in phases:
-        g = adaptation_gain(gamma, a_d, v_d)
-        d = loop.d_l + 2.0 * loop.d_q * v_d
-        rows.add((g, 0.0, d))
-        rows.add((g, eps * g, d))
-    g, ki, d = (np.array(c) for c in zip(*sorted(rows), strict=True))
-    return g, ki, d
+def _loop_rate_cases(
+    loop: DofLoop, gamma: Sequence[float], phases: Sequence[tuple[float, float]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(g, d) per phase: the adaptation's gain and the drag linearised at the phase's speed."""
+    rows = {
+        (adaptation_gain(gamma, a_d, v_d), loop.d_l + 2.0 * loop.d_q * v_d) for a_d, v_d in phases
+    }
+    g, d = (np.array(c) for c in zip(*sorted(rows), strict=True))
+    return g, d
 
 
-def _radii(loop: DofLoop, kp, kd, cases) -> np.ndarray:
-    """ρ for gains ``kp``, ``kd`` (arrays of one shape) at every case (last axis), margin in."""
-    g, ki, d = cases
-    kp, kd = np.asarray(kp, dtype=float)[..., None], np.asarray(kd, dtype=float)[..., None]
+def _inside(
+    loop: DofLoop,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    gamma: Sequence[float],
+    eps: float,
+    phases: Sequence[tuple[float, float]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per gain pair (arrays): bound 1 holds at every phase, bound 2's ρ, bound 3's force."""
+    g, d = _loop_rate_cases(loop, gamma, phases)
+    jury = jury_ok(loop, kp[..., None] + g, kd[..., None], d).all(axis=-1)
+    g0 = adaptation_gain(gamma, 0.0, 0.0)  # at rest: X = [0, 0, 0, 1]
     m = GAIN_MARGIN
-    return loop_radius(loop, m * kp, m * kd, m * g, ki, d=d)
+    rho = loop_radius(loop, m * kp, m * kd, m * g0, eps * g0)
+    force = NOISE_SIGMAS * np.hypot((kp + g0) * loop.sigma_x, kd * loop.sigma_v)
+    return jury, rho, force, g
 
 
 def gains_problem(
@@ -304,38 +297,48 @@ def gains_problem(
     eps: float = 0.0,
     phases: Sequence[tuple[float, float]] = ((0.0, 0.0),),
 ) -> Bound | None:
-    """The first bound (1-3 of the module text) that ``kp, kd`` with adaptation gains
-    ``gamma`` (diag Γ for [m, d_q, d_l, b]) and ``eps`` break at any of the trajectory's
-    ``phases`` ((|a_d|, |v_d|), ``regressor_phases``), or None. The adaptation is counted
-    with ε (εANL) and without (ANL): either law may run these gains."""
-    cases = _cases(loop, gamma, eps, phases)
-    for g in np.unique(cases[0]):
-        problem = jury_problem(loop, kp + float(g), kd)
-        if problem is not None:
-            return problem
-    rho = _radii(loop, kp, kd, cases)
-    k = int(np.argmax(rho))
-    if rho[k] >= 1.0:
-        g, ki = float(cases[0][k]), float(cases[1][k])
-        adapt = f" with the adaptation's g = {g:.3g}, ε·g = {ki:.3g}" if g > 0 else ""
+    """The first bound of the module text that ``kp, kd`` with adaptation gains ``gamma``
+    (diag Γ for [m, d_q, d_l, b]) and ``eps`` break on a trajectory with ``phases``
+    ((|a_d|, |v_d|), ``regressor_phases``), or None. Γ and ε count whatever the law (the
+    operator may switch to an adaptive one)."""
+    jury, rho, force, g = _inside(loop, np.array([kp]), np.array([kd]), gamma, eps, phases)
+    if not jury[0]:
+        b = kd * loop.period / loop.m
+        adapt = f", the adaptation's g up to {g.max():.3g}" if g.max() > 0 else ""
+        return Bound(
+            "loop_rate",
+            GAIN_MARGIN * b,
+            1.0,
+            f"kp = {kp:g}, kd = {kd:g}{adapt}: kd·T/m = {b:.3g} at {1 / loop.period:g} Hz "
+            f"fails Jury's conditions of the sampled loop with a {GAIN_MARGIN:g}x margin "
+            f"(kd·T/m below {1 / GAIN_MARGIN:.3g}, kd above 1.5 (kp + g) T)",
+        )
+    if rho[0] >= 1.0:
         return Bound(
             "estimator_loop",
-            float(rho[k]),
+            float(rho[0]),
             1.0,
-            f"kp = {kp:g}, kd = {kd:g}{adapt}: the loop through the "
-            f"{1 / loop.fix_period:g} Hz estimator is not stable with a {GAIN_MARGIN:g}x "
-            f"margin (spectral radius {rho[k]:.4f} >= 1 per fix)",
+            f"kp = {kp:g}, kd = {kd:g}: the loop through the {1 / loop.fix_period:g} Hz "
+            f"estimator is not stable with a {GAIN_MARGIN:g}x margin (spectral radius "
+            f"{rho[0]:.4f} >= 1 per fix)",
         )
-    force = noise_force(loop, kp + adaptation_gain(gamma, 0.0, 0.0), kd)
     limit = NOISE_SHARE * loop.tau_lim
-    if force > limit:
+    if force[0] > limit:
         return Bound(
             "thrust_noise",
-            force,
+            float(force[0]),
             limit,
             f"kp = {kp:g}, kd = {kd:g} turn the estimator's noise (σ_x = {loop.sigma_x:.3g}, "
-            f"σ_v = {loop.sigma_v:.3g}) into {force:.3g} ({NOISE_SIGMAS:g} σ), above "
+            f"σ_v = {loop.sigma_v:.3g}) into {force[0]:.3g} ({NOISE_SIGMAS:g} σ), above "
             f"{NOISE_SHARE:g} of the {loop.tau_lim:.3g} the thrusters give",
+        )
+    if eps * loop.period > EPS_STEP:
+        return Bound(
+            "eps_step",
+            eps * loop.period,
+            EPS_STEP,
+            f"eps = {eps:g}: ε·T = {eps * loop.period:.3g} moves the adaptation's error weight "
+            f"by more than {EPS_STEP:g} per tick (eps at most {EPS_STEP / loop.period:g})",
         )
     return None
 
@@ -350,34 +353,28 @@ def gain_limits(
 ) -> dict[str, float | None]:
     """What an operator sees before a refusal: the largest kp at this kd (``kp_max``) and the
     largest kd at this kp (``kd_max``) inside the region, to ~1 % (None: the gains now are
-    outside it), and the margin. Every bound is checked; the estimator loop's on one batch."""
-    cases = _cases(loop, gamma, eps, phases)
-    g0 = adaptation_gain(gamma, 0.0, 0.0)
+    outside it), and the margin."""
     limit = NOISE_SHARE * loop.tau_lim
 
-    def inside(kps: np.ndarray, kds: np.ndarray) -> np.ndarray:
-        ok = (_radii(loop, kps, kds, cases) < 1.0).all(axis=-1)
-        noise = NOISE_SIGMAS * np.hypot((kps + g0) * loop.sigma_x, kds * loop.sigma_v)
-        ok &= noise <= limit
-        for g in np.unique(cases[0]):
-            ok &= jury_ok(loop, kps + g, kds)
-        return ok
+    def scan(kps: np.ndarray, kds: np.ndarray) -> np.ndarray:
+        jury, rho, force, _ = _inside(loop, kps, kds, gamma, eps, phases)
+        return jury & (rho < 1.0) & (force <= limit)
 
-    def largest(now: float, scan) -> float | None:
-        f = np.geomspace(1.0, 1e3, 48)  # factors above the value now
-        ok = scan(now * f)
+    def largest(now: float, inside) -> float | None:
+        f = np.geomspace(1.0, 1e3, 40)  # factors above the value now
+        ok = inside(now * f)
         if not ok[0]:
             return None
-        top = int(np.argmin(ok)) if not ok.all() else len(f) - 1
         if ok.all():
             return float(now * f[-1])
-        fine = np.geomspace(f[top - 1], f[top], 16)
-        ok = scan(now * fine)
-        return float(now * fine[int(np.argmin(ok)) - 1]) if not ok.all() else float(now * fine[-1])
+        top = int(np.argmin(ok))
+        fine = np.geomspace(f[top - 1], f[top], 20)
+        ok = inside(now * fine)
+        return float(now * (fine[-1] if ok.all() else fine[int(np.argmin(ok)) - 1]))
 
     return {
-        "kp_max": largest(kp, lambda x: inside(x, np.full_like(x, kd))),
-        "kd_max": largest(kd, lambda x: inside(np.full_like(x, kp), x)),
+        "kp_max": largest(kp, lambda x: scan(x, np.full_like(x, kd))),
+        "kd_max": largest(kd, lambda x: scan(np.full_like(x, kp), x)),
         "margin": GAIN_MARGIN,
     }
 

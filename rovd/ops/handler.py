@@ -37,7 +37,8 @@ from rovd.config import OpsConfig
 from rovd.config.base import Finite
 from rovd.config.vehicle import DofName
 from rovd.control.controllers import Law
-from rovd.control.core import Checkpoint, ControlCore, Mode, State
+from rovd.control.core import Checkpoint, ControlCore, GainsOutsideRegion, Mode, State
+from rovd.control.stability import config_limits
 from rovd.ops.messages import (
     READ_ONLY,
     UNSEQUENCED,
@@ -137,6 +138,7 @@ class CommandHandler:
         self.heartbeat_lost = False
         self.applied = 0
         self.refused = 0
+        self._limits: dict[Any, dict[str, float | None]] = {}
 
     @property
     def core(self) -> ControlCore:
@@ -248,6 +250,7 @@ class CommandHandler:
         return {
             "daemon": self.target.status(),
             "commands": {"applied": self.applied, "refused": self.refused},
+            "gain_limits": {d: self.gain_limits(d) for d in DOFS},
             "heartbeat": {
                 "timeout_s": hb.timeout_s,
                 "action": hb.action,
@@ -281,13 +284,35 @@ class CommandHandler:
         for d in req.dofs:
             self.core.set_law(d, law)
 
-    def _do_gains(self, req: GainsReq, state: Any, now: float) -> None:
+    def _do_gains(self, req: GainsReq, state: Any, now: float) -> dict[str, Any]:
         try:
             self.core.set_gains(
                 req.dof, req.kp, req.kd, req.gamma, req.eps, ramp_s=self.cfg.gain_ramp_s
             )
+        except GainsOutsideRegion as e:
+            b = e.bound
+            field = {"loop_rate": "kd", "eps_step": "eps"}.get(b.name)
+            if field is None:
+                field = "kp" if req.kp is not None else ("kd" if req.kd is not None else "gamma")
+            detail = {"bound": b.name, "value": b.value, "limit": b.limit, **e.limits}
+            log.warning("refused gains %s: %s", req.dof, e)
+            raise CommandError(ErrorCode.REFUSED, f"gains: {e}", field, detail) from None
         except ValueError as e:
             raise CommandError(ErrorCode.BAD_REQUEST, f"gains: {e}") from None
+        return {"gain_limits": {req.dof: self.gain_limits(req.dof)}}
+
+    def gain_limits(self, dof: str) -> dict[str, float | None]:
+        """The stability region's limits at ``dof``'s configured gains and trajectory
+        (``rovd.control.stability.config_limits``: kp_max, kd_max, margin); cached per
+        configuration, a few ms each to compute."""
+        cfg = self.core.cfg
+        key = (dof, cfg.control.dof[dof], cfg.trajectory.get(dof))  # type: ignore[index, call-overload]
+        hit = self._limits.get(key)
+        if hit is None:
+            if len(self._limits) > 64:
+                self._limits.clear()
+            hit = self._limits[key] = config_limits(cfg, dof)
+        return hit
 
     def _do_trajectory(self, req: Any, state: Any, now: float) -> None:
         try:

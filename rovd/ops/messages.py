@@ -45,8 +45,10 @@ from rovd.config.identify import ProfileName
 from rovd.config.trajectory import TrajectorySpec
 from rovd.config.vehicle import DofName
 
-# Sanity bounds of operator-set gains: a typo of orders of magnitude is refused. Table VII's
-# largest Γ entry is 5e6 (x3 d_q); kp, kd of Table VI are at most 800.
+# Sanity bounds of operator-set gains: a typo of orders of magnitude is refused here, before
+# anything else. Table VII's largest Γ entry is 5e6 (x3 d_q); kp, kd of Table VI are at most
+# 800. What the vehicle can run is far less, and per DOF: its stability region
+# (``rovd.control.stability``), which ``ControlCore.set_gains`` enforces.
 KP_MAX = 1e5
 KD_MAX = 1e5
 GAMMA_MAX = 1e8
@@ -101,11 +103,19 @@ class ErrorCode(StrEnum):
 
 
 class CommandError(Exception):
-    """A request that is refused: ``code``, the offending ``field`` (or None), ``message``."""
+    """A request that is refused: ``code``, the offending ``field`` (or None), ``message`` and,
+    for some refusals, ``detail`` (gains outside the stability region: the bound and the
+    limits, see ``ErrorInfo``)."""
 
-    def __init__(self, code: ErrorCode, message: str, field: str | None = None):
+    def __init__(
+        self,
+        code: ErrorCode,
+        message: str,
+        field: str | None = None,
+        detail: dict[str, Any] | None = None,
+    ):
         super().__init__(message)
-        self.code, self.message, self.field = code, message, field
+        self.code, self.message, self.field, self.detail = code, message, field, detail
 
 
 class _Req(BaseModel):
@@ -296,9 +306,14 @@ UNSEQUENCED = READ_ONLY | {"estop"}  # never refused for their seq, never advanc
 
 
 class ErrorInfo(BaseModel):
+    """``detail``, only on gains refused by the stability region (``rovd.control.stability``):
+    ``bound`` (loop_rate, estimator_loop, thrust_noise, eps_step), its ``value`` and ``limit``,
+    and ``kp_max``, ``kd_max`` (at the DOF's gains now) and ``margin``."""
+
     code: ErrorCode
     field: str | None = None
     message: str
+    detail: dict[str, Any] | None = None
 
 
 class Reply(BaseModel):
@@ -434,12 +449,10 @@ def ok_reply(req: Any, state: dict[str, Any]) -> dict[str, Any]:
 
 
 def error_reply(err: CommandError, cmd: str | None = None, seq: int | None = None) -> dict:
-    return {
-        "ok": False,
-        "cmd": cmd,
-        "seq": seq,
-        "error": {"code": err.code.value, "field": err.field, "message": err.message},
-    }
+    error: dict[str, Any] = {"code": err.code.value, "field": err.field, "message": err.message}
+    if err.detail is not None:
+        error["detail"] = err.detail
+    return {"ok": False, "cmd": cmd, "seq": seq, "error": error}
 
 
 def encode(reply: dict[str, Any]) -> bytes:
