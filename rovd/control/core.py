@@ -865,7 +865,9 @@ class GainsOutsideRegion(ValueError):
 
         self.dof, self.bound = dof, bound
         self.limits = config_limits(cfg, dof)
-        super().__init__(f"{dof}{where}: outside the stability region ({bound.name}): {bound.message}")
+        super().__init__(
+            f"{dof}{where}: outside the stability region ({bound.name}): {bound.message}"
+        )
 
 
 def _open_loop(out: ControlOutput, i: int, thrust: float) -> ControlOutput:

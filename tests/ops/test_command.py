@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rovd import DOFS
-from rovd.control.core import Mode
+from rovd.control.core import Mode, _Ramp
 from rovd.ops.handler import CommandHandler
 from rovd.ops.messages import command_schema
 
@@ -144,16 +144,17 @@ def _off_target(handler, daemon, setpoint: float = 0.2):
 def test_gains_ramp_so_tau_does_not_jump(handler, daemon):
     st = _off_target(handler, daemon)
     taus = run_ticks(daemon, handler, st, 10.0, 10.1)
-    r = handler.handle(req(cmd="gains", dof="x1", kp=5000.0, kd=300.0), st, 10.1)
+    # Table XI's set A, inside the region (the higher sets C, D are not: see test_stability).
+    r = handler.handle(req(cmd="gains", dof="x1", kp=250.0, kd=141.4), st, 10.1)
     assert r["ok"] and r["state"]["dof"]["x1"]["ramping"]
     taus += run_ticks(daemon, handler, st, 10.1, 12.0)
     steps = np.abs(np.diff([t[0] for t in taus]))
-    jump = 4500.0 * 0.2  # what an instant change of kp would add to τ_p
-    assert steps.max() < 0.02 * jump
+    jump = -250.0 * 0.2  # what an instant change of kp would add to τ_p
+    assert steps.max() < 0.02 * abs(jump)
     assert taus[-1][0] == pytest.approx(taus[0][0] + jump, rel=1e-3)
-    assert daemon.core.controller.kp[0] == 5000.0 and daemon.core.controller.kd[0] == 300.0
+    assert daemon.core.controller.kp[0] == 250.0 and daemon.core.controller.kd[0] == 141.4
     assert not daemon.core.settings("x1").ramping
-    assert daemon.core.cfg.control.dof["x1"].kp == 5000.0
+    assert daemon.core.cfg.control.dof["x1"].kp == 250.0
 
 
 def test_gains_without_ramp_do_jump(jhurov_path):
@@ -163,9 +164,9 @@ def test_gains_without_ramp_do_jump(jhurov_path):
     handler = CommandHandler(daemon, cfg.ops)
     st = _off_target(handler, daemon)
     taus = run_ticks(daemon, handler, st, 10.0, 10.1)
-    handler.handle(req(cmd="gains", dof="x1", kp=5000.0), st, 10.1)
+    assert handler.handle(req(cmd="gains", dof="x1", kp=250.0), st, 10.1)["ok"]
     taus += run_ticks(daemon, handler, st, 10.1, 10.2)
-    assert np.abs(np.diff([t[0] for t in taus])).max() > 800.0
+    assert np.abs(np.diff([t[0] for t in taus])).max() > 40.0  # 250 N/m x 0.2 m at once
 
 
 def test_gains_gamma_eps_apply_at_once(handler, daemon, state):
@@ -414,12 +415,10 @@ def test_published_schema_is_current(root):
     assert published == json.loads(json.dumps(command_schema()))
 
 
-def test_gain_ramp_ends_exactly_on_a_tiny_gain(handler, daemon, state):
+def test_gain_ramp_ends_exactly_on_a_tiny_gain():
     """Found by the fuzzer: kp0 + a*(kp1 - kp0) cancels to 0 for kp1 tiny beside kp0, and a
-    later gains request failed on kp = 0."""
-    handler.handle(req(cmd="gains", dof="x4", kp=1e5), state, 0.0)
-    handler.handle(req(cmd="enable", dofs="x4"), state, 0.0)
-    assert handler.handle(req(cmd="gains", dof="x4", kp=5e-324), state, 0.0)["ok"]
-    run_ticks(daemon, handler, state, 0.0, 2.0)
-    assert daemon.core.controller.kp[3] == 5e-324
-    assert handler.handle(req(cmd="gains", dof="x4", kd=80.0), state, 2.0)["ok"]
+    later gains request failed on kp = 0. (The ramp itself, beside the command path: the
+    stability region may refuse a kp that small, with no restoring force left.)"""
+    ramp = _Ramp(0.0, 1.0, 2000.0, 5e-324, 100.0, 100.0)
+    assert ramp.at(1.0) == (5e-324, 100.0, True)
+    assert all(ramp.at(t)[0] > 0 for t in np.linspace(0.0, 1.0, 101))
