@@ -77,7 +77,7 @@ def inside(out: Path) -> int:
         ctl("enable")
         time.sleep(10.0)
         ctl("controller", "x1", "ANL")
-        ctl("gains", "x1", "--kp", "600", "--kd", "250")
+        ctl("gains", "x1", "--kp", "550", "--kd", "220")  # inside x1's stability region
         ctl("traj", "x3", "move", "2.3", "--v-max", "0.05", "--a-max", "0.02")
         ctl("gains", "x2", "--kp", "-1", expect=1)  # refused, changes nothing
         ctl("controller", "x9", "PD", expect=1)

@@ -16,9 +16,14 @@ a vehicle holding station gets no damping from it: the worst case) and the law o
   fixes. The filter does not know τ: a force shows in the estimate only at the next fix.
 
 Adaptation (eqs. 23/29/32) with the regressor X frozen is more feedback of the same kind:
-``d/dt (Ψ̃ᵀX) = XᵀΓX (Δv + ε Δx)``, so it adds ``g = Σ γ_i X_i²`` to kp and an integral gain
-``ε g`` (εANL). X comes from the DOF's trajectory; the region is checked at phases of it with
-the quadratic drag linearised there, ``d = d_l + 2 d_q |v_d|`` (``regressor_phases``).
+``d/dt (Ψ̃ᵀX) = XᵀΓX (Δv + ε Δx)``, so it adds ``g = Σ γ_i X_i²`` to kp (and ``ε g`` as an
+integral gain). Its forward-Euler step per tick is ``Σ γ_i X_i² T`` in force per velocity
+error, ``g T²/m`` as Jury's ``a``: bound 1 is checked with kp + g and the quadratic drag
+linearised there, ``d = d_l + 2 d_q |v_d|``, at phases of the DOF's trajectory and of the
+bumpless approach (``regressor_phases``); bound 2 with the rest value g = γ_b and ki = ε γ_b.
+The estimator-loop test at every phase is not applied: X peaks for a fraction of a period, the
+frozen analysis is then far too strict (it refuses the paper's own §V-F case, x3 at 0.5 m and
+0.785 rad/s with Table VII's Γ) and saturation freezes the adaptation anyway.
 
 Bounds, each named in a refusal (``Bound``):
 
@@ -27,23 +32,27 @@ Bounds, each named in a refusal (``Bound``):
    ``z³ − 2z² + (1 + a/2 + b) z + (a/2 − b)``, ``a = kp T²/m``, ``b = kd T/m``. Jury's
    conditions: P(1) = a > 0, −P(−1) = 4 + 2b > 0, ``|a/2 − b| < 1`` and
    ``1 − (a/2 − b)² > |b − 3a/2 − 1|``; for small a, ``kd T/m < 1`` and
-   ``kp T²/m < b(1 − b)/(3/2 − b)``. A necessary outer bound (at 100 Hz, kd < 26 600 N s/m in
-   surge): the estimator's bound below is far inside it.
+   ``3a/2 < b``. A necessary outer bound (at 100 Hz, kd < 26 600 N s/m in surge): the
+   estimator's bound below is far inside it for kp, kd; for the adaptation it is the one.
 2. ``estimator_loop``: the same loop with the estimator in it, a linear periodic system whose
    map over one fix period (``N`` ticks) is the monodromy matrix Φ; stable iff its spectral
    radius ρ(Φ) < 1 (Jury's test on det(zI − Φ), done numerically). At Table VI's surge gains
-   ρ = 0.983; the critical factor on (kp, kd) is 1.22; Table XI's sets C and D (ρ = 1.03, 1.08)
-   are outside, and on the lock-step bench they hold station in a limit cycle at the thrust
-   limits (10 % and 64 % of ticks saturated), as the linear model says.
+   ρ = 0.983 and the critical factor on (kp, kd) is 1.22; Table XI's sets C and D (ρ = 1.03,
+   1.08) are outside, and on the lock-step bench they hold station in a limit cycle at the
+   thrust limits (10 % and 64 % of ticks saturated), as the linear model says.
 3. ``thrust_noise``: the force the estimator's own noise makes, ``3 √((kp σ_x)² + (kd σ_v)²)``
    (σ of the filter's steady state), at most half the force the thrusters give the DOF in
    either direction (``tau_max_per_dof`` over a box each thruster can push both ways): gains
    that only chatter between the thrust limits on sensor noise are out, and half the force is
    left for the feedforward, the buoyancy and the disturbances.
+4. ``eps_step``: ``ε T ≤ 0.1``, the εANL weight of Δx moves the adaptation's error signal by
+   at most a tenth per tick.
 
-Margin ``GAIN_MARGIN`` = 1.2: bounds 1 and 2 must hold with kp, kd and g all raised by it, i.e.
-with the true ``k_t / m`` up to 20 % above the model's (the static thrust model of §IV has no
-dynamical characterisation, m includes an added mass identified to some 10-20 %). Pure: no I/O.
+Margin ``GAIN_MARGIN`` = 1.1: bounds 1 and 2 must hold with kp, kd and g all raised by it, i.e.
+with the true ``k_t / m`` up to 10 % above the model's (the static thrust model of §IV has no
+dynamical characterisation; m includes an identified added mass). It cannot be larger without
+refusing the paper's own surge gains (Table VI), 1/1.22 of the bench estimator's bound. Pure:
+no I/O.
 """
 
 from __future__ import annotations
