@@ -65,6 +65,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rovd.estimation.butterworth import Butterworth2
 from rovd.estimation.motion import tau_max_per_dof
 from rovd.estimation.velocity import KalmanVelocity
 
@@ -87,7 +88,9 @@ class DofLoop:
     m [kg | kg m²/rad], d_q, d_l: eq. (3); period [s]: the control loop's; fix_period [s]: the
     DOF's sensor; gain: the Kalman filter's steady-state gain (p, v, a) per unit innovation;
     sigma_x [m | rad], sigma_v [m/s | rad/s]: its steady-state σ; tau_lim [N | N m]: the force
-    the thrusters give in either direction.
+    the thrusters give in either direction; butterworth: ``(b, a, lag_s)`` of the §IV-A depth
+    filter when the position is the filtered depth advanced by the velocity estimate over
+    ``lag_s`` and the fix's age (x3 with ``depth_position = "butterworth"``), else None.
     """
 
     m: float
@@ -99,6 +102,7 @@ class DofLoop:
     sigma_x: float
     sigma_v: float
     tau_lim: float
+    butterworth: tuple[tuple[float, float, float], tuple[float, float, float], float] | None = None
 
     @property
     def ticks_per_fix(self) -> int:
@@ -157,6 +161,10 @@ def dof_loop(cfg: RovdConfig, dof: str) -> DofLoop:
         tau_lim = tau_max_per_dof([row.tolist()], push, [-p for p in push])[0]
     else:
         tau_lim = math.inf
+    est, bw = cfg.estimation, None
+    if dof == "x3" and est.depth_source == "paro" and est.depth_position == "butterworth":
+        f = Butterworth2(est.depth_filter.cutoff_hz, est.depth_filter.sample_rate_hz)
+        bw = (f.b, f.a, f.group_delay_s)
     return DofLoop(
         m=float(model.m),  # type: ignore[arg-type]
         d_q=float(model.d_q),  # type: ignore[arg-type]
@@ -167,6 +175,7 @@ def dof_loop(cfg: RovdConfig, dof: str) -> DofLoop:
         sigma_x=sx,
         sigma_v=sv,
         tau_lim=tau_lim,
+        butterworth=bw,
     )
 
 
@@ -210,7 +219,8 @@ def loop_radius(
     arrays of gains (broadcast together): kp + g position gain, kd velocity gain, ki integral
     gain (the adaptation's ε g), linear damping ``d`` [kg/s] (default the model's d_l),
     ``delay`` ticks (0 or 1) between the state and its force. State: true x, v; the filter's
-    p, v, a at its last fix; the integral; the force in flight."""
+    p, v, a at its last fix; the integral; the force in flight; the depth filter's two states
+    and its output at the last fix (dead without ``loop.butterworth``)."""
     damp = loop.d_l if d is None else d
     arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (kp, kd, g, ki, damp)))
     shape = arrays[0].shape
@@ -223,34 +233,53 @@ def loop_radius(
     bv = np.where(small, t / m, (1 - al) / ds)
     xv = np.where(small, t, (1 - al) * m / ds)
     bx = np.where(small, t * t / (2 * m), (t - xv) / ds)
-    n, batch = 7, kp_a.size
+    n, batch = 10, kp_a.size
+    X, V, E, Z, U, B1, B2, Y = 0, 1, slice(2, 5), 5, 6, 7, 8, 9  # state indices
+    bw = loop.butterworth
     phi = np.broadcast_to(np.eye(n), (batch, n, n)).copy()
     a = np.zeros((batch, n, n))
-    a[:, 0, 0], a[:, 0, 1], a[:, 1, 1] = 1.0, xv, al
-    a[:, 2:5, 2:5] = np.eye(3)
-    a[:, 5, 5] = ki_a > 0  # no integral: a dead state, not an eigenvalue of 1
+    a[:, X, X], a[:, X, V], a[:, V, V] = 1.0, xv, al
+    a[:, E, E] = np.eye(3)
+    a[:, Z, Z] = ki_a > 0  # no integral: a dead state, not an eigenvalue of 1
+    if bw is not None:  # the filter's states hold between fixes
+        a[:, B1, B1] = a[:, B2, B2] = a[:, Y, Y] = 1.0
     for j in range(loop.ticks_per_fix):
         h = j * t
-        xh = np.array([1.0, h, 0.5 * h * h])  # the filter's p, v, a extrapolated h past the fix
-        vh = np.array([0.0, 1.0, h])
-        u = np.zeros((batch, n))
-        u[:, 2:5] = -(kp_a + g_a)[:, None] * xh - kd_a[:, None] * vh
-        u[:, 5] = -ki_a
+        vh = np.zeros(n)
+        vh[E] = (0.0, 1.0, h)  # the filter's velocity extrapolated h past the fix
+        xh = np.zeros(n)
+        if bw is None:
+            xh[E] = (1.0, h, 0.5 * h * h)  # its position likewise
+        else:  # the filtered depth advanced by the velocity over the lag and the fix's age
+            xh[Y] = 1.0
+            xh += (bw[2] + h) * vh
+        u = -(kp_a + g_a)[:, None] * xh - kd_a[:, None] * vh
+        u[:, Z] = -ki_a
         step = a.copy()
-        step[:, 5, 2:5] = t * xh
+        step[:, Z, :] += t * xh
         if delay:
-            step[:, 0, 6], step[:, 1, 6] = bx, bv
-            step[:, 6, :] = u
+            step[:, X, U], step[:, V, U] = bx, bv
+            step[:, U, :] = u
         else:
-            step[:, 0, :] += bx[:, None] * u
-            step[:, 1, :] += bv[:, None] * u
+            step[:, X, :] += bx[:, None] * u
+            step[:, V, :] += bv[:, None] * u
         phi = step @ phi
     hn = loop.ticks_per_fix * t
     f = np.array([[1.0, hn, 0.5 * hn * hn], [0.0, 1.0, hn], [0.0, 0.0, 1.0]])
     k = np.asarray(loop.gain)
     fix = np.eye(n)
-    fix[2:5, 2:5] = f - np.outer(k, f[0])
-    fix[2:5, 0] = k
+    fix[E, E] = f - np.outer(k, f[0])
+    fix[E, X] = k
+    if bw is not None:  # one sample of the true depth through the filter (transposed DF II)
+        (b0, b1, b2), (_, a1, a2) = bw[0], bw[1]
+        y = np.zeros(n)
+        y[X], y[B1] = b0, 1.0
+        fix[Y] = y
+        fix[B1] = -a1 * y
+        fix[B1, X] += b1
+        fix[B1, B2] += 1.0
+        fix[B2] = -a2 * y
+        fix[B2, X] += b2
     phi = fix @ phi
     return np.abs(np.linalg.eigvals(phi)).max(axis=-1).reshape(shape)
 

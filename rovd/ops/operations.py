@@ -33,6 +33,7 @@ from typing import Any
 import zmq
 import zmq.asyncio
 
+from rovd import DOFS
 from rovd.config import RovdConfig, resolve_endpoint
 from rovd.control.core import TickResult
 from rovd.ops.handler import CommandHandler, Target
@@ -98,6 +99,8 @@ class Operations:
                 self.handler.load_params(Path(self.ops.params_file))
             except CommandError as e:
                 log.error("not loading saved estimates: %s", e.message)
+        for dof in DOFS:  # the stability limits status shows, computed before the loop runs
+            self.handler.gain_limits(dof)
         if self.ops.command_endpoint is None and self.ops.telemetry_endpoint is None:
             return
         self.ctx = zmq.asyncio.Context()

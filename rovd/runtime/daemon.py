@@ -52,6 +52,17 @@ class Daemon:
         self.allocator = Allocator(cfg.thrusters)
         self.core = ControlCore(cfg, self.allocator)
         self.core.mark_clock = time.perf_counter_ns  # the stages' clock, see rovd.runtime.stages
+        for dof in DOFS:  # accepted outside the stability region only by an explicit "warn"
+            if cfg.control.dof[dof].gain_region == "warn":  # type: ignore[index]
+                bound = cfg.gains_problem(dof)
+                if bound is not None:
+                    log.warning(
+                        "control.dof.%s: gains outside the stability region (%s), run as "
+                        'gain_region = "warn" says: %s',
+                        dof,
+                        bound.name,
+                        bound.message,
+                    )
         self.estimator = Estimator.from_config(cfg)
         self.drivers = {}
         for name in SENSOR_NAMES:

@@ -42,3 +42,17 @@ def test_largest_allowed_surge_gains_do_not_go_bang_bang(which):
     assert on[-1] and on.mean() > 0.9  # never faulted
     assert sat.mean() < 0.03, (gains, sat.mean())
     assert abs(depth[-1] - depth[0]) < 0.05  # no sinking
+
+
+def test_gains_accepted_by_warn_are_logged_at_start(caplog):
+    """Table XI's set D, outside the region, runs in the gains experiment with a WARNING."""
+    from rovd.hil.experiments import specs
+    from rovd.hil.experiments.runner import vehicle_for
+
+    bench, vehicle_path = load_hil_config("config/hil.toml")
+    case = next(c for c in specs.cases("gains") if c.case == "D" and c.controller == "PD")
+    vehicle = vehicle_for(case, load_config(vehicle_path))
+    with caplog.at_level("WARNING", logger="rovd"):
+        LockstepRun(vehicle, bench)
+    lines = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any("control.dof.x1" in ln and "estimator_loop" in ln for ln in lines), lines
