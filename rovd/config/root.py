@@ -82,11 +82,12 @@ class RovdConfig(StrictModel):
 
     def gains_problem(self, dof: str, ctl: DofControl | None = None):
         """The stability bound (``rovd.control.stability.Bound``) that ``ctl`` (default
-        ``control.dof.<dof>``) breaks on this vehicle and its trajectory for ``dof``, or None."""
-        from rovd.control.stability import config_problem  # imports the allocation's owner
+        ``control.dof.<dof>``) breaks on this vehicle and its trajectory for ``dof``, or None.
+        Γ and ε count in the adaptive laws only."""
+        from rovd.control.stability import adaptation_of, config_problem  # needs allocation
 
         c = self.control.dof[dof] if ctl is None else ctl  # type: ignore[index]
-        return config_problem(self, dof, c.kp, c.kd, c.gamma, c.eps)
+        return config_problem(self, dof, c.kp, c.kd, *adaptation_of(c))
 
     def _check_gains(self, dof: str) -> None:
         """kp, kd, gamma, eps of ``dof`` inside its stability region, unless it says "warn"."""

@@ -40,11 +40,16 @@ Bounds, each named in a refusal (``Bound``):
    ρ = 0.983 and the critical factor on (kp, kd) is 1.22; Table XI's sets C and D (ρ = 1.03,
    1.08) are outside, and on the lock-step bench they hold station in a limit cycle at the
    thrust limits (10 % and 64 % of ticks saturated), as the linear model says.
-3. ``thrust_noise``: the force the estimator's own noise makes, ``3 √((kp σ_x)² + (kd σ_v)²)``
-   (σ of the filter's steady state), at most half the force the thrusters give the DOF in
-   either direction (``tau_max_per_dof`` over a box each thruster can push both ways): gains
-   that only chatter between the thrust limits on sensor noise are out, and half the force is
-   left for the feedforward, the buoyancy and the disturbances.
+3. ``thrust_noise``: the force the fixes' own noise makes in the closed loop (σ of a fix from
+   ``estimation.kalman.<dof>.meas_sigma``, white), 3 σ at its worst tick between fixes, from
+   the steady state of ``P = Φ P Φᵀ + σ² G Gᵀ`` (G: where a fix enters the estimates), at
+   most half the force the thrusters give the DOF in either direction (``tau_max_per_dof``
+   over a box each thruster can push both ways): gains that would only chatter between the
+   thrust limits on sensor noise are out, and half the force is left for the feedforward, the
+   buoyancy and the disturbances. Open loop this would be ``3 √((kp σ_x)² + (kd σ_v)²)``;
+   closed, it also grows without bound towards the edge of bound 2, where a lightly damped
+   loop rings on noise: on the lock-step bench heave at kp = 2700 (inside bound 2 with its
+   margin) saturated on 3 % of ticks in bursts, at the 1300 this bound allows on none.
 4. ``eps_step``: ``ε T ≤ 0.1``, the εANL weight of Δx moves the adaptation's error signal by
    at most a tenth per tick.
 
@@ -70,7 +75,7 @@ from rovd.estimation.motion import tau_max_per_dof
 from rovd.estimation.velocity import KalmanVelocity
 
 if TYPE_CHECKING:
-    from rovd.config import RovdConfig, TrajectorySpec
+    from rovd.config import DofControl, RovdConfig, TrajectorySpec
 
 GAIN_MARGIN = 1.1  # kp, kd, g raised by this must still be stable (see the module text)
 NOISE_SIGMAS = 3.0  # the noise force counted at this many σ ...
@@ -87,7 +92,8 @@ class DofLoop:
 
     m [kg | kg m²/rad], d_q, d_l: eq. (3); period [s]: the control loop's; fix_period [s]: the
     DOF's sensor; gain: the Kalman filter's steady-state gain (p, v, a) per unit innovation;
-    sigma_x [m | rad], sigma_v [m/s | rad/s]: its steady-state σ; tau_lim [N | N m]: the force
+    sigma_x [m | rad], sigma_v [m/s | rad/s]: its steady-state σ; meas_sigma [m | rad]: a
+    fix's σ; tau_lim [N | N m]: the force
     the thrusters give in either direction; butterworth: ``(b, a, lag_s)`` of the §IV-A depth
     filter when the position is the filtered depth advanced by the velocity estimate over
     ``lag_s`` and the fix's age (x3 with ``depth_position = "butterworth"``), else None.
@@ -102,6 +108,7 @@ class DofLoop:
     sigma_x: float
     sigma_v: float
     tau_lim: float
+    meas_sigma: float = 0.0
     butterworth: tuple[tuple[float, float, float], tuple[float, float, float], float] | None = None
 
     @property
@@ -175,6 +182,7 @@ def dof_loop(cfg: RovdConfig, dof: str) -> DofLoop:
         sigma_x=sx,
         sigma_v=sv,
         tau_lim=tau_lim,
+        meas_sigma=sigma,
         butterworth=bw,
     )
 
@@ -206,21 +214,14 @@ def adaptation_gain(gamma: Sequence[float], a_d: float, v_d: float) -> float:
     return float(sum(g * xi * xi for g, xi in zip(gamma, x, strict=True)))
 
 
-def loop_radius(
-    loop: DofLoop,
-    kp: ArrayLikeF,
-    kd: ArrayLikeF,
-    g: ArrayLikeF = 0.0,
-    ki: ArrayLikeF = 0.0,
-    d: ArrayLikeF | None = None,
-    delay: int = DELAY_TICKS,
-) -> np.ndarray:
-    """ρ(Φ): the spectral radius of the estimator-in-the-loop map over one fix period, for
-    arrays of gains (broadcast together): kp + g position gain, kd velocity gain, ki integral
-    gain (the adaptation's ε g), linear damping ``d`` [kg/s] (default the model's d_l),
-    ``delay`` ticks (0 or 1) between the state and its force. State: true x, v; the filter's
-    p, v, a at its last fix; the integral; the force in flight; the depth filter's two states
-    and its output at the last fix (dead without ``loop.butterworth``)."""
+def _loop_maps(loop: DofLoop, kp, kd, g, ki, d, delay: int):
+    """The linear periodic loop over one fix period, batched over the gains (broadcast):
+    ``(shape, phi, before, rows, noise)`` with ``phi`` the monodromy matrix Φ (from just after
+    a fix to just after the next), ``before[j]`` the map from just after the fix to tick j,
+    ``rows[j]`` the force computed at tick j as a row on that state, ``noise`` the column a
+    fix's measurement noise enters by. State: true x, v; the filter's p, v, a at its last fix;
+    the integral; the force in flight; the depth filter's two states and its output at the
+    last fix (dead without ``loop.butterworth``)."""
     damp = loop.d_l if d is None else d
     arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (kp, kd, g, ki, damp)))
     shape = arrays[0].shape
@@ -237,6 +238,7 @@ def loop_radius(
     X, V, E, Z, U, B1, B2, Y = 0, 1, slice(2, 5), 5, 6, 7, 8, 9  # state indices
     bw = loop.butterworth
     phi = np.broadcast_to(np.eye(n), (batch, n, n)).copy()
+    before, rows = [], []
     a = np.zeros((batch, n, n))
     a[:, X, X], a[:, X, V], a[:, V, V] = 1.0, xv, al
     a[:, E, E] = np.eye(3)
@@ -255,6 +257,8 @@ def loop_radius(
             xh += (bw[2] + h) * vh
         u = -(kp_a + g_a)[:, None] * xh - kd_a[:, None] * vh
         u[:, Z] = -ki_a
+        before.append(phi)
+        rows.append(u)
         step = a.copy()
         step[:, Z, :] += t * xh
         if delay:
@@ -280,8 +284,52 @@ def loop_radius(
         fix[B1, B2] += 1.0
         fix[B2] = -a2 * y
         fix[B2, X] += b2
-    phi = fix @ phi
+    noise = fix[:, X].copy()
+    noise[X] = 0.0  # the fix's noise enters the estimates, not the vehicle
+    return shape, fix @ phi, before, rows, noise
+
+
+def loop_radius(
+    loop: DofLoop,
+    kp: ArrayLikeF,
+    kd: ArrayLikeF,
+    g: ArrayLikeF = 0.0,
+    ki: ArrayLikeF = 0.0,
+    d: ArrayLikeF | None = None,
+    delay: int = DELAY_TICKS,
+) -> np.ndarray:
+    """ρ(Φ): the spectral radius of the estimator-in-the-loop map over one fix period, for
+    arrays of gains (broadcast together): kp + g position gain, kd velocity gain, ki integral
+    gain (the adaptation's ε g), linear damping ``d`` [kg/s] (default the model's d_l),
+    ``delay`` ticks (0 or 1) between the state and its force."""
+    shape, phi, _, _, _ = _loop_maps(loop, kp, kd, g, ki, d, delay)
     return np.abs(np.linalg.eigvals(phi)).max(axis=-1).reshape(shape)
+
+
+def noise_force(
+    loop: DofLoop, kp: ArrayLikeF, kd: ArrayLikeF, g: ArrayLikeF = 0.0, ki: ArrayLikeF = 0.0
+) -> np.ndarray:
+    """``NOISE_SIGMAS`` σ of the force [N | N m] the fixes' noise (σ = ``loop.meas_sigma``,
+    white) makes in the closed loop, at its worst tick between fixes: the steady state of
+    ``P = Φ P Φᵀ + σ² G Gᵀ`` (a discrete Lyapunov equation, summed by doubling), carried to each
+    tick. It grows without bound towards the edge of bound 2 (a lightly damped loop rings on
+    noise); inf outside it."""
+    shape, phi, before, rows, noise = _loop_maps(loop, kp, kd, g, ki, None, DELAY_TICKS)
+    stable = np.abs(np.linalg.eigvals(phi)).max(axis=-1) < 1.0
+    # P = Σ_k Φ^k Q Φ^kᵀ by doubling (P += A P Aᵀ, A = A²): 2^40 fix periods, far past any
+    # decay time a stable loop has.
+    p = np.broadcast_to((loop.meas_sigma**2) * np.outer(noise, noise), phi.shape).copy()
+    a = np.where(stable[:, None, None], phi, 0.0)
+    for _ in range(40):
+        p = p + a @ p @ np.swapaxes(a, 1, 2)
+        a = a @ a
+    batch = phi.shape[0]
+    var = np.zeros(batch)
+    for t_j, c in zip(before, rows, strict=True):
+        w = np.einsum("bi,bij->bj", c, t_j)
+        var = np.maximum(var, np.einsum("bi,bij,bj->b", w, p, w))
+    out = NOISE_SIGMAS * np.sqrt(np.maximum(var, 0.0))
+    return np.where(stable, out, np.inf).reshape(shape)
 
 
 def jury_ok(loop: DofLoop, kp: ArrayLikeF, kd: ArrayLikeF, d: ArrayLikeF = 0.0) -> np.ndarray:
@@ -291,11 +339,6 @@ def jury_ok(loop: DofLoop, kp: ArrayLikeF, kd: ArrayLikeF, d: ArrayLikeF = 0.0) 
     b = (GAIN_MARGIN * np.asarray(kd, dtype=float) + d) * loop.period / loop.m
     a0 = a / 2 - b
     return (a > 0) & (np.abs(a0) < 1.0) & (1.0 - a0 * a0 > np.abs(b - 1.5 * a - 1.0))
-
-
-def noise_force(loop: DofLoop, kp: float, kd: float) -> float:
-    """``NOISE_SIGMAS`` σ of the force the estimator's noise makes through kp and kd."""
-    return NOISE_SIGMAS * math.hypot(kp * loop.sigma_x, kd * loop.sigma_v)
 
 
 def _loop_rate_cases(
@@ -323,7 +366,7 @@ def _inside(
     g0 = adaptation_gain(gamma, 0.0, 0.0)  # at rest: X = [0, 0, 0, 1]
     m = GAIN_MARGIN
     rho = loop_radius(loop, m * kp, m * kd, m * g0, eps * g0)
-    force = NOISE_SIGMAS * np.hypot((kp + g0) * loop.sigma_x, kd * loop.sigma_v)
+    force = noise_force(loop, kp, kd, g0, eps * g0)
     return jury, rho, force, g
 
 
@@ -337,8 +380,8 @@ def gains_problem(
 ) -> Bound | None:
     """The first bound of the module text that ``kp, kd`` with adaptation gains ``gamma``
     (diag Γ for [m, d_q, d_l, b]) and ``eps`` break on a trajectory with ``phases``
-    ((|a_d|, |v_d|), ``regressor_phases``), or None. Γ and ε count whatever the law (the
-    operator may switch to an adaptive one)."""
+    ((|a_d|, |v_d|), ``regressor_phases``), or None. Pass zeros for Γ, ε of a law that does
+    not adapt (``RovdConfig.gains_problem`` does)."""
     jury, rho, force, g = _inside(loop, np.array([kp]), np.array([kd]), gamma, eps, phases)
     if not jury[0]:
         b = kd * loop.period / loop.m
@@ -366,8 +409,8 @@ def gains_problem(
             "thrust_noise",
             float(force[0]),
             limit,
-            f"kp = {kp:g}, kd = {kd:g} turn the estimator's noise (σ_x = {loop.sigma_x:.3g}, "
-            f"σ_v = {loop.sigma_v:.3g}) into {force[0]:.3g} ({NOISE_SIGMAS:g} σ), above "
+            f"kp = {kp:g}, kd = {kd:g} turn the fixes' noise (σ = {loop.meas_sigma:.3g}) "
+            f"into a force of {force[0]:.3g} ({NOISE_SIGMAS:g} σ, closed loop), above "
             f"{NOISE_SHARE:g} of the {loop.tau_lim:.3g} the thrusters give",
         )
     if eps * loop.period > EPS_STEP:
@@ -428,9 +471,17 @@ def config_problem(cfg: RovdConfig, dof: str, kp: float, kd: float, gamma, eps) 
 
 
 def config_limits(cfg: RovdConfig, dof: str) -> dict[str, float | None]:
-    """``gain_limits`` of ``dof`` at its configured gains and trajectory."""
+    """``gain_limits`` of ``dof`` at its configured gains and trajectory (Γ, ε as its law
+    uses them)."""
     i = ("x1", "x2", "x3", "x4").index(dof)
     c, d = cfg.control.dof[dof], cfg.daemon  # type: ignore[index]
     spec = cfg.trajectory.get(dof)  # type: ignore[call-overload]
     phases = regressor_phases(spec, (d.move_v_max[i], d.move_a_max[i]))
-    return gain_limits(dof_loop(cfg, dof), c.kp, c.kd, c.gamma, c.eps, phases)
+    return gain_limits(dof_loop(cfg, dof), c.kp, c.kd, *adaptation_of(c), phases)
+
+
+def adaptation_of(ctl: DofControl) -> tuple[tuple[float, ...], float]:
+    """``(gamma, eps)`` as ``ctl``'s law uses them: Γ in the adaptive laws, ε in εANL only,
+    zeros otherwise (a fixed law's are inert)."""
+    gamma = ctl.gamma if ctl.controller in ("AEL", "ANL", "EANL") else (0.0, 0.0, 0.0, 0.0)
+    return gamma, ctl.eps if ctl.controller == "EANL" else 0.0

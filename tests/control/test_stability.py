@@ -30,12 +30,15 @@ def jhurov():
     return load_config(Path(__file__).parents[2] / "config" / "jhurov.toml")
 
 
-def simulate(loop, kf_settings, kp, kd, x0=0.05, seconds=60.0, drag=True, clip=True):
+def simulate(
+    loop, kf_settings, kp, kd, x0=0.05, seconds=60.0, drag=True, clip=True, noise=None, forces=None
+):
     """The DOF holding station at 0 from ``x0``: the model plant (Table III, quadratic drag
     unless ``drag`` is False) under τ = −kp x̂ − kd v̂ clipped to the thrust (``clip``), held
     a tick and applied one tick late, x̂, v̂ from the daemon's own filter fed noise-free fixes
     at the DOF's fix rate (``kf_settings`` = jerk_psd, meas_sigma) and extrapolated to each
-    tick. Returns |x| per tick."""
+    tick; ``noise`` (a numpy Generator) adds the fixes' σ (``loop.meas_sigma``); ``forces``, a
+    list, gets the force of every tick. Returns |x| per tick."""
     t_tick = loop.period
     n_fix = loop.ticks_per_fix
     kf = KalmanVelocity(*kf_settings, gate_sigma=1e6)  # the gate is not in the linear loop
@@ -46,7 +49,7 @@ def simulate(loop, kf_settings, kp, kd, x0=0.05, seconds=60.0, drag=True, clip=T
     for k in range(round(seconds / t_tick)):
         t = k * t_tick
         if k % n_fix == 0:
-            kf.update(t, x)
+            kf.update(t, x + (0.0 if noise is None else noise.normal(0.0, loop.meas_sigma)))
         xh, vh = kf.predict(t)
         u_next = -kp * xh - kd * vh
         if clip:
@@ -58,6 +61,8 @@ def simulate(loop, kf_settings, kp, kd, x0=0.05, seconds=60.0, drag=True, clip=T
             v += h * acc
         u_now = u_next
         out.append(abs(x))
+        if forces is not None:
+            forces.append(u_next)
         if not math.isfinite(x) or abs(x) > 1e3:
             break
     return np.array(out)
@@ -212,3 +217,29 @@ def test_inside_is_stable_just_outside_is_not(jhurov, name, log_kp, log_kd):
             assert err[-q:].max() < err[q : 2 * q].max(), (f, rho)
         else:
             assert err[-q:].max() > err[q : 2 * q].max(), (f, rho)
+
+
+@pytest.mark.parametrize("name", ["x1", "x2", "x4"])
+def test_noise_force_is_what_the_filter_makes_of_noisy_fixes(jhurov, name):
+    """Bound 3's closed-loop noise force (a Lyapunov equation) against the force of a long
+    run with noisy fixes through the daemon's own filter: the same σ to sampling error."""
+    loop, kf = dof(jhurov, name)
+    c = jhurov.control.dof[name]
+    forces: list[float] = []
+    rng = np.random.default_rng(1)
+    simulate(
+        loop,
+        kf,
+        c.kp,
+        c.kd,
+        x0=0.0,
+        seconds=600.0,
+        drag=False,
+        clip=False,
+        noise=rng,
+        forces=forces,
+    )
+    f = np.array(forces[2000:]).reshape(-1, loop.ticks_per_fix)  # by tick within the fix period
+    measured = stability.NOISE_SIGMAS * f.std(axis=0).max()
+    predicted = float(stability.noise_force(loop, c.kp, c.kd))
+    assert measured == pytest.approx(predicted, rel=0.1)

@@ -1,6 +1,7 @@
 """The finding re-run on the lock-step bench: the largest gains the interface now allows in
-surge hold station on the Table VI vehicle without going bang-bang (before: 1e5 / 1e5 were
-allowed, the aft thrusters sat at ±10 A on 64 % of ticks and the saturation failsafe faulted)."""
+each DOF hold station on the Table VI vehicle without going bang-bang (before: 1e5 / 1e5 were
+allowed in surge, the aft thrusters sat at ±10 A on 64 % of ticks and the saturation failsafe
+faulted)."""
 
 import numpy as np
 import pytest
@@ -12,14 +13,14 @@ from rovd.config import RovdConfig, deep_merge, load_config
 from rovd.control import stability
 
 
-def station_keeping(kp=None, kd=None):
+def station_keeping(dof, which):
     bench, vehicle_path = load_hil_config("config/hil.toml")
     over = {"trajectory": {d: {"kind": "hold"} for d in DOFS}}
     base = RovdConfig.model_validate(deep_merge(load_config(vehicle_path).model_dump(), over))
-    lim = stability.config_limits(base, "x1")
-    gains = {"kp": 0.99 * lim["kp_max"]} if kp == "max" else {"kd": 0.99 * lim["kd_max"]}
+    lim = stability.config_limits(base, dof)
+    gains = {which: 0.99 * lim[f"{which}_max"]}
     vehicle = RovdConfig.model_validate(
-        deep_merge(base.model_dump(), {"control": {"dof": {"x1": gains}}})
+        deep_merge(base.model_dump(), {"control": {"dof": {dof: gains}}})
     )
     run = LockstepRun(vehicle, bench, enable=list(DOFS))
     d = run.daemon
@@ -28,7 +29,7 @@ def station_keeping(kp=None, kd=None):
     t_bench = 0.0
     for _ in range(round(40.0 / run.clock.period)):
         res = d.step(run.clock.advance())
-        sat.append(bool(res.saturated[0]))
+        sat.append(bool(res.saturated[DOFS.index(dof)]))
         mode.append(res.mode.value)
         depth.append(float(run.plant.eta[2]))
         t_bench = run.advance_bench(np.asarray(run.backend.applied), t_bench, h)
@@ -37,8 +38,9 @@ def station_keeping(kp=None, kd=None):
 
 
 @pytest.mark.parametrize("which", ["kp", "kd"])
-def test_largest_allowed_surge_gains_do_not_go_bang_bang(which):
-    gains, sat, on, depth = station_keeping(**{which: "max"})
+@pytest.mark.parametrize("dof", DOFS)
+def test_largest_allowed_gains_do_not_go_bang_bang(dof, which):
+    gains, sat, on, depth = station_keeping(dof, which)
     assert on[-1] and on.mean() > 0.9  # never faulted
     assert sat.mean() < 0.03, (gains, sat.mean())
     assert abs(depth[-1] - depth[0]) < 0.05  # no sinking
