@@ -11,7 +11,7 @@ from rovd import DOFS
 from rovd.config import SinusoidSpec, load_config
 from rovd.control.allocation import Allocator
 from rovd.control.controllers import Law
-from rovd.control.core import ControlCore, Mode
+from rovd.control.core import ControlCore, GainsOutsideRegion, Mode, _Ramp
 
 
 def still(x: tuple[float, ...] = (-0.2, 0.0, 2.0, 0.0)) -> SimpleNamespace:
@@ -68,14 +68,14 @@ def test_the_core_ramps_kp_in_its_own_step(core):
     core.enable(["x1"], still((0.0,) * 4), 0.0)  # reference at 0, the vehicle 0.2 m short
     kp0 = core.settings("x1").kp
     taus = [core.step(t, 0.01, st).tau[0] for t in np.arange(0.01, 1.0, 0.01)]
-    core.set_gains("x1", kp=kp0 + 4500.0, ramp_s=1.0)
+    core.set_gains("x1", kp=kp0 - 250.0, ramp_s=1.0)  # to Table XI's set A (inside the region)
     assert core.settings("x1").ramping and core.settings("x1").kp == kp0  # not yet
-    assert core.cfg.control.dof["x1"].kp == kp0 + 4500.0  # what ``config`` reports
+    assert core.cfg.control.dof["x1"].kp == kp0 - 250.0  # what ``config`` reports
     taus += [core.step(t, 0.01, st).tau[0] for t in np.arange(1.0, 3.0, 0.01)]
     steps = np.abs(np.diff(taus))
-    assert steps.max() < 0.02 * 4500.0 * 0.2  # an instant change would add 900 N at once
-    assert taus[-1] == pytest.approx(taus[0] + 4500.0 * 0.2, rel=1e-6)
-    assert core.settings("x1").kp == kp0 + 4500.0 and not core.settings("x1").ramping
+    assert steps.max() < 0.02 * 250.0 * 0.2  # an instant change would take 50 N at once
+    assert taus[-1] == pytest.approx(taus[0] - 250.0 * 0.2, rel=1e-6)
+    assert core.settings("x1").kp == kp0 - 250.0 and not core.settings("x1").ramping
 
 
 def test_gains_of_a_disabled_dof_apply_at_once(core):
@@ -122,12 +122,17 @@ def test_checkpoint_restore_undoes_every_operation(core):
     assert view(core) == before
 
 
-def test_a_ramp_between_the_smallest_gains_never_reaches_zero(core):
-    """Half of the smallest float rounds to 0: (1 - a) kp + a kp at a = 0.5 was kp = 0."""
-    st = still()
-    core.set_gains("x4", kp=5e-324)  # disabled: at once
-    core.enable(["x4"], st, 0.0)
-    core.set_gains("x4", kd=80.0, ramp_s=1.0)  # kp stays, and ramps from itself to itself
+def test_a_ramp_between_the_smallest_gains_never_reaches_zero():
+    """Half of the smallest float rounds to 0: (1 - a) kp + a kp at a = 0.5 was kp = 0. (The
+    ramp itself: the stability region now refuses such a kp, test_a_kp_without_restoring_force.)"""
+    ramp = _Ramp(0.0, 1.0, 5e-324, 5e-324, 100.0, 80.0)
     for t in (0.0, 0.5, 1.0):
-        core.step(t, 0.01, st)
-        assert core.settings("x4").kp == 5e-324
+        assert ramp.at(t)[0] == 5e-324
+
+
+def test_a_kp_without_restoring_force_is_refused(core):
+    """kp so small that kp T²/m is 0: Jury's P(1) = a > 0 fails (a pole at z = 1)."""
+    with pytest.raises(GainsOutsideRegion) as e:
+        core.set_gains("x4", kp=5e-324)
+    assert e.value.bound.name == "loop_rate"
+    assert core.settings("x4").kp == 250.0

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from rovd.config import ConfigError, load_config
 from rovd.control import stability
 from rovd.control.core import GainsOutsideRegion
+from rovd.estimation.butterworth import DepthFilter
 from rovd.estimation.velocity import KalmanVelocity
 
 from ..ops.conftest import FakeDaemon, FakeState, make_cfg
@@ -36,12 +37,16 @@ def simulate(
     """The DOF holding station at 0 from ``x0``: the model plant (Table III, quadratic drag
     unless ``drag`` is False) under τ = −kp x̂ − kd v̂ clipped to the thrust (``clip``), held
     a tick and applied one tick late, x̂, v̂ from the daemon's own filter fed noise-free fixes
-    at the DOF's fix rate (``kf_settings`` = jerk_psd, meas_sigma) and extrapolated to each
-    tick; ``noise`` (a numpy Generator) adds the fixes' σ (``loop.meas_sigma``); ``forces``, a
-    list, gets the force of every tick. Returns |x| per tick."""
+    at the DOF's fix rate (``kf_settings`` from ``dof``) and extrapolated to each tick (x3:
+    the daemon's depth filter, advanced by the velocity); ``noise`` (a numpy Generator) adds
+    the fixes' σ (``loop.meas_sigma``); ``forces``, a list, gets the force of every tick.
+    Returns |x| per tick."""
     t_tick = loop.period
     n_fix = loop.ticks_per_fix
-    kf = KalmanVelocity(*kf_settings, gate_sigma=1e6)  # the gate is not in the linear loop
+    q, sigma, depth = kf_settings
+    kf = KalmanVelocity(q, sigma, gate_sigma=1e6)  # the gate is not in the linear loop
+    bw = None if depth is None else DepthFilter(*depth, max_gap_s=1e9)
+    t_fix = 0.0
     x, v, u_now, u_next = x0, 0.0, 0.0, 0.0
     sub = 2
     h = t_tick / sub
@@ -49,8 +54,14 @@ def simulate(
     for k in range(round(seconds / t_tick)):
         t = k * t_tick
         if k % n_fix == 0:
-            kf.update(t, x + (0.0 if noise is None else noise.normal(0.0, loop.meas_sigma)))
+            z = x + (0.0 if noise is None else noise.normal(0.0, loop.meas_sigma))
+            kf.update(t, z)
+            if bw is not None:
+                bw.update(t, z)
+                t_fix = t
         xh, vh = kf.predict(t)
+        if bw is not None:  # the estimator's x3: filtered depth, advanced by the velocity
+            xh = bw.value + vh * (bw.lag_s + t - t_fix)
         u_next = -kp * xh - kd * vh
         if clip:
             u_next = max(-loop.tau_lim, min(loop.tau_lim, u_next))
@@ -69,9 +80,12 @@ def simulate(
 
 
 def dof(cfg, name):
-    """The DOF's ``DofLoop`` and its filter's (jerk_psd, meas_sigma)."""
-    k = cfg.estimation.kalman[name]
-    return stability.dof_loop(cfg, name), (k.jerk_psd, k.meas_sigma)
+    """The DOF's ``DofLoop`` and its estimator's settings: the Kalman filter's (jerk_psd,
+    meas_sigma) and, for x3 on the filtered depth, the depth filter's (cutoff, rate)."""
+    k, df = cfg.estimation.kalman[name], cfg.estimation.depth_filter
+    loop = stability.dof_loop(cfg, name)
+    depth = (df.cutoff_hz, df.sample_rate_hz) if loop.butterworth is not None else None
+    return loop, (k.jerk_psd, k.meas_sigma, depth)
 
 
 def critical_scale(loop, kp, kd):
@@ -219,7 +233,7 @@ def test_inside_is_stable_just_outside_is_not(jhurov, name, log_kp, log_kd):
             assert err[-q:].max() > err[q : 2 * q].max(), (f, rho)
 
 
-@pytest.mark.parametrize("name", ["x1", "x2", "x4"])
+@pytest.mark.parametrize("name", ["x1", "x2", "x3", "x4"])
 def test_noise_force_is_what_the_filter_makes_of_noisy_fixes(jhurov, name):
     """Bound 3's closed-loop noise force (a Lyapunov equation) against the force of a long
     run with noisy fixes through the daemon's own filter: the same σ to sampling error."""
@@ -239,7 +253,8 @@ def test_noise_force_is_what_the_filter_makes_of_noisy_fixes(jhurov, name):
         noise=rng,
         forces=forces,
     )
-    f = np.array(forces[2000:]).reshape(-1, loop.ticks_per_fix)  # by tick within the fix period
+    n = loop.ticks_per_fix
+    f = np.array(forces[n * 200 :][: (len(forces) // n - 200) * n]).reshape(-1, n)  # by tick
     measured = stability.NOISE_SIGMAS * f.std(axis=0).max()
     predicted = float(stability.noise_force(loop, c.kp, c.kd))
     assert measured == pytest.approx(predicted, rel=0.1)
