@@ -13,7 +13,9 @@ a vehicle holding station gets no damping from it: the worst case) and the law o
   (``rovd.estimation.velocity``), updated at the sensor's fix rate
   (``estimation.kalman.<dof>.fix_rate_hz``: SHARPS 10 Hz, depth 8 Hz, heading 20 Hz) with
   its steady-state gain ``K`` and extrapolated (constant acceleration) to each tick between
-  fixes. The filter does not know τ: a force shows in the estimate only at the next fix.
+  fixes (x3 on the Paroscientific: the position is the §IV-A Butterworth depth advanced by
+  the velocity estimate over its lag, as ``Estimator`` does). The filter does not know τ: a
+  force shows in the estimate only at the next fix.
 
 Adaptation (eqs. 23/29/32) with the regressor X frozen is more feedback of the same kind:
 ``d/dt (Ψ̃ᵀX) = XᵀΓX (Δv + ε Δx)``, so it adds ``g = Σ γ_i X_i²`` to kp (and ``ε g`` as an
@@ -119,7 +121,7 @@ class DofLoop:
 
 @dataclass(frozen=True, slots=True)
 class Bound:
-    """A violated bound: ``name`` (loop_rate, estimator_loop, thrust_noise), ``value`` and
+    """A violated bound: ``name`` (loop_rate, estimator_loop, thrust_noise, eps_step), ``value`` and
     ``limit`` in the bound's own measure, and ``message`` for an operator."""
 
     name: str
