@@ -73,8 +73,11 @@ def test_bad_model_moves_the_controller_not_the_truth():
 
 def test_unstable_run_is_stopped_at_zero_current_and_not_averaged():
     # kd far beyond what a 100 Hz loop can apply to 266 kg (kd dt / m = 3.8 > 2): it cannot
-    # be stable, whatever stops it (the daemon's envelope or the bench's watch).
-    case = specs.Case("test", "wild", "PD", "x1", 0.25, 0.785, kp=5.0e4, kd=1.0e5)
+    # be stable, whatever stops it (the daemon's envelope or the bench's watch). Outside the
+    # stability region on purpose: the config accepts it only as a probe (gain_region "warn").
+    case = specs.Case(
+        "test", "wild", "PD", "x1", 0.25, 0.785, kp=5.0e4, kd=1.0e5, probe_region=True
+    )
     o = run_case(case, duration=30.0)
     r = o.row
     assert r["stable"] is False and r["reason"]
