@@ -204,3 +204,15 @@ def test_every_command_has_help_and_the_exit_codes(capsys):
     with pytest.raises(SystemExit):
         parser.parse_args(["status", "--help"])
     assert "exit status: 0 done" in capsys.readouterr().out
+
+
+def test_gains_outside_the_stability_region_are_refused_with_the_bound(live, capsys):
+    """The finding's command: within the typo guards (<= 1e5), outside the region."""
+    assert ctl(live, "gains", "x1", "--kp", "1e5", "--kd", "1e5") == 1
+    cap = capsys.readouterr()
+    assert cap.err.startswith("rovctl: refused (refused): gains: x1: outside the stability region")
+    assert cap.out == ""
+    assert ctl(live, "--json", "status") == 0
+    st = json.loads(capsys.readouterr().out)["state"]
+    assert st["dof"]["x1"]["kp"] == 500.0  # nothing changed
+    assert 500.0 < st["gain_limits"]["x1"]["kp_max"] < 1e5
