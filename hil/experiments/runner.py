@@ -159,8 +159,13 @@ def run_case(
                 *res.psi[i],
             ]
         )
-        if res.mode is Mode.FAULT or res.mode is Mode.SAFE:  # the daemon's failsafe ends it
-            reason = f"daemon {res.mode.value}: {res.reason}"
+        if res.mode is Mode.FAULT:
+            reason = f"daemon fault: {res.reason}"
+            break
+        if res.mode is Mode.SAFE:  # a trial ends at its failsafe, not in the safe state's hold
+            reason = f"daemon safe state: {res.reason}"
+            d.core.fault(f"experiment stopped the run: {reason}")
+            d.step(run.clock.advance())  # the core is in fault: this tick sends zeros
             break
         if trk:
             tracked += 1

@@ -74,8 +74,7 @@ from rovd.control.safe_state import (
     LOST_CLASS,
     NEUTRAL,
     RETURN,
-    ascent_force,
-    ascent_time,
+    OpenLoopAscent,
     return_target,
     steady_force,
 )
@@ -213,8 +212,10 @@ class ControlCore:
         # reference), and the force of a DOF flown open loop (no state to close the loop on).
         self.safe: list[str | None] = [None] * 4
         self.open_loop: list[float | None] = [None] * 4
-        self._open_until = [math.inf] * 4  # an open-loop ascent's end: then neutral
-        self._last_x = [math.nan] * 4  # each DOF's last valid position (an ascent starts there)
+        self._ascent: OpenLoopAscent | None = None  # heave's open-loop ascent under way
+        # Each DOF's last valid position and world rate (an open-loop ascent starts there).
+        self._last_x = [math.nan] * 4
+        self._last_v = [math.nan] * 4
         self._capacity: dict[tuple[int, float], float] = {}  # (DOF, sign) -> largest force
         self.identify_mode = False  # identification trials allowed; the operator turns it on
         self.trial: Trial | None = None
@@ -306,7 +307,9 @@ class ControlCore:
             self.enabled[i] = True
             self.open_loop[i] = None
             self.safe[i] = None
-            self._last_x[i] = float(state.x[i])
+            if i == 2:
+                self._ascent = None
+            self._last_x[i], self._last_v[i] = float(state.x[i]), float(state.x_dot[i])
         if self.enabled.any():
             self._set_mode(Mode.ACTIVE, "enabled " + ",".join(DOFS[i] for i in idx))
 
@@ -320,6 +323,8 @@ class ControlCore:
             self.refs[i] = None
             self.safe[i] = None
             self.open_loop[i] = None
+        if 2 in idx:
+            self._ascent = None
         if self.mode.thrusting and not self._thrusting_any():
             self._set_mode(Mode.OFF, reason)
 
@@ -329,6 +334,7 @@ class ControlCore:
         self.refs = [None] * 4
         self.safe = [None] * 4
         self.open_loop = [None] * 4
+        self._ascent = None
         if self.trial is not None or self.identify_mode:
             self._end_identification(f"fault: {reason}")
         if self.mode is not Mode.FAULT:
@@ -510,9 +516,10 @@ class ControlCore:
         if not self.mode.thrusting:
             return
         x, valid = _floats(state.x), _bools(state.valid)
+        xd = _floats(state.x_dot)
         for i in range(4):
             if valid[i]:
-                self._last_x[i] = x[i]
+                self._last_x[i], self._last_v[i] = x[i], xd[i]
         en = self.enabled.tolist()
         lost = {}
         for i in range(4):
@@ -561,36 +568,46 @@ class ControlCore:
             self.fault(f"no DOF left with a valid state ({whys})")
 
     def _fly_open_loop(self, now: float, why: str) -> None:
-        """Heave without its state: the ascent of eq. (3) at ``ascent_rate`` from the last
-        known depth to the safe depth, or the neutral force at once (``depth_lost``)."""
+        """Heave without its state (``depth_lost``): "ascend", the open-loop ascent of
+        ``safe_state.OpenLoopAscent`` from the last depth and heave velocity known (braked at
+        the move limit, risen at ``ascent_rate`` to the safe depth, then the buoyancy
+        cancelled), or "neutral", the buoyancy cancelled at once."""
         fs, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
         psi = self.cfg.vehicle.model["x3"].psi  # type: ignore[index]
         if fs.depth_lost == "neutral":
             self.open_loop[2], self.safe[2] = steady_force(psi, 0.0), NEUTRAL
-            self._open_until[2] = math.inf
+            self._ascent = None
             self._enter_safe(f"x3: {why}: buoyancy cancelled open loop")
             return
-        self.open_loop[2], self.safe[2] = ascent_force(psi, fs.ascent_rate), ASCEND_OPEN
         # From the last depth known, or, never known, from the deepest the band allows.
         depth = self._last_x[2] if math.isfinite(self._last_x[2]) else env.bounds(2)[1]
-        dt = ascent_time(depth, fs.safe_depth_in(env), fs.ascent_rate)
-        self._open_until[2] = now + dt
+        a = self.cfg.daemon.move_a_max[2]
+        plan = OpenLoopAscent.plan(
+            now, depth, self._last_v[2], fs.safe_depth_in(env), fs.ascent_rate, a, psi
+        )
+        self._ascent = plan
+        self.open_loop[2], self.safe[2] = plan.force(now), ASCEND_OPEN
         self._enter_safe(
-            f"x3: {why}: ascending open loop at {fs.ascent_rate:g} m/s for {dt:.0f} s "
-            f"(from {depth:.2f} m)"
+            f"x3: {why}: ascending open loop at {fs.ascent_rate:g} m/s for "
+            f"{plan.t_end - now:.0f} s (from {depth:.2f} m)"
         )
 
     def _open_loop_tick(self, now: float, state: State, valid: list[bool]) -> None:
-        """An open-loop ascent ends in the neutral force; a heave whose state is valid again
-        goes on closed loop (the same ascent, from the measured state)."""
+        """An open-loop ascent's force at ``now``, the buoyancy cancelled when it is over; a
+        heave whose state is valid again goes on closed loop (the same ascent, from the
+        measured state)."""
         if self.open_loop[2] is None:
             return
         if valid[2]:
-            self.open_loop[2] = None
+            self.open_loop[2], self._ascent = None, None
             self._ascend(now, "x3 state valid again: the ascent goes on closed loop", state)
-        elif self.safe[2] == ASCEND_OPEN and now >= self._open_until[2]:
-            psi = self.cfg.vehicle.model["x3"].psi  # type: ignore[index]
-            self.open_loop[2], self.safe[2] = steady_force(psi, 0.0), NEUTRAL
+            return
+        plan = self._ascent
+        if plan is None:
+            return
+        self.open_loop[2] = plan.force(now)
+        if now >= plan.t_end:
+            self._ascent, self.safe[2] = None, NEUTRAL
             self._event(logging.WARNING, "x3: open-loop ascent over: buoyancy cancelled")
 
     def _ascend(self, now: float, why: str, state: State | None = None) -> None:

@@ -176,7 +176,8 @@ class EstopReq(_Req):
 
 
 class ResetReq(_Req):
-    """Clear a latched fault or e-stop (back to off: nothing enabled)."""
+    """Clear a latched fault or e-stop (back to off: nothing enabled), or acknowledge a safe
+    state (back to active: the DOFs it flies are the operator's, where their references are)."""
 
     cmd: Literal["reset"]
 

@@ -155,21 +155,36 @@ def test_losing_every_position_sensor_holds_heading_and_ascends_open_loop(core):
     assert list(res.enabled) == [False, False, False, True]
     assert res.safe[2] == "ascend (open loop)"
     psi = core.cfg.vehicle.model["x3"].psi
-    assert res.tau[2] == pytest.approx(ascent_force(psi, 0.1)) and res.tau[2] < psi[3] < 0
+    assert res.tau[2] < psi[3] < 0  # more upward than the weight: it rises
     assert np.any(res.currents != 0.0)
+    # at rest when it was lost: up to 0.1 m/s at 0.05 m/s^2, then the steady ascent's force
+    steady = core.step(2.5, 0.01, s, stale_sensors=["sharps", "paro"]).tau[2]
+    assert steady == pytest.approx(ascent_force(psi, 0.1))
     assert (logging.WARNING, "x3 disabled: paro stale") in core.events
 
 
 def test_an_open_loop_ascent_is_bounded_then_cancels_the_buoyancy(core):
-    s = FakeState()  # at 2.0 m; safe depth = min_depth 0.5 m: 1.5 m at 0.1 m/s, x 1.25
+    s = FakeState()  # at 2.0 m, at rest; safe depth = min_depth 0.5 m
     core.enable(["x3"], s, now=0.0)
     core.step(0.0, 0.0, s)
     s.valid = np.array([True, True, False, True])
     core.step(0.01, 0.01, s, stale_sensors=["paro"])
     psi = core.cfg.vehicle.model["x3"].psi
-    assert core.step(18.0, 0.01, s).tau[2] == pytest.approx(ascent_force(psi, 0.1))
-    res = core.step(18.9, 0.01, s)
+    # 2 s to 0.1 m/s (0.1 m risen), 1.3 m at 0.1 m/s, 2 s to rest (0.1 m): over at 17 s
+    assert core.step(14.9, 0.01, s).tau[2] == pytest.approx(ascent_force(psi, 0.1))
+    res = core.step(17.1, 0.01, s)
     assert res.tau[2] == pytest.approx(psi[3]) and res.safe[2] == "neutral (open loop)"
+
+
+def test_a_sinking_vehicle_that_loses_depth_is_braked_before_it_rises(core):
+    s = FakeState(x_dot=np.array([0.0, 0.0, 0.1, 0.0]))  # sinking at 0.1 m/s
+    core.enable(["x3"], s, now=0.0)
+    core.step(0.0, 0.0, s)
+    s.valid = np.array([True, True, False, True])
+    tau = core.step(0.01, 0.01, s, stale_sensors=["paro"]).tau[2]
+    psi = core.cfg.vehicle.model["x3"].psi
+    # braked at 0.05 m/s^2 (m a = 80 N) against its weight and drag: 45 N beyond the ascent's
+    assert tau < ascent_force(psi, 0.1) - 40.0
 
 
 def test_heave_back_from_open_loop_ascends_closed_loop_from_its_state(core):

@@ -64,9 +64,14 @@ def test_frozen_sensor_is_flagged_during_the_freeze(sensor, dofs, bound) -> None
     assert hit[0] - start < bound
     late = rec["t"] > start + bound
     for i in dofs:  # its DOFs are out while the freeze lasts: zero force, but heave, which
-        # would sink (b3 < 0), ascends open loop at the model's force (daemon.failsafe)
-        want = ascent_force(_psi3(), 0.1) if i == 2 else 0.0
-        np.testing.assert_allclose(rec["tau"][late, i], want, err_msg=DOFS[i])
+        # would sink (b3 < 0), ascends open loop on the model's force (daemon.failsafe): more
+        # upward than its weight, and once braked the steady ascent's force
+        if i == 2:
+            assert np.all(rec["tau"][late, i] < _psi3()[3]), DOFS[i]
+            steady = rec["t"] > start + bound + 4.5  # braked from up to 0.1 m/s at 0.05 m/s^2
+            np.testing.assert_allclose(rec["tau"][steady, i], ascent_force(_psi3(), 0.1))
+        else:
+            assert np.all(rec["tau"][late, i] == 0.0), DOFS[i]
     others = [i for i in range(4) if i not in dofs]
     assert all(np.any(rec["tau"][late, i] != 0.0) for i in others)
 
