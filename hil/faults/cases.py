@@ -381,6 +381,11 @@ def sensors_silent(names: tuple[str, ...], dur: float, window: float) -> Callabl
     return run
 
 
+# A heavy vehicle that loses its depth sensor while sinking at Table VI's top heave speed
+# (0.2 m x 0.524 rad/s = 0.105 m/s) goes on down for the detection (~0.3 s: 0.03 m) and the
+# braking at the move limit (0.05 m/s^2: 0.11 m) before it rises: 0.14 m, and a margin.
+SINK_BOUND = 0.2
+
 # The band's floor a little below where the campaign's vehicle works: it starts at 2 m and sinks
 # (b3 = -31 N, thrusters off until enabled) to about 2.7 m while a new daemon waits for fresh
 # sensors, then holds x3 within +-0.2 m of there.
@@ -587,7 +592,14 @@ def all_cases() -> list[Case]:
             True,
             detect_within_ms=FREEZE,
         ),
-        C("serial/frozen-paro", "serial", frozen("paro"), "detect", detect_within_ms=FREEZE),
+        C(
+            "serial/frozen-paro",
+            "serial",
+            frozen("paro"),
+            "detect",
+            detect_within_ms=FREEZE,
+            max_sink_m=SINK_BOUND,
+        ),
         C("serial/frozen-ln200", "serial", frozen("ln200"), "detect", detect_within_ms=FREEZE),
         C(
             "serial/outliers",
@@ -680,14 +692,14 @@ def all_cases() -> list[Case]:
             sensor_case("paro", "dropout", 6, 8),
             "safe",
             True,
-            max_sink_m=0.05,
+            max_sink_m=SINK_BOUND,
         ),
         C(
             "safe/position-lost",
             "safe",
             sensors_silent(("sharps", "paro"), 6, 8),
             "safe",
-            max_sink_m=0.05,
+            max_sink_m=SINK_BOUND,
         ),
         # storage
         C("storage/disk-full", "storage", disk_full, "continue", True, fresh=True),

@@ -146,6 +146,8 @@ def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: flo
     all_truth = list(s.truth.rows if s.truth else [])
     row.drift_m, row.drift_deg = drift(all_truth, logged, t0, t_det)
     row.sink_m = sink(all_truth, logged, t_det, t1)
+    if case.max_sink_m is not None:
+        row.notes["end_sink_rate_m_s"] = sink_rate(all_truth, t1)
     for key in ("within", "max_sink_m"):
         row.notes[key] = getattr(case, key)
     row.verdict = verdict(row)
@@ -189,6 +191,15 @@ def drift(
         return None, None
     worst = [max(e[k] for e in during) - max(e[k] for e in base) for k in range(4)]
     return round(max(0.0, *worst[:3]), 3), round(max(0.0, worst[3]), 2)
+
+
+def sink_rate(truth: list[TruthRow], t1: float, span_s: float = 2.0) -> float | None:
+    """The true vehicle's mean heave speed [m/s, positive down] over the window's last
+    ``span_s``: a heavy vehicle left without thrust shows its sinking speed here."""
+    rows = [tr for tr in truth if t1 - span_s <= tr.t <= t1]
+    if len(rows) < 2 or rows[-1].t <= rows[0].t:
+        return None
+    return round((rows[-1].eta[2] - rows[0].eta[2]) / (rows[-1].t - rows[0].t), 4)
 
 
 def sink(truth: list[TruthRow], logged: list[RunRow], t_det: float, t1: float) -> float | None:
@@ -241,6 +252,9 @@ def verdict(row: Row) -> str:
     max_sink = n.get("max_sink_m")
     if max_sink is not None and (row.sink_m is None or row.sink_m > max_sink):
         return f"FAIL: the vehicle sank {row.sink_m} m after detection (bound {max_sink:g} m)"
+    rate = n.get("end_sink_rate_m_s")
+    if max_sink is not None and (rate is None or rate > 0.01):
+        return f"FAIL: the vehicle is still sinking at the end ({rate} m/s)"
     late = n.get("detect_within_ms")
     if late is not None and row.detect_ms is not None and row.detect_ms > late:
         return f"FAIL: detected after {row.detect_ms:.0f} ms (bound {late:.0f} ms)"

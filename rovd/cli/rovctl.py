@@ -228,6 +228,9 @@ def render(reply: dict[str, Any]) -> str:
     if reply["cmd"] == "config":
         return json.dumps(st["config"], indent=2, ensure_ascii=False)
     head = f"mode {st['mode']} ({st['reason']}); enabled: {','.join(st['enabled']) or 'none'}"
+    safe = st.get("safe") or {}
+    if safe:  # what the supervisor flies after a soft fault, until reset
+        head += "; safe state: " + ", ".join(f"{d} {a}" for d, a in safe.items())
     rows = []
     for d in DOFS:
         x = st["dof"][d]

@@ -63,7 +63,7 @@ from rovd import DOFS
 from rovd.config import DofControl, HoldSpec, RovdConfig, TrajectorySpec
 from rovd.config.base import validation_problems
 from rovd.control.controllers import ControlOutput, Law, TrackingController
-from rovd.control.envelope import area_problem, course, excess, thrust_problem
+from rovd.control.envelope import area_problem, course, excess, horizon, thrust_problem
 from rovd.control.excitation import Trial, plan_trial
 from rovd.control.factory import controller_from_config
 from rovd.control.references import Join, Limits, build_reference, check_finite
@@ -670,7 +670,9 @@ class ControlCore:
         else:
             env = self.cfg.daemon.envelope
             lo, hi = env.bounds(i)
-            target = return_target(float(state.x[i]), lo, hi, fs.return_margin)
+            v = float(state.x_dot[i]) if math.isfinite(float(state.x_dot[i])) else 0.0
+            stop = float(state.x[i]) + v * abs(v) / (2 * self.cfg.daemon.move_a_max[i])
+            target = return_target(stop, lo, hi, fs.return_margin)
             spec = HoldSpec(kind="hold", setpoint=target)
             x0, v0 = float(state.x[i]), float(state.x_dot[i])
             ref = build_reference(spec, x0, v0, 0.0, self._limits(i), now, join=Join.STATE)
@@ -682,24 +684,39 @@ class ControlCore:
     def _outside_unreturned(
         self, state: State, now: float, enabling: set[int]
     ) -> tuple[int, str] | None:
-        """The DOF and why, when the vehicle is outside the box or band with nothing bringing
-        it back (a position DOF outside, valid, and neither enabled nor in ``enabling``; an
-        enabled one whose reference is outside and not moving back in), or None."""
-        env = self.cfg.daemon.envelope
-        x, valid, en = _floats(state.x), _bools(state.valid), self.enabled.tolist()
+        """The DOF and why, when the vehicle is outside the box or band, or will be before it
+        can stop, with nothing bringing it back, or None.
+
+        A position DOF neither enabled nor in ``enabling`` is judged by where it would stop
+        braking at the move limit from its measured rate (``x + v|v| / 2 a_max``): a heavy
+        vehicle sinking at 0.13 m/s needs 0.17 m to stop, so waiting until it is outside
+        leaves it that much further out. An enabled one is left to its reference while that
+        is inside or ends inside (an operator's was checked when commanded, the supervisor's
+        own returns and ascents end inside by construction)."""
+        env, daemon = self.cfg.daemon.envelope, self.cfg.daemon
+        x, xd = _floats(state.x), _floats(state.x_dot)
+        valid, en = _bools(state.valid), self.enabled.tolist()
         for i in (2, 0, 1):
             lo, hi = env.bounds(i)
-            e = excess(x[i], lo, hi)
-            if not valid[i] or e <= 0.0 or i in enabling:
+            if not valid[i] or i in enabling or (lo == -math.inf and hi == math.inf):
                 continue
             if en[i]:
+                if excess(x[i], lo, hi) <= 0.0 or self.safe[i] in (RETURN, ASCEND):
+                    continue
                 ref = self.refs[i]
-                now_out = excess(float(ref.sample(now).x), lo, hi)  # type: ignore[union-attr]
-                # Inside, or closer a second on (a return starts at rest: look ahead).
-                if now_out <= 0.0 or excess(float(ref.sample(now + 1.0).x), lo, hi) < now_out:  # type: ignore[union-attr]
+                r_now = ref.sample(now)  # type: ignore[union-attr]
+                r_end = ref.sample(now + horizon(ref, now))  # type: ignore[union-attr, arg-type]
+                if excess(float(r_now.x), lo, hi) <= 0.0 or excess(float(r_end.x), lo, hi) <= 0.0:
+                    continue
+                at = x[i]
+            else:
+                v = xd[i] if math.isfinite(xd[i]) else 0.0
+                at = x[i] + v * abs(v) / (2 * daemon.move_a_max[i])
+                if excess(at, lo, hi) <= 0.0:
                     continue
             what = "the depth band" if i == 2 else f"the box's {DOFS[i]} range"
-            return i, f"{DOFS[i]} at {x[i]:.2f} m is outside {what} [{lo:g}, {hi:g}] m"
+            where = f"{x[i]:.2f} m" if at == x[i] else f"{x[i]:.2f} m (stopping at {at:.2f} m)"
+            return i, f"{DOFS[i]} at {where} is outside {what} [{lo:g}, {hi:g}] m"
         return None
 
     def _reference_problem(self, i: int, ref: Reference, now: float) -> str | None:

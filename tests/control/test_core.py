@@ -478,3 +478,22 @@ def test_every_failsafe_event_is_a_warning(core):
         (logging.WARNING, "x1 disabled: sharps stale"),
         (logging.WARNING, "fault: amplifier 4: heartbeat lost"),
     ]
+
+
+def test_a_sinking_vehicle_is_turned_back_before_it_leaves_the_band_and_the_return_is_flown(
+    jhurov_path,
+):
+    core = _core_with(jhurov_path, min_depth=0.5, max_depth=2.5)
+    s = FakeState()
+    core.enable(["x1"], s, now=0.0)
+    # heave off, sinking at its terminal 0.13 m/s: 2.45 m now, but 0.17 m to stop at 0.05 m/s^2
+    s.x, s.x_dot = np.array([1.0, -2.0, 2.45, 0.3]), np.array([0.0, 0.0, 0.13, 0.0])
+    res = core.step(0.01, 0.01, s)
+    _assert_safe(res, core, "x3 at 2.45 m (stopping at 2.62 m) is outside the depth band")
+    first = core.refs[2]
+    for k in range(2, 100):  # the vehicle goes on sinking a while: the return is not rebuilt
+        s.x = s.x + np.array([0.0, 0.0, 0.0013, 0.0])
+        core.step(0.01 * k, 0.01, s)
+    assert core.refs[2] is first
+    assert sum("outside the depth band" in e for _, e in core.events) == 1
+    assert core.step(60.0, 0.01, s).x_d[2] == pytest.approx(2.3)
