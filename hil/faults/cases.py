@@ -36,6 +36,8 @@ from typing import Any
 
 import zmq
 
+from rovd.runtime.logfiles import earlier_runs
+
 from .. import netns
 from .canbus import NMT_RESET, NMT_STOP, Rogue
 from .session import Session, wait_until
@@ -308,6 +310,34 @@ def restart_while_enabled(s: Session) -> Inj:
     return Inj(t0, time.monotonic(), notes)
 
 
+def restart_after_sigkill(s: Session) -> Inj:
+    """SIGKILL, then the same command line again (what ``Restart=on-failure`` does): the
+    crashed run's rows must still be on disk beside the new run's, none truncated."""
+    d = s.daemon
+    assert d is not None
+    d.runlog.poll()
+    seen = len(d.runlog.rows)
+    t0 = s.signal_daemon(signal.SIGKILL)
+    d.proc.wait(15)
+    d.alive()
+    s.start_daemon(log_path=d.log_path, wait_active=False)
+    active = s.wait_active(30)
+    kept = 0
+    for parts in earlier_runs(d.log_path).values():  # the runs set aside (the one naming rule)
+        for f in parts:
+            with f.open() as fh:
+                kept += max(0, sum(1 for _ in fh) - 1)
+    notes: dict[str, Any] = {
+        "old_exit": d.rc,
+        "rows_seen_before_kill": seen,
+        "rows_kept": kept,
+        "active_after_s": round(time.monotonic() - t0, 2) if active else None,
+    }
+    ok = kept >= seen > 0
+    notes["checks"] = {"crashed run's log": "ok" if ok else f"FAIL: {kept} of {seen} rows kept"}
+    return Inj(t0, time.monotonic(), notes)
+
+
 # ---- control ---------------------------------------------------------------------------------
 
 
@@ -321,6 +351,8 @@ def saturate(dofs: tuple[str, ...], seconds: float) -> Callable:
                 spec["offset"] = 2.0
             r = s.ctl.request({"cmd": "trajectory", "dof": d, "spec": spec})
             notes[d] = _short(r)
+        # More than the thrusters give (and, for x3, above the band): refused when commanded.
+        notes["must_refuse"] = list(dofs)
         return Inj(t0, _observe(t0, seconds), notes)
 
     return run
@@ -646,6 +678,7 @@ def all_cases() -> list[Case]:
         C("proc/sigterm", "process", send_signal(signal.SIGTERM), "zero", True),
         C("proc/sigkill", "process", send_signal(signal.SIGKILL), "zero", True),
         C("proc/restart-while-enabled", "process", restart_while_enabled, "detect"),
+        C("proc/sigkill-restart-log", "process", restart_after_sigkill, "detect", True),
         # control
         C("ctl/nan-in-estimate", "control", sensor_case("sharps", "nan", 2, 3), "detect", True),
         C("ctl/sustained-saturation", "control", saturate(("x1",), 4.0), "continue", fresh=True),

@@ -82,10 +82,12 @@ def test_nl_tracks_table_vi_x1_and_beats_pd(tmp_path):
     assert nl["norms"]["x1"]["v_err"] < pd["norms"]["x1"]["v_err"]
 
 
-def test_losing_sensors_disables_dofs_then_zeroes_every_amplifier(tmp_path):
+def test_losing_sensors_disables_dofs_then_the_heavy_vehicle_ascends(tmp_path):
     # SHARPS goes silent at 8 s of bench time: x1, x2 lose their state and are disabled (zero
     # force) while x3, x4 go on; the depth sensor follows at 14 s: with every position sensor
-    # stale the daemon trips to fault and every amplifier gets zero current.
+    # stale the heavy vehicle (b3 = -31 N) must not be left to sink at zero thrust: heave goes
+    # open loop on its model's ascent force (daemon.failsafe.depth_lost = "ascend"), heading
+    # holds on the gyro, and no amplifier is cut.
     r = experiment(
         tmp_path / "cut", "NL", "x1", 8.0, faults=["dropout:sharps@8", "dropout:paro@14"]
     )
@@ -93,25 +95,27 @@ def test_losing_sensors_disables_dofs_then_zeroes_every_amplifier(tmp_path):
     log = "\n".join(ln for ln in log.splitlines() if "canopen" not in ln)
     assert "x1 disabled: sharps stale" in log, log
     assert "x2 disabled: sharps stale" in log, log
-    faults = [ln for ln in log.splitlines() if "fault:" in ln]
-    assert len(faults) == 1, log
-    # Whichever notices first (the drivers' staleness or the DOFs' invalid state), it says so.
-    assert ("all position sensors stale" in faults[0]) or ("no DOF left" in faults[0]), log
+    assert "x3 disabled: paro stale" in log, log
+    assert "ascending open loop" in log, log
+    assert not [ln for ln in log.splitlines() if "fault:" in ln], log
     run = read_csv(Path(r["out"]) / "run.csv")
     truth = read_csv(Path(r["out"]) / "truth.csv")
-    currents = np.array([run[f"i{j}"] for j in range(5)])
     i_dis = np.flatnonzero(run["x1_en"] == 0)
     i_dis = i_dis[i_dis > np.flatnonzero(run["x1_en"] > 0)[0]]  # disabled after being enabled
     assert i_dis.size and np.all(run["x1_tau"][i_dis] == 0.0)
     assert np.any(run["x3_en"][i_dis] > 0)  # heave still held while sway/surge are off
-    fault = np.flatnonzero(run["mode"] == "fault")
-    assert fault.size > 100  # the daemon kept running, in fault, for the rest of the run
-    assert np.all(currents[:, fault] == 0.0)
-    # What the amplifiers applied: zero from shortly after the fault on (one CAN round trip).
-    t_fault = run["t"][fault[0]]
-    after = truth["t_mono"] > t_fault + 0.1
+    safe = np.flatnonzero((run["mode"] == "safe") & (run["x3_en"] == 0))
+    assert safe.size > 100  # the rest of the run: heave open loop
+    assert np.all(run["x3_tau"][safe] < -31.01)  # more upward than its weight
+    assert np.all(run["x4_en"][safe] > 0)  # the heading still held
+    # The truth: the vehicle is braked within 0.2 m (Table VI heave speed, 0.05 m/s^2) and then
+    # rises; the amplifiers apply current all along.
+    t_safe = run["t"][safe[0]]
+    after = (truth["t_mono"] > t_safe) & (truth["t_mono"] < run["t"][-1] - 0.1)  # before the stop
+    z = truth["eta2"][after]
+    assert z.size > 50 and z.max() - z[0] < 0.2 and z[-1] < z.max()
     applied = np.array([truth[f"i{j}"] for j in range(5)])
-    assert after.any() and np.all(applied[:, after] == 0.0)
+    assert np.all(np.abs(applied[:, after]).max(axis=0) > 0.0)
     assert r["rovd_rc"] == 0
 
 
