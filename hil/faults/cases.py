@@ -379,11 +379,14 @@ def heave_off(floor: float, over: float) -> Callable:
     def run(s: Session) -> Inj:
         t0 = time.monotonic()
         r = s.ctl.request({"cmd": "disable", "dofs": ["x3"]})
-        t1 = _observe(t0, 16.0)
+        # It sinks from wherever the previous case left it (up to 2 m above the floor: ~16 s
+        # at 0.13 m/s); then the return needs about 10 s to brake and come back inside.
+        safe = wait_until(lambda: (s.ctl.status() or {}).get("mode") == "safe", 30.0, 0.25)
+        t1 = _observe(time.monotonic(), 10.0) if safe else time.monotonic()
         time.sleep(0.6)  # the truth log flushes every 0.5 s
         s.poll()
         z = [tr.eta[2] for tr in (s.truth.rows if s.truth else []) if t0 <= tr.t <= t1]
-        notes: dict[str, Any] = {"disable x3": _short(r)}
+        notes: dict[str, Any] = {"disable x3": _short(r), "safe_after_s": round(t1 - t0 - 10, 1)}
         if not z:
             notes["checks"] = {"truth": "FAIL: no truth rows"}
             return Inj(t0, t1, notes)
