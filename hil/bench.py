@@ -78,6 +78,8 @@ class Bench:
         for f in self.cfg.faults:
             if f.kind == "amplifier_loss" and f.node is not None:
                 self.amps.set_lost(f.node, f.active(t))
+            elif f.kind == "thruster_reversed" and f.node is not None:
+                self.thrust.set_reversed(self.nodes.index(f.node), f.active(t))
 
     async def run(self, duration: float | None = None, overlay_out: Path | None = None) -> None:
         loop = asyncio.get_running_loop()

@@ -19,24 +19,27 @@ from .bench import Bench, run_bench
 from .config import load_hil_config
 
 _FAULT = re.compile(
-    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|amplifier_loss):(?P<target>\w+)"
+    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|amplifier_loss|thruster_reversed)"
+    r":(?P<target>\w+)"
     r"@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$"
 )
 
 
 def parse_fault(spec: str) -> dict[str, Any]:
-    """``KIND:TARGET@START[+DURATION]``, e.g. ``dropout:sharps@10+5``, ``amplifier_loss:3@20``."""
+    """``KIND:TARGET@START[+DURATION]``, e.g. ``dropout:sharps@10+5``, ``amplifier_loss:3@20``,
+    ``thruster_reversed:3@10`` (node 3's thrust against its current from 10 s on)."""
     m = _FAULT.match(spec.strip())
     if m is None:
         raise ValueError(
             f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
-            "garbage, frozen, stall, outlier, amplifier_loss; TARGET a sensor or an amplifier "
+            "garbage, frozen, stall, outlier, amplifier_loss, thruster_reversed; TARGET a sensor "
+            "or an amplifier "
             "node id"
         )
     fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
     if m["dur"]:
         fault["duration_s"] = float(m["dur"])
-    if m["kind"] == "amplifier_loss":
+    if m["kind"] in ("amplifier_loss", "thruster_reversed"):
         fault["node"] = int(m["target"])
     else:
         fault["sensor"] = m["target"]

@@ -99,10 +99,15 @@ class Fault(StrictModel):
     ``rate_hz``), ``frozen`` (the last frame at the fault's start repeated bit for bit; the
     LN-200 converter goes on counting with zero delta angles), ``stall`` (frames held back, then
     sent in one burst when the fault ends), ``outlier`` (acoustic fixes off by ``magnitude`` [m]
-    with probability ``probability``), ``amplifier_loss`` (node ``node`` silent and deaf).
+    with probability ``probability``), ``amplifier_loss`` (node ``node`` silent and deaf),
+    ``thruster_reversed`` (node ``node``'s rotor turns against its current, motor phases
+    swapped: the amplifier drives and reports the commanded current, the thrust has the
+    opposite sign; ``ThrusterTruth.set_reversed``).
     """
 
-    kind: Literal["dropout", "garbage", "frozen", "stall", "outlier", "amplifier_loss"]
+    kind: Literal[
+        "dropout", "garbage", "frozen", "stall", "outlier", "amplifier_loss", "thruster_reversed"
+    ]
     sensor: Literal["sharps", "paro", "ln200", "kvh"] | None = None
     node: int | None = None
     start_s: NonNegative = 0.0

@@ -54,6 +54,10 @@ class LockstepRun:
         for emu in self.emulators.values():
             emu.start_streaming()  # no serial start-up exchange here
         self.substeps = max(1, round(bench.rate_hz / vehicle.control.rate_hz))
+        # The bench's thruster faults (physics of the truth); sensor faults belong to the
+        # emulators, which apply their own.
+        self.faults = [f for f in bench.faults if f.kind == "thruster_reversed"]
+        self.nodes = self.daemon.allocator.node_ids
 
     def run(self, duration: float) -> dict[str, np.ndarray]:
         """Step for ``duration`` simulated seconds; returns per-tick arrays (t, x_d, v_d, truth
@@ -86,6 +90,9 @@ class LockstepRun:
         d = self.daemon
         b = d.allocator.b
         for _ in range(self.substeps):
+            for f in self.faults:
+                if f.node in self.nodes:
+                    self.thrust.set_reversed(self.nodes.index(f.node), f.active(t_bench))
             tau = b @ self.thrust.step(currents, h)
             self.plant.step(tau, h)
             t_bench += h

@@ -82,6 +82,11 @@ class ThrusterTruth:
     above it only the excess pushes; forward ``k_t``, reverse ``k_t_reverse * reverse_ratio`` of
     the vehicle config; then the spin-up ``ThrustLag``. With the defaults (0, 1, 0) this is the
     allocator's own inverse model ``forces_for`` (the paper's static thrust model, §IV).
+
+    A *reversed* thruster (:meth:`set_reversed`, a fault) is a motor with two phases swapped:
+    the amplifier drives and reports the commanded current, but the rotor turns the other way,
+    so the propeller runs as under ``-i`` and pushes ``f(-i)``: the opposite direction, at the
+    other side's ``k_t`` (a propeller made for forward thrust driven backwards).
     """
 
     def __init__(self, k_t: ArrayLike, k_t_reverse: ArrayLike, act: ActuatorConfig):
@@ -89,6 +94,16 @@ class ThrusterTruth:
         self.k_t_rev = np.asarray(k_t_reverse, dtype=float) * act.reverse_ratio
         self.dead_band = act.dead_band_a
         self.lag = ThrustLag(self.k_t.size, act.lag_s)
+        self.spin = np.ones(self.k_t.size)  # -1 where the rotor turns against its current
+
+    def set_reversed(self, j: int, on: bool) -> None:
+        """Fault injection: thruster ``j``'s rotor turns against its current (phases swapped)."""
+        self.spin[j] = -1.0 if on else 1.0
+
+    @property
+    def reversed(self) -> list[int]:
+        """The thrusters whose rotors turn against their currents now."""
+        return [j for j, s in enumerate(self.spin.tolist()) if s < 0]
 
     @classmethod
     def of(cls, allocator, act: ActuatorConfig) -> ThrusterTruth:
@@ -97,7 +112,7 @@ class ThrusterTruth:
 
     def step(self, currents: ArrayLike, h: float) -> Array:
         """The forces [N] after ``h`` [s] more of the applied ``currents`` [A]."""
-        i = np.asarray(currents, dtype=float)
+        i = np.asarray(currents, dtype=float) * self.spin
         if self.dead_band > 0:
             i = np.sign(i) * np.maximum(np.abs(i) - self.dead_band, 0.0)
         return self.lag.step(np.where(i >= 0.0, i * self.k_t, i * self.k_t_rev), h)

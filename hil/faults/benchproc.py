@@ -7,9 +7,12 @@ line on the unix socket ``SOCK``:
 
 - ``{"op": "amps"}``: what every emulated amplifier really does: CiA 402 state, NMT state,
   applied current [A], command timeouts; with the bench's monotonic time;
-- ``{"op": "amp", "node": N, "do": "lost"|"found"|"fault"|"reboot"}``: an amplifier falls off
-  the bus or comes back, enters FAULT (EMCY), or reboots (boot-up message, PRE-OPERATIONAL,
-  SWITCH ON DISABLED, as after a power cycle);
+- ``{"op": "amp", "node": N, "do": "lost"|"found"|"fault"|"reboot"|"reverse"|"unreverse"}``:
+  an amplifier falls off the bus or comes back, enters FAULT (EMCY), or reboots (boot-up
+  message, PRE-OPERATIONAL, SWITCH ON DISABLED, as after a power cycle); or its thruster's
+  rotor turns against its current (motor phases swapped: the drive applies and reports the
+  commanded current, the thrust has the opposite sign, ``ThrusterTruth.set_reversed``) or
+  turns the right way again;
 - ``{"op": "sensor", "sensor": S, "do": KIND, "duration": s, ...}``: a serial fault on one
   line for ``duration`` seconds of bench time: ``garbage`` (random bytes mixed in),
   ``dropout`` (silence), ``frozen``, ``outlier`` (``magnitude``, ``probability``), ``badsum``
@@ -196,6 +199,8 @@ class FaultBench(Bench):
                 self.amps.inject_fault(n)
             elif do == "reboot":
                 self._reboot(n)
+            elif do in ("reverse", "unreverse"):
+                self.thrust.set_reversed(self.nodes.index(n), do == "reverse")
             else:
                 return {"ok": False, "error": f"unknown amp action {do!r}"}
             return {"ok": True, "t_mono": time.monotonic()}

@@ -95,6 +95,46 @@ class EnvelopeConfig(StrictModel):
         return self
 
 
+class ThrustCheckConfig(StrictModel):
+    """The online thrust-direction check (``rovd.control.thrust_check``): eq. (3) integrated
+    over ``window_s`` [s] says what impulse each DOF received; a thruster whose share of it
+    disagrees in sign with its thrust by more than ``z_alarm`` standard deviations for
+    ``hold_s`` [s] is reported and the DOFs its column serves are taken out (zero force) until
+    ``reset``. ``model_error``: relative error allowed in the thrust and drag impulses (k_t,
+    thrust lag, Table III's drag). The window: long against the velocity estimate's
+    correlation (~0.3 s on SHARPS at 10 Hz), short against the ~0.7 s e-folding time of a DOF
+    whose thrust is reversed under Table VI's gains (m s² − kd s − kp = 0 in sway: 1.35/s).
+    """
+
+    enabled: bool = True
+    window_s: Annotated[Positive, Field(le=10.0)] = 1.0
+    model_error: Annotated[NonNegative, Field(le=1.0)] = 0.2
+    z_alarm: Annotated[Positive, Field(ge=3.0)] = 6.0
+    hold_s: NonNegative = 0.2
+
+
+class CommissionConfig(StrictModel):
+    """``rovd commission``: each thruster in turn gets ``current_a`` [A] on top of what station
+    keeping commands, for ``pulse_s`` [s], after ``settle_s`` [s] of holding; its effect is
+    judged over the pulse and ``tail_s`` [s] after it (the velocity estimate's lag and the
+    window of eq. 3), with ``rovd.control.thrust_check``'s regression.
+
+    2 A is a fifth of the JHUROV's 10 A limit: 20 N (15 N reversed), which moves the lightest
+    DOF (surge, m = 266 kg) 1.9 cm and turns the heading 2° in 1 s, well inside a tank, and
+    gives an impulse several times the velocity noise (m σ_v ≈ 5 N s in sway). One second is
+    short against the drag time constants m / (2 d_q |v|) at the speeds reached (> 10 s at
+    0.02 m/s), so the response is the inertia's: its sign is the column's, and the station
+    keeping loop (whose force is counted) has not yet taken it back (m / kd ≈ 2 s in sway).
+    """
+
+    current_a: Annotated[Positive, Field(le=50.0)] = 2.0
+    pulse_s: Annotated[Positive, Field(le=10.0)] = 1.0
+    settle_s: Annotated[NonNegative, Field(le=60.0)] = 3.0
+    tail_s: Annotated[NonNegative, Field(le=10.0)] = 1.0
+    min_gain: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    max_gain: Annotated[float, Field(ge=1.0, le=10.0)] = 1.6
+
+
 class DaemonConfig(StrictModel):
     """``rovd run``: failsafe bounds, start-up behaviour, real-time options, run log.
 
@@ -109,7 +149,9 @@ class DaemonConfig(StrictModel):
     they need is fresh (thrusters stay off otherwise until an operator enables them); run_for_s:
     stop after this long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s,
     rad/s^2]: limits of the bumpless approach from the current state to a trajectory's start;
-    envelope: tracking-error, depth and saturation bounds (``EnvelopeConfig``).
+    envelope: tracking-error, depth and saturation bounds (``EnvelopeConfig``);
+    thrust_check: the online thrust-direction check (``ThrustCheckConfig``); commission:
+    ``rovd commission``'s pulses (``CommissionConfig``).
     """
 
     overrun_limit_s: Positive = 0.25
@@ -127,5 +169,7 @@ class DaemonConfig(StrictModel):
     move_v_max: tuple[Positive, Positive, Positive, Positive] = (0.2, 0.2, 0.1, 0.3)
     move_a_max: tuple[Positive, Positive, Positive, Positive] = (0.1, 0.1, 0.05, 0.2)
     envelope: EnvelopeConfig = EnvelopeConfig()
+    thrust_check: ThrustCheckConfig = ThrustCheckConfig()
+    commission: CommissionConfig = CommissionConfig()
     realtime: RealtimeConfig = RealtimeConfig()
     log: RunLogConfig = RunLogConfig()

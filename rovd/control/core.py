@@ -16,9 +16,10 @@ Failsafes, checked every tick in this order:
    command, a foreign frame on the bus), or a loop overrun past ``daemon.overrun_limit_s``
    -> fault;
 2. every position sensor (``daemon.position_sensors``) stale -> fault;
-3. an enabled DOF whose state is invalid (a sensor it depends on is stale) -> that DOF is
-   disabled (``stale_action = "zero"``: zero force, adaptation frozen); the others go on; if
-   none is left, fault;
+3. an enabled DOF whose state is invalid (a sensor it depends on is stale), or one the
+   daemon's thrust-direction check doubts (``dof_faults``: a thruster serving it pushes the
+   wrong way) -> that DOF is disabled (``stale_action = "zero"``: zero force, adaptation
+   frozen); the others go on; if none is left, fault;
 4. depth outside ``daemon.envelope``'s band while active -> fault;
 5. a non-finite state, reference, estimate, force or current in an enabled DOF, or an
    allocation that fails -> fault; NaN never reaches an amplifier;
@@ -43,9 +44,10 @@ from __future__ import annotations
 import copy
 import logging
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
+from types import MappingProxyType
 from typing import Any, Protocol
 
 import numpy as np
@@ -67,6 +69,9 @@ Array = NDArray[np.float64]
 
 def _no_clock() -> int:
     return 0
+
+
+_NO_DOF_FAULTS: Mapping[str, str] = MappingProxyType({})
 
 
 class Mode(StrEnum):
@@ -187,6 +192,8 @@ class ControlCore:
         # reads none); unset, the marks stay 0.
         self.marks = [0, 0]
         self.mark_clock: Callable[[], int] = _no_clock
+        # DOF -> why it may not thrust (the daemon's thrust-direction check), as of the last step
+        self.dof_faults: dict[str, str] = {}
 
     def _hold_time(self, dof: str) -> float:
         """``control.dof.<dof>.adapt_hold_s``, or 2 m/kd: the e-folding time of the envelope of
@@ -236,6 +243,10 @@ class ControlCore:
         bad = [DOFS[i] for i in idx if not bool(state.valid[i])]
         if bad:
             raise RuntimeError(f"cannot enable {', '.join(bad)}: state not valid (sensor stale)")
+        faults = self.dof_faults
+        doubt = [f"{DOFS[i]}: {faults[DOFS[i]]}" for i in idx if DOFS[i] in faults]
+        if doubt:
+            raise RuntimeError(f"cannot enable {'; '.join(doubt)} (reset first)")
         for i in idx:
             if not self.enabled[i]:
                 x0, v0 = float(state.x[i]), float(state.x_dot[i])
@@ -304,10 +315,13 @@ class ControlCore:
         stale_sensors: Sequence[str] = (),
         amplifier_faults: Sequence[str] = (),
         lateness: float = 0.0,
+        dof_faults: Mapping[str, str] = _NO_DOF_FAULTS,
     ) -> TickResult:
         """Decide this tick's currents from the state at ``now``; ``dt`` is the time since the
         previous tick (the controllers integrate their estimates over it). ``amplifier_faults``:
         the thruster backend's reasons to stop, each naming the amplifier and what was seen.
+        ``dof_faults``: DOF -> reason it may not thrust (a thruster serving it pushes the wrong
+        way, ``rovd.control.thrust_check``); such a DOF is taken out as a stale sensor's is.
 
         The tick of §III: failsafes on the inputs; the references sampled (x_d, v_d, a_d of
         eq. 9); the errors taken to the body frame, where the velocities are (Table I); the
@@ -315,7 +329,7 @@ class ControlCore:
         tick's adaptation taken back on the same tick; the result.
         """
         self._advance_ramps(now)  # gains on their way to new values
-        self._failsafes(state, stale_sensors, amplifier_faults, lateness)
+        self._failsafes(state, stale_sensors, amplifier_faults, lateness, dof_faults)
         if self.trial is not None:
             self._trial_tick(now, state)
         x = _floats(state.x)
@@ -397,8 +411,11 @@ class ControlCore:
         stale_sensors: Sequence[str],
         amplifier_faults: Sequence[str],
         lateness: float,
+        dof_faults: Mapping[str, str] = _NO_DOF_FAULTS,
     ) -> None:
         """Failsafes 1-4 of the module docstring, on the tick's inputs."""
+        if dof_faults or self.dof_faults:
+            self.dof_faults = dict(dof_faults)
         d = self.cfg.daemon
         # A stall first: it is the cause when the amplifiers' own watchdogs then drop out.
         if lateness > d.overrun_limit_s:
@@ -419,6 +436,14 @@ class ControlCore:
                 self.enabled[i] = False
                 self.refs[i] = None
                 self._event(logging.WARNING, f"{dof} disabled: {', '.join(why)} stale")
+            doubted = [i for i in range(4) if self.enabled[i] and DOFS[i] in dof_faults]
+            for i in doubted:
+                dof = DOFS[i]
+                whys.append(f"{dof}: {dof_faults[dof]}")
+                self.enabled[i] = False
+                self.refs[i] = None
+                self._event(logging.WARNING, f"{dof} disabled: {dof_faults[dof]}")
+            lost_state += doubted
             # The DOFs' states can go invalid a tick before the drivers call their sensors
             # stale; when that empties the vehicle it is the same failure: fault, not just off.
             if lost_state and not self.enabled.any():

@@ -275,6 +275,9 @@ class CommandHandler:
 
     def _do_reset(self, req: Any, state: Any, now: float) -> None:
         self.core.reset()
+        reset_check = getattr(self.target, "reset_thrust_check", None)
+        if reset_check is not None:  # the thrust-direction verdict is the operator's to clear
+            reset_check()
 
     def _do_controller(self, req: Any, state: Any, now: float) -> None:
         law = Law.parse(req.law)

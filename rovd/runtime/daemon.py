@@ -28,9 +28,11 @@ from rovd import DOFS
 from rovd.config import RovdConfig
 from rovd.control.allocation import Allocator
 from rovd.control.core import ControlCore, Mode, TickResult
+from rovd.control.thrust_check import Doubt, ThrustCheck, ThrustCheckParams
 from rovd.drivers import sensor_driver_class
 from rovd.drivers.can.factory import make_backend
 from rovd.estimation import Estimator
+from rovd.estimation.estimator import accel_bounds
 from rovd.ops.operations import NullOps, Operations
 from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
 from rovd.runtime.realtime import GcWatch, SlackCollector, apply_realtime, freeze_heap
@@ -53,6 +55,20 @@ class Daemon:
         self.core = ControlCore(cfg, self.allocator)
         self.core.mark_clock = time.perf_counter_ns  # the stages' clock, see rovd.runtime.stages
         self.estimator = Estimator.from_config(cfg)
+        # Thrust-direction supervision: the estimator's state against the thrust sent.
+        tc = cfg.daemon.thrust_check
+        self.thrust_check: ThrustCheck | None = None
+        if tc.enabled:
+            amax = accel_bounds(cfg)
+            self.thrust_check = ThrustCheck(
+                self.allocator.b.tolist(),
+                self.allocator.names,
+                [cfg.vehicle.model[d].psi for d in DOFS],  # type: ignore[index]
+                [amax[d] for d in DOFS],
+                ThrustCheckParams(tc.window_s, tc.model_error, tc.z_alarm, tc.hold_s),
+            )
+        self._doubt: Doubt | None = None
+        self._dof_faults: dict[str, str] = {}
         self.drivers = {}
         for name in SENSOR_NAMES:
             s = cfg.sensors.get(name)
@@ -143,6 +159,7 @@ class Daemon:
             "log": None if self.runlog is None else self.runlog.stats(),
             "tick_stages": self.stages.status(),
             "signals": dict(self.signals_seen),
+            "thrust_check": self.thrust_status(),
         }
 
     def _sensor_status(self, name: str, driver: Any, now: float) -> dict[str, Any]:
@@ -317,7 +334,9 @@ class Daemon:
             self.backend.reinit()  # the operator's reset: bring back drives that dropped out
         amp_faults = self.backend.faults(now, lateness)
         marks[4] = ns()
-        res = self.core.step(now, dt, state, stale, amp_faults, lateness)
+        res = self.core.step(
+            now, dt, state, stale, amp_faults, lateness, dof_faults=self._dof_faults
+        )
         marks[7] = t_send = ns()
         marks[5], marks[6] = self.core.marks
         tx0 = getattr(self.backend, "transmit_ns", 0)
@@ -328,6 +347,8 @@ class Daemon:
             # being enabled or are unhealthy), not what the controllers asked for.
             res = dataclasses.replace(res, currents=np.asarray(sent, dtype=float))
         t_sent = time.monotonic()
+        if self.thrust_check is not None:
+            self._check_thrust(now, state, sent)
         marks[8] = marks[9] = t_done = ns()
         send_ns = getattr(self.backend, "transmit_ns", 0) - tx0
         compute = (t_done - t_wake) * 1e-9
@@ -356,6 +377,56 @@ class Daemon:
         marks[11] = ns()
         self.stages.record(send_ns, lateness, now)
         return res
+
+    def _check_thrust(self, now: float, state: Any, sent: Any) -> None:
+        """Feed the thrust-direction check the state now and the thrust sent from now on; a new
+        verdict takes out the DOFs the thruster serves from the next tick on (until reset)."""
+        check = self.thrust_check
+        assert check is not None
+        forces = self.allocator.forces_for(sent).tolist()
+        sigma = [self.estimator.kf[d].sigma[1] for d in DOFS]
+        doubt = check.update(now, state.v.tolist(), state.valid.tolist(), forces, sigma)
+        if doubt is not None and self._doubt is None:
+            self._doubt = doubt
+            self._dof_faults = {d: doubt.reason for d in doubt.dofs}
+            log.warning(
+                "thrust check: %s; %s out (zero force) until reset",
+                doubt.reason,
+                ",".join(doubt.dofs),
+            )
+
+    def reset_thrust_check(self) -> None:
+        """The operator's reset: the doubted DOFs may be enabled again, the check starts over."""
+        if self.thrust_check is not None:
+            self.thrust_check.reset()
+        if self._doubt is not None:
+            log.info("thrust check reset (was: %s)", self._doubt.reason)
+        self._doubt = None
+        self._dof_faults = {}
+        self.core.dof_faults = {}
+
+    def thrust_status(self) -> dict[str, Any]:
+        """The thrust-direction check for status: the verdict (or None) and each thruster's
+        ĝ, z over the last window."""
+        c = self.thrust_check
+        if c is None:
+            return {"enabled": False}
+        d = self._doubt
+        return {
+            "enabled": True,
+            "doubt": None
+            if d is None
+            else {
+                "thrusters": list(d.thrusters),
+                "dofs": list(d.dofs),
+                "gain": d.gain,
+                "z": d.z,
+                "since": d.since,
+                "reason": d.reason,
+            },
+            "gain": dict(zip(c.names, c.gain, strict=True)),
+            "z": dict(zip(c.names, c.z, strict=True)),
+        }
 
     def _log_row(
         self, res: TickResult, state: Any, tick: Tick, compute: float, send: float, age_ms: float
