@@ -100,7 +100,8 @@ class ThrustCheckConfig(StrictModel):
     over ``window_s`` [s] says what impulse each DOF received; a thruster whose share of it
     disagrees in sign with its thrust by more than ``z_alarm`` standard deviations for
     ``hold_s`` [s] is reported and the DOFs its column serves are taken out (zero force) until
-    ``reset``. ``model_error``: relative error allowed in the thrust and drag impulses (k_t,
+    ``reset``; none before the state has been valid for ``warmup_s`` [s] (the velocity
+    filters converge after a start or a gap). ``model_error``: relative error allowed in the thrust and drag impulses (k_t,
     thrust lag, Table III's drag). The window: long against the velocity estimate's
     correlation (~0.3 s on SHARPS at 10 Hz), short against the ~0.7 s e-folding time of a DOF
     whose thrust is reversed under Table VI's gains (m s² − kd s − kp = 0 in sway: 1.35/s).
@@ -111,6 +112,7 @@ class ThrustCheckConfig(StrictModel):
     model_error: Annotated[NonNegative, Field(le=1.0)] = 0.2
     z_alarm: Annotated[Positive, Field(ge=3.0)] = 6.0
     hold_s: NonNegative = 0.2
+    warmup_s: NonNegative = 5.0
 
 
 class CommissionConfig(StrictModel):
@@ -119,18 +121,22 @@ class CommissionConfig(StrictModel):
     judged over the pulse and ``tail_s`` [s] after it (the velocity estimate's lag and the
     window of eq. 3), with ``rovd.control.thrust_check``'s regression.
 
-    2 A is a fifth of the JHUROV's 10 A limit: 20 N (15 N reversed), which moves the lightest
-    DOF (surge, m = 266 kg) 1.9 cm and turns the heading 2° in 1 s, well inside a tank, and
-    gives an impulse several times the velocity noise (m σ_v ≈ 5 N s in sway). One second is
-    short against the drag time constants m / (2 d_q |v|) at the speeds reached (> 10 s at
-    0.02 m/s), so the response is the inertia's: its sign is the column's, and the station
-    keeping loop (whose force is counted) has not yet taken it back (m / kd ≈ 2 s in sway).
+    The pulse is short against the station-keeping loop, which would otherwise take it back
+    through the same thruster: a force f held for T displaces a DOF by f T²/2m, and the PD
+    reaction kp x + kd v has grown to f (kp T²/2m + kd T/m) by T, the whole pulse by 1 s in
+    sway (m = 425 kg, Table VI's kp = 500, kd = 200); over 0.5 s it has taken back 8 % of the
+    impulse. 5 A (half the JHUROV's 10 A limit, 50 N forward) makes that impulse, 25 N s,
+    several times the sway velocity noise (m σ_v ≈ 5 N s), and moves the lightest DOF (surge,
+    266 kg) 2.3 cm. The tail covers the velocity estimate's lag (~0.1 s). Heave (1603 kg, the
+    depth filter's σ_v ≈ 0.014 m/s) is below the noise at this impulse: the vertical
+    thrusters come out "unclear", never "ok" by chance. ``min_gain`` / ``max_gain``: the
+    range of ĝ (measured / expected) that passes.
     """
 
-    current_a: Annotated[Positive, Field(le=50.0)] = 2.0
-    pulse_s: Annotated[Positive, Field(le=10.0)] = 1.0
+    current_a: Annotated[Positive, Field(le=50.0)] = 5.0
+    pulse_s: Annotated[Positive, Field(le=10.0)] = 0.5
     settle_s: Annotated[NonNegative, Field(le=60.0)] = 3.0
-    tail_s: Annotated[NonNegative, Field(le=10.0)] = 1.0
+    tail_s: Annotated[NonNegative, Field(le=10.0)] = 0.3
     min_gain: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
     max_gain: Annotated[float, Field(ge=1.0, le=10.0)] = 1.6
 

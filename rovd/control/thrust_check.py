@@ -48,12 +48,14 @@ class ThrustCheckParams:
     drag impulses; z_alarm: standardized shift that calls a thruster reversed; hold_s [s]: how
     long the verdict must stand before it is reported; dof_share: a DOF is served by a thruster
     when its column's entry is at least this fraction of the column's largest (normalized by
-    the DOF's mass, so that metres and radians compare)."""
+    the DOF's mass, so that metres and radians compare); warmup_s [s]: no verdict until the
+    state has been valid this long (the velocity filters converge after a start or a gap)."""
 
     window_s: float = 1.0
     model_error: float = 0.2
     z_alarm: float = 6.0
     hold_s: float = 0.2
+    warmup_s: float = 5.0
     dof_share: float = 0.05
 
 
@@ -207,6 +209,7 @@ class ThrustCheck:
         self.groups = [parallel_group(self.b, self.names, j) for j in range(self.n)]
         self.serves = [self._dofs_of(j) for j in range(self.n)]
         self._win: deque[Sample] = deque()
+        self._begin: float | None = None  # when the current integration began
         self._suspect: tuple[int, float] | None = None  # thruster, since
         self.doubt: Doubt | None = None  # latched until reset()
         self.gain = [1.0] * self.n  # ĝ_j of the last full window (1 without evidence)
@@ -245,17 +248,20 @@ class ThrustCheck:
         if sample is None:
             self._restart()
             return self.doubt
+        if self._begin is None:
+            self._begin = t
         win = self._win
         win.append(sample)
         while len(win) > 1 and win[1].t <= t - self.p.window_s:
             win.popleft()
         old = win[0]
-        if t - old.t < self.p.window_s - 1e-9:
-            return self.doubt  # the window is not full yet
+        if t - old.t < self.p.window_s - 1e-9 or t - self._begin < self.p.warmup_s:
+            return self.doubt  # the window is not full yet, or the filters still converge
         self._judge(old, sample, t)
         return self.doubt
 
     def _restart(self) -> None:
+        self._begin = None
         self._win.clear()
         self.impulses.restart()
         self._suspect = None

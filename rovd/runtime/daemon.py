@@ -27,6 +27,7 @@ import numpy as np
 from rovd import DOFS
 from rovd.config import RovdConfig
 from rovd.control.allocation import Allocator
+from rovd.control.commission import Commissioning
 from rovd.control.core import ControlCore, Mode, TickResult
 from rovd.control.thrust_check import Doubt, ThrustCheck, ThrustCheckParams
 from rovd.drivers import sensor_driver_class
@@ -65,10 +66,11 @@ class Daemon:
                 self.allocator.names,
                 [cfg.vehicle.model[d].psi for d in DOFS],  # type: ignore[index]
                 [amax[d] for d in DOFS],
-                ThrustCheckParams(tc.window_s, tc.model_error, tc.z_alarm, tc.hold_s),
+                ThrustCheckParams(tc.window_s, tc.model_error, tc.z_alarm, tc.hold_s, tc.warmup_s),
             )
         self._doubt: Doubt | None = None
         self._dof_faults: dict[str, str] = {}
+        self.commission: Commissioning | None = None  # ``rovd commission``'s test, if any
         self.drivers = {}
         for name in SENSOR_NAMES:
             s = cfg.sensors.get(name)
@@ -339,6 +341,8 @@ class Daemon:
         )
         marks[7] = t_send = ns()
         marks[5], marks[6] = self.core.marks
+        if self.commission is not None and self.commission.state == "running":
+            res = self._commission_tick(res, now)
         tx0 = getattr(self.backend, "transmit_ns", 0)
         asked = res.currents.tolist()  # Python floats: the backend does scalar work on them
         sent = self.backend.send(asked, enable=res.mode is Mode.ACTIVE)
@@ -347,8 +351,13 @@ class Daemon:
             # being enabled or are unhealthy), not what the controllers asked for.
             res = dataclasses.replace(res, currents=np.asarray(sent, dtype=float))
         t_sent = time.monotonic()
-        if self.thrust_check is not None:
-            self._check_thrust(now, state, sent)
+        if self.thrust_check is not None or self.commission is not None:
+            forces = self.allocator.forces_for(sent).tolist()
+            sigma = [self.estimator.kf[d].sigma[1] for d in DOFS]
+            if self.thrust_check is not None:
+                self._check_thrust(now, state, forces, sigma)
+            if self.commission is not None and self.commission.state == "running":
+                self._commission_update(now, state, forces, sigma)
         marks[8] = marks[9] = t_done = ns()
         send_ns = getattr(self.backend, "transmit_ns", 0) - tx0
         compute = (t_done - t_wake) * 1e-9
@@ -378,13 +387,13 @@ class Daemon:
         self.stages.record(send_ns, lateness, now)
         return res
 
-    def _check_thrust(self, now: float, state: Any, sent: Any) -> None:
+    def _check_thrust(
+        self, now: float, state: Any, forces: list[float], sigma: list[float]
+    ) -> None:
         """Feed the thrust-direction check the state now and the thrust sent from now on; a new
         verdict takes out the DOFs the thruster serves from the next tick on (until reset)."""
         check = self.thrust_check
         assert check is not None
-        forces = self.allocator.forces_for(sent).tolist()
-        sigma = [self.estimator.kf[d].sigma[1] for d in DOFS]
         doubt = check.update(now, state.v.tolist(), state.valid.tolist(), forces, sigma)
         if doubt is not None and self._doubt is None:
             self._doubt = doubt
@@ -394,6 +403,92 @@ class Daemon:
                 doubt.reason,
                 ",".join(doubt.dofs),
             )
+
+    # ---- commissioning (rovd commission) -------------------------------------------------
+
+    def commission_start(self, now: float) -> dict[str, Any]:
+        """Start the commissioning test: every DOF holds station, then each thruster is
+        pulsed in turn (``daemon.commission``).
+
+        Raises:
+            RuntimeError: a test is running, not every DOF is enabled, or a trial is running.
+        """
+        core = self.core
+        if self.commission is not None and self.commission.state == "running":
+            raise RuntimeError("a commissioning test is running (abort it first)")
+        if core.mode is not Mode.ACTIVE or not core.enabled.all():
+            raise RuntimeError(
+                "commissioning needs every DOF enabled and holding station: enable x1,x2,x3,x4"
+            )
+        if core.trial is not None:
+            raise RuntimeError("an identification trial is running: stop it first")
+        core.hold_station(now)
+        cfg = self.cfg
+        self.commission = Commissioning(
+            self.allocator.b.tolist(),
+            self.allocator.names,
+            [cfg.vehicle.model[d].psi for d in DOFS],  # type: ignore[index]
+            self.allocator.i_limit.tolist(),
+            cfg.daemon.commission,
+            now,
+        )
+        c = cfg.daemon.commission
+        log.info(
+            "commissioning: station held; each thruster +%.2g A for %.2g s in turn (%.0f s)",
+            c.current_a,
+            c.pulse_s,
+            self.commission.period * self.allocator.n,
+        )
+        return self.commission.report()
+
+    def commission_abort(self, why: str = "aborted by operator") -> None:
+        """End the test now (the pulse under way stops at once)."""
+        if self.commission is not None and self.commission.state == "running":
+            self.commission.stop(why)
+            log.warning("commissioning aborted: %s", why)
+
+    def commission_report(self) -> dict[str, Any] | None:
+        """The test's state and results (None if none was started)."""
+        return None if self.commission is None else self.commission.report()
+
+    def _commission_tick(self, res: TickResult, now: float) -> TickResult:
+        """Add the pulse under way to the tick's currents; stop when the vehicle is not held."""
+        comm = self.commission
+        assert comm is not None
+        if res.mode is not Mode.ACTIVE:
+            comm.stop(f"vehicle not active ({res.reason})")
+            log.warning("commissioning stopped: vehicle not active (%s)", res.reason)
+            return res
+        if not res.enabled.all():
+            out = ", ".join(d for d, e in zip(DOFS, res.enabled.tolist(), strict=True) if not e)
+            comm.vehicle_not_held(f"{out} no longer held")
+        extra = comm.extra(now)
+        if not any(extra):
+            return res
+        lim = self.allocator.i_limit
+        currents = np.clip(res.currents + np.asarray(extra), -lim, lim)
+        return dataclasses.replace(res, currents=currents)
+
+    def _commission_update(
+        self, now: float, state: Any, forces: list[float], sigma: list[float]
+    ) -> None:
+        comm = self.commission
+        assert comm is not None
+        before = len(comm.results)
+        comm.update(now, state.v.tolist(), state.valid.tolist(), forces, sigma)
+        for r in comm.results[before:]:
+            level = logging.INFO if r.verdict == "ok" else logging.WARNING
+            g = "n/a" if r.gain is None else f"{r.gain:+.2f}"
+            log.log(
+                level,
+                "commissioning: thruster %s %s (gain %s) %s",
+                r.thruster,
+                r.verdict,
+                g,
+                r.note,
+            )
+        if comm.state != "running":
+            log.info("commissioning %s%s", comm.state, f": {comm.why}" if comm.why else "")
 
     def reset_thrust_check(self) -> None:
         """The operator's reset: the doubted DOFs may be enabled again, the check starts over."""
