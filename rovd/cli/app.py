@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from rovd.analysis import identify, logconvert, report
+from rovd.cli import commission as commission_cli
 from rovd.cli import foxglove as foxglove_cli
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
@@ -34,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     logconvert.add_parser(sub)
     add_probe_parser(sub)
     foxglove_cli.add_parser(sub)
+    commission_cli.add_parser(sub)
     return parser
 
 

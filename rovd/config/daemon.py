@@ -100,11 +100,12 @@ class ThrustCheckConfig(StrictModel):
     over ``window_s`` [s] says what impulse each DOF received; a thruster whose share of it
     disagrees in sign with its thrust by more than ``z_alarm`` standard deviations for
     ``hold_s`` [s] is reported and the DOFs its column serves are taken out (zero force) until
-    ``reset``; none before the state has been valid for ``warmup_s`` [s] (the velocity
-    filters converge after a start or a gap). ``model_error``: relative error allowed in the thrust and drag impulses (k_t,
-    thrust lag, Table III's drag). The window: long against the velocity estimate's
-    correlation (~0.3 s on SHARPS at 10 Hz), short against the ~0.7 s e-folding time of a DOF
-    whose thrust is reversed under Table VI's gains (m s² − kd s − kp = 0 in sway: 1.35/s).
+    ``reset``; no verdict before the state has been valid for ``warmup_s`` [s] (the velocity
+    filters converge after a start or a gap). ``model_error``: relative error allowed in the
+    thrust and drag impulses (k_t, thrust lag, Table III's drag). The window is long against
+    the velocity estimate's correlation time (~0.3 s on SHARPS at 10 Hz) and short against the
+    ~0.7 s e-folding time of a DOF whose thrust is reversed under Table VI's gains
+    (m s² − kd s − kp = 0 in sway: s = 1.35/s).
     """
 
     enabled: bool = True

@@ -30,6 +30,7 @@ from rovd import DOFS
 from rovd.config.daemon import CommissionConfig
 from rovd.control.thrust_check import Impulses, Sample, parallel_group
 
+FAILED = ("reversed", "weak", "strong")
 MAX_SE = 0.35  # largest standard error of ĝ that still gives a verdict
 
 
@@ -188,5 +189,7 @@ class Commissioning:
             "config": self.cfg.model_dump(),
             "results": [asdict(r) for r in self.results],
             "not_tested": [n for n in self.names if n not in judged],
-            "passed": self.state == "done" and all(r.verdict == "ok" for r in self.results),
+            # No thruster found wrong; "unclear" ones are listed, not failed (heave at 5 A).
+            "passed": self.state == "done" and not any(r.verdict in FAILED for r in self.results),
+            "all_ok": self.state == "done" and all(r.verdict == "ok" for r in self.results),
         }

@@ -317,6 +317,17 @@ class CommandHandler:
                 ErrorCode.REFUSED, str(e), "stop" if req.stop else "profile"
             ) from None
 
+    def _do_commission(self, req: Any, state: Any, now: float) -> dict[str, Any]:
+        t = self.target
+        if req.action == "start":
+            try:
+                t.commission_start(now)  # type: ignore[attr-defined]
+            except RuntimeError as e:
+                raise CommandError(ErrorCode.REFUSED, str(e), "action") from None
+        elif req.action == "abort":
+            t.commission_abort()  # type: ignore[attr-defined]
+        return {"commission": t.commission_report()}  # type: ignore[attr-defined]
+
     def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
         if self.heartbeat_lost:
             log.info("operator heartbeat back")

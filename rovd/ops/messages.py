@@ -253,6 +253,14 @@ class IdentifyReq(_Req):
         return self
 
 
+class CommissionReq(_Req):
+    """``rovd commission``: ``start`` the thruster test (every DOF enabled and holding; each
+    thruster pulsed in turn, ``daemon.commission``), ``abort`` it, or read its ``status``."""
+
+    cmd: Literal["commission"]
+    action: Literal["start", "status", "abort"] = "status"
+
+
 class HeartbeatReq(_Req):
     """Operator link keep-alive (see ``ops.heartbeat``)."""
 
@@ -272,6 +280,7 @@ Request = Annotated[
     | ParamsReq
     | IdentifyModeReq
     | IdentifyReq
+    | CommissionReq
     | HeartbeatReq,
     Field(discriminator="cmd"),
 ]
@@ -289,6 +298,7 @@ COMMANDS: tuple[str, ...] = (
     "params",
     "identify_mode",
     "identify",
+    "commission",
     "heartbeat",
 )
 READ_ONLY = frozenset({"status", "config"})
