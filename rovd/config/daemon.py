@@ -98,11 +98,15 @@ class EnvelopeConfig(StrictModel):
 class ThrustCheckConfig(StrictModel):
     """The online thrust-direction check (``rovd.control.thrust_check``): eq. (3) integrated
     over ``window_s`` [s] says what impulse each DOF received; a thruster whose share of it
-    disagrees in sign with its thrust by more than ``z_alarm`` standard deviations for
-    ``hold_s`` [s] is reported and the DOFs its column serves are taken out (zero force) until
+    disagrees in sign with its thrust, by a log-likelihood ratio of "reversed" against
+    "healthy" above ``llr_alarm`` (12.5: at least 5 standard deviations of the noise) for
+    ``hold_s`` [s], is reported and the DOFs its column serves are taken out (zero force) until
     ``reset``; no verdict before the state has been valid for ``warmup_s`` [s] (the velocity
     filters converge after a start or a gap). ``model_error``: relative error allowed in the
-    thrust and drag impulses (k_t, thrust lag, Table III's drag). The window is long against
+    thrust and drag impulses (k_t, thrust lag, Table III's drag). ``velocity_lag_s`` [s]: how
+    far the velocity estimate may lag the vehicle (0.07-0.14 s measured against the bench's
+    truth on Table VI, more in a fast limit cycle); a force that changed over the window is
+    that much less certain. The window is long against
     the velocity estimate's correlation time (~0.3 s on SHARPS at 10 Hz) and short against the
     ~0.7 s e-folding time of a DOF whose thrust is reversed under Table VI's gains
     (m s² − kd s − kp = 0 in sway: s = 1.35/s).
@@ -111,8 +115,9 @@ class ThrustCheckConfig(StrictModel):
     enabled: bool = True
     window_s: Annotated[Positive, Field(le=10.0)] = 1.0
     model_error: Annotated[NonNegative, Field(le=1.0)] = 0.2
-    z_alarm: Annotated[Positive, Field(ge=3.0)] = 6.0
-    hold_s: NonNegative = 0.2
+    velocity_lag_s: Annotated[NonNegative, Field(le=1.0)] = 0.15
+    llr_alarm: Annotated[Positive, Field(ge=4.5)] = 12.5
+    hold_s: NonNegative = 0.1
     warmup_s: NonNegative = 5.0
 
 

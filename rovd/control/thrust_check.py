@@ -16,10 +16,21 @@ fit of that one-fault model (the generalized likelihood ratio of fault isolation
 
 its estimate and its standardized shift from healthy. Σ = diag(σ_k²) holds what the impulse
 cannot be known better than: the velocity estimate's noise at both ends of the window
-(``m_k σ_v,k``, from the estimator's own filter) and a relative model error ``ρ`` of the thrust
-and drag terms (k_t, thrust lag, Table III's drag). The thruster whose fault explains the
-residual best (the largest ``z_j²``) is the suspect; it is *reversed* when its thrust disagrees
-in sign (``ĝ_j < 0``) with ``z_j < −z_alarm``, continuously for ``hold_s``. Thrusters with
+(``m_k σ_v,k``, from the estimator's own filter), its lag behind the vehicle (``L |Δτ_k|``: the
+ends of the window miss the lag times the force there) and a relative model error ``ρ`` of the
+thrust and drag terms (k_t, thrust lag, Table III's drag).
+
+The decision tests "thruster j reversed" (``g_j = −1``) against "healthy" (``g_j = 1``) with
+the log-likelihood ratio of the window's residual under the two,
+
+    Λ_j = (‖r‖² − ‖r + 2 c_j‖²)_Σ / 2 = −2 (c_jᵀ Σ⁻¹ r + c_jᵀ Σ⁻¹ c_j) = −2 √D_j (z_j + √D_j),
+
+``D_j = c_jᵀ Σ⁻¹ c_j``: positive only when the motion disagrees in sign with the thrust
+(ĝ_j < 0). The thruster with the largest Λ is the most likely reversed one; it is reported
+when ``Λ > llr_alarm`` continuously for ``hold_s``. Against noise (z ~ N(0, 1)) that needs
+``−z_j > √D_j + llr_alarm / (2 √D_j) ≥ √(2 llr_alarm)`` (5 σ at the default 12.5, at the
+least favourable excitation, more for a thruster that pushed harder), while a reversed
+thruster gives ``z_j ≈ −2 √D_j``, ``Λ ≈ 2 D_j``, growing with what it pushes. Thrusters with
 parallel columns (the JHUROV's two vertical thrusters both give pure heave) cannot be told
 apart by any motion; the verdict names them together.
 
@@ -45,16 +56,18 @@ _PARALLEL = 0.999  # |cos| between two columns above which no motion tells the t
 @dataclass(frozen=True, slots=True)
 class ThrustCheckParams:
     """window_s [s]: the integration window W; model_error: ρ, relative error of the thrust and
-    drag impulses; z_alarm: standardized shift that calls a thruster reversed; hold_s [s]: how
-    long the verdict must stand before it is reported; dof_share: a DOF is served by a thruster
-    when its column's entry is at least this fraction of the column's largest (normalized by
-    the DOF's mass, so that metres and radians compare); warmup_s [s]: no verdict until the
-    state has been valid this long (the velocity filters converge after a start or a gap)."""
+    drag impulses; velocity_lag_s [s]: L, how far the velocity estimate may lag the vehicle;
+    llr_alarm: the log-likelihood ratio Λ that calls a thruster reversed; hold_s [s]: how long the
+    verdict must stand before it is reported; warmup_s [s]: no verdict until the state has
+    been valid this long (the velocity filters converge after a start or a gap); dof_share: a
+    DOF is served by a thruster when its column's entry is at least this fraction of the
+    column's largest (normalized by the DOF's mass, so that metres and radians compare)."""
 
     window_s: float = 1.0
     model_error: float = 0.2
-    z_alarm: float = 6.0
-    hold_s: float = 0.2
+    velocity_lag_s: float = 0.15
+    llr_alarm: float = 12.5
+    hold_s: float = 0.1
     warmup_s: float = 5.0
     dof_share: float = 0.05
 
@@ -92,6 +105,7 @@ class Sample:
     drag: list[float]  # ∫ (d_q v|v| + d_l v + b) since the integration began [N s]
     force: list[float]  # ∫ f_j since the integration began [N s]
     sigma: list[float]  # m_k σ_v,k [N s]
+    tau: list[float]  # B f commanded from t on [N | N m]
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,8 +125,15 @@ class Impulses:
     """Integrates eq. (3)'s terms tick by tick (pure): the drag of the body velocities and the
     thrust each thruster was commanded, held from one tick to the next."""
 
-    def __init__(self, b: list[list[float]], model: Sequence[Sequence[float]], model_error: float):
+    def __init__(
+        self,
+        b: list[list[float]],
+        model: Sequence[Sequence[float]],
+        model_error: float,
+        velocity_lag_s: float = 0.0,
+    ):
         self.b = b
+        self.lag2 = float(velocity_lag_s) ** 2
         self.n = len(b[0])
         self.m = [float(p[0]) for p in model]
         self.d_q = [float(p[1]) for p in model]
@@ -150,6 +171,7 @@ class Impulses:
             list(self._drag),
             list(self._force),
             [self.m[k] * float(sigma_v[k]) for k in range(4)],
+            [sum(self.b[k][j] * f[j] for j in range(self.n)) for k in range(4)],
         )
 
     def _dragterm(self, k: int, vk: float) -> float:
@@ -164,7 +186,16 @@ class Impulses:
             dd = new.drag[k] - old.drag[k]
             y[k] = dmv[k] + dd
             u[k] = sum(self.b[k][j] * df[j] for j in range(self.n))
-            s2[k] = new.sigma[k] ** 2 + old.sigma[k] ** 2 + self.rho2 * (u[k] ** 2 + dd**2) + 1e-12
+            # The velocity estimate lags the vehicle by about L: the window's ends miss L times
+            # the force there, so a force that changed over the window is uncertain by L |Δτ|.
+            lag = self.lag2 * (new.tau[k] - old.tau[k]) ** 2
+            s2[k] = (
+                new.sigma[k] ** 2
+                + old.sigma[k] ** 2
+                + self.rho2 * (u[k] ** 2 + dd**2)
+                + lag
+                + 1e-12
+            )
         return Window(y, df, u, s2, dmv)
 
     def fit(self, w: Window, j: int) -> tuple[float, float] | None:
@@ -205,7 +236,7 @@ class ThrustCheck:
         self.m = [float(p[0]) for p in model]
         self.accel_max = [float(a) for a in accel_max]
         self.p = params or ThrustCheckParams()
-        self.impulses = Impulses(self.b, model, self.p.model_error)
+        self.impulses = Impulses(self.b, model, self.p.model_error, self.p.velocity_lag_s)
         self.groups = [parallel_group(self.b, self.names, j) for j in range(self.n)]
         self.serves = [self._dofs_of(j) for j in range(self.n)]
         self._win: deque[Sample] = deque()
@@ -214,6 +245,7 @@ class ThrustCheck:
         self.doubt: Doubt | None = None  # latched until reset()
         self.gain = [1.0] * self.n  # ĝ_j of the last full window (1 without evidence)
         self.z = [0.0] * self.n
+        self.llr = [0.0] * self.n  # Λ_j, reversed against healthy, of the last full window
 
     def _dofs_of(self, j: int) -> tuple[str, ...]:
         """The DOFs thruster j's column moves (per unit thrust, as acceleration b_kj / m_k)."""
@@ -227,6 +259,7 @@ class ThrustCheck:
         self.doubt = None
         self.gain = [1.0] * self.n
         self.z = [0.0] * self.n
+        self.llr = [0.0] * self.n
 
     def update(
         self,
@@ -276,15 +309,18 @@ class ThrustCheck:
             if abs(w.dmv[k]) > bound:
                 self._restart()
                 return
-        best, best_q = -1, 0.0
+        best, best_llr = -1, 0.0
         for j in range(self.n):
             fit = self.impulses.fit(w, j)
             self.gain[j], self.z[j] = (1.0, 0.0) if fit is None else fit
-            if self.z[j] ** 2 > best_q:
-                best, best_q = j, self.z[j] ** 2
+            # Λ_j = −2 √D (z + √D) with √D = z / (ĝ − 1): reversed against healthy.
+            g, z = self.gain[j], self.z[j]
+            self.llr[j] = 0.0 if g == 1.0 else -2.0 * (z / (g - 1.0)) * (z + z / (g - 1.0))
+            if self.llr[j] > best_llr:
+                best, best_llr = j, self.llr[j]
         if self.doubt is not None:
             return
-        if best >= 0 and self.gain[best] < 0.0 and self.z[best] < -self.p.z_alarm:
+        if best >= 0 and best_llr > self.p.llr_alarm:
             if self._suspect is None or self._suspect[0] != best:
                 self._suspect = (best, t)
             j, since = self._suspect

@@ -66,7 +66,14 @@ class Daemon:
                 self.allocator.names,
                 [cfg.vehicle.model[d].psi for d in DOFS],  # type: ignore[index]
                 [amax[d] for d in DOFS],
-                ThrustCheckParams(tc.window_s, tc.model_error, tc.z_alarm, tc.hold_s, tc.warmup_s),
+                ThrustCheckParams(
+                    window_s=tc.window_s,
+                    model_error=tc.model_error,
+                    velocity_lag_s=tc.velocity_lag_s,
+                    llr_alarm=tc.llr_alarm,
+                    hold_s=tc.hold_s,
+                    warmup_s=tc.warmup_s,
+                ),
             )
         self._doubt: Doubt | None = None
         self._dof_faults: dict[str, str] = {}
@@ -521,6 +528,7 @@ class Daemon:
             },
             "gain": dict(zip(c.names, c.gain, strict=True)),
             "z": dict(zip(c.names, c.z, strict=True)),
+            "llr": dict(zip(c.names, c.llr, strict=True)),
         }
 
     def _log_row(
