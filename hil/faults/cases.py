@@ -480,6 +480,32 @@ def second_daemon(s: Session) -> Inj:
     return Inj(t0, time.monotonic(), notes)
 
 
+# ---- thrusters -------------------------------------------------------------------------------
+
+
+def reversed_thruster(node: int, window: float) -> Callable:
+    """Node ``node``'s rotor turns against its current (motor phases swapped) while the daemon
+    holds Table VI: the drive applies and reports the commanded current, the thrust has the
+    opposite sign. Turned the right way again after the window, before recovery."""
+
+    def run(s: Session) -> Inj:
+        r = s.bench_request({"op": "amp", "node": node, "do": "reverse"})
+        t0 = r.get("t_mono", time.monotonic())
+        try:
+            t1 = _observe(t0, window)
+        finally:
+            s.bench_request({"op": "amp", "node": node, "do": "unreverse"})
+        return Inj(t0, t1, {"bench": r.get("error", "ok")})
+
+    return run
+
+
+# A reversed thruster must be named before it has driven the vehicle 0.1 m or 2° off; on the
+# lock-step bench (tests/hil/test_thrust_direction.py) that takes 1.0-1.6 s with the lateral
+# thruster under Table VI; the bound leaves room for the real-time bench's scheduling.
+REVERSED = 2500.0
+
+
 # ---- the list --------------------------------------------------------------------------------
 
 
@@ -586,4 +612,12 @@ def all_cases() -> list[Case]:
         C("bus/nmt-reset-from-elsewhere", "bus", nmt_from_elsewhere(NMT_RESET, 0), "zero"),
         C("bus/second-master", "bus", second_master, "detect"),
         C("bus/second-daemon", "bus", second_daemon, "continue", fresh=True),
+        # thrusters
+        C(
+            "thruster/lateral-reversed",
+            "thruster",
+            reversed_thruster(3, 4.0),
+            "detect",
+            detect_within_ms=REVERSED,
+        ),
     ]

@@ -293,6 +293,11 @@ class ThrustCheck:
         self._judge(old, sample, t)
         return self.doubt
 
+    def restart(self) -> None:
+        """Forget the window (the verdict stays): the state estimate restarted, its velocity
+        is not continuous with what came before."""
+        self._restart()
+
     def _restart(self) -> None:
         self._begin = None
         self._win.clear()

@@ -77,6 +77,7 @@ class Daemon:
             )
         self._doubt: Doubt | None = None
         self._dof_faults: dict[str, str] = {}
+        self._kf_restarts = 0
         self.commission: Commissioning | None = None  # ``rovd commission``'s test, if any
         self.drivers = {}
         for name in SENSOR_NAMES:
@@ -401,6 +402,10 @@ class Daemon:
         verdict takes out the DOFs the thruster serves from the next tick on (until reset)."""
         check = self.thrust_check
         assert check is not None
+        restarts = sum(kf.restarts for kf in self.estimator.kf.values())
+        if restarts != self._kf_restarts:  # a filter restarted at a fix: v jumped, not the ROV
+            self._kf_restarts = restarts
+            check.restart()
         doubt = check.update(now, state.v.tolist(), state.valid.tolist(), forces, sigma)
         if doubt is not None and self._doubt is None:
             self._doubt = doubt
