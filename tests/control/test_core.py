@@ -275,3 +275,29 @@ def test_every_failsafe_event_is_a_warning(core):
         (logging.WARNING, "x1 disabled: sharps stale"),
         (logging.WARNING, "fault: amplifier 4: heartbeat lost"),
     ]
+
+
+def test_a_doubted_thruster_takes_its_dofs_out_with_the_reason(core):
+    s = FakeState()
+    core.enable(["x1", "x2", "x3", "x4"], s, now=0.0)
+    why = "thruster lateral pushes the wrong way (motion shows -0.90 of its thrust, z = -6.0)"
+    res = core.step(0.01, 0.01, s, dof_faults={"x2": why, "x4": why})
+    assert res.mode is Mode.ACTIVE  # the others go on, as with a stale sensor
+    assert res.enabled.tolist() == [True, False, True, False]
+    assert res.tau[1] == 0.0 and res.tau[3] == 0.0 and res.tau[2] != 0.0
+    warnings = [line for level, line in core.events if level == logging.WARNING]
+    assert f"x2 disabled: {why}" in warnings and f"x4 disabled: {why}" in warnings
+    assert core.dof_faults == {"x2": why, "x4": why}
+    with pytest.raises(RuntimeError, match="x2: thruster lateral"):  # until the verdict clears
+        core.enable(["x2"], s, now=0.02)
+    core.step(0.02, 0.01, s)  # the daemon's reset cleared it: no dof_faults any more
+    core.enable(["x2", "x4"], s, now=0.03)
+    assert core.enabled.all()
+
+
+def test_doubting_every_enabled_dof_is_a_fault(core):
+    s = FakeState()
+    core.enable(["x2"], s, now=0.0)
+    res = core.step(0.01, 0.01, s, dof_faults={"x2": "thruster lateral pushes the wrong way"})
+    assert res.mode is Mode.FAULT and "x2: thruster lateral" in res.reason
+    assert np.all(res.currents == 0.0)
