@@ -35,13 +35,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         ),
         formatter_class=HelpFormatter,
     )
-    p.add_argument("--config", help="rovd config whose [ops] endpoint to use")
+    p.add_argument(
+        "--config",
+        help="rovd config whose [ops] endpoint to use (default: the built-in endpoint)",
+    )
     p.add_argument("--endpoint", help="command endpoint (default: the config's)")
-    p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait per request")
+    p.add_argument(
+        "--timeout", type=float, default=2.0, help="seconds to wait per request (default: 2.0)"
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--server-key", help="CURVE: the daemon's public key, Z85 or cert file")
-    p.add_argument("--client-cert", help="CURVE: this client's secret certificate file")
-    p.add_argument("--poll", type=float, default=0.5, help="seconds between status requests")
+    p.add_argument(
+        "--server-key",
+        help="CURVE: the daemon's public key, Z85 or cert file (default: none, no CURVE)",
+    )
+    p.add_argument(
+        "--client-cert",
+        help="CURVE: this client's secret certificate file (default: none, no CURVE)",
+    )
+    p.add_argument(
+        "--poll", type=float, default=0.5, help="seconds between status requests (default: 0.5)"
+    )
     p.set_defaults(func=run)
 
 

@@ -319,6 +319,9 @@ class CommandHandler:
 
     def _do_commission(self, req: Any, state: Any, now: float) -> dict[str, Any]:
         t = self.target
+        report = getattr(t, "commission_report", None)
+        if report is None:  # a target without thrusters of its own (an offline harness)
+            raise CommandError(ErrorCode.REFUSED, "no thrusters to commission here", "action")
         if req.action == "start":
             try:
                 t.commission_start(now)  # type: ignore[attr-defined]
@@ -326,7 +329,7 @@ class CommandHandler:
                 raise CommandError(ErrorCode.REFUSED, str(e), "action") from None
         elif req.action == "abort":
             t.commission_abort()  # type: ignore[attr-defined]
-        return {"commission": t.commission_report()}  # type: ignore[attr-defined]
+        return {"commission": report()}
 
     def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
         if self.heartbeat_lost:

@@ -130,3 +130,29 @@ def test_no_false_alarm_on_the_papers_trajectories(over, seed, seconds):
     first = int(np.argmax(rec["active"]))
     assert rec["active"][first:].all()
     assert d.core.enabled.all()
+
+
+def test_the_bench_reverses_a_thruster_from_its_config_its_cli_and_its_control_socket(tmp_path):
+    from rovd.hil.bench import Bench
+    from rovd.hil.cli import parse_fault
+    from rovd.hil.faults.benchproc import FaultBench
+
+    spec = parse_fault("thruster_reversed:3@10+5")
+    assert spec == {"kind": "thruster_reversed", "start_s": 10.0, "duration_s": 5.0, "node": 3}
+    veh = load_config("config/jhurov.toml")
+    b = Bench(bench(1, [spec]), veh)
+    b._apply_faults(9.9)
+    assert b.thrust.reversed == []
+    b._apply_faults(10.0)
+    assert b.thrust.reversed == [2]  # node 3 is the third thruster, "lateral"
+    b._apply_faults(15.0)
+    assert b.thrust.reversed == []
+    fb = FaultBench(bench(1), veh, tmp_path / "links", tmp_path / "control.sock")
+    try:
+        assert fb.handle({"op": "amp", "node": 3, "do": "reverse"})["ok"]
+        assert fb.thrust.reversed == [2]
+        assert fb.handle({"op": "amp", "node": 3, "do": "unreverse"})["ok"]
+        assert fb.thrust.reversed == []
+    finally:
+        for p in [*fb.ports.values(), *b.ports.values()]:
+            p.close()
