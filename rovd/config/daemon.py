@@ -106,7 +106,8 @@ class ThrustCheckConfig(StrictModel):
     thrust and drag impulses (k_t, thrust lag, Table III's drag). ``velocity_lag_s`` [s]: how
     far the velocity estimate may lag the vehicle (0.07-0.14 s measured against the bench's
     truth on Table VI, more in a fast limit cycle); a force that changed over the window is
-    that much less certain. The window is long against
+    that much less certain. ``sigma_factor``: the estimator's own velocity σ is taken this
+    many times (1.1-1.3 times it measured against the bench's truth). The window is long against
     the velocity estimate's correlation time (~0.3 s on SHARPS at 10 Hz) and short against the
     ~0.7 s e-folding time of a DOF whose thrust is reversed under Table VI's gains
     (m s² − kd s − kp = 0 in sway: s = 1.35/s).
@@ -116,6 +117,7 @@ class ThrustCheckConfig(StrictModel):
     window_s: Annotated[Positive, Field(le=10.0)] = 1.0
     model_error: Annotated[NonNegative, Field(le=1.0)] = 0.2
     velocity_lag_s: Annotated[NonNegative, Field(le=1.0)] = 0.15
+    sigma_factor: Annotated[float, Field(ge=1.0, le=10.0)] = 1.3
     llr_alarm: Annotated[Positive, Field(ge=4.5)] = 12.5
     hold_s: NonNegative = 0.1
     warmup_s: NonNegative = 5.0

@@ -57,6 +57,8 @@ _PARALLEL = 0.999  # |cos| between two columns above which no motion tells the t
 class ThrustCheckParams:
     """window_s [s]: the integration window W; model_error: ρ, relative error of the thrust and
     drag impulses; velocity_lag_s [s]: L, how far the velocity estimate may lag the vehicle;
+    sigma_factor: the estimator's velocity σ is taken this many times (its filter's model is
+    optimistic: the error against the bench's truth is 1.1-1.3 times it on Table VI);
     llr_alarm: the log-likelihood ratio Λ that calls a thruster reversed; hold_s [s]: how long the
     verdict must stand before it is reported; warmup_s [s]: no verdict until the state has
     been valid this long (the velocity filters converge after a start or a gap); dof_share: a
@@ -66,6 +68,7 @@ class ThrustCheckParams:
     window_s: float = 1.0
     model_error: float = 0.2
     velocity_lag_s: float = 0.15
+    sigma_factor: float = 1.3
     llr_alarm: float = 12.5
     hold_s: float = 0.1
     warmup_s: float = 5.0
@@ -237,6 +240,7 @@ class ThrustCheck:
         self.accel_max = [float(a) for a in accel_max]
         self.p = params or ThrustCheckParams()
         self.impulses = Impulses(self.b, model, self.p.model_error, self.p.velocity_lag_s)
+        self._sigma_factor = self.p.sigma_factor
         self.groups = [parallel_group(self.b, self.names, j) for j in range(self.n)]
         self.serves = [self._dofs_of(j) for j in range(self.n)]
         self._win: deque[Sample] = deque()
@@ -277,7 +281,7 @@ class ThrustCheck:
         if not (all(valid) and all(map(math.isfinite, v)) and all(map(math.isfinite, f))):
             self._restart()
             return self.doubt
-        sample = self.impulses.step(t, v, f, sigma_v)
+        sample = self.impulses.step(t, v, f, [self._sigma_factor * s for s in sigma_v])
         if sample is None:
             self._restart()
             return self.doubt

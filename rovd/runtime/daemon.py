@@ -70,6 +70,7 @@ class Daemon:
                     window_s=tc.window_s,
                     model_error=tc.model_error,
                     velocity_lag_s=tc.velocity_lag_s,
+                    sigma_factor=tc.sigma_factor,
                     llr_alarm=tc.llr_alarm,
                     hold_s=tc.hold_s,
                     warmup_s=tc.warmup_s,

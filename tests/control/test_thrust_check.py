@@ -17,6 +17,8 @@ SIGMA_V = [0.011, 0.011, 0.014, 0.0017]  # the estimator's steady-state σ_v (Ta
 
 
 def check(**kw) -> ThrustCheck:
+    # The synthetic noise below has exactly the σ handed over: no margin for an optimistic σ.
+    kw.setdefault("sigma_factor", 1.0)
     return ThrustCheck(ALLOC.b.tolist(), ALLOC.names, MODEL, AMAX, ThrustCheckParams(**kw))
 
 
