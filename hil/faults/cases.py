@@ -489,6 +489,9 @@ def reversed_thruster(node: int, window: float) -> Callable:
     opposite sign. Turned the right way again after the window, before recovery."""
 
     def run(s: Session) -> Inj:
+        # A daemon just started judges nothing until its velocity filters have converged
+        # (daemon.thrust_check.warmup_s): the case begins once the check is armed.
+        wait_until(lambda: _thrust_check(s).get("armed", True), 10.0, 0.1)
         r = s.bench_request({"op": "amp", "node": node, "do": "reverse"})
         t0 = r.get("t_mono", time.monotonic())
         try:
@@ -498,6 +501,11 @@ def reversed_thruster(node: int, window: float) -> Callable:
         return Inj(t0, t1, {"bench": r.get("error", "ok")})
 
     return run
+
+
+def _thrust_check(s: Session) -> dict[str, Any]:
+    st = s.ctl.status() or {}
+    return (st.get("daemon") or {}).get("thrust_check") or {}
 
 
 # A reversed thruster must be named before it has driven the vehicle 0.1 m or 2° off; on the

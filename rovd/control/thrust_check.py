@@ -250,6 +250,7 @@ class ThrustCheck:
         self.gain = [1.0] * self.n  # ĝ_j of the last full window (1 without evidence)
         self.z = [0.0] * self.n
         self.llr = [0.0] * self.n  # Λ_j, reversed against healthy, of the last full window
+        self.armed = False  # judging: the window is full and the warm-up over
 
     def _dofs_of(self, j: int) -> tuple[str, ...]:
         """The DOFs thruster j's column moves (per unit thrust, as acceleration b_kj / m_k)."""
@@ -292,7 +293,8 @@ class ThrustCheck:
         while len(win) > 1 and win[1].t <= t - self.p.window_s:
             win.popleft()
         old = win[0]
-        if t - old.t < self.p.window_s - 1e-9 or t - self._begin < self.p.warmup_s:
+        self.armed = t - old.t >= self.p.window_s - 1e-9 and t - self._begin >= self.p.warmup_s
+        if not self.armed:
             return self.doubt  # the window is not full yet, or the filters still converge
         self._judge(old, sample, t)
         return self.doubt
@@ -303,6 +305,7 @@ class ThrustCheck:
         self._restart()
 
     def _restart(self) -> None:
+        self.armed = False
         self._begin = None
         self._win.clear()
         self.impulses.restart()

@@ -514,14 +514,16 @@ class Daemon:
         self.core.dof_faults = {}
 
     def thrust_status(self) -> dict[str, Any]:
-        """The thrust-direction check for status: the verdict (or None) and each thruster's
-        ĝ, z over the last window."""
+        """The thrust-direction check for status: whether it is judging (armed: its window
+        full, the warm-up over), the verdict (or None) and each thruster's ĝ, z, Λ over the
+        last window."""
         c = self.thrust_check
         if c is None:
             return {"enabled": False}
         d = self._doubt
         return {
             "enabled": True,
+            "armed": c.armed,
             "doubt": None
             if d is None
             else {
