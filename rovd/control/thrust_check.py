@@ -188,7 +188,10 @@ class Impulses:
             dmv[k] = new.mv[k] - old.mv[k]
             dd = new.drag[k] - old.drag[k]
             y[k] = dmv[k] + dd
-            u[k] = sum(self.b[k][j] * df[j] for j in range(self.n))
+            uk = 0.0
+            for bkj, dfj in zip(self.b[k], df, strict=True):  # plain floats: 4 x n, per tick
+                uk += bkj * dfj
+            u[k] = uk
             # The velocity estimate lags the vehicle by about L: the window's ends miss L times
             # the force there, so a force that changed over the window is uncertain by L |Δτ|.
             lag = self.lag2 * (new.tau[k] - old.tau[k]) ** 2
@@ -204,11 +207,16 @@ class Impulses:
     def fit(self, w: Window, j: int) -> tuple[float, float] | None:
         """(ĝ_j, z_j) of the one-fault model for thruster ``j`` (module docstring); None when
         it pushed too little in the window to say."""
-        c = [self.b[k][j] * w.df[j] for k in range(4)]
-        den = sum(c[k] * c[k] / w.s2[k] for k in range(4))
+        dfj = w.df[j]
+        num = den = 0.0
+        for k in range(4):
+            c = self.b[k][j] * dfj
+            if c != 0.0:
+                q = c / w.s2[k]
+                den += q * c
+                num += q * (w.y[k] - w.u[k])
         if den < 1e-9:
             return None
-        num = sum(c[k] * (w.y[k] - w.u[k]) / w.s2[k] for k in range(4))
         return 1.0 + num / den, num / math.sqrt(den)
 
 

@@ -360,6 +360,8 @@ class Daemon:
             # being enabled or are unhealthy), not what the controllers asked for.
             res = dataclasses.replace(res, currents=np.asarray(sent, dtype=float))
         t_sent = time.monotonic()
+        marks[8] = marks[9] = t_done = ns()
+        # Supervision of what was just sent (after the frames: it never delays a setpoint).
         if self.thrust_check is not None or self.commission is not None:
             forces = self.allocator.forces_for(sent).tolist()
             sigma = [self.estimator.kf[d].sigma[1] for d in DOFS]
@@ -367,7 +369,7 @@ class Daemon:
                 self._check_thrust(now, state, forces, sigma)
             if self.commission is not None and self.commission.state == "running":
                 self._commission_update(now, state, forces, sigma)
-        marks[8] = marks[9] = t_done = ns()
+        marks[10] = ns()
         send_ns = getattr(self.backend, "transmit_ns", 0) - tx0
         compute = (t_done - t_wake) * 1e-9
         send = (t_done - t_send) * 1e-9
@@ -390,9 +392,9 @@ class Daemon:
         if self.runlog is not None and self.ticks % self.cfg.daemon.log.decimation == 0:
             self._log_row(res, state, tick, compute, send, age_ms)
         self.last = res
-        marks[10] = ns()
-        self.ops.after_tick(res, state, tick.lateness, tick.missed, compute, stale)
         marks[11] = ns()
+        self.ops.after_tick(res, state, tick.lateness, tick.missed, compute, stale)
+        marks[12] = ns()
         self.stages.record(send_ns, lateness, now)
         return res
 

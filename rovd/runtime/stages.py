@@ -28,6 +28,7 @@ STAGES: tuple[str, ...] = (
     "allocation",  # thrust allocation (and a saturated tick's second allocation)
     "encode",  # the backend's per-amplifier work around the frames (clip, per mille, pack)
     "send",  # the frames handed to the bus (bus.send), summed over the tick
+    "supervise",  # after the setpoints went: the thrust-direction check, a commissioning test
     "log",  # the run-log row handed to its writer
     "telemetry",  # the telemetry record handed to its publisher
 )

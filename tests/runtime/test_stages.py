@@ -14,7 +14,7 @@ def _tick(st: StageTimes, stage_us: list[int], send_us: int, lateness_s: float, 
 
 def test_stages_quantiles_and_totals_from_marks():
     st = StageTimes(window_s=1e9, clock=lambda: 0.0)
-    durations = [1, 2, 3, 4, 5, 6, 7, 0, 0, 8, 9]  # encode+send as one span, split below
+    durations = [1, 2, 3, 4, 5, 6, 7, 0, 0, 10, 8, 9]  # encode+send as one span, split below
     durations[STAGES.index("encode")] = 30  # 30 µs of which 20 µs on the bus
     for k in range(100):
         _tick(st, durations, 20, 50e-6 if k < 99 else 3e-3, 0.0)
