@@ -12,8 +12,12 @@ gives ĝ_j, the fraction of the expected the motion shows, with its standard err
 - ``ok``: ``min_gain ≤ ĝ ≤ max_gain``;
 - ``reversed``: ĝ < 0 (the thruster pushes the wrong way);
 - ``weak`` / ``strong``: 0 ≤ ĝ < min_gain (little or no thrust) / ĝ > max_gain;
-- ``unclear``: the standard error is above 0.25 (too little motion against the velocity
-  noise), or the state went invalid in the window.
+- ``unclear``: the standard error is above ``MAX_SE`` (too little motion against the
+  velocity noise), or the state went invalid in the window.
+
+The test passes when it ran to the end and no thruster is ``reversed``, ``weak`` or
+``strong``; ``unclear`` ones are listed, not failed (``report()["all_ok"]`` is the stricter
+"every thruster ok").
 
 Pure: the daemon calls :meth:`Commissioning.extra` for the currents to add each tick and
 :meth:`Commissioning.update` with the state and the thrust sent; no clock, no I/O.
