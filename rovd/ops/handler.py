@@ -239,6 +239,8 @@ class CommandHandler:
             "mode": core.mode.value,
             "reason": core.reason,
             "enabled": [DOFS[i] for i in range(4) if core.enabled[i]],
+            # DOFs kept out by the thrust-direction check, with its reason (until reset)
+            "dof_faults": dict(core.dof_faults),
             "dof": dofs,
             "identify": core.identification_status(),
         }

@@ -93,17 +93,32 @@ def test_reversed_lateral_thruster_is_named_before_the_vehicle_is_off(over, seed
     assert np.all(rec["tau"][t > said + 0.02][:, [1, 3]] == 0.0)  # x2, x4: zero force after
 
 
-def test_the_operator_reset_clears_the_verdict(caplog):
+def test_the_verdict_is_in_every_reply_and_the_operator_reset_clears_it():
+    import json
+
+    from rovd.ops.handler import CommandHandler
+
     fault = [{"kind": "thruster_reversed", "node": LATERAL, "start_s": 8.0}]
     r, _ = run(HOLD, 1, 16.0, fault)
     d = r.daemon
-    assert d.status()["thrust_check"]["doubt"] is not None
-    state = d.estimator.state(d._prev_now)
-    with pytest.raises(RuntimeError, match="x2: thruster lateral pushes the wrong way"):
-        d.core.enable(["x2"], state, d._prev_now)
-    d.reset_thrust_check()
-    d.core.enable(["x2", "x4"], state, d._prev_now)
-    assert d.status()["thrust_check"]["doubt"] is None and d.core.enabled.all()
+    h = CommandHandler(d, d.cfg.ops)
+    now = d._prev_now
+    state = d.estimator.state(now)
+
+    def cmd(**body):
+        return h.handle(json.dumps(body), state, now)
+
+    st = cmd(cmd="status")["state"]
+    assert set(st["dof_faults"]) == {"x2", "x4"}
+    assert "thruster lateral pushes the wrong way" in st["dof_faults"]["x2"]
+    assert st["daemon"]["thrust_check"]["doubt"]["thrusters"] == ["lateral"]
+    refused = cmd(cmd="enable", dofs="x2")
+    assert not refused["ok"] and "x2: thruster lateral" in refused["error"]["message"]
+    assert cmd(cmd="reset")["ok"]
+    assert cmd(cmd="enable", dofs="x2,x4")["ok"]
+    st = cmd(cmd="status")["state"]
+    assert st["dof_faults"] == {} and st["daemon"]["thrust_check"]["doubt"] is None
+    assert d.core.enabled.all()
 
 
 FALSE_ALARM_RUNS = [
