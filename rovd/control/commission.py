@@ -191,6 +191,8 @@ class Commissioning:
             "why": self.why,
             "dofs": list(DOFS),
             "config": self.cfg.model_dump(),
+            "t0": self.t0,  # [s] on the daemon's clock: slot j's pulse at t0 + j slot_s + settle
+            "slot_s": self.period,
             "results": [asdict(r) for r in self.results],
             "not_tested": [n for n in self.names if n not in judged],
             # No thruster found wrong; "unclear" ones are listed, not failed (heave at 5 A).
