@@ -36,7 +36,8 @@ def test_every_command_is_covered():
     names = {path for path, _ in ALL}
     for cmd in ("rovd sim", "rovd run", "rovd report", "rovd identify", "rovd log convert",
                 "rovd probe", "rovd foxglove", "rovd commission", "rovctl status",
-                "rovctl traj sinusoid", "rov-hil run", "rov-hil faults", "rov-hil experiment"):  # fmt: skip
+                "rovctl traj sinusoid", "rov-hil run", "rov-hil faults",
+                "rov-hil experiment"):  # fmt: skip
         assert cmd in names
 
 
