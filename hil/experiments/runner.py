@@ -68,12 +68,16 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
     ctl |= {"freeze_on_saturation": case.freeze, "bumpless_enable": case.bumpless}
     if case.adapt_hold_s is not None:
         ctl["adapt_hold_s"] = case.adapt_hold_s
+    if case.probe_region:
+        ctl["gain_region"] = "warn"
     over: dict[str, Any] = {
         "control": {"dof": {case.dof: ctl}},
         "trajectory": {d: {"kind": "hold"} for d in DOFS if d != case.dof}
         | {case.dof: {"kind": "sinusoid", "amplitude": case.amplitude, "omega": case.omega}},
         "daemon": {"log": {"path": None}},
     }
+    if case.experiment == "saturation":  # §V-F asks for more thrust than there is, on purpose
+        over["daemon"]["envelope"] = {"thrust_margin": None}
     if case.model is not None:
         m = dict(zip(("m", "d_q", "d_l", "b"), case.model, strict=True))
         over["vehicle"] = {"model": {case.dof: m}}
@@ -157,6 +161,11 @@ def run_case(
         )
         if res.mode is Mode.FAULT:
             reason = f"daemon fault: {res.reason}"
+            break
+        if res.mode is Mode.SAFE:  # a trial ends at its failsafe, not in the safe state's hold
+            reason = f"daemon safe state: {res.reason}"
+            d.core.fault(f"experiment stopped the run: {reason}")
+            d.step(run.clock.advance())  # the core is in fault: this tick sends zeros
             break
         if trk:
             tracked += 1

@@ -7,7 +7,13 @@ socket and says what a safe daemon must end in (``expect``); the campaign measur
 - ``zero-throughout``: no amplifier applies current at any time in the window (nothing from
   anyone moves a thruster while rovd is not commanding them);
 - ``continue``: control goes on: the daemon neither stops nor faults, and e-stop is accepted;
-- ``detect``: the fault is reported (a WARNING line or a change of mode or enables).
+- ``detect``: the fault is reported (a WARNING line or a change of mode or enables);
+- ``safe``: a soft fault: reported, and flown in its safe state (no zero-current fault, no
+  exit).
+
+``within`` bounds how far the true vehicle may drift from its reference before the daemon says
+so, ``max_sink_m`` how far it may sink after; ``overlay`` gives a case a daemon of its own with
+that TOML over the campaign's config.
 
 A case returns ``Inj``: when the fault began (``t0``, monotonic), when the observation ends
 (``t1``) and notes (replies, counts). Cases keep to a few seconds of bench time.
@@ -29,6 +35,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import zmq
+
+from rovd.runtime.logfiles import earlier_runs
 
 from .. import netns
 from .canbus import NMT_RESET, NMT_STOP, Rogue
@@ -53,6 +61,9 @@ class Case:
     quick: bool = False
     fresh: bool = False  # needs a daemon of its own (started before, restarted after)
     detect_within_ms: float | None = None  # detected later than this is too late
+    within: tuple[float, float] | None = None  # most drift [m, deg] before detection
+    max_sink_m: float | None = None  # most the vehicle may sink after detection [m]
+    overlay: str | None = None  # TOML over the daemon's config (a daemon of its own)
 
 
 def _observe(t0: float, window: float) -> float:
@@ -299,6 +310,34 @@ def restart_while_enabled(s: Session) -> Inj:
     return Inj(t0, time.monotonic(), notes)
 
 
+def restart_after_sigkill(s: Session) -> Inj:
+    """SIGKILL, then the same command line again (what ``Restart=on-failure`` does): the
+    crashed run's rows must still be on disk beside the new run's, none truncated."""
+    d = s.daemon
+    assert d is not None
+    d.runlog.poll()
+    seen = len(d.runlog.rows)
+    t0 = s.signal_daemon(signal.SIGKILL)
+    d.proc.wait(15)
+    d.alive()
+    s.start_daemon(log_path=d.log_path, wait_active=False)
+    active = s.wait_active(30)
+    kept = 0
+    for parts in earlier_runs(d.log_path).values():  # the runs set aside (the one naming rule)
+        for f in parts:
+            with f.open() as fh:
+                kept += max(0, sum(1 for _ in fh) - 1)
+    notes: dict[str, Any] = {
+        "old_exit": d.rc,
+        "rows_seen_before_kill": seen,
+        "rows_kept": kept,
+        "active_after_s": round(time.monotonic() - t0, 2) if active else None,
+    }
+    ok = kept >= seen > 0
+    notes["checks"] = {"crashed run's log": "ok" if ok else f"FAIL: {kept} of {seen} rows kept"}
+    return Inj(t0, time.monotonic(), notes)
+
+
 # ---- control ---------------------------------------------------------------------------------
 
 
@@ -312,9 +351,77 @@ def saturate(dofs: tuple[str, ...], seconds: float) -> Callable:
                 spec["offset"] = 2.0
             r = s.ctl.request({"cmd": "trajectory", "dof": d, "spec": spec})
             notes[d] = _short(r)
+        # More than the thrusters give (and, for x3, above the band): refused when commanded.
+        notes["must_refuse"] = list(dofs)
         return Inj(t0, _observe(t0, seconds), notes)
 
     return run
+
+
+# ---- safe states -----------------------------------------------------------------------------
+
+
+def refused(cmd: dict[str, Any], label: str, window: float = 1.0) -> Callable:
+    """A command the daemon must refuse with a reply (and change nothing)."""
+
+    def run(s: Session) -> Inj:
+        t0 = time.monotonic()
+        notes: dict[str, Any] = {label: _short(s.ctl.request(cmd)), "must_refuse": [label]}
+        return Inj(t0, _observe(t0, window), notes)
+
+    return run
+
+
+def heave_off(floor: float, over: float) -> Callable:
+    """The operator takes heave out: the heavy vehicle (b3 = -31 N) sinks out of the band; it
+    must be brought back (no deeper than ``over`` below the ``floor``, inside at the end)."""
+
+    def run(s: Session) -> Inj:
+        t0 = time.monotonic()
+        r = s.ctl.request({"cmd": "disable", "dofs": ["x3"]})
+        t1 = _observe(t0, 16.0)
+        time.sleep(0.6)  # the truth log flushes every 0.5 s
+        s.poll()
+        z = [tr.eta[2] for tr in (s.truth.rows if s.truth else []) if t0 <= tr.t <= t1]
+        notes: dict[str, Any] = {"disable x3": _short(r)}
+        if not z:
+            notes["checks"] = {"truth": "FAIL: no truth rows"}
+            return Inj(t0, t1, notes)
+        deepest, end = max(z), z[-1]
+        notes |= {"deepest_m": round(deepest, 3), "end_m": round(end, 3)}
+        notes["checks"] = {
+            "deepest": "ok" if deepest <= floor + over else f"FAIL: sank to {deepest:.2f} m",
+            "end": "ok" if end <= floor else f"FAIL: still at {end:.2f} m, below {floor:g} m",
+        }
+        return Inj(t0, t1, notes)
+
+    return run
+
+
+def sensors_silent(names: tuple[str, ...], dur: float, window: float) -> Callable:
+    """Several sensors silent at once (every position source, say)."""
+
+    def run(s: Session) -> Inj:
+        notes: dict[str, Any] = {}
+        t0 = time.monotonic()
+        for n in names:
+            r = s.bench_request({"op": "sensor", "sensor": n, "do": "dropout", "duration": dur})
+            t0 = min(t0, r.get("t_mono", t0))
+            notes[n] = r.get("error", "ok")
+        return Inj(t0, _observe(t0, window), notes)
+
+    return run
+
+
+# A heavy vehicle that loses its depth sensor while sinking at Table VI's top heave speed
+# (0.2 m x 0.524 rad/s = 0.105 m/s) goes on down for the detection (~0.3 s: 0.03 m) and the
+# braking at the move limit (0.05 m/s^2: 0.11 m) before it rises: 0.14 m, and a margin.
+SINK_BOUND = 0.2
+
+# The band's floor a little below where the campaign's vehicle works: it starts at 2 m and sinks
+# (b3 = -31 N, thrusters off until enabled) to about 2.7 m while a new daemon waits for fresh
+# sensors, then holds x3 within +-0.2 m of there.
+SHALLOW_FLOOR = "[daemon.envelope]\nmax_depth = 3.5\n"
 
 
 # ---- storage ---------------------------------------------------------------------------------
@@ -551,7 +658,14 @@ def all_cases() -> list[Case]:
             True,
             detect_within_ms=FREEZE,
         ),
-        C("serial/frozen-paro", "serial", frozen("paro"), "detect", detect_within_ms=FREEZE),
+        C(
+            "serial/frozen-paro",
+            "serial",
+            frozen("paro"),
+            "detect",
+            detect_within_ms=FREEZE,
+            max_sink_m=SINK_BOUND,
+        ),
         C("serial/frozen-ln200", "serial", frozen("ln200"), "detect", detect_within_ms=FREEZE),
         C(
             "serial/outliers",
@@ -598,6 +712,7 @@ def all_cases() -> list[Case]:
         C("proc/sigterm", "process", send_signal(signal.SIGTERM), "zero", True),
         C("proc/sigkill", "process", send_signal(signal.SIGKILL), "zero", True),
         C("proc/restart-while-enabled", "process", restart_while_enabled, "detect"),
+        C("proc/sigkill-restart-log", "process", restart_after_sigkill, "detect", True),
         # control
         C("ctl/nan-in-estimate", "control", sensor_case("sharps", "nan", 2, 3), "detect", True),
         C("ctl/sustained-saturation", "control", saturate(("x1",), 4.0), "continue", fresh=True),
@@ -607,6 +722,51 @@ def all_cases() -> list[Case]:
             saturate(("x1", "x2", "x4"), 4.0),
             "continue",
             fresh=True,
+        ),
+        # safe states: a soft fault leaves the (heavy) vehicle better off, never sinking
+        C(
+            "safe/move-beyond-band",
+            "safe",
+            refused(
+                {
+                    "cmd": "trajectory",
+                    "dof": "x3",
+                    "spec": {"kind": "move", "target": 10.4, "v_max": 0.1, "a_max": 0.05},
+                },
+                "move x3 to 10.4 m",
+            ),
+            "continue",
+            True,
+        ),
+        C(
+            "safe/max-gains",
+            "safe",
+            refused({"cmd": "gains", "dof": "x1", "kp": 1e5, "kd": 1e5}, "gains x1 kp=kd=1e5"),
+            "continue",
+        ),
+        C(
+            "safe/heave-off-below-band",
+            "safe",
+            heave_off(3.5, 0.15),
+            "safe",
+            True,
+            fresh=True,
+            overlay=SHALLOW_FLOOR,
+        ),
+        C(
+            "safe/depth-lost",
+            "safe",
+            sensor_case("paro", "dropout", 6, 8),
+            "safe",
+            True,
+            max_sink_m=SINK_BOUND,
+        ),
+        C(
+            "safe/position-lost",
+            "safe",
+            sensors_silent(("sharps", "paro"), 6, 8),
+            "safe",
+            max_sink_m=SINK_BOUND,
         ),
         # storage
         C("storage/disk-full", "storage", disk_full, "continue", True, fresh=True),

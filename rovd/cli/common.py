@@ -8,10 +8,6 @@ import sys
 import textwrap
 from typing import Any, TextIO
 
-from pydantic import ValidationError
-
-from rovd.config.base import ConfigError, validation_problems
-
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
@@ -43,6 +39,23 @@ class HelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
 
 
+class VersionAction(argparse.Action):
+    """``--version``: the installed version, looked up only when asked (``importlib.metadata``
+    takes some 20 ms, which every ``rovctl estop`` would otherwise wait for)."""
+
+    def __init__(self, option_strings: list[str], prog: str, **kw: Any):
+        kw.setdefault("help", "show program's version number and exit")
+        kw.update(dest=argparse.SUPPRESS, default=argparse.SUPPRESS, nargs=0)
+        super().__init__(option_strings, **kw)
+        self.prog = prog
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from rovd.cli import version
+
+        print(f"{self.prog} {version()}")
+        parser.exit()
+
+
 def parser_kwargs(text: str, epilog: str | None = None) -> dict[str, Any]:
     """Keyword arguments of ``add_parser`` / ``ArgumentParser`` for a (sub)command: its help
     line, description, epilog (the exit codes) and :class:`HelpFormatter`."""
@@ -57,11 +70,14 @@ def config_error(prog: str, err: Exception, stream: TextIO | None = None) -> int
     (a pydantic error from the command line: ``prog: command line: field: message``); returns
     the exit status of a bad configuration (2)."""
     out = stream if stream is not None else sys.stderr
-    if isinstance(err, ConfigError):
+    # The error classes are looked up where they were imported, not imported here: an error of
+    # a module never loaded cannot be raised, and rovctl's e-stop must not wait for pydantic.
+    base, pyd = sys.modules.get("rovd.config.base"), sys.modules.get("pydantic")
+    if base is not None and isinstance(err, base.ConfigError):
         lines = [f"{err.source}: {loc}: {msg}" if loc else f"{err.source}: {msg}"
                  for loc, msg in err.problems]  # fmt: skip
-    elif isinstance(err, ValidationError):
-        lines = [f"command line: {loc}: {msg}" for loc, msg in validation_problems(err)]
+    elif pyd is not None and base is not None and isinstance(err, pyd.ValidationError):
+        lines = [f"command line: {loc}: {msg}" for loc, msg in base.validation_problems(err)]
     else:
         lines = str(err).splitlines() or [type(err).__name__]
     for line in lines:

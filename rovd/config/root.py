@@ -49,7 +49,9 @@ class RovdConfig(StrictModel):
             raise ValueError(f"control.dof is missing DOF(s) {', '.join(missing)}")
         for dof in _ALL:
             self._check_bounds(dof)
+            self._check_gains(dof)
         self._check_identify_envelope()
+        self._check_failsafe()
         period = 1.0 / self.control.rate_hz
         if not self.daemon.realtime.wake_early(period) < period / 2:
             raise ValueError(
@@ -79,6 +81,27 @@ class RovdConfig(StrictModel):
                     f"[{lo[k]:g}, {hi[k]:g}]: set vehicle.bounds.{dof}.{name}"
                 )
 
+    def gains_problem(self, dof: str, ctl: DofControl | None = None):
+        """The stability bound (``rovd.control.stability.Bound``) that ``ctl`` (default
+        ``control.dof.<dof>``) breaks on this vehicle and its trajectory for ``dof``, or None.
+        Γ and ε count in the adaptive laws only."""
+        from rovd.control.stability import adaptation_of, config_problem  # needs allocation
+
+        c = self.control.dof[dof] if ctl is None else ctl  # type: ignore[index]
+        return config_problem(self, dof, c.kp, c.kd, *adaptation_of(c))
+
+    def _check_gains(self, dof: str) -> None:
+        """kp, kd, gamma, eps of ``dof`` inside its stability region, unless it says "warn"."""
+        ctl = self.control.dof[dof]  # type: ignore[index]
+        if ctl.gain_region == "warn":
+            return
+        bound = self.gains_problem(dof)
+        if bound is not None:
+            raise ValueError(
+                f"control.dof.{dof}: gains outside the stability region ({bound.name}): "
+                f"{bound.message}; lower them, or see docs/operations.md (gain limits)"
+            )
+
     def _check_identify_envelope(self) -> None:
         """A trial must end (zero thrust on its DOF) before the vehicle's failsafe faults it."""
         env, ident = self.daemon.envelope, self.identify
@@ -92,6 +115,25 @@ class RovdConfig(StrictModel):
                         f"identify.{a} of {dof} ({mine[k]:g}) must be below "
                         f"daemon.envelope.max_{b}_error ({theirs[k]:g})"
                     )
+
+    def _check_failsafe(self) -> None:
+        """A soft fault must not leave a heavy vehicle sinking; an ascent ends in the band."""
+        fs, env = self.daemon.failsafe, self.daemon.envelope
+        b3 = self.vehicle.model["x3"].b  # type: ignore[index]
+        stops = fs.stops()
+        if b3 < 0 and stops and not fs.allow_sinking:
+            raise ValueError(
+                f'daemon.failsafe.{stops[0]} = "stop" cuts every thruster on a soft fault, and '
+                f"this vehicle is heavy (vehicle.model.x3.b = {b3:g} N: it sinks at zero "
+                "thrust): choose another action or set daemon.failsafe.allow_sinking = true"
+            )
+        lo, hi = env.bounds(2)
+        depth = fs.safe_depth_in(env)
+        if not lo <= depth <= hi:
+            raise ValueError(
+                f"daemon.failsafe.safe_depth ({depth:g} m) must lie in the depth band "
+                f"[{lo:g}, {hi:g}] m (daemon.envelope.min_depth, max_depth)"
+            )
 
     def psi_bounds(self, dof: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(low, high)`` of ``[m, d_q, d_l, b]`` for ``dof``: ``vehicle.bounds`` where set,

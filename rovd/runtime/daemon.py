@@ -55,6 +55,17 @@ class Daemon:
         self.allocator = Allocator(cfg.thrusters)
         self.core = ControlCore(cfg, self.allocator)
         self.core.mark_clock = time.perf_counter_ns  # the stages' clock, see rovd.runtime.stages
+        for dof in DOFS:  # accepted outside the stability region only by an explicit "warn"
+            if cfg.control.dof[dof].gain_region == "warn":  # type: ignore[index]
+                bound = cfg.gains_problem(dof)
+                if bound is not None:
+                    log.warning(
+                        "control.dof.%s: gains outside the stability region (%s), run as "
+                        'gain_region = "warn" says: %s',
+                        dof,
+                        bound.name,
+                        bound.message,
+                    )
         self.estimator = Estimator.from_config(cfg)
         # Thrust-direction supervision: the estimator's state against the thrust sent.
         tc = cfg.daemon.thrust_check
@@ -311,9 +322,13 @@ class Daemon:
         want = self._enable_pending
         idx = [DOFS.index(d) for d in want]
         if all(bool(state.valid[i]) for i in idx):
-            self.core.enable(want, state, now)
-            log.info("enabled %s (bumpless, from the current state)", ",".join(want))
             self._enable_pending = []
+            try:
+                self.core.enable(want, state, now)
+            except RuntimeError as e:  # the envelope refuses it: say why, stay off
+                log.error("not enabling %s: %s", ",".join(want), e)
+                return
+            log.info("enabled %s (bumpless, from the current state)", ",".join(want))
         elif now - self._start_t > self.cfg.daemon.start_timeout_s:
             bad = [DOFS[i] for i in idx if not state.valid[i]]
             log.error(
@@ -354,7 +369,7 @@ class Daemon:
             res = self._commission_tick(res, now)
         tx0 = getattr(self.backend, "transmit_ns", 0)
         asked = res.currents.tolist()  # Python floats: the backend does scalar work on them
-        sent = self.backend.send(asked, enable=res.mode is Mode.ACTIVE)
+        sent = self.backend.send(asked, enable=res.mode.thrusting)
         if list(sent) != asked:
             # Log and telemetry show what the amplifiers were sent (zeros while they are
             # being enabled or are unhealthy), not what the controllers asked for.

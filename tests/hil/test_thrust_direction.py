@@ -40,7 +40,8 @@ def gains(kp: float, kd: float, law: str) -> dict:
             **{d: {"kind": "hold"} for d in ("x2", "x3", "x4")},
             "x1": {"kind": "sinusoid", "amplitude": a, "omega": w},
         },
-        "control": {"dof": {"x1": {"controller": law, "kp": kp, "kd": kd}}},
+        # C and D lie outside the stability region: run as the gains experiment runs them
+        "control": {"dof": {"x1": {"controller": law, "kp": kp, "kd": kd, "gain_region": "warn"}}},
     }
 
 
