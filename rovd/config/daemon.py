@@ -191,6 +191,60 @@ class FailsafeConfig(StrictModel):
         return [n for n in names if getattr(self, n) == "stop"]
 
 
+class ThrustCheckConfig(StrictModel):
+    """The online thrust-direction check (``rovd.control.thrust_check``): eq. (3) integrated
+    over ``window_s`` [s] says what impulse each DOF received; a thruster whose share of it
+    disagrees in sign with its thrust, by a log-likelihood ratio of "reversed" against
+    "healthy" above ``llr_alarm`` (12.5: at least 5 standard deviations of the noise) for
+    ``hold_s`` [s], is reported and the DOFs its column serves are taken out (zero force) until
+    ``reset``; no verdict before the state has been valid for ``warmup_s`` [s] (the velocity
+    filters converge after a start or a gap). ``model_error``: relative error allowed in the
+    thrust and drag impulses (k_t, thrust lag, Table III's drag). ``velocity_lag_s`` [s]: how
+    far the velocity estimate may lag the vehicle (0.07-0.14 s measured against the bench's
+    truth on Table VI, more in a fast limit cycle); a force that changed over the window is
+    that much less certain. ``sigma_factor``: the estimator's own velocity σ is taken this
+    many times (1.1-1.3 times it measured against the bench's truth). The window is long against
+    the velocity estimate's correlation time (~0.3 s on SHARPS at 10 Hz) and short against the
+    ~0.7 s e-folding time of a DOF whose thrust is reversed under Table VI's gains
+    (m s² − kd s − kp = 0 in sway: s = 1.35/s).
+    """
+
+    enabled: bool = True
+    window_s: Annotated[Positive, Field(le=10.0)] = 1.0
+    model_error: Annotated[NonNegative, Field(le=1.0)] = 0.2
+    velocity_lag_s: Annotated[NonNegative, Field(le=1.0)] = 0.15
+    sigma_factor: Annotated[float, Field(ge=1.0, le=10.0)] = 1.3
+    llr_alarm: Annotated[Positive, Field(ge=4.5)] = 12.5
+    hold_s: NonNegative = 0.1
+    warmup_s: NonNegative = 5.0
+
+
+class CommissionConfig(StrictModel):
+    """``rovd commission``: each thruster in turn gets ``current_a`` [A] on top of what station
+    keeping commands, for ``pulse_s`` [s], after ``settle_s`` [s] of holding; its effect is
+    judged over the pulse and ``tail_s`` [s] after it (the velocity estimate's lag and the
+    window of eq. 3), with ``rovd.control.thrust_check``'s regression.
+
+    The pulse is short against the station-keeping loop, which would otherwise take it back
+    through the same thruster: a force f held for T displaces a DOF by f T²/2m, and the PD
+    reaction kp x + kd v has grown to f (kp T²/2m + kd T/m) by T, the whole pulse by 1 s in
+    sway (m = 425 kg, Table VI's kp = 500, kd = 200); over 0.5 s it has taken back 8 % of the
+    impulse. 5 A (half the JHUROV's 10 A limit, 50 N forward) makes that impulse, 25 N s,
+    several times the sway velocity noise (m σ_v ≈ 5 N s), and moves the lightest DOF (surge,
+    266 kg) 2.3 cm. The tail covers the velocity estimate's lag (~0.1 s). Heave (1603 kg, the
+    depth filter's σ_v ≈ 0.014 m/s) is below the noise at this impulse: the vertical
+    thrusters come out "unclear", never "ok" by chance. ``min_gain`` / ``max_gain``: the
+    range of ĝ (measured / expected) that passes.
+    """
+
+    current_a: Annotated[Positive, Field(le=50.0)] = 5.0
+    pulse_s: Annotated[Positive, Field(le=10.0)] = 0.5
+    settle_s: Annotated[NonNegative, Field(le=60.0)] = 3.0
+    tail_s: Annotated[NonNegative, Field(le=10.0)] = 0.3
+    min_gain: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    max_gain: Annotated[float, Field(ge=1.0, le=10.0)] = 1.6
+
+
 class DaemonConfig(StrictModel):
     """``rovd run``: failsafe bounds, start-up behaviour, real-time options, run log.
 
@@ -205,7 +259,9 @@ class DaemonConfig(StrictModel):
     stop after this long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s,
     rad/s^2]: limits of the bumpless approach from the current state to a trajectory's start;
     envelope: tracking-error, depth, area and saturation bounds (``EnvelopeConfig``);
-    failsafe: the safe state of each soft fault (``FailsafeConfig``).
+    failsafe: the safe state of each soft fault (``FailsafeConfig``); thrust_check: the online
+    thrust-direction check (``ThrustCheckConfig``); commission: ``rovd commission``'s pulses
+    (``CommissionConfig``).
     """
 
     overrun_limit_s: Positive = 0.25
@@ -222,5 +278,7 @@ class DaemonConfig(StrictModel):
     move_a_max: tuple[Positive, Positive, Positive, Positive] = (0.1, 0.1, 0.05, 0.2)
     envelope: EnvelopeConfig = EnvelopeConfig()
     failsafe: FailsafeConfig = FailsafeConfig()
+    thrust_check: ThrustCheckConfig = ThrustCheckConfig()
+    commission: CommissionConfig = CommissionConfig()
     realtime: RealtimeConfig = RealtimeConfig()
     log: RunLogConfig = RunLogConfig()

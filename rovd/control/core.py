@@ -225,6 +225,8 @@ class ControlCore:
         # reads none); unset, the marks stay 0.
         self.marks = [0, 0]
         self.mark_clock: Callable[[], int] = _no_clock
+        # DOF -> why it may not thrust (the daemon's thrust-direction check), as of the last step
+        self.dof_faults: dict[str, str] = {}
 
     def _hold_time(self, dof: str) -> float:
         """``control.dof.<dof>.adapt_hold_s``, or 2 m/kd: the e-folding time of the envelope of
@@ -283,6 +285,10 @@ class ControlCore:
         bad = [DOFS[i] for i in idx if not bool(state.valid[i])]
         if bad:
             raise RuntimeError(f"cannot enable {', '.join(bad)}: state not valid (sensor stale)")
+        faults = self.dof_faults
+        doubt = [f"{DOFS[i]}: {faults[DOFS[i]]}" for i in idx if DOFS[i] in faults]
+        if doubt:  # it would be taken out again on the next tick
+            raise RuntimeError(f"cannot enable {'; '.join(doubt)} (reset first)")
         new: dict[int, Reference] = {}
         for i in idx:
             if not self.enabled[i]:
@@ -414,6 +420,8 @@ class ControlCore:
         tick's adaptation taken back on the same tick; the result.
         """
         self._advance_ramps(now)  # gains on their way to new values
+        if dof_faults or self.dof_faults:
+            self.dof_faults = dict(dof_faults)
         self._failsafes(
             now, state, stale_sensors, amplifier_faults, lateness, suspect_sensors, dof_faults
         )

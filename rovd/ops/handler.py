@@ -242,6 +242,8 @@ class CommandHandler:
             "reason": core.reason,
             "enabled": [DOFS[i] for i in range(4) if core.enabled[i]],
             "safe": {DOFS[i]: a for i, a in enumerate(core.safe) if a is not None},
+            # DOFs kept out by the thrust-direction check, with its reason (until reset)
+            "dof_faults": dict(core.dof_faults),
             "dof": dofs,
             "identify": core.identification_status(),
         }
@@ -279,6 +281,9 @@ class CommandHandler:
 
     def _do_reset(self, req: Any, state: Any, now: float) -> None:
         self.core.reset()
+        reset_check = getattr(self.target, "reset_thrust_check", None)
+        if reset_check is not None:  # the thrust-direction verdict is the operator's to clear
+            reset_check()
 
     def _do_controller(self, req: Any, state: Any, now: float) -> None:
         law = Law.parse(req.law)
@@ -339,6 +344,20 @@ class CommandHandler:
             raise CommandError(
                 ErrorCode.REFUSED, str(e), "stop" if req.stop else "profile"
             ) from None
+
+    def _do_commission(self, req: Any, state: Any, now: float) -> dict[str, Any]:
+        t = self.target
+        report = getattr(t, "commission_report", None)
+        if report is None:  # a target without thrusters of its own (an offline harness)
+            raise CommandError(ErrorCode.REFUSED, "no thrusters to commission here", "action")
+        if req.action == "start":
+            try:
+                t.commission_start(now)  # type: ignore[attr-defined]
+            except RuntimeError as e:
+                raise CommandError(ErrorCode.REFUSED, str(e), "action") from None
+        elif req.action == "abort":
+            t.commission_abort()  # type: ignore[attr-defined]
+        return {"commission": report()}
 
     def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
         if self.heartbeat_lost:
