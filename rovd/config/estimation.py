@@ -31,7 +31,19 @@ class GyroResetConfig(StrictModel):
     re-referenced to the mean of (reference − gyro) over the last ``window_s`` [s] and slewed to
     the new value over ``blend_s`` [s]; the reference is the KVH heading, or the fixed
     ``baseline_heading`` [rad] when set. ``min_samples`` reference samples are needed for a
-    reset."""
+    reset.
+
+    ``drift_rate_max`` [rad/s]: the largest drift rate of the gyro heading; a compass - gyro
+    difference beyond what it accumulates since the last accepted reset (plus ``gate_sigma``
+    standard deviations of the KVH's ``kvh_heading_sigma``) makes the compass suspect and the
+    reset is refused (``estimation/gyro_reset.py``); none: any difference is accepted. Default
+    1 deg/min (2.9e-4 rad/s): an LN-200 in specification drifts by at most its bias, 1 deg/h
+    (HARDWARE_PROTOCOLS §3), plus the Earth's rate about the vertical, which the integrated
+    heading does not remove, 15.04 deg/h x sin(latitude) <= 15.04 deg/h: <= 0.27 deg/min at any
+    latitude. The JHUROV's unit is a prototype (Table V, "USNA") with no published figure, for
+    which the bench assumes 0.5 deg/min; 1 deg/min covers both with margin and still keeps the
+    largest silent correction per 60 s reset, 1 deg/min x 70 s plus noise (~1.7 deg), under
+    2 deg."""
 
     enabled: bool = True
     interval_s: Positive = 60.0
@@ -39,6 +51,8 @@ class GyroResetConfig(StrictModel):
     blend_s: Positive = 10.0
     baseline_heading: Finite | None = None
     min_samples: Annotated[int, Field(ge=1)] = 20
+    drift_rate_max: Positive | None = 2.9e-4
+    gate_sigma: Positive = 5.0
 
 
 class KalmanDofConfig(StrictModel):
@@ -80,7 +94,7 @@ class EstimationConfig(StrictModel):
     depth_position: Literal["butterworth", "kalman"] = "butterworth"
     heading_source: Literal["ln200", "kvh"] = "ln200"
     sharps_latency_s: NonNegative = 0.0
-    kvh_heading_sigma: Positive = 0.0087  # 0.5 deg
+    kvh_heading_sigma: Positive = 0.01745  # 1 deg
     depth_filter: DepthFilterConfig = DepthFilterConfig()
     gyro_reset: GyroResetConfig = GyroResetConfig()
     kalman: dict[DofName, KalmanDofConfig] = Field(default_factory=_default_kalman)

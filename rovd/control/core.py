@@ -43,9 +43,10 @@ from __future__ import annotations
 import copy
 import logging
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import StrEnum
+from types import MappingProxyType
 from typing import Any, Protocol
 
 import numpy as np
@@ -63,6 +64,9 @@ from rovd.control.trajectory import Chain, Hold, Reference
 from rovd.frames import position_error_body, world_to_body_4
 
 Array = NDArray[np.float64]
+
+
+_NONE_SUSPECT: Mapping[str, str] = MappingProxyType({})
 
 
 def _no_clock() -> int:
@@ -304,10 +308,13 @@ class ControlCore:
         stale_sensors: Sequence[str] = (),
         amplifier_faults: Sequence[str] = (),
         lateness: float = 0.0,
+        suspect_sensors: Mapping[str, str] = _NONE_SUSPECT,
     ) -> TickResult:
         """Decide this tick's currents from the state at ``now``; ``dt`` is the time since the
         previous tick (the controllers integrate their estimates over it). ``amplifier_faults``:
         the thruster backend's reasons to stop, each naming the amplifier and what was seen.
+        ``suspect_sensors``: sensor -> reason, the estimator's sensors whose output is
+        physically impossible (their DOFs' states are not valid; named as the cause).
 
         The tick of §III: failsafes on the inputs; the references sampled (x_d, v_d, a_d of
         eq. 9); the errors taken to the body frame, where the velocities are (Table I); the
@@ -315,7 +322,7 @@ class ControlCore:
         tick's adaptation taken back on the same tick; the result.
         """
         self._advance_ramps(now)  # gains on their way to new values
-        self._failsafes(state, stale_sensors, amplifier_faults, lateness)
+        self._failsafes(state, stale_sensors, amplifier_faults, lateness, suspect_sensors)
         if self.trial is not None:
             self._trial_tick(now, state)
         x = _floats(state.x)
@@ -397,6 +404,7 @@ class ControlCore:
         stale_sensors: Sequence[str],
         amplifier_faults: Sequence[str],
         lateness: float,
+        suspect_sensors: Mapping[str, str] = _NONE_SUSPECT,
     ) -> None:
         """Failsafes 1-4 of the module docstring, on the tick's inputs."""
         d = self.cfg.daemon
@@ -414,11 +422,15 @@ class ControlCore:
             whys = []
             for i in lost_state:
                 dof = DOFS[i]
-                why = [s for s in d.depends_on.get(dof, []) if s in stale_sensors] or ["invalid"]
-                whys.append(f"{dof}: {', '.join(why)} stale")
+                why = [
+                    f"{s} suspect ({suspect_sensors[s]})" if s in suspect_sensors else f"{s} stale"
+                    for s in d.depends_on.get(dof, [])
+                    if s in stale_sensors or s in suspect_sensors
+                ] or ["invalid stale"]
+                whys.append(f"{dof}: {', '.join(why)}")
                 self.enabled[i] = False
                 self.refs[i] = None
-                self._event(logging.WARNING, f"{dof} disabled: {', '.join(why)} stale")
+                self._event(logging.WARNING, f"{dof} disabled: {', '.join(why)}")
             # The DOFs' states can go invalid a tick before the drivers call their sensors
             # stale; when that empties the vehicle it is the same failure: fault, not just off.
             if lost_state and not self.enabled.any():

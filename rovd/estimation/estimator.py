@@ -21,15 +21,24 @@ Sources per DOF (``EstimationConfig``):
 Body velocities are the world rates rotated with the estimated heading (:mod:`.frames`). A DOF
 is valid when its filter has started, its source sensor is fresh by the one freshness rule
 (:mod:`.freshness`: not silent for ``stale_after_s``, not frozen) and, for x1/x2, the heading is
-valid too; the LN-200 heading becomes valid at the first alignment to the reference. Whether
-the Kalman gate accepted the latest fixes plays no part: the gate's bound comes from what the
-vehicle can physically do (:mod:`.motion`) and its refusals are only counted. A frozen KVH gives
-the gyro reset no references. Heading x4 is continuous (not wrapped), so controllers should wrap
-heading errors (``frames.position_error_body``).
+valid too; the LN-200 heading becomes valid at the first alignment to the reference. A frozen
+KVH gives the gyro reset no references. Heading x4 is continuous (not wrapped), so controllers
+should wrap heading errors (``frames.position_error_body``).
+
+Beliefs that are physically impossible (``suspect_sensors``): a sensor whose fixes a Kalman gate
+proves unreachable, ``max_rejects`` in a row (:mod:`.velocity`: the bound is what the vehicle can
+do, :mod:`.motion`), is **suspect** until its fixes are consistent again; while it is, every DOF
+whose source it is is not valid (x1 and x2 both for the SHARPS: one acoustic path gives both).
+A KVH whose difference from the gyro heading is beyond what the gyro's drift allows is a suspect
+compass (:mod:`.gyro_reset`): the drift resets are refused and the heading runs on the gyro,
+which stays valid. Each change is an event (``events``: a WARNING when a sensor becomes suspect
+or a filter adopts a relocation, INFO when it is consistent again) for the daemon to log; the
+counts and the heading offset are in ``belief()``.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -52,6 +61,34 @@ if TYPE_CHECKING:
     from rovd.config import RovdConfig
 
 _DOFS = ("x1", "x2", "x3", "x4")
+SENSORS = ("sharps", "paro", "kvh", "ln200")
+"""The sensors the estimator reads, in the order of the run log's suspect flags."""
+_UNITS = ("m", "m", "m", "rad")
+
+
+@dataclass(frozen=True, slots=True)
+class Belief:
+    """What the estimator believes about its sensors (status, telemetry, run log; plain numbers).
+
+    heading_offset: the gyro-reset offset [rad] in x4; heading_correction: the last accepted
+    reset's change of it [rad]; compass_disagreement: the last check's compass - gyro mean
+    minus the offset [rad]; resets_refused: drift resets refused (compass suspect); refused,
+    restarts: per DOF, fixes the gate refused and filter restarts (relocations adopted);
+    suspect: sensor -> reason, for the sensors suspect now.
+    """
+
+    heading_offset: float
+    heading_correction: float
+    compass_disagreement: float
+    resets: int
+    resets_refused: int
+    refused: tuple[int, int, int, int]
+    restarts: tuple[int, int, int, int]
+    suspect: dict[str, str]
+
+    def suspect_flags(self) -> list[bool]:
+        """Per sensor of ``SENSORS``: suspect now."""
+        return [n in self.suspect for n in SENSORS]
 
 
 @dataclass(frozen=True)
@@ -108,7 +145,7 @@ class Estimator:
         df = cfg.depth_filter
         self.depth_filter = DepthFilter(df.cutoff_hz, df.sample_rate_hz, df.max_gap_s)
         self.kf: dict[str, KalmanVelocity] = {}
-        for dof in _DOFS:
+        for dof, unit in zip(_DOFS, _UNITS, strict=True):
             k = cfg.kalman[dof]
             sigma = k.meas_sigma
             if dof == "x4" and cfg.heading_source == "kvh":
@@ -119,12 +156,29 @@ class Estimator:
                 gate_sigma=k.gate_sigma,
                 max_rejects=k.max_rejects,
                 accel_max=self.accel_max.get(dof),
+                unit=unit,
             )
         gr = cfg.gyro_reset
         self.gyro_reset: GyroDriftReset | None = None
         if cfg.heading_source == "ln200" and gr.enabled:
-            self.gyro_reset = GyroDriftReset(gr.interval_s, gr.window_s, gr.blend_s, gr.min_samples)
+            self.gyro_reset = GyroDriftReset(
+                gr.interval_s,
+                gr.window_s,
+                gr.blend_s,
+                gr.min_samples,
+                # a fixed baseline is an assumption no sensor measures: nothing to check
+                drift_rate_max=gr.drift_rate_max if gr.baseline_heading is None else None,
+                ref_sigma=cfg.kvh_heading_sigma,
+                gate_sigma=gr.gate_sigma,
+            )
         self._baseline = gr.baseline_heading
+        # sensor -> indices of the filters it feeds; per DOF, the filters fed by its source
+        self._feeds: dict[str, tuple[int, ...]] = {
+            n: tuple(i for i, d in enumerate(_DOFS) if self._source(d) == n) for n in SENSORS
+        }
+        self._dof_feeds = [self._feeds.get(self._source(d), ()) for d in _DOFS]
+        self._suspect: dict[str, str] = {}  # sensor -> reason, suspect now
+        self.events: list[tuple[int, str]] = []  # (logging level, line), drained by the daemon
         self._last_t: dict[str, float] = {}
         self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
         self.pitch = math.nan
@@ -146,6 +200,78 @@ class Estimator:
         """The sensors among ``names`` that are stale (silent or frozen) at ``now``."""
         return self.freshness.stale(names, now)
 
+    # ---- beliefs (the suspect rule: .velocity and .gyro_reset) ---------------------------
+
+    def suspect_sensors(self, names: Iterable[str], now: float) -> dict[str, str]:
+        """The sensors among ``names`` whose output is physically impossible as of their latest
+        measurement (before ``now``), each with the reason."""
+        if not self._suspect:
+            return {}
+        return {n: self._suspect[n] for n in names if n in self._suspect}
+
+    def belief(self) -> Belief:
+        """Heading offset, gate refusals, restarts and suspect sensors (see :class:`Belief`)."""
+        gr = self.gyro_reset
+        now = self.kf["x4"].t
+        kfs = [self.kf[d] for d in _DOFS]
+        return Belief(
+            heading_offset=0.0 if gr is None else gr.offset(now),
+            heading_correction=0.0 if gr is None else gr.last_correction,
+            compass_disagreement=0.0 if gr is None else gr.disagreement,
+            resets=0 if gr is None else gr.resets,
+            resets_refused=0 if gr is None else gr.refused,
+            refused=tuple(k.rejected for k in kfs),  # type: ignore[arg-type]
+            restarts=tuple(k.restarts for k in kfs),  # type: ignore[arg-type]
+            suspect=dict(self._suspect),
+        )
+
+    def _reasons(self, sensor: str) -> str:
+        """Why ``sensor`` is suspect now ("" when it is not)."""
+        why = [
+            f"{_DOFS[i]}: {self.kf[_DOFS[i]].suspect_reason}"
+            for i in self._feeds.get(sensor, ())
+            if self.kf[_DOFS[i]].suspect
+        ]
+        gr = self.gyro_reset
+        if sensor == "kvh" and gr is not None and gr.suspect:
+            why.append(gr.suspect_reason)
+        return "; ".join(why)
+
+    def _track(self, sensor: str, t: float, restarts: int, refused: int) -> None:
+        """Events for what the measurement of ``sensor`` at ``t`` changed in the beliefs."""
+        why = self._reasons(sensor)
+        was = self._suspect.get(sensor)
+        idx = self._feeds.get(sensor, ())
+        now_restarts = sum(self.kf[_DOFS[i]].restarts for i in idx)
+        if now_restarts > restarts:
+            how = (
+                "its fixes are consistent again at a new position: adopted"
+                if self.accel_max
+                else f"{self.config.kalman[_DOFS[idx[0]]].max_rejects} outliers in a row"
+            )
+            self.events.append(
+                (logging.WARNING, f"{sensor}: filter restarted at t={t:.2f} s ({how})")
+            )
+        if why and was is None:
+            dofs = [d for d, f in zip(_DOFS, self._dof_feeds, strict=True) if set(f) & set(idx)]
+            what = (
+                f"{', '.join(dofs)} not valid until it is consistent again"
+                if dofs
+                else "drift resets refused, the heading runs on the gyro"
+            )
+            self.events.append((logging.WARNING, f"{sensor} suspect ({why}): {what}"))
+        elif not why and was is not None and now_restarts == restarts:
+            self.events.append((logging.INFO, f"{sensor} consistent again (was: {was})"))
+        gr = self.gyro_reset
+        if sensor == "kvh" and gr is not None and gr.refused > refused:
+            self.events.append(
+                (logging.INFO, f"gyro drift reset refused: {sensor} suspect ({why or was})")
+            )
+        if why:
+            self._suspect[sensor] = why
+        else:
+            self._suspect.pop(sensor, None)
+
     # ---- input --------------------------------------------------------------------------
 
     def update(self, measurements: Mapping[str, Measurement | None], now: float) -> VehicleState:
@@ -164,7 +290,12 @@ class Estimator:
         self.freshness.observe(m, self._reference(m))
         handler = getattr(self, f"_ingest_{m.sensor}", None)
         if handler is not None:
+            idx = self._feeds.get(m.sensor, ())
+            restarts = sum(self.kf[_DOFS[i]].restarts for i in idx)
+            gr = self.gyro_reset
+            refused = 0 if gr is None else gr.refused
             handler(m)
+            self._track(m.sensor, m.t, restarts, refused)
 
     def _reference(self, m: Measurement) -> float | None:
         """The independent motion reference of the frozen rule: the gyro heading for the KVH."""
@@ -246,6 +377,10 @@ class Estimator:
             v = self.freshness.verdict(self._source(dof), now)
             age[i] = v.age_s
             valid[i] = kf.initialized and not v.stale
+            if self._suspect:  # its source's fixes are physically impossible: not valid
+                valid[i] = valid[i] and not any(
+                    self.kf[_DOFS[j]].suspect for j in self._dof_feeds[i]
+                )
         if (
             self.config.depth_source == "paro"
             and self.config.depth_position == "butterworth"

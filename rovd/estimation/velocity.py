@@ -29,11 +29,27 @@ parser) only when both the statistics and the physics refuse it:
 
 The physical test does not use the filter's own state, so a manoeuvre the vehicle can make
 (full thrust reversed, a jerk the filter's model calls impossible) is never refused however far
-the filter lags it; an acoustic outlier of decimetres still is. Without ``accel_max`` the gate is
-the statistical one alone. The prediction up to a refused fix's time is kept, so the
-covariance, and with it the gate, widens while fixes are refused; after ``max_rejects``
-outliers in a row the filter restarts at the fix (the vehicle really is there). Refusals are
-counted (``rejected``); they never decide whether the sensor is usable (``freshness.py``).
+the filter lags it; an acoustic outlier of decimetres still is. The prediction up to a refused
+fix's time is kept, so the covariance, and with it the gate, widens while fixes are refused.
+
+Suspect sensor (with ``accel_max``): ``max_rejects`` refused fixes in a row is a run the physics
+proves unreachable; the filter becomes **suspect** (``suspect_reason`` says how far off the run
+is) and adopts none of them. It is consistent again with the first fix that either
+
+* agrees with the trusted track (the statistical gate on the filter's own prediction, which has
+  run on from the last accepted fix): the sensor came back, the fix is taken as usual; or
+* is reachable from the last two accepted fixes (the bound above, which grows as
+  ``½ a_max Δt²`` with the time the sensor has been suspect, so a true relocation is
+  eventually reachable) **and** agrees with the run: the last ``max(max_rejects, 3)`` fixes,
+  this one included, are each within the physical gate of the line through the two before
+  them (they describe one motion the vehicle can make, not scattered outliers). The filter
+  then restarts from those fixes (``restarts``): the vehicle really is there.
+
+A reachable fix that does not agree with the run is the trusted track again (the vehicle moved
+while the sensor was suspect) and is taken as usual. Without ``accel_max`` nothing is proven
+unreachable: after ``max_rejects`` statistical outliers in a row the filter restarts at the fix.
+Refusals, suspect episodes and restarts are counted; freshness (``freshness.py``) is another
+rule: a suspect sensor is live, its belief is what is in doubt.
 """
 
 from __future__ import annotations
@@ -48,11 +64,13 @@ class KalmanVelocity:
         jerk_psd: q, jerk noise spectral density [m²/s⁵ | rad²/s⁵].
         meas_sigma: σ of a position fix [m | rad].
         gate_sigma: innovation gate [standard deviations].
-        max_rejects: consecutive outliers that restart the filter.
+        max_rejects: refused fixes in a row that make the filter suspect (without
+            ``accel_max``: that restart it at the fix).
         v0_sigma: σ of the velocity at (re)start [m/s | rad/s].
         a0_sigma: σ of the acceleration at (re)start [m/s² | rad/s²].
         accel_max: the largest acceleration the vehicle can have in this coordinate
             [m/s² | rad/s²] (``motion.py``); None: statistical gate only.
+        unit: the unit of a fix, for ``suspect_reason`` (``"m"``, ``"rad"``).
     """
 
     def __init__(
@@ -65,7 +83,9 @@ class KalmanVelocity:
         v0_sigma: float = 0.5,
         a0_sigma: float = 0.5,
         accel_max: float | None = None,
+        unit: str = "",
     ) -> None:
+        self.unit = unit
         self.q = float(jerk_psd)
         self.r = float(meas_sigma) ** 2
         self.gate2 = float(gate_sigma) ** 2
@@ -73,6 +93,7 @@ class KalmanVelocity:
         self.v0_var = float(v0_sigma) ** 2
         self.a0_var = float(a0_sigma) ** 2
         self.accel_max = None if accel_max is None else float(accel_max)
+        self._noise2 = self.gate2 * self.r
         self.initialized = False
         self._fixes: list[tuple[float, float]] = []  # the last two accepted (t, z), oldest first
         self.t = 0.0
@@ -83,6 +104,13 @@ class KalmanVelocity:
         self.rejected = 0
         self.restarts = 0
         self._run = 0  # consecutive rejections
+        # The refused run: its newest fixes (as many as a relocation must agree on).
+        self._agree_n = max(self.max_rejects, 3)
+        self._refused: list[tuple[float, float]] = []
+        self.suspect = False
+        self.suspect_reason = ""
+        self.suspect_since = math.nan  # time of the run's first fix [s]
+        self.episodes = 0  # times the filter became suspect
 
     def reset(self, t: float, z: float) -> None:
         """Restart at position ``z`` at time ``t`` with zero velocity and acceleration."""
@@ -91,6 +119,9 @@ class KalmanVelocity:
         self._fixes = [(t, z)]
         self._c = [self.r, 0.0, 0.0, self.v0_var, 0.0, self.a0_var]
         self._run = 0
+        self._refused = []
+        self.suspect = False
+        self.suspect_reason = ""
 
     def _predict_to(self, t: float) -> None:
         h = t - self.t
@@ -134,17 +165,71 @@ class KalmanVelocity:
             return False
         self._predict_to(t)
         y = z - self.p
-        p00, p01, p02, p11, p12, p22 = self._c
-        s = p00 + self.r
-        if y * y > self.gate2 * s and not self.reachable(t, z):
-            self.rejected += 1
-            self._run += 1
-            if self._run >= self.max_rejects:
+        consistent = y * y <= self.gate2 * (self._c[0] + self.r)
+        if self.suspect:
+            return self._update_suspect(t, z, consistent)
+        if consistent or self.reachable(t, z):
+            self._correct(t, z)
+            return True
+        self.rejected += 1
+        self._run += 1
+        self._refused = [*self._refused[1 - self._agree_n :], (t, z)]
+        if self._run >= self.max_rejects:
+            if self.accel_max is None:  # nothing proven unreachable: take the fix
                 self.restarts += 1
                 self.reset(t, z)
-            return False
+            else:
+                self.suspect = True
+                self.suspect_since = self._refused[-min(self._run, len(self._refused))][0]
+                self.episodes += 1
+                self.suspect_reason = (
+                    f"{self._run} fixes in a row unreachable, {y:+.3g} {self.unit} off the track"
+                ).replace("  ", " ")
+        return False
+
+    def _update_suspect(self, t: float, z: float, consistent: bool) -> bool:
+        """A fix while suspect: adopted only when consistent again (module text)."""
+        if consistent:  # back on the trusted track
+            self._clear()
+            self._correct(t, z)
+            return True
+        if self.reachable(t, z):
+            run = [*self._refused[1 - self._agree_n :], (t, z)]
+            if not (
+                len(run) >= 3 and _reachable(run[-3], run[-2], t, z, self.accel_max, self._noise2)
+            ):
+                self._clear()  # reachable, unlike the run: the trusted track, moved on
+                self._correct(t, z)
+                return True
+            if len(run) >= self._agree_n and all(
+                _reachable(run[k - 2], run[k - 1], *run[k], self.accel_max, self._noise2)
+                for k in range(2, len(run))
+            ):  # one motion the vehicle can make, and it could have got there: relocated
+                self.restarts += 1
+                self.reset(*run[0])
+                for tk, zk in run[1:]:
+                    self._predict_to(tk)
+                    self._correct(tk, zk)
+                return True
+        self.rejected += 1
+        self._run += 1
+        self._refused = [*self._refused[1 - self._agree_n :], (t, z)]
+        return False
+
+    def _clear(self) -> None:
         self._run = 0
+        self._refused = []
+        self.suspect = False
+        self.suspect_reason = ""
+
+    def _correct(self, t: float, z: float) -> None:
+        """The measurement update with fix ``z`` at the filter's time ``t``."""
+        self._run = 0
+        self._refused = []
         self._fixes = [*self._fixes[-1:], (t, z)]
+        p00, p01, p02, p11, p12, p22 = self._c
+        s = p00 + self.r
+        y = z - self.p
         k0, k1, k2 = p00 / s, p01 / s, p02 / s
         self.p += k0 * y
         self.v += k1 * y
@@ -158,23 +243,13 @@ class KalmanVelocity:
             p22 - k2 * p02,
         ]
         self.accepted += 1
-        return True
 
     def reachable(self, t: float, z: float) -> bool:
         """The fix ``z`` at ``t`` is reachable from the last two accepted fixes with an
         acceleration of at most ``accel_max`` (the physical gate of the module text)."""
         if self.accel_max is None or len(self._fixes) < 2:
             return False
-        (t1, z1), (t2, z2) = self._fixes
-        span = t2 - t1
-        if not span > 0.0:
-            return False
-        l1 = (t2 - t) / span  # Lagrange weights of the line through the fixes, at t
-        l2 = (t - t1) / span
-        line = l1 * z1 + l2 * z2
-        bound = 0.5 * self.accel_max * (t - t1) * (t - t2)
-        noise = math.sqrt(self.gate2 * self.r * (1.0 + l1 * l1 + l2 * l2))
-        return abs(z - line) <= bound + noise
+        return _reachable(self._fixes[0], self._fixes[1], t, z, self.accel_max, self._noise2)
 
     def predict(self, t: float) -> tuple[float, float]:
         """(position, velocity) extrapolated to ``t`` [s]; the filter is not changed."""
@@ -191,3 +266,28 @@ class KalmanVelocity:
     def sigma(self) -> tuple[float, float]:
         """Standard deviations of (position, velocity) at the filter's time."""
         return math.sqrt(max(self._c[0], 0.0)), math.sqrt(max(self._c[3], 0.0))
+
+
+def _reachable(
+    f1: tuple[float, float],
+    f2: tuple[float, float],
+    t: float,
+    z: float,
+    accel_max: float | None,
+    noise2: float,
+) -> bool:
+    """``z`` at ``t`` is within the physical gate of the line through fixes ``f1``, ``f2``
+    (module text: interpolation remainder at ``accel_max`` plus the fixes' noise, ``noise2``
+    = g² σ²)."""
+    if accel_max is None:
+        return False
+    (t1, z1), (t2, z2) = f1, f2
+    span = t2 - t1
+    if not span > 0.0:
+        return False
+    l1 = (t2 - t) / span  # Lagrange weights of the line through the fixes, at t
+    l2 = (t - t1) / span
+    line = l1 * z1 + l2 * z2
+    bound = 0.5 * accel_max * (t - t1) * (t - t2)
+    noise = math.sqrt(noise2 * (1.0 + l1 * l1 + l2 * l2))
+    return abs(z - line) <= bound + noise

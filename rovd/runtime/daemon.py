@@ -307,6 +307,7 @@ class Daemon:
         marks[1] = ns()
         state = self.estimator.update(latest, now)
         stale = self.estimator.stale_sensors(self.drivers, now)  # the one freshness rule
+        suspect = self.estimator.suspect_sensors(self.drivers, now)  # physically impossible
         marks[2] = ns()
         if self._enable_pending and self.core.mode is not Mode.FAULT:
             self._try_enable(state, now)
@@ -317,7 +318,7 @@ class Daemon:
             self.backend.reinit()  # the operator's reset: bring back drives that dropped out
         amp_faults = self.backend.faults(now, lateness)
         marks[4] = ns()
-        res = self.core.step(now, dt, state, stale, amp_faults, lateness)
+        res = self.core.step(now, dt, state, stale, amp_faults, lateness, suspect_sensors=suspect)
         marks[7] = t_send = ns()
         marks[5], marks[6] = self.core.marks
         tx0 = getattr(self.backend, "transmit_ns", 0)
@@ -338,9 +339,10 @@ class Daemon:
         if tick.missed or tick.lateness > self.period:
             self.late_ticks += 1
             self.missed_ticks += tick.missed
-        for level, event in self.core.events:
-            log.log(level, "%s", event)
-        self.core.events.clear()
+        for events in (self.estimator.events, self.core.events):  # the estimator's come first
+            for level, event in events:
+                log.log(level, "%s", event)
+            events.clear()
         # Sample age: how old the samples that arrived since the last tick are when their
         # effect leaves on CAN (the oldest of them; NaN when none arrived).
         fresh = [m.t for n, m in latest.items() if m is not None and m.t > self._seen.get(n, -1)]
