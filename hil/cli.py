@@ -19,23 +19,29 @@ from .bench import Bench, run_bench
 from .config import load_hil_config
 
 _FAULT = re.compile(
-    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|amplifier_loss):(?P<target>\w+)"
-    r"@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?$"
+    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|offset|amplifier_loss):(?P<target>\w+)"
+    r"(?:\.(?P<axis>[xyz]))?@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?"
+    r"(?:=(?P<value>[-+]?[0-9.]+(?:e[-+]?[0-9]+)?))?$"
 )
 
 
 def parse_fault(spec: str) -> dict[str, Any]:
-    """``KIND:TARGET@START[+DURATION]``, e.g. ``dropout:sharps@10+5``, ``amplifier_loss:3@20``."""
+    """``KIND:TARGET[.AXIS]@START[+DURATION][=OFFSET]``, e.g. ``dropout:sharps@10+5``,
+    ``amplifier_loss:3@20``, ``offset:kvh@20+10=30`` (deg), ``offset:sharps.x@20+3=0.8`` (m)."""
     m = _FAULT.match(spec.strip())
-    if m is None:
+    if m is None or (m["kind"] == "offset") != (m["value"] is not None):
         raise ValueError(
-            f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
-            "garbage, frozen, stall, outlier, amplifier_loss; TARGET a sensor or an amplifier "
-            "node id"
+            f"bad --fault {spec!r}: use KIND:TARGET[.AXIS]@START[+DURATION][=OFFSET], KIND one "
+            "of dropout, garbage, frozen, stall, outlier, offset (which alone takes =OFFSET), "
+            "amplifier_loss; TARGET a sensor or an amplifier node id"
         )
     fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
     if m["dur"]:
         fault["duration_s"] = float(m["dur"])
+    if m["value"] is not None:
+        fault["offset"] = float(m["value"])
+    if m["axis"]:
+        fault["axis"] = m["axis"]
     if m["kind"] == "amplifier_loss":
         fault["node"] = int(m["target"])
     else:

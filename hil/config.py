@@ -99,15 +99,20 @@ class Fault(StrictModel):
     ``rate_hz``), ``frozen`` (the last frame at the fault's start repeated bit for bit; the
     LN-200 converter goes on counting with zero delta angles), ``stall`` (frames held back, then
     sent in one burst when the fault ends), ``outlier`` (acoustic fixes off by ``magnitude`` [m]
-    with probability ``probability``), ``amplifier_loss`` (node ``node`` silent and deaf).
+    with probability ``probability``), ``offset`` (a constant ``offset`` added to what the sensor
+    reports: KVH and LN-200 heading [deg], SHARPS coordinate ``axis`` [m], Paroscientific depth
+    [m]: a magnetic deviation, a compass mounted the wrong way round, an acoustic multipath
+    path; the instrument is otherwise healthy), ``amplifier_loss`` (node ``node`` silent and deaf).
     """
 
-    kind: Literal["dropout", "garbage", "frozen", "stall", "outlier", "amplifier_loss"]
+    kind: Literal["dropout", "garbage", "frozen", "stall", "outlier", "offset", "amplifier_loss"]
     sensor: Literal["sharps", "paro", "ln200", "kvh"] | None = None
     node: int | None = None
     start_s: NonNegative = 0.0
     duration_s: Positive | None = None
     magnitude: Positive = 0.5
+    offset: Finite = 0.0
+    axis: Literal["x", "y", "z"] = "x"
     probability: Annotated[float, Field(ge=0.0, le=1.0)] = 0.1
     rate_hz: Positive = 5.0
 

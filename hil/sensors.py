@@ -2,7 +2,7 @@
 
 Each emulator samples the plant at its own rate, adds the instrument's noise, encodes with the
 encoder that sits beside the daemon's decoder in ``drivers/``, and applies the configured faults
-(dropout, garbage, frozen value, stall, acoustic outliers).
+(dropout, garbage, frozen value, stall, acoustic outliers, an offset).
 
 Faults as a stuck instrument shows them: ``frozen`` repeats the last frame bit for bit (a unit
 whose output register stopped updating, or a bridge re-sending its buffer; for the LN-200, whose
@@ -94,6 +94,15 @@ class Emulator:
     def _active(self, kind: str, t: float) -> Fault | None:
         return next((f for f in self.faults if f.kind == kind and f.active(t)), None)
 
+    def offset(self, t: float, axis: str | None = None) -> float:
+        """The sum of the ``offset`` faults active at ``t`` (on ``axis``, for the SHARPS), in
+        the fault's unit (``hil.config.Fault``)."""
+        return sum(
+            f.offset
+            for f in self.faults
+            if f.kind == "offset" and f.active(t) and (axis is None or f.axis == axis)
+        )
+
     def encode(self, truth: Truth) -> bytes:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -160,6 +169,9 @@ class SharpsEmulator(Emulator):
 
     def encode(self, truth: Truth) -> bytes:
         x, y, z = truth.eta[:3] + self.rng.normal(0.0, self.sigma, 3)
+        if self.faults:
+            t = truth.t
+            x, y, z = x + self.offset(t, "x"), y + self.offset(t, "y"), z + self.offset(t, "z")
         out = self._active("outlier", truth.t)
         if out is not None and self.rng.random() < out.probability:
             x += out.magnitude * self.rng.choice((-1.0, 1.0))
@@ -177,14 +189,16 @@ class ParoEmulatorPort(Emulator):
         self.cfg = c
         self.sigma_m = c.sigma_ppm_fs * 1e-6 * c.full_scale_m
         self._depth = cfg.plant.x0[2]
+        self._offset = 0.0  # [m] of depth, the offset faults at the sample's time
         self.device = paro.ParoEmulator(self._pressure)
 
     def _pressure(self) -> float:
-        depth = self._depth + self.rng.normal(0.0, self.sigma_m)
+        depth = self._depth + self.rng.normal(0.0, self.sigma_m) + self._offset
         return self.cfg.atmosphere_pa + self.cfg.water_density * self.cfg.gravity * depth
 
     def encode(self, truth: Truth) -> bytes:
         self._depth = float(truth.eta[2])
+        self._offset = self.offset(truth.t) if self.faults else 0.0
         return self.device.sample()
 
     def service(self, data: bytes) -> bytes:
@@ -211,6 +225,8 @@ class Ln200EmulatorPort(Emulator):
 
     def encode(self, truth: Truth) -> bytes:
         measured = truth.eta[3] - self.psi0 + self.drift * truth.t + self.rng.normal(0, self.sigma)
+        if self.faults:  # an offset of the integrated heading: one delta-angle step each way
+            measured += math.radians(self.offset(truth.t))
         counts = round((measured - self.sent) / ln200.GYRO_SCALE)
         dz = counts * ln200.GYRO_SCALE
         self.sent += dz
@@ -236,6 +252,8 @@ class KvhEmulator(Emulator):
 
     def encode(self, truth: Truth) -> bytes:
         heading = float(truth.eta[3]) + self.rng.normal(0.0, self.h_sigma)
+        if self.faults:
+            heading += math.radians(self.offset(truth.t))
         pitch, roll = self.rng.normal(0.0, self.a_sigma, 2)  # passively stable (§IV)
         return kvh.encode_hdt(heading) + kvh.encode_attitude(pitch, roll, heading)
 

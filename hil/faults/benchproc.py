@@ -12,7 +12,8 @@ line on the unix socket ``SOCK``:
   SWITCH ON DISABLED, as after a power cycle);
 - ``{"op": "sensor", "sensor": S, "do": KIND, "duration": s, ...}``: a serial fault on one
   line for ``duration`` seconds of bench time: ``garbage`` (random bytes mixed in),
-  ``dropout`` (silence), ``frozen``, ``outlier`` (``magnitude``, ``probability``), ``badsum``
+  ``dropout`` (silence), ``frozen``, ``outlier`` (``magnitude``, ``probability``), ``offset``
+  (``offset`` added to what the sensor reports, on SHARPS coordinate ``axis``), ``badsum``
   (every frame's checksum wrong), ``truncate`` (every frame cut in half), ``range`` /
   ``nan`` (SHARPS fixes out of range / with ``nan`` fields), ``endless`` (printable bytes and
   no line end), ``hold`` (frames kept back, then sent in one burst), ``unplug`` (the device
@@ -44,7 +45,7 @@ from ..config import Fault, HilConfig, load_hil_config
 from ..sensors import PtyPort
 
 _NO_FD = os.open(os.devnull, os.O_RDONLY)
-_NATIVE = ("garbage", "dropout", "frozen", "outlier")
+_NATIVE = ("garbage", "dropout", "frozen", "outlier", "offset")
 _MANGLE = ("badsum", "truncate", "range", "nan", "endless", "hold", "unplug")
 
 
@@ -218,7 +219,8 @@ class FaultBench(Bench):
         if name not in self.emulators:
             return {"ok": False, "error": f"no sensor {name!r}"}
         if kind in _NATIVE:
-            extra = {k: req[k] for k in ("magnitude", "probability", "rate_hz") if k in req}
+            keys = ("magnitude", "probability", "rate_hz", "offset", "axis")
+            extra = {k: req[k] for k in keys if k in req}
             f = Fault(kind=kind, sensor=name, start_s=self.t, duration_s=dur, **extra)
             self.emulators[name].faults.append(f)
         elif kind in _MANGLE:

@@ -38,15 +38,17 @@ is) and adopts none of them. It is consistent again with the first fix that eith
 
 * agrees with the trusted track (the statistical gate on the filter's own prediction, which has
   run on from the last accepted fix): the sensor came back, the fix is taken as usual; or
-* is reachable from the last two accepted fixes (the bound above, which grows as
-  ``½ a_max Δt²`` with the time the sensor has been suspect, so a true relocation is
-  eventually reachable) **and** agrees with the run: the last ``max(max_rejects, 3)`` fixes,
+* agrees with the run, and so do the run's newest fixes: the last ``max(max_rejects, 3)``,
   this one included, are each within the physical gate of the line through the two before
-  them (they describe one motion the vehicle can make, not scattered outliers). The filter
-  then restarts from those fixes (``restarts``): the vehicle really is there.
+  them (one motion the vehicle can make, not scattered outliers); **and** it is in the set the
+  vehicle can reach from the trusted state, the filter's position p̂ and velocity v̂ at the
+  last accepted fix with g standard deviations of their uncertainty and any acceleration up to
+  a_max: ``|z − (p̂ + v̂ Δt)| ≤ ½ a_max Δt² + g √(σ_p² + 2Δt σ_pv + Δt² σ_v² + σ²)``. That
+  set grows with the time Δt the sensor has been suspect, so a true relocation of J is adopted
+  after about ``√(2J / a_max)``: the filter restarts from the run's fixes (``restarts``).
 
-A reachable fix that does not agree with the run is the trusted track again (the vehicle moved
-while the sensor was suspect) and is taken as usual. Without ``accel_max`` nothing is proven
+A fix unlike the run that the ordinary gate admits is the trusted track again (the vehicle
+moved while the sensor was suspect) and is taken as usual. Without ``accel_max`` nothing is proven
 unreachable: after ``max_rejects`` statistical outliers in a row the filter restarts at the fix.
 Refusals, suspect episodes and restarts are counted; freshness (``freshness.py``) is another
 rule: a suspect sensor is live, its belief is what is in doubt.
@@ -107,6 +109,7 @@ class KalmanVelocity:
         # The refused run: its newest fixes (as many as a relocation must agree on).
         self._agree_n = max(self.max_rejects, 3)
         self._refused: list[tuple[float, float]] = []
+        self._trusted = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the state at the last accepted fix
         self.suspect = False
         self.suspect_reason = ""
         self.suspect_since = math.nan  # time of the run's first fix [s]
@@ -118,6 +121,7 @@ class KalmanVelocity:
         self.t, self.p, self.v, self.a = t, z, 0.0, 0.0
         self._fixes = [(t, z)]
         self._c = [self.r, 0.0, 0.0, self.v0_var, 0.0, self.a0_var]
+        self._trusted = (t, z, 0.0, self.r, 0.0, self.v0_var)  # (t, p, v, σp², σpv, σv²)
         self._run = 0
         self._refused = []
         self.suspect = False
@@ -193,17 +197,15 @@ class KalmanVelocity:
             self._clear()
             self._correct(t, z)
             return True
-        if self.reachable(t, z):
-            run = [*self._refused[1 - self._agree_n :], (t, z)]
-            if not (
-                len(run) >= 3 and _reachable(run[-3], run[-2], t, z, self.accel_max, self._noise2)
-            ):
-                self._clear()  # reachable, unlike the run: the trusted track, moved on
-                self._correct(t, z)
-                return True
-            if len(run) >= self._agree_n and all(
-                _reachable(run[k - 2], run[k - 1], *run[k], self.accel_max, self._noise2)
-                for k in range(2, len(run))
+        run = [*self._refused[1 - self._agree_n :], (t, z)]
+        if len(run) >= 3 and _reachable(run[-3], run[-2], t, z, self.accel_max, self._noise2):
+            if (
+                len(run) >= self._agree_n
+                and all(
+                    _reachable(run[k - 2], run[k - 1], *run[k], self.accel_max, self._noise2)
+                    for k in range(2, len(run) - 1)
+                )
+                and self.reachable_from_trusted(t, z)
             ):  # one motion the vehicle can make, and it could have got there: relocated
                 self.restarts += 1
                 self.reset(*run[0])
@@ -211,6 +213,10 @@ class KalmanVelocity:
                     self._predict_to(tk)
                     self._correct(tk, zk)
                 return True
+        elif self.reachable(t, z):  # unlike the run and possible: the trusted track, moved on
+            self._clear()
+            self._correct(t, z)
+            return True
         self.rejected += 1
         self._run += 1
         self._refused = [*self._refused[1 - self._agree_n :], (t, z)]
@@ -243,6 +249,21 @@ class KalmanVelocity:
             p22 - k2 * p02,
         ]
         self.accepted += 1
+        c = self._c
+        self._trusted = (t, self.p, self.v, c[0], c[1], c[3])
+
+    def reachable_from_trusted(self, t: float, z: float) -> bool:
+        """The fix ``z`` at ``t`` is in the set the vehicle can reach from the filter's state at
+        the last accepted fix (position, velocity and their covariance) with any acceleration
+        up to ``accel_max`` (the relocation test of the module text)."""
+        if self.accel_max is None:
+            return False
+        t0, p0, v0, c00, c01, c11 = self._trusted
+        h = t - t0
+        var = c00 + 2.0 * h * c01 + h * h * c11 + self.r
+        return abs(z - (p0 + v0 * h)) <= 0.5 * self.accel_max * h * h + math.sqrt(
+            self.gate2 * max(var, 0.0)
+        )
 
     def reachable(self, t: float, z: float) -> bool:
         """The fix ``z`` at ``t`` is reachable from the last two accepted fixes with an

@@ -138,6 +138,7 @@ class Daemon:
                 n: self._sensor_status(n, d, now if self._prev_now is None else self._prev_now)
                 for n, d in self.drivers.items()
             },
+            "estimation": self._belief_status(),
             "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
             "backend": self.backend.diagnostics(),
             "log": None if self.runlog is None else self.runlog.stats(),
@@ -145,12 +146,29 @@ class Daemon:
             "signals": dict(self.signals_seen),
         }
 
+    def _belief_status(self) -> dict[str, Any]:
+        """The estimator's beliefs: heading offset and its last correction [rad], drift resets
+        (accepted, refused), gate refusals and filter restarts per DOF, suspect sensors."""
+        b = self.estimator.belief()
+        return {
+            "heading_offset": b.heading_offset,
+            "heading_correction": b.heading_correction,
+            "compass_disagreement": b.compass_disagreement,
+            "gyro_resets": b.resets,
+            "gyro_resets_refused": b.resets_refused,
+            "gate_refused": dict(zip(DOFS, b.refused, strict=True)),
+            "filter_restarts": dict(zip(DOFS, b.restarts, strict=True)),
+            "suspect": b.suspect,
+        }
+
     def _sensor_status(self, name: str, driver: Any, now: float) -> dict[str, Any]:
-        """A sensor's counters (the driver's) and its freshness (the estimator's one rule)."""
+        """A sensor's counters (the driver's), its freshness (the estimator's one rule) and
+        whether its output is physically impossible (``suspect``: the reason, or "")."""
         v = self.estimator.verdict(name, now)
         return {
             "stale": v.stale,
             "why": v.reason,
+            "suspect": self.estimator.suspect_sensors((name,), now).get(name, ""),
             "age_s": driver.health.age(now),
             "unchanged_s": v.unchanged_s,
             "accepted": driver.health.accepted,
