@@ -237,21 +237,25 @@ class Estimator:
             why.append(gr.suspect_reason)
         return "; ".join(why)
 
-    def _track(self, sensor: str, t: float, restarts: int, refused: int) -> None:
+    def _track(self, sensor: str, t: float, restarts: list[int], refused: int) -> None:
         """Events for what the measurement of ``sensor`` at ``t`` changed in the beliefs."""
         why = self._reasons(sensor)
         was = self._suspect.get(sensor)
         idx = self._feeds.get(sensor, ())
-        now_restarts = sum(self.kf[_DOFS[i]].restarts for i in idx)
-        if now_restarts > restarts:
-            how = (
-                "its fixes are consistent again at a new position: adopted"
-                if self.accel_max
-                else f"{self.config.kalman[_DOFS[idx[0]]].max_rejects} outliers in a row"
-            )
-            self.events.append(
-                (logging.WARNING, f"{sensor}: filter restarted at t={t:.2f} s ({how})")
-            )
+        restarted = [
+            i for i, r in zip(idx, restarts, strict=True) if self.kf[_DOFS[i]].restarts > r
+        ]
+        if restarted:
+            if self.accel_max:
+                jumps = [
+                    f"{_DOFS[i]} {self.kf[_DOFS[i]].relocation[1]:+.3g} {_UNITS[i]} after "
+                    f"{self.kf[_DOFS[i]].relocation[0]:.2f} s"
+                    for i in restarted
+                ]
+                how = "a motion the vehicle can have made, adopted: " + ", ".join(jumps)
+            else:
+                how = f"{self.config.kalman[_DOFS[idx[0]]].max_rejects} outliers in a row"
+            self.events.append((logging.WARNING, f"{sensor}: filter restarted ({how})"))
         if why and was is None:
             dofs = [d for d, f in zip(_DOFS, self._dof_feeds, strict=True) if set(f) & set(idx)]
             what = (
@@ -260,7 +264,7 @@ class Estimator:
                 else "drift resets refused, the heading runs on the gyro"
             )
             self.events.append((logging.WARNING, f"{sensor} suspect ({why}): {what}"))
-        elif not why and was is not None and now_restarts == restarts:
+        elif not why and was is not None and not restarted:
             self.events.append((logging.INFO, f"{sensor} consistent again (was: {was})"))
         gr = self.gyro_reset
         if sensor == "kvh" and gr is not None and gr.refused > refused:
@@ -291,7 +295,7 @@ class Estimator:
         handler = getattr(self, f"_ingest_{m.sensor}", None)
         if handler is not None:
             idx = self._feeds.get(m.sensor, ())
-            restarts = sum(self.kf[_DOFS[i]].restarts for i in idx)
+            restarts = [self.kf[_DOFS[i]].restarts for i in idx]
             gr = self.gyro_reset
             refused = 0 if gr is None else gr.refused
             handler(m)

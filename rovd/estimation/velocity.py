@@ -32,26 +32,30 @@ The physical test does not use the filter's own state, so a manoeuvre the vehicl
 the filter lags it; an acoustic outlier of decimetres still is. The prediction up to a refused
 fix's time is kept, so the covariance, and with it the gate, widens while fixes are refused.
 
-Suspect sensor (with ``accel_max``): ``max_rejects`` refused fixes in a row is a run the physics
-proves unreachable; the filter becomes **suspect** (``suspect_reason`` says how far off the run
-is) and adopts none of them. It is consistent again with the first fix that either
+Runs of refused fixes (with ``accel_max``): once a fix has been refused, the one-step test
+above was violated (a step in the fixes that no motion makes in one interval, ~8 cm for the
+SHARPS), so the sensor is in doubt, and the loose two-fix bound, whose noise term grows with the
+extrapolation, no longer decides. ``max_rejects`` refused fixes in a row make the filter
+**suspect** (``suspect_reason`` says how far off the run is). A later fix is adopted only when
 
-* agrees with the trusted track (the statistical gate on the filter's own prediction, which has
-  run on from the last accepted fix): the sensor came back, the fix is taken as usual; or
-* agrees with the run, and so do the run's newest fixes: the last ``max(max_rejects, 3)``,
-  this one included, are each within the physical gate of the line through the two before
-  them (one motion the vehicle can make, not scattered outliers); **and** it is in the set the
-  vehicle can reach from the trusted state, the filter's position p̂ and velocity v̂ at the
-  last accepted fix with g standard deviations of their uncertainty and any acceleration up to
-  a_max: ``|z − (p̂ + v̂ Δt)| ≤ ½ a_max Δt² + g √(σ_p² + 2Δt σ_pv + Δt² σ_v² + σ²)``. That
-  set grows with the time Δt the sensor has been suspect, so a true relocation of J is adopted
-  after about ``√(2J / a_max)``: the filter restarts from the run's fixes (``restarts``).
+* it agrees with the trusted track (the statistical gate on the filter's prediction, which has
+  run on from the last accepted fix): the sensor is back, the fix is taken as usual; or
+* the filter is suspect (a shorter run is never adopted, whatever it looks like: it is refused
+  or ends on the track), the newest three fixes of the run (this one included) describe one
+  motion (the newest within the physical gate of the line through the two before it) **and**
+  it is in the set the vehicle can reach from the trusted state: the filter's position p̂ and
+  velocity v̂ at the last accepted fix, g standard deviations of their uncertainty, any
+  acceleration up to a_max,
+  ``|z − (p̂ + v̂ Δt)| ≤ ½ a_max Δt² + g √(σ_p² + 2Δt σ_pv + Δt² σ_v² + σ²)``. The set grows
+  with the time Δt since the last accepted fix, so a true relocation of J is adopted after
+  about ``√(2J / a_max)`` (0.9 s for 0.8 m at the JHUROV's 1.88 m/s²) and never before the
+  filter is suspect. The filter restarts from those three fixes (``restarts``,
+  ``relocation``): the vehicle really is there.
 
-A fix unlike the run that the ordinary gate admits is the trusted track again (the vehicle
-moved while the sensor was suspect) and is taken as usual. Without ``accel_max`` nothing is proven
-unreachable: after ``max_rejects`` statistical outliers in a row the filter restarts at the fix.
-Refusals, suspect episodes and restarts are counted; freshness (``freshness.py``) is another
-rule: a suspect sensor is live, its belief is what is in doubt.
+Scattered outliers never describe one motion and are never adopted. Without ``accel_max``
+nothing is proven unreachable: after ``max_rejects`` statistical outliers in a row the filter
+restarts at the fix. Refusals, suspect episodes and restarts are counted; freshness
+(``freshness.py``) is another rule: a suspect sensor is live, its belief is what is in doubt.
 """
 
 from __future__ import annotations
@@ -106,14 +110,15 @@ class KalmanVelocity:
         self.rejected = 0
         self.restarts = 0
         self._run = 0  # consecutive rejections
-        # The refused run: its newest fixes (as many as a relocation must agree on).
-        self._agree_n = max(self.max_rejects, 3)
+        # The refused run: its two newest fixes (with a third, they define a motion).
         self._refused: list[tuple[float, float]] = []
+        self._run_t0 = math.nan  # time of the run's first fix [s]
         self._trusted = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the state at the last accepted fix
         self.suspect = False
         self.suspect_reason = ""
         self.suspect_since = math.nan  # time of the run's first fix [s]
         self.episodes = 0  # times the filter became suspect
+        self.relocation = (0.0, 0.0)  # the last restart from a run: (Δt, jump) [s, m | rad]
 
     def reset(self, t: float, z: float) -> None:
         """Restart at position ``z`` at time ``t`` with zero velocity and acceleration."""
@@ -170,57 +175,56 @@ class KalmanVelocity:
         self._predict_to(t)
         y = z - self.p
         consistent = y * y <= self.gate2 * (self._c[0] + self.r)
-        if self.suspect:
-            return self._update_suspect(t, z, consistent)
-        if consistent or self.reachable(t, z):
-            self._correct(t, z)
-            return True
-        self.rejected += 1
-        self._run += 1
-        self._refused = [*self._refused[1 - self._agree_n :], (t, z)]
-        if self._run >= self.max_rejects:
-            if self.accel_max is None:  # nothing proven unreachable: take the fix
-                self.restarts += 1
-                self.reset(t, z)
-            else:
-                self.suspect = True
-                self.suspect_since = self._refused[-min(self._run, len(self._refused))][0]
-                self.episodes += 1
-                self.suspect_reason = (
-                    f"{self._run} fixes in a row unreachable, {y:+.3g} {self.unit} off the track"
-                ).replace("  ", " ")
-        return False
-
-    def _update_suspect(self, t: float, z: float, consistent: bool) -> bool:
-        """A fix while suspect: adopted only when consistent again (module text)."""
+        if self._run == 0:  # the usual case: no refused run under way
+            if consistent or self.reachable(t, z):
+                self._correct(t, z)
+                return True
+            return self._refuse(t, z, y)
         if consistent:  # back on the trusted track
             self._clear()
             self._correct(t, z)
             return True
-        run = [*self._refused[1 - self._agree_n :], (t, z)]
-        if len(run) >= 3 and _reachable(run[-3], run[-2], t, z, self.accel_max, self._noise2):
-            if (
-                len(run) >= self._agree_n
-                and all(
-                    _reachable(run[k - 2], run[k - 1], *run[k], self.accel_max, self._noise2)
-                    for k in range(2, len(run) - 1)
-                )
-                and self.reachable_from_trusted(t, z)
-            ):  # one motion the vehicle can make, and it could have got there: relocated
-                self.restarts += 1
-                self.reset(*run[0])
-                for tk, zk in run[1:]:
-                    self._predict_to(tk)
-                    self._correct(tk, zk)
-                return True
-        elif self.reachable(t, z):  # unlike the run and possible: the trusted track, moved on
-            self._clear()
-            self._correct(t, z)
+        run = [*self._refused[-2:], (t, z)]
+        if (
+            self.suspect
+            and len(run) == 3
+            and _reachable(run[0], run[1], t, z, self.accel_max, self._noise2)
+            and self.reachable_from_trusted(t, z)
+        ):  # one motion the vehicle can make, and it can be there by now: adopt it
+            self._relocate(run)
             return True
+        return self._refuse(t, z, y)
+
+    def _refuse(self, t: float, z: float, y: float) -> bool:
+        """Count a refused fix in the run; the run may make the filter suspect."""
         self.rejected += 1
         self._run += 1
-        self._refused = [*self._refused[1 - self._agree_n :], (t, z)]
+        if self._run == 1:
+            self._run_t0 = t
+        self._refused = [*self._refused[-1:], (t, z)]
+        if self._run >= self.max_rejects and not self.suspect:
+            if self.accel_max is None:  # nothing proven unreachable: take the fix
+                self.restarts += 1
+                self.reset(t, z)
+                return False
+            self.suspect = True
+            self.suspect_since = self._run_t0
+            self.episodes += 1
+            self.suspect_reason = (
+                f"{self._run} fixes in a row unreachable, {y:+.3g} {self.unit} off the track"
+            ).replace("  ", " ")
         return False
+
+    def _relocate(self, run: list[tuple[float, float]]) -> None:
+        """Restart the filter from the fixes of ``run``: the vehicle really is there."""
+        t0, p0, v0 = self._trusted[:3]
+        t, z = run[-1]
+        self.relocation = (t - t0, z - (p0 + v0 * (t - t0)))
+        self.restarts += 1
+        self.reset(*run[0])
+        for tk, zk in run[1:]:
+            self._predict_to(tk)
+            self._correct(tk, zk)
 
     def _clear(self) -> None:
         self._run = 0

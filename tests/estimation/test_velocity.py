@@ -149,3 +149,74 @@ def test_prediction_covariance_matches_matrix_form() -> None:
     kf._predict_to(kf.t + dt)
     np.testing.assert_allclose(np.array(kf.covariance), F @ P @ F.T + Q, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose([kf.p, kf.v, kf.a], F @ x, rtol=1e-12)
+
+
+# ---- the suspect rule: a run the physics proves unreachable is not adopted -------------------
+
+A_MAX = 1.88  # [m/s²] the JHUROV's x1/x2 bound (motion.py, from config/jhurov.toml)
+
+
+def _at_rest(n: int = 50, rate: float = 10.0, seed: int = 3) -> KalmanVelocity:
+    kf = KalmanVelocity(1e-3, 0.005, gate_sigma=5.0, max_rejects=5, accel_max=A_MAX, unit="m")
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        assert kf.update(k / rate, rng.normal(0.0, 0.005))
+    return kf
+
+
+def test_unreachable_run_makes_the_filter_suspect_and_is_not_adopted() -> None:
+    kf = _at_rest()  # at rest at 0 until t = 4.9 s
+    got = [kf.update(5.0 + k * 0.1, 0.8) for k in range(7)]  # multipath: +0.8 m for 0.7 s
+    assert got == [False] * 7
+    assert kf.suspect and kf.episodes == 1 and kf.restarts == 0
+    assert kf.suspect_since == pytest.approx(5.0)
+    assert kf.suspect_reason.startswith("5 fixes in a row unreachable, +0.7")
+    assert kf.suspect_reason.endswith(" m off the track")
+    assert abs(kf.predict(5.6)[0]) < 0.05  # the belief stayed on the track
+    assert kf.update(5.7, 0.001)  # the jump is over: consistent with the track again
+    assert not kf.suspect and kf.restarts == 0
+
+
+def test_true_relocation_is_adopted_once_reachable() -> None:
+    """A jump that stays (the vehicle was moved) is adopted when the reachable set from the
+    trusted state, ½ a_max Δt² plus the state's uncertainty, has grown to it: after
+    √(2 · 0.8 / 1.88) = 0.92 s at the latest, not before the bound without the uncertainty."""
+    kf = _at_rest()
+    t_last = 4.9
+    adopted = None
+    for k in range(30):
+        t = 5.0 + k * 0.1
+        if kf.update(t, 0.8) and adopted is None:
+            adopted = t
+    assert adopted is not None
+    assert 0.6 <= adopted - t_last <= math.sqrt(2 * 0.8 / A_MAX) + 0.1 + 1e-9
+    assert kf.restarts == 1 and kf.episodes == 1 and not kf.suspect
+    assert kf.predict(8.0)[0] == pytest.approx(0.8, abs=0.01)
+
+
+def test_scattered_outliers_are_never_adopted() -> None:
+    """Outliers that do not describe one motion (alternating ±0.5 m for 1.2 s) never restart
+    the filter, although the reachable set grows past them within 0.7 s."""
+    kf = _at_rest()
+    for k in range(12):
+        assert not kf.update(5.0 + k * 0.1, 0.5 * (-1) ** k)
+    assert kf.suspect and kf.restarts == 0
+    assert abs(kf.predict(6.1)[0]) < 0.05
+    assert kf.update(6.2, 0.0) and not kf.suspect and kf.restarts == 0
+
+
+def test_a_single_outlier_is_only_refused() -> None:
+    kf = _at_rest()
+    assert not kf.update(5.0, 0.8)
+    assert kf.update(5.1, 0.0)
+    assert kf.rejected == 1 and not kf.suspect and kf.episodes == 0
+
+
+def test_a_small_jump_is_never_adopted_before_the_filter_is_suspect() -> None:
+    """0.2 m is reachable at full thrust in 0.46 s, before the fifth refused fix: the run is
+    still refused until the filter is suspect (reported), and adopted only after."""
+    kf = _at_rest()
+    got = [kf.update(5.0 + k * 0.1, 0.2) for k in range(8)]
+    assert got[:5] == [False] * 5
+    assert kf.episodes == 1 and kf.restarts == 1 and any(got[5:])
+    assert kf.relocation[1] == pytest.approx(0.2, abs=0.02)
