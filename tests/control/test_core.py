@@ -275,3 +275,14 @@ def test_every_failsafe_event_is_a_warning(core):
         (logging.WARNING, "x1 disabled: sharps stale"),
         (logging.WARNING, "fault: amplifier 4: heartbeat lost"),
     ]
+
+
+def test_suspect_sensor_is_named_as_the_cause(core):
+    s = FakeState()
+    core.enable(["x1", "x2", "x3", "x4"], s, now=0.0)
+    s.valid = np.array([False, False, True, True])
+    why = "x1: 5 fixes in a row unreachable, +0.8 m off the track"
+    res = core.step(0.01, 0.01, s, suspect_sensors={"sharps": why})
+    assert list(res.enabled) == [False, False, True, True]
+    assert (logging.WARNING, f"x1 disabled: sharps suspect ({why})") in core.events
+    assert not any("stale" in e for _, e in core.events)

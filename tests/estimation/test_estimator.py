@@ -3,6 +3,7 @@ and precisions, decoded by the drivers, estimated at the 100 Hz control rate."""
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -168,3 +169,32 @@ def test_from_shipped_config() -> None:
         assert est.freshness.sensors[name].rule == FreshnessRule(**rule)
     assert est.depth_filter.filter.cutoff_hz == 1.0 and est.depth_filter.filter.sample_rate_hz == 8
     assert est.gyro_reset is not None and est.gyro_reset.interval_s == 60.0
+
+
+def test_a_depth_jump_makes_the_paro_suspect_and_x3_invalid_until_consistent_again() -> None:
+    """A depth 0.3 m off for 1 s (8 samples) at rest: x3's 0.29 m/s² bound cannot reach it in
+    that time; the sensor is suspect from the fifth sample, x3 not valid, one WARNING; after,
+    the samples agree with the track again."""
+    cfg = load_config("config/jhurov.toml")
+    est = Estimator.from_config(cfg)
+    d = ParoDriver("loop://", water_density=RHO, gravity=G, atmosphere_pa=ATM)
+    rng = np.random.default_rng(2)
+    rows = []
+    for k in range(120):  # 8 Hz for 15 s
+        t = k / 8.0
+        depth = 5.0 + rng.normal(0.0, 0.007) + (0.3 if 80 <= k < 88 else 0.0)
+        d.feed(encode_reply(ATM + RHO * G * depth), t)
+        s = est.update({"paro": d.latest}, t)
+        rows.append((k, bool(s.valid[2]), est.suspect_sensors(["paro", "sharps"], t), s.x[2]))
+    assert all(v and not sus for k, v, sus, _ in rows if 20 <= k < 84)
+    suspect = [k for k, _, sus, _ in rows if sus]
+    assert suspect and suspect[0] == 84 and suspect[-1] == 87  # the fifth sample, to the end
+    assert all(not v for k, v, _, _ in rows if 84 <= k <= 87)
+    assert "x3: 5 fixes in a row unreachable" in rows[84][2]["paro"]
+    assert all(abs(x - 5.0) < 0.05 for k, _, _, x in rows if k >= 20)  # never adopted
+    assert all(v for k, v, _, _ in rows if k >= 88)
+    warnings = [e for lvl, e in est.events if lvl == logging.WARNING]
+    assert len(warnings) == 1 and warnings[0].startswith("paro suspect (x3: ")
+    assert any(lvl == logging.INFO and "paro consistent again" in e for lvl, e in est.events)
+    b = est.belief()
+    assert b.refused[2] == 8 and b.restarts == (0, 0, 0, 0) and b.suspect == {}
