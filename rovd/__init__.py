@@ -10,4 +10,7 @@ DOFS: tuple[str, ...] = ("x1", "x2", "x3", "x4")
 
 DOF_NAMES: dict[str, str] = {"x1": "surge", "x2": "sway", "x3": "heave", "x4": "yaw"}
 
-__all__ = ["DOFS", "DOF_NAMES"]
+SENSORS: tuple[str, ...] = ("sharps", "paro", "kvh", "ln200")
+"""The serial sensors of Table V, in the order of the run log's per-sensor columns."""
+
+__all__ = ["DOFS", "DOF_NAMES", "SENSORS"]

@@ -21,10 +21,11 @@ import math
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 from rovd.analysis.report import PARQUET_HINT, read_run, thruster_names
 from rovd.cli.common import HelpFormatter, config_error, exit_help
 from rovd.runtime.runlog import TickRecord, columns, csv_fields
@@ -37,6 +38,7 @@ def records(cols: dict[str, np.ndarray]) -> Iterator[TickRecord]:
     """The ticks of a run log's columns (:func:`rovd.analysis.report.read_log`) as records."""
     n_thr = sum(1 for c in cols if c[:1] == "i" and c[1:].isdigit())
     has_utc = "t_utc" in cols
+    beliefs = "heading_offset" in cols  # logs written before these columns have none
 
     def per(name: str, k: int) -> list[float]:
         return [float(cols[f"{d}_{name}"][k]) for d in DOFS]
@@ -75,7 +77,19 @@ def records(cols: dict[str, np.ndarray]) -> Iterator[TickRecord]:
             ],
             currents=[float(cols[f"i{j}"][k]) for j in range(n_thr)],
             t_utc=utc if math.isfinite(utc) else t,
+            **(_beliefs(cols, k) if beliefs else {}),
         )
+
+
+def _beliefs(cols: dict[str, np.ndarray], k: int) -> dict[str, Any]:
+    """The estimator's beliefs of row ``k`` (``TickRecord``'s fields)."""
+    return {
+        "heading_offset": float(cols["heading_offset"][k]),
+        "heading_correction": float(cols["heading_correction"][k]),
+        "refused": [int(cols[f"{d}_refused"][k]) for d in DOFS],
+        "restarts": [int(cols[f"{d}_restarts"][k]) for d in DOFS],
+        "suspect": [bool(cols[f"suspect_{n}"][k] > 0) for n in SENSORS],
+    }
 
 
 def write_csv(path: Path, recs: Iterator[TickRecord], n_thrusters: int) -> int:

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 from rovd.cli.common import HelpFormatter, config_error, exit_help
 from rovd.cli.progress import Progress, add_quiet
 from rovd.frames import wrap_angle
@@ -147,6 +147,9 @@ _TICK_TOPICS = (
 )
 
 
+_BELIEFS = "/rovd/beliefs"  # the estimator's beliefs, absent from older logs
+
+
 def _f(v: Any) -> float:
     return math.nan if v is None else float(v)
 
@@ -171,14 +174,14 @@ def _read_mcap(paths: Sequence[str | Path]) -> tuple[dict[str, np.ndarray], RunI
             if topic == "/rovd/events":
                 info.events.append(body)
                 continue
-            if topic not in _TICK_TOPICS:
+            if topic not in _TICK_TOPICS and topic != _BELIEFS:
                 continue
             t = body["t"]
             if t not in pending:
                 pending[t] = {}
                 order.append(t)
             pending[t][topic] = body
-        rows += [pending[t] for t in order if len(pending[t]) == len(_TICK_TOPICS)]
+        rows += [pending[t] for t in order if all(k in pending[t] for k in _TICK_TOPICS)]
     if info.thrusters is None and rows:
         info.thrusters = list(rows[0]["/rovd/currents"]["current_A"])
     names = info.thrusters or []
@@ -214,6 +217,16 @@ def _read_mcap(paths: Sequence[str | Path]) -> tuple[dict[str, np.ndarray], RunI
         cur = r["/rovd/currents"]["current_A"]
         for j, n in enumerate(names):
             put(f"i{j}", _f(cur.get(n)))
+        b = r.get(_BELIEFS)
+        if b is not None:  # logs written before the topic existed have none
+            put("heading_offset", _f(b["heading_offset"]))
+            put("heading_correction", _f(b["heading_correction"]))
+            for d in DOFS:
+                put(f"{d}_refused", float(b[d]["refused"]))
+            for d in DOFS:
+                put(f"{d}_restarts", float(b[d]["restarts"]))
+            for n in SENSORS:
+                put(f"suspect_{n}", float(b["suspect"][n]))
     if not rows:
         raise ValueError(f"{paths[0]}: no whole tick in this MCAP file")
     cols = {k: (np.array(v) if k == "mode" else np.array(v, dtype=float)) for k, v in out.items()}

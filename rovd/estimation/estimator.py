@@ -47,6 +47,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from rovd import SENSORS
 from rovd.config.estimation import EstimationConfig
 from rovd.config.sensors import SensorsConfig
 from rovd.drivers.measurement import Measurement
@@ -61,8 +62,6 @@ if TYPE_CHECKING:
     from rovd.config import RovdConfig
 
 _DOFS = ("x1", "x2", "x3", "x4")
-SENSORS = ("sharps", "paro", "kvh", "ln200")
-"""The sensors the estimator reads, in the order of the run log's suspect flags."""
 _UNITS = ("m", "m", "m", "rad")
 
 

@@ -21,7 +21,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 from rovd.runtime.mcaplog import tick_messages, topic_schemas
 from rovd.runtime.runlog import TickRecord
 
@@ -91,6 +91,11 @@ def tick_record(rec: dict[str, Any]) -> TickRecord:
         psi=[[_num(p) for p in row] for row in rec["psi"]],
         currents=[_num(c) for c in rec["currents"]],
         t_utc=float(rec["wall"]),
+        heading_offset=_num(rec.get("heading_offset", 0.0)),
+        heading_correction=_num(rec.get("heading_correction", 0.0)),
+        refused=[int(v) for v in rec.get("gate_refused", [0] * len(DOFS))],
+        restarts=[int(v) for v in rec.get("filter_restarts", [0] * len(DOFS))],
+        suspect=[n in (rec.get("suspect") or {}) for n in SENSORS],
     )
 
 

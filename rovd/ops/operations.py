@@ -87,6 +87,8 @@ class Operations:
         self._status: tuple[str, str] | None = None
         self.overrun_limit_s = cfg.daemon.overrun_limit_s
         self.period = 1.0 / cfg.control.rate_hz
+        estimator = getattr(daemon, "estimator", None)  # its beliefs go into the telemetry
+        self._belief = None if estimator is None else estimator.belief
 
     # ---- lifecycle -----------------------------------------------------------------------
 
@@ -238,7 +240,8 @@ class Operations:
         """After the setpoints went out: telemetry, sd_notify status and watchdog."""
         self.ticks += 1
         if self.telemetry is not None and self.telemetry.due():
-            rec = tick_record(self.ticks, res, state, stale, lateness_s, compute_s, missed)
+            belief = None if self._belief is None else self._belief()
+            rec = tick_record(self.ticks, res, state, stale, lateness_s, compute_s, missed, belief)
             self.telemetry.publish(rec)
         self._report_status(res.mode.value, res.reason)
         late = lateness_s + missed * self.period

@@ -13,6 +13,10 @@ A record (SI units, radians; per-DOF lists in DOF order x1..x4; NaN and infiniti
 - ``tau``, ``tau_ff``, ``tau_p``, ``tau_d`` [N | N m]: force and its terms (eq. 8-32)
 - ``currents`` [A] per thruster; ``saturated`` [bool] per DOF; ``psi``: Ψ̂ per DOF [m, d_q, d_l, b]
 - ``stale``: stale sensors; ``lateness_us``, ``compute_us`` [µs], ``missed`` ticks
+- the estimator's beliefs: ``suspect``: sensor -> why its output is physically impossible;
+  ``heading_offset``, ``heading_correction`` [rad]: the gyro-reset offset in x4 and the last
+  accepted reset's change of it; ``gyro_resets_refused``; ``gate_refused``,
+  ``filter_restarts``: per DOF, fixes the Kalman gate refused and filter restarts so far
 
 Sending never blocks: a slow subscriber loses records (ZeroMQ's high-water mark, kept small by
 the daemon), not the loop; its records' ``t``/``wall`` say how old they are.
@@ -79,12 +83,14 @@ def tick_record(
     lateness_s: float,
     compute_s: float,
     missed: int,
+    belief: Any = None,
 ) -> dict[str, Any]:
     """The telemetry record of one tick (see the module docstring); non-finite numbers stay
-    floats here and become null in ``encode``."""
+    floats here and become null in ``encode``. ``belief``: the estimator's ``Belief`` (none:
+    nothing suspect, zero counts)."""
     out = res.control
     age = getattr(state, "age", None)
-    return {
+    rec = {
         "seq": seq,
         "t": res.t,
         "wall": time.time(),
@@ -111,6 +117,20 @@ def tick_record(
         "compute_us": compute_s * 1e6,
         "missed": missed,
     }
+    if belief is None:
+        n = len(res.x_d)
+        rec.update(suspect={}, heading_offset=0.0, heading_correction=0.0)
+        rec.update(gyro_resets_refused=0, gate_refused=[0] * n, filter_restarts=[0] * n)
+    else:
+        rec.update(
+            suspect=dict(belief.suspect),
+            heading_offset=belief.heading_offset,
+            heading_correction=belief.heading_correction,
+            gyro_resets_refused=belief.resets_refused,
+            gate_refused=list(belief.refused),
+            filter_restarts=list(belief.restarts),
+        )
+    return rec
 
 
 class TelemetryPublisher:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 from rovd.config import RovdConfig
 from rovd.control.allocation import Allocator
 from rovd.control.core import ControlCore, Mode, TickResult
@@ -40,7 +40,7 @@ from rovd.runtime.stages import StageTimes, format_summary
 
 log = logging.getLogger("rovd")
 
-SENSOR_NAMES = ("sharps", "paro", "kvh", "ln200")
+SENSOR_NAMES = SENSORS
 
 
 class Daemon:
@@ -382,6 +382,7 @@ class Daemon:
     ) -> None:
         # Numbers only, here on the loop's thread; the writer threads format them.
         lateness = tick.lateness + tick.missed * self.period
-        rec = TickRecord.of(res, state, lateness, tick.missed, compute, send, age_ms)
+        belief = self.estimator.belief()
+        rec = TickRecord.of(res, state, lateness, tick.missed, compute, send, age_ms, belief)
         assert self.runlog is not None
         self.runlog.write(tick.now, rec)

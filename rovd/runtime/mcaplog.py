@@ -19,6 +19,9 @@ Topics (JSON, described by JSON Schema; every message carries ``t``, the loop's 
     /rovd/tau        per DOF: τ and its terms τ_ff, τ_p, τ_d (eq. 12-14), saturated
     /rovd/estimates  per DOF: Ψ̂ = m̂, d̂_Q, d̂_L, b̂ (eq. 9)
     /rovd/currents   current_A: thruster name -> commanded current [A]
+    /rovd/beliefs    heading_offset, heading_correction [rad]; per DOF: refused, restarts (the
+                     Kalman gate's counts); suspect: sensor -> true while its output is
+                     physically impossible
     /rovd/pose       foxglove.PoseInFrame of the estimate (frame ``ned``: x north, z down)
     /rovd/events     foxglove.Log: every log line of the daemon at INFO and above (mode changes,
                      failsafes, commands applied with their client, refusals, warnings)
@@ -38,7 +41,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 from rovd.runtime.runlog import RunLog, TickRecord, WallClock, part_path
 
 log = logging.getLogger("rovd.runlog")
@@ -108,6 +111,23 @@ def topic_schemas(names: Sequence[str]) -> dict[str, tuple[str, dict[str, Any]]]
         _obj(
             "rovd.Currents",
             {"current_A": {"type": "object", "properties": dict.fromkeys(names, _NUM)}},
+        ),
+    )
+    counts = {
+        "type": "object",
+        "properties": {"refused": {"type": "integer"}, "restarts": {"type": "integer"}},
+    }
+    flags = {"type": "object", "properties": {n: {"type": "boolean"} for n in SENSORS}}
+    out["/rovd/beliefs"] = (
+        "rovd.Beliefs",
+        _obj(
+            "rovd.Beliefs",
+            {
+                "heading_offset": _NUM,
+                "heading_correction": _NUM,
+                **dict.fromkeys(DOFS, counts),
+                "suspect": flags,
+            },
         ),
     )
     xyz = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
@@ -204,6 +224,15 @@ def tick_messages(rec: TickRecord, names: Sequence[str]) -> list[tuple[str, dict
             {**base, "current_A": {n: _num(c) for n, c in zip(names, rec.currents, strict=True)}},
         )
     )
+    beliefs: dict[str, Any] = {
+        **base,
+        "heading_offset": _num(rec.heading_offset),
+        "heading_correction": _num(rec.heading_correction),
+        "suspect": dict(zip(SENSORS, rec.suspect, strict=True)),
+    }
+    for i, d in enumerate(DOFS):
+        beliefs[d] = {"refused": rec.refused[i], "restarts": rec.restarts[i]}
+    out.append(("/rovd/beliefs", beliefs))
     x = rec.x
     if all(math.isfinite(a) for a in x):  # a pose panel has no use for an unknown position
         out.append(

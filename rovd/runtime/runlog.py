@@ -32,13 +32,13 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 
 log = logging.getLogger("rovd.runlog")
 
@@ -68,11 +68,18 @@ def columns(n_thrusters: int) -> list[str]:
     wall-clock time [s since 1970, POSIX]; lateness_us: wake-up minus the first grid point not
     yet served (missed ticks included); compute_us: wake-up to the last setpoint sent; send_us:
     the CAN send alone; sample_age_ms: age, when the setpoints leave, of the oldest sample that
-    arrived since the previous tick (NaN when none did)."""
+    arrived since the previous tick (NaN when none did). The estimator's beliefs after the
+    currents: heading_offset, heading_correction [rad] (the gyro-reset offset in x4 and the last
+    accepted reset's change of it); x*_refused, x*_restarts (fixes the Kalman gate refused and
+    filter restarts so far, per DOF); suspect_<sensor> (1 while the sensor's output is
+    physically impossible)."""
     cols = ["t", "t_utc", "mode", "lateness_us", "compute_us", "send_us", "sample_age_ms"]
     cols += ["missed"]
     cols += [f"{d}_{c}" for d in DOFS for c in PER_DOF]
     cols += [f"i{j}" for j in range(n_thrusters)]
+    cols += ["heading_offset", "heading_correction"]
+    cols += [f"{d}_refused" for d in DOFS] + [f"{d}_restarts" for d in DOFS]
+    cols += [f"suspect_{n}" for n in SENSORS]
     return cols
 
 
@@ -134,12 +141,22 @@ class WallClock:
             return t + self.offset
 
 
+def _zeros() -> list[int]:
+    return [0, 0, 0, 0]
+
+
+def _falses() -> list[bool]:
+    return [False] * len(SENSORS)
+
+
 @dataclass(slots=True)
 class TickRecord:
     """One logged tick as plain numbers, taken on the loop's thread (copies: the arrays it came
     from change on the next tick); formatted by the writer thread. Per-DOF lists are in
     ``DOFS`` order; ``psi`` rows are ``[m̂, d̂_Q, d̂_L, b̂]`` (paper eq. 9); currents [A] in
-    ``thrusters.unit`` order."""
+    ``thrusters.unit`` order; the estimator's beliefs (``rovd.estimation.estimator.Belief``):
+    ``heading_offset``, ``heading_correction`` [rad], ``refused`` and ``restarts`` per DOF,
+    ``suspect`` per sensor of ``SENSORS``."""
 
     t: float
     mode: str
@@ -165,6 +182,11 @@ class TickRecord:
     psi: list[list[float]]
     currents: list[float]
     t_utc: float | None = None
+    heading_offset: float = 0.0
+    heading_correction: float = 0.0
+    refused: list[int] = field(default_factory=_zeros)
+    restarts: list[int] = field(default_factory=_zeros)
+    suspect: list[bool] = field(default_factory=_falses)
 
     @classmethod
     def of(
@@ -176,8 +198,9 @@ class TickRecord:
         compute_s: float,
         send_s: float,
         age_ms: float,
+        belief: Any = None,
     ) -> TickRecord:
-        """From a ``TickResult`` and the estimator's state (``x``, ``v``)."""
+        """From a ``TickResult``, the estimator's state (``x``, ``v``) and its ``Belief``."""
         out = res.control
         # tolist(): one call per array for the same Python floats and bools as float()/bool()
         # per element; this is on the loop's thread.
@@ -205,7 +228,19 @@ class TickRecord:
             saturated=_list(res.saturated, bool),
             psi=[_list(row) for row in res.psi],
             currents=_list(res.currents),
+            **({} if belief is None else _belief_fields(belief)),
         )
+
+
+def _belief_fields(b: Any) -> dict[str, Any]:
+    """The record's fields from an estimator ``Belief`` (plain floats, ints, bools)."""
+    return {
+        "heading_offset": float(b.heading_offset),
+        "heading_correction": float(b.heading_correction),
+        "refused": list(b.refused),
+        "restarts": list(b.restarts),
+        "suspect": [n in b.suspect for n in SENSORS],
+    }
 
 
 def _list(a: Any, kind: type = float) -> list:
@@ -250,6 +285,9 @@ def csv_fields(rec: TickRecord) -> list[str]:
             *(f"{p:.6g}" for p in rec.psi[i]),
         ]
     row += [f"{c:.4f}" for c in rec.currents]
+    row += [f"{rec.heading_offset:.6g}", f"{rec.heading_correction:.6g}"]
+    row += [str(n) for n in rec.refused] + [str(n) for n in rec.restarts]
+    row += [str(int(s)) for s in rec.suspect]
     return row
 
 

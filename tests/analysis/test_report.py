@@ -13,6 +13,7 @@ import pytest
 from rovd.analysis.report import norms, read_log
 from rovd.cli import main
 from rovd.config.base import deep_merge
+from rovd.estimation import Estimator
 from rovd.runtime.clock import Tick
 from rovd.runtime.daemon import Daemon
 from rovd.runtime.runlog import open_run_logs
@@ -38,7 +39,7 @@ def write_run(
     d = FakeDaemon(cfg)
     st = FakeState()
     log = open_run_logs(cfg)
-    fake = types.SimpleNamespace(runlog=log, period=1 / rate)
+    fake = types.SimpleNamespace(runlog=log, period=1 / rate, estimator=Estimator())
     for k in range(-before, 0):
         st.x[:] = [2.0, 0.0, 2.0, 0.0]
         res = d.core.step(k / rate, 1 / rate, st)

@@ -16,6 +16,8 @@ from rovd.hil.lockstep import LockstepRun
 
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
+from rovd.ops.telemetry import tick_record
+from rovd.runtime.runlog import TickRecord
 
 MAX_MOVE_M = 0.1
 MAX_TURN_DEG = 2.0
@@ -23,7 +25,8 @@ MAX_TURN_DEG = 2.0
 
 def _run(faults: list[dict], seconds: float):
     """Every DOF holding station, the faults on the bench; per tick the sensors' suspect
-    reasons from the daemon's own status."""
+    reasons from the daemon's own status; at the first tick with a suspect sensor, what status,
+    telemetry and the run log's record say (``run.first``)."""
     bench, vehicle_path = load_hil_config("config/hil.toml", {"faults": faults})
     over = {"trajectory": {d: {"kind": "hold"} for d in DOFS}}
     vehicle = RovdConfig.model_validate(deep_merge(load_config(vehicle_path).model_dump(), over))
@@ -33,8 +36,20 @@ def _run(faults: list[dict], seconds: float):
 
     def spy(tick):
         res = step(tick)
-        sensors = run.daemon.status()["sensors"]
+        status = run.daemon.status()
+        sensors = status["sensors"]
         suspect.append({n: s.get("suspect", "") for n, s in sensors.items()})
+        if not hasattr(run, "first") and any(suspect[-1].values()):
+            belief = run.daemon.estimator.belief()
+            run.first = {
+                "status": status["estimation"],
+                "telemetry": tick_record(
+                    0, res, run.daemon.estimator.state(tick.now), [], 0, 0, 0, belief
+                ),
+                "record": TickRecord.of(
+                    res, run.daemon.estimator.state(tick.now), 0, 0, 0, 0, 0, belief
+                ),
+            }
         return res
 
     run.daemon.step = spy  # type: ignore[method-assign]
@@ -76,9 +91,14 @@ def test_compass_offset_is_reported_and_never_re_points_the_vehicle(caplog, offs
     assert k is not None and t[k] - start < 1.0, "compass offset never reported"
     assert "beyond" in suspect[k]["kvh"]
     assert len(_warnings(caplog, "kvh suspect")) == 1  # once per episode
+    first = run.first  # status, telemetry and the run log say so too
+    assert first["status"]["suspect"]["kvh"] == suspect[k]["kvh"]
+    assert first["telemetry"]["suspect"] == {"kvh": suspect[k]["kvh"]}
+    assert first["record"].suspect == [False, False, True, False]  # SENSORS order
     # ... and after: the reset at 61 s was refused, the heading is the gyro's alone
     belief = run.daemon.status()["estimation"]
-    assert belief["gyro_resets_refused"] >= 1
+    assert belief["gyro_resets_refused"] >= 1 and belief["gyro_resets"] == 1  # the alignment
+    assert abs(belief["compass_disagreement"]) > math.radians(offset_deg / 2)
     assert np.max(turn[k0:]) <= MAX_TURN_DEG
     assert run.daemon.core.enabled[3]  # the heading is still held
 
@@ -110,6 +130,12 @@ def test_sharps_jump_is_reported_before_it_moves_the_vehicle(caplog, duration) -
     warned = _warnings(caplog, "sharps suspect")
     assert warned and "x1" in warned[0]
     assert _warnings(caplog, "x1 disabled: sharps suspect (x1: 5 fixes in a row unreachable")
+    first = run.first  # status, telemetry and the run log say so too, with the refusals
+    assert first["status"]["gate_refused"]["x1"] >= 5
+    assert first["telemetry"]["suspect"] == {"sharps": suspect[k]["sharps"]}
+    assert first["telemetry"]["gate_refused"][0] >= 5
+    assert first["record"].suspect == [True, False, False, False]
+    assert first["record"].refused[0] >= 5
     if duration < 1.0:  # over before any relocation is reachable: one episode, no restart
         assert len(warned) == 1
         assert run.daemon.estimator.kf["x1"].restarts == 0

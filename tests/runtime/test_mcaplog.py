@@ -27,6 +27,7 @@ TOPICS = {
     "/rovd/tau",
     "/rovd/estimates",
     "/rovd/currents",
+    "/rovd/beliefs",
     "/rovd/pose",
     "/rovd/events",
 }
@@ -272,3 +273,22 @@ def test_the_daemon_writes_both_formats_of_the_same_ticks(jhurov_path, tmp_path,
     assert info.metadata["version"]
     # events: what the daemon logged while the MCAP was open, e.g. the loop's start
     assert any("control loop at" in e["message"] for e in info.events)
+
+
+def test_the_estimators_beliefs_are_a_topic_and_a_csv_block():
+    from rovd.runtime.mcaplog import tick_messages
+    from rovd.runtime.runlog import columns, csv_fields
+
+    rec = record(1)
+    rec.t_utc = 1.7e9
+    rec.heading_offset, rec.heading_correction = 0.52, -0.01
+    rec.refused, rec.restarts = [7, 0, 1, 0], [1, 0, 0, 0]
+    rec.suspect = [True, False, True, False]  # sharps, paro, kvh, ln200
+    body = dict(tick_messages(rec, NAMES))["/rovd/beliefs"]
+    assert body["heading_offset"] == 0.52 and body["heading_correction"] == -0.01
+    assert body["x1"] == {"refused": 7, "restarts": 1} and body["x3"]["refused"] == 1
+    assert body["suspect"] == {"sharps": True, "paro": False, "kvh": True, "ln200": False}
+    row = dict(zip(columns(5), csv_fields(rec), strict=True))
+    assert row["heading_offset"] == "0.52" and row["x1_refused"] == "7"
+    assert row["x1_restarts"] == "1" and row["suspect_sharps"] == "1"
+    assert row["suspect_kvh"] == "1" and row["suspect_paro"] == "0"
