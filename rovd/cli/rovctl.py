@@ -254,10 +254,25 @@ def render(reply: dict[str, Any]) -> str:
         sensors = daemon.get("sensors") or {}
         if sensors:
             srows = [
-                [n, _fmt(s.get("age_s")), str(s.get("accepted")), _fmt(s.get("rejected"))]
+                [
+                    n,
+                    _fmt(s.get("age_s")),
+                    str(s.get("accepted")),
+                    _fmt(s.get("rejected")),
+                    f"SUSPECT: {s['suspect']}" if s.get("suspect") else "",
+                ]
                 for n, s in sensors.items()
             ]
-            out.append(table(srows, ["sensor", "age [s]", "accepted", "rejected"]))
+            out.append(table(srows, ["sensor", "age [s]", "accepted", "rejected", "belief"]))
+        est = daemon.get("estimation")
+        if est:
+            out.append(
+                f"heading offset {math.degrees(est['heading_offset']):+.2f} deg (last correction "
+                f"{math.degrees(est['heading_correction']):+.2f} deg; resets "
+                f"{est['gyro_resets']}, refused {est['gyro_resets_refused']}); gate refused "
+                f"{_fmt(list(est['gate_refused'].values()))}, filter restarts "
+                f"{_fmt(list(est['filter_restarts'].values()))}"
+            )
     if "params_file" in st:
         out.append(f"params file: {st['params_file']}")
     return "\n".join(out)
@@ -287,6 +302,8 @@ def render_tick(r: dict[str, Any]) -> str:
             table(rows, ["DOF", "en", "x_d", "x", "Δx", "Δv", "τ", "sat", "state"]),
             f"currents [A]: {cur}",
             f"stale sensors: {', '.join(r['stale']) or 'none'}",
+            "suspect sensors: "
+            + ("; ".join(f"{n} ({why})" for n, why in (r.get("suspect") or {}).items()) or "none"),
         ]
     )
 
