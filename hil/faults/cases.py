@@ -491,6 +491,19 @@ def frozen(sensor: str) -> Callable:
     return sensor_case(sensor, "frozen", 3, 4)
 
 
+# Beliefs: an instrument that stays healthy but reads wrong by a constant (the bench's ``offset``
+# fault). A SHARPS jump is caught on the fifth fix the motion gate calls unreachable (0.5 s at
+# 10 Hz, plus up to one fix interval of phase and the tick: 0.6 s; 1 s allows for the real-time
+# bench's scheduling); a compass offset by the short mean of the drift check, 20 samples at
+# 20 Hz: 30 deg moves it past the bound with the first sample, 180 deg once half the samples are
+# flipped (0.5 s).
+BELIEF = 1000.0
+
+
+def offset(sensor: str, value: float, dur: float, window: float, **kw: Any) -> Callable:
+    return sensor_case(sensor, "offset", dur, window, offset=value, **kw)
+
+
 def all_cases() -> list[Case]:
     C = Case
     return [
@@ -524,6 +537,39 @@ def all_cases() -> list[Case]:
             "serial",
             sensor_case("sharps", "outlier", 3, 4, probability=0.3, magnitude=1.0),
             "continue",
+        ),
+        # beliefs: a wrong instrument below the envelope must be said before it moves the vehicle
+        C(
+            "belief/kvh-deviation-30deg",
+            "belief",
+            offset("kvh", 30.0, 3, 4),
+            "detect",
+            True,
+            detect_within_ms=BELIEF,
+        ),
+        C(  # fresh: the drift check's 10 s window still holds the last case's offset, so the
+            # compass would still (rightly) be suspect, with nothing new to report
+            "belief/kvh-flipped-180deg",
+            "belief",
+            offset("kvh", 180.0, 3, 4),
+            "detect",
+            fresh=True,
+            detect_within_ms=BELIEF,
+        ),
+        C(
+            "belief/sharps-multipath-0.8m-3s",
+            "belief",
+            offset("sharps", 0.8, 3, 4, axis="x"),
+            "detect",
+            True,
+            detect_within_ms=BELIEF,
+        ),
+        C(
+            "belief/sharps-multipath-0.8m-0.6s",
+            "belief",
+            offset("sharps", 0.8, 0.6, 2, axis="x"),
+            "detect",
+            detect_within_ms=BELIEF,
         ),
         # CAN
         C("can/frame-flood (buffer full)", "can", frame_flood, "continue"),
