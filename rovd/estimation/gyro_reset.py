@@ -147,8 +147,8 @@ class GyroDriftReset:
         bad = abs(short) > b_short or abs(whole) > b_whole
         if bad and not self.suspect:
             self.suspect_reason = (
-                f"compass - gyro {math.degrees(worst):+.1f} deg from the heading, beyond the "
-                f"{math.degrees(b):.1f} deg the gyro drift allows "
+                f"compass - gyro {math.degrees(worst):+.2f} deg from the heading, beyond the "
+                f"{math.degrees(b):.2f} deg the gyro drift allows "
                 f"{t - self._t_acc:.0f} s after the last accepted reset"
             )
         self.suspect = bad
