@@ -65,7 +65,7 @@ _DOFS = ("x1", "x2", "x3", "x4")
 _UNITS = ("m", "m", "m", "rad")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen: built on every logged tick, and frozen costs 2x
 class Belief:
     """What the estimator believes about its sensors (status, telemetry, run log; plain numbers).
 
@@ -211,17 +211,21 @@ class Estimator:
     def belief(self) -> Belief:
         """Heading offset, gate refusals, restarts and suspect sensors (see :class:`Belief`)."""
         gr = self.gyro_reset
-        now = self.kf["x4"].t
-        kfs = [self.kf[d] for d in _DOFS]
+        k1, k2, k3, k4 = self.kf.values()  # _DOFS order; plain numbers, no comprehension
+        refused = (k1.rejected, k2.rejected, k3.rejected, k4.rejected)
+        restarts = (k1.restarts, k2.restarts, k3.restarts, k4.restarts)
+        suspect = dict(self._suspect) if self._suspect else {}
+        if gr is None:
+            return Belief(0.0, 0.0, 0.0, 0, 0, refused, restarts, suspect)
         return Belief(
-            heading_offset=0.0 if gr is None else gr.offset(now),
-            heading_correction=0.0 if gr is None else gr.last_correction,
-            compass_disagreement=0.0 if gr is None else gr.disagreement,
-            resets=0 if gr is None else gr.resets,
-            resets_refused=0 if gr is None else gr.refused,
-            refused=tuple(k.rejected for k in kfs),  # type: ignore[arg-type]
-            restarts=tuple(k.restarts for k in kfs),  # type: ignore[arg-type]
-            suspect=dict(self._suspect),
+            gr.offset(k4.t),
+            gr.last_correction,
+            gr.disagreement,
+            gr.resets,
+            gr.refused,
+            refused,
+            restarts,
+            suspect,
         )
 
     def _reasons(self, sensor: str) -> str:
