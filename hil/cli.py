@@ -31,9 +31,9 @@ def parse_fault(spec: str) -> dict[str, Any]:
     m = _FAULT.match(spec.strip())
     if m is None or (m["kind"] == "offset") != (m["value"] is not None):
         raise ValueError(
-            f"bad --fault {spec!r}: use KIND:TARGET[.AXIS]@START[+DURATION][=OFFSET], KIND one "
-            "of dropout, garbage, frozen, stall, outlier, offset (which alone takes =OFFSET), "
-            "amplifier_loss; TARGET a sensor or an amplifier node id"
+            f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
+            "garbage, frozen, stall, outlier, amplifier_loss; TARGET a sensor or an amplifier "
+            "node id; or offset:SENSOR[.AXIS]@START[+DURATION]=OFFSET (deg for a heading, m)"
         )
     fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
     if m["dur"]:

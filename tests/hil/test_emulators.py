@@ -264,3 +264,33 @@ def test_steady_cpu_counts_from_the_loop_line_on(tmp_path):
     sc.join(timeout=2.0)
     assert cpu_seconds(os.getpid()) > c0
     assert sc.percent["me"] > 0
+
+
+def test_offset_fault_adds_a_constant_to_what_the_sensor_reports(cfg):
+    """SHARPS x + 0.8 m from 1 s to 3 s, KVH heading + 30 deg from 1 s; y and the rest as is."""
+    faults = [
+        parse_fault("offset:sharps.x@1+2=0.8"),
+        parse_fault("offset:kvh@1=30"),
+        parse_fault("offset:paro@1+2=-0.25"),
+    ]
+    fs = HilConfig.model_validate({"faults": faults}).faults
+    got, _, _ = run(cfg.model_copy(update={"faults": fs}), 4.0)
+    x0 = cfg.plant.x0
+
+    def at(name, key, lo, hi):
+        return np.array([m.values[key] for m in got[name] if lo <= m.t < hi])
+
+    assert np.allclose(at("sharps", "x", 0.0, 0.95), x0[0], atol=0.03)
+    assert np.allclose(at("sharps", "x", 1.05, 2.95), x0[0] + 0.8, atol=0.03)
+    assert np.allclose(at("sharps", "x", 3.05, 4.0), x0[0], atol=0.03)
+    assert np.allclose(at("sharps", "y", 1.05, 2.95), x0[1], atol=0.03)
+    assert np.allclose(at("paro", "depth", 1.2, 2.9), x0[2] - 0.25, atol=0.03)
+    h = np.degrees(at("kvh", "heading", 1.05, 4.0))
+    assert np.allclose((h - np.degrees(x0[3]) + 180.0) % 360.0 - 180.0, 30.0, atol=4.0)
+
+
+def test_offset_spec_needs_its_value():
+    for bad in ("offset:kvh@1", "dropout:kvh@1=3"):
+        with pytest.raises(ValueError, match="=OFFSET"):
+            parse_fault(bad)
+    assert parse_fault("offset:sharps.y@2+0.6=-0.8")["axis"] == "y"
