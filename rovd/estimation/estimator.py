@@ -177,6 +177,7 @@ class Estimator:
         }
         self._dof_feeds = [self._feeds.get(self._source(d), ()) for d in _DOFS]
         self._suspect: dict[str, str] = {}  # sensor -> reason, suspect now
+        self._gyro_gap = False  # the LN-200 measurement being ingested follows a stale spell
         self.events: list[tuple[int, str]] = []  # (logging level, line), drained by the daemon
         self._last_t: dict[str, float] = {}
         self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
@@ -294,6 +295,13 @@ class Estimator:
     def ingest(self, m: Measurement) -> None:
         """Process one measurement (each exactly once, in arrival order per sensor)."""
         self._last_t[m.sensor] = m.t
+        # An integrated heading that was stale (silent: frames lost; frozen: angles not summed)
+        # has a hole in its integral: its continuity, which the drift bound rests on, is gone.
+        self._gyro_gap = (
+            m.sensor == "ln200"
+            and self.kf["x4"].initialized
+            and self.freshness.verdict("ln200", m.t).stale
+        )
         self.freshness.observe(m, self._reference(m))
         handler = getattr(self, f"_ingest_{m.sensor}", None)
         if handler is not None:
@@ -356,6 +364,20 @@ class Estimator:
         if self.config.heading_source != "ln200" or "heading" not in m.values:
             return
         h = m.values["heading"]
+        if self._gyro_gap and self.config.heading_source == "ln200":
+            # Re-aligned as at start: the filter restarts at the fix (a hole in the integral, not
+            # a motion), the offset is absolute again at the next alignment (x4 not valid until).
+            self.kf["x4"].reset(m.t, h)
+            if self.gyro_reset is not None:
+                self.gyro_reset.realign()
+            self.events.append(
+                (
+                    logging.INFO,
+                    "ln200: back after a gap in its integrated heading; heading re-aligned to "
+                    "the reference (x4 not valid until then)",
+                )
+            )
+            return
         accepted = self.kf["x4"].update(m.t, h)
         if accepted and self.gyro_reset is not None and self._baseline is not None:
             self.gyro_reset.add_reference(m.t, self._baseline, h)

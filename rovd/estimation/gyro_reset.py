@@ -14,6 +14,8 @@ the controller a heading step (a kick through kp); this module re-references wit
    its current value to ``o*`` (the short way round) over ``blend_s``. The controller sees at most
    ``|o* − o| / blend_s`` of extra heading rate instead of a step.
 4. The first reset (alignment) is immediate and absolute: before it the heading is not valid.
+   So is the first after ``realign()`` (the gyro's integral has a hole: frames lost, or a
+   frozen spell).
 
 Suspect compass (with ``drift_rate_max``, the KVH as reference): between two resets the
 difference ``ψ_ref − ψ_gyro`` can change only by what the gyro's drift accumulates, so the
@@ -129,6 +131,16 @@ class GyroDriftReset:
             self._t_blend = self._t_acc = t
             self._n_acc = n
             self.resets += 1
+
+    def realign(self) -> None:
+        """Forget the references and align again, absolutely, as at the start: the gyro heading
+        lost its continuity (a gap in its integral), so no drift bound holds across it."""
+        self._samples.clear()
+        self._sum_s = self._sum_c = 0.0
+        self.aligned = False
+        self.suspect = False
+        self.suspect_reason = ""
+        self.disagreement = 0.0
 
     def _check(self, t: float, n: int) -> None:
         """The suspect rule of the module text on the short and the whole window's mean."""

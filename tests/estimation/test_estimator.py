@@ -198,3 +198,32 @@ def test_a_depth_jump_makes_the_paro_suspect_and_x3_invalid_until_consistent_aga
     assert any(lvl == logging.INFO and "paro consistent again" in e for lvl, e in est.events)
     b = est.belief()
     assert b.refused[2] == 8 and b.restarts == (0, 0, 0, 0) and b.suspect == {}
+
+
+class GapBench(Bench):
+    """The LN-200's frames from ``gap`` lost (their angle with them), the vehicle turning."""
+
+    gap: tuple[float, float] = (40.0, 41.0)
+
+    def emit(self, k: int, t: float) -> None:
+        if k % 5 == 0 and self.gap[0] <= t < self.gap[1]:
+            self._ln_counts = round(self.gyro_heading(t) / GYRO_SCALE)  # the angle is lost
+            self._ln_seq += 1
+            kvh = truth(t)[0][3] + self.rng.normal(0, math.radians(0.5))
+            self.drivers["kvh"].feed(encode_hdt(kvh) + encode_attitude(0.01, -0.02, kvh), t)
+            return
+        super().emit(k, t)
+
+
+def test_a_gap_in_the_gyro_heading_re_aligns_it_instead_of_blaming_the_compass() -> None:
+    """The LN-200 silent for 1 s while the vehicle turns: the integral lost that rotation, so
+    the compass-gyro difference jumps. That is the gyro's continuity lost, not a wrong compass:
+    the heading is re-aligned, absolutely, as at the start."""
+    est = Estimator(EstimationConfig())
+    rows = dict(_run(est, GapBench(np.random.default_rng(8)), 50.0))
+    assert not any("kvh suspect" in e for _, e in est.events)
+    assert any("ln200: back after a gap" in e for _, e in est.events)
+    assert not rows[41.1].valid[3]  # re-aligning: 20 compass samples
+    assert all(s.valid[3] for t, s in rows.items() if t >= 42.5)
+    err = [abs(s.x[3] - truth(t)[0][3]) for t, s in rows.items() if t >= 42.5]
+    assert max(err) < math.radians(1.5)
