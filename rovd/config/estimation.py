@@ -86,6 +86,9 @@ class EstimationConfig(StrictModel):
     estimate, ``kalman`` = the velocity filter's position; ``heading_source``:
     ``ln200`` (integrated gyro with drift reset) or ``kvh`` (compass alone); ``sharps_latency_s``
     [s]: age of a SHARPS fix when its first byte arrives (acoustic travel and processing);
+    ``stamp_jitter_s`` [s]: how late a fix's time stamp may be (a driver stamps a frame when the
+    loop reads it, which a loop keeping time does within one tick: 10 ms at 100 Hz), turned
+    into distance at the top speed for the Kalman gate's physical test;
     ``kvh_heading_sigma`` [rad]: σ of the KVH heading (Table V: 1°), the x4 fix noise when the
     KVH is the heading source (``kalman.x4`` holds the LN-200's).
     """
@@ -94,6 +97,7 @@ class EstimationConfig(StrictModel):
     depth_position: Literal["butterworth", "kalman"] = "butterworth"
     heading_source: Literal["ln200", "kvh"] = "ln200"
     sharps_latency_s: NonNegative = 0.0
+    stamp_jitter_s: NonNegative = 0.01
     kvh_heading_sigma: Positive = 0.01745  # 1 deg
     depth_filter: DepthFilterConfig = DepthFilterConfig()
     gyro_reset: GyroResetConfig = GyroResetConfig()

@@ -54,7 +54,13 @@ from rovd.drivers.measurement import Measurement
 from rovd.estimation.butterworth import DepthFilter
 from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
 from rovd.estimation.gyro_reset import GyroDriftReset, wrap
-from rovd.estimation.motion import DofLimits, dof_limits, tau_max_per_dof, world_accel_bounds
+from rovd.estimation.motion import (
+    DofLimits,
+    dof_limits,
+    tau_max_per_dof,
+    world_accel_bounds,
+    world_speed_bounds,
+)
 from rovd.estimation.velocity import KalmanVelocity
 from rovd.frames import world_to_body
 
@@ -127,6 +133,9 @@ class Estimator:
         accel_max: coordinate x1..x4 → the largest acceleration the vehicle can have
             (:func:`accel_bounds`), the physical term of the Kalman gate; None: statistical
             gate only.
+        speed_max: coordinate x1..x4 → the largest speed (:func:`speed_bounds`), which turns
+            the fixes' time-stamp jitter (``stamp_jitter_s``) into a distance for the gate;
+            None: no allowance.
     """
 
     def __init__(
@@ -134,6 +143,7 @@ class Estimator:
         config: EstimationConfig | None = None,
         freshness: Mapping[str, FreshnessRule | Mapping[str, float | None]] | None = None,
         accel_max: Mapping[str, float] | None = None,
+        speed_max: Mapping[str, float] | None = None,
     ) -> None:
         self.config = cfg = config if config is not None else EstimationConfig()
         rules = {**SensorsConfig().freshness_rules(), **(freshness or {})}
@@ -156,6 +166,7 @@ class Estimator:
                 max_rejects=k.max_rejects,
                 accel_max=self.accel_max.get(dof),
                 unit=unit,
+                stamp_error=(speed_max or {}).get(dof, 0.0) * cfg.stamp_jitter_s,
             )
         gr = cfg.gyro_reset
         self.gyro_reset: GyroDriftReset | None = None
@@ -188,7 +199,13 @@ class Estimator:
     def from_config(cls, cfg: RovdConfig) -> Estimator:
         """The estimator of a daemon config: estimation settings, the sensors' freshness rules,
         and the gate's acceleration bounds from the model and the thrusters."""
-        return cls(cfg.estimation, cfg.sensors.freshness_rules(), accel_bounds(cfg))
+        limits = _limits(cfg)
+        return cls(
+            cfg.estimation,
+            cfg.sensors.freshness_rules(),
+            world_accel_bounds(limits),
+            world_speed_bounds(limits),
+        )
 
     # ---- freshness (the one rule, :mod:`.freshness`) -------------------------------------
 
@@ -445,6 +462,15 @@ class Estimator:
 def accel_bounds(cfg: RovdConfig) -> dict[str, float]:
     """Coordinate x1..x4 → largest acceleration [m/s² | rad/s²] the vehicle of ``cfg`` can have,
     from its model (Table III) and its thrusters' limits (:mod:`.motion`)."""
+    return world_accel_bounds(_limits(cfg))
+
+
+def speed_bounds(cfg: RovdConfig) -> dict[str, float]:
+    """Coordinate x1..x4 → largest speed [m/s | rad/s] of the vehicle of ``cfg``."""
+    return world_speed_bounds(_limits(cfg))
+
+
+def _limits(cfg: RovdConfig) -> dict[str, DofLimits]:
     from rovd.control.allocation import configuration_matrix  # the thruster geometry's one owner
 
     units = cfg.thrusters.unit
@@ -455,4 +481,4 @@ def accel_bounds(cfg: RovdConfig) -> dict[str, float]:
     for dof, tau in zip(_DOFS, taus, strict=True):
         m, d_q, d_l, b = cfg.vehicle.model[dof].psi
         limits[dof] = dof_limits(tau, m, d_q, d_l, b)
-    return world_accel_bounds(limits)
+    return limits

@@ -61,6 +61,14 @@ def tau_max_per_dof(
     return out
 
 
+def world_speed_bounds(limits: Mapping[str, DofLimits]) -> dict[str, float]:
+    """Speed bound [m/s | rad/s] of each estimated (world) coordinate x1..x4: surge and sway
+    rotated into the world share one bound, ``hypot(v1, v2)``."""
+    l1, l2, l3, l4 = (limits[d] for d in DOFS)
+    xy = math.hypot(l1.v_max, l2.v_max)
+    return {"x1": xy, "x2": xy, "x3": l3.v_max, "x4": l4.v_max}
+
+
 def world_accel_bounds(limits: Mapping[str, DofLimits]) -> dict[str, float]:
     """Acceleration bound [m/s² | rad/s²] of each estimated (world) coordinate x1..x4."""
     l1, l2, l3, l4 = (limits[d] for d in DOFS)

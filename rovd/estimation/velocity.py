@@ -24,8 +24,10 @@ parser) only when both the statistics and the physics refuse it:
   differs from the straight line through (t₁, p₁), (t₂, p₂) at t by at most the interpolation
   remainder ``½ a_max (t − t₁)(t − t₂)``, and the line through the fixes is off the one through
   the true positions by the fix noise carried to t, ``σ √(1 + λ₁² + λ₂²)`` with the Lagrange
-  weights λ. So ``z`` is physically possible when
-  ``|z − L(t)| ≤ ½ a_max (t − t₁)(t − t₂) + g σ √(1 + λ₁² + λ₂²)``.
+  weights λ. A fix is stamped when the daemon reads it, up to a jitter δt after it was taken,
+  which at the top speed v_max moves it by ``e = v_max δt`` (``stamp_error``) on each fix. So
+  ``z`` is physically possible when
+  ``|z − L(t)| ≤ ½ a_max (t − t₁)(t − t₂) + g σ √(1 + λ₁² + λ₂²) + e (1 + |λ₁| + |λ₂|)``.
 
 The physical test does not use the filter's own state, so a manoeuvre the vehicle can make
 (full thrust reversed, a jerk the filter's model calls impossible) is never refused however far
@@ -77,6 +79,8 @@ class KalmanVelocity:
         accel_max: the largest acceleration the vehicle can have in this coordinate
             [m/s² | rad/s²] (``motion.py``); None: statistical gate only.
         unit: the unit of a fix, for ``suspect_reason`` (``"m"``, ``"rad"``).
+        stamp_error: how far [m | rad] the vehicle can move in the time by which a fix's time
+            stamp may be off (top speed × stamp jitter); added to the physical tests.
     """
 
     def __init__(
@@ -90,8 +94,10 @@ class KalmanVelocity:
         a0_sigma: float = 0.5,
         accel_max: float | None = None,
         unit: str = "",
+        stamp_error: float = 0.0,
     ) -> None:
         self.unit = unit
+        self.stamp_error = float(stamp_error)
         self.q = float(jerk_psd)
         self.r = float(meas_sigma) ** 2
         self.gate2 = float(gate_sigma) ** 2
@@ -188,7 +194,7 @@ class KalmanVelocity:
         if (
             self.suspect
             and len(run) == 3
-            and _reachable(run[0], run[1], t, z, self.accel_max, self._noise2)
+            and _reachable(run[0], run[1], t, z, self.accel_max, self._noise2, self.stamp_error)
             and self.reachable_from_trusted(t, z)
         ):  # one motion the vehicle can make, and it can be there by now: adopt it
             self._relocate(run)
@@ -265,8 +271,11 @@ class KalmanVelocity:
         t0, p0, v0, c00, c01, c11 = self._trusted
         h = t - t0
         var = c00 + 2.0 * h * c01 + h * h * c11 + self.r
-        return abs(z - (p0 + v0 * h)) <= 0.5 * self.accel_max * h * h + math.sqrt(
-            self.gate2 * max(var, 0.0)
+        return (
+            abs(z - (p0 + v0 * h))
+            <= 0.5 * self.accel_max * h * h
+            + math.sqrt(self.gate2 * max(var, 0.0))
+            + self.stamp_error
         )
 
     def reachable(self, t: float, z: float) -> bool:
@@ -274,7 +283,9 @@ class KalmanVelocity:
         acceleration of at most ``accel_max`` (the physical gate of the module text)."""
         if self.accel_max is None or len(self._fixes) < 2:
             return False
-        return _reachable(self._fixes[0], self._fixes[1], t, z, self.accel_max, self._noise2)
+        return _reachable(
+            self._fixes[0], self._fixes[1], t, z, self.accel_max, self._noise2, self.stamp_error
+        )
 
     def predict(self, t: float) -> tuple[float, float]:
         """(position, velocity) extrapolated to ``t`` [s]; the filter is not changed."""
@@ -300,6 +311,7 @@ def _reachable(
     z: float,
     accel_max: float | None,
     noise2: float,
+    stamp_error: float = 0.0,
 ) -> bool:
     """``z`` at ``t`` is within the physical gate of the line through fixes ``f1``, ``f2``
     (module text: interpolation remainder at ``accel_max`` plus the fixes' noise, ``noise2``
@@ -315,4 +327,5 @@ def _reachable(
     line = l1 * z1 + l2 * z2
     bound = 0.5 * accel_max * (t - t1) * (t - t2)
     noise = math.sqrt(noise2 * (1.0 + l1 * l1 + l2 * l2))
-    return abs(z - line) <= bound + noise
+    late = stamp_error * (1.0 + abs(l1) + abs(l2))  # each fix's time stamp off, at full speed
+    return abs(z - line) <= bound + noise + late
