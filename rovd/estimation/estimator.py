@@ -188,7 +188,7 @@ class Estimator:
         }
         self._dof_feeds = [self._feeds.get(self._source(d), ()) for d in _DOFS]
         self._suspect: dict[str, str] = {}  # sensor -> reason, suspect now
-        self._gyro_gap = False  # the LN-200 measurement being ingested follows a stale spell
+        self._after_stale = False  # the measurement being ingested follows a stale spell
         self.events: list[tuple[int, str]] = []  # (logging level, line), drained by the daemon
         self._last_t: dict[str, float] = {}
         self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
@@ -312,12 +312,13 @@ class Estimator:
     def ingest(self, m: Measurement) -> None:
         """Process one measurement (each exactly once, in arrival order per sensor)."""
         self._last_t[m.sensor] = m.t
-        # An integrated heading that was stale (silent: frames lost; frozen: angles not summed)
-        # has a hole in its integral: its continuity, which the drift bound rests on, is gone.
-        self._gyro_gap = (
-            m.sensor == "ln200"
-            and self.kf["x4"].initialized
-            and self.freshness.verdict("ln200", m.t).stale
+        # A sensor back from a stale spell: its filters' track is not trusted across it (frozen
+        # values were taken as the vehicle at rest; a silence lets it be anywhere the gate would
+        # admit anyway), so its first fix restarts them; an integrated heading has a hole in its
+        # integral besides (frames lost, or angles not summed), so it is re-aligned as well.
+        self._after_stale = (
+            any(self.kf[_DOFS[i]].initialized for i in self._feeds.get(m.sensor, ()))
+            and self.freshness.verdict(m.sensor, m.t).stale
         )
         self.freshness.observe(m, self._reference(m))
         handler = getattr(self, f"_ingest_{m.sensor}", None)
@@ -336,15 +337,24 @@ class Estimator:
             return kf.predict(m.t)[0]
         return None
 
+    def _update(self, dof: str, t: float, z: float) -> bool:
+        """The fix into ``dof``'s filter; after a stale spell of its sensor it restarts there."""
+        kf = self.kf[dof]
+        if self._after_stale and math.isfinite(z) and kf.initialized and t >= kf.t:
+            kf.reset(t, z)
+            kf.accepted += 1
+            return True
+        return kf.update(t, z)
+
     def _ingest_sharps(self, m: Measurement) -> None:
         t = m.t - self.config.sharps_latency_s
         vals = m.values
         if "x" in vals:
-            self.kf["x1"].update(t, vals["x"])
+            self._update("x1", t, vals["x"])
         if "y" in vals:
-            self.kf["x2"].update(t, vals["y"])
+            self._update("x2", t, vals["y"])
         if self.config.depth_source == "sharps" and "z" in vals:
-            self.kf["x3"].update(t, vals["z"])
+            self._update("x3", t, vals["z"])
 
     def _ingest_paro(self, m: Measurement) -> None:
         if self.config.depth_source != "paro" or "depth" not in m.values:
@@ -352,7 +362,7 @@ class Estimator:
         depth = m.values["depth"]
         if not math.isfinite(depth):
             return
-        if self.kf["x3"].update(m.t, depth):  # gated first: an outlier never enters the filter
+        if self._update("x3", m.t, depth):  # gated first: an outlier never enters the filter
             self.depth_filter.update(m.t, depth)
 
     def _ingest_kvh(self, m: Measurement) -> None:
@@ -367,7 +377,7 @@ class Estimator:
         else:
             self._kvh_heading += wrap(h - self._kvh_heading)
         if self.config.heading_source == "kvh":
-            self.kf["x4"].update(m.t, self._kvh_heading)
+            self._update("x4", m.t, self._kvh_heading)
         elif (
             self.gyro_reset is not None
             and self._baseline is None
@@ -381,10 +391,10 @@ class Estimator:
         if self.config.heading_source != "ln200" or "heading" not in m.values:
             return
         h = m.values["heading"]
-        if self._gyro_gap and self.config.heading_source == "ln200":
+        if self._after_stale:
             # Re-aligned as at start: the filter restarts at the fix (a hole in the integral, not
             # a motion), the offset is absolute again at the next alignment (x4 not valid until).
-            self.kf["x4"].reset(m.t, h)
+            self._update("x4", m.t, h)
             if self.gyro_reset is not None:
                 self.gyro_reset.realign()
             self.events.append(

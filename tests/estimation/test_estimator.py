@@ -227,3 +227,23 @@ def test_a_gap_in_the_gyro_heading_re_aligns_it_instead_of_blaming_the_compass()
     assert all(s.valid[3] for t, s in rows.items() if t >= 42.5)
     err = [abs(s.x[3] - truth(t)[0][3]) for t, s in rows.items() if t >= 42.5]
     assert max(err) < math.radians(1.5)
+
+
+def test_a_sensor_back_from_a_frozen_spell_restarts_its_filter_not_a_suspect() -> None:
+    """The SHARPS repeats one fix for 1.5 s while the vehicle moves on at 0.3 m/s: the filter
+    took the repeats as a vehicle at rest, so the live fixes after the spell are judged against
+    no track at all: they restart the filter instead of making the sensor suspect."""
+    est = Estimator(accel_max={"x1": 1.88, "x2": 1.88, "x3": 0.29, "x4": 1.46})
+    d = SharpsDriver("loop://")
+    rng = np.random.default_rng(1)
+    frozen = None
+    for k in range(100):  # 10 Hz
+        t = k / 10.0
+        x = 0.3 * t
+        frame = encode_psimssb(x + rng.normal(0, 0.005), 0.0, 3.0)
+        if 50 <= k < 65:
+            frame = frozen = frozen or frame  # the same bytes again
+        d.feed(frame, t)
+        est.update({"sharps": d.latest}, t)
+    assert not any("suspect" in e for _, e in est.events), est.events
+    assert est.kf["x1"].predict(9.9)[0] == pytest.approx(0.3 * 9.9, abs=0.02)
