@@ -31,9 +31,12 @@ do, :mod:`.motion`), is **suspect** until its fixes are consistent again; while 
 whose source it is is not valid (x1 and x2 both for the SHARPS: one acoustic path gives both).
 A KVH whose difference from the gyro heading is beyond what the gyro's drift allows is a suspect
 compass (:mod:`.gyro_reset`): the drift resets are refused and the heading runs on the gyro,
-which stays valid. Each change is an event (``events``: a WARNING when a sensor becomes suspect
-or a filter adopts a relocation, INFO when it is consistent again) for the daemon to log; the
-counts and the heading offset are in ``belief()``.
+which stays valid. A sensor back from a stale spell restarts its filters at its first fix (the
+track across the spell is no track: frozen repeats were taken as a vehicle at rest), and the
+LN-200, whose integral then has a hole, is re-aligned to the compass as at the start. Each
+change is an event (``events``: a WARNING when a sensor becomes suspect or a filter adopts a
+relocation, INFO when it is consistent again or re-aligned) for the daemon to log; the counts
+and the heading offset are in ``belief()``.
 """
 
 from __future__ import annotations
