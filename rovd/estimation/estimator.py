@@ -21,15 +21,27 @@ Sources per DOF (``EstimationConfig``):
 Body velocities are the world rates rotated with the estimated heading (:mod:`.frames`). A DOF
 is valid when its filter has started, its source sensor is fresh by the one freshness rule
 (:mod:`.freshness`: not silent for ``stale_after_s``, not frozen) and, for x1/x2, the heading is
-valid too; the LN-200 heading becomes valid at the first alignment to the reference. Whether
-the Kalman gate accepted the latest fixes plays no part: the gate's bound comes from what the
-vehicle can physically do (:mod:`.motion`) and its refusals are only counted. A frozen KVH gives
-the gyro reset no references. Heading x4 is continuous (not wrapped), so controllers should wrap
-heading errors (``frames.position_error_body``).
+valid too; the LN-200 heading becomes valid at the first alignment to the reference. A frozen
+KVH gives the gyro reset no references. Heading x4 is continuous (not wrapped), so controllers
+should wrap heading errors (``frames.position_error_body``).
+
+Beliefs that are physically impossible (``suspect_sensors``): a sensor whose fixes a Kalman gate
+proves unreachable, ``max_rejects`` in a row (:mod:`.velocity`: the bound is what the vehicle can
+do, :mod:`.motion`), is **suspect** until its fixes are consistent again; while it is, every DOF
+whose source it is is not valid (x1 and x2 both for the SHARPS: one acoustic path gives both).
+A KVH whose difference from the gyro heading is beyond what the gyro's drift allows is a suspect
+compass (:mod:`.gyro_reset`): the drift resets are refused and the heading runs on the gyro,
+which stays valid. A sensor back from a stale spell restarts its filters at its first fix (the
+track across the spell is no track: frozen repeats were taken as a vehicle at rest), and the
+LN-200, whose integral then has a hole, is re-aligned to the compass as at the start. Each
+change is an event (``events``: a WARNING when a sensor becomes suspect or a filter adopts a
+relocation, INFO when it is consistent again or re-aligned) for the daemon to log; the counts
+and the heading offset are in ``belief()``.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -38,13 +50,20 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from rovd import SENSORS
 from rovd.config.estimation import EstimationConfig
 from rovd.config.sensors import SensorsConfig
 from rovd.drivers.measurement import Measurement
 from rovd.estimation.butterworth import DepthFilter
 from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
 from rovd.estimation.gyro_reset import GyroDriftReset, wrap
-from rovd.estimation.motion import DofLimits, dof_limits, tau_max_per_dof, world_accel_bounds
+from rovd.estimation.motion import (
+    DofLimits,
+    dof_limits,
+    tau_max_per_dof,
+    world_accel_bounds,
+    world_speed_bounds,
+)
 from rovd.estimation.velocity import KalmanVelocity
 from rovd.frames import world_to_body
 
@@ -52,6 +71,32 @@ if TYPE_CHECKING:
     from rovd.config import RovdConfig
 
 _DOFS = ("x1", "x2", "x3", "x4")
+_UNITS = ("m", "m", "m", "rad")
+
+
+@dataclass(slots=True)  # not frozen: built on every logged tick, and frozen costs 2x
+class Belief:
+    """What the estimator believes about its sensors (status, telemetry, run log; plain numbers).
+
+    heading_offset: the gyro-reset offset [rad] in x4; heading_correction: the last accepted
+    reset's change of it [rad]; compass_disagreement: the last check's compass - gyro mean
+    minus the offset [rad]; resets_refused: drift resets refused (compass suspect); refused,
+    restarts: per DOF, fixes the gate refused and filter restarts (relocations adopted);
+    suspect: sensor -> reason, for the sensors suspect now.
+    """
+
+    heading_offset: float
+    heading_correction: float
+    compass_disagreement: float
+    resets: int
+    resets_refused: int
+    refused: tuple[int, int, int, int]
+    restarts: tuple[int, int, int, int]
+    suspect: dict[str, str]
+
+    def suspect_flags(self) -> list[bool]:
+        """Per sensor of ``SENSORS``: suspect now."""
+        return [n in self.suspect for n in SENSORS]
 
 
 @dataclass(frozen=True)
@@ -91,6 +136,9 @@ class Estimator:
         accel_max: coordinate x1..x4 → the largest acceleration the vehicle can have
             (:func:`accel_bounds`), the physical term of the Kalman gate; None: statistical
             gate only.
+        speed_max: coordinate x1..x4 → the largest speed (:func:`speed_bounds`), which turns
+            the fixes' time-stamp jitter (``stamp_jitter_s``) into a distance for the gate;
+            None: no allowance.
     """
 
     def __init__(
@@ -98,6 +146,7 @@ class Estimator:
         config: EstimationConfig | None = None,
         freshness: Mapping[str, FreshnessRule | Mapping[str, float | None]] | None = None,
         accel_max: Mapping[str, float] | None = None,
+        speed_max: Mapping[str, float] | None = None,
     ) -> None:
         self.config = cfg = config if config is not None else EstimationConfig()
         rules = {**SensorsConfig().freshness_rules(), **(freshness or {})}
@@ -108,7 +157,7 @@ class Estimator:
         df = cfg.depth_filter
         self.depth_filter = DepthFilter(df.cutoff_hz, df.sample_rate_hz, df.max_gap_s)
         self.kf: dict[str, KalmanVelocity] = {}
-        for dof in _DOFS:
+        for dof, unit in zip(_DOFS, _UNITS, strict=True):
             k = cfg.kalman[dof]
             sigma = k.meas_sigma
             if dof == "x4" and cfg.heading_source == "kvh":
@@ -119,12 +168,31 @@ class Estimator:
                 gate_sigma=k.gate_sigma,
                 max_rejects=k.max_rejects,
                 accel_max=self.accel_max.get(dof),
+                unit=unit,
+                stamp_error=(speed_max or {}).get(dof, 0.0) * cfg.stamp_jitter_s,
             )
         gr = cfg.gyro_reset
         self.gyro_reset: GyroDriftReset | None = None
         if cfg.heading_source == "ln200" and gr.enabled:
-            self.gyro_reset = GyroDriftReset(gr.interval_s, gr.window_s, gr.blend_s, gr.min_samples)
+            self.gyro_reset = GyroDriftReset(
+                gr.interval_s,
+                gr.window_s,
+                gr.blend_s,
+                gr.min_samples,
+                # a fixed baseline is an assumption no sensor measures: nothing to check
+                drift_rate_max=gr.drift_rate_max if gr.baseline_heading is None else None,
+                ref_sigma=cfg.kvh_heading_sigma,
+                gate_sigma=gr.gate_sigma,
+            )
         self._baseline = gr.baseline_heading
+        # sensor -> indices of the filters it feeds; per DOF, the filters fed by its source
+        self._feeds: dict[str, tuple[int, ...]] = {
+            n: tuple(i for i, d in enumerate(_DOFS) if self._source(d) == n) for n in SENSORS
+        }
+        self._dof_feeds = [self._feeds.get(self._source(d), ()) for d in _DOFS]
+        self._suspect: dict[str, str] = {}  # sensor -> reason, suspect now
+        self._after_stale = False  # the measurement being ingested follows a stale spell
+        self.events: list[tuple[int, str]] = []  # (logging level, line), drained by the daemon
         self._last_t: dict[str, float] = {}
         self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
         self.pitch = math.nan
@@ -134,7 +202,13 @@ class Estimator:
     def from_config(cls, cfg: RovdConfig) -> Estimator:
         """The estimator of a daemon config: estimation settings, the sensors' freshness rules,
         and the gate's acceleration bounds from the model and the thrusters."""
-        return cls(cfg.estimation, cfg.sensors.freshness_rules(), accel_bounds(cfg))
+        limits = _limits(cfg)
+        return cls(
+            cfg.estimation,
+            cfg.sensors.freshness_rules(),
+            world_accel_bounds(limits),
+            world_speed_bounds(limits),
+        )
 
     # ---- freshness (the one rule, :mod:`.freshness`) -------------------------------------
 
@@ -145,6 +219,86 @@ class Estimator:
     def stale_sensors(self, names: Iterable[str], now: float) -> list[str]:
         """The sensors among ``names`` that are stale (silent or frozen) at ``now``."""
         return self.freshness.stale(names, now)
+
+    # ---- beliefs (the suspect rule: .velocity and .gyro_reset) ---------------------------
+
+    def suspect_sensors(self, names: Iterable[str], now: float) -> dict[str, str]:
+        """The sensors among ``names`` whose output is physically impossible as of their latest
+        measurement (before ``now``), each with the reason."""
+        if not self._suspect:
+            return {}
+        return {n: self._suspect[n] for n in names if n in self._suspect}
+
+    def belief(self) -> Belief:
+        """Heading offset, gate refusals, restarts and suspect sensors (see :class:`Belief`)."""
+        gr = self.gyro_reset
+        k1, k2, k3, k4 = self.kf.values()  # _DOFS order; plain numbers, no comprehension
+        refused = (k1.rejected, k2.rejected, k3.rejected, k4.rejected)
+        restarts = (k1.restarts, k2.restarts, k3.restarts, k4.restarts)
+        suspect = dict(self._suspect) if self._suspect else {}
+        if gr is None:
+            return Belief(0.0, 0.0, 0.0, 0, 0, refused, restarts, suspect)
+        return Belief(
+            gr.offset(k4.t),
+            gr.last_correction,
+            gr.disagreement,
+            gr.resets,
+            gr.refused,
+            refused,
+            restarts,
+            suspect,
+        )
+
+    def _reasons(self, sensor: str) -> str:
+        """Why ``sensor`` is suspect now ("" when it is not)."""
+        why = [
+            f"{_DOFS[i]}: {self.kf[_DOFS[i]].suspect_reason}"
+            for i in self._feeds.get(sensor, ())
+            if self.kf[_DOFS[i]].suspect
+        ]
+        gr = self.gyro_reset
+        if sensor == "kvh" and gr is not None and gr.suspect:
+            why.append(gr.suspect_reason)
+        return "; ".join(why)
+
+    def _track(self, sensor: str, t: float, restarts: list[int], refused: int) -> None:
+        """Events for what the measurement of ``sensor`` at ``t`` changed in the beliefs."""
+        why = self._reasons(sensor)
+        was = self._suspect.get(sensor)
+        idx = self._feeds.get(sensor, ())
+        restarted = [
+            i for i, r in zip(idx, restarts, strict=True) if self.kf[_DOFS[i]].restarts > r
+        ]
+        if restarted:
+            if self.accel_max:
+                jumps = [
+                    f"{_DOFS[i]} {self.kf[_DOFS[i]].relocation[1]:+.3g} {_UNITS[i]} after "
+                    f"{self.kf[_DOFS[i]].relocation[0]:.2f} s"
+                    for i in restarted
+                ]
+                how = "a motion the vehicle can have made, adopted: " + ", ".join(jumps)
+            else:
+                how = f"{self.config.kalman[_DOFS[idx[0]]].max_rejects} outliers in a row"
+            self.events.append((logging.WARNING, f"{sensor}: filter restarted ({how})"))
+        if why and was is None:
+            dofs = [d for d, f in zip(_DOFS, self._dof_feeds, strict=True) if set(f) & set(idx)]
+            what = (
+                f"{', '.join(dofs)} not valid until it is consistent again"
+                if dofs
+                else "drift resets refused, the heading runs on the gyro"
+            )
+            self.events.append((logging.WARNING, f"{sensor} suspect ({why}): {what}"))
+        elif not why and was is not None and not restarted:
+            self.events.append((logging.INFO, f"{sensor} consistent again (was: {was})"))
+        gr = self.gyro_reset
+        if sensor == "kvh" and gr is not None and gr.refused > refused:
+            self.events.append(
+                (logging.INFO, f"gyro drift reset refused: {sensor} suspect ({why or was})")
+            )
+        if why:
+            self._suspect[sensor] = why
+        else:
+            self._suspect.pop(sensor, None)
 
     # ---- input --------------------------------------------------------------------------
 
@@ -161,10 +315,23 @@ class Estimator:
     def ingest(self, m: Measurement) -> None:
         """Process one measurement (each exactly once, in arrival order per sensor)."""
         self._last_t[m.sensor] = m.t
+        # A sensor back from a stale spell: its filters' track is not trusted across it (frozen
+        # values were taken as the vehicle at rest; a silence lets it be anywhere the gate would
+        # admit anyway), so its first fix restarts them; an integrated heading has a hole in its
+        # integral besides (frames lost, or angles not summed), so it is re-aligned as well.
+        self._after_stale = (
+            any(self.kf[_DOFS[i]].initialized for i in self._feeds.get(m.sensor, ()))
+            and self.freshness.verdict(m.sensor, m.t).stale
+        )
         self.freshness.observe(m, self._reference(m))
         handler = getattr(self, f"_ingest_{m.sensor}", None)
         if handler is not None:
+            idx = self._feeds.get(m.sensor, ())
+            restarts = [self.kf[_DOFS[i]].restarts for i in idx]
+            gr = self.gyro_reset
+            refused = 0 if gr is None else gr.refused
             handler(m)
+            self._track(m.sensor, m.t, restarts, refused)
 
     def _reference(self, m: Measurement) -> float | None:
         """The independent motion reference of the frozen rule: the gyro heading for the KVH."""
@@ -173,15 +340,24 @@ class Estimator:
             return kf.predict(m.t)[0]
         return None
 
+    def _update(self, dof: str, t: float, z: float) -> bool:
+        """The fix into ``dof``'s filter; after a stale spell of its sensor it restarts there."""
+        kf = self.kf[dof]
+        if self._after_stale and math.isfinite(z) and kf.initialized and t >= kf.t:
+            kf.reset(t, z)
+            kf.accepted += 1
+            return True
+        return kf.update(t, z)
+
     def _ingest_sharps(self, m: Measurement) -> None:
         t = m.t - self.config.sharps_latency_s
         vals = m.values
         if "x" in vals:
-            self.kf["x1"].update(t, vals["x"])
+            self._update("x1", t, vals["x"])
         if "y" in vals:
-            self.kf["x2"].update(t, vals["y"])
+            self._update("x2", t, vals["y"])
         if self.config.depth_source == "sharps" and "z" in vals:
-            self.kf["x3"].update(t, vals["z"])
+            self._update("x3", t, vals["z"])
 
     def _ingest_paro(self, m: Measurement) -> None:
         if self.config.depth_source != "paro" or "depth" not in m.values:
@@ -189,7 +365,7 @@ class Estimator:
         depth = m.values["depth"]
         if not math.isfinite(depth):
             return
-        if self.kf["x3"].update(m.t, depth):  # gated first: an outlier never enters the filter
+        if self._update("x3", m.t, depth):  # gated first: an outlier never enters the filter
             self.depth_filter.update(m.t, depth)
 
     def _ingest_kvh(self, m: Measurement) -> None:
@@ -204,7 +380,7 @@ class Estimator:
         else:
             self._kvh_heading += wrap(h - self._kvh_heading)
         if self.config.heading_source == "kvh":
-            self.kf["x4"].update(m.t, self._kvh_heading)
+            self._update("x4", m.t, self._kvh_heading)
         elif (
             self.gyro_reset is not None
             and self._baseline is None
@@ -218,6 +394,20 @@ class Estimator:
         if self.config.heading_source != "ln200" or "heading" not in m.values:
             return
         h = m.values["heading"]
+        if self._after_stale:
+            # Re-aligned as at start: the filter restarts at the fix (a hole in the integral, not
+            # a motion), the offset is absolute again at the next alignment (x4 not valid until).
+            self._update("x4", m.t, h)
+            if self.gyro_reset is not None:
+                self.gyro_reset.realign()
+            self.events.append(
+                (
+                    logging.INFO,
+                    "ln200: back after a gap in its integrated heading; heading re-aligned to "
+                    "the reference (x4 not valid until then)",
+                )
+            )
+            return
         accepted = self.kf["x4"].update(m.t, h)
         if accepted and self.gyro_reset is not None and self._baseline is not None:
             self.gyro_reset.add_reference(m.t, self._baseline, h)
@@ -246,6 +436,10 @@ class Estimator:
             v = self.freshness.verdict(self._source(dof), now)
             age[i] = v.age_s
             valid[i] = kf.initialized and not v.stale
+            if self._suspect:  # its source's fixes are physically impossible: not valid
+                valid[i] = valid[i] and not any(
+                    self.kf[_DOFS[j]].suspect for j in self._dof_feeds[i]
+                )
         if (
             self.config.depth_source == "paro"
             and self.config.depth_position == "butterworth"
@@ -281,6 +475,15 @@ class Estimator:
 def accel_bounds(cfg: RovdConfig) -> dict[str, float]:
     """Coordinate x1..x4 → largest acceleration [m/s² | rad/s²] the vehicle of ``cfg`` can have,
     from its model (Table III) and its thrusters' limits (:mod:`.motion`)."""
+    return world_accel_bounds(_limits(cfg))
+
+
+def speed_bounds(cfg: RovdConfig) -> dict[str, float]:
+    """Coordinate x1..x4 → largest speed [m/s | rad/s] of the vehicle of ``cfg``."""
+    return world_speed_bounds(_limits(cfg))
+
+
+def _limits(cfg: RovdConfig) -> dict[str, DofLimits]:
     from rovd.control.allocation import configuration_matrix  # the thruster geometry's one owner
 
     units = cfg.thrusters.unit
@@ -291,4 +494,4 @@ def accel_bounds(cfg: RovdConfig) -> dict[str, float]:
     for dof, tau in zip(_DOFS, taus, strict=True):
         m, d_q, d_l, b = cfg.vehicle.model[dof].psi
         limits[dof] = dof_limits(tau, m, d_q, d_l, b)
-    return world_accel_bounds(limits)
+    return limits

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 from rovd.config import RovdConfig
 from rovd.control.allocation import Allocator
 from rovd.control.commission import Commissioning
@@ -43,7 +43,7 @@ from rovd.runtime.stages import StageTimes, format_summary
 
 log = logging.getLogger("rovd")
 
-SENSOR_NAMES = ("sharps", "paro", "kvh", "ln200")
+SENSOR_NAMES = SENSORS
 
 
 class Daemon:
@@ -176,6 +176,7 @@ class Daemon:
                 n: self._sensor_status(n, d, now if self._prev_now is None else self._prev_now)
                 for n, d in self.drivers.items()
             },
+            "estimation": self._belief_status(),
             "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
             "backend": self.backend.diagnostics(),
             "log": None if self.runlog is None else self.runlog.stats(),
@@ -184,12 +185,29 @@ class Daemon:
             "thrust_check": self.thrust_status(),
         }
 
+    def _belief_status(self) -> dict[str, Any]:
+        """The estimator's beliefs: heading offset and its last correction [rad], drift resets
+        (accepted, refused), gate refusals and filter restarts per DOF, suspect sensors."""
+        b = self.estimator.belief()
+        return {
+            "heading_offset": b.heading_offset,
+            "heading_correction": b.heading_correction,
+            "compass_disagreement": b.compass_disagreement,
+            "gyro_resets": b.resets,
+            "gyro_resets_refused": b.resets_refused,
+            "gate_refused": dict(zip(DOFS, b.refused, strict=True)),
+            "filter_restarts": dict(zip(DOFS, b.restarts, strict=True)),
+            "suspect": b.suspect,
+        }
+
     def _sensor_status(self, name: str, driver: Any, now: float) -> dict[str, Any]:
-        """A sensor's counters (the driver's) and its freshness (the estimator's one rule)."""
+        """A sensor's counters (the driver's), its freshness (the estimator's one rule) and
+        whether its output is physically impossible (``suspect``: the reason, or "")."""
         v = self.estimator.verdict(name, now)
         return {
             "stale": v.stale,
             "why": v.reason,
+            "suspect": self.estimator.suspect_sensors((name,), now).get(name, ""),
             "age_s": driver.health.age(now),
             "unchanged_s": v.unchanged_s,
             "accepted": driver.health.accepted,
@@ -350,6 +368,7 @@ class Daemon:
         marks[1] = ns()
         state = self.estimator.update(latest, now)
         stale = self.estimator.stale_sensors(self.drivers, now)  # the one freshness rule
+        suspect = self.estimator.suspect_sensors(self.drivers, now)  # physically impossible
         marks[2] = ns()
         if self._enable_pending and self.core.mode is not Mode.FAULT:
             self._try_enable(state, now)
@@ -361,7 +380,14 @@ class Daemon:
         amp_faults = self.backend.faults(now, lateness)
         marks[4] = ns()
         res = self.core.step(
-            now, dt, state, stale, amp_faults, lateness, dof_faults=self._dof_faults
+            now,
+            dt,
+            state,
+            stale,
+            amp_faults,
+            lateness,
+            suspect_sensors=suspect,
+            dof_faults=self._dof_faults,
         )
         marks[7] = t_send = ns()
         marks[5], marks[6] = self.core.marks
@@ -394,9 +420,10 @@ class Daemon:
         if tick.missed or tick.lateness > self.period:
             self.late_ticks += 1
             self.missed_ticks += tick.missed
-        for level, event in self.core.events:
-            log.log(level, "%s", event)
-        self.core.events.clear()
+        for events in (self.estimator.events, self.core.events):  # the estimator's come first
+            for level, event in events:
+                log.log(level, "%s", event)
+            events.clear()
         # Sample age: how old the samples that arrived since the last tick are when their
         # effect leaves on CAN (the oldest of them; NaN when none arrived).
         fresh = [m.t for n, m in latest.items() if m is not None and m.t > self._seen.get(n, -1)]
@@ -561,6 +588,7 @@ class Daemon:
     ) -> None:
         # Numbers only, here on the loop's thread; the writer threads format them.
         lateness = tick.lateness + tick.missed * self.period
-        rec = TickRecord.of(res, state, lateness, tick.missed, compute, send, age_ms)
+        belief = self.estimator.belief()
+        rec = TickRecord.of(res, state, lateness, tick.missed, compute, send, age_ms, belief)
         assert self.runlog is not None
         self.runlog.write(tick.now, rec)

@@ -523,3 +523,14 @@ def test_a_sinking_vehicle_is_turned_back_before_it_leaves_the_band_and_the_retu
     assert core.refs[2] is first
     assert sum("outside the depth band" in e for _, e in core.events) == 1
     assert core.step(60.0, 0.01, s).x_d[2] == pytest.approx(2.3)
+
+
+def test_suspect_sensor_is_named_as_the_cause(core):
+    s = FakeState()
+    core.enable(["x1", "x2", "x3", "x4"], s, now=0.0)
+    s.valid = np.array([False, False, True, True])
+    why = "x1: 5 fixes in a row unreachable, +0.8 m off the track"
+    res = core.step(0.01, 0.01, s, suspect_sensors={"sharps": why})
+    assert list(res.enabled) == [False, False, True, True]
+    assert (logging.WARNING, f"x1 disabled: sharps suspect ({why})") in core.events
+    assert not any("stale" in e for _, e in core.events)

@@ -3,6 +3,7 @@ and precisions, decoded by the drivers, estimated at the 100 Hz control rate."""
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -168,3 +169,81 @@ def test_from_shipped_config() -> None:
         assert est.freshness.sensors[name].rule == FreshnessRule(**rule)
     assert est.depth_filter.filter.cutoff_hz == 1.0 and est.depth_filter.filter.sample_rate_hz == 8
     assert est.gyro_reset is not None and est.gyro_reset.interval_s == 60.0
+
+
+def test_a_depth_jump_makes_the_paro_suspect_and_x3_invalid_until_consistent_again() -> None:
+    """A depth 0.3 m off for 1 s (8 samples) at rest: x3's 0.29 m/s² bound cannot reach it in
+    that time; the sensor is suspect from the fifth sample, x3 not valid, one WARNING; after,
+    the samples agree with the track again."""
+    cfg = load_config("config/jhurov.toml")
+    est = Estimator.from_config(cfg)
+    d = ParoDriver("loop://", water_density=RHO, gravity=G, atmosphere_pa=ATM)
+    rng = np.random.default_rng(2)
+    rows = []
+    for k in range(120):  # 8 Hz for 15 s
+        t = k / 8.0
+        depth = 5.0 + rng.normal(0.0, 0.007) + (0.3 if 80 <= k < 88 else 0.0)
+        d.feed(encode_reply(ATM + RHO * G * depth), t)
+        s = est.update({"paro": d.latest}, t)
+        rows.append((k, bool(s.valid[2]), est.suspect_sensors(["paro", "sharps"], t), s.x[2]))
+    assert all(v and not sus for k, v, sus, _ in rows if 20 <= k < 84)
+    suspect = [k for k, _, sus, _ in rows if sus]
+    assert suspect and suspect[0] == 84 and suspect[-1] == 87  # the fifth sample, to the end
+    assert all(not v for k, v, _, _ in rows if 84 <= k <= 87)
+    assert "x3: 5 fixes in a row unreachable" in rows[84][2]["paro"]
+    assert all(abs(x - 5.0) < 0.05 for k, _, _, x in rows if k >= 20)  # never adopted
+    assert all(v for k, v, _, _ in rows if k >= 88)
+    warnings = [e for lvl, e in est.events if lvl == logging.WARNING]
+    assert len(warnings) == 1 and warnings[0].startswith("paro suspect (x3: ")
+    assert any(lvl == logging.INFO and "paro consistent again" in e for lvl, e in est.events)
+    b = est.belief()
+    assert b.refused[2] == 8 and b.restarts == (0, 0, 0, 0) and b.suspect == {}
+
+
+class GapBench(Bench):
+    """The LN-200's frames from ``gap`` lost (their angle with them), the vehicle turning."""
+
+    gap: tuple[float, float] = (40.0, 41.0)
+
+    def emit(self, k: int, t: float) -> None:
+        if k % 5 == 0 and self.gap[0] <= t < self.gap[1]:
+            self._ln_counts = round(self.gyro_heading(t) / GYRO_SCALE)  # the angle is lost
+            self._ln_seq += 1
+            kvh = truth(t)[0][3] + self.rng.normal(0, math.radians(0.5))
+            self.drivers["kvh"].feed(encode_hdt(kvh) + encode_attitude(0.01, -0.02, kvh), t)
+            return
+        super().emit(k, t)
+
+
+def test_a_gap_in_the_gyro_heading_re_aligns_it_instead_of_blaming_the_compass() -> None:
+    """The LN-200 silent for 1 s while the vehicle turns: the integral lost that rotation, so
+    the compass-gyro difference jumps. That is the gyro's continuity lost, not a wrong compass:
+    the heading is re-aligned, absolutely, as at the start."""
+    est = Estimator(EstimationConfig())
+    rows = dict(_run(est, GapBench(np.random.default_rng(8)), 50.0))
+    assert not any("kvh suspect" in e for _, e in est.events)
+    assert any("ln200: back after a gap" in e for _, e in est.events)
+    assert not rows[41.1].valid[3]  # re-aligning: 20 compass samples
+    assert all(s.valid[3] for t, s in rows.items() if t >= 42.5)
+    err = [abs(s.x[3] - truth(t)[0][3]) for t, s in rows.items() if t >= 42.5]
+    assert max(err) < math.radians(1.5)
+
+
+def test_a_sensor_back_from_a_frozen_spell_restarts_its_filter_not_a_suspect() -> None:
+    """The SHARPS repeats one fix for 1.5 s while the vehicle moves on at 0.3 m/s: the filter
+    took the repeats as a vehicle at rest, so the live fixes after the spell are judged against
+    no track at all: they restart the filter instead of making the sensor suspect."""
+    est = Estimator(accel_max={"x1": 1.88, "x2": 1.88, "x3": 0.29, "x4": 1.46})
+    d = SharpsDriver("loop://")
+    rng = np.random.default_rng(1)
+    frozen = None
+    for k in range(100):  # 10 Hz
+        t = k / 10.0
+        x = 0.3 * t
+        frame = encode_psimssb(x + rng.normal(0, 0.005), 0.0, 3.0)
+        if 50 <= k < 65:
+            frame = frozen = frozen or frame  # the same bytes again
+        d.feed(frame, t)
+        est.update({"sharps": d.latest}, t)
+    assert not any("suspect" in e for _, e in est.events), est.events
+    assert est.kf["x1"].predict(9.9)[0] == pytest.approx(0.3 * 9.9, abs=0.02)

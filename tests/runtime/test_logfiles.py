@@ -23,6 +23,9 @@ from rovd.runtime.runlog import RunLog, columns
 from .test_mcaplog import NAMES, record
 
 N_COLS = len(columns(5))
+ROW = 5 * N_COLS  # a row of 4-digit numbers and commas [bytes]
+HEAD = len(",".join(columns(5))) + 1
+FOUR_ROWS = HEAD + 4 * ROW + ROW // 2  # four rows fit in a part, not five, whatever the columns
 
 
 def wait_for(cond, timeout: float = 30.0) -> bool:
@@ -79,7 +82,7 @@ def test_the_disk_bound_holds_over_many_restarts_oldest_first(tmp_path):
     path = tmp_path / "run.csv"
     keep = 5
     for r in range(12):  # runs of two parts each (4 rows of 4-digit numbers a part)
-        log = run_csv(path, 1000 + 100 * r, 8, rotate=2500, keep=keep)
+        log = run_csv(path, 1000 + 100 * r, 8, rotate=FOUR_ROWS, keep=keep)
         files = list(tmp_path.glob("run*.csv"))
         assert len(files) <= keep, sorted(p.name for p in files)
     assert log.part == 1
@@ -162,7 +165,8 @@ def test_an_mcap_restart_neither_truncates_nor_mixes_parts(tmp_path):
         assert wait_for(lambda k=k: log.stats()["written"] == k + 1)
     log.close()
     assert log.part >= 1
-    log = McapLog(path, NAMES, {"version": "y"}, flush_interval_s=0.0, rotate_bytes=3000)
+    # room for the three records in one part, whatever a record holds
+    log = McapLog(path, NAMES, {"version": "y"}, flush_interval_s=0.0, rotate_bytes=100_000)
     for k in range(100, 103):
         log.write(0.0, record(k))
     log.close()
