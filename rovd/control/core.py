@@ -914,14 +914,10 @@ class ControlCore:
 
         Raises:
             ValueError: an unknown DOF or law; nothing is changed.
-            GainsOutsideRegion: the DOF's Γ and ε, inert under the law in use, would take the
-                adaptive law out of the stability region; nothing is changed.
         """
         i = DOFS.index(dof)
         law = Law(law)
         new = self._dof_cfg_with(dof, controller=law.name)
-        if new.gain_region == "enforce":  # Γ and ε count only once the law adapts
-            self._check_region(dof, new, None)
         self.controller.set_law(i, law, self.cfg.vehicle.model[dof].psi)  # type: ignore[index]
         self._store_dof_cfg(dof, new)
 

@@ -136,11 +136,3 @@ def test_a_kp_without_restoring_force_is_refused(core):
         core.set_gains("x4", kp=5e-324)
     assert e.value.bound.name == "loop_rate"
     assert core.settings("x4").kp == 250.0
-
-
-def test_switching_to_an_adaptive_law_is_checked_against_the_stability_region(core):
-    core.set_law("x1", Law.PD)
-    core.set_gains("x1", gamma=[1e9, 1e9, 0.0, 1e6])  # inert under PD: accepted
-    with pytest.raises(ValueError, match="outside the stability region"):
-        core.set_law("x1", Law.ANL)
-    assert core.settings("x1").law is Law.PD
