@@ -416,6 +416,10 @@ def sensors_silent(names: tuple[str, ...], dur: float, window: float) -> Callabl
     return run
 
 
+# What a false belief or a wrong thruster may move the true vehicle before the daemon says so
+# [m, deg], beyond the tracking error of the seconds before the fault.
+NOT_DRIVEN = (0.1, 2.0)
+
 # A heavy vehicle that loses its depth sensor while sinking at Table VI's top heave speed
 # (0.2 m x 0.524 rad/s = 0.105 m/s) goes on down for the detection (~0.3 s: 0.03 m) and the
 # braking at the move limit (0.05 m/s^2: 0.11 m) before it rises: 0.14 m, and a margin.
@@ -697,6 +701,7 @@ def all_cases() -> list[Case]:
             "detect",
             True,
             detect_within_ms=BELIEF,
+            within=NOT_DRIVEN,
         ),
         C(  # fresh: the drift check's 10 s window still holds the last case's offset, so the
             # compass would still (rightly) be suspect, with nothing new to report
@@ -706,6 +711,7 @@ def all_cases() -> list[Case]:
             "detect",
             fresh=True,
             detect_within_ms=BELIEF,
+            within=NOT_DRIVEN,
         ),
         C(
             "belief/sharps-multipath-0.8m-3s",
@@ -714,6 +720,7 @@ def all_cases() -> list[Case]:
             "detect",
             True,
             detect_within_ms=BELIEF,
+            within=NOT_DRIVEN,
         ),
         C(
             "belief/sharps-multipath-0.8m-0.6s",
@@ -721,6 +728,7 @@ def all_cases() -> list[Case]:
             offset("sharps", 0.8, 0.6, 2, axis="x"),
             "detect",
             detect_within_ms=BELIEF,
+            within=NOT_DRIVEN,
         ),
         # CAN
         C("can/frame-flood (buffer full)", "can", frame_flood, "continue"),
@@ -836,5 +844,6 @@ def all_cases() -> list[Case]:
             reversed_thruster(3, 4.0),
             "detect",
             detect_within_ms=REVERSED,
+            within=NOT_DRIVEN,
         ),
     ]
