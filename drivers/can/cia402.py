@@ -575,9 +575,17 @@ class Cia402Backend(ThrusterBackend):
         self.count(f"foreign_{kind}")
         self._event(f"{kind}:{msg.arbitration_id:03X}", describe(kind, msg))
 
-    def _rate_check(self, n: int, window: tuple[float, int], expected_period: float, what: str):
-        now = self._clock()
+    def _rate_check(
+        self, n: int, window: tuple[float, int], expected_period: float, what: str, stamp: float
+    ):
+        """Frames of one kind from node ``n`` counted over ``RATE_WINDOW_S`` of the frames' own
+        receive times (``stamp``: the kernel's, on SocketCAN and udp_multicast), not of when this
+        thread got to them: a notifier starved by a busy host hands over a backlog at once,
+        which is no second sender."""
+        now = stamp if stamp > 0.0 else self._clock()
         start, k = window
+        if now < start:  # a stamp of another clock than the window's: start again
+            return (now, 1)
         if now - start < RATE_WINDOW_S:
             return (start, k + 1)
         expected = (now - start) / expected_period
@@ -591,7 +599,7 @@ class Cia402Backend(ThrusterBackend):
             self._needs_config.add(n)
         return (now, 1)
 
-    def _on_heartbeat(self, can_id: int, data: bytearray, _timestamp: float) -> None:
+    def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if not data:
             return
         n = can_id - od.HEARTBEAT_BASE
@@ -605,10 +613,10 @@ class Cia402Backend(ThrusterBackend):
         h.hb_seq += 1
         if self._started:
             h.hb_window = self._rate_check(
-                n, h.hb_window, self.bus_params.heartbeat_period, "heartbeats"
+                n, h.hb_window, self.bus_params.heartbeat_period, "heartbeats", timestamp
             )
 
-    def _on_tpdo(self, can_id: int, data: bytearray, _timestamp: float) -> None:
+    def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if len(data) >= od.PDO_FORMAT.size:
             sw, actual = od.PDO_FORMAT.unpack_from(data)
             h = self._heard[can_id - od.TPDO1_BASE]
@@ -619,7 +627,11 @@ class Cia402Backend(ThrusterBackend):
             if self._started:
                 # Event timer plus one frame per state change: twice the timer rate is generous.
                 h.tpdo_window = self._rate_check(
-                    can_id - od.TPDO1_BASE, h.tpdo_window, self.status_period, "status PDOs"
+                    can_id - od.TPDO1_BASE,
+                    h.tpdo_window,
+                    self.status_period,
+                    "status PDOs",
+                    timestamp,
                 )
 
     def _on_emcy(self, can_id: int, data: bytearray, _timestamp: float) -> None:

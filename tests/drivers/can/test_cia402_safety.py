@@ -449,3 +449,26 @@ def test_reception_on_the_event_loop_counts_a_receive_error_and_goes_on():
         loop.close()
     assert backend.errors == {"receive_failed": 1}
     assert [m.arbitration_id for m in got] == [1]
+
+
+def test_a_backlog_of_heartbeats_is_no_second_sender_but_a_double_rate_is(rig):
+    """The rate watch counts frames over their own receive times: a notifier thread starved
+    by a busy host hands over 3.5 s of heartbeats at once (the vcan VM did, and faulted as
+    "heartbeats at 3.5x the configured rate"); twice the rate at the bus is a second sender."""
+    cfg, _emu, _rec, _bad = rig
+    backend = started(cfg)
+    try:
+        enable(backend)
+        period = backend.bus_params.heartbeat_period
+        hb = od.HEARTBEAT_BASE + 2
+        backend._drain_events()
+        t0 = time.time()
+        for k in range(int(3.5 / period)):  # all at once now, stamped when they came in
+            backend._on_heartbeat(hb, bytearray([0x05]), t0 + k * period)
+        assert not [r for r in backend._drain_events() if "configured rate" in r]
+        t1 = t0 + 10.0
+        for k in range(int(4.0 / period)):  # three senders on one identifier
+            backend._on_heartbeat(hb, bytearray([0x05]), t1 + k * period / 3)
+        assert [r for r in backend._drain_events() if "amplifier 2: heartbeats at" in r]
+    finally:
+        asyncio.run(backend.stop())
