@@ -420,6 +420,17 @@ class Daemon:
         if tick.missed or tick.lateness > self.period:
             self.late_ticks += 1
             self.missed_ticks += tick.missed
+            if res.mode.thrusting and lateness > self.cfg.thrusters.can.command_timeout:
+                # Below the overrun limit no failsafe trips, but the drives' own command
+                # timeout did: thrust was off meanwhile, and the operator is told.
+                log.warning(
+                    "loop stalled: tick %.0f ms late (%d grid points missed), past the drives' "
+                    "command timeout (%.0f ms): they held zero current for up to %.0f ms",
+                    lateness * 1e3,
+                    tick.missed,
+                    self.cfg.thrusters.can.command_timeout * 1e3,
+                    (lateness - self.cfg.thrusters.can.command_timeout + self.period) * 1e3,
+                )
         for events in (self.estimator.events, self.core.events):  # the estimator's come first
             for level, event in events:
                 log.log(level, "%s", event)

@@ -56,3 +56,23 @@ def test_lockstep_loss_of_a_sensor_disables_its_dofs():
     late = rec["t"] > 11.0
     assert np.all(rec["tau"][late, 0] == 0.0) and np.all(rec["tau"][late, 1] == 0.0)
     assert np.any(rec["tau"][late, 2] != 0.0)  # heave still held on the depth sensor
+
+
+def test_a_stall_past_the_drives_command_timeout_is_reported_not_a_fault(caplog):
+    """A tick 0.2 s late: below the overrun limit (0.25 s), no failsafe; past the drives' own
+    command timeout (0.1 s), so they zeroed the thrusters meanwhile: the operator is told."""
+    from rovd.control.core import Mode
+    from rovd.runtime.clock import Tick
+
+    bench, vehicle_path = load_hil_config("config/hil.toml")
+    run = LockstepRun(load_config(vehicle_path), bench, enable=list(DOFS))
+    run.run(8.0)
+    d = run.daemon
+    last = run.clock.advance()
+    d.step(last)
+    period = run.clock.period
+    with caplog.at_level("WARNING", logger="rovd"):
+        res = d.step(Tick(last.index + 20, last.deadline + 20 * period, last.now + 0.2, 19))
+    assert res.mode is Mode.ACTIVE
+    stalls = [r.getMessage() for r in caplog.records if "loop stalled" in r.getMessage()]
+    assert len(stalls) == 1 and "past the drives' command timeout (100 ms)" in stalls[0]
