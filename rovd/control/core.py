@@ -300,7 +300,8 @@ class ControlCore:
                 if problem is not None:
                     raise RuntimeError(f"cannot enable {DOFS[i]}: {problem}")
                 new[i] = ref
-        outside = self._outside_unreturned(state, now, set(idx))
+        x, xd, valid = _floats(state.x), _floats(state.x_dot), _bools(state.valid)
+        outside = self._outside_unreturned(x, xd, valid, now, set(idx))
         if outside is not None:
             j, why = outside
             raise RuntimeError(
@@ -540,7 +541,7 @@ class ControlCore:
         if self.mode.thrusting:
             self._open_loop_tick(now, state, valid)
         if self.mode.thrusting:
-            self._check_area(now, state)
+            self._check_area(now, state, x, xd, valid)
 
     def _why_invalid(self, dof: str, stale: Sequence[str], suspect: Mapping[str, str]) -> str:
         """Why ``dof``'s state is not valid: its sensors that are stale or suspect."""
@@ -649,8 +650,7 @@ class ControlCore:
         """DOF ``i`` brakes from its reference at the move limit and holds where it stops."""
         r = self.refs[i].sample(now)  # type: ignore[union-attr]
         x, v = float(r.x), float(r.v)
-        stop = x + v * abs(v) / (2 * self.cfg.daemon.move_a_max[i])  # braking at a_max
-        spec = HoldSpec(kind="hold", setpoint=stop)
+        spec = HoldSpec(kind="hold", setpoint=self._stop_point(i, x, v))
         # Not as a heading: the stop lies on this reference's own winding already.
         return build_reference(spec, x, v, float(r.a), self._limits(i), now, join=Join.REFERENCE)
 
@@ -664,9 +664,11 @@ class ControlCore:
         else:
             self._set_mode(Mode.SAFE, reason)
 
-    def _check_area(self, now: float, state: State) -> None:
+    def _check_area(
+        self, now: float, state: State, x: list[float], xd: list[float], valid: list[bool]
+    ) -> None:
         """Failsafe 3: a position outside the box or band that no reference brings back."""
-        found = self._outside_unreturned(state, now, set())
+        found = self._outside_unreturned(x, xd, valid, now, set())
         if found is None:
             return
         i, why = found
@@ -676,21 +678,23 @@ class ControlCore:
         elif fs.envelope == "ascend":
             self._ascend(now, why, state if not self.enabled[2] else None)
         else:
-            env = self.cfg.daemon.envelope
-            lo, hi = env.bounds(i)
-            v = float(state.x_dot[i]) if math.isfinite(float(state.x_dot[i])) else 0.0
-            stop = float(state.x[i]) + v * abs(v) / (2 * self.cfg.daemon.move_a_max[i])
-            target = return_target(stop, lo, hi, fs.return_margin)
+            lo, hi = self.cfg.daemon.envelope.bounds(i)
+            target = return_target(self._stop_point(i, x[i], xd[i]), lo, hi, fs.return_margin)
             spec = HoldSpec(kind="hold", setpoint=target)
-            x0, v0 = float(state.x[i]), float(state.x_dot[i])
-            ref = build_reference(spec, x0, v0, 0.0, self._limits(i), now, join=Join.STATE)
+            ref = build_reference(spec, x[i], xd[i], 0.0, self._limits(i), now, join=Join.STATE)
             self._hold_others(now, keep=(i,))
             self.refs[i], self.enabled[i], self.safe[i] = ref, True, RETURN
             self._sat_since[i] = np.inf
             self._enter_safe(f"{why}: returning to {target:.2f} m")
 
+    def _stop_point(self, i: int, x: float, v: float) -> float:
+        """Where DOF ``i`` at ``x`` moving at ``v`` stops braking at the move limit
+        (``x + v|v| / 2 a_max``; a rate not known counts as rest)."""
+        v = v if math.isfinite(v) else 0.0
+        return x + v * abs(v) / (2 * self.cfg.daemon.move_a_max[i])
+
     def _outside_unreturned(
-        self, state: State, now: float, enabling: set[int]
+        self, x: list[float], xd: list[float], valid: list[bool], now: float, enabling: set[int]
     ) -> tuple[int, str] | None:
         """The DOF and why, when the vehicle is outside the box or band, or will be before it
         can stop, with nothing bringing it back, or None.
@@ -701,9 +705,7 @@ class ControlCore:
         leaves it that much further out. An enabled one is left to its reference while that
         is inside or ends inside (an operator's was checked when commanded, the supervisor's
         own returns and ascents end inside by construction)."""
-        env, daemon = self.cfg.daemon.envelope, self.cfg.daemon
-        x, xd = _floats(state.x), _floats(state.x_dot)
-        valid, en = _bools(state.valid), self.enabled.tolist()
+        env, en = self.cfg.daemon.envelope, self.enabled.tolist()
         for i in (2, 0, 1):
             lo, hi = env.bounds(i)
             if not valid[i] or i in enabling or (lo == -math.inf and hi == math.inf):
@@ -718,11 +720,10 @@ class ControlCore:
                     continue
                 at = x[i]
             else:
-                v = xd[i] if math.isfinite(xd[i]) else 0.0
-                at = x[i] + v * abs(v) / (2 * daemon.move_a_max[i])
+                at = self._stop_point(i, x[i], xd[i])
                 if excess(at, lo, hi) <= 0.0:
                     continue
-            what = "the depth band" if i == 2 else f"the box's {DOFS[i]} range"
+            what = _area_name(i)
             where = f"{x[i]:.2f} m" if at == x[i] else f"{x[i]:.2f} m (stopping at {at:.2f} m)"
             return i, f"{DOFS[i]} at {where} is outside {what} [{lo:g}, {hi:g}] m"
         return None
@@ -733,9 +734,8 @@ class ControlCore:
         env = self.cfg.daemon.envelope
         samples = course(ref, now)
         if i < 3:
-            what = "the depth band" if i == 2 else f"the box's {DOFS[i]} range"
             lo, hi = env.bounds(i)
-            problem = area_problem(samples, lo, hi, what)
+            problem = area_problem(samples, lo, hi, _area_name(i))
             if problem is not None:
                 return problem
         if env.thrust_margin is None:
@@ -1248,6 +1248,11 @@ class GainsOutsideRegion(ValueError):
         super().__init__(
             f"{dof}{where}: outside the stability region ({bound.name}): {bound.message}"
         )
+
+
+def _area_name(i: int) -> str:
+    """What bounds world coordinate ``i`` (0..2) in the envelope, for a reason."""
+    return "the depth band" if i == 2 else f"the box's {DOFS[i]} range"
 
 
 def _open_loop(out: ControlOutput, i: int, thrust: float) -> ControlOutput:
