@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 import re
@@ -141,7 +142,8 @@ def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: flo
         row.end_applied_a = round(max(max(abs(a) for a in r.applied) for r in tail), 2)
     else:
         row.notes["truth"] = "no truth rows in the window"
-    logged = [r for run in runs for r in run.runlog.rows if r.x_d]
+    # in time order, for the bisection of _reference_at (the runs follow one another)
+    logged = sorted((r for run in runs for r in run.runlog.rows if r.x_d), key=lambda r: r.t)
     t_det = t0 + row.detect_ms / 1e3 if row.detect_ms is not None else t1
     all_truth = list(s.truth.rows if s.truth else [])
     row.drift_m, row.drift_deg = drift(all_truth, logged, t0, t_det)
@@ -155,13 +157,10 @@ def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: flo
 
 
 def _reference_at(logged: list[RunRow], t: float) -> RunRow | None:
-    """The run-log row in force at ``t`` (the last one at or before it)."""
-    best = None
-    for r in logged:
-        if r.t > t:
-            break
-        best = r
-    return best
+    """The run-log row in force at ``t`` (the last one at or before it; ``logged`` in time
+    order)."""
+    k = bisect.bisect_right(logged, t, key=lambda r: r.t)
+    return logged[k - 1] if k else None
 
 
 def _errors(truth: list[TruthRow], logged: list[RunRow], a: float, b: float) -> list[list[float]]:
