@@ -185,7 +185,7 @@ def drift(
     """How much further from its reference the true vehicle was between ``t0`` and ``t_det``
     than in the ``before_s`` before ``t0``: ([m] the most of x1-x3, [deg] the heading)."""
     during = _errors(truth, logged, t0, t_det)
-    base = _errors(truth, logged, t0 - before_s, t0)
+    base = _errors(truth, logged, t0 - before_s, t0 - 1e-6)  # before the fault, not at it
     if not during or not base:
         return None, None
     worst = [max(e[k] for e in during) - max(e[k] for e in base) for k in range(4)]

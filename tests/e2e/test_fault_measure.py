@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from rovd.hil.faults.measure import Row, is_warning, rows_lost, verdict
 from rovd.hil.faults.session import RunRow
 
@@ -63,3 +64,24 @@ def test_active_at_zero_counts_only_zero_thrust_while_active_and_sending():
     assert active_at_zero(run("active", 0.0), zero) == 0.0  # active, asking for nothing
     late = [TruthRow(5.0 + 0.02 * k, (0.0,) * 4, (0.0,) * 5) for k in range(10)]
     assert active_at_zero(run("active", 2.0), late) == 0.0  # no run-log row: not known
+
+
+def test_drift_and_sink_are_measured_from_the_truth_against_the_reference():
+    from rovd.hil.faults.measure import drift, sink
+    from rovd.hil.faults.session import TruthRow
+
+    def row(t, en3, xd3):
+        return RunRow(t, "active", (1, 1, en3, 1), (0,) * 4, 0, 0.0, (1.0,) * 5, (0, 0, xd3, 0))
+
+    logged = [row(0.01 * k, 1, 2.0) for k in range(300)] + [
+        row(0.01 * k, 0, 2.0) for k in range(300, 600)
+    ]
+    # on its reference (2.0 m) until 3 s, then x3 out and the vehicle sinking 0.1 m/s
+    truth = [
+        TruthRow(0.02 * k, (0.0, 0.0, 2.0 + max(0.0, 0.02 * k - 3.0) * 0.1, 0.0), (1.0,) * 5)
+        for k in range(300)
+    ]
+    assert sink(truth, logged, 3.0, 5.98) == pytest.approx(0.298, abs=1e-3)
+    # 0.05 m from the reference between 3 and 3.5 s, beyond 0 in the 3 s before
+    off = [TruthRow(tr.t, (0.05 if tr.t >= 3.0 else 0.0, 0, 2.0, 0), tr.applied) for tr in truth]
+    assert drift(off, logged, 3.0, 3.5) == (0.05, 0.0)
