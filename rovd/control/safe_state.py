@@ -32,20 +32,6 @@ def steady_force(psi: Sequence[float], w: float) -> float:
     return d_q * w * abs(w) + d_l * w + b
 
 
-def ascent_force(psi: Sequence[float], rate: float) -> float:
-    """The open-loop force [N] of a steady ascent at ``rate`` [m/s] (> 0, upward)."""
-    return steady_force(psi, -abs(rate))
-
-
-def ascent_time(depth: float, safe_depth: float, rate: float) -> float:
-    """How long [s] an open-loop ascent from ``depth`` to ``safe_depth`` at ``rate`` [m/s]
-    lasts: the rise at that rate, and a quarter more for the model's error and the start-up
-    (the vehicle takes about 2 m/d_l to reach its steady speed). Not finite depth: 0."""
-    if not math.isfinite(depth) or depth <= safe_depth:
-        return 0.0
-    return 1.25 * (depth - safe_depth) / abs(rate)
-
-
 def return_target(x: float, lo: float, hi: float, margin: float) -> float:
     """Where a return from ``x`` ends: the nearest point ``margin`` inside ``[lo, hi]`` (its
     middle when the range is narrower than two margins)."""

@@ -11,7 +11,7 @@ from rovd import DOFS
 from rovd.config import HoldSpec, MoveSpec, SinusoidSpec, load_config
 from rovd.control.allocation import Allocator
 from rovd.control.core import ControlCore, Mode
-from rovd.control.safe_state import ascent_force
+from rovd.control.safe_state import steady_force
 
 
 @dataclass
@@ -159,7 +159,7 @@ def test_losing_every_position_sensor_holds_heading_and_ascends_open_loop(core):
     assert np.any(res.currents != 0.0)
     # at rest when it was lost: up to 0.1 m/s at 0.05 m/s^2, then the steady ascent's force
     steady = core.step(2.5, 0.01, s, stale_sensors=["sharps", "paro"]).tau[2]
-    assert steady == pytest.approx(ascent_force(psi, 0.1))
+    assert steady == pytest.approx(steady_force(psi, -0.1))
     assert (logging.WARNING, "x3 disabled: paro stale") in core.events
 
 
@@ -171,7 +171,7 @@ def test_an_open_loop_ascent_is_bounded_then_cancels_the_buoyancy(core):
     core.step(0.01, 0.01, s, stale_sensors=["paro"])
     psi = core.cfg.vehicle.model["x3"].psi
     # 2 s to 0.1 m/s (0.1 m risen), 1.3 m at 0.1 m/s, 2 s to rest (0.1 m): over at 17 s
-    assert core.step(14.9, 0.01, s).tau[2] == pytest.approx(ascent_force(psi, 0.1))
+    assert core.step(14.9, 0.01, s).tau[2] == pytest.approx(steady_force(psi, -0.1))
     res = core.step(17.1, 0.01, s)
     assert res.tau[2] == pytest.approx(psi[3]) and res.safe[2] == "neutral (open loop)"
 
@@ -184,7 +184,7 @@ def test_a_sinking_vehicle_that_loses_depth_is_braked_before_it_rises(core):
     tau = core.step(0.01, 0.01, s, stale_sensors=["paro"]).tau[2]
     psi = core.cfg.vehicle.model["x3"].psi
     # braked at 0.05 m/s^2 (m a = 80 N) against its weight and drag: 45 N beyond the ascent's
-    assert tau < ascent_force(psi, 0.1) - 40.0
+    assert tau < steady_force(psi, -0.1) - 40.0
 
 
 def test_heave_back_from_open_loop_ascends_closed_loop_from_its_state(core):

@@ -1,15 +1,11 @@
 """The safe states' forces on the model of eq. (3): what they do to the vehicle they model."""
 
-import math
-
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rovd.control.safe_state import (
     OpenLoopAscent,
-    ascent_force,
-    ascent_time,
     return_target,
     steady_force,
 )
@@ -32,9 +28,7 @@ def fly(plan: OpenLoopAscent, z0: float, w0: float, seconds: float, h: float = 0
 
 def test_the_steady_forces_are_eq_3_at_rest_and_at_the_rate():
     assert steady_force(JHUROV_X3, 0.0) == JHUROV_X3[3]
-    assert ascent_force(JHUROV_X3, 0.1) == pytest.approx(-31.01 - 1766.84 * 0.01)
-    assert ascent_time(2.0, 0.5, 0.1) == pytest.approx(18.75)
-    assert ascent_time(0.3, 0.5, 0.1) == 0.0 and ascent_time(math.nan, 0.5, 0.1) == 0.0
+    assert steady_force(JHUROV_X3, -0.1) == pytest.approx(-31.01 - 1766.84 * 0.01)
     assert return_target(10.3, 0.5, 10.0, 0.2) == pytest.approx(9.8)
     assert return_target(0.1, 0.5, 0.8, 0.2) == pytest.approx(0.65)  # narrower than 2 margins
 

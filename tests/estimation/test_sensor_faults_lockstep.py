@@ -11,7 +11,7 @@ from rovd.hil.lockstep import LockstepRun
 
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
-from rovd.control.safe_state import ascent_force
+from rovd.control.safe_state import steady_force
 
 
 def _run(
@@ -69,7 +69,7 @@ def test_frozen_sensor_is_flagged_during_the_freeze(sensor, dofs, bound) -> None
         if i == 2:
             assert np.all(rec["tau"][late, i] < _psi3()[3]), DOFS[i]
             steady = rec["t"] > start + bound + 4.5  # braked from up to 0.1 m/s at 0.05 m/s^2
-            np.testing.assert_allclose(rec["tau"][steady, i], ascent_force(_psi3(), 0.1))
+            np.testing.assert_allclose(rec["tau"][steady, i], steady_force(_psi3(), -0.1))
         else:
             assert np.all(rec["tau"][late, i] == 0.0), DOFS[i]
     others = [i for i in range(4) if i not in dofs]
