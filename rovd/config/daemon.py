@@ -145,9 +145,9 @@ class FailsafeConfig(StrictModel):
     force, the others go on), "ascend" (the same, and depth ascends to ``safe_depth``) or
     "stop" (zero current on every amplifier); heading_lost: the same for x4 (x1 and x2 need
     the heading too, so they go with it); depth_lost: x3's sensor stale or suspect: "ascend"
-    (open loop: the steady force of eq. (3) that rises at ``ascent_rate``, for as long as the
-    rise from the last known depth to ``safe_depth`` takes at that rate, then the force that
-    cancels the net buoyancy), "neutral" (that force at once) or "stop"; envelope: the vehicle
+    (open loop: the model's force of eq. (3) for a velocity profile from the last heave
+    velocity known, braked at the move limit, rising at ``ascent_rate`` and at rest again at
+    ``safe_depth``, then the force that cancels the net buoyancy), "neutral" (that force at once) or "stop"; envelope: the vehicle
     outside the depth band or the box: "return" (back inside, ``return_margin`` from the
     edge, within the daemon's move limits; the other DOFs stop and hold), "ascend" or "stop";
     tracking / saturation: a tracking error beyond the envelope, or saturated too long:
