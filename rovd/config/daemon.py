@@ -147,9 +147,10 @@ class FailsafeConfig(StrictModel):
     the heading too, so they go with it); depth_lost: x3's sensor stale or suspect: "ascend"
     (open loop: the model's force of eq. (3) for a velocity profile from the last heave
     velocity known, braked at the move limit, rising at ``ascent_rate`` and at rest again at
-    ``safe_depth``, then the force that cancels the net buoyancy), "neutral" (that force at once) or "stop"; envelope: the vehicle
-    outside the depth band or the box: "return" (back inside, ``return_margin`` from the
-    edge, within the daemon's move limits; the other DOFs stop and hold), "ascend" or "stop";
+    ``safe_depth``, then the force that cancels the net buoyancy), "neutral" (that force at
+    once) or "stop"; envelope: the vehicle outside the depth band or the box: "return" (back
+    inside, ``return_margin`` from the edge, within the daemon's move limits; the other DOFs
+    stop and hold), "ascend" or "stop";
     tracking / saturation: a tracking error beyond the envelope, or saturated too long:
     "hold" (every DOF stops and holds where the vehicle is; a DOF that cannot even hold is
     taken out, x3 to the open-loop ascent), "ascend" or "stop".
