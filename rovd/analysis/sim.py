@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rovd.control.controllers import TrackingController, step_floats
+from rovd.control.controllers import SCALAR, TrackingController, law_step
 from rovd.control.model import Lumped, PlantParams, rk4_step
 from rovd.control.trajectory import Reference, Sinusoid
 
@@ -154,11 +154,11 @@ def _simulate_one(
 ) -> SimResult:
     """``simulate`` for one vehicle (controller shape ``(n,)``): the same loop on plain floats.
 
-    The laws are ``controllers.step_floats`` (the float form of ``TrackingController.step``)
-    with the controller's gains and estimates, the plant the same ``rk4_step`` per DOF on
-    floats: numpy's per-call overhead on 4-element arrays would be most of the cost. Agrees with
-    the vectorized loop to 1e-12 (tests/analysis/test_sim.py); the controller's estimates are
-    written back at the end.
+    The laws are ``controllers.law_step`` on floats per DOF, with the controller's parameters
+    (``TrackingController.lanes``) and estimates, the plant the same ``rk4_step`` per DOF on
+    floats: numpy's per-call overhead on 4-element arrays would be most of the cost. The law's
+    arithmetic is the vectorized loop's, operation for operation (tests/analysis/test_sim.py);
+    the controller's estimates are written back at the end.
     """
     n_dof = controller.law.shape[0]
     dt = 1.0 / rate_hz
@@ -174,14 +174,10 @@ def _simulate_one(
     lim = None
     if tau_limit is not None:
         lim = np.broadcast_to(np.asarray(tau_limit, dtype=float), (n_dof,)).tolist()
-    ctl = controller
-    kp = np.broadcast_to(ctl.kp, (n_dof,)).tolist()
-    kd = np.broadcast_to(ctl.kd, (n_dof,)).tolist()
-    exact, eps_eff = ctl._exact_f.tolist(), ctl.eps_eff.tolist()
-    gamma = ctl._gamma_eff.tolist() if ctl._any_adaptive else None
-    bounds = (ctl._lo_eff.tolist(), ctl._hi_eff.tolist()) if ctl._bounded else None
-    psi = ctl.psi.tolist()
+    lanes = controller.lanes()
+    psi = controller.psi.tolist()
     sat = [False] * n_dof
+    no_freeze = [False] * n_dof
     sat_count = [0] * n_dof
     sum_dx = [0.0] * n_dof
     sum_dv = [0.0] * n_dof
@@ -205,22 +201,15 @@ def _simulate_one(
             r = reference.sample(k * dt)
             rx, rv, ra = _vals(r.x, n_dof), _vals(r.v, n_dof), _vals(r.a, n_dof)
         dx = [rx[i] - x[i] for i in rng]
-        out = step_floats(
-            dx,
-            rv,
-            ra,
-            v,
-            dt if k else 0.0,
-            sat if freeze_on_saturation else None,
-            psi,
-            kp,
-            kd,
-            exact,
-            eps_eff,
-            gamma,
-            bounds,
-        )
-        tau, tau_ff, tau_p, tau_d, dv, _, psi, _ = out
+        frozen = sat if freeze_on_saturation else no_freeze
+        dt_k = dt if k else 0.0
+        steps = [
+            law_step(SCALAR, lanes[i], dx[i], rv[i], ra[i], v[i], psi[i], dt_k, frozen[i])
+            for i in rng
+        ]
+        tau = [r.tau for r in steps]
+        psi = [r.psi for r in steps]
+        dv = [r.dv for r in steps]
         if lim is not None:
             sat = [abs(tau[i]) > lim[i] for i in rng]
             tau = [min(max(tau[i], -lim[i]), lim[i]) for i in rng]
@@ -237,22 +226,22 @@ def _simulate_one(
                 ("x_p", x),
                 ("v_p", v),
                 ("tau", tau),
-                ("tau_ff", tau_ff),
-                ("tau_p", tau_p),
-                ("tau_d", tau_d),
+                ("tau_ff", [r.tau_ff for r in steps]),
+                ("tau_p", [r.tau_p for r in steps]),
+                ("tau_d", [r.tau_d for r in steps]),
             ):
                 series[name][k] = val
             series["psi"][k] = psi
         for _ in range(substeps):
             for i in rng:
                 x[i], v[i] = rk4_step(dofs[i], x[i], v[i], tau[i], h)
-    ctl.psi[...] = psi
+    controller.psi[...] = psi
     m = max(n, 1)
     return SimResult(
         t=np.arange(n) * dt,
         x_err=np.array(sum_dx) / m,
         v_err=np.array(sum_dv) / m,
-        psi_final=ctl.psi.copy(),
+        psi_final=controller.psi.copy(),
         saturated_fraction=np.array(sat_count, dtype=float) / m,
         series=series,
     )

@@ -13,6 +13,7 @@ the body-frame origin; only the x-y lever arm matters for the four controlled DO
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Annotated, Literal
 
 import numpy as np
@@ -155,3 +156,11 @@ def configuration_column(t: ThrusterConfig) -> tuple[float, float, float, float]
     """
     (x, y, _z), (dx, dy, dz) = t.position, t.direction
     return (dx, dy, dz, x * dy - y * dx)
+
+
+def configuration_matrix(units: Sequence[ThrusterConfig]) -> list[list[float]]:
+    """The 4 × n matrix ``B`` with ``τ = B f``, as rows x1..x4 (column j: thruster j's
+    ``configuration_column``): the thruster geometry's one owner, for the allocator and for
+    everyone who needs the force a DOF can get."""
+    columns = [configuration_column(t) for t in units]
+    return [[c[row] for c in columns] for row in range(4)]

@@ -30,13 +30,12 @@ forces and currents, ``valid=False`` and every DOF flagged saturated. Pure: no I
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rovd.config.thrusters import ThrusterConfig, ThrustersConfig, configuration_column
+from rovd.config.thrusters import ThrustersConfig, configuration_matrix
 
 Array = NDArray[np.float64]
 
@@ -60,11 +59,6 @@ class Allocation:
     saturated: NDArray[np.bool_]
     scale: Array
     valid: bool = True
-
-
-def configuration_matrix(units: Sequence[ThrusterConfig]) -> Array:
-    """The 4 × n matrix ``B`` with ``τ = B f`` (column j from thruster j's position/direction)."""
-    return np.array([configuration_column(t) for t in units], dtype=float).T
 
 
 def weighted_pinv(b: Array, weights: ArrayLike | None = None) -> Array:
@@ -107,7 +101,7 @@ class Allocator:
         self.cfg = cfg
         self.names = [t.name for t in cfg.unit]
         self.node_ids = [t.node_id for t in cfg.unit]
-        self.b = configuration_matrix(cfg.unit)
+        self.b = np.array(configuration_matrix(cfg.unit), dtype=float)
         self.pinv = weighted_pinv(self.b, cfg.weights)
         self.f_max = np.array([t.f_max for t in cfg.unit])
         self.f_min = np.array([t.f_min for t in cfg.unit])

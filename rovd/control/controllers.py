@@ -26,14 +26,20 @@ the unclipped one, and a wound-up error can no longer carry an estimate to a non
 Arrays broadcast over leading axes: ``(4,)`` for one vehicle, ``(N, 4)`` for a batch of trials.
 The controller holds its own state (the estimates Psi-hat); time enters only as the ``dt`` of
 each step, measured by the caller.
+
+The law is written once, in ``law_step``, on numbers that may be Python floats (one DOF of one
+vehicle: numpy's per-call overhead on 4-element arrays would be most of the tick) or numpy
+arrays (every DOF of a batch at once). Only its arithmetic (``+ - * abs``, the same operations
+in the same order either way, so the two agree bit for bit) and three choices (``isfinite``,
+``where``, ``clip``, from ``SCALAR`` or ``ARRAY``) are used.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -87,6 +93,149 @@ class ControlOutput:
     valid: NDArray[np.bool_]
 
 
+N = TypeVar("N")  # a float (one DOF of one vehicle) or an array (every DOF of a batch)
+
+
+class _ScalarOps:
+    """The law's three choices on Python floats: one DOF of one vehicle."""
+
+    isfinite = staticmethod(math.isfinite)
+
+    @staticmethod
+    def where(cond: bool, a: float, b: float) -> float:
+        return a if cond else b
+
+    @staticmethod
+    def clip(p: float, lo: float, hi: float) -> float:
+        return min(max(p, lo), hi)
+
+    @staticmethod
+    def held(valid: bool, freeze: bool, adaptive: bool) -> bool:
+        return freeze or not valid or not adaptive
+
+
+class _ArrayOps:
+    """The same choices elementwise on numpy arrays: a batch of DOFs or vehicles at once."""
+
+    isfinite = staticmethod(np.isfinite)
+    where = staticmethod(np.where)
+    clip = staticmethod(np.clip)
+
+    @staticmethod
+    def held(valid: Any, freeze: Any, adaptive: Any) -> Any:
+        return freeze | ~valid | ~adaptive
+
+
+SCALAR = _ScalarOps()
+ARRAY = _ArrayOps()
+
+
+@dataclass(frozen=True)
+class LawParams(Generic[N]):
+    """What ``law_step`` needs besides the state: one DOF's as floats, or a batch's as arrays.
+
+    ``exact`` is 1 where the drag regressor is the measured velocity (EL, AEL: eq. 11), else 0
+    (v_d: eq. 13); ``eps`` is ε of eq. (32) where the law is εANL, else 0; ``gamma`` is diag(Γ)
+    per parameter ``[m, d_q, d_l, b]`` (eq. 33), zero where the law does not adapt; ``lower``
+    and ``upper`` bound the estimates (the projection; ``None``: unbounded, ±inf where a DOF is
+    not adaptive); ``adaptive`` marks the adaptive laws and ``adapts`` says whether any is.
+    """
+
+    kp: N
+    kd: N
+    exact: N
+    eps: N
+    gamma: tuple[N, N, N, N]
+    adaptive: Any
+    adapts: bool
+    lower: tuple[N, N, N, N] | None = None
+    upper: tuple[N, N, N, N] | None = None
+
+
+@dataclass(frozen=True)
+class LawStep(Generic[N]):
+    """One step of ``law_step``: τ and its terms, the errors, and the estimates after it.
+
+    ``q`` is the drag regressor s|s| (X = [a_d, q, v_d, 1] of eqs. 21/27), kept so that the
+    feedforward can be recomputed from other estimates (``TrackingController.undo_adaptation``).
+    """
+
+    tau: N
+    tau_ff: N
+    tau_p: N
+    tau_d: N
+    dv: N
+    valid: Any
+    psi: tuple[N, N, N, N]
+    q: N
+
+
+def feedforward(psi: tuple[Any, Any, Any, Any], a_d: Any, q: Any, v_d: Any) -> Any:
+    """Ψ̂ᵀX with X = [a_d, s|s|, v_d, 1] (eqs. 11, 13, 18, 25), summed left to right."""
+    return psi[0] * a_d + psi[1] * q + psi[2] * v_d + psi[3]
+
+
+def law_step(
+    ops: Any,
+    par: LawParams,
+    dx: Any,
+    v_d: Any,
+    a_d: Any,
+    v: Any,
+    psi: tuple[Any, Any, Any, Any],
+    dt: float,
+    freeze: Any = False,
+) -> LawStep:
+    """The laws of §III, the one written form: τ of eq. (8) (PD), (11) (EL), (13) (NL), (18)
+    (AEL) or (25) (ANL, εANL) at the measured velocity, the estimates first integrated over
+    ``dt``.
+
+    ``s = v_d + exact (v_p - v_d)`` (v_p for EL/AEL, v_d for the others), ``X = [a_d, s|s|,
+    v_d, 1]``; where ``dt > 0`` and the law adapts, forward Euler of ``dΨ̂/dt = Γ X (dv + ε dx)``
+    (eqs. 23/29/32) except where held (``freeze`` or an input not finite), then the projection
+    onto ``[lower, upper]``; ``τ = Ψ̂ᵀX + kp dx + kd dv``, zero where an input is not finite
+    (a non-finite input makes ``dx + dv + a_d`` non-finite, inf - inf included).
+
+    Args:
+        ops: ``SCALAR`` for floats, ``ARRAY`` for numpy arrays (the arithmetic is the same).
+        par: the gains and ranges of the lane.
+        dx: the position error Δx = x_d − x_p of eq. (9).
+        v_d, a_d: the reference velocity and acceleration.
+        v: the measured velocity v_p.
+        psi: the estimates ``[m, d_q, d_l, b]`` before the step, one entry per parameter.
+        dt: seconds since the previous step (>= 0).
+        freeze: where to hold the estimates.
+    """
+    dv = v_d - v
+    s = v_d + par.exact * (v - v_d)
+    q = s * abs(s)
+    valid = ops.isfinite(dx + dv + a_d)
+    if dt > 0 and par.adapts:
+        w = dt * (dv + par.eps * dx)
+        keep = ops.held(valid, freeze, par.adaptive)
+        g0, g1, g2, g3 = par.gamma
+        p0, p1, p2, p3 = psi
+        psi = (
+            ops.where(keep, p0, p0 + g0 * a_d * w),
+            ops.where(keep, p1, p1 + g1 * q * w),
+            ops.where(keep, p2, p2 + g2 * v_d * w),
+            ops.where(keep, p3, p3 + g3 * w),  # X's last entry is 1
+        )
+        lo, hi = par.lower, par.upper
+        if lo is not None and hi is not None:  # every entry, held ones too
+            psi = (
+                ops.clip(psi[0], lo[0], hi[0]),
+                ops.clip(psi[1], lo[1], hi[1]),
+                ops.clip(psi[2], lo[2], hi[2]),
+                ops.clip(psi[3], lo[3], hi[3]),
+            )
+    tau_ff = feedforward(psi, a_d, q, v_d)
+    tau_p = par.kp * dx
+    tau_d = par.kd * dv
+    tau = ops.where(valid, tau_ff + tau_p + tau_d, 0.0)
+    return LawStep(tau, tau_ff, tau_p, tau_d, dv, valid, psi, q)
+
+
 class TrackingController:
     """PD, EL, NL, AEL, ANL and εANL (eqs. 8, 11, 13, 18+23, 25+29, 25+32), chosen per DOF.
 
@@ -99,6 +248,9 @@ class TrackingController:
         psi0: initial estimates of the adaptive laws, shape ``(..., 4)``.
         psi_min, psi_max: range of the adaptive estimates, shape ``(..., 4)`` (none: unbounded);
             the adaptation is projected onto it.
+
+    The estimates are ``psi`` (shape ``(..., 4)``); ``params()`` gives the law's parameters as
+    ``law_step`` takes them, per DOF as floats (``lanes()``) for a loop of one vehicle.
     """
 
     def __init__(
@@ -127,15 +279,15 @@ class TrackingController:
             raise ValueError("gamma and eps must be >= 0 (eq. 33)")
         shape = np.broadcast_shapes(law_arr.shape, self.kp.shape, self.kd.shape, eps_arr.shape)
         self.law = np.broadcast_to(law_arr, shape).copy()
-        self.exact = np.isin(self.law, (Law.EL, Law.AEL))
-        self.adaptive = np.isin(self.law, (Law.AEL, Law.ANL, Law.EANL))
-        self.eps_eff = np.where(self.law == Law.EANL, eps_arr, 0.0)
+        self.kp = np.broadcast_to(self.kp, shape).copy()
+        self.kd = np.broadcast_to(self.kd, shape).copy()
         self.eps = np.broadcast_to(eps_arr, shape).copy()
         fixed = np.isin(self.law, (Law.EL, Law.NL))[..., None]
+        adaptive = np.isin(self.law, (Law.AEL, Law.ANL, Law.EANL))[..., None]
         init = np.zeros((*shape, 4)) if psi0 is None else np.asarray(psi0, dtype=float)
-        psi = np.where(fixed, model, 0.0) + np.where(self.adaptive[..., None], init, 0.0)
+        psi = np.where(fixed, model, 0.0) + np.where(adaptive, init, 0.0)
         self.psi = np.array(np.broadcast_to(psi, (*shape, 4)))
-        self._bounded = psi_min is not None or psi_max is not None
+        self.bounded = psi_min is not None or psi_max is not None
         lo = np.broadcast_to(
             -np.inf if psi_min is None else np.asarray(psi_min, float), self.psi.shape
         )
@@ -146,33 +298,73 @@ class TrackingController:
             raise ValueError("psi_min must not exceed psi_max")
         self.psi_min, self.psi_max = np.array(lo), np.array(hi)
         self._psi_prev = self.psi.copy()
-        self._gamma_eff = np.broadcast_to(self.gamma, self.psi.shape) * self.adaptive[..., None]
-        self._any_adaptive = bool(self.adaptive.any())
-        self._exact_f = self.exact.astype(float)
-        self._set_projection()
-        self._regressor = np.ones((*shape, 4))  # X of eqs. (21)/(27); last entry stays 1
         self._last: ControlOutput | None = None
-        self._small: tuple | None = None  # the gains as plain floats, see _small_params
+        self._last_q: Any = None  # the last step's s|s|, a_d and v_d, for undo_adaptation
+        self._last_inputs: tuple[Any, Any] = (None, None)
+        self._refresh()
 
     @property
     def shape(self) -> tuple[int, ...]:
         return self.law.shape
 
+    def params(self) -> LawParams[Array]:
+        """The law's parameters as arrays shaped like the state (``law_step`` with ``ARRAY``);
+        derived once per change of law or gains."""
+        if self._params is None:
+            a = self.adaptive[..., None]
+            gamma = np.broadcast_to(self.gamma, self.psi.shape) * a
+            lo = np.where(a, self.psi_min, -np.inf)  # a fixed law's Ψ is its model
+            hi = np.where(a, self.psi_max, np.inf)
+            self._params = LawParams(
+                kp=self.kp.copy(),
+                kd=self.kd.copy(),
+                exact=self.exact.astype(float),
+                eps=self.eps_eff.copy(),
+                gamma=_columns(gamma),
+                adaptive=self.adaptive.copy(),
+                adapts=bool(self.adaptive.any()),
+                lower=_columns(lo) if self.bounded else None,
+                upper=_columns(hi) if self.bounded else None,
+            )
+        return self._params
+
+    def lanes(self) -> tuple[LawParams[float], ...]:
+        """One vehicle's parameters per DOF as Python floats (``law_step`` with ``SCALAR``)."""
+        if self._lanes is None:
+            if self.law.ndim != 1:
+                raise ValueError("lanes() is for one vehicle (a controller of shape (n,))")
+            p = self.params()
+            cols = [
+                (c.tolist() for c in group) if group is not None else None
+                for group in (p.gamma, p.lower, p.upper)
+            ]
+            gamma, lower, upper = (None if c is None else list(zip(*c, strict=True)) for c in cols)
+            self._lanes = tuple(
+                LawParams(
+                    kp=p.kp[i].item(),
+                    kd=p.kd[i].item(),
+                    exact=p.exact[i].item(),
+                    eps=p.eps[i].item(),
+                    gamma=gamma[i],  # type: ignore[index]
+                    adaptive=bool(p.adaptive[i]),
+                    adapts=bool(p.adaptive[i]),
+                    lower=None if lower is None else lower[i],
+                    upper=None if upper is None else upper[i],
+                )
+                for i in range(self.law.shape[0])
+            )
+        return self._lanes
+
     def step(
         self,
-        dx: Array,
-        v_d: Array,
-        a_d: Array,
-        v: Array,
+        dx: ArrayLike,
+        v_d: ArrayLike,
+        a_d: ArrayLike,
+        v: ArrayLike,
         dt: float,
-        freeze: NDArray[np.bool_] | None = None,
+        freeze: ArrayLike | None = None,
     ) -> ControlOutput:
-        """One control step: τ of eq. (8) (PD), (11) (EL), (13) (NL), (18) (AEL) or (25) (ANL,
-        εANL) at the measured velocity, the estimates first integrated over ``dt``.
-
-        The estimates move by forward Euler of eq. (23)/(29)/(32) over ``dt`` (the actual time
-        since the previous step) with this step's regressor and error, then τ is computed with
-        them. Where ``freeze`` is True (saturated actuator, stale input) they are held.
+        """One control step of ``law_step`` for every DOF; the estimates are kept.
 
         All vectors are in one frame, that of the velocities (the daemon's: the body frame,
         ``rovd.frames``); a one-dimensional simulation uses its world axis.
@@ -182,101 +374,51 @@ class TrackingController:
             v_d, a_d: the reference velocity and acceleration.
             v: the measured velocity v_p (the drag regressor of EL and AEL, eq. 11).
             dt: seconds since the previous step (>= 0).
-            freeze: where to hold the estimates this step.
+            freeze: where to hold the estimates this step (saturated actuator, stale input).
         """
-        if self.law.ndim == 1:  # one vehicle: plain floats (see ``step_floats``)
-            return self._step_small(dx, v_d, a_d, v, dt, freeze)
-        dv = v_d - v
-        s = v_d + self._exact_f * (v - v_d)
-        X = self._regressor
-        X[..., 0] = a_d
-        np.multiply(s, np.abs(s), out=X[..., 1])
-        X[..., 2] = v_d
-        # A non-finite input makes this sum non-finite (inf - inf included).
-        valid = np.isfinite(dx + dv + a_d)
-        hold = ~valid if freeze is None else ~valid | freeze
-        if dt > 0 and self._any_adaptive:
-            np.copyto(self._psi_prev, self.psi)
-            w = dt * (dv + self.eps_eff * dx)
-            update = self._gamma_eff * X * w[..., None]
-            if hold.any():
-                update[hold] = 0.0
-            self.psi += update
-            if self._bounded:
-                np.clip(self.psi, self._lo_eff, self._hi_eff, out=self.psi)
-        else:
-            np.copyto(self._psi_prev, self.psi)
-        tau_ff = np.vecdot(self.psi, X)
-        tau_p = self.kp * dx
-        tau_d = self.kd * dv
-        tau = tau_ff + tau_p + tau_d
-        if not valid.all():
-            tau[~valid] = 0.0
-        self._last = ControlOutput(tau, tau_ff, tau_p, tau_d, dx, dv, valid)
+        np.copyto(self._psi_prev, self.psi)
+        if self.law.ndim == 1:
+            return self._step_one(dx, v_d, a_d, v, dt, freeze)
+        hold = False if freeze is None else np.asarray(freeze, dtype=bool)
+        psi = _columns(self.psi)
+        r = law_step(ARRAY, self.params(), dx, v_d, a_d, v, psi, dt, hold)
+        if r.psi is not psi:
+            self.psi = np.stack(r.psi, axis=-1)
+        tau = np.asarray(r.tau, dtype=float)
+        valid = np.asarray(r.valid, dtype=bool)
+        self._last_q = r.q
+        dx_arr = np.asarray(dx, dtype=float)
+        self._last = ControlOutput(tau, r.tau_ff, r.tau_p, r.tau_d, dx_arr, r.dv, valid)
+        self._last_inputs = (np.asarray(a_d, dtype=float), np.asarray(v_d, dtype=float))
         return self._last
 
-    def _step_small(self, dx, v_d, a_d, v, dt, freeze) -> ControlOutput:
-        """``step`` for one vehicle (shape ``(n,)``): the law of ``step_floats`` on plain
-        floats, ~10x cheaper than numpy's per-call overhead on 4-element arrays; the estimates
-        stay in ``psi`` (numpy) for everyone else. Agrees with the vectorized form to 1e-12
-        (tests/control/test_controllers.py)."""
-        n, kp, kd, exact, eps_eff, gamma_eff, bounds = self._small_params()
-        adapt = dt > 0 and self._any_adaptive
-        dxl = _vec(dx, n)
-        r = step_floats(
-            dxl,
-            _vec(v_d, n),
-            _vec(a_d, n),
-            _vec(v, n),
-            dt if adapt else 0.0,
-            None if freeze is None else [bool(b) for b in _vec(freeze, n)],
-            self.psi.tolist(),
-            kp,
-            kd,
-            exact,
-            eps_eff,
-            gamma_eff if adapt else None,
-            bounds if adapt else None,
-            self._vecdot,
-        )
-        tau, tau_ff, tau_p, tau_d, dv, valid, _, _ = r  # Ψ̂ and X stored by _vecdot
-        out = ControlOutput(
-            np.array(tau),
-            np.array(tau_ff),
-            np.array(tau_p),
-            np.array(tau_d),
-            np.array(dxl, dtype=float),
-            np.array(dv),
-            np.array(valid),
-        )
-        self._last = out
-        return out
-
-    def _small_params(self) -> tuple:
-        """The gains of one vehicle as plain floats for ``step_floats``, converted once per
-        change (every setter clears them) instead of once per tick."""
-        if self._small is None:
-            n = self.law.shape[0]
-            bounds = (self._lo_eff.tolist(), self._hi_eff.tolist()) if self._bounded else None
-            self._small = (
-                n,
-                _vec(self.kp, n),
-                _vec(self.kd, n),
-                self._exact_f.tolist(),
-                self.eps_eff.tolist(),
-                self._gamma_eff.tolist(),
-                bounds,
+    def _step_one(self, dx, v_d, a_d, v, dt, freeze) -> ControlOutput:
+        """``step`` for one vehicle: ``law_step`` per DOF on Python floats, ~10x cheaper than
+        numpy's per-call overhead on 4-element arrays; the estimates stay in ``psi``."""
+        n = self.law.shape[0]
+        dxs, vds, ads, vs = _vec(dx, n), _vec(v_d, n), _vec(a_d, n), _vec(v, n)
+        frozen = [False] * n if freeze is None else [bool(b) for b in _vec(freeze, n)]
+        rows = self.psi.tolist()
+        steps = [
+            law_step(SCALAR, par, e, vd, ad, vp, row, dt, f)  # type: ignore[arg-type]
+            for par, e, vd, ad, vp, row, f in zip(
+                self.lanes(), dxs, vds, ads, vs, rows, frozen, strict=True
             )
-        return self._small
-
-    def _vecdot(self, psi: list[list[float]], X: list[list[float]]) -> list[float]:
-        """Ψ̂ᵀX by numpy's dot, as the vectorized path takes it, so that one vehicle's τ is
-        bit for bit the batch's (a plain sum rounds differently in the last bit); the
-        estimates and the regressor are stored on the way."""
-        np.copyto(self._psi_prev, self.psi)
-        self.psi[...] = psi
-        self._regressor[...] = X
-        return np.vecdot(self.psi, self._regressor).tolist()
+        ]
+        if any(r.psi is not row for r, row in zip(steps, rows, strict=True)):
+            self.psi[...] = [r.psi for r in steps]
+        self._last_q = [r.q for r in steps]
+        self._last_inputs = (ads, vds)
+        self._last = ControlOutput(
+            np.array([r.tau for r in steps]),
+            np.array([r.tau_ff for r in steps]),
+            np.array([r.tau_p for r in steps]),
+            np.array([r.tau_d for r in steps]),
+            np.array(dxs, dtype=float),
+            np.array([r.dv for r in steps]),
+            np.array([r.valid for r in steps]),
+        )
+        return self._last
 
     def undo_adaptation(self, mask: NDArray[np.bool_]) -> ControlOutput:
         """Take back the last step's estimate update where ``mask`` (e.g. the allocation found
@@ -293,10 +435,9 @@ class TrackingController:
         if not m.any():
             return last
         self.psi[m] = self._psi_prev[m]
-        tau_ff = np.vecdot(self.psi, self._regressor)
-        tau = tau_ff + last.tau_p + last.tau_d
-        if not last.valid.all():
-            tau[~last.valid] = 0.0
+        a_d, v_d = (np.asarray(a, dtype=float) for a in self._last_inputs)
+        tau_ff = feedforward(_columns(self.psi), a_d, np.asarray(self._last_q, float), v_d)
+        tau = np.where(last.valid, tau_ff + last.tau_p + last.tau_d, 0.0)
         self._last = ControlOutput(
             tau, tau_ff, last.tau_p, last.tau_d, last.dx, last.dv, last.valid
         )
@@ -336,7 +477,6 @@ class TrackingController:
         g = None if gamma is None else np.asarray(gamma, dtype=float)
         if (g is not None and not np.all(g >= 0)) or (eps is not None and not eps >= 0):
             raise ValueError("gamma and eps must be >= 0 (eq. 33)")
-        self._small = None
         if kp is not None:
             self.kp[index] = kp
         if kd is not None:
@@ -346,28 +486,23 @@ class TrackingController:
             self.gamma[index] = g
         if eps is not None:
             self.eps[index] = eps
-        if g is not None or eps is not None:  # kp, kd enter nothing derived
-            self._refresh()
+        self._refresh()
 
     def _refresh(self) -> None:
-        """Recompute what __init__ derives from the law, Γ, ε and the bounds."""
-        self._small = None
+        """Recompute what follows from the law, the gains and the bounds."""
         self.exact = np.isin(self.law, (Law.EL, Law.AEL))
         self.adaptive = np.isin(self.law, (Law.AEL, Law.ANL, Law.EANL))
         self.eps_eff = np.where(self.law == Law.EANL, self.eps, 0.0)
-        self._gamma_eff = np.broadcast_to(self.gamma, self.psi.shape) * self.adaptive[..., None]
-        self._any_adaptive = bool(self.adaptive.any())
-        self._exact_f = self.exact.astype(float)
-        self._set_projection()
-
-    def _set_projection(self) -> None:
-        """Bounds as applied: only adaptive DOFs are projected (a fixed law's Ψ is its model)."""
-        a = self.adaptive[..., None]
-        self._lo_eff = np.where(a, self.psi_min, -np.inf)
-        self._hi_eff = np.where(a, self.psi_max, np.inf)
+        self._params: LawParams[Array] | None = None
+        self._lanes: tuple[LawParams[float], ...] | None = None
 
 
-def _vec(a, n: int) -> list:
+def _columns(a: Array) -> tuple[Array, Array, Array, Array]:
+    """The four parameters ``[m, d_q, d_l, b]`` of a ``(..., 4)`` array, as views."""
+    return a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+
+
+def _vec(a: Any, n: int) -> list:
     """``a`` as a list of ``n`` Python numbers (a scalar is broadcast, as numpy would)."""
     if isinstance(a, np.ndarray):
         if a.shape == (n,):
@@ -379,73 +514,3 @@ def _vec(a, n: int) -> list:
     if len(out) != n:
         raise ValueError(f"expected {n} values, got {len(out)}")
     return out
-
-
-def step_floats(
-    dx: list[float],
-    v_d: list[float],
-    a_d: list[float],
-    v: list[float],
-    dt: float,
-    freeze: list[bool] | None,
-    psi: list[list[float]],
-    kp: list[float],
-    kd: list[float],
-    exact: list[float],
-    eps_eff: list[float],
-    gamma_eff: list[list[float]] | None,
-    bounds: tuple[list[list[float]], list[list[float]]] | None,
-    dot: Callable[[list[list[float]], list[list[float]]], list[float]] | None = None,
-):
-    """One step of the laws of ``TrackingController.step`` for one vehicle, in plain floats.
-
-    The same arithmetic, term by term: ``s = v_d + exact (v_p - v_d)`` (v_p for EL/AEL, v_d for
-    the others, eqs. 11/13), ``X = [a_d, s|s|, v_d, 1]``; where ``dt > 0`` and ``gamma_eff`` is
-    given, forward Euler of ``dΨ̂/dt = Γ X (dv + ε dx)`` (eqs. 23/29/32) except where held
-    (``freeze`` or a non-finite input), then clipped to ``bounds``; ``τ = Ψ̂ᵀX + kp dx + kd dv``
-    (zero where an input is not finite). ``psi`` is not changed: the estimates after the step
-    are returned (the same list when nothing adapted). ``dot(psi, X)``: Ψ̂ᵀX per DOF, if not
-    the plain sum.
-
-    Returns:
-        ``(tau, tau_ff, tau_p, tau_d, dv, valid, psi, X)`` as lists.
-    """
-    isfinite = math.isfinite
-    dv = [vd - vp for vd, vp in zip(v_d, v, strict=True)]
-    X = []
-    valid = []
-    for vd, vp, ad, ex, e, d in zip(v_d, v, a_d, exact, dx, dv, strict=True):
-        s = vd + ex * (vp - vd)
-        X.append([ad, s * abs(s), vd, 1.0])
-        valid.append(isfinite(e + d + ad))
-    if gamma_eff is not None and dt > 0:
-        new = []
-        for i, row in enumerate(psi):
-            if valid[i] and not (freeze is not None and freeze[i]):
-                w = dt * (dv[i] + eps_eff[i] * dx[i])
-                g, x = gamma_eff[i], X[i]
-                row = [
-                    row[0] + g[0] * x[0] * w,
-                    row[1] + g[1] * x[1] * w,
-                    row[2] + g[2] * x[2] * w,
-                    row[3] + g[3] * x[3] * w,
-                ]
-            if bounds is not None:  # every row, held ones too (as the vectorized clip does)
-                lo, hi = bounds[0][i], bounds[1][i]
-                row = [min(max(p, a), b) for p, a, b in zip(row, lo, hi, strict=True)]
-            new.append(row)
-        psi = new
-    if dot is None:
-        tau_ff = [
-            p[0] * x[0] + p[1] * x[1] + p[2] * x[2] + p[3] * x[3]
-            for p, x in zip(psi, X, strict=True)
-        ]
-    else:
-        tau_ff = dot(psi, X)
-    tau_p = [k * e for k, e in zip(kp, dx, strict=True)]
-    tau_d = [k * d for k, d in zip(kd, dv, strict=True)]
-    tau = [
-        ff + tp + td if ok else 0.0
-        for ff, tp, td, ok in zip(tau_ff, tau_p, tau_d, valid, strict=True)
-    ]
-    return tau, tau_ff, tau_p, tau_d, dv, valid, psi, X

@@ -152,7 +152,7 @@ def dof_loop(cfg: RovdConfig, dof: str) -> DofLoop:
     """The ``DofLoop`` of ``dof`` from a config: Table III model, control rate, Kalman settings
     (the KVH's σ when it is the heading source) and the thrusters (``tau_max_per_dof`` of
     ``rovd.estimation.motion`` over ``configuration_matrix``)."""
-    from rovd.control.allocation import configuration_matrix  # the thruster geometry's owner
+    from rovd.config.thrusters import configuration_matrix  # the thruster geometry's owner
 
     model = cfg.vehicle.model[dof]  # type: ignore[index]
     kal = cfg.estimation.kalman[dof]  # type: ignore[index]
@@ -167,7 +167,7 @@ def dof_loop(cfg: RovdConfig, dof: str) -> DofLoop:
         # direction, which a chattering DOF hits first.
         push = [min(u.f_max, -u.f_min) for u in units]
         row = configuration_matrix(units)[("x1", "x2", "x3", "x4").index(dof)]
-        tau_lim = tau_max_per_dof([row.tolist()], push, [-p for p in push])[0]
+        tau_lim = tau_max_per_dof([row], push, [-p for p in push])[0]
     else:
         tau_lim = math.inf
     est, bw = cfg.estimation, None

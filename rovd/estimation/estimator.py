@@ -484,11 +484,11 @@ def speed_bounds(cfg: RovdConfig) -> dict[str, float]:
 
 
 def _limits(cfg: RovdConfig) -> dict[str, DofLimits]:
-    from rovd.control.allocation import configuration_matrix  # the thruster geometry's one owner
+    from rovd.config.thrusters import configuration_matrix  # the thruster geometry's one owner
 
     units = cfg.thrusters.unit
     taus = tau_max_per_dof(
-        configuration_matrix(units).tolist(), [u.f_max for u in units], [u.f_min for u in units]
+        configuration_matrix(units), [u.f_max for u in units], [u.f_min for u in units]
     )
     limits: dict[str, DofLimits] = {}
     for dof, tau in zip(_DOFS, taus, strict=True):

@@ -108,7 +108,7 @@ def test_rovd_sim_bad_arguments_exit_2_with_a_message(args, capsys):
 @pytest.mark.parametrize("kind", ["sinusoids", "hold"])
 def test_one_vehicle_float_loop_agrees_with_the_vectorized_loop(kind):
     """A controller of shape (4,) runs the plain-float loop; the same one as a batch of one,
-    shape (1, 4), the vectorized loop: the same closed loop to 1e-12."""
+    shape (1, 4), the vectorized loop: the same closed loop, bit for bit (one written law)."""
     from rovd.control.trajectory import Hold
 
     rng = np.random.default_rng(11)
@@ -151,7 +151,7 @@ def test_one_vehicle_float_loop_agrees_with_the_vectorized_loop(kind):
     (a, ca), (b, cb) = run((4,)), run((1, 4))
     assert a.saturated_fraction.max() > 0  # the limit is exercised
     for name in ("x_err", "v_err", "psi_final", "saturated_fraction"):
-        np.testing.assert_allclose(getattr(a, name), getattr(b, name)[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name)[0], err_msg=name)
     for name, s in a.series.items():
-        np.testing.assert_allclose(s, b.series[name][:, 0], rtol=1e-10, atol=1e-10, err_msg=name)
-    np.testing.assert_allclose(ca.psi, cb.psi[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(s, b.series[name][:, 0], err_msg=name)
+    np.testing.assert_array_equal(ca.psi, cb.psi[0])

@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rovd.config import ConfigError, ThrustersConfig, load_config
-from rovd.control.allocation import Allocator, configuration_matrix, weighted_pinv
+from rovd.config.thrusters import configuration_matrix
+from rovd.control.allocation import Allocator, weighted_pinv
 from tests.conftest import ROOT
 
 finite = st.floats(-500.0, 500.0, allow_nan=False, allow_infinity=False)
@@ -17,7 +18,7 @@ tau4 = st.tuples(finite, finite, finite, finite).map(np.array)
 
 
 def test_matrix_of_shipped_layout(thr_cfg):
-    b = configuration_matrix(thr_cfg.unit)
+    b = np.array(configuration_matrix(thr_cfg.unit))
     assert b.shape == (4, 5)
     # aft port thruster pushing forward: surge +1, yaw = x*dy - y*dx = +0.35 (turns to starboard)
     np.testing.assert_allclose(b[:, 0], [1, 0, 0, 0.35])
@@ -26,7 +27,7 @@ def test_matrix_of_shipped_layout(thr_cfg):
 
 
 def test_pinv_is_right_inverse_and_weighted(thr_cfg):
-    b = configuration_matrix(thr_cfg.unit)
+    b = np.array(configuration_matrix(thr_cfg.unit))
     np.testing.assert_allclose(b @ weighted_pinv(b), np.eye(4), atol=1e-12)
     # a heavier weight on the port vertical shifts heave onto the starboard one
     w = [1, 1, 1, 4, 1]

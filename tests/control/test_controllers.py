@@ -161,6 +161,7 @@ def _pair(law, rng, bounded):
 
 @pytest.mark.parametrize("bounded", [False, True])
 def test_one_vehicle_float_path_agrees_with_the_vectorized_path(bounded):
+    """One written law (``law_step``) on floats and on arrays: the same numbers, bit for bit."""
     rng = np.random.default_rng(7)
     for _ in range(30):
         law = rng.integers(0, len(Law), 4)
@@ -181,13 +182,11 @@ def test_one_vehicle_float_path_agrees_with_the_vectorized_path(bounded):
                 None if freeze is None else freeze[None],
             )
             for name in ("tau", "tau_ff", "tau_p", "tau_d", "dx", "dv"):
-                np.testing.assert_allclose(
-                    getattr(a, name), getattr(b, name)[0], rtol=1e-12, atol=1e-9, err_msg=name
-                )
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name)[0], err_msg=name)
             np.testing.assert_array_equal(a.valid, b.valid[0])
-            np.testing.assert_allclose(small.psi, batch.psi[0], rtol=1e-12, atol=1e-9)
+            np.testing.assert_array_equal(small.psi, batch.psi[0])
             if k % 7 == 6:  # a saturated tick's update taken back, both ways
                 mask = rng.random(4) < 0.5
                 ua, ub = small.undo_adaptation(mask), batch.undo_adaptation(mask[None])
-                np.testing.assert_allclose(ua.tau, ub.tau[0], rtol=1e-12, atol=1e-9)
-                np.testing.assert_allclose(small.psi, batch.psi[0], rtol=1e-12, atol=1e-9)
+                np.testing.assert_array_equal(ua.tau, ub.tau[0])
+                np.testing.assert_array_equal(small.psi, batch.psi[0])

@@ -174,7 +174,7 @@ def test_gains_gamma_eps_apply_at_once(handler, daemon, state):
     r = handler.handle(req(cmd="gains", dof="x4", gamma=[1.0, 2.0, 0.0, 3.0], eps=0.5), state, 0)
     assert r["state"]["dof"]["x4"]["gamma"] == [1.0, 2.0, 0.0, 3.0]
     assert daemon.core.controller.eps_eff[3] == 0.5
-    assert np.allclose(daemon.core.controller._gamma_eff[3], [1.0, 2.0, 0.0, 3.0])
+    assert np.allclose([g[3] for g in daemon.core.controller.params().gamma], [1.0, 2.0, 0.0, 3.0])
 
 
 def test_trajectory_switch_is_continuous(handler, daemon, state):
