@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -152,8 +152,7 @@ class LawParams(Generic[N]):
     upper: tuple[N, N, N, N] | None = None
 
 
-@dataclass(frozen=True)
-class LawStep(Generic[N]):
+class LawStep(NamedTuple, Generic[N]):
     """One step of ``law_step``: τ and its terms, the errors, and the estimates after it.
 
     ``q`` is the drag regressor s|s| (X = [a_d, q, v_d, 1] of eqs. 21/27), kept so that the
