@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rovd.control.controllers import SCALAR, TrackingController, law_step
+from rovd.control.controllers import TrackingController
+from rovd.control.laws import SCALAR, law_step
 from rovd.control.model import Lumped, PlantParams, rk4_step
 from rovd.control.trajectory import Reference, Sinusoid
 
@@ -154,7 +155,7 @@ def _simulate_one(
 ) -> SimResult:
     """``simulate`` for one vehicle (controller shape ``(n,)``): the same loop on plain floats.
 
-    The laws are ``controllers.law_step`` on floats per DOF, with the controller's parameters
+    The laws are ``rovd.control.laws.law_step`` on floats per DOF, with the controller's parameters
     (``TrackingController.lanes``) and estimates, the plant the same ``rk4_step`` per DOF on
     floats: numpy's per-call overhead on 4-element arrays would be most of the cost. The law's
     arithmetic is the vectorized loop's, operation for operation (tests/analysis/test_sim.py);

@@ -101,7 +101,9 @@ class Allocator:
         self.cfg = cfg
         self.names = [t.name for t in cfg.unit]
         self.node_ids = [t.node_id for t in cfg.unit]
-        self.b = np.array(configuration_matrix(cfg.unit), dtype=float)
+        # Column-major, as the matrix has always been laid out: BLAS rounds a product of another
+        # layout differently in the last bit, and the allocation's results are kept bit for bit.
+        self.b = np.asfortranarray(configuration_matrix(cfg.unit), dtype=float)
         self.pinv = weighted_pinv(self.b, cfg.weights)
         self.f_max = np.array([t.f_max for t in cfg.unit])
         self.f_min = np.array([t.f_min for t in cfg.unit])
