@@ -54,6 +54,7 @@ from rovd import SENSORS
 from rovd.config.estimation import EstimationConfig
 from rovd.config.sensors import SensorsConfig
 from rovd.drivers.measurement import Measurement
+from rovd.estimation.beliefs import Belief, Beliefs
 from rovd.estimation.butterworth import DepthFilter
 from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
 from rovd.estimation.gyro_reset import GyroDriftReset, wrap
@@ -72,31 +73,6 @@ if TYPE_CHECKING:
 
 _DOFS = ("x1", "x2", "x3", "x4")
 _UNITS = ("m", "m", "m", "rad")
-
-
-@dataclass(slots=True)  # not frozen: built on every logged tick, and frozen costs 2x
-class Belief:
-    """What the estimator believes about its sensors (status, telemetry, run log; plain numbers).
-
-    heading_offset: the gyro-reset offset [rad] in x4; heading_correction: the last accepted
-    reset's change of it [rad]; compass_disagreement: the last check's compass - gyro mean
-    minus the offset [rad]; resets_refused: drift resets refused (compass suspect); refused,
-    restarts: per DOF, fixes the gate refused and filter restarts (relocations adopted);
-    suspect: sensor -> reason, for the sensors suspect now.
-    """
-
-    heading_offset: float
-    heading_correction: float
-    compass_disagreement: float
-    resets: int
-    resets_refused: int
-    refused: tuple[int, int, int, int]
-    restarts: tuple[int, int, int, int]
-    suspect: dict[str, str]
-
-    def suspect_flags(self) -> list[bool]:
-        """Per sensor of ``SENSORS``: suspect now."""
-        return [n in self.suspect for n in SENSORS]
 
 
 @dataclass(frozen=True)
@@ -190,9 +166,17 @@ class Estimator:
             n: tuple(i for i, d in enumerate(_DOFS) if self._source(d) == n) for n in SENSORS
         }
         self._dof_feeds = [self._feeds.get(self._source(d), ()) for d in _DOFS]
-        self._suspect: dict[str, str] = {}  # sensor -> reason, suspect now
         self._after_stale = False  # the measurement being ingested follows a stale spell
         self.events: list[tuple[int, str]] = []  # (logging level, line), drained by the daemon
+        self.beliefs = Beliefs(
+            self.kf,
+            self.gyro_reset,
+            self._feeds,
+            self._dof_feeds,
+            {d: cfg.kalman[d].max_rejects for d in _DOFS},
+            gated=bool(self.accel_max),
+            events=self.events,
+        )
         self._last_t: dict[str, float] = {}
         self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
         self.pitch = math.nan
@@ -220,85 +204,16 @@ class Estimator:
         """The sensors among ``names`` that are stale (silent or frozen) at ``now``."""
         return self.freshness.stale(names, now)
 
-    # ---- beliefs (the suspect rule: .velocity and .gyro_reset) ---------------------------
+    # ---- beliefs (the suspect rule: .velocity and .gyro_reset; :mod:`.beliefs`) ---------
 
     def suspect_sensors(self, names: Iterable[str], now: float) -> dict[str, str]:
         """The sensors among ``names`` whose output is physically impossible as of their latest
         measurement (before ``now``), each with the reason."""
-        if not self._suspect:
-            return {}
-        return {n: self._suspect[n] for n in names if n in self._suspect}
+        return self.beliefs.suspect_sensors(names)
 
     def belief(self) -> Belief:
         """Heading offset, gate refusals, restarts and suspect sensors (see :class:`Belief`)."""
-        gr = self.gyro_reset
-        k1, k2, k3, k4 = self.kf.values()  # _DOFS order; plain numbers, no comprehension
-        refused = (k1.rejected, k2.rejected, k3.rejected, k4.rejected)
-        restarts = (k1.restarts, k2.restarts, k3.restarts, k4.restarts)
-        suspect = dict(self._suspect) if self._suspect else {}
-        if gr is None:
-            return Belief(0.0, 0.0, 0.0, 0, 0, refused, restarts, suspect)
-        return Belief(
-            gr.offset(k4.t),
-            gr.last_correction,
-            gr.disagreement,
-            gr.resets,
-            gr.refused,
-            refused,
-            restarts,
-            suspect,
-        )
-
-    def _reasons(self, sensor: str) -> str:
-        """Why ``sensor`` is suspect now ("" when it is not)."""
-        why = [
-            f"{_DOFS[i]}: {self.kf[_DOFS[i]].suspect_reason}"
-            for i in self._feeds.get(sensor, ())
-            if self.kf[_DOFS[i]].suspect
-        ]
-        gr = self.gyro_reset
-        if sensor == "kvh" and gr is not None and gr.suspect:
-            why.append(gr.suspect_reason)
-        return "; ".join(why)
-
-    def _track(self, sensor: str, t: float, restarts: list[int], refused: int) -> None:
-        """Events for what the measurement of ``sensor`` at ``t`` changed in the beliefs."""
-        why = self._reasons(sensor)
-        was = self._suspect.get(sensor)
-        idx = self._feeds.get(sensor, ())
-        restarted = [
-            i for i, r in zip(idx, restarts, strict=True) if self.kf[_DOFS[i]].restarts > r
-        ]
-        if restarted:
-            if self.accel_max:
-                jumps = [
-                    f"{_DOFS[i]} {self.kf[_DOFS[i]].relocation[1]:+.3g} {_UNITS[i]} after "
-                    f"{self.kf[_DOFS[i]].relocation[0]:.2f} s"
-                    for i in restarted
-                ]
-                how = "a motion the vehicle can have made, adopted: " + ", ".join(jumps)
-            else:
-                how = f"{self.config.kalman[_DOFS[idx[0]]].max_rejects} outliers in a row"
-            self.events.append((logging.WARNING, f"{sensor}: filter restarted ({how})"))
-        if why and was is None:
-            dofs = [d for d, f in zip(_DOFS, self._dof_feeds, strict=True) if set(f) & set(idx)]
-            what = (
-                f"{', '.join(dofs)} not valid until it is consistent again"
-                if dofs
-                else "drift resets refused, the heading runs on the gyro"
-            )
-            self.events.append((logging.WARNING, f"{sensor} suspect ({why}): {what}"))
-        elif not why and was is not None and not restarted:
-            self.events.append((logging.INFO, f"{sensor} consistent again (was: {was})"))
-        gr = self.gyro_reset
-        if sensor == "kvh" and gr is not None and gr.refused > refused:
-            self.events.append(
-                (logging.INFO, f"gyro drift reset refused: {sensor} suspect ({why or was})")
-            )
-        if why:
-            self._suspect[sensor] = why
-        else:
-            self._suspect.pop(sensor, None)
+        return self.beliefs.belief()
 
     # ---- input --------------------------------------------------------------------------
 
@@ -331,7 +246,7 @@ class Estimator:
             gr = self.gyro_reset
             refused = 0 if gr is None else gr.refused
             handler(m)
-            self._track(m.sensor, m.t, restarts, refused)
+            self.beliefs.track(m.sensor, restarts, refused)
 
     def _reference(self, m: Measurement) -> float | None:
         """The independent motion reference of the frozen rule: the gyro heading for the KVH."""
@@ -436,7 +351,7 @@ class Estimator:
             v = self.freshness.verdict(self._source(dof), now)
             age[i] = v.age_s
             valid[i] = kf.initialized and not v.stale
-            if self._suspect:  # its source's fixes are physically impossible: not valid
+            if self.beliefs.suspect:  # its source's fixes are physically impossible: not valid
                 valid[i] = valid[i] and not any(
                     self.kf[_DOFS[j]].suspect for j in self._dof_feeds[i]
                 )
