@@ -3,6 +3,8 @@
 ``main`` imports its subcommands only when called, so ``rovctl`` does not load the simulator.
 """
 
+__all__ = ["main", "version"]
+
 
 def version() -> str:
     """The installed distribution's version, for ``--version``."""

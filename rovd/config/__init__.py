@@ -1,6 +1,8 @@
 """Configuration models (pydantic) and the TOML loader.
 
 Every field says its unit; every bad value is refused with the file and the field path.
+The entry point is ``load_config(path, overlays)`` -> ``RovdConfig`` (``path=None``: the file
+``find_config`` finds); ``example(name)`` is the path of a packaged example (``jhurov.toml``).
 
 The names below load on first use (PEP 562), so that importing a light submodule
 (``rovd.config.locate``, ``rovd.config.endpoints``) does not import pydantic and every model:
@@ -9,8 +11,9 @@ The names below load on first use (PEP 562), so that importing a light submodule
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from rovd.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from rovd.config.base import ConfigError, deep_merge, read_toml
@@ -22,6 +25,7 @@ if TYPE_CHECKING:
         GyroResetConfig,
         KalmanDofConfig,
     )
+    from rovd.config.locate import example, find_config
     from rovd.config.ops import (
         CurveConfig,
         HeartbeatConfig,
@@ -48,49 +52,6 @@ if TYPE_CHECKING:
     )
     from rovd.config.trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
     from rovd.config.vehicle import DofModel, DofName, VehicleConfig
-
-_WHERE: dict[str, str] = {
-    "CONTROLLERS": "rovd.config.control",
-    "CanBusConfig": "rovd.config.thrusters",
-    "ConfigError": "rovd.config.base",
-    "ControlConfig": "rovd.config.control",
-    "CurveConfig": "rovd.config.ops",
-    "DaemonConfig": "rovd.config.daemon",
-    "DepthFilterConfig": "rovd.config.estimation",
-    "DofControl": "rovd.config.control",
-    "DofModel": "rovd.config.vehicle",
-    "DofName": "rovd.config.vehicle",
-    "EstimationConfig": "rovd.config.estimation",
-    "GyroResetConfig": "rovd.config.estimation",
-    "HeartbeatConfig": "rovd.config.ops",
-    "HoldSpec": "rovd.config.trajectory",
-    "InitialState": "rovd.config.sim",
-    "KalmanDofConfig": "rovd.config.estimation",
-    "KvhSensor": "rovd.config.sensors",
-    "Ln200Sensor": "rovd.config.sensors",
-    "MoveSpec": "rovd.config.trajectory",
-    "OpsConfig": "rovd.config.ops",
-    "ParoSensor": "rovd.config.sensors",
-    "RealtimeConfig": "rovd.config.daemon",
-    "RovdConfig": "rovd.config.root",
-    "RunLogConfig": "rovd.config.daemon",
-    "SensorPort": "rovd.config.sensors",
-    "SensorsConfig": "rovd.config.sensors",
-    "SharpsSensor": "rovd.config.sensors",
-    "SimConfig": "rovd.config.sim",
-    "SinusoidSpec": "rovd.config.trajectory",
-    "ThrusterConfig": "rovd.config.thrusters",
-    "ThrustersConfig": "rovd.config.thrusters",
-    "TrajectorySpec": "rovd.config.trajectory",
-    "VehicleConfig": "rovd.config.vehicle",
-    "configuration_column": "rovd.config.thrusters",
-    "deep_merge": "rovd.config.base",
-    "is_loopback_endpoint": "rovd.config.ops",
-    "load_config": "rovd.config.root",
-    "read_toml": "rovd.config.base",
-    "resolve_endpoint": "rovd.config.ops",
-    "runtime_dir": "rovd.config.ops",
-}
 
 __all__ = [
     "CONTROLLERS",
@@ -128,6 +89,8 @@ __all__ = [
     "VehicleConfig",
     "configuration_column",
     "deep_merge",
+    "example",
+    "find_config",
     "is_loopback_endpoint",
     "load_config",
     "read_toml",
@@ -135,15 +98,44 @@ __all__ = [
     "runtime_dir",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    where = _WHERE.get(name)
-    if where is None:
-        raise AttributeError(f"module 'rovd.config' has no attribute {name!r}")
-    value = getattr(importlib.import_module(where), name)
-    globals()[name] = value  # once: later look-ups are plain attribute reads
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_WHERE})
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "rovd.config.base": ("ConfigError", "deep_merge", "read_toml"),
+        "rovd.config.control": ("CONTROLLERS", "ControlConfig", "DofControl"),
+        "rovd.config.daemon": ("DaemonConfig", "RealtimeConfig", "RunLogConfig"),
+        "rovd.config.estimation": (
+            "DepthFilterConfig",
+            "EstimationConfig",
+            "GyroResetConfig",
+            "KalmanDofConfig",
+        ),
+        "rovd.config.locate": ("example", "find_config"),
+        "rovd.config.ops": (
+            "CurveConfig",
+            "HeartbeatConfig",
+            "OpsConfig",
+            "is_loopback_endpoint",
+            "resolve_endpoint",
+            "runtime_dir",
+        ),
+        "rovd.config.root": ("RovdConfig", "load_config"),
+        "rovd.config.sensors": (
+            "KvhSensor",
+            "Ln200Sensor",
+            "ParoSensor",
+            "SensorPort",
+            "SensorsConfig",
+            "SharpsSensor",
+        ),
+        "rovd.config.sim": ("InitialState", "SimConfig"),
+        "rovd.config.thrusters": (
+            "CanBusConfig",
+            "ThrusterConfig",
+            "ThrustersConfig",
+            "configuration_column",
+        ),
+        "rovd.config.trajectory": ("HoldSpec", "MoveSpec", "SinusoidSpec", "TrajectorySpec"),
+        "rovd.config.vehicle": ("DofModel", "DofName", "VehicleConfig"),
+    },
+)

@@ -1,2 +1,25 @@
 """The running daemon: the fixed-rate asyncio loop (``daemon``), its clocks, real-time options,
-signal handling, logging format and the run log."""
+signal handling, logging format and the run log.
+
+The names below load on first use (:mod:`rovd.lazy`): importing the package costs nothing.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from rovd.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from rovd.runtime.clock import LockstepClock, SleepClock, Tick, TimerfdClock
+    from rovd.runtime.daemon import Daemon
+
+__all__ = ["Daemon", "LockstepClock", "SleepClock", "Tick", "TimerfdClock"]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "rovd.runtime.clock": ("LockstepClock", "SleepClock", "Tick", "TimerfdClock"),
+        "rovd.runtime.daemon": ("Daemon",),
+    },
+)
