@@ -3,8 +3,9 @@ and every ``/etc/rovd`` file it names is one that something reads.
 
 Scanned: README.md, BENCHMARKS.md, docs/**/*.md, systemd/** and the comments of config/*.toml.
 A path is a token starting with one of the repository's folders (``rovd/control/core.py``,
-``docs/operations.md``, ``tests/e2e/vcan/``), an upper-case ``NAME.md``, or a Markdown link's
-target; it may be relative to the repository or to the document's folder, and may be a glob.
+``docs/operations.md``, ``tests/e2e/vcan/``, ``.ci/run``), an upper-case ``NAME.md``, or a
+Markdown link's target; it may be relative to the repository or to the document's folder, and
+may be a glob.
 A path after a ``/`` (``/etc/rovd/rovd.toml``, ``/opt/rovd/.venv``) is the installed system's,
 not the repository's: the ``/etc/rovd`` ones are checked against ``SYSTEM_FILES``. A dotted
 ``rovd.a.b`` (``python -m rovd.hil.lockstep``, ``rovd.frames.world_to_body``) must import, the
@@ -22,7 +23,7 @@ import pytest
 from rovd.config.locate import BENCH, VEHICLE
 
 ROOT = Path(__file__).resolve().parents[2]
-FOLDERS = ("rovd", "drivers", "hil", "bench", "docs", "config", "tests", "systemd")
+FOLDERS = ("rovd", "drivers", "hil", "bench", "docs", "config", "tests", "systemd", r"\.ci")
 # Not preceded by a path or word character: "/etc/rovd/x", "$ROVD_CONFIG", "a.rovd/" are not
 # repository paths.
 PATH = re.compile(rf"(?<![\w./~$-])((?:{'|'.join(FOLDERS)})/[\w./*-]*|[A-Z][A-Z0-9_]+\.md)")
@@ -74,9 +75,10 @@ DOCUMENTS = _documents()
 def test_the_scan_sees_the_documents_and_their_paths() -> None:
     names = {d.relative_to(ROOT).as_posix() for d in DOCUMENTS}
     assert {"README.md", "BENCHMARKS.md", "docs/operations.md", "systemd/rovd.service"} <= names
-    text = "see `rovd/control/core.py`, [the guide](operations.md#x) and NOTES.md."
+    text = "see `rovd/control/core.py`, .ci/run, [the guide](operations.md#x) and NOTES.md."
     assert _paths([(3, text)], markdown=True) == [
         (3, "rovd/control/core.py"),
+        (3, ".ci/run"),
         (3, "NOTES.md"),
         (3, "operations.md"),
     ]
