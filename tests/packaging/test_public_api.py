@@ -33,6 +33,12 @@ def _source(package: str) -> Path:
 def test_the_package_list_is_the_installed_one() -> None:
     for package in PACKAGES:
         assert _source(package).is_file(), package
+    # and the other way round: a package folder missing from the list is not in the wheel
+    listed = {_source(p).parent for p in PACKAGES}
+    for top in ("rovd", *_SETUP["package-dir"].values()):
+        for init in (ROOT / top).rglob("__init__.py"):
+            where = init.parent.relative_to(ROOT)
+            assert init.parent in listed, f"{where}/ is not in pyproject's setuptools packages"
 
 
 @pytest.mark.parametrize("package", PACKAGES)
