@@ -49,6 +49,7 @@ if TYPE_CHECKING:
         ThrusterConfig,
         ThrustersConfig,
         configuration_column,
+        configuration_matrix,
     )
     from rovd.config.trajectory import HoldSpec, MoveSpec, SinusoidSpec, TrajectorySpec
     from rovd.config.vehicle import DofModel, DofName, VehicleConfig
@@ -88,6 +89,7 @@ __all__ = [
     "TrajectorySpec",
     "VehicleConfig",
     "configuration_column",
+    "configuration_matrix",
     "deep_merge",
     "example",
     "find_config",
@@ -134,6 +136,7 @@ __getattr__, __dir__ = lazy_exports(
             "ThrusterConfig",
             "ThrustersConfig",
             "configuration_column",
+            "configuration_matrix",
         ),
         "rovd.config.trajectory": ("HoldSpec", "MoveSpec", "SinusoidSpec", "TrajectorySpec"),
         "rovd.config.vehicle": ("DofModel", "DofName", "VehicleConfig"),

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 from rovd.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from rovd.control.allocation import Allocation, Allocator, configuration_matrix
+    from rovd.control.allocation import Allocation, Allocator
     from rovd.control.controllers import LAW_NAMES, ControlOutput, Law, TrackingController
     from rovd.control.core import ControlCore, Mode, TickResult
     from rovd.control.factory import (
@@ -20,13 +20,16 @@ if TYPE_CHECKING:
         plant_from_models,
         reference_from_specs,
     )
+    from rovd.control.laws import ARRAY, SCALAR, LawParams, LawStep, law_step
     from rovd.control.model import PARAM_NAMES, Lumped, PlantParams
     from rovd.control.references import Join, Limits, build_reference
     from rovd.control.trajectory import Hold, Move, Ref, Reference, Sinusoid
 
 __all__ = [
+    "ARRAY",
     "LAW_NAMES",
     "PARAM_NAMES",
+    "SCALAR",
     "Allocation",
     "Allocator",
     "ControlCore",
@@ -34,6 +37,8 @@ __all__ = [
     "Hold",
     "Join",
     "Law",
+    "LawParams",
+    "LawStep",
     "Limits",
     "Lumped",
     "Mode",
@@ -45,8 +50,8 @@ __all__ = [
     "TickResult",
     "TrackingController",
     "build_reference",
-    "configuration_matrix",
     "controller_from_config",
+    "law_step",
     "plant_from_models",
     "reference_from_specs",
 ]
@@ -54,7 +59,7 @@ __all__ = [
 __getattr__, __dir__ = lazy_exports(
     __name__,
     {
-        "rovd.control.allocation": ("Allocation", "Allocator", "configuration_matrix"),
+        "rovd.control.allocation": ("Allocation", "Allocator"),
         "rovd.control.controllers": ("LAW_NAMES", "ControlOutput", "Law", "TrackingController"),
         "rovd.control.core": ("ControlCore", "Mode", "TickResult"),
         "rovd.control.factory": (
@@ -62,6 +67,7 @@ __getattr__, __dir__ = lazy_exports(
             "plant_from_models",
             "reference_from_specs",
         ),
+        "rovd.control.laws": ("ARRAY", "SCALAR", "LawParams", "LawStep", "law_step"),
         "rovd.control.model": ("PARAM_NAMES", "Lumped", "PlantParams"),
         "rovd.control.references": ("Join", "Limits", "build_reference"),
         "rovd.control.trajectory": ("Hold", "Move", "Ref", "Reference", "Sinusoid"),
