@@ -27,7 +27,7 @@ import zmq
 import zmq.auth
 
 from rovd import DOFS
-from rovd.runtime.runlog import part_path
+from rovd.runtime.logfiles import part_path
 
 PY = sys.executable
 ROOT = Path(__file__).resolve().parents[2]

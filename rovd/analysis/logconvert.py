@@ -7,7 +7,7 @@ left out, said on stderr. A CSV without ``t_utc`` (from before it was logged) gi
 of monotonic seconds, said in the metadata.
 
 Parquet (for pandas: ``pandas.read_parquet(path)``) holds the CSV's columns, named as in the CSV
-(``rovd.runtime.runlog.columns``), as doubles (``mode`` as a string), and in its schema
+(``rovd.records.csvrow.columns``), as doubles (``mode`` as a string), and in its schema
 metadata the MCAP's ``rovd`` metadata plus ``thrusters`` (JSON: the names of ``i0``, ``i1``,
 ...). It needs ``pyarrow`` (``pip install 'rovd[parquet]'``), loaded only when a Parquet file
 is read or written.
@@ -28,7 +28,8 @@ import numpy as np
 from rovd import DOFS, SENSORS
 from rovd.analysis.report import PARQUET_HINT, read_run, thruster_names
 from rovd.cli.common import HelpFormatter, config_error, exit_help
-from rovd.runtime.runlog import TickRecord, columns, csv_fields
+from rovd.records.csvrow import columns, csv_fields
+from rovd.records.tick import TickRecord
 
 SUFFIXES = (".csv", ".mcap", ".parquet")
 EXIT_HELP = exit_help(e0="done", e2="bad input (unreadable, not a run log, unknown suffix)")

@@ -46,7 +46,7 @@ def is_mcap(path: str | Path) -> bool:
 
 def read_log(paths: Sequence[str | Path]) -> dict[str, np.ndarray]:
     """Columns of one or more run logs (CSV with the same header, or MCAP) as arrays, named as
-    the CSV's (``rovd.runtime.runlog.columns``); ``mode`` as strings.
+    the CSV's (``rovd.records.csvrow.columns``); ``mode`` as strings.
 
     Raises:
         ValueError: a file is empty, not a run log, or its columns differ from the first's.
@@ -155,7 +155,8 @@ def _f(v: Any) -> float:
 
 
 def _read_mcap(paths: Sequence[str | Path]) -> tuple[dict[str, np.ndarray], RunInfo]:
-    from rovd.runtime.mcaplog import PSI_KEYS, read_mcap  # mcap only when one is read
+    from rovd.records.topics import PSI_KEYS
+    from rovd.runtime.mcaplog import read_mcap  # mcap only when one is read
 
     rows: list[dict[str, Any]] = []
     info = RunInfo()

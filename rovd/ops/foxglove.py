@@ -2,7 +2,7 @@
 
 A process of its own (``rovd foxglove``), never the control process: it subscribes to the
 telemetry PUB socket (:mod:`rovd.ops.telemetry`) like any other client and republishes each
-record on the topics and JSON schemas of the MCAP run log (:mod:`rovd.runtime.mcaplog`:
+record on the topics and JSON schemas of the MCAP run log (:mod:`rovd.records.topics`:
 ``/rovd/health``, ``/rovd/state``, ``/rovd/reference``, ``/rovd/error``, ``/rovd/tau``,
 ``/rovd/estimates``, ``/rovd/currents``, ``/rovd/pose``), so one Foxglove layout
 (``docs/foxglove_layout.json``) shows a dive live and its log afterwards. A message's log time
@@ -22,8 +22,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from rovd import DOFS, SENSORS
-from rovd.runtime.mcaplog import tick_messages, topic_schemas
-from rovd.runtime.runlog import TickRecord
+from rovd.records.tick import TickRecord
+from rovd.records.topics import encode_message, tick_messages, topic_schemas
 
 INSTALL_HINT = "the live view needs foxglove-sdk: pip install 'rovd[foxglove]'"
 # Not in telemetry records (the run log has them): published as null.
@@ -134,8 +134,7 @@ class Bridge:
         assert tick.t_utc is not None
         ns = round(tick.t_utc * 1e9)
         for topic, body in tick_messages(tick, self.names):
-            data = json.dumps(body, separators=(",", ":"), allow_nan=False).encode()
-            self.channels[topic].log(data, log_time=ns)
+            self.channels[topic].log(encode_message(body), log_time=ns)
         self.published += 1
         return True
 

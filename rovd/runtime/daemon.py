@@ -35,9 +35,10 @@ from rovd.drivers.can.factory import make_backend
 from rovd.estimation import Estimator
 from rovd.estimation.estimator import accel_bounds
 from rovd.ops.operations import NullOps, Operations
+from rovd.records.tick import TickRecord
 from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
 from rovd.runtime.realtime import GcWatch, SlackCollector, apply_realtime, freeze_heap
-from rovd.runtime.runlog import RunLogs, TickRecord, open_run_logs
+from rovd.runtime.runlogs import RunLogs, open_run_logs
 from rovd.runtime.signals import SignalPlan, exit_status, signal_name
 from rovd.runtime.stages import StageTimes, format_summary
 

@@ -25,7 +25,7 @@ from rovd.config.locate import example
 from rovd.control.allocation import Allocator
 from rovd.control.model import PlantParams, rk4_step
 from rovd.estimation.velocity import KalmanVelocity
-from rovd.runtime.runlog import columns
+from rovd.records.csvrow import columns
 
 H = 0.01  # the daemon's 100 Hz tick
 X1 = (266.3, 1173.4, 20.0, -1.96)  # Table III x1, with some linear drag to find

@@ -16,7 +16,7 @@ from rovd.config.base import deep_merge
 from rovd.estimation import Estimator
 from rovd.runtime.clock import Tick
 from rovd.runtime.daemon import Daemon
-from rovd.runtime.runlog import open_run_logs
+from rovd.runtime.runlogs import open_run_logs
 from tests.ops.conftest import FakeDaemon, FakeState
 
 DX, DV = 0.01, 0.002  # the offsets the fake vehicle keeps from its reference

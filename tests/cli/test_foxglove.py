@@ -161,7 +161,7 @@ def test_the_layout_in_docs_is_the_bridges_and_plots_only_fields_that_exist(root
     # docs/foxglove_layout.json is what `rovd foxglove --layout` writes for the JHUROV, and
     # every series in it names a field of a topic the bridge and the MCAP run log publish.
     from rovd.ops.foxglove import layout
-    from rovd.runtime.mcaplog import topic_schemas
+    from rovd.records.topics import topic_schemas
 
     names = [u.name for u in load_config(jhurov_path).thrusters.unit]
     text = (root / "docs" / "foxglove_layout.json").read_text()

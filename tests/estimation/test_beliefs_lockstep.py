@@ -17,7 +17,7 @@ from rovd.hil.lockstep import LockstepRun
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
 from rovd.ops.telemetry import tick_record
-from rovd.runtime.runlog import TickRecord
+from rovd.records.tick import TickRecord
 
 MAX_MOVE_M = 0.1
 MAX_TURN_DEG = 2.0

@@ -2,7 +2,7 @@
 
 from rovd.hil.faults.session import CsvTail
 
-from rovd.runtime.runlog import part_path
+from rovd.runtime.logfiles import part_path
 
 
 def _tail(path):

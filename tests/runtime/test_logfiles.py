@@ -16,9 +16,10 @@ from pathlib import Path
 import pytest
 
 import rovd.runtime.logfiles as logfiles
+from rovd.records.csvrow import columns
 from rovd.runtime.logfiles import earlier_runs, part_path, prune, run_path, set_aside
 from rovd.runtime.mcaplog import McapLog, read_mcap
-from rovd.runtime.runlog import RunLog, columns
+from rovd.runtime.runlog import RunLog
 
 from .test_mcaplog import NAMES, record
 

@@ -15,8 +15,10 @@ import pytest
 from mcap.reader import make_reader
 
 import rovd.runtime.runlog as runlog_mod
+from rovd.records.tick import TickRecord
+from rovd.runtime.logfiles import part_path
 from rovd.runtime.mcaplog import McapLog, read_mcap
-from rovd.runtime.runlog import TickRecord, WallClock, part_path
+from rovd.runtime.wallclock import WallClock
 
 NAMES = ["aft_port", "aft_starboard", "lateral", "vertical_port", "vertical_starboard"]
 TOPICS = {
@@ -232,7 +234,7 @@ def test_lockstep_utc_starts_at_the_first_record():
 
 def test_format_follows_the_suffix_and_refuses_a_contradiction(jhurov_path, tmp_path):
     from rovd.config import ConfigError, load_config
-    from rovd.runtime.runlog import log_paths
+    from rovd.runtime.runlogs import log_paths
 
     assert log_paths("a/run.csv", None) == (tmp_path.__class__("a/run.csv"), None)
     csv_p, mcap_p = log_paths("a/run.mcap", None)
@@ -276,8 +278,8 @@ def test_the_daemon_writes_both_formats_of_the_same_ticks(jhurov_path, tmp_path,
 
 
 def test_the_estimators_beliefs_are_a_topic_and_a_csv_block():
-    from rovd.runtime.mcaplog import tick_messages
-    from rovd.runtime.runlog import columns, csv_fields
+    from rovd.records.csvrow import columns, csv_fields
+    from rovd.records.topics import tick_messages
 
     rec = record(1)
     rec.t_utc = 1.7e9

@@ -8,7 +8,9 @@ import threading
 import time
 
 import rovd.runtime.runlog as runlog_mod
-from rovd.runtime.runlog import RunLog, columns, part_path
+from rovd.records.csvrow import columns
+from rovd.runtime.logfiles import part_path
+from rovd.runtime.runlog import RunLog
 
 N_COLS = len(columns(5))
 
