@@ -416,7 +416,7 @@ def test_reception_on_the_event_loop_counts_a_receive_error_and_goes_on():
     import asyncio
 
     import can
-    from rovd.drivers.can.cia402 import _DrainingNotifier, _ErrorFrameCounter
+    from rovd.drivers.can.cia402_pdo import DrainingNotifier, ErrorFrameCounter
 
     class Backend:
         def __init__(self):
@@ -441,8 +441,8 @@ def test_reception_on_the_event_loop_counts_a_receive_error_and_goes_on():
     backend = Backend()
     loop = asyncio.new_event_loop()
     try:
-        n = _DrainingNotifier.__new__(_DrainingNotifier)  # no reader registered: called directly
-        n.listeners = [got.append, _ErrorFrameCounter(backend)]
+        n = DrainingNotifier.__new__(DrainingNotifier)  # no reader registered: called directly
+        n.listeners = [got.append, ErrorFrameCounter(backend.count)]
         n._loop = loop
         n._on_message_available(Bus())
     finally:
@@ -461,14 +461,14 @@ def test_a_backlog_of_heartbeats_is_no_second_sender_but_a_double_rate_is(rig):
         enable(backend)
         period = backend.bus_params.heartbeat_period
         hb = od.HEARTBEAT_BASE + 2
-        backend._drain_events()
+        backend._supervision.events()
         t0 = time.time()
         for k in range(int(3.5 / period)):  # all at once now, stamped when they came in
             backend._on_heartbeat(hb, bytearray([0x05]), t0 + k * period)
-        assert not [r for r in backend._drain_events() if "configured rate" in r]
+        assert not [r for r in backend._supervision.events() if "configured rate" in r]
         t1 = t0 + 10.0
         for k in range(int(4.0 / period)):  # three senders on one identifier
             backend._on_heartbeat(hb, bytearray([0x05]), t1 + k * period / 3)
-        assert [r for r in backend._drain_events() if "amplifier 2: heartbeats at" in r]
+        assert [r for r in backend._supervision.events() if "amplifier 2: heartbeats at" in r]
     finally:
         asyncio.run(backend.stop())
