@@ -27,20 +27,20 @@ import numpy as np
 from rovd import DOFS, SENSORS
 from rovd.config import RovdConfig
 from rovd.control.allocation import Allocator
-from rovd.control.commission import Commissioning
 from rovd.control.core import ControlCore, Mode, TickResult
-from rovd.control.thrust_check import Doubt, ThrustCheck, ThrustCheckParams
 from rovd.drivers import sensor_driver_class
 from rovd.drivers.can.factory import make_backend
 from rovd.estimation import Estimator
-from rovd.estimation.estimator import accel_bounds
 from rovd.ops.operations import NullOps, Operations
 from rovd.records.tick import TickRecord
 from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
+from rovd.runtime.commissioning import CommissionRun
 from rovd.runtime.realtime import GcWatch, SlackCollector, apply_realtime, freeze_heap
 from rovd.runtime.runlogs import RunLogs, open_run_logs
 from rovd.runtime.signals import SignalPlan, exit_status, signal_name
 from rovd.runtime.stages import StageTimes, format_summary
+from rovd.runtime.status import belief_status, sensor_status
+from rovd.runtime.thrustwatch import ThrustWatch
 
 log = logging.getLogger("rovd")
 
@@ -48,7 +48,15 @@ SENSOR_NAMES = SENSORS
 
 
 class Daemon:
-    """The running controller: drivers, estimator, control core, thruster backend, run log."""
+    """The running controller: drivers, estimator, control core, thruster backend, run log.
+
+    The composition, and so longer than a part (about 390 lines): the wiring (``__init__``),
+    the lifecycle (``run``, signals, shutdown) and the tick (``step``, kept whole because it is
+    the order of the stages of ``rovd.runtime.stages``, read top to bottom). What it drives is
+    each a class of its own: the thrust-direction check (:mod:`.thrustwatch`), the
+    commissioning test (:mod:`.commissioning`), the run logs (:mod:`.runlogs`), the operator's
+    interface (:mod:`rovd.ops.operations`), the status parts (:mod:`.status`).
+    """
 
     def __init__(self, cfg: RovdConfig, clock: TimerfdClock | LockstepClock | None = None):
         self.cfg = cfg
@@ -69,29 +77,8 @@ class Daemon:
                     )
         self.estimator = Estimator.from_config(cfg)
         # Thrust-direction supervision: the estimator's state against the thrust sent.
-        tc = cfg.daemon.thrust_check
-        self.thrust_check: ThrustCheck | None = None
-        if tc.enabled:
-            amax = accel_bounds(cfg)
-            self.thrust_check = ThrustCheck(
-                self.allocator.b.tolist(),
-                self.allocator.names,
-                [cfg.vehicle.model[d].psi for d in DOFS],  # type: ignore[index]
-                [amax[d] for d in DOFS],
-                ThrustCheckParams(
-                    window_s=tc.window_s,
-                    model_error=tc.model_error,
-                    velocity_lag_s=tc.velocity_lag_s,
-                    sigma_factor=tc.sigma_factor,
-                    llr_alarm=tc.llr_alarm,
-                    hold_s=tc.hold_s,
-                    warmup_s=tc.warmup_s,
-                ),
-            )
-        self._doubt: Doubt | None = None
-        self._dof_faults: dict[str, str] = {}
-        self._kf_restarts = 0
-        self.commission: Commissioning | None = None  # ``rovd commission``'s test, if any
+        self.thrust_watch = ThrustWatch(cfg, self.allocator, self.estimator)
+        self.commissioning = CommissionRun(cfg, self.core, self.allocator)  # ``rovd commission``
         self.drivers = {}
         for name in SENSOR_NAMES:
             s = cfg.sensors.get(name)
@@ -174,47 +161,18 @@ class Daemon:
             "realtime": self.realtime,
             "sensors": {
                 # at the last tick's time: what the loop decided (and simulated time in lock-step)
-                n: self._sensor_status(n, d, now if self._prev_now is None else self._prev_now)
+                n: sensor_status(
+                    self.estimator, n, d, now if self._prev_now is None else self._prev_now
+                )
                 for n, d in self.drivers.items()
             },
-            "estimation": self._belief_status(),
+            "estimation": belief_status(self.estimator),
             "amplifiers": [dataclasses.asdict(s) for s in self.backend.status()],
             "backend": self.backend.diagnostics(),
             "log": None if self.runlog is None else self.runlog.stats(),
             "tick_stages": self.stages.status(),
             "signals": dict(self.signals_seen),
             "thrust_check": self.thrust_status(),
-        }
-
-    def _belief_status(self) -> dict[str, Any]:
-        """The estimator's beliefs: heading offset and its last correction [rad], drift resets
-        (accepted, refused), gate refusals and filter restarts per DOF, suspect sensors."""
-        b = self.estimator.belief()
-        return {
-            "heading_offset": b.heading_offset,
-            "heading_correction": b.heading_correction,
-            "compass_disagreement": b.compass_disagreement,
-            "gyro_resets": b.resets,
-            "gyro_resets_refused": b.resets_refused,
-            "gate_refused": dict(zip(DOFS, b.refused, strict=True)),
-            "filter_restarts": dict(zip(DOFS, b.restarts, strict=True)),
-            "suspect": b.suspect,
-        }
-
-    def _sensor_status(self, name: str, driver: Any, now: float) -> dict[str, Any]:
-        """A sensor's counters (the driver's), its freshness (the estimator's one rule) and
-        whether its output is physically impossible (``suspect``: the reason, or "")."""
-        v = self.estimator.verdict(name, now)
-        return {
-            "stale": v.stale,
-            "why": v.reason,
-            "suspect": self.estimator.suspect_sensors((name,), now).get(name, ""),
-            "age_s": driver.health.age(now),
-            "unchanged_s": v.unchanged_s,
-            "accepted": driver.health.accepted,
-            "rejected": dict(driver.health.rejected),
-            "reconnects": driver.health.reconnects,
-            "last_error": driver.last_error,
         }
 
     async def run(self) -> int:
@@ -388,12 +346,12 @@ class Daemon:
             amp_faults,
             lateness,
             suspect_sensors=suspect,
-            dof_faults=self._dof_faults,
+            dof_faults=self.thrust_watch.dof_faults,
         )
         marks[7] = t_send = ns()
         marks[5], marks[6] = self.core.marks
-        if self.commission is not None and self.commission.state == "running":
-            res = self._commission_tick(res, now)
+        if self.commissioning.running:
+            res = self.commissioning.tick(res, now)
         tx0 = getattr(self.backend, "transmit_ns", 0)
         asked = res.currents.tolist()  # Python floats: the backend does scalar work on them
         sent = self.backend.send(asked, enable=res.mode.thrusting)
@@ -404,13 +362,13 @@ class Daemon:
         t_sent = time.monotonic()
         marks[8] = marks[9] = t_done = ns()
         # Supervision of what was just sent (after the frames: it never delays a setpoint).
-        if self.thrust_check is not None or self.commission is not None:
+        if self.thrust_watch.check is not None or self.commissioning.test is not None:
             forces = self.allocator.forces_for(sent).tolist()
             sigma = [self.estimator.kf[d].sigma[1] for d in DOFS]
-            if self.thrust_check is not None:
-                self._check_thrust(now, state, forces, sigma)
-            if self.commission is not None and self.commission.state == "running":
-                self._commission_update(now, state, forces, sigma)
+            if self.thrust_watch.check is not None:
+                self.thrust_watch.update(now, state, forces, sigma)
+            if self.commissioning.running:
+                self.commissioning.update(now, state, forces, sigma)
         marks[10] = ns()
         send_ns = getattr(self.backend, "transmit_ns", 0) - tx0
         compute = (t_done - t_wake) * 1e-9
@@ -452,148 +410,32 @@ class Daemon:
         self.stages.record(send_ns, lateness, now)
         return res
 
-    def _check_thrust(
-        self, now: float, state: Any, forces: list[float], sigma: list[float]
-    ) -> None:
-        """Feed the thrust-direction check the state now and the thrust sent from now on; a new
-        verdict takes out the DOFs the thruster serves from the next tick on (until reset)."""
-        check = self.thrust_check
-        assert check is not None
-        restarts = sum(kf.restarts for kf in self.estimator.kf.values())
-        if restarts != self._kf_restarts:  # a filter restarted at a fix: v jumped, not the ROV
-            self._kf_restarts = restarts
-            check.restart()
-        doubt = check.update(now, state.v.tolist(), state.valid.tolist(), forces, sigma)
-        if doubt is not None and self._doubt is None:
-            self._doubt = doubt
-            self._dof_faults = {d: doubt.reason for d in doubt.dofs}
-            log.warning(
-                "thrust check: %s; %s out (zero force) until reset",
-                doubt.reason,
-                ",".join(doubt.dofs),
-            )
-
-    # ---- commissioning (rovd commission) -------------------------------------------------
+    # ---- for the operator's commands (rovd.ops.handler) ---------------------------------
 
     def commission_start(self, now: float) -> dict[str, Any]:
-        """Start the commissioning test: every DOF holds station, then each thruster is
-        pulsed in turn (``daemon.commission``).
+        """Start the commissioning test (:meth:`.commissioning.CommissionRun.start`).
 
         Raises:
             RuntimeError: a test is running, not every DOF is enabled, or a trial is running.
         """
-        core = self.core
-        if self.commission is not None and self.commission.state == "running":
-            raise RuntimeError("a commissioning test is running (abort it first)")
-        if core.mode is not Mode.ACTIVE or not core.enabled.all():
-            raise RuntimeError(
-                "commissioning needs every DOF enabled and holding station: enable x1,x2,x3,x4"
-            )
-        if core.trial is not None:
-            raise RuntimeError("an identification trial is running: stop it first")
-        core.hold_station(now)
-        cfg = self.cfg
-        self.commission = Commissioning(
-            self.allocator.b.tolist(),
-            self.allocator.names,
-            [cfg.vehicle.model[d].psi for d in DOFS],  # type: ignore[index]
-            self.allocator.i_limit.tolist(),
-            cfg.daemon.commission,
-            now,
-        )
-        c = cfg.daemon.commission
-        log.info(
-            "commissioning: station held; each thruster +%.2g A for %.2g s in turn (%.0f s)",
-            c.current_a,
-            c.pulse_s,
-            self.commission.period * self.allocator.n,
-        )
-        return self.commission.report()
+        return self.commissioning.start(now)
 
     def commission_abort(self, why: str = "aborted by operator") -> None:
-        """End the test now (the pulse under way stops at once)."""
-        if self.commission is not None and self.commission.state == "running":
-            self.commission.stop(why)
-            log.warning("commissioning aborted: %s", why)
+        """End the commissioning test now (the pulse under way stops at once)."""
+        self.commissioning.abort(why)
 
     def commission_report(self) -> dict[str, Any] | None:
-        """The test's state and results (None if none was started)."""
-        return None if self.commission is None else self.commission.report()
-
-    def _commission_tick(self, res: TickResult, now: float) -> TickResult:
-        """Add the pulse under way to the tick's currents; stop when the vehicle is not held."""
-        comm = self.commission
-        assert comm is not None
-        if res.mode is not Mode.ACTIVE:
-            comm.stop(f"vehicle not active ({res.reason})")
-            log.warning("commissioning stopped: vehicle not active (%s)", res.reason)
-            return res
-        if not res.enabled.all():
-            out = ", ".join(d for d, e in zip(DOFS, res.enabled.tolist(), strict=True) if not e)
-            comm.vehicle_not_held(f"{out} no longer held")
-        extra = comm.extra(now)
-        if not any(extra):
-            return res
-        lim = self.allocator.i_limit
-        currents = np.clip(res.currents + np.asarray(extra), -lim, lim)
-        return dataclasses.replace(res, currents=currents)
-
-    def _commission_update(
-        self, now: float, state: Any, forces: list[float], sigma: list[float]
-    ) -> None:
-        comm = self.commission
-        assert comm is not None
-        before = len(comm.results)
-        comm.update(now, state.v.tolist(), state.valid.tolist(), forces, sigma)
-        for r in comm.results[before:]:
-            level = logging.INFO if r.verdict == "ok" else logging.WARNING
-            g = "n/a" if r.gain is None else f"{r.gain:+.2f}"
-            log.log(
-                level,
-                "commissioning: thruster %s %s (gain %s) %s",
-                r.thruster,
-                r.verdict,
-                g,
-                r.note,
-            )
-        if comm.state != "running":
-            log.info("commissioning %s%s", comm.state, f": {comm.why}" if comm.why else "")
+        """The commissioning test's state and results (None if none was started)."""
+        return self.commissioning.report()
 
     def reset_thrust_check(self) -> None:
         """The operator's reset: the doubted DOFs may be enabled again, the check starts over."""
-        if self.thrust_check is not None:
-            self.thrust_check.reset()
-        if self._doubt is not None:
-            log.info("thrust check reset (was: %s)", self._doubt.reason)
-        self._doubt = None
-        self._dof_faults = {}
+        self.thrust_watch.reset()
         self.core.dof_faults = {}
 
     def thrust_status(self) -> dict[str, Any]:
-        """The thrust-direction check for status: whether it is judging (armed: its window
-        full, the warm-up over), the verdict (or None) and each thruster's ĝ, z, Λ over the
-        last window."""
-        c = self.thrust_check
-        if c is None:
-            return {"enabled": False}
-        d = self._doubt
-        return {
-            "enabled": True,
-            "armed": c.armed,
-            "doubt": None
-            if d is None
-            else {
-                "thrusters": list(d.thrusters),
-                "dofs": list(d.dofs),
-                "gain": d.gain,
-                "z": d.z,
-                "since": d.since,
-                "reason": d.reason,
-            },
-            "gain": dict(zip(c.names, c.gain, strict=True)),
-            "z": dict(zip(c.names, c.z, strict=True)),
-            "llr": dict(zip(c.names, c.llr, strict=True)),
-        }
+        """The thrust-direction check for status (:meth:`.thrustwatch.ThrustWatch.status`)."""
+        return self.thrust_watch.status()
 
     def _log_row(
         self, res: TickResult, state: Any, tick: Tick, compute: float, send: float, age_ms: float
