@@ -11,31 +11,20 @@ which validate it; the core owns the gain ramps. Every request gets a reply.
 before the change and restored if the change raises, so a refused request, or one that fails
 inside, changes nothing.
 
-Sequence numbers are per session (``Sessions``): a change's ``seq`` must be above the last one
-applied in its session and above any still queued from it; only an applied change advances it
-(a refused one does not, so its seq may be used again). Read-only requests and ``estop`` are
-never checked and never advance it. The table keeps the ``ops.max_sessions`` most recently used
-sessions.
+Sequence numbers are per session (:mod:`rovd.ops.sessions`): a change's ``seq`` must be above
+the last one applied in its session and above any still queued from it. Read-only requests and
+``estop`` are never checked and never advance it. The adaptive estimates' ``params`` command and
+their file are :mod:`rovd.ops.params`.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
-from collections import OrderedDict
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
-
-import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
 
 from rovd import DOFS
 from rovd.config import OpsConfig
-from rovd.config.base import Finite
-from rovd.config.vehicle import DofName
 from rovd.control.controllers import Law
 from rovd.control.core import Checkpoint, ControlCore, GainsOutsideRegion, Mode, State
 from rovd.control.stability import config_limits
@@ -51,6 +40,8 @@ from rovd.ops.messages import (
     ok_reply,
     parse_request,
 )
+from rovd.ops.params import Estimates
+from rovd.ops.sessions import Sessions
 
 log = logging.getLogger("rovd.command")
 
@@ -63,77 +54,15 @@ class Target(Protocol):
     def status(self) -> dict[str, Any]: ...
 
 
-class ParamsFile(BaseModel):
-    """``ops.params_file``: saved adaptive estimates Ψ̂ = [m, d_q, d_l, b] per DOF."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    version: int = 1
-    vehicle: str
-    psi: dict[DofName, tuple[Finite, Finite, Finite, Finite]]
-
-
-@dataclass
-class _Session:
-    applied: int = 0  # the highest seq applied
-    pending: set[int] = field(default_factory=set)  # admitted, not yet applied or refused
-
-
-class Sessions:
-    """The sequence numbers of the most recently used ``size`` sessions (LRU)."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self._t: OrderedDict[str, _Session] = OrderedDict()
-
-    def __len__(self) -> int:
-        return len(self._t)
-
-    def _get(self, session: str) -> _Session:
-        s = self._t.get(session)
-        if s is None:
-            s = self._t[session] = _Session()
-            while len(self._t) > self.size:
-                self._t.popitem(last=False)  # the least recently used
-        self._t.move_to_end(session)
-        return s
-
-    def check(self, session: str, seq: int) -> None:
-        """Reserve ``seq`` for a change about to be queued.
-
-        Raises:
-            CommandError: stale_seq when it is not above the last applied or queued one.
-        """
-        s = self._get(session)
-        last = max(s.applied, max(s.pending, default=0))
-        if seq <= last:
-            raise CommandError(
-                ErrorCode.STALE_SEQ,
-                f"seq {seq} is not after {last}, the last of session {session!r}: "
-                "replayed or stale request refused",
-                "seq",
-            )
-        s.pending.add(seq)
-
-    def done(self, session: str, seq: int, applied: bool) -> None:
-        """The change reserved by ``check`` was applied (advances the session) or refused."""
-        s = self._t.get(session)
-        if s is None:  # evicted meanwhile
-            return
-        s.pending.discard(seq)
-        if applied:
-            s.applied = max(s.applied, seq)
-
-    def last(self, session: str) -> int | None:
-        s = self._t.get(session)
-        return None if s is None else s.applied
-
-
 class CommandHandler:
+    """The operator's commands on ``target`` (the daemon): admission, application as a
+    transaction, the reply's snapshot and the operator heartbeat (see the module docstring)."""
+
     def __init__(self, target: Target, cfg: OpsConfig):
         self.target = target
         self.cfg = cfg
         self.sessions = Sessions(cfg.max_sessions)
+        self.params = Estimates(lambda: self.target.core, cfg.params_file)
         self.heartbeat_t: float | None = None
         self.heartbeat_lost = False
         self.applied = 0
@@ -365,139 +294,8 @@ class CommandHandler:
         self.heartbeat_t = now
         self.heartbeat_lost = False
 
-    # ---- params --------------------------------------------------------------------------
-
     def _do_params(self, req: ParamsReq, state: Any, now: float) -> dict[str, Any] | None:
-        if req.action == "get":
-            return None
-        if req.action == "save":
-            path = self._params_path()
-            try:
-                self.save_params(path)
-            except OSError as e:
-                raise CommandError(ErrorCode.REFUSED, f"{path}: {e.strerror}", "action") from None
-            log.info("saved adaptive estimates to %s", path)
-            return {"params_file": str(path)}
-        if req.action == "load":
-            path = self._params_path()
-            loaded = self.load_params(path)
-            return {"params_file": str(path), "loaded": loaded}
-        dofs = [req.dof] if req.dof is not None else self._adaptive_dofs()
-        if req.action == "set":
-            if req.dof is None:
-                raise CommandError(ErrorCode.BAD_REQUEST, "dof: params set needs a DOF", "dof")
-            if req.psi is None:
-                raise CommandError(
-                    ErrorCode.BAD_REQUEST, "psi: params set needs [m, d_q, d_l, b]", "psi"
-                )
-        for d in dofs:
-            self._check_params_target(d)
-        if req.action == "set":
-            problem = self.core.cfg.psi_problem(req.dof, req.psi)
-            if problem is not None:
-                log.warning("refused params set %s: %s", req.dof, problem)
-                raise CommandError(ErrorCode.REFUSED, f"{req.dof}: {problem}", "psi")
-        for d in dofs:
-            psi = req.psi if req.action == "set" else self.core.cfg.control.dof[d].psi0  # type: ignore[index]
-            self.core.set_psi(d, psi)  # type: ignore[arg-type]
-            log.info("%s Ψ̂ of %s: %s", req.action, d, self.core.settings(d).psi)
-        return None
-
-    def _adaptive_dofs(self) -> list[str]:
-        return [d for d in DOFS if self.core.settings(d).adaptive]
-
-    def _check_params_target(self, dof: str) -> None:
-        i = DOFS.index(dof)
-        g = self.core.settings(dof)
-        if not g.adaptive:
-            law = g.law.label
-            raise CommandError(
-                ErrorCode.REFUSED,
-                f"{dof} runs {law}, which has no adaptive estimates (AEL, ANL, εANL do)",
-                "dof",
-            )
-        if self.core.enabled[i]:
-            raise CommandError(
-                ErrorCode.REFUSED, f"{dof} is enabled: disable it first (a new Ψ̂ steps τ)", "dof"
-            )
-
-    def _params_path(self) -> Path:
-        if not self.cfg.params_file:
-            raise CommandError(ErrorCode.REFUSED, "no ops.params_file configured", "action")
-        return Path(self.cfg.params_file)
-
-    def save_params(self, path: Path) -> None:
-        """Write every DOF's Ψ̂ to ``path`` atomically (a crash leaves the old file or the new)."""
-        doc = ParamsFile(
-            vehicle=self.core.cfg.vehicle.name,
-            psi={d: tuple(self.core.settings(d).psi) for d in DOFS},
-        )
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(doc.model_dump_json(indent=2) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-
-    def load_params(self, path: Path) -> list[str]:
-        """Set Ψ̂ of every adaptive, disabled DOF from ``path``; the DOFs set.
-
-        The file must be this vehicle's and every estimate in it inside its physical range
-        (``RovdConfig.psi_bounds``, the adaptation's projection), else it is refused whole.
-
-        Raises:
-            CommandError: unreadable file, one that fails validation, another vehicle's, or an
-                estimate out of range (nothing is set; logged at WARNING with the value).
-        """
-        try:
-            doc = ParamsFile.model_validate_json(path.read_bytes())
-        except OSError as e:
-            raise CommandError(ErrorCode.REFUSED, f"{path}: {e.strerror}", "action") from None
-        except ValidationError as e:
-            first = e.errors(include_url=False)[0]
-            where = ".".join(map(str, first["loc"]))
-            raise CommandError(
-                ErrorCode.REFUSED, f"{path}: {where}: {first['msg']}", "action"
-            ) from None
-        cfg = self.core.cfg
-        problem = None
-        if doc.vehicle != cfg.vehicle.name:
-            problem = f"saved for vehicle {doc.vehicle!r}, this is {cfg.vehicle.name!r}"
-        else:
-            for d, psi in doc.psi.items():
-                why = cfg.psi_problem(d, psi)
-                if why is not None:
-                    problem = f"{d}: {why} (vehicle.bounds)"
-                    break
-        if problem is not None:
-            self._refuse_params(path, problem)
-        done = []
-        for d, psi in doc.psi.items():
-            if self.core.settings(d).adaptive and not self.core.enabled[DOFS.index(d)]:
-                self.core.set_psi(d, psi)
-                done.append(d)
-        log.info("loaded Ψ̂ of %s from %s", ",".join(done) or "no DOF", path)
-        return done
-
-    def _refuse_params(self, path: Path, problem: str) -> None:
-        """Log and raise the refusal of a parameter file; nothing has been set."""
-        at_psi0 = all(
-            np.array_equal(g.psi, self.core.cfg.control.dof[d].psi0)  # type: ignore[index]
-            for d in DOFS
-            if (g := self.core.settings(d)).adaptive
-        )
-        keep = (
-            "starting from the configured initial estimates (control.dof.*.psi0)"
-            if at_psi0
-            else "the estimates in use are kept"
-        )
-        log.warning("refused saved estimates %s: %s; %s", path, problem, keep)
-        raise CommandError(ErrorCode.REFUSED, f"{path}: {problem}; {keep}", "action")
+        return self.params.command(req)
 
     # ---- once per tick -------------------------------------------------------------------
 

@@ -98,7 +98,7 @@ class Operations:
         operator must be able to e-stop a running vehicle)."""
         if self.ops.params_file and Path(self.ops.params_file).exists():
             try:
-                self.handler.load_params(Path(self.ops.params_file))
+                self.handler.params.load(Path(self.ops.params_file))
             except CommandError as e:
                 log.error("not loading saved estimates: %s", e.message)
         for dof in DOFS:  # the stability limits status shows, computed before the loop runs

@@ -118,7 +118,7 @@ def test_saved_estimates_out_of_range_or_of_another_vehicle_are_refused(
         caplog.at_level(logging.WARNING, logger="rovd.ops.messages"),
         pytest.raises(Exception, match="configured initial estimates") as e,
     ):
-        h.load_params(path)
+        h.params.load(path)
     assert words in str(e.value.message)
     np.testing.assert_array_equal(target.core.controller.psi, before)  # nothing set
     warn = [r for r in caplog.records if r.levelno == logging.WARNING]
@@ -128,7 +128,7 @@ def test_saved_estimates_out_of_range_or_of_another_vehicle_are_refused(
 
 def test_saved_estimates_in_range_load(jhurov_path, tmp_path):
     h, target, path = _handler(jhurov_path, tmp_path, {"vehicle": "JHUROV", "psi": {"x1": GOOD}})
-    assert h.load_params(path) == ["x1"]
+    assert h.params.load(path) == ["x1"]
     assert target.core.controller.psi[0].tolist() == GOOD
 
 
