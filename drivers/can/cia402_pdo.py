@@ -163,7 +163,7 @@ class DriveFrames:
         """RPDO1 *enable operation* with each current [A] clipped to its limit as per-mille
         target; returns the currents [A] the targets stand for, config order."""
         out = []
-        cw, pack = od.CW_ENABLE_OPERATION, od.PDO_FORMAT.pack
+        controlword, pack = od.CW_ENABLE_OPERATION, od.PDO_FORMAT.pack
         to_permille, to_amps = od.amps_to_permille, od.permille_to_amps
         rated_of, cob, limit_of, send = self.rated, self._cob, self.limit, self.send_raw
         for n, current in zip(self.nodes, currents, strict=True):
@@ -171,7 +171,7 @@ class DriveFrames:
             # the clip of ThrusterBackend.clip, inline: this is the tick's hot path
             clipped = -limit if current < -limit else (limit if current > limit else current)
             permille = to_permille(clipped, rated)
-            send(cob[n], pack(cw, permille))
+            send(cob[n], pack(controlword, permille))
             out.append(to_amps(permille, rated))
         return out
 

@@ -154,12 +154,12 @@ class DriveSetup:
     def map_pdos(self, drive: canopen.RemoteNode) -> None:
         """RPDO1 and TPDO1 as :mod:`.cia402_od` lays them out; PDOs 2-4 off."""
         n = drive.id
-        for k in (2, 3, 4):
+        for k in (2, 3, 4):  # PDOs 2-4: cleared, on identifiers of their own, off
             for maps, base in ((drive.rpdo, od.RPDO1_BASE), (drive.tpdo, od.TPDO1_BASE)):
-                m = maps[k]
-                m.clear()
-                m.cob_id = base + 0x100 * (k - 1) + n
-                m.enabled = False
+                unused = maps[k]
+                unused.clear()
+                unused.cob_id = base + 0x100 * (k - 1) + n
+                unused.enabled = False
         # RPDO1 (controlword, target torque); its event timer is the drive's deadline
         # monitoring: it zeroes current without setpoints. TPDO1 (statusword, actual current).
         rx_ms = round(self.bus_params.command_timeout * 1000)
@@ -183,19 +183,19 @@ class DriveSetup:
         read the statusword back."""
         sdo = self.drives[n].sdo
         try:
-            sw = sdo[0x6041].raw
-            if od.state_name(sw) in ("FAULT", "FAULT REACTION ACTIVE"):
+            statusword = sdo[0x6041].raw
+            if od.state_name(statusword) in ("FAULT", "FAULT REACTION ACTIVE"):
                 sdo[0x6040].raw = od.CW_DISABLE_VOLTAGE
                 sdo[0x6040].raw = od.CW_FAULT_RESET  # rising edge of bit 7
             sdo[0x6040].raw = od.CW_DISABLE_VOLTAGE
-            while od.state_name(sw := sdo[0x6041].raw) != "SWITCH ON DISABLED":
+            while od.state_name(statusword := sdo[0x6041].raw) != "SWITCH ON DISABLED":
                 if time.monotonic() > deadline:
                     raise StartupError(
-                        f"node {n}: statusword 0x{sw:04X} ({od.state_name(sw)}), "
+                        f"node {n}: statusword 0x{statusword:04X} ({od.state_name(statusword)}), "
                         "wanted SWITCH ON DISABLED"
                     )
                 time.sleep(0.005)
-            self.frames.heard[n].statusword = sw
+            self.frames.heard[n].statusword = statusword
         except StartupError:
             raise
         except Exception as e:
@@ -225,13 +225,13 @@ class DriveSetup:
         deadline = time.monotonic() + self.bus_params.startup_timeout
         now = self._clock()
         for n in self.nodes:
-            h = self.frames.heard[n]
-            age = math.inf if h.hb_time is None else now - h.hb_time
+            heard = self.frames.heard[n]
+            age = math.inf if heard.hb_time is None else now - heard.hb_time
             if age > lost_after:
                 self.reinit_errors[n] = f"amplifier {n}: cannot re-initialise: no heartbeat"
                 continue
             try:
-                if n in self.needs_config or h.nmt not in (
+                if n in self.needs_config or heard.nmt not in (
                     od.NMT_CODES["PRE-OPERATIONAL"],
                     od.NMT_CODES["OPERATIONAL"],
                 ):

@@ -91,9 +91,9 @@ class DriveStates:
         return [
             n
             for n in self.nodes
-            if (h := self.heard[n]).nmt == od.NMT_CODES["OPERATIONAL"]
-            and h.hb_time is not None
-            and h.hb_time > settle
+            if (heard := self.heard[n]).nmt == od.NMT_CODES["OPERATIONAL"]
+            and heard.hb_time is not None
+            and heard.hb_time > settle
         ]
 
     # -- enabling ---------------------------------------------------------------------------
@@ -116,9 +116,9 @@ class DriveStates:
         """One controlword per drive towards OPERATION ENABLED (none to a drive not yet heard in
         NMT OPERATIONAL); all there -> ``enabled``."""
         controlwords = self._next_controlwords(now, reinit_busy)
-        for n, cw in controlwords.items():
-            if cw is not None:
-                self.frames.send_controlword(n, cw)
+        for n, controlword in controlwords.items():
+            if controlword is not None:
+                self.frames.send_controlword(n, controlword)
 
     def _next_controlwords(self, now: float, reinit_busy: bool) -> dict[int, int | None]:
         controlwords: dict[int, int | None] = {}
@@ -127,26 +127,26 @@ class DriveStates:
             return controlwords
         waiting: list[str] = []
         for n in self.nodes:
-            h = self.heard[n]
-            if h.tpdo_seq <= self._enable_seq[n]:  # status PDOs come only in NMT OPERATIONAL
+            heard = self.heard[n]
+            if heard.tpdo_seq <= self._enable_seq[n]:  # status PDOs come only in NMT OPERATIONAL
                 controlwords[n] = None
                 if now - self._nmt_sent[n] >= GUARD_INTERVAL_S:
                     self.frames.nmt(od.NMT_START, n)
                     self._nmt_sent[n] = now
-                waiting.append(f"amplifier {n}: no status PDO (NMT {h.nmt_name})")
+                waiting.append(f"amplifier {n}: no status PDO (NMT {heard.nmt_name})")
                 continue
-            state = od.state_name(h.statusword)
-            cw = od.step_to_enabled(state)
-            if cw is None:
+            state = od.state_name(heard.statusword)
+            controlword = od.step_to_enabled(state)
+            if controlword is None:
                 self.enable_failure = self.enable_failure or (
-                    f"amplifier {n}: {state} (EMCY 0x{h.emcy:04X}) while enabling; "
+                    f"amplifier {n}: {state} (EMCY 0x{heard.emcy:04X}) while enabling; "
                     "reset to clear it"
                 )
                 controlwords[n] = od.CW_DISABLE_VOLTAGE
                 continue
-            controlwords[n] = cw
-            if state != od.OE or h.nmt != od.NMT_CODES["OPERATIONAL"]:
-                waiting.append(f"amplifier {n}: {state} (NMT {h.nmt_name})")
+            controlwords[n] = controlword
+            if state != od.OE or heard.nmt != od.NMT_CODES["OPERATIONAL"]:
+                waiting.append(f"amplifier {n}: {state} (NMT {heard.nmt_name})")
         if not waiting and self.enable_failure is None:
             self.state = "enabled"
             log.info("amplifiers in OPERATION ENABLED after %.3f s", now - self._enable_t0)
@@ -161,18 +161,18 @@ class DriveStates:
 
     def unhealthy(self, now: float, lost_after: float) -> list[int]:
         """Drives not OPERATION ENABLED, or not heard for ``lost_after`` [s], at ``now``."""
-        heard, state_name, oe = self.heard, od.state_name, od.OE
+        heard_of, state_name, oe = self.heard, od.state_name, od.OE
         return [
             n
             for n in self.nodes
-            if state_name((h := heard[n]).statusword) != oe
-            or h.hb_time is None  # never heard: lost (heartbeat_age is inf)
-            or now - h.hb_time > lost_after
+            if state_name((heard := heard_of[n]).statusword) != oe
+            or heard.hb_time is None  # never heard: lost (heartbeat_age is inf)
+            or now - heard.hb_time > lost_after
         ]
 
     def hold(self, unhealthy: Sequence[int]) -> None:
         """Zero targets to every drive; the ``unhealthy`` ones are disabled: a drive that left
         operation stays out, only the operator's reset brings it back."""
         for n in self.nodes:
-            cw = od.CW_DISABLE_VOLTAGE if n in unhealthy else od.CW_ENABLE_OPERATION
-            self.frames.send_controlword(n, cw)
+            controlword = od.CW_DISABLE_VOLTAGE if n in unhealthy else od.CW_ENABLE_OPERATION
+            self.frames.send_controlword(n, controlword)

@@ -177,12 +177,12 @@ class Supervision:
         """Drives never heard, or (unless ``excuse``) not heard for ``lost_after``."""
         out = []
         for n in self.nodes:
-            h = self.heard[n]
-            if h.hb_time is None:
+            heard = self.heard[n]
+            if heard.hb_time is None:
                 out.append(f"amplifier {n}: lost (no heartbeat heard)")
                 self.needs_config.add(n)
-            elif now - h.hb_time > self.lost_after and not excuse:
-                out.append(f"amplifier {n}: lost (no heartbeat for {now - h.hb_time:.2f} s)")
+            elif now - heard.hb_time > self.lost_after and not excuse:
+                out.append(f"amplifier {n}: lost (no heartbeat for {now - heard.hb_time:.2f} s)")
                 self.needs_config.add(n)
         return out
 
@@ -191,23 +191,23 @@ class Supervision:
         out = []
         stale_after = max(LOST_PERIODS * self.status_period, 0.05)
         for n in self.nodes:
-            h = self.heard[n]
-            state = od.state_name(h.statusword)
+            heard = self.heard[n]
+            state = od.state_name(heard.statusword)
             if state != od.OE:
-                hint = f" (EMCY 0x{h.emcy:04X})" if "FAULT" in state else _HINT.get(state, "")
+                hint = f" (EMCY 0x{heard.emcy:04X})" if "FAULT" in state else _HINT.get(state, "")
                 out.append(f"amplifier {n}: {state} while commanding{hint}")
-            if h.nmt != od.NMT_CODES["OPERATIONAL"]:
+            if heard.nmt != od.NMT_CODES["OPERATIONAL"]:
                 out.append(
-                    f"amplifier {n}: NMT {h.nmt_name} while commanding "
+                    f"amplifier {n}: NMT {heard.nmt_name} while commanding "
                     "(an NMT command from another node, or a reboot?)"
                 )
             if excuse:
                 continue
-            if h.tpdo_time is None or now - h.tpdo_time > stale_after:
-                age = "none" if h.tpdo_time is None else f"{now - h.tpdo_time:.2f} s"
+            if heard.tpdo_time is None or now - heard.tpdo_time > stale_after:
+                age = "none" if heard.tpdo_time is None else f"{now - heard.tpdo_time:.2f} s"
                 out.append(f"amplifier {n}: status PDOs stopped (last: {age})")
                 continue
-            wrong_current = self.current.check(n, h, now)
+            wrong_current = self.current.check(n, heard, now)
             if wrong_current is not None:
                 out.append(wrong_current)
         return out
@@ -252,24 +252,26 @@ class Supervision:
         message and a heartbeat rate over twice the configured one are events."""
         if not data:
             return
-        h = self.heard[n]
+        heard = self.heard[n]
         state = data[0] & 0x7F
         if state == od.NMT_CODES["INITIALISING"] and started:
             self.needs_config.add(n)
             self._event(f"boot:{n}", f"amplifier {n}: rebooted (boot-up message)")
-        h.nmt = state
-        h.hb_time = self._clock()
-        h.hb_seq += 1
+        heard.nmt = state
+        heard.hb_time = self._clock()
+        heard.hb_seq += 1
         if started:
-            h.hb_window = self._rate_check(
-                n, h.hb_window, self.heartbeat_period, "heartbeats", stamp
+            heard.hb_window = self._rate_check(
+                n, heard.hb_window, self.heartbeat_period, "heartbeats", stamp
             )
 
     def on_status(self, n: int, stamp: float) -> None:
         """A status PDO of drive ``n`` was stored: its rate against twice the configured one
         (the event timer plus one frame per state change)."""
-        h = self.heard[n]
-        h.tpdo_window = self._rate_check(n, h.tpdo_window, self.status_period, "status PDOs", stamp)
+        heard = self.heard[n]
+        heard.tpdo_window = self._rate_check(
+            n, heard.tpdo_window, self.status_period, "status PDOs", stamp
+        )
 
     def _rate_check(
         self, n: int, window: tuple[float, int], expected_period: float, what: str, stamp: float

@@ -155,16 +155,16 @@ class CommandHandler:
         core = self.core
         dofs = {}
         for d in DOFS:
-            g = core.settings(d)
+            settings = core.settings(d)
             dofs[d] = {
-                "law": g.law.label,
-                "kp": g.kp,
-                "kd": g.kd,
-                "gamma": g.gamma,
-                "eps": g.eps,
-                "psi": g.psi,
+                "law": settings.law.label,
+                "kp": settings.kp,
+                "kd": settings.kd,
+                "gamma": settings.gamma,
+                "eps": settings.eps,
+                "psi": settings.psi,
                 "trajectory": _spec_dump(core, d),
-                "ramping": g.ramping,
+                "ramping": settings.ramping,
             }
         return {
             "mode": core.mode.value,
@@ -178,14 +178,14 @@ class CommandHandler:
         }
 
     def _do_status(self, req: Any, state: Any, now: float) -> dict[str, Any]:
-        hb = self.cfg.heartbeat
+        heartbeat = self.cfg.heartbeat
         return {
             "daemon": self.target.status(),
             "commands": {"applied": self.applied, "refused": self.refused},
             "gain_limits": {d: self.gain_limits(d) for d in DOFS},
             "heartbeat": {
-                "timeout_s": hb.timeout_s,
-                "action": hb.action,
+                "timeout_s": heartbeat.timeout_s,
+                "action": heartbeat.action,
                 "seen": self.heartbeat_t is not None,
                 "lost": self.heartbeat_lost,
             },
@@ -225,11 +225,11 @@ class CommandHandler:
                 req.dof, req.kp, req.kd, req.gamma, req.eps, ramp_s=self.cfg.gain_ramp_s
             )
         except GainsOutsideRegion as e:
-            b = e.bound
-            field = {"loop_rate": "kd", "eps_step": "eps"}.get(b.name)
+            bound = e.bound
+            field = {"loop_rate": "kd", "eps_step": "eps"}.get(bound.name)
             if field is None:
                 field = "kp" if req.kp is not None else ("kd" if req.kd is not None else "gamma")
-            detail = {"bound": b.name, "value": b.value, "limit": b.limit, **e.limits}
+            detail = {"bound": bound.name, "value": bound.value, "limit": bound.limit, **e.limits}
             log.warning("refused gains %s: %s", req.dof, e)
             raise CommandError(ErrorCode.REFUSED, f"gains: {e}", field, detail) from None
         except ValueError as e:
@@ -275,17 +275,17 @@ class CommandHandler:
             ) from None
 
     def _do_commission(self, req: Any, state: Any, now: float) -> dict[str, Any]:
-        t = self.target
-        report = getattr(t, "commission_report", None)
+        target = self.target
+        report = getattr(target, "commission_report", None)
         if report is None:  # a target without thrusters of its own (an offline harness)
             raise CommandError(ErrorCode.REFUSED, "no thrusters to commission here", "action")
         if req.action == "start":
             try:
-                t.commission_start(now)  # type: ignore[attr-defined]
+                target.commission_start(now)  # type: ignore[attr-defined]
             except RuntimeError as e:
                 raise CommandError(ErrorCode.REFUSED, str(e), "action") from None
         elif req.action == "abort":
-            t.commission_abort()  # type: ignore[attr-defined]
+            target.commission_abort()  # type: ignore[attr-defined]
         return {"commission": report()}
 
     def _do_heartbeat(self, req: Any, state: Any, now: float) -> None:
@@ -301,21 +301,23 @@ class CommandHandler:
 
     def tick(self, now: float) -> None:
         """Act on a lost operator heartbeat (the gain ramps advance in the core's step)."""
-        hb = self.cfg.heartbeat
+        heartbeat = self.cfg.heartbeat
         if (
-            hb.timeout_s is not None
+            heartbeat.timeout_s is not None
             and self.heartbeat_t is not None
             and not self.heartbeat_lost
-            and now - self.heartbeat_t > hb.timeout_s
+            and now - self.heartbeat_t > heartbeat.timeout_s
         ):
             self.heartbeat_lost = True
             gap = now - self.heartbeat_t
             if self.core.mode is Mode.ACTIVE:
-                if hb.action == "hold":
+                if heartbeat.action == "hold":
                     self.core.hold_station(now)
                 else:
                     self.core.disable(None, "operator heartbeat lost")
-            log.warning("operator heartbeat lost: none for %.1f s; action %s", gap, hb.action)
+            log.warning(
+                "operator heartbeat lost: none for %.1f s; action %s", gap, heartbeat.action
+            )
 
 
 def _spec_dump(core: ControlCore, dof: str) -> dict[str, Any] | None:

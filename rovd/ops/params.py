@@ -95,16 +95,15 @@ class Estimates:
         return [d for d in DOFS if self.core.settings(d).adaptive]
 
     def _check_target(self, dof: str) -> None:
-        i = DOFS.index(dof)
-        g = self.core.settings(dof)
-        if not g.adaptive:
-            law = g.law.label
+        settings = self.core.settings(dof)
+        if not settings.adaptive:
+            law = settings.law.label
             raise CommandError(
                 ErrorCode.REFUSED,
                 f"{dof} runs {law}, which has no adaptive estimates (AEL, ANL, εANL do)",
                 "dof",
             )
-        if self.core.enabled[i]:
+        if self.core.enabled[DOFS.index(dof)]:
             raise CommandError(
                 ErrorCode.REFUSED, f"{dof} is enabled: disable it first (a new Ψ̂ steps τ)", "dof"
             )
@@ -175,9 +174,9 @@ class Estimates:
     def _refuse(self, path: Path, problem: str) -> None:
         """Log and raise the refusal of a parameter file; nothing has been set."""
         at_psi0 = all(
-            np.array_equal(g.psi, self.core.cfg.control.dof[d].psi0)  # type: ignore[index]
+            np.array_equal(settings.psi, self.core.cfg.control.dof[d].psi0)  # type: ignore[index]
             for d in DOFS
-            if (g := self.core.settings(d)).adaptive
+            if (settings := self.core.settings(d)).adaptive
         )
         keep = (
             "starting from the configured initial estimates (control.dof.*.psi0)"

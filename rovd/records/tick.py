@@ -76,7 +76,7 @@ class TickRecord:
         belief: Any = None,
     ) -> TickRecord:
         """From a ``TickResult``, the estimator's state (``x``, ``v``) and its ``Belief``."""
-        out = res.control
+        control = res.control
         # tolist(): one call per array for the same Python floats and bools as float()/bool()
         # per element; this is on the loop's thread.
         return cls(
@@ -94,12 +94,12 @@ class TickRecord:
             v_d=_list(res.v_d),
             x=_list(state.x),
             v=_list(state.v),
-            dx=_list(out.dx),
-            dv=_list(out.dv),
+            dx=_list(control.dx),
+            dv=_list(control.dv),
             tau=_list(res.tau),
-            tau_ff=_list(out.tau_ff),
-            tau_p=_list(out.tau_p),
-            tau_d=_list(out.tau_d),
+            tau_ff=_list(control.tau_ff),
+            tau_p=_list(control.tau_p),
+            tau_d=_list(control.tau_d),
             saturated=_list(res.saturated, bool),
             psi=[_list(row) for row in res.psi],
             currents=_list(res.currents),
@@ -107,14 +107,14 @@ class TickRecord:
         )
 
 
-def _belief_fields(b: Any) -> dict[str, Any]:
+def _belief_fields(belief: Any) -> dict[str, Any]:
     """The record's fields from an estimator ``Belief`` (plain floats, ints, bools)."""
     return {
-        "heading_offset": float(b.heading_offset),
-        "heading_correction": float(b.heading_correction),
-        "refused": list(b.refused),
-        "restarts": list(b.restarts),
-        "suspect": [n in b.suspect for n in SENSORS],
+        "heading_offset": float(belief.heading_offset),
+        "heading_correction": float(belief.heading_correction),
+        "refused": list(belief.refused),
+        "restarts": list(belief.restarts),
+        "suspect": [n in belief.suspect for n in SENSORS],
     }
 
 

@@ -81,16 +81,17 @@ class Daemon:
         self.commissioning = CommissionRun(cfg, self.core, self.allocator)  # ``rovd commission``
         self.drivers = {}
         for name in SENSOR_NAMES:
-            s = cfg.sensors.get(name)
-            if s.enabled:
-                self.drivers[name] = sensor_driver_class(name)(s.port, **s.driver_kwargs())
+            sensor = cfg.sensors.get(name)
+            if sensor.enabled:
+                driver_class = sensor_driver_class(name)
+                self.drivers[name] = driver_class(sensor.port, **sensor.driver_kwargs())
         # Amplifier status every few ticks (thrusters.can.status_period, 20 Hz by default),
         # not every tick: each received frame costs the CAN notifier thread ~100 µs of GIL
         # time that the loop then waits for; faults still arrive at once by EMCY and loss by
         # the heartbeat deadline. The drives' heartbeat watch outlasts any stall the loop
         # itself accepts.
         can_cfg = cfg.thrusters.can
-        kw = (
+        backend_settings = (
             {
                 "status_period": can_cfg.status_period,
                 "enable_timeout": can_cfg.enable_timeout,
@@ -99,7 +100,7 @@ class Daemon:
             if cfg.thrusters.backend == "cia402"
             else {}
         )
-        self.backend = make_backend(cfg.thrusters, **kw)
+        self.backend = make_backend(cfg.thrusters, **backend_settings)
         self.clock = clock
         self.runlog: RunLogs | None = None
         self.realtime: dict[str, str] = {}

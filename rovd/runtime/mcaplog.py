@@ -69,24 +69,24 @@ class McapEncoder:
         self.names = list(thruster_names)
         self.metadata = metadata
         self._out = _Pending()
-        self._w = Writer(  # type: ignore[arg-type]
+        self._writer = Writer(  # type: ignore[arg-type]
             self._out, chunk_size=4 << 20, compression=CompressionType.ZSTD
         )
-        self._ch: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
         self._seq = 0
 
     def start(self) -> bytes:
-        self._w.start(profile="", library=f"rovd {self.metadata.get('version', '?')}")
+        self._writer.start(profile="", library=f"rovd {self.metadata.get('version', '?')}")
         for topic, (name, schema) in topic_schemas(self.names).items():
-            sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
-            self._ch[topic] = self._w.register_channel(topic, "json", sid)
-        self._w.add_metadata("rovd", self.metadata)
+            sid = self._writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        self._writer.add_metadata("rovd", self.metadata)
         return self._out.take()
 
     def _add(self, topic: str, t_utc: float, body: dict[str, Any]) -> None:
         ns = round(t_utc * 1e9)
         self._seq += 1
-        self._w.add_message(self._ch[topic], ns, encode_message(body), ns, self._seq)
+        self._writer.add_message(self._channels[topic], ns, encode_message(body), ns, self._seq)
 
     def add_tick(self, rec: TickRecord) -> None:
         assert rec.t_utc is not None
@@ -97,11 +97,11 @@ class McapEncoder:
         self._add("/rovd/events", t_utc, event_message(t, t_utc, record))
 
     def chunk(self) -> bytes:
-        self._w.flush()  # ends the chunk in progress: these bytes are a whole chunk + indexes
+        self._writer.flush()  # ends the chunk in progress: these bytes are a whole chunk + indexes
         return self._out.take()
 
     def finish(self) -> bytes:
-        self._w.finish()
+        self._writer.finish()
         return self._out.take()
 
 
