@@ -50,7 +50,7 @@ SENSOR_NAMES = SENSORS
 class Daemon:
     """The running controller: drivers, estimator, control core, thruster backend, run log.
 
-    The composition, and so longer than a part (about 390 lines): the wiring (``__init__``),
+    The composition, and so longer than a part (about 400 lines): the wiring (``__init__``),
     the lifecycle (``run``, signals, shutdown) and the tick (``step``, kept whole because it is
     the order of the stages of ``rovd.runtime.stages``, read top to bottom). What it drives is
     each a class of its own: the thrust-direction check (:mod:`.thrustwatch`), the
