@@ -8,8 +8,9 @@ loop never waits for the disk and never stops because of it.
   ``flush_interval_s``, so a crash loses at most that much (plus what the OS still buffers,
   which a power cut can also take).
 - Every row carries the loop's monotonic time ``t`` and UTC wall-clock time ``t_utc``
-  (:class:`WallClock`: the offset between the two clocks, sampled at start and again whenever
-  the system clock steps), so a run lines up with a DVL, a camera or a ROS log.
+  (:class:`rovd.runtime.wallclock.WallClock`: the offset between the two clocks, sampled at
+  start and again whenever the system clock steps), so a run lines up with a DVL, a camera or a
+  ROS log.
 - A slow or stuck disk fills the queue; rows that do not fit are dropped and counted.
 - A failed write (ENOSPC, EIO, EFBIG, ...) drops that batch, counted; the file is cut back to
   its last whole row so it stays valid CSV, and the next batch tries again, so writing resumes
@@ -18,8 +19,9 @@ loop never waits for the disk and never stops because of it.
 - ``close`` never raises.
 
 ``stats()`` gives the counters for the daemon's status. :class:`RunLog` is the queue, the
-writer thread, the counters and rotation; the file format is its subclass's business
-(``rovd.runtime.mcaplog`` writes the same records as MCAP).
+writer thread, the counters and rotation; the row is :mod:`rovd.records.csvrow`'s and the file
+format its subclass's business (``rovd.runtime.mcaplog`` writes the same records as MCAP);
+:mod:`rovd.runtime.runlogs` opens the logs a configuration asks for.
 """
 
 from __future__ import annotations
@@ -31,266 +33,16 @@ import os
 import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from rovd import DOFS, SENSORS
+from rovd.records.csvrow import columns, csv_fields
+from rovd.records.tick import TickRecord
 from rovd.runtime.logfiles import part_path, prune, set_aside
+from rovd.runtime.wallclock import WallClock
 
 log = logging.getLogger("rovd.runlog")
-
-PER_DOF = (
-    "en",
-    "trk",
-    "x_d",
-    "v_d",
-    "x",
-    "v",
-    "dx",
-    "dv",
-    "tau",
-    "tau_ff",
-    "tau_p",
-    "tau_d",
-    "sat",
-    "m_hat",
-    "d_q_hat",
-    "d_l_hat",
-    "b_hat",
-)
-
-
-def columns(n_thrusters: int) -> list[str]:
-    """Header of the run log. t: the loop's monotonic time [s]; t_utc: the same instant as UTC
-    wall-clock time [s since 1970, POSIX]; lateness_us: wake-up minus the first grid point not
-    yet served (missed ticks included); compute_us: wake-up to the last setpoint sent; send_us:
-    the CAN send alone; sample_age_ms: age, when the setpoints leave, of the oldest sample that
-    arrived since the previous tick (NaN when none did). The estimator's beliefs after the
-    currents: heading_offset, heading_correction [rad] (the gyro-reset offset in x4 and the last
-    accepted reset's change of it); x*_refused, x*_restarts (fixes the Kalman gate refused and
-    filter restarts so far, per DOF); suspect_<sensor> (1 while the sensor's output is
-    physically impossible)."""
-    cols = ["t", "t_utc", "mode", "lateness_us", "compute_us", "send_us", "sample_age_ms"]
-    cols += ["missed"]
-    cols += [f"{d}_{c}" for d in DOFS for c in PER_DOF]
-    cols += [f"i{j}" for j in range(n_thrusters)]
-    cols += ["heading_offset", "heading_correction"]
-    cols += [f"{d}_refused" for d in DOFS] + [f"{d}_restarts" for d in DOFS]
-    cols += [f"suspect_{n}" for n in SENSORS]
-    return cols
-
-
-class WallClock:
-    """UTC for the loop's monotonic times: ``utc(t) = t + offset``.
-
-    The offset between ``time.time()`` and ``time.monotonic()`` is sampled at start (the
-    tightest of a few back-to-back readings) and checked at every record: when the two clocks
-    have drifted apart by more than ``resample_s`` (an NTP step, a slew that has added up, an
-    operator's ``date -s``) it is sampled again, so UTC stays within ``resample_s`` of the system
-    clock while monotonic time, and so the control loop, never jumps. ``simulated``: the loop's
-    times are a lock-step clock's, not ``time.monotonic()``; UTC then starts at the wall-clock
-    time of the first record and follows the real clocks' steps.
-    """
-
-    def __init__(
-        self,
-        simulated: bool = False,
-        resample_s: float = 1e-3,
-        wall_time: Callable[[], float] = time.time,
-    ):
-        self.simulated = simulated
-        self.resample_s = resample_s
-        self.steps = 0  # re-samples after the start
-        self._time = wall_time
-        self._lock = threading.Lock()  # the loop's thread and any thread that logs an event
-        self._real = self._sample()  # time.time() - time.monotonic()
-        self.offset: float | None = None if simulated else self._real
-
-    def _sample(self, tries: int = 3) -> float:
-        best_gap, best = float("inf"), 0.0
-        for _ in range(tries):
-            m0 = time.monotonic()
-            w = self._time()
-            m1 = time.monotonic()
-            if m1 - m0 < best_gap:
-                best_gap, best = m1 - m0, w - (m0 + m1) / 2
-        return best
-
-    def utc(self, t: float) -> float:
-        """UTC [s since 1970] of the loop's time ``t`` [s]; re-samples on a clock step."""
-        with self._lock:
-            real = self._time() - time.monotonic()
-            if abs(real - self._real) > self.resample_s:
-                real = self._sample()  # confirm: one reading can be split by a preemption
-                if abs(real - self._real) > self.resample_s:
-                    step = real - self._real
-                    self._real = real
-                    if self.offset is not None:
-                        self.offset += step
-                    self.steps += 1
-                    (log.warning if abs(step) >= 0.05 else log.debug)(
-                        "run log: the wall clock moved by %+.3f s against monotonic time; UTC "
-                        "offset sampled again",
-                        step,
-                    )
-            if self.offset is None:  # lock-step: the first record is "now"
-                self.offset = self._time() - t
-            return t + self.offset
-
-
-def _zeros() -> list[int]:
-    return [0, 0, 0, 0]
-
-
-def _falses() -> list[bool]:
-    return [False] * len(SENSORS)
-
-
-@dataclass(slots=True)
-class TickRecord:
-    """One logged tick as plain numbers, taken on the loop's thread (copies: the arrays it came
-    from change on the next tick); formatted by the writer thread. Per-DOF lists are in
-    ``DOFS`` order; ``psi`` rows are ``[m̂, d̂_Q, d̂_L, b̂]`` (paper eq. 9); currents [A] in
-    ``thrusters.unit`` order; the estimator's beliefs (``rovd.estimation.estimator.Belief``):
-    ``heading_offset``, ``heading_correction`` [rad], ``refused`` and ``restarts`` per DOF,
-    ``suspect`` per sensor of ``SENSORS``."""
-
-    t: float
-    mode: str
-    reason: str
-    lateness_us: float
-    compute_us: float
-    send_us: float
-    sample_age_ms: float
-    missed: int
-    enabled: list[bool]
-    tracking: list[bool]
-    x_d: list[float]
-    v_d: list[float]
-    x: list[float]
-    v: list[float]
-    dx: list[float]
-    dv: list[float]
-    tau: list[float]
-    tau_ff: list[float]
-    tau_p: list[float]
-    tau_d: list[float]
-    saturated: list[bool]
-    psi: list[list[float]]
-    currents: list[float]
-    t_utc: float | None = None
-    heading_offset: float = 0.0
-    heading_correction: float = 0.0
-    refused: list[int] = field(default_factory=_zeros)
-    restarts: list[int] = field(default_factory=_zeros)
-    suspect: list[bool] = field(default_factory=_falses)
-
-    @classmethod
-    def of(
-        cls,
-        res: Any,
-        state: Any,
-        lateness_s: float,
-        missed: int,
-        compute_s: float,
-        send_s: float,
-        age_ms: float,
-        belief: Any = None,
-    ) -> TickRecord:
-        """From a ``TickResult``, the estimator's state (``x``, ``v``) and its ``Belief``."""
-        out = res.control
-        # tolist(): one call per array for the same Python floats and bools as float()/bool()
-        # per element; this is on the loop's thread.
-        return cls(
-            t=float(res.t),
-            mode=res.mode.value,
-            reason=str(res.reason),
-            lateness_us=lateness_s * 1e6,
-            compute_us=compute_s * 1e6,
-            send_us=send_s * 1e6,
-            sample_age_ms=float(age_ms),
-            missed=int(missed),
-            enabled=_list(res.enabled, bool),
-            tracking=_list(res.tracking, bool),
-            x_d=_list(res.x_d),
-            v_d=_list(res.v_d),
-            x=_list(state.x),
-            v=_list(state.v),
-            dx=_list(out.dx),
-            dv=_list(out.dv),
-            tau=_list(res.tau),
-            tau_ff=_list(out.tau_ff),
-            tau_p=_list(out.tau_p),
-            tau_d=_list(out.tau_d),
-            saturated=_list(res.saturated, bool),
-            psi=[_list(row) for row in res.psi],
-            currents=_list(res.currents),
-            **({} if belief is None else _belief_fields(belief)),
-        )
-
-
-def _belief_fields(b: Any) -> dict[str, Any]:
-    """The record's fields from an estimator ``Belief`` (plain floats, ints, bools)."""
-    return {
-        "heading_offset": float(b.heading_offset),
-        "heading_correction": float(b.heading_correction),
-        "refused": list(b.refused),
-        "restarts": list(b.restarts),
-        "suspect": [n in b.suspect for n in SENSORS],
-    }
-
-
-def _list(a: Any, kind: type = float) -> list:
-    """``a`` as a list of Python ``kind`` (floats or bools)."""
-    if isinstance(a, np.ndarray):
-        return a.astype(kind, copy=False).tolist()
-    return [kind(v) for v in a]
-
-
-def csv_fields(rec: TickRecord) -> list[str]:
-    """The CSV row of a record, in :func:`columns` order."""
-    row = [
-        f"{rec.t:.6f}",
-        "nan" if rec.t_utc is None else f"{rec.t_utc:.6f}",
-        rec.mode,
-        f"{rec.lateness_us:.1f}",
-        f"{rec.compute_us:.1f}",
-        f"{rec.send_us:.1f}",
-        f"{rec.sample_age_ms:.3f}",
-        str(rec.missed),
-    ]
-    for i in range(4):
-        row += [
-            str(int(rec.enabled[i])),
-            str(int(rec.tracking[i])),
-            *(
-                f"{a[i]:.6g}"
-                for a in (
-                    rec.x_d,
-                    rec.v_d,
-                    rec.x,
-                    rec.v,
-                    rec.dx,
-                    rec.dv,
-                    rec.tau,
-                    rec.tau_ff,
-                    rec.tau_p,
-                    rec.tau_d,
-                )
-            ),
-            str(int(rec.saturated[i])),
-            *(f"{p:.6g}" for p in rec.psi[i]),
-        ]
-    row += [f"{c:.4f}" for c in rec.currents]
-    row += [f"{rec.heading_offset:.6g}", f"{rec.heading_correction:.6g}"]
-    row += [str(n) for n in rec.refused] + [str(n) for n in rec.restarts]
-    row += [str(int(s)) for s in rec.suspect]
-    return row
-
 
 _STOP = object()
 
@@ -310,6 +62,10 @@ class RunLog:
 
     Subclasses write another format by overriding ``_part_start`` (the bytes that open a part),
     ``_write_batch`` and ``_part_end`` (the bytes that close one).
+
+    About 310 lines, one job: the queue, the writer thread and the parts it writes share the
+    counters, their lock and the whole-rows-or-none rule; apart, each would reach into the other
+    (and the MCAP subclass into both).
     """
 
     def __init__(
@@ -609,110 +365,3 @@ class RunLog:
         elif now - self._last_report >= self.report_interval_s:
             log.warning("run log: still failing (%s); %d rows lost so far", self.error, self.lost)
             self._last_report = now
-
-
-class RunLogs:
-    """The daemon's run logs (CSV, MCAP or both) fed the same records, with one UTC clock."""
-
-    def __init__(self, logs: Sequence[RunLog], wall: WallClock):
-        self.logs = list(logs)
-        self.wall = wall
-
-    def write(self, now: float, rec: TickRecord) -> None:
-        rec.t_utc = self.wall.utc(now)  # once, so every format carries the same instant
-        for lg in self.logs:
-            lg.write(now, rec)
-
-    def stats(self) -> dict[str, Any]:
-        """The first log's counters; with both formats, the MCAP's under ``mcap``."""
-        st = self.logs[0].stats()
-        if len(self.logs) > 1:
-            st["mcap"] = self.logs[1].stats()
-        return st
-
-    def write_summary(self, name: str, data: dict[str, Any]) -> Path | None:
-        """``data`` as JSON beside the first log (``run.csv`` -> ``run.<name>.json``), once at
-        the end of a run; best-effort (None when it could not be written)."""
-        import json
-
-        path = self.logs[0].path
-        out = path.with_name(f"{path.stem}.{name}.json")
-        try:
-            out.write_text(json.dumps(data, indent=1) + "\n")
-        except OSError as e:
-            log.warning("run log: %s not written: %s", out, e)
-            return None
-        return out
-
-    def close(self, timeout_s: float = 2.0) -> None:
-        for lg in self.logs:
-            lg.close(timeout_s)
-
-
-def log_paths(path: str | Path, fmt: str | None) -> tuple[Path | None, Path | None]:
-    """``(csv, mcap)`` paths of ``daemon.log``: ``fmt`` none follows the suffix (``.mcap``:
-    MCAP, else CSV); with both, the CSV is ``path`` (``.csv`` for a ``.mcap`` path) and the
-    MCAP is ``path`` with the suffix ``.mcap``."""
-    p = Path(path)
-    fmt = fmt or ("mcap" if p.suffix == ".mcap" else "csv")
-    csv_p = p if p.suffix != ".mcap" else p.with_suffix(".csv")
-    mcap_p = p.with_suffix(".mcap")
-    return (csv_p if fmt in ("csv", "both") else None, mcap_p if fmt in ("mcap", "both") else None)
-
-
-def run_metadata(cfg: Any) -> dict[str, str]:
-    """What a run log records once per part: version, config, thruster names, start time."""
-    import json
-    import socket
-    from datetime import UTC, datetime
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        ver = version("rovd")
-    except PackageNotFoundError:
-        ver = "unknown"
-    return {
-        "version": ver,
-        "started_utc": datetime.now(UTC).isoformat(timespec="microseconds"),
-        "host": socket.gethostname(),
-        "thrusters": json.dumps([u.name for u in cfg.thrusters.unit]),
-        "controllers": json.dumps({d: c.controller for d, c in cfg.control.dof.items()}),
-        "config": cfg.model_dump_json(),
-    }
-
-
-def open_run_logs(cfg: Any, simulated: bool = False) -> RunLogs | None:
-    """The run logs ``cfg.daemon.log`` asks for (none without a path); ``simulated``: the loop
-    runs on a lock-step clock."""
-    lc = cfg.daemon.log
-    if not lc.path:
-        return None
-    csv_p, mcap_p = log_paths(lc.path, lc.format)
-    try:  # both formats of the previous run under one run number
-        set_aside([p for p in (csv_p, mcap_p) if p is not None], lc.keep_parts)
-    except OSError as e:  # each log tries again on its own and reports what it cannot do
-        log.warning("run log: the previous run could not be set aside: %s", e)
-    rotate = None if lc.rotate_mb is None else int(lc.rotate_mb * 1e6)
-    wall = WallClock(simulated=simulated)
-    names = [u.name for u in cfg.thrusters.unit]
-    logs: list[RunLog] = []
-    if csv_p is not None:
-        logs.append(
-            RunLog(csv_p, len(names), lc.flush_interval_s, rotate, lc.keep_parts, wall=wall)
-        )
-    if mcap_p is not None:
-        from rovd.runtime.mcaplog import McapLog  # mcap and zstd load only when asked for
-
-        logs.append(
-            McapLog(
-                mcap_p,
-                names,
-                run_metadata(cfg),
-                lc.flush_interval_s,
-                rotate,
-                lc.keep_parts,
-                wall=wall,
-                events_from=logging.getLogger("rovd"),
-            )
-        )
-    return RunLogs(logs, wall)
