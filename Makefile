@@ -30,12 +30,12 @@ bench: $(STAMP)
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache
 
-# The bench on real SocketCAN: Debian's kernel in a qemu VM with vcan0 (hil/vm.py; root, apt).
+# The bench on real SocketCAN: Debian's kernel in a qemu VM with vcan0 (.ci/vm.py; root, apt).
 # VCAN_E2E_OPTIONAL=1 (CI): a machine that cannot make the VM says so and passes.
 # VCAN_TESTS: which of tests/e2e/vcan to run (default all).
 VCAN_TESTS ?= tests/e2e/vcan
 vcan-e2e: $(STAMP)
-	@rm -rf out/vm/trials; $(PY) -m rovd.hil.vm --install --timeout 900 --work out/vm --env ROVD_VCAN_KEEP=$(CURDIR)/out/vm/trials \
+	@rm -rf out/vm/trials; $(PY) .ci/vm.py --install --timeout 900 --work out/vm --env ROVD_VCAN_KEEP=$(CURDIR)/out/vm/trials \
 		--env PYTHONPATH=$(CURDIR)/tests/e2e/vcan/guest -- \
 		$(PY) -m pytest -q -s -p no:cacheprovider -o addopts='-ra' $(VCAN_TESTS); rc=$$?; \
 	if [ $$rc -eq 3 ] && [ -n "$(VCAN_E2E_OPTIONAL)" ]; then \

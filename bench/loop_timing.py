@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from rovd.hil import netns
-from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.experiments.trial import Trial, run_trial
 from rovd.hil.metrics import read_csv
 
 from rovd.runtime.clock import SleepClock

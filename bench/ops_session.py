@@ -33,7 +33,8 @@ def inside(out: Path) -> int:
     (out / "ops-overlay.toml").write_text(
         f'[ops]\ncommand_endpoint = "{cmd_ep}"\ntelemetry_endpoint = "{tel_ep}"\n'
         "telemetry_decimation = 10\n"
-        # As rovd.hil.experiment does: the bench's and rovctl's work must not preempt the loop.
+        # As rovd.hil.experiments.trial does: the bench's and rovctl's work must not preempt the
+        # loop.
         "[daemon.realtime]\nsched_fifo_priority = 40\nmlockall = true\n"
     )
     overlay = out / "hil-overlay.toml"

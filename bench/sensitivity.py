@@ -26,6 +26,8 @@ from rovd.hil.config import load_hil_config
 from rovd.hil.experiments.runner import run_case
 from rovd.hil.experiments.specs import EXPERIMENTS, Case, cases
 
+from rovd.config.locate import BENCH
+
 
 @dataclass(frozen=True)
 class Perturbation:
@@ -88,7 +90,7 @@ def _change(new: float | None, old: float | None) -> float | None:
 
 def run(
     experiment: str,
-    config: str,
+    config: str | None,
     duration: float,
     jobs: int,
     only: list[str] | None = None,
@@ -98,7 +100,7 @@ def run(
     bench, _ = load_hil_config(config)
     todo = [p for p in PERTURBATIONS if only is None or p.name in only]
     todo_cases = cases(experiment)
-    settings: list[tuple[str, str, dict | None]] = [("baseline", config, None)]
+    settings: list[tuple[str, str, dict | None]] = [("baseline", config or "hil.toml", None)]
     for p in todo:
         base = _get(bench, p.path)
         settings.append((p.name, f"{p.path}: {p.change(base)}", _nest(p.path, p.setting(base))))
@@ -187,7 +189,7 @@ def markdown(result: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench/sensitivity.py", description=__doc__.splitlines()[0])
     p.add_argument("--experiment", default="comparative", choices=list(EXPERIMENTS))
-    p.add_argument("--config", default="config/hil.toml")
+    p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
     p.add_argument("--duration", type=float, default=24.0, help="tracked seconds per case")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--only", help="comma-separated perturbation names (default: all)")

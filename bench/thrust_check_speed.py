@@ -19,6 +19,7 @@ import numpy as np
 
 from rovd import DOFS
 from rovd.config import load_config
+from rovd.config.locate import VEHICLE
 from rovd.control.allocation import Allocator
 from rovd.control.thrust_check import ThrustCheck
 from rovd.estimation.estimator import accel_bounds
@@ -31,7 +32,7 @@ def _quantiles(ns: list[int]) -> dict[str, float]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--config", default="config/jhurov.toml")
+    p.add_argument("--config", help=f"vehicle config ({VEHICLE.help})")
     p.add_argument("--ticks", type=int, default=20000)
     p.add_argument("--json", action="store_true")
     a = p.parse_args()

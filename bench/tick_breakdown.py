@@ -33,7 +33,7 @@ else:
     import stall_probe
     from loop_timing import daemon_stats
 from rovd.hil import experiment, netns
-from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.experiments.trial import Trial, run_trial
 from rovd.hil.metrics import read_csv
 
 from rovd.runtime.stages import STAGES

@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from rovd.cli import version
-from rovd.cli.common import HelpFormatter, config_error, exit_help
+from rovd.cli.argtypes import int_range, positive
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
 from rovd.cli.progress import Progress, add_quiet
 from rovd.config import ConfigError, load_config
 from rovd.config.locate import BENCH
@@ -52,7 +53,7 @@ def parse_fault(spec: str) -> dict[str, Any]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="rov-hil",
         description="Hardware-in-the-loop bench for rovd.",
         epilog=exit_help(e0="done", e1="failed at run time", e2="bad command line or config"),
@@ -74,7 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--config", help=f"the bench's config ({BENCH.help})")
     r.add_argument(
-        "--duration", type=float, help="stop after this many seconds (default: until stopped)"
+        "--duration",
+        type=positive("seconds"),
+        help="stop after this many seconds (default: until stopped)",
     )
     r.add_argument(
         "--overlay-out",
@@ -92,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--sched-fifo",
-        type=int,
+        type=int_range(1, 99),
         metavar="PRIO",
         help="run the bench under SCHED_FIFO (below the daemon's priority): it stands in for "
         "hardware, which CPU load on the vehicle computer does not slow down (default: normal "

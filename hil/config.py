@@ -165,3 +165,21 @@ def load_hil_config(path: str | Path | None, extra: dict | None = None) -> tuple
     except ValidationError as e:
         raise ConfigError(str(p), validation_problems(e)) from None
     return cfg, (p.parent / cfg.vehicle_config)
+
+
+def config_paths(bench: str | Path | None, vehicle: str | Path | None = None) -> tuple[Path, Path]:
+    """The bench's config found by the one lookup (``rovd.config.locate``: ``bench`` if given,
+    else $ROV_HIL_CONFIG, /etc/rovd/hil.toml, the packaged example) and the vehicle's:
+    ``vehicle`` if given, else the one the bench's names. Absolute, so that the bench and daemon
+    processes a runner starts find them from any working directory.
+
+    Raises:
+        ConfigError: the bench's config is missing or refused (only read when ``vehicle`` is
+            None).
+    """
+    from rovd.config.locate import BENCH, find_config
+
+    bench_path = find_config(bench, BENCH)
+    if vehicle is None:
+        vehicle = load_hil_config(bench_path)[1]
+    return bench_path.resolve(), Path(vehicle).resolve()

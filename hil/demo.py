@@ -16,13 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from rovd import DOFS
+from rovd.cli.argtypes import controller_list, positive
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
+from rovd.config import ConfigError
+from rovd.config.locate import BENCH
 from rovd.control.controllers import LAW_NAMES, Law
 
 from . import netns
-from .experiment import Trial, run_trial
-from .metrics import read_csv, truth_at
-
-UNITS = {"x1": "m", "x2": "m", "x3": "m", "x4": "rad"}
+from .config import load_hil_config
+from .experiments.trial import Trial, run_trial
+from .metrics import UNITS, read_csv, truth_at
 
 
 def plots(out: Path, results: list[dict]) -> None:
@@ -55,37 +58,51 @@ def table(results: list[dict]) -> str:
             if n is None:
                 lines.append(f"{d:<4} {r['controller']:<10} {'--':>10} {'--':>10}")
                 continue
-            u = UNITS[d]
+            ux, uv = UNITS[d]
             lines.append(
                 f"{d:<4} {r['controller']:<10} {n['x_err']:10.5f} {n['v_err']:10.5f}  "
-                f"[{u}, {u}/s]  {n['seconds']:8.1f}"
+                f"[{ux}, {uv}]  {n['seconds']:8.1f}"
             )
     return "\n".join(lines)
 
 
-def _can_interface(hil_config: str) -> str:
-    from .config import load_hil_config
+PROG = "python -m rovd.hil.demo"
 
-    return load_hil_config(hil_config)[0].can.interface
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(
+        prog=PROG,
+        description=__doc__.splitlines()[0],
+        epilog=exit_help(
+            e0="done, every daemon exited 0",
+            e1="a daemon exited otherwise or a trial could not run (see OUT/LAW/rovd.log)",
+            e2="bad command line or config, or no private network namespace here",
+        ),
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "--controllers",
+        type=controller_list,
+        default="PD,NL",
+        help=f"comma list of {', '.join(LAW_NAMES)} or all",
+    )
+    p.add_argument(
+        "--duration", type=positive("seconds"), default=60.0, help="seconds of trajectory per run"
+    )
+    p.add_argument("--out", type=Path, default=Path("out/demo"), help="plots, logs, results")
+    p.add_argument("--hil-config", help=f"the bench's config ({BENCH.help})")
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m rovd.hil.demo", description=__doc__.splitlines()[0])
-    p.add_argument(
-        "--controllers", default="PD,NL", help=f"comma list of {', '.join(LAW_NAMES)} or all"
-    )
-    p.add_argument("--duration", type=float, default=60.0, help="seconds of trajectory per run")
-    p.add_argument("--out", type=Path, default=Path("out/demo"))
-    p.add_argument("--hil-config", default="config/hil.toml", help="the bench's config")
-    args = p.parse_args(argv)
-    names = list(LAW_NAMES) if args.controllers == "all" else args.controllers.split(",")
+    args = build_parser().parse_args(argv)
+    laws = [Law.parse(n) for n in args.controllers]
     try:
-        laws = [Law.parse(n) for n in names]
-    except ValueError as e:
-        print(f"demo: {e}", file=sys.stderr)
-        return 2
+        bench, _ = load_hil_config(args.hil_config)
+    except ConfigError as e:
+        return config_error(PROG, e)
     code = netns.reexec_inside(
-        "rovd.hil.demo", sys.argv[1:] if argv is None else argv, _can_interface(args.hil_config)
+        "rovd.hil.demo", sys.argv[1:] if argv is None else argv, bench.can.interface
     )
     if code is not None:
         return code
@@ -100,7 +117,11 @@ def main(argv: list[str] | None = None) -> int:
         trial = Trial(
             law.name, list(DOFS), args.duration, args.out / law.name, hil_config=args.hil_config
         )
-        r = run_trial(trial)
+        try:
+            r = run_trial(trial)
+        except RuntimeError as e:  # the bench did not start, the daemon left no run log
+            print(f"demo: {e}", file=sys.stderr)
+            return 1
         r["controller"] = law.label
         if r["rovd_rc"] != 0:
             print(f"demo: rovd exited {r['rovd_rc']}: see {r['out']}/rovd.log", file=sys.stderr)

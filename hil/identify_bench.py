@@ -24,7 +24,6 @@ identify xN --profile P`` with ``daemon.log`` set) and ``rovd identify LOG --con
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
@@ -41,7 +40,10 @@ from rovd.analysis.identify import (
     fragment_toml,
     identify_logs,
 )
-from rovd.config import RovdConfig, deep_merge, load_config
+from rovd.cli.argtypes import dof_list, non_negative, positive
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
+from rovd.config import ConfigError, RovdConfig, deep_merge, load_config
+from rovd.config.locate import BENCH
 from rovd.config.trajectory import SinusoidSpec
 from rovd.control.allocation import Allocator
 from rovd.ops.operations import Operations
@@ -210,12 +212,23 @@ def nl_norms(vehicle: RovdConfig, bench: HilConfig, duration: float) -> dict[str
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="rov-hil experiment identify", description=__doc__.splitlines()[0]
+    p = ArgumentParser(
+        prog="rov-hil experiment identify",
+        description=__doc__.splitlines()[0],
+        epilog=exit_help(
+            e0="every DOF passed",
+            e1="a DOF failed, or a trial did not run",
+            e2="bad command line or config",
+        ),
+        formatter_class=HelpFormatter,
     )
-    p.add_argument("--config", default="config/hil.toml", help="the bench config")
-    p.add_argument("--dofs", default="x1,x2,x3,x4")
-    p.add_argument("--method", choices=("lsq", "adaptive"), default="lsq")
+    p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
+    p.add_argument(
+        "--dofs", type=dof_list, default="x1,x2,x3,x4", help="DOFs to identify, a comma list"
+    )
+    p.add_argument(
+        "--method", choices=("lsq", "adaptive"), default="lsq", help="rovd identify's fit"
+    )
     p.add_argument(
         "--trials",
         choices=("daemon", "pd"),
@@ -224,18 +237,30 @@ def main(argv: list[str] | None = None) -> int:
         "(identify-mode on, identify DOF --profile, open-loop thrust); pd: PD tracking "
         "sinusoids about the start (SCHEDULE)",
     )
-    p.add_argument("--velocity", choices=VELOCITY_SOURCES, default="positions")
+    p.add_argument(
+        "--velocity",
+        choices=VELOCITY_SOURCES,
+        default="positions",
+        help="the velocity the fit uses: differentiated positions or the daemon's estimate",
+    )
     p.add_argument("--out", default="out/identify", help="trial logs and the overlay go here")
-    p.add_argument("--nl-duration", type=float, default=60.0, help="NL check [simulated s]")
-    p.add_argument("--tolerance", type=float, default=0.25, help="allowed NL degradation")
-    p.add_argument("--json", action="store_true")
+    p.add_argument(
+        "--nl-duration", type=positive("seconds"), default=60.0, help="NL check [simulated s]"
+    )
+    p.add_argument(
+        "--tolerance",
+        type=non_negative(),
+        default=0.25,
+        help="allowed NL degradation (fraction of the norms with the true model)",
+    )
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
     args = p.parse_args(argv)
-    dofs = args.dofs.split(",")
-    if bad := [d for d in dofs if d not in DOFS]:
-        print(f"identify_bench: unknown DOF {', '.join(bad)}", file=sys.stderr)
-        return 2
-    bench, vehicle_path = load_hil_config(args.config)
-    base = load_config(vehicle_path)
+    dofs = args.dofs
+    try:
+        bench, vehicle_path = load_hil_config(args.config)
+        base = load_config(vehicle_path)
+    except ConfigError as e:
+        return config_error("rov-hil experiment identify", e)
     truth_lp = plant_from_config(bench, base).lp
     true_rows = {
         d: dict(

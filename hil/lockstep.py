@@ -19,16 +19,20 @@ import sys
 import time
 
 import numpy as np
+from pydantic import ValidationError
 from rovd.drivers.can.loopback import LoopbackBackend
 
 from rovd import DOFS
-from rovd.config import RovdConfig, deep_merge, load_config
+from rovd.cli.argtypes import controller, dof_list, positive
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
+from rovd.config import ConfigError, RovdConfig, deep_merge, load_config
 from rovd.config.locate import BENCH
 from rovd.frames import wrap_angle
 from rovd.runtime.clock import LockstepClock
 from rovd.runtime.daemon import Daemon
 
 from .config import HilConfig, load_hil_config
+from .metrics import norms_table
 from .plant import ThrusterTruth, plant_from_config
 from .sensors import Truth, make_emulators
 
@@ -121,38 +125,62 @@ def norms(rec: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m rovd.hil.lockstep", description=__doc__.splitlines()[0]
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(
+        prog="python -m rovd.hil.lockstep",
+        description=__doc__.splitlines()[0],
+        epilog=exit_help(e0="done", e2="bad command line or config"),
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
-    p.add_argument("--controller", default="NL")
-    p.add_argument("--traj", default="x1", help="DOFs on their sinusoid; the others hold")
-    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds")
-    args = p.parse_args(argv)
-    bench, vehicle_path = load_hil_config(args.config)
-    traj = args.traj.split(",")
+    p.add_argument(
+        "--controller", type=controller, default="NL", help="the law of every DOF (PD ... EANL)"
+    )
+    p.add_argument(
+        "--traj",
+        type=dof_list,
+        default="x1",
+        help="DOFs on their sinusoid, a comma list or all; the others hold",
+    )
+    p.add_argument("--duration", type=positive("seconds"), default=60.0, help="simulated seconds")
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object (SI units) instead of a table"
+    )
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    prog = "python -m rovd.hil.lockstep"
     over = {
         "control": {"dof": {d: {"controller": args.controller} for d in DOFS}},
-        "trajectory": {d: {"kind": "hold"} for d in DOFS if d not in traj},
+        "trajectory": {d: {"kind": "hold"} for d in DOFS if d not in args.traj},
     }
-    vehicle = RovdConfig.model_validate(deep_merge(load_config(vehicle_path).model_dump(), over))
+    try:
+        bench, vehicle_path = load_hil_config(args.config)
+        merged = deep_merge(load_config(vehicle_path).model_dump(), over)
+        vehicle = RovdConfig.model_validate(merged)
+    except (ConfigError, ValidationError) as e:  # one line per problem
+        return config_error(prog, e)
     run = LockstepRun(vehicle, bench, enable=list(DOFS))
     t0 = time.perf_counter()
     rec = run.run(args.duration)
     wall = time.perf_counter() - t0
-    print(
-        json.dumps(
-            {
-                "controller": args.controller,
-                "simulated_s": args.duration,
-                "wall_s": wall,
-                "x_real_time": args.duration / wall,
-                "norms": norms(rec),
-            },
-            indent=2,
+    result = {
+        "controller": args.controller,
+        "simulated_s": args.duration,
+        "wall_s": wall,
+        "x_real_time": args.duration / wall,
+        "norms": norms(rec),
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(
+            f"{args.controller} on {','.join(args.traj)}: {args.duration:g} s simulated in "
+            f"{wall:.2f} s wall ({result['x_real_time']:.1f}x real time)"
         )
-    )
+        print("\n".join(norms_table(result["norms"])))
     return 0
 
 

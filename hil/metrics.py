@@ -82,3 +82,30 @@ def paper_norms(
     if angular:
         dx = wrap_angle(dx)
     return float(np.mean(np.abs(dx))), float(np.mean(np.abs(v_d - v_p)))
+
+
+UNITS: dict[str, tuple[str, str]] = {
+    "x1": ("m", "m/s"),
+    "x2": ("m", "m/s"),
+    "x3": ("m", "m/s"),
+    "x4": ("rad", "rad/s"),
+}
+"""The units of X_err and V_err per DOF (Table I: positions in m, the heading in rad)."""
+
+
+def norms_table(norms: dict[str, dict], label: str = "") -> list[str]:
+    """The lines of a table for people: per tracked DOF X_err and V_err with their units and
+    the seconds tracked (``norms`` as :func:`tracking_norms` or the lock-step runner give
+    them; a DOF that never tracked has no line); ``label`` (a controller) heads a column of
+    its own when given."""
+    first = f"{'controller':<10} " if label else ""
+    lead = f"{label:<10} " if label else ""
+    lines = [f"{first}{'DOF':<4} {'X_err':>16} {'V_err':>18} {'tracked':>10}"]
+    for d in (d for d in DOFS if d in norms):
+        n = norms[d]
+        ux, uv = UNITS[d]
+        lines.append(
+            f"{lead}{d:<4} {n['x_err']:>12.5f} {ux:<3} {n['v_err']:>12.5f} {uv:<5} "
+            f"{n['seconds']:>8.1f} s"
+        )
+    return lines

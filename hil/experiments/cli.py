@@ -1,7 +1,7 @@
 """``rov-hil experiment NAME``: re-run an experiment of the paper's §V on the bench.
 
 Lock-step by default (the daemon's own tick on simulated time; deterministic for a seed);
-``--realtime`` runs each case as the two-process bench (``rovd.hil.experiment``) instead.
+``--realtime`` runs each case as the two-process bench (``rovd.hil.experiments.trial``) instead.
 Prints the paper's norms per case, controller and DOF (against the daemon's logged estimate,
 as the paper could, and against the bench's truth, which it could not), writes the rows as
 JSON, the time series as CSV and the bar charts into ``--out``.
@@ -20,10 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from rovd.cli.common import config_error
+from rovd.cli.argtypes import int_range, positive
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
 from rovd.cli.progress import Progress, add_quiet
-from rovd.config import ConfigError
+from rovd.config import ConfigError, load_config
+from rovd.config.locate import BENCH
 
+from ..config import load_hil_config
 from .runner import SERIES, Outcome, run_case
 from .specs import EXPERIMENTS, Case, cases
 
@@ -35,10 +38,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the experiment of §V; identify: the bench check of rovd identify "
         "(rovd.hil.identify_bench, its own options: identify --help)",
     )
-    p.add_argument("--config", default="config/hil.toml", help="the bench's config")
+    p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
     p.add_argument(
         "--duration",
-        type=float,
+        type=positive("seconds"),
         help="tracked seconds per case (default: the experiment's own, "
         + ", ".join(f"{k} {v:g} s" for k, (_, v) in EXPERIMENTS.items())
         + ")",
@@ -47,7 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("out/experiments"), help="results folder")
     p.add_argument("--json", action="store_true", help="print the rows as JSON, not a table")
     p.add_argument("--realtime", action="store_true", help="two-process bench in real time")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="cases in parallel")
+    p.add_argument(
+        "--jobs", type=int_range(1), default=os.cpu_count() or 1, help="cases in parallel"
+    )
     p.add_argument("--no-charts", action="store_true", help="skip the PNG charts")
     add_quiet(p)
 
@@ -56,7 +61,7 @@ def _duration(case: Case, given: float | None) -> float:
     return given if given is not None else EXPERIMENTS[case.experiment][1]
 
 
-def _one(args: tuple[Case, str, float, int | None, bool, Path]) -> Outcome:
+def _one(args: tuple[Case, str | None, float, int | None, bool, Path]) -> Outcome:
     case, config, duration, seed, realtime, out = args
     if realtime:
         from .realtime import run_case_realtime
@@ -67,7 +72,7 @@ def _one(args: tuple[Case, str, float, int | None, bool, Path]) -> Outcome:
 
 def run_all(
     todo: list[Case],
-    config: str,
+    config: str | None,
     duration: float | None,
     seed: int | None,
     jobs: int,
@@ -122,32 +127,27 @@ def main(argv: list[str] | None = None) -> int:
         from ..identify_bench import main as identify_main
 
         return identify_main(given[1:])
-    p = argparse.ArgumentParser(prog="rov-hil experiment", description=__doc__.splitlines()[0])
+    p = ArgumentParser(
+        prog="rov-hil experiment",
+        description=__doc__.splitlines()[0],
+        epilog=exit_help(e0="done", e2="bad config or option"),
+        formatter_class=HelpFormatter,
+    )
     add_arguments(p)
     args = p.parse_args(argv)
-    if args.duration is not None and not args.duration > 0:
-        p.error("--duration must be > 0")
-    if args.jobs < 1:
-        p.error("--jobs must be >= 1")
+    try:  # a bad config is one line per problem here, not a traceback from every worker
+        bench, vehicle_path = load_hil_config(args.config)
+        load_config(vehicle_path)
+    except ConfigError as e:
+        return config_error("rov-hil experiment", e)
     if args.realtime:  # CAN over udp_multicast only inside a private network namespace
         from .. import netns
-        from ..experiment import _can_interface
 
         code = netns.reexec_inside(
-            "rovd.hil.experiments.cli",
-            sys.argv[1:] if argv is None else argv,
-            _can_interface(args.config),
+            "rovd.hil.experiments.cli", sys.argv[1:] if argv is None else argv, bench.can.interface
         )
         if code is not None:
             return code
-    try:  # a bad config is one line per problem here, not a traceback from every worker
-        from rovd.config import load_config
-
-        from ..config import load_hil_config
-
-        load_config(load_hil_config(args.config)[1])
-    except ConfigError as e:
-        return config_error("rov-hil experiment", e)
     todo = cases(args.name)
     t0 = time.perf_counter()
     done: list[Outcome] = []

@@ -1,4 +1,4 @@
-"""One experiment case on the two-process bench in real time (``rovd.hil.experiment``'s trial).
+"""One experiment case on the two-process bench in real time (``rovd.hil.experiments.trial``).
 
 The case's gains, trajectory and (for Table X) controller model go to ``rovd run`` as one more
 config overlay; the bench keeps its own truth (the vehicle file's Table III). Differences from
@@ -17,10 +17,11 @@ import numpy as np
 
 from rovd import DOFS
 
-from ..experiment import Trial, run_trial
+from ..config import config_paths
 from ..metrics import read_csv, truth_at
 from .runner import UNPROJECTED, Outcome, _row
 from .stability import StabilityWatch
+from .trial import Trial, run_trial
 
 
 def _overlay(case, path: Path) -> None:
@@ -49,22 +50,26 @@ def _overlay(case, path: Path) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def _bench_config(config: str, seed: int | None, out: Path) -> str:
-    """``config`` with another seed: a copy whose vehicle_config is absolute."""
+def _bench_config(config: str | None, seed: int | None, out: Path) -> str | None:
+    """``config`` (None: the one lookup) with another seed: a copy whose vehicle_config is
+    absolute."""
     if seed is None:
         return config
-    src = Path(config).resolve()
+    src, vehicle = config_paths(config)
     text = src.read_text()
-    m = re.search(r'^vehicle_config\s*=\s*"([^"]+)"', text, re.M)
-    vehicle = (src.parent / (m.group(1) if m else "jhurov.toml")).resolve()
-    text = re.sub(r"^vehicle_config\s*=.*$", f'vehicle_config = "{vehicle}"', text, flags=re.M)
+    line = f'vehicle_config = "{vehicle}"'
+    text, found = re.subn(r"^vehicle_config\s*=.*$", line, text, flags=re.M)
+    if not found:  # the default, relative to the bench's file: the copy names it absolutely
+        text = f"{line}\n{text}"
     text = re.sub(r"^seed\s*=.*$", f"seed = {seed}", text, flags=re.M)
     dst = out / "hil.toml"
     dst.write_text(text)
     return str(dst)
 
 
-def run_case_realtime(case, config: str, duration: float, seed: int | None, out: Path) -> Outcome:
+def run_case_realtime(
+    case, config: str | None, duration: float, seed: int | None, out: Path
+) -> Outcome:
     """Run ``case`` as bench + daemon processes for ``duration`` s of trajectory; the norms
     from the daemon's run log (estimate) and the bench's truth log."""
     out.mkdir(parents=True, exist_ok=True)

@@ -96,15 +96,16 @@ def bench_for(base: HilConfig, vehicle: RovdConfig, seed: int | None) -> HilConf
     return base.model_copy(update=upd)
 
 
-def load(config: str, bench_extra: dict | None = None) -> tuple[HilConfig, RovdConfig]:
-    """The bench config ``config`` with ``bench_extra`` merged on top, and its vehicle config."""
+def load(config: str | None, bench_extra: dict | None = None) -> tuple[HilConfig, RovdConfig]:
+    """The bench config ``config`` (None: the one lookup, ``rovd.config.locate``) with
+    ``bench_extra`` merged on top, and its vehicle config."""
     bench, vehicle_path = load_hil_config(config, bench_extra)
     return bench, load_config(vehicle_path)
 
 
 def run_case(
     case: Case,
-    config: str = "config/hil.toml",
+    config: str | None = None,
     duration: float = 48.0,
     seed: int | None = None,
     bench_extra: dict | None = None,

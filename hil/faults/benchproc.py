@@ -42,6 +42,7 @@ from rovd.drivers import sharps
 from rovd.drivers.can import cia402_od as od
 
 from rovd.config import load_config
+from rovd.config.locate import BENCH
 
 from ..bench import Bench
 from ..config import Fault, HilConfig, load_hil_config
@@ -268,7 +269,7 @@ class FaultBench(Bench):
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m rovd.hil.faults.benchproc")
-    p.add_argument("--config", default="config/hil.toml")
+    p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
     p.add_argument("--control", type=Path, required=True)
     p.add_argument("--links", type=Path, required=True)
     p.add_argument("--overlay-out", type=Path, required=True)

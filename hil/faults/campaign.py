@@ -21,13 +21,17 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rovd.cli.argtypes import non_negative
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
 from rovd.cli.progress import Progress, add_quiet
+from rovd.config import ConfigError
+from rovd.config.locate import BENCH
 
 from .. import netns
 from ..config import load_hil_config
 from .cases import Case, FifoReader, all_cases
 from .measure import Row, measure, table, verdict
-from .session import ROOT, Session
+from .session import Session
 
 PY = sys.executable
 TMPFS_SIZE = "6m"
@@ -63,7 +67,7 @@ def reexec_inside(argv: list[str]) -> int | None:
         return 2
     env = {**os.environ, _INSIDE: "1"}
     cmd = namespace_wrap([PY, "-m", "rovd.hil.faults.campaign", *argv])
-    return subprocess.call(cmd, cwd=ROOT, env=env)
+    return subprocess.call(cmd, env=env)
 
 
 # ---- keeping the daemon usable between cases ---------------------------------------------------
@@ -292,13 +296,16 @@ def run_campaign(
     names: list[str] | None = None,
     soak_minutes: float = 0.0,
     quiet: bool = False,
+    config: str | None = None,
 ) -> dict[str, Any]:
+    """Every case selected (``quick``, ``names``) and then ``soak_minutes`` of soak, on the
+    bench of ``config`` (None: the one lookup, ``rovd.config.locate``)."""
     cases = select(all_cases(), quick, names or [])
-    hil_cfg, vehicle_path = load_hil_config("config/hil.toml")
+    hil_cfg, vehicle_path = load_hil_config(config)
     from rovd.config import load_config
 
     period = 1.0 / load_config(vehicle_path).control.rate_hz
-    s = Session(out, can_channel=hil_cfg.can.channel)
+    s = Session(out, hil_config=config, can_channel=hil_cfg.can.channel)
     rows: list[Row] = []
     t_start = time.monotonic()
     current = ""
@@ -339,12 +346,21 @@ def run_campaign(
 
 
 def main(argv: list[str] | None = None) -> int:
-    import argparse
-
     argv = sys.argv[1:] if argv is None else argv
-    p = argparse.ArgumentParser(prog="rov-hil faults", description=__doc__.splitlines()[0])
+    p = ArgumentParser(
+        prog="rov-hil faults",
+        description=__doc__.splitlines()[0],
+        epilog=exit_help(e0="done (the verdicts are in the table)", e2="cannot run here"),
+        formatter_class=HelpFormatter,
+    )
     add_arguments(p)
     a = p.parse_args(argv)
+    try:  # a bad config is one line, here, before the namespace and the processes
+        from rovd.config import load_config
+
+        load_config(load_hil_config(a.config)[1])
+    except ConfigError as e:
+        return config_error("rov-hil faults", e)
     code = reexec_inside(argv)
     if code is not None:
         return code
@@ -352,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
         print("rov-hil faults: needs `ip` (iproute2)", file=sys.stderr)
         return 2
     a.out.mkdir(parents=True, exist_ok=True)
-    res = run_campaign(a.out, a.quick, a.case, a.soak_minutes, a.quiet)
+    res = run_campaign(a.out, a.quick, a.case, a.soak_minutes, a.quiet, a.config)
     (a.out / "faults.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
     rows = [Row(**{k: v for k, v in r.items()}) for r in res["cases"]]
     (a.out / "faults.md").write_text(table(rows) + "\n")
@@ -365,13 +381,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def add_arguments(p: Any) -> None:
+    p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--out", type=Path, default=Path("out/faults"), help="logs and results")
     p.add_argument("--quick", action="store_true", help="the short list (a few minutes)")
     p.add_argument(
         "--case", action="append", default=[], help="only these (name or part; repeatable)"
     )
-    p.add_argument("--soak-minutes", type=float, default=0.0, help="then soak this long")
+    p.add_argument(
+        "--soak-minutes", type=non_negative("minutes"), default=0.0, help="then soak this long"
+    )
     add_quiet(p)
 
 

@@ -582,7 +582,7 @@ def second_daemon(s: Session) -> Inj:
     ]
     t0 = time.monotonic()
     with open(out / "rovd.log", "wb") as fh:
-        p = subprocess.Popen(cmd, cwd=s.root, stdout=fh, stderr=subprocess.STDOUT)
+        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
         try:
             rc = p.wait(20)
         except subprocess.TimeoutExpired:

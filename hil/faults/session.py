@@ -29,8 +29,9 @@ import zmq.auth
 from rovd import DOFS
 from rovd.runtime.runlog import part_path
 
+from ..config import config_paths
+
 PY = sys.executable
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def wait_until(cond: Callable[[], bool], timeout: float, step: float = 0.02) -> bool:
@@ -297,8 +298,10 @@ class Session:
     """A bench process and the daemon started against it (restartable)."""
 
     out: Path
-    hil_config: str = "config/hil.toml"
-    vehicle_config: str = "config/jhurov.toml"
+    # None: the one lookup (rovd.config.locate) for the bench's config, the vehicle config the
+    # bench's names; made absolute, so that no process depends on the working directory.
+    hil_config: str | None = None
+    vehicle_config: str | None = None
     controller: str = "NL"
     bench: subprocess.Popen | None = None
     daemon: DaemonRun | None = None
@@ -306,10 +309,11 @@ class Session:
     truth: CsvTail | None = None
     can_channel: str = "239.74.163.2"
     python: str = PY
-    root: Path = ROOT
     fifo_reader: Any = None
 
     def __post_init__(self) -> None:
+        bench, vehicle = config_paths(self.hil_config, self.vehicle_config)
+        self.hil_config, self.vehicle_config = str(bench), str(vehicle)
         self.out.mkdir(parents=True, exist_ok=True)
         self.keys = Keys(self.out / "keys")
         self.endpoint = f"ipc://{self.out.resolve()}/command.sock"
@@ -342,7 +346,7 @@ class Session:
             "30",
         ]
         self._hil_log = open(self.out / "hil.log", "ab")  # noqa: SIM115 - closed in close()
-        self.bench = subprocess.Popen(cmd, cwd=ROOT, stdout=self._hil_log, stderr=subprocess.STDOUT)
+        self.bench = subprocess.Popen(cmd, stdout=self._hil_log, stderr=subprocess.STDOUT)
         if not wait_until(lambda: overlay.exists() or self.bench.poll() is not None, 30):
             raise RuntimeError(f"bench did not start: see {self.out / 'hil.log'}")
         if self.bench.poll() is not None:
@@ -447,7 +451,7 @@ class Session:
         logfile = self.out / f"rovd-{k}.log"
         fh = open(logfile, "wb")  # noqa: SIM115 - the child holds it; closed with the process
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, env=env)
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env)
         fh.close()
         run = DaemonRun(
             proc,
@@ -527,7 +531,7 @@ class Session:
             "--json",
             *args,
         ]
-        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout + 20)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout + 20)
         return p.returncode, (p.stdout + p.stderr).strip()
 
     def poll(self) -> None:

@@ -7,15 +7,15 @@ import sys
 
 from rovd.analysis import identify, logconvert, report
 from rovd.cli import commission as commission_cli
-from rovd.cli import foxglove as foxglove_cli
+from rovd.cli import live_view as live_view_cli
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
-from rovd.cli.common import HelpFormatter, VersionAction, exit_help
+from rovd.cli.common import ArgumentParser, HelpFormatter, VersionAction, exit_help
 from rovd.cli.probe import add_probe_parser
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="rovd",
         description="Model-based dynamic positioning for underwater vehicles.",
         epilog=exit_help(
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_parser(sub)
     logconvert.add_parser(sub)
     add_probe_parser(sub)
-    foxglove_cli.add_parser(sub)
+    live_view_cli.add_parser(sub)
     commission_cli.add_parser(sub)
     return parser
 

@@ -16,8 +16,10 @@ import sys
 import time
 from typing import Any
 
+from rovd.cli.argtypes import positive
 from rovd.cli.common import HelpFormatter, config_error, exit_help
-from rovd.config import ConfigError, OpsConfig, load_config, resolve_endpoint
+from rovd.config import ConfigError, load_config, resolve_endpoint
+from rovd.config.locate import VEHICLE
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
 
@@ -37,11 +39,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--config",
-        help="rovd config whose [ops] endpoint to use (default: the built-in endpoint)",
+        help=f"rovd config whose [ops] endpoint to use ({VEHICLE.help})",
     )
     p.add_argument("--endpoint", help="command endpoint (default: the config's)")
     p.add_argument(
-        "--timeout", type=float, default=2.0, help="seconds to wait per request (default: 2.0)"
+        "--timeout",
+        type=positive("seconds"),
+        default=2.0,
+        help="seconds to wait per request (default: 2.0)",
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument(
@@ -53,7 +58,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="CURVE: this client's secret certificate file (default: none, no CURVE)",
     )
     p.add_argument(
-        "--poll", type=float, default=0.5, help="seconds between status requests (default: 0.5)"
+        "--poll",
+        type=positive("seconds"),
+        default=0.5,
+        help="seconds between status requests (default: 0.5)",
     )
     p.set_defaults(func=run)
 
@@ -90,8 +98,9 @@ def run(a: argparse.Namespace) -> int:
     from rovd.cli.rovctl import Client, NoDaemon, _key
 
     try:
-        ops = load_config(a.config).ops if a.config else OpsConfig()
-        endpoint = resolve_endpoint(a.endpoint or ops.command_endpoint or "")
+        # The one lookup of every command (rovd.config.locate); none needed with --endpoint.
+        given = a.endpoint or load_config(a.config).ops.command_endpoint
+        endpoint = resolve_endpoint(given or "")
         curve = None
         if a.server_key or a.client_cert:
             if not (a.server_key and a.client_cert):

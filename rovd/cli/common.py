@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-from typing import Any, TextIO
+from typing import Any, NoReturn, TextIO
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -18,6 +18,15 @@ def exit_help(**codes: str) -> str:
     parts = [f"{k[1:]} {v}" for k, v in order]
     text = textwrap.fill("exit status: " + ", ".join(parts), width=78, break_on_hyphens=False)
     return text.replace("%", "%%")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser with a bad command line said in one line, ``prog: message (see prog
+    --help)``, exit status 2 (argparse's own prints the whole usage first). Subcommands made
+    with ``add_subparsers`` are of this class too."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
 class HelpFormatter(argparse.HelpFormatter):

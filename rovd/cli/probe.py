@@ -18,6 +18,7 @@ import math
 import time
 from typing import Any
 
+from rovd.cli.argtypes import int_range, positive
 from rovd.cli.common import HelpFormatter, config_error, exit_help
 from rovd.config import ConfigError, SensorsConfig, load_config
 from rovd.config.locate import VEHICLE
@@ -39,12 +40,12 @@ def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     )
     p.add_argument("sensor", choices=sorted(SENSORS), help="which sensor driver")
     p.add_argument("--port", help="pyserial URL (device, /dev/pts/N, loop://); default: config")
-    p.add_argument("--baudrate", type=int, help="line speed [baud]; default: config")
+    p.add_argument("--baudrate", type=int_range(1), help="line speed [baud]; default: config")
     p.add_argument(
         "--config",
         help=f"config file for the sensor settings ({VEHICLE.help})",
     )
-    p.add_argument("--duration", type=float, default=10.0, help="seconds to listen")
+    p.add_argument("--duration", type=positive("seconds"), default=10.0, help="seconds to listen")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
     p.set_defaults(func=run_probe)
     return p

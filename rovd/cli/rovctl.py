@@ -42,7 +42,8 @@ from typing import Any
 import zmq
 
 from rovd import DOFS
-from rovd.cli.common import HelpFormatter, VersionAction, config_error
+from rovd.cli.argtypes import int_range, positive
+from rovd.cli.common import ArgumentParser, HelpFormatter, VersionAction, config_error
 from rovd.config.endpoints import read_endpoints, resolve_endpoint
 from rovd.config.locate import VEHICLE, find_config
 from rovd.runtime.stages import format_summary
@@ -392,7 +393,7 @@ def _global_options(p: argparse.ArgumentParser, suppress: bool) -> None:
     )
     p.add_argument(
         "--timeout",
-        type=float,
+        type=positive("seconds"),
         default=d(2.0),
         help="seconds to wait for the daemon",
     )
@@ -410,7 +411,7 @@ def _global_options(p: argparse.ArgumentParser, suppress: bool) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="rovctl",
         description="Drive and watch a running rovd.",
         epilog=EXIT_HELP,
@@ -491,10 +492,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp = cmd(sub, "identify-mode", "allow identification trials (on) or not (off)")
     sp.add_argument("state", choices=["on", "off"], help="on: trials allowed; off: refused")
     sp = cmd(sub, "heartbeat", "operator link keep-alive (until Ctrl-C)")
-    sp.add_argument("--every", type=float, default=1.0, help="seconds between heartbeats")
+    sp.add_argument(
+        "--every", type=positive("seconds"), default=1.0, help="seconds between heartbeats"
+    )
     sp.add_argument("--once", action="store_true", help="send one and exit")
     sp = cmd(sub, "watch", "live view of errors, τ, currents, health")
-    sp.add_argument("--count", type=int, help="stop after this many records (default: never)")
+    sp.add_argument(
+        "--count", type=int_range(1), help="stop after this many records (default: never)"
+    )
     return p
 
 

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from rovd.hil.faults.session import PY, ROOT, Session
+from rovd.hil.faults.session import PY, Session
 
 
 def commission(s: Session, reverse_lateral: bool) -> tuple[int, dict]:
@@ -31,7 +31,7 @@ def commission(s: Session, reverse_lateral: bool) -> tuple[int, dict]:
         "5",
         "--json",
     ]
-    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if reverse_lateral:
         rep = None
         for _ in range(100):

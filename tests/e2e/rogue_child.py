@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from rovd.hil.experiment import Trial, _hold_overlay
+from rovd.hil.experiments.trial import Trial, _hold_overlay
 from rovd.hil.metrics import read_csv
 
 PY = sys.executable

@@ -45,7 +45,7 @@ def _experiment_once(out: Path, controller: str, traj: str, duration: float, fau
     cmd = [
         sys.executable,
         "-m",
-        "rovd.hil.experiment",
+        "rovd.hil.experiments.trial",
         "--controller",
         controller,
         "--traj",

@@ -247,7 +247,7 @@ def test_steady_cpu_counts_from_the_loop_line_on(tmp_path):
     import threading
     import time
 
-    from rovd.hil.experiment import SteadyCpu, cpu_seconds
+    from rovd.hil.experiments.trial import SteadyCpu, cpu_seconds
 
     log = tmp_path / "rovd.log"
     log.write_text("INFO rovd: starting\n")

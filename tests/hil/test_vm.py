@@ -1,13 +1,24 @@
-"""The VM runner's parts that need no VM: cpio writer, module order, vcan description, job."""
+"""The VM runner's parts that need no VM (``.ci/vm.py``): cpio writer, module order, vcan
+description, job."""
 
 from __future__ import annotations
 
+import importlib.util
 import io
 import struct
+import sys
 from pathlib import Path
 
 import pytest
-from rovd.hil import vm
+
+# A CI tool beside the package, not in it (nothing of it belongs in the wheel): loaded by path.
+_SPEC = importlib.util.spec_from_file_location(
+    "ci_vm", Path(__file__).resolve().parents[2] / ".ci" / "vm.py"
+)
+assert _SPEC is not None and _SPEC.loader is not None
+vm = importlib.util.module_from_spec(_SPEC)
+sys.modules["ci_vm"] = vm  # dataclasses look their module up by name
+_SPEC.loader.exec_module(vm)
 
 
 def fake_module(info: dict[str, str]) -> bytes:

@@ -67,5 +67,5 @@ def test_commands_run_with_no_config_path(installed) -> None:
     assert r.returncode == 0 and r.stdout.startswith("rovd "), r.stderr
     r = _run(installed, "-m", "rovd.cli", "sim", "--dof", "x1", "--duration", "5", "--json")
     assert r.returncode == 0 and '"x_err"' in r.stdout, r.stderr[-2000:]
-    r = _run(installed, "-m", "rovd.hil.lockstep", "--traj", "x1", "--duration", "5")
+    r = _run(installed, "-m", "rovd.hil.lockstep", "--traj", "x1", "--duration", "5", "--json")
     assert r.returncode == 0 and '"norms"' in r.stdout, r.stderr[-2000:]

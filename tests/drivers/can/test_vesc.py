@@ -14,7 +14,7 @@ from rovd.drivers.can.vesc import (
     encode_set_current,
     vesc_id,
 )
-from rovd.hil.vesc import VescEmulator
+from rovd.hil.vesc_emulator import VescEmulator
 
 from .harness import FakeClock, fresh_channel, virtual_cfg, wait_until
 

@@ -1,4 +1,4 @@
-"""Tests that need a kernel with SocketCAN: they run in ``rovd.hil.vm``'s VM (``make vcan-e2e``).
+"""Tests that need a kernel with SocketCAN: they run in ``.ci/vm.py``'s VM (``make vcan-e2e``).
 
 Outside the VM this folder is not collected (the default ``make test`` runs on a kernel without
 CAN); inside it, a missing ``vcan0`` fails every test instead of skipping it.
@@ -20,10 +20,10 @@ VCAN = "vcan0"
 
 @pytest.fixture(autouse=True)
 def vcan() -> str:
-    """The interface name, after checking it is there and up (as ``rovd.hil.vm`` leaves it)."""
+    """The interface name, after checking it is there and up (as ``.ci/vm.py`` leaves it)."""
     names = {name for _, name in socket.if_nameindex()}
     if VCAN not in names:
-        pytest.fail(f"{VCAN} missing: run these tests with `make vcan-e2e` (rovd.hil.vm)")
+        pytest.fail(f"{VCAN} missing: run these tests with `make vcan-e2e` (.ci/vm.py)")
     subprocess.run(["ip", "link", "set", VCAN, "up"], check=True)
     return VCAN
 
@@ -31,4 +31,4 @@ def vcan() -> str:
 def pytest_report_header() -> str:
     from canopen.sdo.client import SdoClient
 
-    return f"vcan e2e in rovd.hil.vm: canopen SDO answer timeout {SdoClient.RESPONSE_TIMEOUT:.2f} s"
+    return f"vcan e2e in .ci/vm.py: canopen SDO answer timeout {SdoClient.RESPONSE_TIMEOUT:.2f} s"

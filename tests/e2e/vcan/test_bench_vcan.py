@@ -1,4 +1,4 @@
-"""The bench and the daemon as two processes on the kernel's vcan0 (inside ``rovd.hil.vm``).
+"""The bench and the daemon as two processes on the kernel's vcan0 (inside ``.ci/vm.py``).
 
 The cases of ``tests/e2e/test_bench_e2e.py`` (NL tracking, an amplifier lost) on
 ``interface = "socketcan"``, in ONE session (start-up costs ~30 s of emulated CPU): the daemon
@@ -32,7 +32,7 @@ import cantools
 import numpy as np
 import pytest
 from rovd.drivers.can import cia402_od as od
-from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.experiments.trial import Trial, run_trial
 from rovd.hil.metrics import read_csv, tracking_norms
 
 from rovd.config import read_toml

@@ -1,4 +1,4 @@
-"""python-can and the CiA 402 backend on the kernel's own CAN stack (vcan0 in ``rovd.hil.vm``).
+"""python-can and the CiA 402 backend on the kernel's own CAN stack (vcan0 in ``.ci/vm.py``).
 
 What only a kernel shows: frame queues per socket, no self-echo on ``receive_own_messages=False``
 (so the backend must not need :class:`rovd.drivers.can.bus.DropOwnFrames` there), ENOBUFS from a

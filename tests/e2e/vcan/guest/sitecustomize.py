@@ -1,4 +1,4 @@
-"""Imported by every Python process of the vcan e2e in ``rovd.hil.vm`` (PYTHONPATH is set there).
+"""Imported by every Python process of the vcan e2e in ``.ci/vm.py`` (PYTHONPATH is set there).
 
 canopen's client timeouts (SDO answer 0.3 s, CiA 402 status PDO 0.2 s, one state step 0.4 s)
 are sized for a real CPU; under qemu's software emulation Python runs 15-20x slower and a drive

@@ -13,7 +13,7 @@ at its own path. The guest brings up ``vcan0`` as ``systemd/vcan0.netdev`` and
   with ``-cpu max`` (numpy needs the host's instruction set); Python runs ~15-20x slower.
 - Bounded: the VM is killed after ``timeout`` seconds; temporary files go with it.
 
-``python -m rovd.hil.vm [--install] [--timeout S] [--work DIR] -- CMD...`` prints the command's
+``python .ci/vm.py [--install] [--timeout S] [--work DIR] -- CMD...`` prints the command's
 output and exits with its exit code (124 on timeout, 3 when no VM can be made here).
 """
 
@@ -299,7 +299,7 @@ def ensure_host_tools(install: bool) -> str:
     if missing:
         raise VmUnavailable(
             f"missing {' '.join(missing)}: `apt-get install {' '.join(missing)}` "
-            "(or `python -m rovd.hil.vm --install`)"
+            "(or `python .ci/vm.py --install`)"
         )
     path = shutil.which(QEMU)
     if path is None:
@@ -313,7 +313,7 @@ def _download(pkg: str, cache: Path, install: bool) -> Path:
     if found:
         return found[-1]
     if not install:
-        raise VmUnavailable(f"{pkg} not in {cache}: run `python -m rovd.hil.vm --install`")
+        raise VmUnavailable(f"{pkg} not in {cache}: run `python .ci/vm.py --install`")
     cache.mkdir(parents=True, exist_ok=True)
     _apt_get(["download", pkg], cwd=cache)
     found = sorted(cache.glob(f"{pkg}_*.deb"))
@@ -328,7 +328,7 @@ def _kernel_package(cache: Path, install: bool) -> str:
     if pinned.exists():
         return pinned.read_text().strip()
     if not install:
-        raise VmUnavailable(f"no kernel in {cache}: run `python -m rovd.hil.vm --install`")
+        raise VmUnavailable(f"no kernel in {cache}: run `python .ci/vm.py --install`")
     p = _run(["apt-cache", "depends", KERNEL_META])
     if p.returncode != 0 or "Depends:" not in p.stdout:
         _apt_get(["update"])
@@ -450,7 +450,7 @@ def qemu_command(
     """
     for p in (work, cwd):
         if any(c.isspace() for c in str(p)):
-            raise ValueError(f"rovd.hil.vm cannot share a path with white space: {p!r}")
+            raise ValueError(f"vm.py cannot share a path with white space: {p!r}")
     append = f"console=ttyS0 quiet loglevel=3 panic=-1 rovd_work={work} rovd_cwd={cwd}"
     return [
         qemu,
@@ -609,10 +609,10 @@ def _echo_new(path: Path, shown: int, echo: io.TextIOBase | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m rovd.hil.vm [--install] [--timeout S] [--work DIR] -- CMD...``."""
+    """``python .ci/vm.py [--install] [--timeout S] [--work DIR] -- CMD...``."""
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m rovd.hil.vm", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python .ci/vm.py", description=__doc__.split("\n")[0])
     p.add_argument("--install", action="store_true", help="apt-get what is missing")
     p.add_argument("--timeout", type=float, default=600.0, help="kill the VM after [s]")
     p.add_argument("--work", type=Path, default=ROOT / "out" / "vm", help="read-write folder")
@@ -637,19 +637,19 @@ def main(argv: list[str] | None = None) -> int:
             echo=sys.stdout,
         )
     except VmUnavailable as e:
-        print(f"rovd.hil.vm: no VM here: {e}", file=sys.stderr)
+        print(f"vm.py: no VM here: {e}", file=sys.stderr)
         return EXIT_UNAVAILABLE
     if r.timed_out:
-        print(f"rovd.hil.vm: killed after {a.timeout:.0f} s: {r.summary()}", file=sys.stderr)
+        print(f"vm.py: killed after {a.timeout:.0f} s: {r.summary()}", file=sys.stderr)
         return EXIT_TIMEOUT
     if r.rc is None:
-        print("rovd.hil.vm: the guest stopped without an exit code; its console:", file=sys.stderr)
+        print("vm.py: the guest stopped without an exit code; its console:", file=sys.stderr)
         print(r.console[-3000:], file=sys.stderr)
         return 1
     if r.rc != 0 and not r.output.strip():
-        print("rovd.hil.vm: the command printed nothing; the guest's console:", file=sys.stderr)
+        print("vm.py: the command printed nothing; the guest's console:", file=sys.stderr)
         print(r.console[-3000:], file=sys.stderr)
-    print(f"rovd.hil.vm: exit {r.rc} after {r.summary()}", file=sys.stderr)
+    print(f"vm.py: exit {r.rc} after {r.summary()}", file=sys.stderr)
     return r.rc
 
 

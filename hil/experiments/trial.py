@@ -8,6 +8,7 @@ others hold station, all enabled together (bumpless) once the sensors are fresh.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -19,9 +20,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rovd import DOFS
+from rovd.cli.argtypes import controller, dof_list, positive
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
+from rovd.config import ConfigError
+from rovd.config.locate import BENCH
 
-from . import netns
-from .metrics import read_csv, tracking_norms
+from .. import netns
+from ..config import config_paths, load_hil_config
+from ..metrics import norms_table, read_csv, tracking_norms
 
 PY = sys.executable
 
@@ -33,8 +39,10 @@ class Trial:
     duration: float
     out: Path
     faults: list[str] = field(default_factory=list)
-    hil_config: str = "config/hil.toml"
-    vehicle_config: str = "config/jhurov.toml"
+    # None: the one lookup (rovd.config.locate) for the bench's config, and the vehicle config
+    # that the bench's names.
+    hil_config: str | None = None
+    vehicle_config: str | None = None
     rate_hz: float | None = None
     extra_rovd: list[str] = field(default_factory=list)
     bench_quiet: bool = True  # no progress lines from the bench (a bench older than the flag: off)
@@ -144,13 +152,15 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
     overlay.unlink(missing_ok=True)
     (out / "trial-overlay.toml").write_text(_hold_overlay(trial))
     run_for = approach_s + trial.duration
+    # Absolute: the two processes must not depend on the working directory.
+    hil_config, vehicle_config = config_paths(trial.hil_config, trial.vehicle_config)
     hil_cmd = [
         PY,
         "-m",
         "rovd.hil.cli",
         "run",
         "--config",
-        trial.hil_config,
+        str(hil_config),
         "--overlay-out",
         str(overlay),
         "--truth-log",
@@ -177,7 +187,7 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
                 "rovd.cli",
                 "run",
                 "--config",
-                trial.vehicle_config,
+                str(vehicle_config),
                 "--overlay",
                 str(overlay),
                 "--overlay",
@@ -241,43 +251,101 @@ def bench_summary(hil_log: Path) -> dict:
     return {}
 
 
-def _can_interface(hil_config: str) -> str:
-    from .config import load_hil_config
+def fault_spec(text: str) -> str:
+    """A ``type=`` for ``--fault``: ``text`` if ``rov-hil run --fault`` takes it (the bench
+    parses it again), else the one-line reason."""
+    from ..cli import parse_fault
 
-    return load_hil_config(hil_config)[0].can.interface
+    try:
+        parse_fault(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
+
+
+def result_table(res: dict) -> str:
+    """A trial's result for people: exit codes, wall and CPU time, the norms with units."""
+    cpu, steady = res["cpu_s"], res["cpu_steady_percent"]
+    lines = [
+        f"{res['controller']}: rovd exit {res['rovd_rc']}, bench exit {res['bench_rc']}, "
+        f"{res['wall_s']:.1f} s wall",
+        f"CPU: rovd {cpu['rovd']:.1f} s, bench {cpu['bench']:.1f} s"
+        + "".join(f"; steady {k} {v:.0f} %" for k, v in steady.items()),
+        *norms_table(res["norms"]),
+        f"logs and result.json in {res['out']}",
+    ]
+    return "\n".join(lines)
+
+
+PROG = "python -m rovd.hil.experiments.trial"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(
+        prog=PROG,
+        description="One bench trial: rov-hil run and rovd run as two processes, the norms "
+        "against the bench's truth.",
+        epilog=exit_help(
+            e0="done (OUT/result.json has the daemon's exit code)",
+            e1="the trial could not run (see OUT/hil.log, OUT/rovd.log)",
+            e2="bad command line or config, or no private network namespace here",
+        ),
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "--controller", type=controller, default="NL", help="the law of every DOF (PD ... EANL)"
+    )
+    p.add_argument(
+        "--traj",
+        type=dof_list,
+        default="x1",
+        help="DOFs on their Table VI sinusoid, a comma list or all; the others hold",
+    )
+    p.add_argument(
+        "--duration",
+        type=positive("seconds"),
+        default=30.0,
+        help="seconds of trajectory after the bumpless approach",
+    )
+    p.add_argument("--out", type=Path, default=Path("out/experiment"), help="logs and results")
+    p.add_argument("--hil-config", help=f"the bench's config ({BENCH.help})")
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        type=fault_spec,
+        help="KIND:TARGET@START[+DURATION], as rov-hil run --fault (repeatable)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the result as JSON (as OUT/result.json)"
+    )
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m rovd.hil.experiment --controller NL --traj x1 --duration 30 --out DIR``."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m rovd.hil.experiment")
-    p.add_argument("--controller", default="NL")
-    p.add_argument("--traj", default="x1")
-    p.add_argument("--duration", type=float, default=30.0)
-    p.add_argument("--out", type=Path, default=Path("out/experiment"))
-    p.add_argument("--hil-config", default="config/hil.toml", help="the bench's config")
-    p.add_argument("--fault", action="append", default=[])
-    args = p.parse_args(argv)
+    """``python -m rovd.hil.experiments.trial --controller NL --traj x1 --duration 30``."""
+    args = build_parser().parse_args(argv)
+    try:
+        bench, _ = load_hil_config(args.hil_config)
+    except ConfigError as e:
+        return config_error(PROG, e)
     code = netns.reexec_inside(
-        "rovd.hil.experiment",
+        "rovd.hil.experiments.trial",
         sys.argv[1:] if argv is None else argv,
-        _can_interface(args.hil_config),
+        bench.can.interface,
     )
     if code is not None:
         return code
-    res = run_trial(
-        Trial(
-            args.controller,
-            args.traj.split(","),
-            args.duration,
-            args.out,
-            args.fault,
-            hil_config=args.hil_config,
-        )
+    trial = Trial(
+        args.controller, args.traj, args.duration, args.out, args.fault, hil_config=args.hil_config
     )
+    try:
+        res = run_trial(trial)
+    except RuntimeError as e:  # the bench did not start, the daemon left no run log
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 1
     (args.out / "result.json").write_text(json.dumps(res, indent=2) + "\n")
-    print(json.dumps(res, indent=2))
+    print(json.dumps(res, indent=2) if args.json else result_table(res))
     return 0
 
 
