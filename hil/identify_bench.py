@@ -211,7 +211,7 @@ def nl_norms(vehicle: RovdConfig, bench: HilConfig, duration: float) -> dict[str
     return norms(run.run(duration))
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> ArgumentParser:
     p = ArgumentParser(
         prog="rov-hil experiment identify",
         description=__doc__.splitlines()[0],
@@ -254,7 +254,11 @@ def main(argv: list[str] | None = None) -> int:
         help="allowed NL degradation (fraction of the norms with the true model)",
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     dofs = args.dofs
     try:
         bench, vehicle_path = load_hil_config(args.config)

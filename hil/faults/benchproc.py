@@ -28,7 +28,6 @@ replugged sensor comes back under the same name, as a USB serial adapter does wi
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import json
@@ -41,7 +40,9 @@ from typing import Any
 from rovd.drivers import sharps
 from rovd.drivers.can import cia402_od as od
 
-from rovd.config import load_config
+from rovd.cli.argtypes import int_range
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
+from rovd.config import ConfigError, load_config
 from rovd.config.locate import BENCH
 
 from ..bench import Bench
@@ -268,16 +269,35 @@ class FaultBench(Bench):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m rovd.hil.faults.benchproc")
+    p = ArgumentParser(
+        prog="python -m rovd.hil.faults.benchproc",
+        description="The fault campaign's bench: rov-hil run with faults set while it runs "
+        "(started by rov-hil faults, one per session).",
+        epilog=exit_help(e0="stopped (SIGTERM, SIGINT)", e2="bad command line or config"),
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--config", help=f"the bench's config ({BENCH.help})")
-    p.add_argument("--control", type=Path, required=True)
-    p.add_argument("--links", type=Path, required=True)
-    p.add_argument("--overlay-out", type=Path, required=True)
-    p.add_argument("--truth-log", required=True)
-    p.add_argument("--sched-fifo", type=int)
+    p.add_argument(
+        "--control", type=Path, required=True, help="Unix socket the campaign drives it on"
+    )
+    p.add_argument("--links", type=Path, required=True, help="folder of the sensors' pty links")
+    p.add_argument(
+        "--overlay-out", type=Path, required=True, help="where to write the daemon's overlay"
+    )
+    p.add_argument("--truth-log", required=True, help="CSV of the true state")
+    p.add_argument(
+        "--sched-fifo",
+        type=int_range(1, 99),
+        metavar="PRIO",
+        help="run under SCHED_FIFO at PRIO (default: normal scheduling)",
+    )
     args = p.parse_args(argv)
-    cfg, vehicle_path = load_hil_config(args.config, {"truth_log": args.truth_log})
-    bench = FaultBench(cfg, load_config(vehicle_path), args.links, args.control)
+    try:
+        cfg, vehicle_path = load_hil_config(args.config, {"truth_log": args.truth_log})
+        vehicle = load_config(vehicle_path)
+    except ConfigError as e:  # one line per problem
+        return config_error("rovd.hil.faults.benchproc", e)
+    bench = FaultBench(cfg, vehicle, args.links, args.control)
     if args.sched_fifo is not None:
         from rovd.config import RealtimeConfig
         from rovd.runtime.realtime import apply_realtime

@@ -31,6 +31,7 @@ from rovd.control.commission import Commissioning
 from rovd.control.core import ControlCore, Mode, TickResult
 from rovd.control.thrust_check import Doubt, ThrustCheck, ThrustCheckParams
 from rovd.drivers import sensor_driver_class
+from rovd.drivers.can import StartupError
 from rovd.drivers.can.factory import make_backend
 from rovd.estimation import Estimator
 from rovd.estimation.estimator import accel_bounds
@@ -266,7 +267,10 @@ class Daemon:
             log.info("control loop at %.0f Hz", self.cfg.control.rate_hz)
             await self._loop()
         except Exception as e:  # every failure ends in zero current and a stated reason
-            log.exception("stopping on exception: %r", e)
+            if isinstance(e, StartupError):  # expected (no bus, a drive silent): its message
+                log.error("stopping: %s", e)  # names it; a traceback would bury it
+            else:
+                log.exception("stopping on exception: %r", e)
             self.core.fault(f"exception: {e!r}")
             self.stop_reason = self.stop_reason or f"exception: {e!r}"
             code = 1

@@ -7,7 +7,9 @@ from __future__ import annotations
 import argparse
 
 import pytest
+from rovd.hil import demo, identify_bench, lockstep
 from rovd.hil.cli import build_parser as hil_parser
+from rovd.hil.experiments import trial
 
 from rovd.cli.app import build_parser as rovd_parser
 from rovd.cli.common import HelpFormatter
@@ -29,6 +31,10 @@ ALL = [
     *_parsers(rovd_parser(), "rovd"),
     *_parsers(rovctl_parser(), "rovctl"),
     *_parsers(hil_parser(), "rov-hil"),
+    ("rov-hil experiment identify", identify_bench.build_parser()),
+    ("python -m rovd.hil.lockstep", lockstep.build_parser()),
+    ("python -m rovd.hil.experiments.trial", trial.build_parser()),
+    ("python -m rovd.hil.demo", demo.build_parser()),
 ]
 
 

@@ -177,7 +177,7 @@ def test_every_shipped_config_is_inside(jhurov_path, root):
     for d in ("x1", "x2", "x3", "x4"):
         assert cfg.gains_problem(d) is None
     # The VM overlay slows the loop to 10 Hz and says so (gain_region = "warn" on x1).
-    vm = load_config(jhurov_path, [root / "config" / "vcan-vm.toml"])
+    vm = load_config(jhurov_path, [root / ".ci" / "vcan-vm.toml"])
     assert vm.control.dof["x1"].gain_region == "warn"
     assert vm.gains_problem("x1") is not None
 

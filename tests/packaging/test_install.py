@@ -54,6 +54,13 @@ def test_one_import_root_with_the_examples(installed) -> None:
     assert (site / "rovd" / "hil" / "lockstep.py").is_file()
 
 
+def test_the_ci_tools_stay_out_of_the_wheel(installed) -> None:
+    """The qemu VM runner and its overlay are the checkout's CI (``.ci/``), not the package's."""
+    site, _ = installed
+    names = {p.name for p in (site / "rovd").rglob("*")}
+    assert not names & {"vm.py", "vcan-vm.toml"}, names & {"vm.py", "vcan-vm.toml"}
+
+
 def test_generic_names_are_not_importable(installed) -> None:
     for name in ("drivers", "hil"):
         r = _run(installed, "-c", f"import {name}")

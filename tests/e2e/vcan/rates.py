@@ -1,6 +1,6 @@
 """The VM's rates, all from one factor: ``K`` = the host's control rate over the VM's.
 
-Under qemu's software emulation Python runs 15-20x slower, so ``config/vcan-vm.toml`` runs the
+Under qemu's software emulation Python runs 15-20x slower, so ``.ci/vcan-vm.toml`` runs the
 loop at 10 Hz instead of 100 Hz (``K = 10``) and multiplies every time that counts in control
 ticks by ``K`` (``tests/hil/test_vm.py`` checks it). The bench follows the same factor: its grid
 (200 Hz on the host) and its emulated drives' timer resolution (1 ms). What does not scale: the
@@ -16,7 +16,7 @@ from rovd.hil.config import CanConfig
 from rovd.config import load_config, read_toml
 
 ROOT = Path(__file__).resolve().parents[3]
-VM_OVERLAY = ROOT / "config" / "vcan-vm.toml"
+VM_OVERLAY = ROOT / ".ci" / "vcan-vm.toml"
 HOST = load_config(ROOT / "config" / "jhurov.toml")
 VM = load_config(ROOT / "config" / "jhurov.toml", [VM_OVERLAY])
 K = HOST.control.rate_hz / VM.control.rate_hz

@@ -7,7 +7,7 @@ capture is decoded with the project's DBC and must show the RPDOs, TPDOs and hea
 rates the configuration asks for.
 
 Rates are the VM's: every period and timeout that counts in control ticks is the host's times
-``K = 100 Hz / 10 Hz`` (``config/vcan-vm.toml``), the bench's grid and its drives' timer
+``K = 100 Hz / 10 Hz`` (``.ci/vcan-vm.toml``), the bench's grid and its drives' timer
 resolution too (:data:`BENCH_RATE_HZ`, :data:`DRIVE_TICK_S`).
 
 Each trial's folder must be on the guest's tmpfs (pytest's default ``tmp_path``), not on the 9p

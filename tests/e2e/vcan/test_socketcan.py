@@ -58,7 +58,7 @@ class Ids(can.Listener):
 @pytest.fixture
 def thr():
     """The vehicle's thrusters on vcan0 with the VM's supervision times."""
-    return load_config(ROOT / "config/jhurov.toml", [ROOT / "config/vcan-vm.toml"]).thrusters
+    return load_config(ROOT / "config/jhurov.toml", [ROOT / ".ci/vcan-vm.toml"]).thrusters
 
 
 @pytest.fixture

@@ -4,7 +4,7 @@ canopen's client timeouts (SDO answer 0.3 s, CiA 402 status PDO 0.2 s, one state
 are sized for a real CPU; under qemu's software emulation Python runs 15-20x slower and a drive
 emulator's answer can take longer than that although nothing is wrong on the bus. They are
 scaled by the factor the VM's config scales everything else by:
-``K = rate_hz(config/jhurov.toml) / rate_hz(config/vcan-vm.toml)``; the protocol is unchanged.
+``K = rate_hz(config/jhurov.toml) / rate_hz(.ci/vcan-vm.toml)``; the protocol is unchanged.
 """
 
 from __future__ import annotations
@@ -13,17 +13,17 @@ import os
 import tomllib
 from pathlib import Path
 
-_CONFIG = Path(__file__).resolve().parents[4] / "config"
+_ROOT = Path(__file__).resolve().parents[4]
 
 
 def scale() -> float:
     """``K``: the host's control rate over the VM's (10 for 100 Hz and 10 Hz)."""
 
-    def rate(name: str) -> float:
-        with open(_CONFIG / name, "rb") as f:
+    def rate(path: Path) -> float:
+        with open(path, "rb") as f:
             return float(tomllib.load(f)["control"]["rate_hz"])
 
-    return rate("jhurov.toml") / rate("vcan-vm.toml")
+    return rate(_ROOT / "config" / "jhurov.toml") / rate(_ROOT / ".ci" / "vcan-vm.toml")
 
 
 if os.environ.get("ROVD_IN_VM") == "1":
