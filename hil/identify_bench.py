@@ -34,12 +34,8 @@ from typing import Any
 import numpy as np
 
 from rovd import DOFS
-from rovd.analysis.identify import (
-    VELOCITY_SOURCES,
-    IdentifyError,
-    fragment_toml,
-    identify_logs,
-)
+from rovd.analysis.identify import fragment_toml, identify_logs
+from rovd.analysis.segments import VELOCITY_SOURCES, IdentifyError
 from rovd.cli.argtypes import dof_list, non_negative, positive
 from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
 from rovd.config import ConfigError, RovdConfig, deep_merge, load_config

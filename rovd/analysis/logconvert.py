@@ -1,5 +1,5 @@
-"""``rovd log convert IN... OUT``: a run log from CSV, MCAP or Parquet to another of them (by
-OUT's suffix).
+"""The writers of ``rovd log convert IN... OUT``: a run log from CSV, MCAP or Parquet to another
+of them (by OUT's suffix).
 
 The ticks carry over whole (the CSV keeps 6 significant digits, so CSV -> MCAP -> CSV gives the
 same file); what only MCAP has (events, metadata, the mode's reason) does not fit a CSV and is
@@ -15,10 +15,8 @@ is read or written.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,16 +24,14 @@ from typing import Any
 import numpy as np
 
 from rovd import DOFS, SENSORS
-from rovd.analysis.report import PARQUET_HINT, read_run, thruster_names
-from rovd.cli.common import HelpFormatter, config_error, exit_help
+from rovd.analysis.logread import PARQUET_HINT
 from rovd.runtime.runlog import TickRecord, columns, csv_fields
 
 SUFFIXES = (".csv", ".mcap", ".parquet")
-EXIT_HELP = exit_help(e0="done", e2="bad input (unreadable, not a run log, unknown suffix)")
 
 
 def records(cols: dict[str, np.ndarray]) -> Iterator[TickRecord]:
-    """The ticks of a run log's columns (:func:`rovd.analysis.report.read_log`) as records."""
+    """The ticks of a run log's columns (:func:`rovd.analysis.logread.read_log`) as records."""
     n_thr = sum(1 for c in cols if c[:1] == "i" and c[1:].isdigit())
     has_utc = "t_utc" in cols
     beliefs = "heading_offset" in cols  # logs written before these columns have none
@@ -135,83 +131,3 @@ def write_parquet(
     table = table.replace_schema_metadata({k.encode(): v.encode() for k, v in meta.items()})
     pq.write_table(table, path, compression="zstd")
     return len(cols["t"])
-
-
-def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "log",
-        help="run-log tools (convert between CSV, MCAP and Parquet)",
-        description="Tools for the daemon's run logs.",
-        epilog=EXIT_HELP,
-        formatter_class=HelpFormatter,
-    )
-    lsub = p.add_subparsers(dest="log_command", required=True, metavar="TOOL")
-    c = lsub.add_parser(
-        "convert",
-        help="a run log to CSV, MCAP or Parquet, by OUT's suffix",
-        description="Convert a run log (several IN: rotated parts of one run, in order) to the "
-        "format OUT's suffix names (.csv, .mcap, or .parquet for pandas, which needs pyarrow: "
-        "pip install 'rovd[parquet]').",
-        epilog=EXIT_HELP,
-        formatter_class=HelpFormatter,
-    )
-    c.add_argument("inputs", nargs="+", metavar="IN", help="run log(s): CSV, MCAP or Parquet")
-    c.add_argument("output", metavar="OUT", help="file to write: .csv, .mcap or .parquet")
-    c.add_argument(
-        "--config",
-        help="vehicle config naming the thrusters of a CSV input (default: the one `rovd run` "
-        "finds; else i0, i1, ...)",
-    )
-    c.set_defaults(func=run_convert)
-
-
-def run_convert(args: argparse.Namespace) -> int:
-    out = Path(args.output)
-    if out.suffix not in SUFFIXES:
-        print(
-            f"rovd log convert: {out}: the suffix must be one of {', '.join(SUFFIXES)}",
-            file=sys.stderr,
-        )
-        return 2
-    if any(Path(i).resolve() == out.resolve() for i in args.inputs):
-        print(f"rovd log convert: {out}: is also an input", file=sys.stderr)
-        return 2
-    try:
-        cols, info = read_run(args.inputs)
-        if "x1_x_d" not in cols or "lateness_us" not in cols:
-            raise ValueError(f"{args.inputs[0]}: not a run log")
-    except (OSError, ValueError) as e:
-        print(f"rovd log convert: {e}", file=sys.stderr)
-        return 2
-    n_thr = sum(1 for c in cols if c[:1] == "i" and c[1:].isdigit())
-    if out.suffix == ".csv":
-        n = write_csv(out, records(cols), n_thr)
-        if info.events or info.metadata:
-            print(
-                f"rovd log convert: {len(info.events)} events and the metadata have no place in "
-                "a CSV: left out",
-                file=sys.stderr,
-            )
-    else:
-        try:
-            names = info.thrusters or thruster_names(args.config, n_thr)
-        except (OSError, ValueError) as e:  # ConfigError: one line per problem
-            return config_error("rovd log convert", e)
-        names = names or [f"i{j}" for j in range(n_thr)]
-        meta = {
-            **info.metadata,
-            "converted_from": json.dumps([str(i) for i in args.inputs]),
-            "thrusters": json.dumps(list(names)),
-        }
-        if "t_utc" not in cols:
-            meta["utc"] = "unknown: the input has no t_utc; times are monotonic seconds"
-        try:
-            if out.suffix == ".parquet":
-                n = write_parquet(out, cols, names, meta)
-            else:
-                n = write_mcap(out, records(cols), names, meta)
-        except ValueError as e:  # pyarrow missing: nothing written
-            print(f"rovd log convert: {e}", file=sys.stderr)
-            return 2
-    print(f"{n} ticks written to {out}", file=sys.stderr)
-    return 0

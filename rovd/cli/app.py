@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from rovd.analysis import identify, logconvert, report
 from rovd.cli import commission as commission_cli
 from rovd.cli import live_view as live_view_cli
+from rovd.cli import logs as logs_cli
 from rovd.cli import run as run_cli
 from rovd.cli import sim as sim_cli
 from rovd.cli.common import ArgumentParser, HelpFormatter, VersionAction, exit_help
@@ -29,9 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sim_cli.add_parser(sub)
     run_cli.add_parser(sub)
-    report.add_parser(sub)
-    identify.add_parser(sub)
-    logconvert.add_parser(sub)
+    logs_cli.add_report_parser(sub)
+    logs_cli.add_identify_parser(sub)
+    logs_cli.add_log_parser(sub)
     add_probe_parser(sub)
     live_view_cli.add_parser(sub)
     commission_cli.add_parser(sub)

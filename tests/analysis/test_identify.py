@@ -10,11 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rovd.analysis.identify import (
+from rovd.analysis.identify import identify_dof, identify_logs
+from rovd.analysis.segments import (
     IdentifyError,
     Segment,
-    identify_dof,
-    identify_logs,
     smooth_derivative,
     thrust_from_currents,
     velocity_from_positions,

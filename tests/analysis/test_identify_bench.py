@@ -13,7 +13,7 @@ from rovd.hil.identify_bench import _physical, _with, daemon_trial
 from rovd.hil.plant import plant_from_config
 
 from rovd import DOFS
-from rovd.analysis.report import read_log
+from rovd.analysis.logread import read_log
 from rovd.cli.app import main as rovd_main
 from rovd.config import load_config
 

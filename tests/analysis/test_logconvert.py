@@ -10,7 +10,8 @@ import numpy as np
 import pyarrow.parquet as pq  # in the dev extra: a missing one fails here, not skips
 import pytest
 
-from rovd.analysis.report import norms, read_log, read_run
+from rovd.analysis.logread import read_log, read_run
+from rovd.analysis.report import norms
 from rovd.cli import main
 from tests.analysis.test_report import write_run
 

@@ -10,7 +10,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from rovd.analysis.report import norms, read_log
+from rovd.analysis.logread import read_log
+from rovd.analysis.report import norms
 from rovd.cli import main
 from rovd.config.base import deep_merge
 from rovd.estimation import Estimator

@@ -72,3 +72,15 @@ def test_the_bench_uses_public_names_only() -> None:
             private = [p for p in module.split(".") if p.startswith("_")]
             private += [n for n in names if n.startswith("_")]
             assert not private, (path.relative_to(ROOT), module, private)
+
+
+def test_only_the_command_lines_import_the_command_lines() -> None:
+    """argparse, exit codes and stderr are ``rovd.cli``'s; the library below it (analysis
+    included) is called by it and never calls back (the bench, its own tool, may use it)."""
+    for path in _files("rovd", "drivers"):
+        rel = path.relative_to(ROOT)
+        if rel.parts[:2] == ("rovd", "cli") or rel == Path("rovd/__main__.py"):
+            continue
+        for module, names in _imports(path):
+            into_cli = module == "rovd.cli" or module.startswith("rovd.cli.")
+            assert not into_cli and not (module == "rovd" and "cli" in names), (rel, module)

@@ -220,7 +220,7 @@ def test_a_daemon_restarted_after_sigkill_keeps_both_runs(jhurov_path, tmp_path)
     seen1 = run_until_killed(tmp_path.name, 0)
     seen2 = run_until_killed(tmp_path.name, 1)
 
-    from rovd.analysis.report import read_run
+    from rovd.analysis.logread import read_run
 
     (old_csv,) = earlier_runs(path)[1]
     assert old_csv.read_bytes().startswith(seen1)  # the killed run's rows, intact

@@ -146,7 +146,7 @@ def test_a_killed_writer_leaves_a_file_readable_up_to_its_last_chunk(tmp_path):
     health = [b["t"] for topic, _, b in messages if topic == "/rovd/health"]
     assert len(health) >= flushed  # everything the OS had when the child said so
     assert health == [100.0 + k * 0.005 for k in range(len(health))]  # whole ticks, in order
-    from rovd.analysis.report import read_log
+    from rovd.analysis.logread import read_log
 
     cols = read_log([path])
     assert len(cols["t"]) >= flushed and cols["i4"][-1] == len(cols["t"]) - 1
@@ -247,7 +247,7 @@ def test_format_follows_the_suffix_and_refuses_a_contradiction(jhurov_path, tmp_
 
 def test_the_daemon_writes_both_formats_of_the_same_ticks(jhurov_path, tmp_path, caplog):
     # The whole daemon (emulated amplifiers on a virtual bus, no sensors), format "both".
-    from rovd.analysis.report import read_run
+    from rovd.analysis.logread import read_run
 
     from .virtual_daemon import run_daemon_on_virtual_can
 
