@@ -92,23 +92,14 @@ def render(report: dict[str, Any]) -> str:
 
 
 def run(a: argparse.Namespace) -> int:
-    # The command client lives with rovctl; imported here so `rovd --help` stays light.
-    import zmq.auth
-
-    from rovd.cli.rovctl import Client, NoDaemon, _key
+    # The command client; imported here so `rovd --help` stays light.
+    from rovd.cli.client import Client, NoDaemon, curve_keys
 
     try:
         # The one lookup of every command (rovd.config.locate); none needed with --endpoint.
         given = a.endpoint or load_config(a.config).ops.command_endpoint
         endpoint = resolve_endpoint(given or "")
-        curve = None
-        if a.server_key or a.client_cert:
-            if not (a.server_key and a.client_cert):
-                raise ValueError("CURVE needs both --server-key and --client-cert")
-            public, secret = zmq.auth.load_certificate(a.client_cert)
-            if secret is None:
-                raise ValueError(f"{a.client_cert}: not a secret certificate")
-            curve = (_key(a.server_key), public, secret)
+        curve = curve_keys(a.server_key, a.client_cert)
     except (ConfigError, ValueError, OSError) as e:
         return config_error("rovd commission", e)
     client = Client(endpoint, a.timeout, curve)

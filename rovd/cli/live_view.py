@@ -63,6 +63,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import zmq
 
+    from rovd.cli.client import curve_keys
     from rovd.ops.foxglove import INSTALL_HINT, Bridge, SdkMissing
     from rovd.ops.telemetry import TOPIC, decode
 
@@ -75,21 +76,10 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(
                 f"--run-for: must be a positive number of seconds (got {args.run_for})"
             )
-        if bool(args.server_key) != bool(args.client_cert):
-            raise ValueError("CURVE needs both --server-key and --client-cert")
+        curve = curve_keys(args.server_key, args.client_cert)
         endpoint = resolve_endpoint(args.telemetry or cfg.ops.telemetry_endpoint or "")
         if not endpoint:
             raise ValueError("no telemetry endpoint: the config has none; give --telemetry")
-        curve = None
-        if args.server_key:
-            import zmq.auth
-
-            from rovd.cli.rovctl import _key
-
-            public, secret = zmq.auth.load_certificate(args.client_cert)
-            if secret is None:
-                raise ValueError(f"{args.client_cert}: not a secret certificate")
-            curve = (_key(args.server_key), public, secret)
     except (ConfigError, ValueError, OSError) as e:
         return config_error(prog, e)
     names = [u.name for u in cfg.thrusters.unit]

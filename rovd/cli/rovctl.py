@@ -29,20 +29,15 @@ validates the whole configuration it reads.
 from __future__ import annotations
 
 import argparse
-import getpass
-import itertools
 import json
 import math
-import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
-
-import zmq
 
 from rovd import DOFS
 from rovd.cli.argtypes import int_range, positive
+from rovd.cli.client import Client, NoDaemon, curve_keys
 from rovd.cli.common import ArgumentParser, HelpFormatter, VersionAction, config_error
 from rovd.config.endpoints import read_endpoints, resolve_endpoint
 from rovd.config.locate import VEHICLE, find_config
@@ -54,90 +49,10 @@ LIGHT = frozenset({"estop", "reset", "status"})
 """Commands that take from the configuration only its endpoints (see the module docstring)."""
 
 
-class NoDaemon(Exception):
-    """Nothing answered at the endpoint."""
-
-
-# ---- talking to the daemon ------------------------------------------------------------------
-
-
-def _key(value: str, secret: bool = False) -> bytes:
-    """A Z85 key given inline or as a ZeroMQ certificate file."""
-    import zmq.auth
-
-    if Path(value).is_file():
-        public, sec = zmq.auth.load_certificate(value)
-        key = sec if secret else public
-        if key is None:
-            raise ValueError(f"{value}: no {'secret' if secret else 'public'} key in it")
-        return key
-    return value.encode()
-
-
-class Client:
-    """One REQ socket per request to the command endpoint, with a bounded wait per request.
-
-    Each Client is one session: a random id and a sequence number counting from 1, so nothing
-    depends on the wall clock or on what another rovctl sent.
-    """
-
-    def __init__(self, endpoint: str, timeout_s: float, curve: tuple[bytes, bytes, bytes] | None):
-        self.endpoint = endpoint
-        self.timeout_s = timeout_s
-        self.ctx = zmq.Context()
-        self.curve = curve
-        # os.uname and os.urandom: what socket.gethostname and secrets.token_hex return, without
-        # importing those modules (milliseconds an e-stop would wait for)
-        self.client = f"rovctl:{getpass.getuser()}@{os.uname().nodename}"[:64]
-        self.session = os.urandom(8).hex()
-        self._seq = itertools.count(1)
-
-    def _socket(self, kind: int) -> zmq.Socket:
-        s = self.ctx.socket(kind)
-        s.setsockopt(zmq.LINGER, 0)
-        if self.curve is not None:
-            s.curve_serverkey, s.curve_publickey, s.curve_secretkey = self.curve
-        return s
-
-    def request(self, body: dict[str, Any]) -> dict[str, Any]:
-        _check_ipc(self.endpoint)
-        body = {**body, "client": self.client, "session": self.session, "seq": next(self._seq)}
-        s = self._socket(zmq.REQ)
-        try:
-            s.connect(self.endpoint)
-            s.send(json.dumps(body).encode())
-            if not s.poll(int(self.timeout_s * 1000)):
-                raise NoDaemon(f"no reply from {self.endpoint} within {self.timeout_s:g} s")
-            return json.loads(s.recv())
-        finally:
-            s.close(linger=0)
-
-    def subscribe(self, endpoint: str) -> zmq.Socket:
-        from rovd.ops.telemetry import TOPIC
-
-        _check_ipc(endpoint)
-        s = self._socket(zmq.SUB)
-        # Keep only the newest record: a slow reader sees the latest state, not a backlog.
-        s.setsockopt(zmq.CONFLATE, 1)
-        s.subscribe(TOPIC)
-        s.connect(endpoint)
-        return s
-
-    def close(self) -> None:
-        self.ctx.term()
-
-
-def _check_ipc(endpoint: str) -> None:
-    if endpoint.startswith("ipc://") and not endpoint.startswith("ipc://@"):
-        path = endpoint[len("ipc://") :]
-        if not os.path.exists(path):
-            raise NoDaemon(f"no daemon at {endpoint} (no such socket; is rovd running?)")
-
-
 # ---- building requests from the command line ------------------------------------------------
 
 
-def _floats(text: str, n: int, what: str) -> list[float]:
+def _float_list(text: str, n: int, what: str) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",")]
     except ValueError:
@@ -163,7 +78,7 @@ def build_request(a: argparse.Namespace) -> dict[str, Any]:
             if getattr(a, k) is not None:
                 body[k] = getattr(a, k)
         if a.gamma is not None:
-            body["gamma"] = _floats(a.gamma, 4, "--gamma")
+            body["gamma"] = _float_list(a.gamma, 4, "--gamma")
         return body
     if c == "traj":
         spec: dict[str, Any] = {"kind": a.kind}
@@ -182,7 +97,7 @@ def build_request(a: argparse.Namespace) -> dict[str, Any]:
         if a.dof:
             body["dof"] = a.dof
         if a.psi is not None:
-            body["psi"] = _floats(a.psi, 4, "--psi")
+            body["psi"] = _float_list(a.psi, 4, "--psi")
         return body
     if c == "identify":
         if a.stop:
@@ -537,17 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     try:
         endpoint, tel = endpoints(a)
-        curve = None
-        if a.server_key or a.client_cert:
-            if not (a.server_key and a.client_cert):
-                parser.error("CURVE needs both --server-key and --client-cert")
-            import zmq.auth
-
-            secret_file = a.client_cert
-            public, secret = zmq.auth.load_certificate(secret_file)
-            if secret is None:
-                parser.error(f"{secret_file}: not a secret certificate")
-            curve = (_key(a.server_key), public, secret)
+        curve = curve_keys(a.server_key, a.client_cert)
         body = None if a.command == "watch" else build_request(a)
     except (ValueError, OSError) as e:  # a ConfigError is a ValueError
         return config_error("rovctl", e)

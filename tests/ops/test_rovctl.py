@@ -10,6 +10,7 @@ import time
 import pytest
 
 from rovd.cli import rovctl
+from rovd.cli.client import Client
 from rovd.ops.operations import Operations
 from rovd.ops.sdnotify import SdNotifier
 
@@ -172,12 +173,12 @@ def test_each_client_is_a_session_counting_from_one(monkeypatch):
         def close(self, linger=0):
             pass
 
-    c = rovctl.Client("tcp://127.0.0.1:1", 1.0, None)
+    c = Client("tcp://127.0.0.1:1", 1.0, None)
     monkeypatch.setattr(c, "_socket", lambda kind: Sock())
     for _ in range(3):
         c.request({"cmd": "heartbeat"})
     c.close()
-    d = rovctl.Client("tcp://127.0.0.1:1", 1.0, None)
+    d = Client("tcp://127.0.0.1:1", 1.0, None)
     assert [m["seq"] for m in sent] == [1, 2, 3]
     assert len({m["session"] for m in sent}) == 1 and sent[0]["session"] != d.session
     d.close()

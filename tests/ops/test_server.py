@@ -575,7 +575,7 @@ def test_replayed_request_over_the_socket(jhurov_path, tmp_path):
 def test_slow_subscriber_gets_the_latest_record(jhurov_path, tmp_path):
     """rovctl's SUB socket conflates: after a burst it reads the newest record, not a backlog,
     and every record says when it was made."""
-    from rovd.cli.rovctl import Client
+    from rovd.cli.client import Client
 
     ep = f"ipc://{tmp_path}/tel.sock"
     daemon, ops = ops_for(jhurov_path, tmp_path, command_endpoint=None, telemetry_endpoint=ep)
