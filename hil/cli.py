@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"rov-hil {version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    r = sub.add_parser(
+    run_parser = sub.add_parser(
         "run",
         help="run the plant and the sensor and amplifier emulators",
         description="Run the plant and the sensor and amplifier emulators, standing in for the "
@@ -73,27 +73,27 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=HelpFormatter,
     )
-    r.add_argument("--config", help=f"the bench's config ({BENCH.help})")
-    r.add_argument(
+    run_parser.add_argument("--config", help=f"the bench's config ({BENCH.help})")
+    run_parser.add_argument(
         "--duration",
         type=positive("seconds"),
         help="stop after this many seconds (default: until stopped)",
     )
-    r.add_argument(
+    run_parser.add_argument(
         "--overlay-out",
         type=Path,
         default=Path("out/hil-overlay.toml"),
         help="where to write the daemon's config overlay (ports, CAN bus)",
     )
-    r.add_argument("--truth-log", help="CSV of the true state (default: none)")
-    r.add_argument(
+    run_parser.add_argument("--truth-log", help="CSV of the true state (default: none)")
+    run_parser.add_argument(
         "--fault",
         action="append",
         default=[],
         help="KIND:TARGET@START[+DURATION], e.g. dropout:sharps@10+5 (repeatable; added to "
         "the config's)",
     )
-    r.add_argument(
+    run_parser.add_argument(
         "--sched-fifo",
         type=int_range(1, 99),
         metavar="PRIO",
@@ -101,19 +101,22 @@ def build_parser() -> argparse.ArgumentParser:
         "hardware, which CPU load on the vehicle computer does not slow down (default: normal "
         "scheduling)",
     )
-    add_quiet(r)
-    f = sub.add_parser(
+    add_quiet(run_parser)
+    faults_parser = sub.add_parser(
         "faults",
         help="the fault campaign: every fault case through the real daemon on the bench",
         description="The fault campaign: every fault case through the real daemon on the "
         "bench, in a private network and mount namespace.",
-        epilog=exit_help(e0="done (the verdicts are in the table)", e2="cannot run here"),
+        epilog=exit_help(
+            e0="done (the verdicts are in the table)",
+            e2="bad command line or config, or cannot run here (needs root, unshare, ip)",
+        ),
         formatter_class=HelpFormatter,
     )
     from .faults.campaign import add_arguments
 
-    add_arguments(f)
-    e = sub.add_parser(
+    add_arguments(faults_parser)
+    experiment_parser = sub.add_parser(
         "experiment",
         help="re-run an experiment of the paper's section V (lock-step, or --realtime)",
         description="Re-run an experiment of the paper's section V on the bench: lock-step "
@@ -123,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     from .experiments.cli import add_arguments as add_experiment_arguments
 
-    add_experiment_arguments(e)
+    add_experiment_arguments(experiment_parser)
     return p
 
 

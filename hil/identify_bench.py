@@ -261,10 +261,14 @@ def main(argv: list[str] | None = None) -> int:
         base = load_config(vehicle_path)
     except ConfigError as e:
         return config_error("rov-hil experiment identify", e)
-    truth_lp = plant_from_config(bench, base).lp
+    truth_lumped = plant_from_config(bench, base).lp
     true_rows = {
         d: dict(
-            zip(("m", "d_q", "d_l", "b"), (float(x) for x in _physical(truth_lp, i)), strict=True)
+            zip(
+                ("m", "d_q", "d_l", "b"),
+                (float(x) for x in _physical(truth_lumped, i)),
+                strict=True,
+            )
         )
         for i, d in enumerate(DOFS)
     }
@@ -353,9 +357,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if ok else 1
 
 
-def _physical(lp: Any, i: int) -> tuple[float, float, float, float]:
-    m = 1.0 / float(lp.alpha[i])
-    return m, -float(lp.beta[i]) * m, -float(lp.mu[i]) * m, -float(lp.nu[i]) * m
+def _physical(lumped: Any, i: int) -> tuple[float, float, float, float]:
+    m = 1.0 / float(lumped.alpha[i])
+    return m, -float(lumped.beta[i]) * m, -float(lumped.mu[i]) * m, -float(lumped.nu[i]) * m
 
 
 def _table(report: dict[str, Any]) -> str:

@@ -350,15 +350,18 @@ def main(argv: list[str] | None = None) -> int:
     p = ArgumentParser(
         prog="rov-hil faults",
         description=__doc__.splitlines()[0],
-        epilog=exit_help(e0="done (the verdicts are in the table)", e2="cannot run here"),
+        epilog=exit_help(
+            e0="done (the verdicts are in the table)",
+            e2="bad command line or config, or cannot run here (needs root, unshare, ip)",
+        ),
         formatter_class=HelpFormatter,
     )
     add_arguments(p)
-    a = p.parse_args(argv)
+    args = p.parse_args(argv)
     try:  # a bad config is one line, here, before the namespace and the processes
         from rovd.config import load_config
 
-        load_config(load_hil_config(a.config)[1])
+        load_config(load_hil_config(args.config)[1])
     except ConfigError as e:
         return config_error("rov-hil faults", e)
     code = reexec_inside(argv)
@@ -367,16 +370,17 @@ def main(argv: list[str] | None = None) -> int:
     if shutil.which("ip") is None:
         print("rov-hil faults: needs `ip` (iproute2)", file=sys.stderr)
         return 2
-    a.out.mkdir(parents=True, exist_ok=True)
-    res = run_campaign(a.out, a.quick, a.case, a.soak_minutes, a.quiet, a.config)
-    (a.out / "faults.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
+    args.out.mkdir(parents=True, exist_ok=True)
+    res = run_campaign(args.out, args.quick, args.case, args.soak_minutes, args.quiet, args.config)
+    (args.out / "faults.json").write_text(json.dumps(res, indent=2, default=str) + "\n")
     rows = [Row(**{k: v for k, v in r.items()}) for r in res["cases"]]
-    (a.out / "faults.md").write_text(table(rows) + "\n")
-    if a.json:
+    (args.out / "faults.md").write_text(table(rows) + "\n")
+    if args.json:
         print(json.dumps(res, indent=2, default=str))
     else:
         print(table(rows))
-        print(f"\n{len(rows)} cases in {res['wall_s']:.0f} s; details in {a.out / 'faults.json'}")
+        details = args.out / "faults.json"
+        print(f"\n{len(rows)} cases in {res['wall_s']:.0f} s; details in {details}")
     return 0
 
 

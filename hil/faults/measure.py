@@ -87,7 +87,7 @@ def _action(rows: list[RunRow], base: RunRow | None, run: DaemonRun, t1: float) 
         if m in modes:
             acts.append("e-stop" if m == "estop" else "fault")
     if base is not None:
-        lost = {DOFS[i] for r in rows for i in range(4) if base.en[i] and not r.en[i]}
+        lost = {DOFS[i] for r in rows for i in range(4) if base.enabled[i] and not r.enabled[i]}
         if lost and not acts:
             acts.append("disabled " + ",".join(sorted(lost)))
     if run.ended is not None and run.ended <= t1 + 0.5:
@@ -107,8 +107,9 @@ def measure(s: Session, case: Case, inj: Inj, runs: list[DaemonRun], period: flo
         rows, base = _rows(run, t0, t1)
         if base is not None:
             for r in rows:
-                if r.mode != base.mode or r.en != base.en:
-                    what = r.mode if r.mode != base.mode else "enables " + "".join(map(str, r.en))
+                if r.mode != base.mode or r.enabled != base.enabled:
+                    enables = "enables " + "".join(map(str, r.enabled))
+                    what = r.mode if r.mode != base.mode else enables
                     cands.append((r.t, f"run log: {what}"))
                     break
         for ts, ln in run.log.since(t0):
@@ -173,8 +174,8 @@ def _errors(truth: list[TruthRow], logged: list[RunRow], a: float, b: float) -> 
         r = _reference_at(logged, tr.t)
         if r is None:
             continue
-        e = [abs(tr.eta[i] - r.x_d[i]) if r.en[i] else 0.0 for i in range(3)]
-        e.append(math.degrees(abs(math.remainder(tr.eta[3] - r.x_d[3], math.tau))) * r.en[3])
+        e = [abs(tr.eta[i] - r.x_d[i]) if r.enabled[i] else 0.0 for i in range(3)]
+        e.append(math.degrees(abs(math.remainder(tr.eta[3] - r.x_d[3], math.tau))) * r.enabled[3])
         out.append(e)
     return out
 
@@ -211,7 +212,7 @@ def sink(truth: list[TruthRow], logged: list[RunRow], t_det: float, t1: float) -
     worst = 0.0
     for tr in rows:
         r = _reference_at(logged, tr.t)
-        ref = r.x_d[2] if r is not None and r.en[2] else z0
+        ref = r.x_d[2] if r is not None and r.enabled[2] else z0
         worst = max(worst, tr.eta[2] - ref)
     return round(worst, 3)
 

@@ -140,10 +140,12 @@ class CsvTail:
 
 @dataclass
 class RunRow:
+    """One row of the daemon's run log, as the campaign reads it while it is written."""
+
     t: float
     mode: str
-    en: tuple[int, ...]
-    sat: tuple[int, ...]
+    enabled: tuple[int, ...]  # per DOF, 1 = enabled
+    saturated: tuple[int, ...]
     missed: int
     lateness_us: float
     currents: tuple[float, ...]
@@ -152,8 +154,8 @@ class RunRow:
 
 def run_row_reader(head: list[str]) -> Callable[[list[str]], RunRow]:
     ix = {c: i for i, c in enumerate(head)}
-    en = [ix[f"{d}_en"] for d in DOFS]
-    sat = [ix[f"{d}_sat"] for d in DOFS]
+    enabled = [ix[f"{d}_en"] for d in DOFS]
+    saturated = [ix[f"{d}_sat"] for d in DOFS]
     cur = [ix[c] for c in head if c.startswith("i") and c[1:].isdigit()]
     xd = [ix[f"{d}_x_d"] for d in DOFS]
 
@@ -161,8 +163,8 @@ def run_row_reader(head: list[str]) -> Callable[[list[str]], RunRow]:
         return RunRow(
             float(c[ix["t"]]),
             c[ix["mode"]],
-            tuple(int(c[i]) for i in en),
-            tuple(int(c[i]) for i in sat),
+            tuple(int(c[i]) for i in enabled),
+            tuple(int(c[i]) for i in saturated),
             int(c[ix["missed"]]),
             float(c[ix["lateness_us"]]),
             tuple(float(c[i]) for i in cur),

@@ -55,10 +55,10 @@ from rovd.control.model import Lumped, rk4_step
 # ---- the model on the log's grid ------------------------------------------------------------
 
 
-def simulate(lp: Lumped, seg: Segment, v0: Array | float) -> Array:
+def simulate(lumped: Lumped, seg: Segment, v0: Array | float) -> Array:
     """Eq. (5) by RK4 on ``seg``'s time grid, τ held over each tick; broadcasts over the
     parameters' shape (one column per parameter set). Returns v (len(t), *shape)."""
-    shape = np.broadcast(lp.alpha, lp.beta, lp.mu, lp.nu, np.asarray(v0)).shape
+    shape = np.broadcast(lumped.alpha, lumped.beta, lumped.mu, lumped.nu, np.asarray(v0)).shape
     v = np.broadcast_to(np.asarray(v0, dtype=float), shape).copy()
     x = np.zeros(shape)
     out = np.empty((seg.t.size, *shape))
@@ -66,15 +66,15 @@ def simulate(lp: Lumped, seg: Segment, v0: Array | float) -> Array:
     h = np.diff(seg.t)
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(seg.t.size - 1):
-            x, v = rk4_step(lp, x, v, seg.tau[k], float(h[k]))
+            x, v = rk4_step(lumped, x, v, seg.tau[k], float(h[k]))
             out[k + 1] = v
     return out
 
 
-def validation_error(lp: Lumped, segs: Sequence[Segment]) -> float:
+def validation_error(lumped: Lumped, segs: Sequence[Segment]) -> float:
     """The paper's ``e = mean|v_model − v_p|`` (§II), each segment simulated from its first
     logged velocity on its logged thrust."""
-    err = [np.abs(simulate(lp, s, s.v[0]) - s.v) for s in segs]
+    err = [np.abs(simulate(lumped, s, s.v[0]) - s.v) for s in segs]
     return float(np.mean(np.concatenate(err)))
 
 

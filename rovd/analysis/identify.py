@@ -100,14 +100,14 @@ def identify_dof(
         if fit.spread is not None:
             entry["spread"] = float(fit.spread[k])
         lumped[name] = entry
-    lp = fit.lumped
+    model = fit.lumped
     return {
         "dof": dof,
         "method": method,
         "params": params,
         "lumped": lumped,
-        "e_fit": validation_error(lp, fit_part),
-        "e_holdout": validation_error(lp, held) if held else None,
+        "e_fit": validation_error(model, fit_part),
+        "e_holdout": validation_error(model, held) if held else None,
         "samples": int(sum(s.t.size for s in segs)),
         "seconds": float(sum(s.seconds for s in segs)),
         "held_out_s": float(sum(s.seconds for s in held)),
