@@ -4,52 +4,18 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import re
 import sys
 from pathlib import Path
 from typing import Any
 
-from rovd.cli import version
 from rovd.cli.argtypes import int_range, positive
-from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
+from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help, version
 from rovd.cli.progress import Progress, add_quiet
 from rovd.config import ConfigError, load_config
 from rovd.config.locate import BENCH
 
 from .bench import Bench, run_bench
-from .config import load_hil_config
-
-_FAULT = re.compile(
-    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|offset|amplifier_loss|thruster_reversed)"
-    r":(?P<target>\w+)(?:\.(?P<axis>[xyz]))?@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?"
-    r"(?:=(?P<value>[-+]?[0-9.]+(?:e[-+]?[0-9]+)?))?$"
-)
-
-
-def parse_fault(spec: str) -> dict[str, Any]:
-    """``KIND:TARGET[.AXIS]@START[+DURATION][=OFFSET]``, e.g. ``dropout:sharps@10+5``,
-    ``amplifier_loss:3@20``, ``thruster_reversed:3@10`` (node 3's thrust against its current
-    from 10 s on), ``offset:kvh@20+10=30`` (deg), ``offset:sharps.x@20+3=0.8`` (m)."""
-    m = _FAULT.match(spec.strip())
-    if m is None or (m["kind"] == "offset") != (m["value"] is not None):
-        raise ValueError(
-            f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
-            "garbage, frozen, stall, outlier, amplifier_loss, thruster_reversed; TARGET a sensor "
-            "or an amplifier node id; or offset:SENSOR[.AXIS]@START[+DURATION]=OFFSET (deg for a "
-            "heading, m)"
-        )
-    fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
-    if m["dur"]:
-        fault["duration_s"] = float(m["dur"])
-    if m["value"] is not None:
-        fault["offset"] = float(m["value"])
-    if m["axis"]:
-        fault["axis"] = m["axis"]
-    if m["kind"] in ("amplifier_loss", "thruster_reversed"):
-        fault["node"] = int(m["target"])
-    else:
-        fault["sensor"] = m["target"]
-    return fault
+from .config import load_hil_config, parse_fault
 
 
 def build_parser() -> argparse.ArgumentParser:

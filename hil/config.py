@@ -7,8 +7,9 @@ parameters default to that config's model (Table III) and may be set apart to cr
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError
 
@@ -130,6 +131,39 @@ class Fault(StrictModel):
 
     def active(self, t: float) -> bool:
         return t >= self.start_s and (self.duration_s is None or t < self.start_s + self.duration_s)
+
+
+_FAULT = re.compile(
+    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|offset|amplifier_loss|thruster_reversed)"
+    r":(?P<target>\w+)(?:\.(?P<axis>[xyz]))?@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?"
+    r"(?:=(?P<value>[-+]?[0-9.]+(?:e[-+]?[0-9]+)?))?$"
+)
+
+
+def parse_fault(spec: str) -> dict[str, Any]:
+    """``KIND:TARGET[.AXIS]@START[+DURATION][=OFFSET]``, e.g. ``dropout:sharps@10+5``,
+    ``amplifier_loss:3@20``, ``thruster_reversed:3@10`` (node 3's thrust against its current
+    from 10 s on), ``offset:kvh@20+10=30`` (deg), ``offset:sharps.x@20+3=0.8`` (m)."""
+    m = _FAULT.match(spec.strip())
+    if m is None or (m["kind"] == "offset") != (m["value"] is not None):
+        raise ValueError(
+            f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
+            "garbage, frozen, stall, outlier, amplifier_loss, thruster_reversed; TARGET a sensor "
+            "or an amplifier node id; or offset:SENSOR[.AXIS]@START[+DURATION]=OFFSET (deg for a "
+            "heading, m)"
+        )
+    fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
+    if m["dur"]:
+        fault["duration_s"] = float(m["dur"])
+    if m["value"] is not None:
+        fault["offset"] = float(m["value"])
+    if m["axis"]:
+        fault["axis"] = m["axis"]
+    if m["kind"] in ("amplifier_loss", "thruster_reversed"):
+        fault["node"] = int(m["target"])
+    else:
+        fault["sensor"] = m["target"]
+    return fault
 
 
 class HilConfig(StrictModel):

@@ -26,7 +26,7 @@ from rovd.config import ConfigError
 from rovd.config.locate import BENCH
 
 from .. import netns
-from ..config import config_paths, load_hil_config
+from ..config import config_paths, load_hil_config, parse_fault
 from ..metrics import norms_table, read_csv, tracking_norms
 
 PY = sys.executable
@@ -254,7 +254,6 @@ def bench_summary(hil_log: Path) -> dict:
 def fault_spec(text: str) -> str:
     """A ``type=`` for ``--fault``: ``text`` if ``rov-hil run --fault`` takes it (the bench
     parses it again), else the one-line reason."""
-    from ..cli import parse_fault
 
     try:
         parse_fault(text)

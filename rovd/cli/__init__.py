@@ -3,18 +3,11 @@
 ``main`` imports its subcommands only when called, so ``rovctl`` does not load the simulator.
 """
 
+from rovd.lazy import lazy_exports
+
 __all__ = ["main", "version"]
 
-
-def version() -> str:
-    """The installed distribution's version, for ``--version``."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as _version
-
-    try:
-        return _version("rovd")
-    except PackageNotFoundError:  # run from a checkout that was never installed
-        return "unknown (not installed)"
+__getattr__, __dir__ = lazy_exports(__name__, {"rovd.cli.common": ("version",)})
 
 
 def main(argv: list[str] | None = None) -> int:

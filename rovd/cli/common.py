@@ -48,6 +48,17 @@ class HelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: %(default)s)" if text else "(default: %(default)s)"
 
 
+def version() -> str:
+    """The installed distribution's version, for ``--version``."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
+
+    try:
+        return _version("rovd")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "unknown (not installed)"
+
+
 class VersionAction(argparse.Action):
     """``--version``: the installed version, looked up only when asked (``importlib.metadata``
     takes some 20 ms, which every ``rovctl estop`` would otherwise wait for)."""
@@ -59,8 +70,6 @@ class VersionAction(argparse.Action):
         self.prog = prog
 
     def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
-        from rovd.cli import version
-
         print(f"{self.prog} {version()}")
         parser.exit()
 

@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 from rovd.drivers import sensor_driver_class
-from rovd.hil.cli import parse_fault
-from rovd.hil.config import HilConfig
+from rovd.hil.config import HilConfig, parse_fault
 from rovd.hil.sensors import PtyPort, Truth, make_emulators
 
 from rovd.config import load_config

@@ -150,7 +150,7 @@ def test_no_false_alarm_on_the_papers_trajectories(over, seed, seconds):
 
 def test_the_bench_reverses_a_thruster_from_its_config_its_cli_and_its_control_socket(tmp_path):
     from rovd.hil.bench import Bench
-    from rovd.hil.cli import parse_fault
+    from rovd.hil.config import parse_fault
     from rovd.hil.faults.benchproc import FaultBench
 
     spec = parse_fault("thruster_reversed:3@10+5")
