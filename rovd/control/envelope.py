@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
+from rovd import DOFS
 from rovd.control.trajectory import Chain, Hold, Move, Reference, Sinusoid
 
 _STEP_S = 0.05  # sampling step of a reference's course [s]: 1/20 of the fastest Table VI period
@@ -52,6 +53,11 @@ def course(ref: Reference, now: float) -> list[tuple[float, float, float]]:
         r = ref.sample(now + h * k / max(n - 1, 1))
         out.append((float(r.x), float(r.v), float(r.a)))
     return out
+
+
+def area_name(i: int) -> str:
+    """What bounds world coordinate ``i`` (0..2) in the envelope, for a reason."""
+    return "the depth band" if i == 2 else f"the box's {DOFS[i]} range"
 
 
 def excess(x: float, lo: float, hi: float) -> float:

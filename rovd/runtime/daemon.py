@@ -54,7 +54,6 @@ class Daemon:
         self.period = 1.0 / cfg.control.rate_hz
         self.allocator = Allocator(cfg.thrusters)
         self.core = ControlCore(cfg, self.allocator)
-        self.core.mark_clock = time.perf_counter_ns  # the stages' clock, see rovd.runtime.stages
         for dof in DOFS:  # accepted outside the stability region only by an explicit "warn"
             if cfg.control.dof[dof].gain_region == "warn":  # type: ignore[index]
                 bound = cfg.gains_problem(dof)
@@ -379,7 +378,8 @@ class Daemon:
             self.backend.reinit()  # the operator's reset: bring back drives that dropped out
         amp_faults = self.backend.faults(now, lateness)
         marks[4] = ns()
-        res = self.core.step(
+        # The core's tick in its three stages, each timed here (the core reads no clock).
+        frame = self.core.step_references(
             now,
             dt,
             state,
@@ -389,8 +389,11 @@ class Daemon:
             suspect_sensors=suspect,
             dof_faults=self._dof_faults,
         )
+        marks[5] = ns()
+        self.core.step_control(frame)
+        marks[6] = ns()
+        res = self.core.step_allocation(frame)
         marks[7] = t_send = ns()
-        marks[5], marks[6] = self.core.marks
         if self.commission is not None and self.commission.state == "running":
             res = self._commission_tick(res, now)
         tx0 = getattr(self.backend, "transmit_ns", 0)

@@ -10,8 +10,9 @@ import pytest
 from rovd import DOFS
 from rovd.config import SinusoidSpec, load_config
 from rovd.control.allocation import Allocator
+from rovd.control.commands import GainRamp
 from rovd.control.controllers import Law
-from rovd.control.core import ControlCore, GainsOutsideRegion, Mode, _Ramp
+from rovd.control.core import ControlCore, GainsOutsideRegion, Mode
 
 
 def still(x: tuple[float, ...] = (-0.2, 0.0, 2.0, 0.0)) -> SimpleNamespace:
@@ -125,7 +126,7 @@ def test_checkpoint_restore_undoes_every_operation(core):
 def test_a_ramp_between_the_smallest_gains_never_reaches_zero():
     """Half of the smallest float rounds to 0: (1 - a) kp + a kp at a = 0.5 was kp = 0. (The
     ramp itself: the stability region now refuses such a kp, test_a_kp_without_restoring_force.)"""
-    ramp = _Ramp(0.0, 1.0, 5e-324, 5e-324, 100.0, 80.0)
+    ramp = GainRamp(0.0, 1.0, 5e-324, 5e-324, 100.0, 80.0)
     for t in (0.0, 0.5, 1.0):
         assert ramp.at(t)[0] == 5e-324
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from rovd import DOFS
-from rovd.control.core import Mode, _Ramp
+from rovd.control.commands import GainRamp
+from rovd.control.core import Mode
 from rovd.ops.handler import CommandHandler
 from rovd.ops.messages import command_schema
 
@@ -419,6 +420,6 @@ def test_gain_ramp_ends_exactly_on_a_tiny_gain():
     """Found by the fuzzer: kp0 + a*(kp1 - kp0) cancels to 0 for kp1 tiny beside kp0, and a
     later gains request failed on kp = 0. (The ramp itself, beside the command path: the
     stability region may refuse a kp that small, with no restoring force left.)"""
-    ramp = _Ramp(0.0, 1.0, 2000.0, 5e-324, 100.0, 100.0)
+    ramp = GainRamp(0.0, 1.0, 2000.0, 5e-324, 100.0, 100.0)
     assert ramp.at(1.0) == (5e-324, 100.0, True)
     assert all(ramp.at(t)[0] > 0 for t in np.linspace(0.0, 1.0, 101))

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from rovd.control import core as core_module
+from rovd.control import commands as commands_module
 from rovd.control.core import Mode
 from rovd.ops.handler import CommandHandler
 from rovd.ops.messages import MAX_REQUEST_BYTES, parse_request
@@ -129,7 +129,7 @@ def test_refused_trajectory_is_not_kept(handler, daemon, state, monkeypatch):
     def broken(*a, **k):
         raise ValueError("simulated failure")
 
-    monkeypatch.setattr(core_module, "build_reference", broken)
+    monkeypatch.setattr(commands_module, "build_reference", broken)
     sin = {"kind": "sinusoid", "amplitude": 0.3, "omega": 0.5}
     r = handler.handle(req(cmd="trajectory", dof="x3", spec=sin), state, 1.0)
     assert not r["ok"]
@@ -165,7 +165,7 @@ def test_a_change_failing_half_way_is_undone(handler, daemon, state, monkeypatch
 
 def test_an_enable_failing_half_way_is_undone(handler, daemon, state, monkeypatch):
     before = frozen_view(daemon, handler)
-    real = core_module.build_reference
+    real = commands_module.build_reference
     calls = []
 
     def flaky(*a, **k):
@@ -174,7 +174,7 @@ def test_an_enable_failing_half_way_is_undone(handler, daemon, state, monkeypatc
             raise ZeroDivisionError("simulated failure")
         return real(*a, **k)
 
-    monkeypatch.setattr(core_module, "build_reference", flaky)
+    monkeypatch.setattr(commands_module, "build_reference", flaky)
     r = handler.handle(req(cmd="enable", dofs="all"), state, 0.0)
     assert not r["ok"]
     assert frozen_view(daemon, handler) == before
