@@ -19,16 +19,28 @@ from dataclasses import dataclass, replace
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from rovd import DOFS
 from rovd.config import DofControl, HoldSpec, RovdConfig, TrajectorySpec
 from rovd.config.base import validation_problems
 from rovd.control.controllers import Law, TrackingController
-from rovd.control.envelope import area_name, area_problem, course, thrust_problem
+from rovd.control.envelope import ReferenceCheck
 from rovd.control.factory import controller_from_config
 from rovd.control.references import Join, Limits, build_reference, check_finite
 from rovd.control.trajectory import Chain, Reference
+
+Array = NDArray[np.float64]
+
+
+class State(Protocol):
+    """What the core needs of the estimator's ``VehicleState``."""
+
+    x: Array  # world positions [x1, x2, x3, psi] [m, m, m, rad]
+    v: Array  # body velocities [m/s, m/s, m/s, rad/s]
+    valid: NDArray[np.bool_]
+    x_dot: Array  # world-frame rates of x
 
 
 class Allocating(Protocol):
@@ -36,7 +48,7 @@ class Allocating(Protocol):
 
     n: int
 
-    def allocate(self, tau: np.ndarray): ...
+    def allocate(self, tau: Array): ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,13 +108,13 @@ class GainsOutsideRegion(ValueError):
 class Commands:
     """The four DOFs' enables, references, controller and gain ramps, and the live config."""
 
-    # Not state of its own for a checkpoint: the allocator is fixed, the controller is saved
-    # apart (``ControlCore.checkpoint``).
-    LINKS: ClassVar[tuple[str, ...]] = ("allocator", "controller")
+    # Not state of its own for a checkpoint: the envelope's check (fixed) and the controller,
+    # saved apart (``ControlCore.checkpoint``).
+    LINKS: ClassVar[tuple[str, ...]] = ("check", "controller")
 
     def __init__(self, cfg: RovdConfig, allocator: Allocating):
         self.cfg = cfg
-        self.allocator = allocator
+        self.check = ReferenceCheck(cfg, allocator)  # may a reference be flown
         self.controller: TrackingController = controller_from_config(
             [cfg.control.dof[d] for d in DOFS],  # type: ignore[index]
             [cfg.vehicle.model[d] for d in DOFS],  # type: ignore[index]
@@ -111,7 +123,6 @@ class Commands:
         self.enabled = np.zeros(4, dtype=bool)
         self.refs: list[Reference | None] = [None] * 4
         self._ramps: dict[int, GainRamp] = {}
-        self._capacity: dict[tuple[int, float], float] = {}  # (DOF, sign) -> largest force
 
     @property
     def laws(self) -> list[Law]:
@@ -134,10 +145,10 @@ class Commands:
     # ---- enables --------------------------------------------------------------------------
 
     def starting_references(
-        self, idx: Iterable[int], x: Sequence[float], x_dot: Sequence[float], now: float
+        self, idx: Iterable[int], state: State, now: float
     ) -> dict[int, Reference]:
-        """The reference each DOF in ``idx`` not enabled yet starts from its state (world
-        position ``x``, rate ``x_dot``), bumpless where its config says so.
+        """The reference each DOF in ``idx`` not enabled yet starts from its ``state``,
+        bumpless where its config says so.
 
         Raises:
             RuntimeError: a reference the envelope refuses (the reason names the DOF).
@@ -147,9 +158,9 @@ class Commands:
             if not self.enabled[i]:
                 bumpless = self.cfg.control.dof[DOFS[i]].bumpless_enable  # type: ignore[index]
                 join = Join.STATE if bumpless else Join.DIRECT
-                x0, v0 = float(x[i]), float(x_dot[i])
+                x0, v0 = float(state.x[i]), float(state.x_dot[i])
                 ref = self.reference(i, self.spec(i), x0, v0, 0.0, now, join)
-                problem = self.reference_problem(i, ref, now)
+                problem = self.check.problem(i, ref, now)
                 if problem is not None:
                     raise RuntimeError(f"cannot enable {DOFS[i]}: {problem}")
                 new[i] = ref
@@ -199,40 +210,6 @@ class Commands:
         # Not as a heading: the stop lies on this reference's own winding already.
         return build_reference(spec, x, v, float(r.a), self.limits(i), now, join=Join.REFERENCE)
 
-    def reference_problem(self, i: int, ref: Reference, now: float) -> str | None:
-        """Why DOF ``i`` may not fly ``ref`` from ``now``: out of the envelope's area, or more
-        force than the thrusters have (``rovd.control.envelope``), or None."""
-        env = self.cfg.daemon.envelope
-        samples = course(ref, now)
-        if i < 3:
-            lo, hi = env.bounds(i)
-            problem = area_problem(samples, lo, hi, area_name(i))
-            if problem is not None:
-                return problem
-        if env.thrust_margin is None:
-            return None
-        psi = self.cfg.vehicle.model[DOFS[i]].psi  # type: ignore[index]
-        unit = "N m" if i == 3 else "N"
-        return thrust_problem(
-            samples, psi, lambda sign: self._thrust_capacity(i, sign), env.thrust_margin, unit
-        )
-
-    def _thrust_capacity(self, i: int, sign: float) -> float:
-        """The most force DOF ``i`` gets in direction ``sign`` with the others at zero [N | N m]
-        (the allocator, the one owner of the thrust limits, asked once)."""
-        key = (i, sign)
-        if key not in self._capacity:
-            tau = np.zeros(4)
-            tau[i] = sign * 1e9
-            try:
-                alloc = self.allocator.allocate(tau)
-                ok = getattr(alloc, "valid", True)
-                got = abs(float(alloc.tau_delivered[i])) if ok else math.inf
-            except Exception:  # no delivered wrench to read: no bound known here (the tick's
-                got = math.inf  # own allocation failsafe still catches a broken allocator)
-            self._capacity[key] = got
-        return self._capacity[key]
-
     # ---- the operator's changes -----------------------------------------------------------
 
     def set_law(self, dof: str, law: Law) -> None:
@@ -243,9 +220,9 @@ class Commands:
         """
         i = DOFS.index(dof)
         law = Law(law)
-        new = self._dof_cfg_with(dof, controller=law.name)
+        new = _validated_dof_cfg(self.cfg, dof, controller=law.name)
         self.controller.set_law(i, law, self.cfg.vehicle.model[dof].psi)  # type: ignore[index]
-        self._store_dof_cfg(dof, new)
+        self.cfg = _with_dof_cfg(self.cfg, dof, new)
 
     def set_gains(
         self,
@@ -290,35 +267,17 @@ class Commands:
             changes["gamma"] = tuple(gamma)
         if eps is not None:
             changes["eps"] = eps
-        new = self._dof_cfg_with(dof, **changes)  # validates before anything changes
+        new = _validated_dof_cfg(self.cfg, dof, **changes)  # validates before anything changes
         kp1, kd1 = float(new.kp), float(new.kd)
         ramp = bool(self.enabled[i] and ramp_s > 0)
-        self._check_region(dof, new, (kp0, kd0) if ramp else None)
+        _check_region(self.cfg, dof, new, (kp0, kd0) if ramp else None)
         ctl.set_gains(i, gamma=gamma, eps=eps)
         if ramp:
             self._ramps[i] = GainRamp(None, ramp_s, kp0, kp1, kd0, kd1)
         else:
             self._ramps.pop(i, None)
             ctl.set_gains(i, kp=kp1, kd=kd1)
-        self._store_dof_cfg(dof, new)
-
-    def _check_region(
-        self, dof: str, new: DofControl, ramp_from: tuple[float, float] | None
-    ) -> None:
-        """``new`` inside ``dof``'s stability region, and the straight ramp to it from
-        ``ramp_from`` (kp, kd now) too (the region need not be convex): checked at its quarter
-        points. Raises ``GainsOutsideRegion``."""
-        points = [(new.kp, new.kd)]
-        if ramp_from is not None:
-            kp0, kd0 = ramp_from
-            points += [
-                ((1 - a) * kp0 + a * new.kp, (1 - a) * kd0 + a * new.kd) for a in (0.25, 0.5, 0.75)
-            ]
-        for kp, kd in points:
-            bound = self.cfg.gains_problem(dof, new.model_copy(update={"kp": kp, "kd": kd}))
-            if bound is not None:
-                where = "" if (kp, kd) == points[0] else f" on the ramp to them, at kp = {kp:g}"
-                raise GainsOutsideRegion(dof, bound, where, self.cfg)
+        self.cfg = _with_dof_cfg(self.cfg, dof, new)
 
     def set_trajectory(self, dof: str, spec: TrajectorySpec, now: float) -> None:
         """Give ``dof`` a new trajectory. An enabled DOF moves to it from where its reference is
@@ -345,7 +304,7 @@ class Commands:
             except (ArithmeticError, ValueError) as e:
                 raise ValueError(f"no reference reaches it from here ({e})") from None
             check_finite(ref, now)
-            problem = self.reference_problem(i, ref, now)
+            problem = self.check.problem(i, ref, now)
         else:
             problem = self._spec_problem(i, spec, now)
         if problem is not None:
@@ -369,7 +328,7 @@ class Commands:
             ref = self.reference(i, spec, float(anchor), 0.0, 0.0, now, Join.DIRECT)
         except (ArithmeticError, ValueError) as e:
             return f"no reference follows it ({e})"
-        return self.reference_problem(i, ref, now)
+        return self.check.problem(i, ref, now)
 
     def hold_station(self, now: float) -> None:
         """Every enabled DOF stops smoothly (within the move limits) and holds where it stops.
@@ -392,25 +351,6 @@ class Commands:
         if problem is not None:
             raise ValueError(f"{dof}: {problem}")
         self.controller.psi[DOFS.index(dof)] = np.asarray(psi, dtype=float)
-
-    def _dof_cfg_with(self, dof: str, **changes: Any) -> DofControl:
-        """``control.dof.<dof>`` with ``changes``, validated.
-
-        Raises:
-            ValueError: a value the config would refuse, named.
-        """
-        old = self.cfg.control.dof[dof]  # type: ignore[index]
-        try:
-            return DofControl.model_validate({**old.model_dump(), **changes})
-        except ValidationError as e:
-            where, why = validation_problems(e, f"control.dof.{dof}")[0]
-            raise ValueError(f"{where}: {why}") from None
-
-    def _store_dof_cfg(self, dof: str, new: DofControl) -> None:
-        """Keep ``cfg`` (what ``config`` reports) in step with a change made while running."""
-        dofs = {**self.cfg.control.dof, dof: new}
-        control = self.cfg.control.model_copy(update={"dof": dofs})
-        self.cfg = self.cfg.model_copy(update={"control": control})
 
     # ---- the tick -------------------------------------------------------------------------
 
@@ -442,3 +382,43 @@ class Commands:
                 x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
                 tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
         return x_d, v_d, a_d, tracking
+
+
+def _check_region(
+    cfg: RovdConfig, dof: str, new: DofControl, ramp_from: tuple[float, float] | None
+) -> None:
+    """``new`` inside ``dof``'s stability region, and the straight ramp to it from
+    ``ramp_from`` (kp, kd now) too (the region need not be convex): checked at its quarter
+    points. Raises ``GainsOutsideRegion``."""
+    points = [(new.kp, new.kd)]
+    if ramp_from is not None:
+        kp0, kd0 = ramp_from
+        points += [
+            ((1 - a) * kp0 + a * new.kp, (1 - a) * kd0 + a * new.kd) for a in (0.25, 0.5, 0.75)
+        ]
+    for kp, kd in points:
+        bound = cfg.gains_problem(dof, new.model_copy(update={"kp": kp, "kd": kd}))
+        if bound is not None:
+            where = "" if (kp, kd) == points[0] else f" on the ramp to them, at kp = {kp:g}"
+            raise GainsOutsideRegion(dof, bound, where, cfg)
+
+
+def _validated_dof_cfg(cfg: RovdConfig, dof: str, **changes: Any) -> DofControl:
+    """``control.dof.<dof>`` with ``changes``, validated.
+
+    Raises:
+        ValueError: a value the config would refuse, named.
+    """
+    old = cfg.control.dof[dof]  # type: ignore[index]
+    try:
+        return DofControl.model_validate({**old.model_dump(), **changes})
+    except ValidationError as e:
+        where, why = validation_problems(e, f"control.dof.{dof}")[0]
+        raise ValueError(f"{where}: {why}") from None
+
+
+def _with_dof_cfg(cfg: RovdConfig, dof: str, new: DofControl) -> RovdConfig:
+    """``cfg`` with ``control.dof.<dof>`` replaced by ``new`` (a change made while running)."""
+    dofs = {**cfg.control.dof, dof: new}
+    control = cfg.control.model_copy(update={"dof": dofs})
+    return cfg.model_copy(update={"control": control})

@@ -7,12 +7,14 @@ real time or lock-step. Its parts, each readable on its own:
 
 - ``core.commands`` (``rovd.control.commands``): what the operator has set per DOF: enables,
   references, the tracking controller (laws, gains, estimates Ψ̂) and the gain ramps;
-- ``core.supervisor`` (``rovd.control.supervisor``): the mode, the failsafes (their order and
-  classes are in that module's docstring) and the safe states it flies;
+- ``core.supervisor`` (``rovd.control.supervisor``): the mode and the failsafes (their order
+  and classes are in that module's docstring); the safe states it flies are
+  ``core.supervisor.actions`` (``rovd.control.safe_actions``);
 - ``core.saturation`` (``rovd.control.saturation``): adaptation held after saturation, and the
   clock of the saturation failsafe;
 - ``core.identification`` (``rovd.control.identification``): identification mode and the trial
-  under way.
+  under way;
+- ``core.forces`` (``rovd.control.forces``): the allocation stage and its failsafes.
 
 Adaptation is projected onto the estimates' physical ranges (``RovdConfig.psi_bounds``) and
 frozen in a DOF that is disabled, invalid, saturated on this tick (the allocation runs first; a
@@ -30,9 +32,9 @@ each, ``rovd.runtime.stages``): the core reads no clock.
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -40,18 +42,13 @@ from numpy.typing import NDArray
 
 from rovd import DOFS
 from rovd.config import RovdConfig, TrajectorySpec
-from rovd.control.commands import (
-    Allocating,
-    Commands,
-    DofSettings,
-    GainsOutsideRegion,
-)
-from rovd.control.controllers import ControlOutput, Law, TrackingController
+from rovd.control.commands import Allocating, Commands, DofSettings, GainsOutsideRegion, State
+from rovd.control.controllers import ControlOutput, Law
 from rovd.control.excitation import Trial
+from rovd.control.forces import ForceAllocation
 from rovd.control.identification import Identification, with_open_loop_thrust
 from rovd.control.saturation import SaturationWatch
-from rovd.control.supervisor import Mode, State, Supervisor, as_bools, as_floats
-from rovd.control.trajectory import Reference
+from rovd.control.supervisor import Mode, Supervisor, as_floats
 from rovd.frames import position_error_body, world_to_body_4
 
 __all__ = [
@@ -68,6 +65,11 @@ __all__ = [
 Array = NDArray[np.float64]
 
 _NONE: Mapping[str, str] = {}
+
+
+def _alias(path: str, doc: str) -> Any:
+    """A read-only attribute of ``ControlCore`` that is its part's (``path``, dotted)."""
+    return property(attrgetter(path), doc=doc)
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,12 +114,10 @@ class TickFrame:
 @dataclass(frozen=True, slots=True)
 class Checkpoint:
     """The core's control state at one moment, for ``ControlCore.restore``: each part's state
-    (its attributes but its ``LINKS``), the controller's, and how many events there were."""
+    by the part's name (its attributes but its ``LINKS``), the controller's, and how many
+    events there were."""
 
-    commands: dict[str, Any]
-    supervisor: dict[str, Any]
-    saturation: dict[str, Any]
-    identification: dict[str, Any]
+    parts: dict[str, dict[str, Any]]
     controller: dict[str, Any]
     events: int
 
@@ -131,71 +131,36 @@ class ControlCore:
         # (logging level, line) per failsafe, mode change or trial event, for the log: every
         # part appends to this one list, the daemon logs and clears it after each tick.
         self.events: list[tuple[int, str]] = []
+        self.allocator = allocator
         self.commands = Commands(cfg, allocator)
         self.saturation = SaturationWatch(cfg)
         self.identification = Identification(self.commands, self.events)
         self.supervisor = Supervisor(
             cfg, self.commands, self.saturation, self.events, on_takeover=self.identification.abort
         )
-        self.zero_currents = np.zeros(allocator.n)
+        self.forces = ForceAllocation(allocator, self.commands, self.supervisor, self.saturation)
 
-    # ---- what the parts hold, read (and the thrust check's verdicts written) by the daemon ----
+    # ---- what the parts hold, as the daemon, the command handler and the tests read it ----
 
-    @property
-    def cfg(self) -> RovdConfig:
-        """The config as running (what ``config`` reports; gains and trajectories as set)."""
-        return self.commands.cfg
-
-    @property
-    def allocator(self) -> Allocating:
-        return self.commands.allocator
-
-    @property
-    def controller(self) -> TrackingController:
-        return self.commands.controller
-
-    @property
-    def enabled(self) -> NDArray[np.bool_]:
-        return self.commands.enabled
-
-    @property
-    def refs(self) -> list[Reference | None]:
-        return self.commands.refs
-
-    @property
-    def mode(self) -> Mode:
-        return self.supervisor.mode
-
-    @property
-    def reason(self) -> str:
-        return self.supervisor.reason
-
-    @property
-    def safe(self) -> list[str | None]:
-        """The supervisor's action flying each DOF after a soft fault (None: the operator's)."""
-        return self.supervisor.safe
+    cfg = _alias("commands.cfg", "The config as running: what ``config`` reports.")
+    controller = _alias("commands.controller", "The tracking controller (laws, gains, Ψ̂).")
+    enabled = _alias("commands.enabled", "Which DOFs are enabled (four bools).")
+    refs = _alias("commands.refs", "Each DOF's reference (None: disabled).")
+    laws = _alias("commands.laws", "Each DOF's control law.")
+    mode = _alias("supervisor.mode", "The operating mode.")
+    reason = _alias("supervisor.reason", "Why the mode is what it is.")
+    safe = _alias("supervisor.actions.safe", "Each DOF's safe action (None: the operator's).")
+    trial = _alias("identification.trial", "The identification trial under way, or None.")
+    identify_mode = _alias("identification.on", "Identification trials allowed.")
 
     @property
     def dof_faults(self) -> dict[str, str]:
-        """DOF -> why it may not thrust (the daemon's thrust-direction check), as of the last
-        step."""
+        """DOF -> why the thrust check doubts it, as of the last step (the daemon clears it)."""
         return self.supervisor.dof_faults
 
     @dof_faults.setter
     def dof_faults(self, faults: dict[str, str]) -> None:
         self.supervisor.dof_faults = faults
-
-    @property
-    def trial(self) -> Trial | None:
-        return self.identification.trial
-
-    @property
-    def identify_mode(self) -> bool:
-        return self.identification.on
-
-    @property
-    def laws(self) -> list[Law]:
-        return self.commands.laws
 
     def settings(self, dof: str) -> DofSettings:
         """The law, gains and estimates ``dof`` runs with now."""
@@ -217,7 +182,7 @@ class ControlCore:
                 invalid, or a reference the envelope refuses (the reason names it).
         """
         idx = self.supervisor.check_enable(dofs, state)
-        new = self.commands.starting_references(idx, state.x, state.x_dot, now)
+        new = self.commands.starting_references(idx, state, now)
         self.supervisor.check_enable_area(idx, state, now)
         self.commands.engage(new)
         self.supervisor.engaged(new, state, idx)
@@ -318,10 +283,7 @@ class ControlCore:
         """The control state (mode, enables, references, controller, estimates, ramps, cfg)
         now, for ``restore``: a command that fails half-way is undone with it."""
         return Checkpoint(
-            _state_of(self.commands),
-            _state_of(self.supervisor),
-            _state_of(self.saturation),
-            _state_of(self.identification),
+            {name: _state_of(part) for name, part in self._parts().items()},
             {k: _copy(v) for k, v in vars(self.commands.controller).items()},
             len(self.events),
         )
@@ -330,13 +292,21 @@ class ControlCore:
         """Back to ``cp``; the events logged since are dropped (nothing to log of a change
         undone)."""
         del self.events[cp.events :]
-        vars(self.commands).update({k: _copy(v) for k, v in cp.commands.items()})
-        vars(self.supervisor).update({k: _copy(v) for k, v in cp.supervisor.items()})
-        vars(self.saturation).update({k: _copy(v) for k, v in cp.saturation.items()})
-        vars(self.identification).update({k: _copy(v) for k, v in cp.identification.items()})
+        for name, part in self._parts().items():
+            vars(part).update({k: _copy(v) for k, v in cp.parts[name].items()})
         controller = vars(self.commands.controller)
         controller.clear()
         controller.update({k: _copy(v) for k, v in cp.controller.items()})
+
+    def _parts(self) -> dict[str, Any]:
+        """The parts with a state of their own (``forces`` has none)."""
+        return {
+            "commands": self.commands,
+            "supervisor": self.supervisor,
+            "actions": self.supervisor.actions,
+            "saturation": self.saturation,
+            "identification": self.identification,
+        }
 
     # ---- the tick -------------------------------------------------------------------------
 
@@ -398,17 +368,7 @@ class ControlCore:
         # Errors to the frame of the velocities: x1/x2 rotate with heading, x4 wraps.
         dx_body = position_error_body(x_d, x)
         v_d_body, a_d_body = world_to_body_4(v_d, x[3]), world_to_body_4(a_d, x[3])
-        # Plain bools: four flags do not pay numpy's per-call overhead.
-        hold = self.saturation.hold_until.tolist()
-        # A safe state's motions are not the operator's to learn from, and its cause may be
-        # in the estimates: nothing adapts until the operator has reset it.
-        safe = supervisor.mode is Mode.SAFE
-        freeze = [
-            safe or not (enabled and valid) or now < held_until
-            for enabled, valid, held_until in zip(
-                commands.enabled.tolist(), as_bools(state.valid), hold, strict=True
-            )
-        ]
+        freeze = supervisor.adaptation_frozen(now, state)
         trial = self.identification.trial
         if trial is not None and trial.open_loop:
             freeze[trial.index] = True  # its law's τ is not applied: nothing to adapt on
@@ -435,11 +395,11 @@ class ControlCore:
         back), saturation's failsafe, and the result; zero currents unless thrusting."""
         assert frame.out is not None, "step_control first"
         supervisor, now = self.supervisor, frame.now
-        out, tau, currents, saturated = self._allocate_and_freeze(frame.out, frame.freeze)
+        out, tau, currents, saturated = self.forces.allocate(frame.out, frame.freeze)
         if supervisor.mode.thrusting:
             supervisor.check_saturation(now, frame.state, saturated)
         if not supervisor.mode.thrusting:  # a failsafe of this tick included
-            currents, tau = self.zero_currents, np.zeros(4)
+            currents, tau = self.forces.zero_currents, np.zeros(4)
         return TickResult(
             t=now,
             mode=supervisor.mode,
@@ -454,72 +414,8 @@ class ControlCore:
             saturated=saturated,
             psi=self.commands.controller.psi.copy(),
             tracking=np.array(frame.tracking),
-            safe=tuple(supervisor.safe),
+            safe=tuple(supervisor.actions.safe),
         )
-
-    def _allocate_and_freeze(
-        self, out: ControlOutput, freeze: list[bool]
-    ) -> tuple[ControlOutput, Array, Array, NDArray[np.bool_]]:
-        """The enabled DOFs' τ allocated to currents; where that saturates a DOF that adapted
-        on this tick, the update is taken back and τ recomputed and allocated again with the
-        held estimates, so the freeze acts on the tick that saturated. Returns the (possibly
-        recomputed) output, τ, the currents and the saturated DOFs; zero currents on a fault.
-        A DOF flown open loop by a safe state gets its force in τ (never flagged saturated:
-        there is no law to tell)."""
-        enabled = self.commands.enabled.tolist()
-        tau_list = self._tau_applied(out, enabled)
-        tau = np.array(tau_list)
-        currents = self.zero_currents
-        if not self.supervisor.mode.thrusting:
-            return out, tau, currents, np.zeros(4, dtype=bool)
-        if not all(map(math.isfinite, tau_list)):
-            self.supervisor.fault("non-finite force: " + np.array2string(tau))
-            return out, tau, currents, np.zeros(4, dtype=bool)
-        sat = [False] * 4
-        alloc = self._allocate(tau)
-        if alloc is not None:
-            sat = [s and e for s, e in zip(alloc.saturated.tolist(), enabled, strict=True)]
-            if any(sat):  # the usual tick saturates nothing: no undo to work out
-                controller = self.commands.controller
-                adaptive = controller.adaptive.tolist()
-                freeze_on = self.saturation.freeze_on.tolist()
-                undo = [
-                    s and not f and a and z
-                    for s, f, a, z in zip(sat, freeze, adaptive, freeze_on, strict=True)
-                ]
-                if any(undo):
-                    out = controller.undo_adaptation(np.array(undo))
-                    tau_list = self._tau_applied(out, enabled)
-                    tau = np.array(tau_list)
-                    alloc = self._allocate(tau)
-                    if alloc is not None:
-                        again = alloc.saturated.tolist()
-                        sat = [s or (a and e) for s, a, e in zip(sat, again, enabled, strict=True)]
-            if alloc is not None:
-                currents = alloc.currents
-        return out, tau, currents, np.array(sat, dtype=bool)
-
-    def _tau_applied(self, out: ControlOutput, enabled: list[bool]) -> list[float]:
-        """τ as applied: the law's in an enabled DOF, a safe state's open-loop force, else 0."""
-        return [
-            (t if e else 0.0) if f is None else f
-            for t, e, f in zip(out.tau.tolist(), enabled, self.supervisor.open_loop, strict=True)
-        ]
-
-    def _allocate(self, tau: Array) -> Any:
-        """The allocation of ``tau``, or None after a fault when it has no usable currents."""
-        try:
-            alloc = self.commands.allocator.allocate(tau)
-        except Exception as e:  # a broken allocation must end in zero current, not a crash
-            self.supervisor.fault(f"allocation failed: {e!r}")
-            return None
-        if not getattr(alloc, "valid", True):
-            self.supervisor.fault("allocation refused the force " + np.array2string(tau))
-            return None
-        if not all(map(math.isfinite, alloc.currents.tolist())):
-            self.supervisor.fault("non-finite current from allocation")
-            return None
-        return alloc
 
 
 def _state_of(part: Any) -> dict[str, Any]:

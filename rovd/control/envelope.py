@@ -12,16 +12,23 @@ catch it. Two rules, each on the reference sampled over its whole course (``hori
   ``margin`` of what the thrusters can give that DOF in that direction (allocation with the
   other DOFs at zero: a necessary condition; the rest of the margin is the feedback's).
 
-Pure functions of a reference (``rovd.control.trajectory``) and numbers: no clocks, no I/O.
+Pure functions of a reference (``rovd.control.trajectory``) and numbers: no clocks, no I/O;
+``ReferenceCheck`` applies both rules to one vehicle's DOFs.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
 
 from rovd import DOFS
 from rovd.control.trajectory import Chain, Hold, Move, Reference, Sinusoid
+
+if TYPE_CHECKING:
+    from rovd.config import RovdConfig
 
 _STEP_S = 0.05  # sampling step of a reference's course [s]: 1/20 of the fastest Table VI period
 _MAX_SAMPLES = 20000
@@ -117,3 +124,52 @@ def thrust_problem(
                 f"{margin:.0%} of the {cap:.0f} {unit} the thrusters give in that direction"
             )
     return None
+
+
+class _Allocating(Protocol):
+    def allocate(self, tau: Any) -> Any: ...
+
+
+class ReferenceCheck:
+    """The two rules for the four DOFs of one vehicle: its ``daemon.envelope``, its model's
+    Ψ (``vehicle.model``) and its thrusters (the allocator, the one owner of the thrust limits,
+    asked once per DOF and direction)."""
+
+    def __init__(self, cfg: RovdConfig, allocator: _Allocating):
+        self.envelope = cfg.daemon.envelope
+        self.psi = [cfg.vehicle.model[d].psi for d in DOFS]  # type: ignore[index]
+        self.allocator = allocator
+        self._capacity: dict[tuple[int, float], float] = {}  # (DOF, sign) -> largest force
+
+    def problem(self, i: int, ref: Reference, now: float) -> str | None:
+        """Why DOF ``i`` may not fly ``ref`` from ``now``: out of the envelope's area, or more
+        force than the thrusters have, or None."""
+        env = self.envelope
+        samples = course(ref, now)
+        if i < 3:
+            lo, hi = env.bounds(i)
+            problem = area_problem(samples, lo, hi, area_name(i))
+            if problem is not None:
+                return problem
+        if env.thrust_margin is None:
+            return None
+        unit = "N m" if i == 3 else "N"
+        return thrust_problem(
+            samples, self.psi[i], lambda sign: self.capacity(i, sign), env.thrust_margin, unit
+        )
+
+    def capacity(self, i: int, sign: float) -> float:
+        """The most force DOF ``i`` gets in direction ``sign`` with the others at zero
+        [N | N m]; infinite when the allocator tells none."""
+        key = (i, sign)
+        if key not in self._capacity:
+            tau = np.zeros(4)
+            tau[i] = sign * 1e9
+            try:
+                alloc = self.allocator.allocate(tau)
+                ok = getattr(alloc, "valid", True)
+                got = abs(float(alloc.tau_delivered[i])) if ok else math.inf
+            except Exception:  # no delivered wrench to read: no bound known here (the tick's
+                got = math.inf  # own allocation failsafe still catches a broken allocator)
+            self._capacity[key] = got
+        return self._capacity[key]

@@ -20,11 +20,11 @@ import numpy as np
 
 from rovd import DOFS
 from rovd.config import HoldSpec, RovdConfig
-from rovd.control.commands import Commands
+from rovd.control.commands import Commands, State
 from rovd.control.controllers import ControlOutput
 from rovd.control.excitation import Trial, plan_trial
 from rovd.control.references import Join
-from rovd.control.supervisor import Events, Mode, State
+from rovd.control.supervisor import Mode
 from rovd.control.trajectory import Hold
 
 
@@ -34,7 +34,7 @@ class Identification:
     # Not state of its own for a checkpoint: the other parts.
     LINKS: ClassVar[tuple[str, ...]] = ("commands", "events")
 
-    def __init__(self, commands: Commands, events: Events):
+    def __init__(self, commands: Commands, events: list[tuple[int, str]]):
         self.commands = commands
         self.events = events
         self.on = False  # identification trials allowed; the operator turns it on

@@ -38,32 +38,19 @@ import logging
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from enum import StrEnum
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rovd import DOFS
-from rovd.config import HoldSpec, RovdConfig
-from rovd.control.commands import Commands
+from rovd.config import RovdConfig
+from rovd.control.commands import Commands, State
 from rovd.control.controllers import ControlOutput
 from rovd.control.envelope import area_name, excess, horizon
-from rovd.control.references import Join, Limits, build_reference
-from rovd.control.safe_state import (
-    ASCEND,
-    ASCEND_OPEN,
-    HOLD,
-    LOST_CLASS,
-    NEUTRAL,
-    RETURN,
-    OpenLoopAscent,
-    return_target,
-    steady_force,
-)
+from rovd.control.safe_actions import SafeActions
+from rovd.control.safe_state import ASCEND, RETURN
 from rovd.control.saturation import SaturationWatch
-
-Array = NDArray[np.float64]
-Events = list[tuple[int, str]]  # (logging level, line), for the daemon's log
 
 
 class Mode(StrEnum):
@@ -78,15 +65,6 @@ class Mode(StrEnum):
         return self is Mode.ACTIVE or self is Mode.SAFE
 
 
-class State(Protocol):
-    """What the core needs of the estimator's ``VehicleState``."""
-
-    x: Array  # world positions [x1, x2, x3, psi] [m, m, m, rad]
-    v: Array  # body velocities [m/s, m/s, m/s, rad/s]
-    valid: NDArray[np.bool_]
-    x_dot: Array  # world-frame rates of x
-
-
 def as_floats(a: Any) -> list[float]:
     """Four numbers as Python floats (``tolist`` for an array: one call, the same values)."""
     return a.tolist() if isinstance(a, np.ndarray) else [float(e) for e in a]
@@ -98,17 +76,24 @@ def as_bools(a: Any) -> list[bool]:
 
 
 class Supervisor:
-    """The mode and the failsafes of one vehicle; the safe states flown on ``commands``."""
+    """The mode and the failsafes of one vehicle; the safe states flown by ``actions``."""
 
     # Not state of its own for a checkpoint: the fixed config sections and the other parts.
-    LINKS: ClassVar[tuple[str, ...]] = ("cfg", "commands", "saturation", "events", "on_takeover")
+    LINKS: ClassVar[tuple[str, ...]] = (
+        "cfg",
+        "commands",
+        "saturation",
+        "actions",
+        "events",
+        "on_takeover",
+    )
 
     def __init__(
         self,
         cfg: RovdConfig,
         commands: Commands,
         saturation: SaturationWatch,
-        events: Events,
+        events: list[tuple[int, str]],
         on_takeover: Callable[[str], None],
     ):
         """``cfg``: its ``daemon`` and ``vehicle`` sections (no command changes them);
@@ -120,24 +105,15 @@ class Supervisor:
         # Every failsafe at WARNING, so ``journalctl -p warning`` shows them all.
         self.events = events
         self.on_takeover = on_takeover
+        self.actions = SafeActions(
+            cfg, commands, saturation, events, fault=self.fault, enter_safe=self._enter_safe
+        )
         self.mode = Mode.OFF
         self.reason = "not enabled"
-        # The supervisor's action flying each DOF after a soft fault (None: the operator's
-        # reference), and the force of a DOF flown open loop (no state to close the loop on).
-        self.safe: list[str | None] = [None] * 4
-        self.open_loop: list[float | None] = [None] * 4
-        self._ascent: OpenLoopAscent | None = None  # heave's open-loop ascent under way
-        # Each DOF's last valid position and world rate (an open-loop ascent starts there).
-        self._last_x = [math.nan] * 4
-        self._last_v = [math.nan] * 4
         # DOF -> why it may not thrust (the daemon's thrust-direction check), as of the last step
         self.dof_faults: dict[str, str] = {}
 
     # ---- modes ----------------------------------------------------------------------------
-
-    def thrusting_any(self) -> bool:
-        """Some DOF gets force: enabled under its law, or flown open loop."""
-        return bool(self.commands.enabled.any()) or any(f is not None for f in self.open_loop)
 
     def set_mode(self, mode: Mode, reason: str) -> None:
         self.mode, self.reason = mode, reason
@@ -150,9 +126,7 @@ class Supervisor:
     def fault(self, reason: str) -> None:
         """Trip the failsafe: everything disabled, zero current, ``reason`` kept until reset."""
         self.commands.release(range(4))
-        self.safe = [None] * 4
-        self.open_loop = [None] * 4
-        self._ascent = None
+        self.actions.clear()
         self.on_takeover(f"fault: {reason}")
         if self.mode is not Mode.FAULT:
             self.set_mode(Mode.FAULT, reason)
@@ -164,12 +138,13 @@ class Supervisor:
         if self.mode is Mode.FAULT:
             self.set_mode(Mode.OFF, "reset")
         elif self.mode is Mode.SAFE:
+            safe = self.actions.safe
             for i in range(4):
                 if self.commands.enabled[i]:
-                    self.safe[i] = None
+                    safe[i] = None
             self.saturation.restart_all()
-            if self.thrusting_any():
-                left = [f"{DOFS[i]} {a}" for i, a in enumerate(self.safe) if a is not None]
+            if self.actions.thrusting_any():
+                left = [f"{DOFS[i]} {a}" for i, a in enumerate(safe) if a is not None]
                 why = "reset from the safe state" + (
                     f" ({', '.join(left)} goes on)" if left else ""
                 )
@@ -219,24 +194,16 @@ class Supervisor:
         """The DOFs ``new`` were enabled (of those asked, ``idx``): a DOF flown open loop by a
         safe state is under its law again; the mode is active."""
         for i in new:
-            self.open_loop[i] = None
-            self.safe[i] = None
-            if i == 2:
-                self._ascent = None
-            self._last_x[i], self._last_v[i] = float(state.x[i]), float(state.x_dot[i])
+            self.actions.released((i,))
+            self.actions.remember(i, float(state.x[i]), float(state.x_dot[i]))
         if self.commands.enabled.any():
             self.set_mode(Mode.ACTIVE, "enabled " + ",".join(DOFS[i] for i in idx))
 
     def released(self, idx: Iterable[int], reason: str) -> None:
         """The DOFs of ``idx`` were taken out: no safe action on them; off when nothing
         thrusts any more."""
-        idx = list(idx)
-        for i in idx:
-            self.safe[i] = None
-            self.open_loop[i] = None
-        if 2 in idx:
-            self._ascent = None
-        if self.mode.thrusting and not self.thrusting_any():
+        self.actions.released(idx)
+        if self.mode.thrusting and not self.actions.thrusting_any():
             self.set_mode(Mode.OFF, reason)
 
     def _enter_safe(self, reason: str) -> None:
@@ -275,7 +242,7 @@ class Supervisor:
         xd = as_floats(state.x_dot)
         for i in range(4):
             if valid[i]:
-                self._last_x[i], self._last_v[i] = x[i], xd[i]
+                self.actions.remember(i, x[i], xd[i])
         enabled = self.commands.enabled.tolist()
         lost = {}
         for i in range(4):
@@ -284,9 +251,9 @@ class Supervisor:
             elif enabled[i] and not valid[i]:
                 lost[i] = self._why_invalid(DOFS[i], stale_sensors, suspect)
         if lost:
-            self._lose(now, lost)
+            self.actions.lose(now, lost)
         if self.mode.thrusting:
-            self._open_loop_tick(now, state, valid)
+            self.actions.open_loop_tick(now, state, valid)
         if self.mode.thrusting:
             self._check_area(now, state, x, xd, valid)
 
@@ -297,103 +264,6 @@ class Supervisor:
         why += [f"{s} stale" for s in deps if s in stale]
         return ", ".join(why) or "invalid stale"
 
-    def _lose(self, now: float, lost: dict[int, str]) -> None:
-        """Enabled DOFs that can no longer be flown closed loop: each out, and its class's
-        action (``safe_state.LOST_CLASS``): x3 ascends open loop, a position or heading class
-        set to "ascend" sends depth up; "stop" on any: fault."""
-        fs = self.cfg.daemon.failsafe
-        for i, why in lost.items():
-            cls = LOST_CLASS[i]
-            if getattr(fs, cls) == "stop":
-                self.fault(f"{DOFS[i]}: {why} (daemon.failsafe.{cls} = stop)")
-                return
-        ascend = False
-        for i, why in lost.items():
-            self.commands.release((i,))
-            self.safe[i] = None
-            self.saturation.restart(i)
-            self.event(logging.WARNING, f"{DOFS[i]} disabled: {why}")
-            ascend = ascend or (i != 2 and getattr(fs, LOST_CLASS[i]) == "ascend")
-        if 2 in lost:
-            self._fly_open_loop(now, lost[2])
-        elif ascend and self.commands.enabled[2]:
-            self._ascend(now, "; ".join(f"{DOFS[i]}: {w}" for i, w in lost.items()))
-        if not self.thrusting_any():
-            whys = "; ".join(f"{DOFS[i]}: {w}" for i, w in lost.items())
-            self.fault(f"no DOF left with a valid state ({whys})")
-
-    def _fly_open_loop(self, now: float, why: str) -> None:
-        """Heave without its state (``depth_lost``): "ascend", the open-loop ascent of
-        ``safe_state.OpenLoopAscent`` from the last depth and heave velocity known (braked at
-        the move limit, risen at ``ascent_rate`` to the safe depth, then the buoyancy
-        cancelled), or "neutral", the buoyancy cancelled at once."""
-        fs, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
-        psi = self.cfg.vehicle.model["x3"].psi  # type: ignore[index]
-        if fs.depth_lost == "neutral":
-            self.open_loop[2], self.safe[2] = steady_force(psi, 0.0), NEUTRAL
-            self._ascent = None
-            self._enter_safe(f"x3: {why}: buoyancy cancelled open loop")
-            return
-        # From the last depth known, or, never known, from the deepest the band allows.
-        depth = self._last_x[2] if math.isfinite(self._last_x[2]) else env.bounds(2)[1]
-        a = self.cfg.daemon.move_a_max[2]
-        plan = OpenLoopAscent.plan(
-            now, depth, self._last_v[2], fs.safe_depth_in(env), fs.ascent_rate, a, psi
-        )
-        self._ascent = plan
-        self.open_loop[2], self.safe[2] = plan.force(now), ASCEND_OPEN
-        self._enter_safe(
-            f"x3: {why}: ascending open loop at {fs.ascent_rate:g} m/s for "
-            f"{plan.t_end - now:.0f} s (from {depth:.2f} m)"
-        )
-
-    def _open_loop_tick(self, now: float, state: State, valid: list[bool]) -> None:
-        """An open-loop ascent's force at ``now``, the buoyancy cancelled when it is over; a
-        heave whose state is valid again goes on closed loop (the same ascent, from the
-        measured state)."""
-        if self.open_loop[2] is None:
-            return
-        if valid[2]:
-            self.open_loop[2], self._ascent = None, None
-            self._ascend(now, "x3 state valid again: the ascent goes on closed loop", state)
-            return
-        plan = self._ascent
-        if plan is None:
-            return
-        self.open_loop[2] = plan.force(now)
-        if now >= plan.t_end:
-            self._ascent, self.safe[2] = None, NEUTRAL
-            self.event(logging.WARNING, "x3: open-loop ascent over: buoyancy cancelled")
-
-    def _ascend(self, now: float, why: str, state: State | None = None) -> None:
-        """x3 to the safe depth at ``ascent_rate`` and held there; from its reference, or from
-        ``state`` (bumpless) when it was not under its law; every other DOF holds."""
-        fs, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
-        commands = self.commands
-        target = fs.safe_depth_in(env)
-        limits = Limits(fs.ascent_rate, self.cfg.daemon.move_a_max[2])
-        spec = HoldSpec(kind="hold", setpoint=target)
-        if state is not None or not commands.enabled[2]:
-            assert state is not None
-            x0, v0 = float(state.x[2]), float(state.x_dot[2])
-            ref = build_reference(spec, x0, v0, 0.0, limits, now, join=Join.STATE)
-        else:
-            r = commands.refs[2].sample(now)  # type: ignore[union-attr]
-            ref = build_reference(spec, float(r.x), float(r.v), float(r.a), limits, now)
-        self._hold_others(now, keep=(2,))
-        commands.refs[2], commands.enabled[2], self.safe[2] = ref, True, ASCEND
-        self._enter_safe(f"{why}: ascending to {target:g} m at {fs.ascent_rate:g} m/s")
-
-    def _hold_others(self, now: float, keep: Sequence[int]) -> None:
-        """Every enabled DOF not in ``keep`` and not already in a safe action stops smoothly
-        (from its reference, within the move limits) and holds where it stops."""
-        commands = self.commands
-        for i in np.flatnonzero(commands.enabled):
-            if i in keep or self.safe[i] is not None:
-                continue
-            commands.refs[i] = commands.stop_reference(int(i), now)
-            self.safe[i] = HOLD
-
     def _check_area(
         self, now: float, state: State, x: list[float], xd: list[float], valid: list[bool]
     ) -> None:
@@ -402,22 +272,13 @@ class Supervisor:
         if found is None:
             return
         i, why = found
-        fs, commands = self.cfg.daemon.failsafe, self.commands
-        if fs.envelope == "stop":
+        action = self.cfg.daemon.failsafe.envelope
+        if action == "stop":
             self.fault(why)
-        elif fs.envelope == "ascend":
-            self._ascend(now, why, state if not commands.enabled[2] else None)
+        elif action == "ascend":
+            self.actions.ascend(now, why, state if not self.commands.enabled[2] else None)
         else:
-            lo, hi = self.cfg.daemon.envelope.bounds(i)
-            stop = commands.stop_point(i, x[i], xd[i])
-            target = return_target(stop, lo, hi, fs.return_margin)
-            spec = HoldSpec(kind="hold", setpoint=target)
-            limits = commands.limits(i)
-            ref = build_reference(spec, x[i], xd[i], 0.0, limits, now, join=Join.STATE)
-            self._hold_others(now, keep=(i,))
-            commands.refs[i], commands.enabled[i], self.safe[i] = ref, True, RETURN
-            self.saturation.restart(i)
-            self._enter_safe(f"{why}: returning to {target:.2f} m")
+            self.actions.return_inside(now, i, why, x[i], xd[i])
 
     def _outside_unreturned(
         self, x: list[float], xd: list[float], valid: list[bool], now: float, enabling: set[int]
@@ -437,7 +298,7 @@ class Supervisor:
             if not valid[i] or i in enabling or (lo == -math.inf and hi == math.inf):
                 continue
             if enabled[i]:
-                if excess(x[i], lo, hi) <= 0.0 or self.safe[i] in (RETURN, ASCEND):
+                if excess(x[i], lo, hi) <= 0.0 or self.actions.safe[i] in (RETURN, ASCEND):
                     continue
                 ref = self.commands.refs[i]
                 r_now = ref.sample(now)  # type: ignore[union-attr]
@@ -453,6 +314,22 @@ class Supervisor:
             return i, f"{DOFS[i]} at {where} is outside {area_name(i)} [{lo:g}, {hi:g}] m"
         return None
 
+    def adaptation_frozen(self, now: float, state: State) -> list[bool]:
+        """Per DOF, whether its estimates must not move on this tick: it is disabled, its state
+        is invalid, it saturated less than ``adapt_hold_s`` ago (``rovd.control.saturation``),
+        or a safe state is flown."""
+        # Plain bools: four flags do not pay numpy's per-call overhead.
+        hold = self.saturation.hold_until.tolist()
+        # A safe state's motions are not the operator's to learn from, and its cause may be
+        # in the estimates: nothing adapts until the operator has reset it.
+        safe = self.mode is Mode.SAFE
+        return [
+            safe or not (enabled and valid) or now < held_until
+            for enabled, valid, held_until in zip(
+                self.commands.enabled.tolist(), as_bools(state.valid), hold, strict=True
+            )
+        ]
+
     # ---- failsafes 4-5: the control law's output ------------------------------------------
 
     def check_output(self, now: float, state: State, out: ControlOutput) -> None:
@@ -467,7 +344,7 @@ class Supervisor:
             breach = tracking_breach(self.cfg, self.commands.enabled.tolist(), out)
             if breach is not None:
                 i, why = breach
-                self._cannot_follow(now, state, i, why, self.cfg.daemon.failsafe.tracking)
+                self.actions.cannot_follow(now, state, i, why, self.cfg.daemon.failsafe.tracking)
         if self.mode.thrusting:
             psi = self.commands.controller.psi
             rows, enabled = psi.tolist(), self.commands.enabled.tolist()
@@ -481,31 +358,7 @@ class Supervisor:
         long = self.saturation.update(now, saturated)
         if long is not None:
             i, why = long
-            self._cannot_follow(now, state, i, why, self.cfg.daemon.failsafe.saturation)
-
-    def _cannot_follow(self, now: float, state: State, i: int, why: str, action: str) -> None:
-        """DOF ``i`` does not follow its reference (``why``): the class's ``action``. "hold":
-        every DOF stops and holds, ``i`` from where the vehicle is (bumpless from its state, so
-        its error starts again at zero); "ascend": the same with depth going up; "stop":
-        fault. A DOF that fails while already in a safe action cannot be held at all: it is
-        taken out (x3 to the open-loop ascent)."""
-        if action == "stop":
-            self.fault(why)
-            return
-        self.saturation.restart(i)
-        if self.safe[i] is not None:
-            self._lose(now, {i: f"cannot hold ({why})"})
-            return
-        commands = self.commands
-        x0, v0 = float(state.x[i]), float(state.x_dot[i])
-        spec = HoldSpec(kind="hold")
-        commands.refs[i] = commands.reference(i, spec, x0, v0, 0.0, now, Join.STATE)
-        self.safe[i] = HOLD
-        self._hold_others(now, keep=(i,))
-        if action == "ascend" and i != 2 and commands.enabled[2]:
-            self._ascend(now, why)
-        else:
-            self._enter_safe(f"{why}: holding station")
+            self.actions.cannot_follow(now, state, i, why, self.cfg.daemon.failsafe.saturation)
 
 
 def tracking_breach(

@@ -51,7 +51,7 @@ def test_a_trial_is_refused_unless_identification_mode_is_on(core):
     before = core.checkpoint()
     with pytest.raises(RuntimeError, match="identification mode is off"):
         core.start_trial("x1", "surge", s, 0.0)
-    assert core.trial is None and core.refs == before.commands["refs"]
+    assert core.trial is None and core.refs == before.parts["commands"]["refs"]
     core.set_identify_mode(True, 0.0)
     core.start_trial("x1", "surge", s, 0.0)
     assert core.trial is not None and core.trial.dof == "x1"
