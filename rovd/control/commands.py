@@ -79,15 +79,15 @@ class GainRamp:
     def at(self, now: float) -> tuple[float, float, bool]:
         """kp and kd at ``now`` [s], and whether the ramp is over."""
         assert self.t0 is not None
-        a = min(max((now - self.t0) / self.duration, 0.0), 1.0)
-        # A convex combination, not kp0 + a*(kp1 - kp0): that cancels to 0 at a = 1 when kp1
-        # is tiny beside kp0, and kp must stay > 0 (eq. 8).
-        kp = (1.0 - a) * self.kp0 + a * self.kp1
-        kd = (1.0 - a) * self.kd0 + a * self.kd1
+        done = min(max((now - self.t0) / self.duration, 0.0), 1.0)  # the fraction of the way
+        # A convex combination, not kp0 + done*(kp1 - kp0): that cancels to 0 at done = 1 when
+        # kp1 is tiny beside kp0, and kp must stay > 0 (eq. 8).
+        kp = (1.0 - done) * self.kp0 + done * self.kp1
+        kd = (1.0 - done) * self.kd0 + done * self.kd1
         # Gains near the smallest float can still round to 0 half-way: keep the smaller end.
         kp = kp if kp > 0 else min(self.kp0, self.kp1)
         kd = kd if kd > 0 else min(self.kd0, self.kd1)
-        return kp, kd, a >= 1.0
+        return kp, kd, done >= 1.0
 
 
 class GainsOutsideRegion(ValueError):
@@ -130,15 +130,15 @@ class Commands:
 
     def settings(self, dof: str) -> DofSettings:
         """The law, gains and estimates ``dof`` runs with now."""
-        i, ctl = DOFS.index(dof), self.controller
+        i, controller = DOFS.index(dof), self.controller
         return DofSettings(
-            law=Law(int(ctl.law[i])),
-            kp=float(ctl.kp[i]),
-            kd=float(ctl.kd[i]),
-            gamma=np.broadcast_to(ctl.gamma, ctl.psi.shape)[i].tolist(),
-            eps=float(np.broadcast_to(ctl.eps, ctl.law.shape)[i]),
-            psi=ctl.psi[i].tolist(),
-            adaptive=bool(ctl.adaptive[i]),
+            law=Law(int(controller.law[i])),
+            kp=float(controller.kp[i]),
+            kd=float(controller.kd[i]),
+            gamma=np.broadcast_to(controller.gamma, controller.psi.shape)[i].tolist(),
+            eps=float(np.broadcast_to(controller.eps, controller.law.shape)[i]),
+            psi=controller.psi[i].tolist(),
+            adaptive=bool(controller.adaptive[i]),
             ramping=i in self._ramps,
         )
 
@@ -187,8 +187,8 @@ class Commands:
 
     def limits(self, i: int) -> Limits:
         """DOF ``i``'s move limits (``daemon.move_v_max``, ``daemon.move_a_max``)."""
-        d = self.cfg.daemon
-        return Limits(d.move_v_max[i], d.move_a_max[i])
+        daemon = self.cfg.daemon
+        return Limits(daemon.move_v_max[i], daemon.move_a_max[i])
 
     def reference(
         self, i: int, spec: TrajectorySpec, x0: float, v0: float, a0: float, now: float, join: Join
@@ -204,11 +204,11 @@ class Commands:
 
     def stop_reference(self, i: int, now: float) -> Reference:
         """DOF ``i`` brakes from its reference at the move limit and holds where it stops."""
-        r = self.refs[i].sample(now)  # type: ignore[union-attr]
-        x, v = float(r.x), float(r.v)
+        sampled = self.refs[i].sample(now)  # type: ignore[union-attr]
+        x, v, a = float(sampled.x), float(sampled.v), float(sampled.a)
         spec = HoldSpec(kind="hold", setpoint=self.stop_point(i, x, v))
         # Not as a heading: the stop lies on this reference's own winding already.
-        return build_reference(spec, x, v, float(r.a), self.limits(i), now, join=Join.REFERENCE)
+        return build_reference(spec, x, v, a, self.limits(i), now, join=Join.REFERENCE)
 
     # ---- the operator's changes -----------------------------------------------------------
 
@@ -257,8 +257,8 @@ class Commands:
             raise ValueError("give at least one of kp, kd, gamma, eps")
         if not (math.isfinite(ramp_s) and ramp_s >= 0):
             raise ValueError(f"ramp_s = {ramp_s!r}: must be a finite time >= 0 s")
-        ctl = self.controller
-        kp0, kd0 = float(ctl.kp[i]), float(ctl.kd[i])
+        controller = self.controller
+        kp0, kd0 = float(controller.kp[i]), float(controller.kd[i])
         changes: dict[str, Any] = {
             "kp": kp0 if kp is None else kp,
             "kd": kd0 if kd is None else kd,
@@ -271,12 +271,12 @@ class Commands:
         kp1, kd1 = float(new.kp), float(new.kd)
         ramp = bool(self.enabled[i] and ramp_s > 0)
         _check_region(self.cfg, dof, new, (kp0, kd0) if ramp else None)
-        ctl.set_gains(i, gamma=gamma, eps=eps)
+        controller.set_gains(i, gamma=gamma, eps=eps)
         if ramp:
             self._ramps[i] = GainRamp(None, ramp_s, kp0, kp1, kd0, kd1)
         else:
             self._ramps.pop(i, None)
-            ctl.set_gains(i, kp=kp1, kd=kd1)
+            controller.set_gains(i, kp=kp1, kd=kd1)
         self.cfg = _with_dof_cfg(self.cfg, dof, new)
 
     def set_trajectory(self, dof: str, spec: TrajectorySpec, now: float) -> None:
@@ -297,8 +297,8 @@ class Commands:
         i = DOFS.index(dof)
         ref = None
         if self.enabled[i]:
-            r = self.refs[i].sample(now)  # type: ignore[union-attr]
-            x0, v0, a0 = float(r.x), float(r.v), float(r.a)
+            sampled = self.refs[i].sample(now)  # type: ignore[union-attr]
+            x0, v0, a0 = float(sampled.x), float(sampled.v), float(sampled.a)
             try:
                 ref = self.reference(i, spec, x0, v0, a0, now, Join.REFERENCE)
             except (ArithmeticError, ValueError) as e:
@@ -356,10 +356,10 @@ class Commands:
 
     def advance_ramps(self, now: float) -> None:
         """kp and kd of a ramping DOF at ``now`` (τ moves continuously to the new gains)."""
-        for i, r in list(self._ramps.items()):
-            if r.t0 is None:
-                r = self._ramps[i] = replace(r, t0=now)
-            kp, kd, done = r.at(now)
+        for i, ramp in list(self._ramps.items()):
+            if ramp.t0 is None:
+                ramp = self._ramps[i] = replace(ramp, t0=now)
+            kp, kd, done = ramp.at(now)
             self.controller.set_gains(i, kp=kp, kd=kd)
             if done:
                 del self._ramps[i]
@@ -378,8 +378,8 @@ class Commands:
         for i in range(4):
             if enabled[i]:
                 ref = self.refs[i]
-                r = ref.sample(now)  # type: ignore[union-attr]
-                x_d[i], v_d[i], a_d[i] = float(r.x), float(r.v), float(r.a)
+                sampled = ref.sample(now)  # type: ignore[union-attr]
+                x_d[i], v_d[i], a_d[i] = float(sampled.x), float(sampled.v), float(sampled.a)
                 tracking[i] = not isinstance(ref, Chain) or now >= ref.switch_t
         return x_d, v_d, a_d, tracking
 
@@ -394,7 +394,7 @@ def _check_region(
     if ramp_from is not None:
         kp0, kd0 = ramp_from
         points += [
-            ((1 - a) * kp0 + a * new.kp, (1 - a) * kd0 + a * new.kd) for a in (0.25, 0.5, 0.75)
+            ((1 - f) * kp0 + f * new.kp, (1 - f) * kd0 + f * new.kd) for f in (0.25, 0.5, 0.75)
         ]
     for kp, kd in points:
         bound = cfg.gains_problem(dof, new.model_copy(update={"kp": kp, "kd": kd}))

@@ -61,14 +61,16 @@ class ForceAllocation:
         sat = [False] * 4
         alloc = self._allocate(tau)
         if alloc is not None:
-            sat = [s and e for s, e in zip(alloc.saturated.tolist(), enabled, strict=True)]
+            sat = [s and on for s, on in zip(alloc.saturated.tolist(), enabled, strict=True)]
             if any(sat):  # the usual tick saturates nothing: no undo to work out
                 controller = self.commands.controller
                 adaptive = controller.adaptive.tolist()
                 freeze_on = self.saturation.freeze_on.tolist()
                 undo = [
-                    s and not f and a and z
-                    for s, f, a, z in zip(sat, freeze, adaptive, freeze_on, strict=True)
+                    saturated and not frozen and adapts and freezes
+                    for saturated, frozen, adapts, freezes in zip(
+                        sat, freeze, adaptive, freeze_on, strict=True
+                    )
                 ]
                 if any(undo):
                     out = controller.undo_adaptation(np.array(undo))
@@ -77,7 +79,10 @@ class ForceAllocation:
                     alloc = self._allocate(tau)
                     if alloc is not None:
                         again = alloc.saturated.tolist()
-                        sat = [s or (a and e) for s, a, e in zip(sat, again, enabled, strict=True)]
+                        sat = [
+                            first or (second and on)
+                            for first, second, on in zip(sat, again, enabled, strict=True)
+                        ]
             if alloc is not None:
                 currents = alloc.currents
         return out, tau, currents, np.array(sat, dtype=bool)
@@ -86,8 +91,8 @@ class ForceAllocation:
         """τ as applied: the law's in an enabled DOF, a safe state's open-loop force, else 0."""
         open_loop = self.supervisor.actions.open_loop
         return [
-            (t if e else 0.0) if f is None else f
-            for t, e, f in zip(out.tau.tolist(), enabled, open_loop, strict=True)
+            (law_tau if on else 0.0) if force is None else force
+            for law_tau, on, force in zip(out.tau.tolist(), enabled, open_loop, strict=True)
         ]
 
     def _allocate(self, tau: Array) -> Any:

@@ -81,11 +81,11 @@ class Identification:
             raise RuntimeError(f"{dof} is not enabled: a trial starts from station keeping")
         if not bool(state.valid[i]):
             raise RuntimeError(f"{dof}: state not valid (sensor stale)")
-        r = commands.refs[i].sample(now)  # type: ignore[union-attr]
-        if abs(float(r.v)) > 1e-9:
+        sampled = commands.refs[i].sample(now)  # type: ignore[union-attr]
+        if abs(float(sampled.v)) > 1e-9:
             raise RuntimeError(f"{dof} is moving on its trajectory: hold station first")
         x0, v0 = float(state.x[i]), float(state.v[i])
-        trial = plan_trial(self.cfg, dof, profile, x0, float(r.x), now)
+        trial = plan_trial(self.cfg, dof, profile, x0, float(sampled.x), now)
         problem = trial.envelope_problem(x0, v0)
         if problem is not None:
             raise RuntimeError(f"already outside the trial's envelope: {problem}")
@@ -112,10 +112,10 @@ class Identification:
 
     def status(self) -> dict[str, Any]:
         """Identification mode, the trial under way (or None) and the profiles configured."""
-        t = self.trial
+        trial = self.trial
         return {
             "mode": self.on,
-            "trial": None if t is None else t.describe(),
+            "trial": None if trial is None else trial.describe(),
             "profiles": sorted(self.cfg.identify.profiles),
         }
 
@@ -124,47 +124,49 @@ class Identification:
         with its DOF (disabled, or the vehicle not active), at its duration, or early when the
         DOF leaves its envelope: then the reason to take the DOF out (zero thrust on it) is
         returned, for the caller to disable it; else None."""
-        t = self.trial
-        assert t is not None
-        i = t.index
+        trial = self.trial
+        assert trial is not None
+        i = trial.index
         self._last_state = (float(state.x[i]), float(state.x_dot[i]))
         if mode is not Mode.ACTIVE or not self.commands.enabled[i]:
-            self.abort(f"{t.dof} disabled ({reason})", keep_mode=True)
+            self.abort(f"{trial.dof} disabled ({reason})", keep_mode=True)
             return None
-        problem = t.envelope_problem(float(state.x[i]), float(state.v[i]))
+        problem = trial.envelope_problem(float(state.x[i]), float(state.v[i]))
         if problem is not None:
             self.trial = None
             self._event(
                 logging.WARNING,
-                f"identification {t.dof} {t.name!r} ended early: {problem}; zero thrust on {t.dof}",
+                f"identification {trial.dof} {trial.name!r} ended early: {problem}; "
+                f"zero thrust on {trial.dof}",
             )
             return f"identification envelope: {problem}"
-        if t.over(now):
-            self.finish(now, f"done after {t.profile.duration_s:g} s")
+        if trial.over(now):
+            self.finish(now, f"done after {trial.profile.duration_s:g} s")
         return None
 
     def finish(self, now: float, why: str) -> None:
         """End the trial; its DOF goes back to its controller, holding where it is (bumpless
         from its state after open loop, from the chirp's reference after a chirp)."""
-        t = self.trial
-        assert t is not None
+        trial = self.trial
+        assert trial is not None
         self.trial = None
-        i, commands = t.index, self.commands
+        i, commands = trial.index, self.commands
         if commands.enabled[i]:
-            ref = commands.refs[i].sample(now)  # type: ignore[union-attr]
-            if t.open_loop:
+            sampled = commands.refs[i].sample(now)  # type: ignore[union-attr]
+            if trial.open_loop:
                 (x0, v0), a0, join = self._last_state, 0.0, Join.STATE
             else:
-                x0, v0, a0, join = float(ref.x), float(ref.v), float(ref.a), Join.REFERENCE
+                x0, v0, a0 = float(sampled.x), float(sampled.v), float(sampled.a)
+                join = Join.REFERENCE
             commands.refs[i] = commands.reference(i, HoldSpec(kind="hold"), x0, v0, a0, now, join)
-        self._event(logging.INFO, f"identification {t.dof} {t.name!r} ended: {why}")
+        self._event(logging.INFO, f"identification {trial.dof} {trial.name!r} ended: {why}")
 
     def abort(self, why: str, keep_mode: bool = False) -> None:
         """The trial (if any) ends without handing its DOF back; identification mode off
         unless ``keep_mode``."""
-        if self.trial is not None:
-            t, self.trial = self.trial, None
-            self._event(logging.WARNING, f"identification {t.dof} {t.name!r} ended: {why}")
+        trial, self.trial = self.trial, None
+        if trial is not None:
+            self._event(logging.WARNING, f"identification {trial.dof} {trial.name!r} ended: {why}")
         if not keep_mode and self.on:
             self.on = False
             self._event(logging.INFO, "identification mode off")

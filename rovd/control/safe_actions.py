@@ -105,11 +105,11 @@ class SafeActions:
         """Enabled DOFs that can no longer be flown closed loop: each out, and its class's
         action (``safe_state.LOST_CLASS``): x3 ascends open loop, a position or heading class
         set to "ascend" sends depth up; "stop" on any: fault."""
-        fs = self.cfg.daemon.failsafe
+        failsafe = self.cfg.daemon.failsafe
         for i, why in lost.items():
-            cls = LOST_CLASS[i]
-            if getattr(fs, cls) == "stop":
-                self.fault(f"{DOFS[i]}: {why} (daemon.failsafe.{cls} = stop)")
+            fault_class = LOST_CLASS[i]
+            if getattr(failsafe, fault_class) == "stop":
+                self.fault(f"{DOFS[i]}: {why} (daemon.failsafe.{fault_class} = stop)")
                 return
         ascend = False
         for i, why in lost.items():
@@ -117,7 +117,7 @@ class SafeActions:
             self.safe[i] = None
             self.saturation.restart(i)
             self.events.append((logging.WARNING, f"{DOFS[i]} disabled: {why}"))
-            ascend = ascend or (i != 2 and getattr(fs, LOST_CLASS[i]) == "ascend")
+            ascend = ascend or (i != 2 and getattr(failsafe, LOST_CLASS[i]) == "ascend")
         if 2 in lost:
             self._fly_open_loop(now, lost[2])
         elif ascend and self.commands.enabled[2]:
@@ -131,23 +131,29 @@ class SafeActions:
         ``safe_state.OpenLoopAscent`` from the last depth and heave velocity known (braked at
         the move limit, risen at ``ascent_rate`` to the safe depth, then the buoyancy
         cancelled), or "neutral", the buoyancy cancelled at once."""
-        fs, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
+        failsafe, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
         psi = self.cfg.vehicle.model["x3"].psi  # type: ignore[index]
-        if fs.depth_lost == "neutral":
+        if failsafe.depth_lost == "neutral":
             self.open_loop[2], self.safe[2] = steady_force(psi, 0.0), NEUTRAL
             self._ascent = None
             self.enter_safe(f"x3: {why}: buoyancy cancelled open loop")
             return
         # From the last depth known, or, never known, from the deepest the band allows.
         depth = self._last_x[2] if math.isfinite(self._last_x[2]) else env.bounds(2)[1]
-        a = self.cfg.daemon.move_a_max[2]
+        a_max = self.cfg.daemon.move_a_max[2]
         plan = OpenLoopAscent.plan(
-            now, depth, self._last_v[2], fs.safe_depth_in(env), fs.ascent_rate, a, psi
+            now,
+            depth,
+            self._last_v[2],
+            failsafe.safe_depth_in(env),
+            failsafe.ascent_rate,
+            a_max,
+            psi,
         )
         self._ascent = plan
         self.open_loop[2], self.safe[2] = plan.force(now), ASCEND_OPEN
         self.enter_safe(
-            f"x3: {why}: ascending open loop at {fs.ascent_rate:g} m/s for "
+            f"x3: {why}: ascending open loop at {failsafe.ascent_rate:g} m/s for "
             f"{plan.t_end - now:.0f} s (from {depth:.2f} m)"
         )
 
@@ -172,28 +178,29 @@ class SafeActions:
     def ascend(self, now: float, why: str, state: State | None = None) -> None:
         """x3 to the safe depth at ``ascent_rate`` and held there; from its reference, or from
         ``state`` (bumpless) when it was not under its law; every other DOF holds."""
-        fs, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
+        failsafe, env = self.cfg.daemon.failsafe, self.cfg.daemon.envelope
         commands = self.commands
-        target = fs.safe_depth_in(env)
-        limits = Limits(fs.ascent_rate, self.cfg.daemon.move_a_max[2])
+        target = failsafe.safe_depth_in(env)
+        limits = Limits(failsafe.ascent_rate, self.cfg.daemon.move_a_max[2])
         spec = HoldSpec(kind="hold", setpoint=target)
         if state is not None or not commands.enabled[2]:
             assert state is not None
             x0, v0 = float(state.x[2]), float(state.x_dot[2])
             ref = build_reference(spec, x0, v0, 0.0, limits, now, join=Join.STATE)
         else:
-            r = commands.refs[2].sample(now)  # type: ignore[union-attr]
-            ref = build_reference(spec, float(r.x), float(r.v), float(r.a), limits, now)
+            sampled = commands.refs[2].sample(now)  # type: ignore[union-attr]
+            x0, v0, a0 = float(sampled.x), float(sampled.v), float(sampled.a)
+            ref = build_reference(spec, x0, v0, a0, limits, now)
         self._hold_others(now, keep=(2,))
         commands.refs[2], commands.enabled[2], self.safe[2] = ref, True, ASCEND
-        self.enter_safe(f"{why}: ascending to {target:g} m at {fs.ascent_rate:g} m/s")
+        self.enter_safe(f"{why}: ascending to {target:g} m at {failsafe.ascent_rate:g} m/s")
 
     def return_inside(self, now: float, i: int, why: str, x: float, x_dot: float) -> None:
         """DOF ``i``, at ``x`` moving at ``x_dot`` outside the box or band (``why``), back to
         ``return_margin`` inside it, bumpless from its state; every other DOF holds."""
-        fs, commands = self.cfg.daemon.failsafe, self.commands
+        failsafe, commands = self.cfg.daemon.failsafe, self.commands
         lo, hi = self.cfg.daemon.envelope.bounds(i)
-        target = return_target(commands.stop_point(i, x, x_dot), lo, hi, fs.return_margin)
+        target = return_target(commands.stop_point(i, x, x_dot), lo, hi, failsafe.return_margin)
         spec = HoldSpec(kind="hold", setpoint=target)
         limits = commands.limits(i)
         ref = build_reference(spec, x, x_dot, 0.0, limits, now, join=Join.STATE)

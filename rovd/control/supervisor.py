@@ -230,9 +230,8 @@ class Supervisor:
         """Failsafes 1-3 of the module docstring, on the tick's inputs."""
         if dof_faults or self.dof_faults:
             self.dof_faults = dict(dof_faults)
-        d = self.cfg.daemon
         # A stall first: it is the cause when the amplifiers' own watchdogs then drop out.
-        if lateness > d.overrun_limit_s:
+        if lateness > self.cfg.daemon.overrun_limit_s:
             self.fault(f"loop overrun: tick {lateness * 1e3:.1f} ms late")
         if amplifier_faults:
             self.fault("; ".join(amplifier_faults))
@@ -259,9 +258,9 @@ class Supervisor:
 
     def _why_invalid(self, dof: str, stale: Sequence[str], suspect: Mapping[str, str]) -> str:
         """Why ``dof``'s state is not valid: its sensors that are stale or suspect."""
-        deps = self.cfg.daemon.depends_on.get(dof, [])  # type: ignore[call-overload]
-        why = [f"{s} suspect ({suspect[s]})" for s in deps if s in suspect]
-        why += [f"{s} stale" for s in deps if s in stale]
+        sensors = self.cfg.daemon.depends_on.get(dof, [])  # type: ignore[call-overload]
+        why = [f"{s} suspect ({suspect[s]})" for s in sensors if s in suspect]
+        why += [f"{s} stale" for s in sensors if s in stale]
         return ", ".join(why) or "invalid stale"
 
     def _check_area(
@@ -301,9 +300,12 @@ class Supervisor:
                 if excess(x[i], lo, hi) <= 0.0 or self.actions.safe[i] in (RETURN, ASCEND):
                     continue
                 ref = self.commands.refs[i]
-                r_now = ref.sample(now)  # type: ignore[union-attr]
-                r_end = ref.sample(now + horizon(ref, now))  # type: ignore[union-attr, arg-type]
-                if excess(float(r_now.x), lo, hi) <= 0.0 or excess(float(r_end.x), lo, hi) <= 0.0:
+                ref_now = ref.sample(now)  # type: ignore[union-attr]
+                ref_end = ref.sample(now + horizon(ref, now))  # type: ignore[union-attr, arg-type]
+                if (
+                    excess(float(ref_now.x), lo, hi) <= 0.0
+                    or excess(float(ref_end.x), lo, hi) <= 0.0
+                ):
                     continue
                 at = x[i]
             else:
@@ -369,12 +371,14 @@ def tracking_breach(
     env = cfg.daemon.envelope
     dx, dv = out.dx.tolist(), out.dv.tolist()
     for i in (i for i in range(4) if enabled[i]):
-        ex, ev = abs(dx[i]), abs(dv[i])
-        ux, uv = ("rad", "rad/s") if i == 3 else ("m", "m/s")
-        if ex > env.max_position_error[i]:
-            lim = env.max_position_error[i]
-            return i, f"{DOFS[i]} tracking error {ex:.2f} {ux} > {lim:g} {ux}"
-        if ev > env.max_velocity_error[i]:
-            lim = env.max_velocity_error[i]
-            return i, f"{DOFS[i]} velocity error {ev:.2f} {uv} > {lim:g} {uv}"
+        pos_error, vel_error = abs(dx[i]), abs(dv[i])
+        pos_unit, vel_unit = ("rad", "rad/s") if i == 3 else ("m", "m/s")
+        if pos_error > env.max_position_error[i]:
+            limit = env.max_position_error[i]
+            why = f"tracking error {pos_error:.2f} {pos_unit} > {limit:g} {pos_unit}"
+            return i, f"{DOFS[i]} {why}"
+        if vel_error > env.max_velocity_error[i]:
+            limit = env.max_velocity_error[i]
+            why = f"velocity error {vel_error:.2f} {vel_unit} > {limit:g} {vel_unit}"
+            return i, f"{DOFS[i]} {why}"
     return None
