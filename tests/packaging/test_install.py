@@ -54,6 +54,13 @@ def test_one_import_root_with_the_examples(installed) -> None:
     assert (site / "rovd" / "hil" / "lockstep.py").is_file()
 
 
+def test_the_ci_tools_stay_out_of_the_wheel(installed) -> None:
+    """The qemu VM runner and its overlay are the checkout's CI (``.ci/``), not the package's."""
+    site, _ = installed
+    names = {p.name for p in (site / "rovd").rglob("*")}
+    assert not names & {"vm.py", "vcan-vm.toml"}, names & {"vm.py", "vcan-vm.toml"}
+
+
 def test_generic_names_are_not_importable(installed) -> None:
     for name in ("drivers", "hil"):
         r = _run(installed, "-c", f"import {name}")
@@ -67,5 +74,5 @@ def test_commands_run_with_no_config_path(installed) -> None:
     assert r.returncode == 0 and r.stdout.startswith("rovd "), r.stderr
     r = _run(installed, "-m", "rovd.cli", "sim", "--dof", "x1", "--duration", "5", "--json")
     assert r.returncode == 0 and '"x_err"' in r.stdout, r.stderr[-2000:]
-    r = _run(installed, "-m", "rovd.hil.lockstep", "--traj", "x1", "--duration", "5")
+    r = _run(installed, "-m", "rovd.hil.lockstep", "--traj", "x1", "--duration", "5", "--json")
     assert r.returncode == 0 and '"norms"' in r.stdout, r.stderr[-2000:]

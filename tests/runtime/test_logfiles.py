@@ -16,9 +16,10 @@ from pathlib import Path
 import pytest
 
 import rovd.runtime.logfiles as logfiles
+from rovd.records.csvrow import columns
 from rovd.runtime.logfiles import earlier_runs, part_path, prune, run_path, set_aside
 from rovd.runtime.mcaplog import McapLog, read_mcap
-from rovd.runtime.runlog import RunLog, columns
+from rovd.runtime.runlog import RunLog
 
 from .test_mcaplog import NAMES, record
 
@@ -220,7 +221,7 @@ def test_a_daemon_restarted_after_sigkill_keeps_both_runs(jhurov_path, tmp_path)
     seen1 = run_until_killed(tmp_path.name, 0)
     seen2 = run_until_killed(tmp_path.name, 1)
 
-    from rovd.analysis.report import read_run
+    from rovd.analysis.logread import read_run
 
     (old_csv,) = earlier_runs(path)[1]
     assert old_csv.read_bytes().startswith(seen1)  # the killed run's rows, intact

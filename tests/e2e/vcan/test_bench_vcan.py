@@ -1,4 +1,4 @@
-"""The bench and the daemon as two processes on the kernel's vcan0 (inside ``rovd.hil.vm``).
+"""The bench and the daemon as two processes on the kernel's vcan0 (inside ``.ci/vm.py``).
 
 The cases of ``tests/e2e/test_bench_e2e.py`` (NL tracking, an amplifier lost) on
 ``interface = "socketcan"``, in ONE session (start-up costs ~30 s of emulated CPU): the daemon
@@ -7,7 +7,7 @@ capture is decoded with the project's DBC and must show the RPDOs, TPDOs and hea
 rates the configuration asks for.
 
 Rates are the VM's: every period and timeout that counts in control ticks is the host's times
-``K = 100 Hz / 10 Hz`` (``config/vcan-vm.toml``), the bench's grid and its drives' timer
+``K = 100 Hz / 10 Hz`` (``.ci/vcan-vm.toml``), the bench's grid and its drives' timer
 resolution too (:data:`BENCH_RATE_HZ`, :data:`DRIVE_TICK_S`).
 
 Each trial's folder must be on the guest's tmpfs (pytest's default ``tmp_path``), not on the 9p
@@ -32,7 +32,7 @@ import cantools
 import numpy as np
 import pytest
 from rovd.drivers.can import cia402_od as od
-from rovd.hil.experiment import Trial, run_trial
+from rovd.hil.experiments.trial import Trial, run_trial
 from rovd.hil.metrics import read_csv, tracking_norms
 
 from rovd.config import read_toml

@@ -1,4 +1,4 @@
-"""python-can and the CiA 402 backend on the kernel's own CAN stack (vcan0 in ``rovd.hil.vm``).
+"""python-can and the CiA 402 backend on the kernel's own CAN stack (vcan0 in ``.ci/vm.py``).
 
 What only a kernel shows: frame queues per socket, no self-echo on ``receive_own_messages=False``
 (so the backend must not need :class:`rovd.drivers.can.bus.DropOwnFrames` there), ENOBUFS from a
@@ -58,7 +58,7 @@ class Ids(can.Listener):
 @pytest.fixture
 def thr():
     """The vehicle's thrusters on vcan0 with the VM's supervision times."""
-    return load_config(ROOT / "config/jhurov.toml", [ROOT / "config/vcan-vm.toml"]).thrusters
+    return load_config(ROOT / "config/jhurov.toml", [ROOT / ".ci/vcan-vm.toml"]).thrusters
 
 
 @pytest.fixture
