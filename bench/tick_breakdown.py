@@ -32,7 +32,8 @@ if __package__:  # re-executed inside the namespace as ``python -m bench.tick_br
 else:
     import stall_probe
     from loop_timing import daemon_stats
-from rovd.hil import experiment, netns
+from rovd.hil import netns
+from rovd.hil.experiments import trial as trial_module
 from rovd.hil.experiments.trial import Trial, run_trial
 from rovd.hil.metrics import read_csv
 
@@ -80,7 +81,7 @@ def one_trial(
     The processes start in ``tree``: ``python -m`` puts the working directory first on the
     module path, so started anywhere else a tree's ``rovd`` folder there would shadow the
     interpreter's own install."""
-    experiment.PY = str(tree / ".venv" / "bin" / "python")
+    trial_module.PY = str(tree / ".venv" / "bin" / "python")
     trial = Trial("NL", ["x1", "x2", "x3", "x4"], seconds, out.resolve(), rate_hz=rate)
     # A tree from before the bench's --quiet flag (the "before" of BENCHMARKS.md) runs without.
     trial.bench_quiet = "--quiet" in (tree / "hil" / "cli.py").read_text()
