@@ -64,7 +64,6 @@ class Daemon:
         self.period = 1.0 / cfg.control.rate_hz
         self.allocator = Allocator(cfg.thrusters)
         self.core = ControlCore(cfg, self.allocator)
-        self.core.mark_clock = time.perf_counter_ns  # the stages' clock, see rovd.runtime.stages
         for dof in DOFS:  # accepted outside the stability region only by an explicit "warn"
             if cfg.control.dof[dof].gain_region == "warn":  # type: ignore[index]
                 bound = cfg.gains_problem(dof)
@@ -343,7 +342,8 @@ class Daemon:
             self.backend.reinit()  # the operator's reset: bring back drives that dropped out
         amp_faults = self.backend.faults(now, lateness)
         marks[4] = ns()
-        res = self.core.step(
+        # The core's tick in its three stages, each timed here (the core reads no clock).
+        frame = self.core.step_references(
             now,
             dt,
             state,
@@ -353,8 +353,11 @@ class Daemon:
             suspect_sensors=suspect,
             dof_faults=self.thrust_watch.dof_faults,
         )
+        marks[5] = ns()
+        self.core.step_control(frame)
+        marks[6] = ns()
+        res = self.core.step_allocation(frame)
         marks[7] = t_send = ns()
-        marks[5], marks[6] = self.core.marks
         if self.commissioning.running:
             res = self.commissioning.tick(res, now)
         tx0 = getattr(self.backend, "transmit_ns", 0)
