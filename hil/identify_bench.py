@@ -38,7 +38,7 @@ from rovd.analysis.identify import fragment_toml, identify_logs
 from rovd.analysis.segments import VELOCITY_SOURCES, IdentifyError
 from rovd.cli.argtypes import dof_list, non_negative, positive
 from rovd.cli.common import ArgumentParser, HelpFormatter, config_error, exit_help
-from rovd.config import ConfigError, RovdConfig, deep_merge, load_config
+from rovd.config import ConfigError, RovdConfig, load_config
 from rovd.config.locate import BENCH
 from rovd.config.trajectory import SinusoidSpec
 from rovd.control.allocation import Allocator
@@ -63,7 +63,7 @@ the drags, different speeds d_q from d_l, and the peak thrust stays within the t
 
 
 def _with(vehicle: RovdConfig, over: dict[str, Any]) -> RovdConfig:
-    return RovdConfig.model_validate(deep_merge(vehicle.model_dump(), over))
+    return vehicle.merged(over, "the identification bench's overlay")
 
 
 def excitation_trial(

@@ -44,7 +44,7 @@ class LockstepRun:
         over = {"thrusters": {"backend": "loopback"}, "daemon": {"log": {"path": None}}}
         if enable is not None:
             over["daemon"]["enable_on_start"] = enable
-        vehicle = RovdConfig.model_validate(deep_merge(vehicle.model_dump(), over))
+        vehicle = vehicle.merged(over, "the bench's overlay")
         self.clock = LockstepClock(1.0 / vehicle.control.rate_hz)
         self.daemon = Daemon(vehicle, clock=self.clock)
         backend = self.daemon.backend

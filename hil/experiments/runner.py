@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from rovd import DOFS
-from rovd.config import RovdConfig, deep_merge, load_config
+from rovd.config import RovdConfig, load_config
 from rovd.control.core import Mode
 
 from ..config import HilConfig, load_hil_config
@@ -83,7 +83,7 @@ def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:
         over["vehicle"] = {"model": {case.dof: m}}
     if not case.project:
         over.setdefault("vehicle", {})["bounds"] = {case.dof: UNPROJECTED}
-    return RovdConfig.model_validate(deep_merge(base.model_dump(), over))
+    return base.merged(over, "the case's overlay")
 
 
 def bench_for(base: HilConfig, vehicle: RovdConfig, seed: int | None) -> HilConfig:

@@ -3,7 +3,12 @@
 ``main`` imports its subcommands only when called, so ``rovctl`` does not load the simulator.
 """
 
+from typing import TYPE_CHECKING
+
 from rovd.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from rovd.cli.common import version
 
 __all__ = ["main", "version"]
 

@@ -12,9 +12,9 @@ from pydantic import ValidationError
 from rovd import DOFS
 from rovd.cli.common import HelpFormatter, config_error, exit_help
 from rovd.config import CONTROLLERS, ConfigError, load_config
-from rovd.config.base import deep_merge
 from rovd.config.control import _controller_name
 from rovd.config.locate import VEHICLE
+from rovd.control.gain_region import require_inside
 from rovd.runtime.logfmt import configure_logging
 
 
@@ -97,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         base = load_config(args.config, args.overlay)
         over = _cli_overrides(args)
-        cfg = base if not over else type(base).model_validate(deep_merge(base.model_dump(), over))
+        cfg = base if not over else base.merged(over, "command line")
+        require_inside(cfg)  # what the config means for the loop, before anything starts
     except (ConfigError, ValidationError, ValueError) as e:  # one line per problem
         return config_error("rovd run", e)
     # After the arguments are known good: a bad one is one line on stderr, nothing else.

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import ValidationError, model_validator
+from pydantic import PrivateAttr, ValidationError, model_validator
 
 from rovd.config.base import ConfigError, StrictModel, deep_merge, read_toml, validation_problems
 from rovd.config.control import ControlConfig, DofControl
@@ -29,7 +29,15 @@ _BOUND_FACTOR = 10.0  # default upper bound of m, d_q, d_l: this many times the 
 
 class RovdConfig(StrictModel):
     """Root of ``config/*.toml``: vehicle model, control, trajectories, simulation, daemon,
-    sensors, estimation, thrusters, operations."""
+    sensors, estimation, thrusters, operations.
+
+    What a config means for the closed loop (the gains' stability region) is the control
+    layer's to judge (``rovd.control.gain_region.require_inside``, run by ``ControlCore``): the
+    config describes, it does not analyse. ``source`` names where it was read from, so that a
+    refusal from there still names the file.
+    """
+
+    _source: str = PrivateAttr(default="config")
 
     vehicle: VehicleConfig
     control: ControlConfig
@@ -49,7 +57,6 @@ class RovdConfig(StrictModel):
             raise ValueError(f"control.dof is missing DOF(s) {', '.join(missing)}")
         for dof in _ALL:
             self._check_bounds(dof)
-            self._check_gains(dof)
         self._check_identify_envelope()
         self._check_failsafe()
         period = 1.0 / self.control.rate_hz
@@ -80,27 +87,6 @@ class RovdConfig(StrictModel):
                     f"control.dof.{dof}.gamma adapts {name} but its range is "
                     f"[{lo[k]:g}, {hi[k]:g}]: set vehicle.bounds.{dof}.{name}"
                 )
-
-    def gains_problem(self, dof: str, ctl: DofControl | None = None):
-        """The stability bound (``rovd.control.stability.Bound``) that ``ctl`` (default
-        ``control.dof.<dof>``) breaks on this vehicle and its trajectory for ``dof``, or None.
-        Γ and ε count in the adaptive laws only."""
-        from rovd.control.stability import adaptation_of, config_problem  # needs allocation
-
-        c = self.control.dof[dof] if ctl is None else ctl  # type: ignore[index]
-        return config_problem(self, dof, c.kp, c.kd, *adaptation_of(c))
-
-    def _check_gains(self, dof: str) -> None:
-        """kp, kd, gamma, eps of ``dof`` inside its stability region, unless it says "warn"."""
-        ctl = self.control.dof[dof]  # type: ignore[index]
-        if ctl.gain_region == "warn":
-            return
-        bound = self.gains_problem(dof)
-        if bound is not None:
-            raise ValueError(
-                f"control.dof.{dof}: gains outside the stability region ({bound.name}): "
-                f"{bound.message}; lower them, or see docs/operations.md (gain limits)"
-            )
 
     def _check_identify_envelope(self) -> None:
         """A trial must end (zero thrust on its DOF) before the vehicle's failsafe faults it."""
@@ -183,6 +169,22 @@ class RovdConfig(StrictModel):
         """The controller settings ``rovd sim`` uses for ``dof``: control.dof with sim overrides."""
         return self._merged_control(dof, self.sim.control.get(dof, {}))  # type: ignore[arg-type]
 
+    @property
+    def source(self) -> str:
+        """The file(s) this config was read from (``load_config``), else "config"."""
+        return self._source
+
+    def merged(self, over: dict[str, Any], why: str = "overrides") -> RovdConfig:
+        """This config with ``over`` merged in (a TOML overlay's shape), validated again; its
+        source says so (``why``).
+
+        Raises:
+            pydantic.ValidationError: the result is refused.
+        """
+        cfg = type(self).model_validate(deep_merge(self.model_dump(), over))
+        cfg._source = f"{self._source} + {why}"
+        return cfg
+
     def sim_plant(self, dof: str) -> DofModel:
         """The simulated plant's true parameters for ``dof`` (the vehicle model unless set)."""
         return self.sim.plant.get(dof, self.vehicle.model[dof])  # type: ignore[index]
@@ -203,6 +205,8 @@ def load_config(path: str | Path | None, overlays: Iterable[str | Path] = ()) ->
         raw = deep_merge(raw, read_toml(p))
     source = " + ".join(str(p) for p in paths)
     try:
-        return RovdConfig.model_validate(raw)
+        cfg = RovdConfig.model_validate(raw)
     except ValidationError as e:
         raise ConfigError(source, validation_problems(e)) from None
+    cfg._source = source
+    return cfg

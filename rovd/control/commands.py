@@ -28,6 +28,7 @@ from rovd.config.base import validation_problems
 from rovd.control.controllers import Law, TrackingController
 from rovd.control.envelope import ReferenceCheck
 from rovd.control.factory import controller_from_config
+from rovd.control.gain_region import dof_gains_problem
 from rovd.control.references import Join, Limits, build_reference, check_finite
 from rovd.control.trajectory import Chain, Reference
 
@@ -96,7 +97,7 @@ class GainsOutsideRegion(ValueError):
     configured gains (what the operator may ask instead)."""
 
     def __init__(self, dof: str, bound: Any, where: str, cfg: RovdConfig):
-        from rovd.control.stability import config_limits
+        from rovd.control.gain_region import config_limits
 
         self.dof, self.bound = dof, bound
         self.limits = config_limits(cfg, dof)
@@ -397,7 +398,7 @@ def _check_region(
             ((1 - f) * kp0 + f * new.kp, (1 - f) * kd0 + f * new.kd) for f in (0.25, 0.5, 0.75)
         ]
     for kp, kd in points:
-        bound = cfg.gains_problem(dof, new.model_copy(update={"kp": kp, "kd": kd}))
+        bound = dof_gains_problem(cfg, dof, new.model_copy(update={"kp": kp, "kd": kd}))
         if bound is not None:
             where = "" if (kp, kd) == points[0] else f" on the ramp to them, at kp = {kp:g}"
             raise GainsOutsideRegion(dof, bound, where, cfg)

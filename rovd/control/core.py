@@ -46,6 +46,7 @@ from rovd.control.commands import Allocating, Commands, DofSettings, GainsOutsid
 from rovd.control.controllers import ControlOutput, Law
 from rovd.control.excitation import Trial
 from rovd.control.forces import ForceAllocation
+from rovd.control.gain_region import require_inside
 from rovd.control.identification import Identification, with_open_loop_thrust
 from rovd.control.saturation import SaturationWatch
 from rovd.control.supervisor import Mode, Supervisor, as_floats
@@ -128,6 +129,9 @@ class ControlCore:
     The operator's API and the tick; each method says which part does the work."""
 
     def __init__(self, cfg: RovdConfig, allocator: Allocating):
+        """Raises ``ConfigError`` if the config's gains leave their stability region
+        (``rovd.control.gain_region.require_inside``): nothing flies a config outside it."""
+        require_inside(cfg)
         # (logging level, line) per failsafe, mode change or trial event, for the log: every
         # part appends to this one list, the daemon logs and clears it after each tick.
         self.events: list[tuple[int, str]] = []

@@ -1,10 +1,9 @@
 """The gains a DOF may run with: a stability region from the model, the loop and the thrust.
 
-The one owner of the rule; the config (``RovdConfig``) and the command path
-(``ControlCore.set_gains``) both ask ``gains_problem``. Per DOF, linearised about station
-keeping, the plant of eq. (3) is ``m v̇ = τ − d_l v`` (quadratic drag has no slope at v = 0, so
-a vehicle holding station gets no damping from it: the worst case) and the law of eq. (8),
-``τ = kp Δx + kd Δv``, closes the loop through
+The one owner of the rule; a config's gains are judged by it in :mod:`.gain_region`.
+Per DOF, linearised about station keeping, the plant of eq. (3) is ``m v̇ = τ − d_l v``
+(quadratic drag has no slope at v = 0, so a vehicle holding station gets no damping from it:
+the worst case) and the law of eq. (8), ``τ = kp Δx + kd Δv``, closes the loop through
 
 * the control loop: τ is held over a period ``T = 1/control.rate_hz`` (zero-order hold) and,
   conservatively, applied one tick after the state it was computed from (compute and bus
@@ -77,7 +76,7 @@ from rovd.estimation.motion import tau_max_per_dof
 from rovd.estimation.velocity import KalmanVelocity
 
 if TYPE_CHECKING:
-    from rovd.config import DofControl, RovdConfig, TrajectorySpec
+    from rovd.config import RovdConfig, TrajectorySpec
 
 GAIN_MARGIN = 1.1  # kp, kd, g raised by this must still be stable (see the module text)
 NOISE_SIGMAS = 3.0  # the noise force counted at this many σ ...
@@ -460,30 +459,3 @@ def gain_limits(
         "kd_max": largest(kd, lambda x: scan(np.full_like(x, kp), x)),
         "margin": GAIN_MARGIN,
     }
-
-
-def config_problem(cfg: RovdConfig, dof: str, kp: float, kd: float, gamma, eps) -> Bound | None:
-    """``gains_problem`` for ``dof`` of ``cfg`` on its configured trajectory (a hold if none)
-    and the daemon's bumpless approach."""
-    i = ("x1", "x2", "x3", "x4").index(dof)
-    d = cfg.daemon
-    spec = cfg.trajectory.get(dof)  # type: ignore[call-overload]
-    phases = regressor_phases(spec, (d.move_v_max[i], d.move_a_max[i]))
-    return gains_problem(dof_loop(cfg, dof), kp, kd, gamma, eps, phases)
-
-
-def config_limits(cfg: RovdConfig, dof: str) -> dict[str, float | None]:
-    """``gain_limits`` of ``dof`` at its configured gains and trajectory (Γ, ε as its law
-    uses them)."""
-    i = ("x1", "x2", "x3", "x4").index(dof)
-    c, d = cfg.control.dof[dof], cfg.daemon  # type: ignore[index]
-    spec = cfg.trajectory.get(dof)  # type: ignore[call-overload]
-    phases = regressor_phases(spec, (d.move_v_max[i], d.move_a_max[i]))
-    return gain_limits(dof_loop(cfg, dof), c.kp, c.kd, *adaptation_of(c), phases)
-
-
-def adaptation_of(ctl: DofControl) -> tuple[tuple[float, ...], float]:
-    """``(gamma, eps)`` as ``ctl``'s law uses them: Γ in the adaptive laws, ε in εANL only,
-    zeros otherwise (a fixed law's are inert)."""
-    gamma = ctl.gamma if ctl.controller in ("AEL", "ANL", "EANL") else (0.0, 0.0, 0.0, 0.0)
-    return gamma, ctl.eps if ctl.controller == "EANL" else 0.0

@@ -27,7 +27,7 @@ from rovd import DOFS
 from rovd.config import OpsConfig
 from rovd.control.controllers import Law
 from rovd.control.core import Checkpoint, ControlCore, GainsOutsideRegion, Mode, State
-from rovd.control.stability import config_limits
+from rovd.control.gain_region import config_limits
 from rovd.ops.messages import (
     READ_ONLY,
     UNSEQUENCED,
@@ -238,7 +238,7 @@ class CommandHandler:
 
     def gain_limits(self, dof: str) -> dict[str, float | None]:
         """The stability region's limits at ``dof``'s configured gains and trajectory
-        (``rovd.control.stability.config_limits``: kp_max, kd_max, margin); cached per
+        (``rovd.control.gain_region.config_limits``: kp_max, kd_max, margin); cached per
         configuration, a few ms each to compute."""
         cfg = self.core.cfg
         key = (dof, cfg.control.dof[dof], cfg.trajectory.get(dof))  # type: ignore[index, call-overload]

@@ -28,6 +28,7 @@ from rovd import DOFS, SENSORS
 from rovd.config import RovdConfig
 from rovd.control.allocation import Allocator
 from rovd.control.core import ControlCore, Mode, TickResult
+from rovd.control.gain_region import dof_gains_problem
 from rovd.drivers import sensor_driver_class
 from rovd.drivers.can import StartupError
 from rovd.drivers.can.factory import make_backend
@@ -51,7 +52,7 @@ SENSOR_NAMES = SENSORS
 class Daemon:
     """The running controller: drivers, estimator, control core, thruster backend, run log.
 
-    The composition, and so longer than a part (about 400 lines): the wiring (``__init__``),
+    Size: the composition, and so longer than a part (about 400 lines): the wiring (``__init__``),
     the lifecycle (``run``, signals, shutdown) and the tick (``step``, kept whole because it is
     the order of the stages of ``rovd.runtime.stages``, read top to bottom). What it drives is
     each a class of its own: the thrust-direction check (:mod:`.thrustwatch`), the
@@ -66,7 +67,7 @@ class Daemon:
         self.core = ControlCore(cfg, self.allocator)
         for dof in DOFS:  # accepted outside the stability region only by an explicit "warn"
             if cfg.control.dof[dof].gain_region == "warn":  # type: ignore[index]
-                bound = cfg.gains_problem(dof)
+                bound = dof_gains_problem(cfg, dof)
                 if bound is not None:
                     log.warning(
                         "control.dof.%s: gains outside the stability region (%s), run as "

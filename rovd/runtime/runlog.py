@@ -63,7 +63,7 @@ class RunLog:
     Subclasses write another format by overriding ``_part_start`` (the bytes that open a part),
     ``_write_batch`` and ``_part_end`` (the bytes that close one).
 
-    About 310 lines, one job: the queue, the writer thread and the parts it writes share the
+    Size: about 310 lines, one job: the queue, the writer thread and the parts it writes share the
     counters, their lock and the whole-rows-or-none rule; apart, each would reach into the other
     (and the MCAP subclass into both).
     """

@@ -15,8 +15,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rovd.config import ConfigError, load_config
-from rovd.control import stability
-from rovd.control.core import GainsOutsideRegion
+from rovd.control import gain_region, stability
+from rovd.control.allocation import Allocator
+from rovd.control.core import ControlCore, GainsOutsideRegion
 from rovd.estimation.butterworth import DepthFilter
 from rovd.estimation.velocity import KalmanVelocity
 
@@ -165,8 +166,9 @@ def test_config_with_unstable_gains_refused_naming_field_and_file(tmp_path, jhur
     assert "kp = 500.0\nkd = 200.0" in text
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("kp = 500.0\nkd = 200.0", "kp = 500.0\nkd = 5000.0", 1))
+    cfg = load_config(bad)  # the file describes; what it means for the loop is control's
     with pytest.raises(ConfigError) as e:
-        load_config(bad)
+        ControlCore(cfg, Allocator(cfg.thrusters))
     msg = str(e.value)
     assert str(bad) in msg and "control.dof.x1" in msg and "stability region" in msg
     assert "kd = 5000" in msg
@@ -175,11 +177,11 @@ def test_config_with_unstable_gains_refused_naming_field_and_file(tmp_path, jhur
 def test_every_shipped_config_is_inside(jhurov_path, root):
     cfg = load_config(jhurov_path)
     for d in ("x1", "x2", "x3", "x4"):
-        assert cfg.gains_problem(d) is None
+        assert gain_region.dof_gains_problem(cfg, d) is None
     # The VM overlay slows the loop to 10 Hz and says so (gain_region = "warn" on x1).
     vm = load_config(jhurov_path, [root / ".ci" / "vcan-vm.toml"])
     assert vm.control.dof["x1"].gain_region == "warn"
-    assert vm.gains_problem("x1") is not None
+    assert gain_region.dof_gains_problem(vm, "x1") is not None
 
 
 def test_table_xi_sets_c_d_are_outside_and_the_experiment_says_so(jhurov):
@@ -258,3 +260,16 @@ def test_noise_force_is_what_the_filter_makes_of_noisy_fixes(jhurov, name):
     measured = stability.NOISE_SIGMAS * f.std(axis=0).max()
     predicted = float(stability.noise_force(loop, c.kp, c.kd))
     assert measured == pytest.approx(predicted, rel=0.1)
+
+
+def test_rovd_run_refuses_unstable_gains_in_one_line_naming_the_file(tmp_path, jhurov_path, capsys):
+    from rovd.cli import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        jhurov_path.read_text().replace("kp = 500.0\nkd = 200.0", "kd = 5000.0\nkp = 500.0", 1)
+    )
+    assert main(["run", "--config", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and "control.dof.x1" in err[0], err
+    assert "stability region" in err[0]

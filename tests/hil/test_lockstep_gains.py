@@ -10,14 +10,14 @@ from rovd.hil.lockstep import LockstepRun
 
 from rovd import DOFS
 from rovd.config import RovdConfig, deep_merge, load_config
-from rovd.control import stability
+from rovd.control import gain_region
 
 
 def station_keeping(dof, which):
     bench, vehicle_path = load_hil_config("config/hil.toml")
     over = {"trajectory": {d: {"kind": "hold"} for d in DOFS}}
     base = RovdConfig.model_validate(deep_merge(load_config(vehicle_path).model_dump(), over))
-    lim = stability.config_limits(base, dof)
+    lim = gain_region.config_limits(base, dof)
     gains = {which: 0.99 * lim[f"{which}_max"]}
     vehicle = RovdConfig.model_validate(
         deep_merge(base.model_dump(), {"control": {"dof": {dof: gains}}})

@@ -70,7 +70,8 @@ def _lazy_lists(tree: ast.Module) -> tuple[set[str], set[str], set[str]] | None:
             for imp in node.body:
                 assert isinstance(imp, ast.ImportFrom)
                 typed |= {a.asname or a.name for a in imp.names}
-    return None if lazy is None else (declared, typed, lazy)
+    defined = {n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
+    return None if lazy is None else (declared - defined, typed, lazy)
 
 
 LAZY = {p: lists for p in PACKAGES if (lists := _lazy_lists(ast.parse(_source(p).read_text())))}
