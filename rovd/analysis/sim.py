@@ -2,7 +2,8 @@
 
 The controller runs at the loop rate and its force is held (zero-order hold) while the plant,
 eq. (5) per DOF, is integrated with ``substeps`` RK4 steps per period. Everything is vectorized
-over a leading batch of trials, so a gain or parameter sweep is one call.
+over a leading batch of trials, so a gain or parameter sweep is one call; one vehicle runs the
+same law (``rovd.control.laws``) on floats, bit for bit the batch's.
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""The command lines: ``rovd`` (sim, run, probe, report), ``rovctl``.
+"""The command lines: ``rovd`` (sim, run, probe, report, identify, log convert, foxglove,
+commission), ``rovctl``; the bench's ``rov-hil`` builds on their parts (``common``, ``argtypes``).
 
 ``main`` imports its subcommands only when called, so ``rovctl`` does not load the simulator.
 """

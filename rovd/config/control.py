@@ -45,7 +45,9 @@ class DofControl(StrictModel):
     Both safeguards are on by default; off only to measure what they do.
     gain_region: kp, kd, gamma, eps must lie in the DOF's stability region
     (``rovd.control.stability``: the model, the loop and estimator rates, the thrust limits)
-    or the config is refused ("enforce"); "warn" accepts them with a WARNING at start, for
+    or ``ControlCore`` refuses the config when it is built ("enforce":
+    ``rovd.control.gain_region.require_inside``, at ``rovd run``'s start and in every bench
+    run; loading the file does not judge the loop); "warn" accepts them with a WARNING at start, for
     experiments that probe the region's edge on the bench (Table XI's gain sets C and D), never
     for a vehicle in the water. Commands (``rovctl gains``) are always held to the region.
     """

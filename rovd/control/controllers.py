@@ -1,4 +1,5 @@
-"""The six trajectory-tracking controllers of §III, one vectorized implementation.
+"""The six trajectory-tracking controllers of §III: the state around the one law of
+``rovd.control.laws`` (arrays for a batch, floats for one vehicle).
 
 All six share one structure per DOF i (the PD and fixed laws are special cases):
 

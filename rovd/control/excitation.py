@@ -1,6 +1,7 @@
 """Identification excitations (paper §II) and one trial's rules; pure, no clock and no I/O.
 
-``ControlCore`` owns the trial (``start_trial``, ``stop_trial``) and asks this module, once per
+``rovd.control.identification.Identification`` (``core.identification``; ``ControlCore``'s
+``start_trial`` and ``stop_trial`` go to it) owns the trial and asks this module, once per
 tick, what the trial wants: the open-loop thrust of a ``thrust`` profile (``Trial.thrust``),
 the chirp reference of a ``chirp`` profile (``Trial.reference``), whether the DOF has left the
 trial's envelope (``Trial.envelope_problem``) and whether the time is up (``Trial.over``).

@@ -382,7 +382,7 @@ def gains_problem(
     """The first bound of the module text that ``kp, kd`` with adaptation gains ``gamma``
     (diag Γ for [m, d_q, d_l, b]) and ``eps`` break on a trajectory with ``phases``
     ((|a_d|, |v_d|), ``regressor_phases``), or None. Pass zeros for Γ, ε of a law that does
-    not adapt (``RovdConfig.gains_problem`` does)."""
+    not adapt (``rovd.control.gain_region`` does, through ``adaptation_of``)."""
     jury, rho, force, g = _inside(loop, np.array([kp]), np.array([kd]), gamma, eps, phases)
     if not jury[0]:
         b = kd * loop.period / loop.m

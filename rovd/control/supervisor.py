@@ -26,10 +26,10 @@ Failsafes, checked every tick in this order (``docs/RELIABILITY.md``, "Safe stat
    DOF holds where the vehicle is; a DOF that cannot hold even that is taken out as in 2.
 
 1-3 are :meth:`Supervisor.check_inputs`, 4-5 :meth:`Supervisor.check_output` and
-:meth:`Supervisor.check_saturation` (the allocation's own in ``rovd.control.core``). Every
+:meth:`Supervisor.check_saturation` (the allocation's own in ``rovd.control.forces``). Every
 failsafe is an event at WARNING. The safe states' forces and targets are
-``rovd.control.safe_state``'s; the supervisor flies them on the per-DOF references of
-``rovd.control.commands``.
+``rovd.control.safe_state``'s; ``rovd.control.safe_actions`` flies them on the per-DOF
+references of ``rovd.control.commands``.
 """
 
 from __future__ import annotations

@@ -5,6 +5,8 @@ Frames (world ↔ body, Table I) are :mod:`rovd.frames`.
 * :mod:`.gyro_reset`: step-free re-referencing of the drifting LN-200 heading;
 * :mod:`.velocity`: per-DOF Kalman velocity filter with outlier gating;
 * :mod:`.freshness`: the one rule that says whether a sensor is stale;
+* :mod:`.motion`: what the vehicle can do (force, speed, acceleration bounds per DOF);
+* :mod:`.beliefs`: which sensors are suspect, why, and the events when that changes;
 * :mod:`.estimator`: :class:`Estimator`, measurements → :class:`VehicleState`.
 
 The names below load on first use (:mod:`rovd.lazy`): importing the package costs nothing.

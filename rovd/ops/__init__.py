@@ -1,5 +1,7 @@
-"""Operations: the JSON command interface (messages, handler, ZeroMQ server), telemetry and
-systemd notification, hooked into the daemon's tick by ``operations.Operations``.
+"""Operations: the JSON command interface (messages, handler, ZeroMQ server, per-session
+sequence numbers ``sessions``, the ``params`` command and its file), telemetry, the live view
+(``foxglove``) and systemd notification, hooked into the daemon's tick by
+``operations.Operations``.
 
 The names below load on first use (:mod:`rovd.lazy`): importing the package costs nothing.
 """

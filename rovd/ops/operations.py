@@ -5,7 +5,8 @@
 - ``await start()`` in ``Daemon.run`` once the amplifiers are up: loads saved Ψ̂, binds the
   command and telemetry sockets (with CURVE if configured);
 - ``before_tick(state, now)`` in ``Daemon.step`` after the state estimate: applies at most
-  ``ops.max_requests_per_tick`` queued requests, advances gain ramps, watches the heartbeat;
+  ``ops.max_requests_per_tick`` queued requests, watches the heartbeat (gain ramps advance in
+  the core's tick, ``ControlCore.step_references``);
 - ``after_tick(...)`` at the end of ``Daemon.step``: telemetry, ``READY=1`` after the first tick,
   ``STATUS=`` on a mode change, ``WATCHDOG=1`` while the tick is on time;
 - ``stopping(reason)`` and ``await close()`` in the shutdown path.
@@ -205,7 +206,7 @@ class Operations:
     # ---- the tick hooks -------------------------------------------------------------------
 
     def before_tick(self, state: Any, now: float) -> None:
-        """At the tick boundary: apply queued requests, ramps, heartbeat.
+        """At the tick boundary: apply queued requests, watch the heartbeat.
 
         At most ``ops.max_requests_per_tick`` requests, and no new one once
         ``ops.apply_budget_s`` has been spent (one is always applied): a trajectory or enable

@@ -29,7 +29,7 @@ class TickRecord:
     """One logged tick as plain numbers, taken on the loop's thread (copies: the arrays it came
     from change on the next tick); formatted by the writer thread. Per-DOF lists are in
     ``DOFS`` order; ``psi`` rows are ``[m̂, d̂_Q, d̂_L, b̂]`` (paper eq. 9); currents [A] in
-    ``thrusters.unit`` order; the estimator's beliefs (``rovd.estimation.estimator.Belief``):
+    ``thrusters.unit`` order; the estimator's beliefs (``rovd.estimation.beliefs.Belief``):
     ``heading_offset``, ``heading_correction`` [rad], ``refused`` and ``restarts`` per DOF,
     ``suspect`` per sensor of ``SENSORS``."""
 

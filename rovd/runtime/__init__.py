@@ -1,5 +1,9 @@
-"""The running daemon: the fixed-rate asyncio loop (``daemon``), its clocks, real-time options,
-signal handling, logging format and the run log.
+"""The running daemon: the fixed-rate asyncio loop (``daemon``), its clocks (``clock``,
+``wallclock``), real-time options, the tick's stage timing (``stages``), signal handling,
+logging format, the run logs (``runlog``, ``mcaplog``, opened together by ``runlogs``, their
+files ``logfiles``; the record and its formats are ``rovd.records``), and what the daemon
+drives beside the core: the thrust-direction check (``thrustwatch``), the commissioning test
+(``commissioning``) and the status (``status``).
 
 The names below load on first use (:mod:`rovd.lazy`): importing the package costs nothing.
 """
