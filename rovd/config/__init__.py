@@ -19,6 +19,7 @@ if TYPE_CHECKING:
     from rovd.config.base import ConfigError, deep_merge, read_toml
     from rovd.config.control import CONTROLLERS, ControlConfig, DofControl
     from rovd.config.daemon import DaemonConfig, RealtimeConfig, RunLogConfig
+    from rovd.config.endpoints import is_loopback_endpoint, resolve_endpoint, runtime_dir
     from rovd.config.estimation import (
         DepthFilterConfig,
         EstimationConfig,
@@ -26,14 +27,7 @@ if TYPE_CHECKING:
         KalmanDofConfig,
     )
     from rovd.config.locate import example, find_config
-    from rovd.config.ops import (
-        CurveConfig,
-        HeartbeatConfig,
-        OpsConfig,
-        is_loopback_endpoint,
-        resolve_endpoint,
-        runtime_dir,
-    )
+    from rovd.config.ops import CurveConfig, HeartbeatConfig, OpsConfig
     from rovd.config.root import RovdConfig, load_config
     from rovd.config.sensors import (
         KvhSensor,
@@ -112,15 +106,9 @@ __getattr__, __dir__ = lazy_exports(
             "GyroResetConfig",
             "KalmanDofConfig",
         ),
+        "rovd.config.endpoints": ("is_loopback_endpoint", "resolve_endpoint", "runtime_dir"),
         "rovd.config.locate": ("example", "find_config"),
-        "rovd.config.ops": (
-            "CurveConfig",
-            "HeartbeatConfig",
-            "OpsConfig",
-            "is_loopback_endpoint",
-            "resolve_endpoint",
-            "runtime_dir",
-        ),
+        "rovd.config.ops": ("CurveConfig", "HeartbeatConfig", "OpsConfig"),
         "rovd.config.root": ("RovdConfig", "load_config"),
         "rovd.config.sensors": (
             "KvhSensor",

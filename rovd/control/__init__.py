@@ -14,7 +14,7 @@ from rovd.lazy import lazy_exports
 if TYPE_CHECKING:
     from rovd.control.allocation import Allocation, Allocator
     from rovd.control.controllers import LAW_NAMES, ControlOutput, Law, TrackingController
-    from rovd.control.core import ControlCore, Mode, TickResult
+    from rovd.control.core import ControlCore, TickResult
     from rovd.control.factory import (
         controller_from_config,
         plant_from_models,
@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from rovd.control.laws import ARRAY, SCALAR, LawParams, LawStep, law_step
     from rovd.control.model import PARAM_NAMES, Lumped, PlantParams
     from rovd.control.references import Join, Limits, build_reference
+    from rovd.control.supervisor import Mode
     from rovd.control.trajectory import Hold, Move, Ref, Reference, Sinusoid
 
 __all__ = [
@@ -61,7 +62,7 @@ __getattr__, __dir__ = lazy_exports(
     {
         "rovd.control.allocation": ("Allocation", "Allocator"),
         "rovd.control.controllers": ("LAW_NAMES", "ControlOutput", "Law", "TrackingController"),
-        "rovd.control.core": ("ControlCore", "Mode", "TickResult"),
+        "rovd.control.core": ("ControlCore", "TickResult"),
         "rovd.control.factory": (
             "controller_from_config",
             "plant_from_models",
@@ -70,6 +71,7 @@ __getattr__, __dir__ = lazy_exports(
         "rovd.control.laws": ("ARRAY", "SCALAR", "LawParams", "LawStep", "law_step"),
         "rovd.control.model": ("PARAM_NAMES", "Lumped", "PlantParams"),
         "rovd.control.references": ("Join", "Limits", "build_reference"),
+        "rovd.control.supervisor": ("Mode",),
         "rovd.control.trajectory": ("Hold", "Move", "Ref", "Reference", "Sinusoid"),
     },
 )

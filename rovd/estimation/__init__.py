@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING
 from rovd.lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from rovd.estimation.beliefs import Belief
     from rovd.estimation.butterworth import Butterworth2, DepthFilter, butter2_lowpass
-    from rovd.estimation.estimator import Belief, Estimator, VehicleState
+    from rovd.estimation.estimator import Estimator, VehicleState
     from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
     from rovd.estimation.gyro_reset import GyroDriftReset
     from rovd.estimation.velocity import KalmanVelocity
@@ -42,8 +43,9 @@ __all__ = [
 __getattr__, __dir__ = lazy_exports(
     __name__,
     {
+        "rovd.estimation.beliefs": ("Belief",),
         "rovd.estimation.butterworth": ("Butterworth2", "DepthFilter", "butter2_lowpass"),
-        "rovd.estimation.estimator": ("Belief", "Estimator", "VehicleState"),
+        "rovd.estimation.estimator": ("Estimator", "VehicleState"),
         "rovd.estimation.freshness": ("Freshness", "FreshnessRule", "Verdict"),
         "rovd.estimation.gyro_reset": ("GyroDriftReset",),
         "rovd.estimation.velocity": ("KalmanVelocity",),

@@ -128,3 +128,26 @@ def test_a_name_listed_twice_is_refused() -> None:
 
     with pytest.raises(ValueError, match="'X' listed in a and b"):
         lazy_exports("pkg", {"a": ("X",), "b": ("X",)})
+
+
+def _lazy_map(package: str) -> dict[str, tuple[str, ...]]:
+    for node in ast.parse(_source(package).read_text()).body:
+        call = getattr(node, "value", None)
+        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "lazy_exports":
+            return ast.literal_eval(call.args[1])
+    return {}
+
+
+@pytest.mark.parametrize("package", sorted(LAZY))
+def test_a_lazy_name_is_listed_under_the_module_that_defines_it(package: str) -> None:
+    """The package points at each class and function's owner, not at a module that imports it
+    (a re-export would break when the importer stops needing the name)."""
+    wrong = []
+    for module, names in _lazy_map(package).items():
+        for name in names:
+            obj = getattr(importlib.import_module(module), name)
+            owner = getattr(obj, "__module__", None)
+            real = (isinstance(obj, type) or callable(obj)) and str(owner).startswith("rovd")
+            if real and owner != module:  # (a type alias reports typing's module)
+                wrong.append(f"{name}: listed under {module}, defined in {owner}")
+    assert not wrong, f"{package}: " + "; ".join(wrong)
