@@ -28,7 +28,7 @@ bench: $(STAMP)
 	$(PY) bench/sim_speed.py
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache
+	rm -rf $(VENV) out .pytest_cache .ruff_cache build rovd.egg-info
 
 # The bench on real SocketCAN: Debian's kernel in a qemu VM with vcan0 (.ci/vm.py; root, apt).
 # VCAN_E2E_OPTIONAL=1 (CI): a machine that cannot make the VM says so and passes.
