@@ -110,6 +110,39 @@ def _peaks_many(
     return np.abs(v).max(axis=1), np.abs(a).max(axis=1)
 
 
+def _first_within(
+    x0: float,
+    v0: float,
+    a0: float,
+    x1: float,
+    Ts: NDArray[np.float64],
+    v1: float,
+    a1: float,
+    v_lim: float,
+    a_lim: float,
+    chunk: int = 24,
+) -> tuple[int, float]:
+    """The index of the first duration of ``Ts`` (ascending) whose quintic keeps ``|v| <= v_lim``
+    and ``|a| <= a_lim`` (to 1e-9), and its excess; if none does, the one of least excess.
+
+    A chunk of durations at a time, stopping at the chunk that holds the first: each duration's
+    peaks are computed by the same elementwise operations as in one call over all of them (so
+    the choice is the same to the bit), but a move from rest stops about half-way, and a command
+    that plans four moves holds the loop half as long.
+    """
+    seen = []
+    for start in range(0, len(Ts), chunk):
+        vp, ap = _peaks_many(x0, v0, a0, x1, Ts[start : start + chunk], v1, a1)
+        excess = np.maximum(vp / v_lim, ap / a_lim)
+        ok = np.flatnonzero(excess <= 1 + 1e-9)
+        if ok.size:
+            return start + int(ok[0]), float(excess[ok[0]])
+        seen.append(excess)
+    every = np.concatenate(seen)
+    k = int(np.argmin(every))
+    return k, float(every[k])
+
+
 class Move:
     """A smooth point-to-point move of one DOF, then a hold at the target.
 
@@ -152,11 +185,8 @@ class Move:
         )
         guess = max(guess, 1e-2)
         Ts = guess * np.geomspace(0.05, 50.0, 241)
-        vp, ap = _peaks_many(x0, v0, a0, target, Ts, v1, a1)
-        excess = np.maximum(vp / v_lim, ap / a_lim)
-        ok = np.flatnonzero(excess <= 1 + 1e-9)
-        k = int(ok[0]) if ok.size else int(np.argmin(excess))
-        best = (float(Ts[k]), float(excess[k]))
+        k, least = _first_within(x0, v0, a0, target, Ts, v1, a1, v_lim, a_lim)
+        best = (float(Ts[k]), least)
         self.duration = best[0]
         self.feasible = best[1] <= 1 + 1e-9
         """False if no duration keeps both limits from this start (then the least excess)."""

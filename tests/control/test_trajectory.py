@@ -92,3 +92,21 @@ def test_move_can_end_in_the_state_the_next_trajectory_starts_in(x0, target, v1,
     mv = Move(x0, target, 0.2, 0.1, t0=1.0, v1=v1, a1=a1)
     end = mv.sample(1.0 + mv.duration * (1 - 1e-12))
     assert (float(end.x), float(end.v), float(end.a)) == pytest.approx((target, v1, a1), abs=1e-6)
+
+
+def test_the_chunked_duration_scan_chooses_what_one_scan_over_all_would():
+    """A move's duration is the first of 241 candidates within the limits: found a chunk at a
+    time, it must be the very one (to the bit) that scanning every candidate at once gives."""
+    from rovd.control.trajectory import _first_within, _peaks_many
+
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        x0, x1 = rng.normal(0, 3, 2)
+        v_lim, a_lim = rng.uniform(0.05, 1.5, 2)
+        v0, a0 = rng.normal(0, 0.4, 2) if k % 2 else (0.0, 0.0)
+        Ts = rng.uniform(0.2, 2.0) * np.geomspace(0.05, 50.0, 241)
+        vp, ap = _peaks_many(x0, v0, a0, x1, Ts)
+        excess = np.maximum(vp / v_lim, ap / a_lim)
+        ok = np.flatnonzero(excess <= 1 + 1e-9)
+        want = int(ok[0]) if ok.size else int(np.argmin(excess))
+        assert _first_within(x0, v0, a0, x1, Ts, 0.0, 0.0, v_lim, a_lim) == (want, excess[want])
