@@ -10,7 +10,9 @@ DOFS: tuple[str, ...] = ("x1", "x2", "x3", "x4")
 
 DOF_NAMES: dict[str, str] = {"x1": "surge", "x2": "sway", "x3": "heave", "x4": "yaw"}
 
-SENSORS: tuple[str, ...] = ("sharps", "paro", "kvh", "ln200")
-"""The serial sensors of Table V, in the order of the run log's per-sensor columns."""
+SENSORS: tuple[str, ...] = ("sharps", "paro", "kvh", "ln200", "dvl", "usbl", "ahrs", "power")
+"""Every sensor rovd has a driver for, in the order of the run log's per-sensor columns: the four
+of Table V (the JHUROV), then today's navigation suite (Doppler velocity log, USBL fix, AHRS) and
+the supply-voltage measurement. A vehicle config enables the ones it carries."""
 
 __all__ = ["DOFS", "DOF_NAMES", "SENSORS"]

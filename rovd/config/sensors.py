@@ -138,13 +138,62 @@ class Ln200Sensor(SensorPort):
     max_bridge_frames: Annotated[int, Field(ge=0, le=100)] = 5
 
 
+class DvlSensor(SensorPort):
+    """Water Linked DVL-A50/A125 (``drivers/dvl.py``): a pyserial URL (115200 8N1) or
+    ``tcp://host:16171`` (the JSON stream). Off unless the vehicle carries one."""
+
+    port: str = "tcp://192.168.194.95:16171"
+    baudrate: Baud = 115200
+    stale_after_s: Positive = 1.0  # the A50 reports at 2-26 Hz by altitude: 2 missed at 2 Hz
+    frozen_after_s: Positive | None = 2.0
+    enabled: bool = False
+
+
+class UsblSensor(SensorPort):
+    """USBL position as NMEA ``GGA`` from the topside (``drivers/usbl.py``). Off unless the
+    vehicle carries one."""
+
+    port: str = "/dev/ttyUSB1"
+    baudrate: Baud = 4800
+    stale_after_s: Positive = 5.0  # 1 Hz fixes, acoustic: several may be lost in a row
+    frozen_after_s: Positive | None = 5.0
+    enabled: bool = False
+
+
+class AhrsSensor(SensorPort):
+    """VectorNav VN-100 ``$VNYMR`` (``drivers/ahrs.py``): heading and yaw rate. Off unless the
+    vehicle carries one."""
+
+    port: str = "/dev/ttyUSB2"
+    baudrate: Baud = 115200
+    stale_after_s: Positive = 0.125  # 5 missed 40 Hz frames
+    frozen_after_s: Positive | None = 0.5
+    enabled: bool = False
+
+
+class PowerSensor(SensorPort):
+    """The supply (battery) voltage (``drivers/power.py``), for the thrust curves' voltage
+    compensation. Off unless the vehicle's thrusters have curves."""
+
+    port: str = "/sys/bus/iio/devices/iio:device0/in_voltage0_raw"
+    baudrate: Baud = 9600  # unused: the ADC is read through sysfs
+    stale_after_s: Positive = 1.0
+    frozen_after_s: Positive | None = None  # a resting battery's voltage may well stand still
+    enabled: bool = False
+
+
 class SensorsConfig(StrictModel):
-    """All four sensors of Table V; ``[sensors.<name>]`` overrides the defaults."""
+    """Every sensor rovd has a driver for (``rovd.SENSORS``); ``[sensors.<name>]`` overrides the
+    defaults. The four of Table V are on by default (the JHUROV), the others off."""
 
     sharps: SharpsSensor = SharpsSensor()
     paro: ParoSensor = ParoSensor()
     kvh: KvhSensor = KvhSensor()
     ln200: Ln200Sensor = Ln200Sensor()
+    dvl: DvlSensor = DvlSensor()
+    usbl: UsblSensor = UsblSensor()
+    ahrs: AhrsSensor = AhrsSensor()
+    power: PowerSensor = PowerSensor()
 
     def get(self, name: str) -> SensorPort:
         """The settings of sensor ``name``; KeyError lists the known names."""

@@ -14,7 +14,7 @@ import pytest
 from rovd.hil.config import load_hil_config
 from rovd.hil.lockstep import LockstepRun
 
-from rovd import DOFS
+from rovd import DOFS, SENSORS
 from rovd.config import RovdConfig, deep_merge, load_config
 from rovd.ops.telemetry import tick_record
 from rovd.records.tick import TickRecord
@@ -94,7 +94,7 @@ def test_compass_offset_is_reported_and_never_re_points_the_vehicle(caplog, offs
     first = run.first  # status, telemetry and the run log say so too
     assert first["status"]["suspect"]["kvh"] == suspect[k]["kvh"]
     assert first["telemetry"]["suspect"] == {"kvh": suspect[k]["kvh"]}
-    assert first["record"].suspect == [False, False, True, False]  # SENSORS order
+    assert first["record"].suspect == [n == "kvh" for n in SENSORS]  # SENSORS order
     # ... and after: the reset at 61 s was refused, the heading is the gyro's alone
     belief = run.daemon.status()["estimation"]
     assert belief["gyro_resets_refused"] >= 1 and belief["gyro_resets"] == 1  # the alignment
@@ -134,7 +134,7 @@ def test_sharps_jump_is_reported_before_it_moves_the_vehicle(caplog, duration) -
     assert first["status"]["gate_refused"]["x1"] >= 5
     assert first["telemetry"]["suspect"] == {"sharps": suspect[k]["sharps"]}
     assert first["telemetry"]["gate_refused"][0] >= 5
-    assert first["record"].suspect == [True, False, False, False]
+    assert first["record"].suspect == [n == "sharps" for n in SENSORS]
     assert first["record"].refused[0] >= 5
     if duration < 1.0:  # over before any relocation is reachable: one episode, no restart
         assert len(warned) == 1

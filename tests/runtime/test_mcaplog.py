@@ -15,6 +15,7 @@ import pytest
 from mcap.reader import make_reader
 
 import rovd.runtime.runlog as runlog_mod
+from rovd import SENSORS
 from rovd.records.tick import TickRecord
 from rovd.runtime.logfiles import part_path
 from rovd.runtime.mcaplog import McapLog, read_mcap
@@ -285,11 +286,11 @@ def test_the_estimators_beliefs_are_a_topic_and_a_csv_block():
     rec.t_utc = 1.7e9
     rec.heading_offset, rec.heading_correction = 0.52, -0.01
     rec.refused, rec.restarts = [7, 0, 1, 0], [1, 0, 0, 0]
-    rec.suspect = [True, False, True, False]  # sharps, paro, kvh, ln200
+    rec.suspect = [n in ("sharps", "kvh") for n in SENSORS]
     body = dict(tick_messages(rec, NAMES))["/rovd/beliefs"]
     assert body["heading_offset"] == 0.52 and body["heading_correction"] == -0.01
     assert body["x1"] == {"refused": 7, "restarts": 1} and body["x3"]["refused"] == 1
-    assert body["suspect"] == {"sharps": True, "paro": False, "kvh": True, "ln200": False}
+    assert body["suspect"] == {n: n in ("sharps", "kvh") for n in SENSORS}
     row = dict(zip(columns(5), csv_fields(rec), strict=True))
     assert row["heading_offset"] == "0.52" and row["x1_refused"] == "7"
     assert row["x1_restarts"] == "1" and row["suspect_sharps"] == "1"
