@@ -205,6 +205,11 @@ def render(reply: dict[str, Any]) -> str:
                 f"{_fmt(list(est['gate_refused'].values()))}, filter restarts "
                 f"{_fmt(list(est['filter_restarts'].values()))}"
             )
+            if est.get("sigma"):
+                out.append(f"position σ {_fmt(list(est['sigma'].values()))}")
+            for dof, why in {**est.get("degraded", {}), **est.get("why_invalid", {})}.items():
+                bad = "INVALID" if dof in est.get("why_invalid", {}) else "degraded"
+                out.append(f"{dof} {bad}: {why}")
     if "params_file" in st:
         out.append(f"params file: {st['params_file']}")
     return "\n".join(out)

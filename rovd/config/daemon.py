@@ -254,7 +254,10 @@ class DaemonConfig(StrictModel):
     1.3 s in surge) and ArduSub's 2 s locked-loop detector, above the 50-100 ms stalls seen on a
     shared VM; a daemon that hangs for good is caught sooner by the amplifiers' own command
     timeout (``thrusters.can.command_timeout``); depends_on: the sensors each DOF's state
-    comes from (a DOF whose sensor is stale or suspect gets its ``failsafe`` action);
+    comes from (a DOF whose sensor is stale or suspect gets its ``failsafe`` action; the
+    reason names them), per DOF given here, else the estimation suite's
+    (``estimation.sources()``: SHARPS and LN-200 for x1, x2 of the JHUROV, DVL, USBL and AHRS
+    for those of a ``dvl_usbl`` vehicle);
     enable_on_start: DOFs enabled once every sensor
     they need is fresh (thrusters stay off otherwise until an operator enables them); run_for_s:
     stop after this long (none = until a signal); move_v_max / move_a_max [m/s, m/s^2 | rad/s,
@@ -266,12 +269,7 @@ class DaemonConfig(StrictModel):
     """
 
     overrun_limit_s: Positive = 0.25
-    depends_on: dict[DofName, list[str]] = {
-        "x1": ["sharps", "ln200"],  # position, and heading to rotate it into the body frame
-        "x2": ["sharps", "ln200"],
-        "x3": ["paro"],
-        "x4": ["ln200"],
-    }
+    depends_on: dict[DofName, list[str]] = {}  # a DOF not here: its suite's sensors
     enable_on_start: list[DofName] = []
     start_timeout_s: Positive = 10.0
     run_for_s: Positive | None = None

@@ -155,9 +155,7 @@ def dof_loop(cfg: RovdConfig, dof: str) -> DofLoop:
 
     model = cfg.vehicle.model[dof]  # type: ignore[index]
     kal = cfg.estimation.kalman[dof]  # type: ignore[index]
-    sigma = kal.meas_sigma
-    if dof == "x4" and cfg.estimation.heading_source == "kvh":
-        sigma = max(sigma, cfg.estimation.kvh_heading_sigma)
+    sigma = cfg.estimation.meas_sigma(dof)  # the heading source's noise its floor (suite's)
     fix_period = 1.0 / cfg.estimation.fix_rate(dof)
     gain, sx, sv = kalman_steady_state(kal.jerk_psd, sigma, fix_period)
     units = cfg.thrusters.unit

@@ -248,7 +248,7 @@ class Supervisor:
             if enabled[i] and DOFS[i] in dof_faults:
                 lost[i] = dof_faults[DOFS[i]]
             elif enabled[i] and not valid[i]:
-                lost[i] = self._why_invalid(DOFS[i], stale_sensors, suspect)
+                lost[i] = self._why_invalid(DOFS[i], stale_sensors, suspect, state)
         if lost:
             self.actions.lose(now, lost)
         if self.mode.thrusting:
@@ -256,9 +256,17 @@ class Supervisor:
         if self.mode.thrusting:
             self._check_area(now, state, x, xd, valid)
 
-    def _why_invalid(self, dof: str, stale: Sequence[str], suspect: Mapping[str, str]) -> str:
-        """Why ``dof``'s state is not valid: its sensors that are stale or suspect."""
-        sensors = self.cfg.daemon.depends_on.get(dof, [])  # type: ignore[call-overload]
+    def _why_invalid(
+        self, dof: str, stale: Sequence[str], suspect: Mapping[str, str], state: State
+    ) -> str:
+        """Why ``dof``'s state is not valid: the estimator's own reason when it gives one (a
+        position σ above its bound), else its sensors (``daemon.depends_on``, else the
+        estimation suite's) that are stale or suspect."""
+        own = getattr(state, "why_invalid", None)
+        if own and dof in own:
+            return own[dof]
+        given = self.cfg.daemon.depends_on
+        sensors = given[dof] if dof in given else self.cfg.estimation.sources()[dof]
         why = [f"{s} suspect ({suspect[s]})" for s in sensors if s in suspect]
         why += [f"{s} stale" for s in sensors if s in stale]
         return ", ".join(why) or "invalid stale"

@@ -7,7 +7,11 @@ Frames (world ↔ body, Table I) are :mod:`rovd.frames`.
 * :mod:`.freshness`: the one rule that says whether a sensor is stale;
 * :mod:`.motion`: what the vehicle can do (force, speed, acceleration bounds per DOF);
 * :mod:`.beliefs`: which sensors are suspect, why, and the events when that changes;
-* :mod:`.estimator`: :class:`Estimator`, measurements → :class:`VehicleState`.
+* :mod:`.estimator`: :class:`Estimator`, measurements → :class:`VehicleState` (the ``sharps``
+  suite: the JHUROV);
+* :mod:`.horizontal`: DVL dead reckoning corrected by USBL fixes at their time of validity;
+* :mod:`.dvl_usbl`: :class:`DvlUsblEstimator`, the ``dvl_usbl`` suite (DVL, USBL, AHRS, depth);
+* :mod:`.suites`: :func:`make_estimator`, the estimator of a config's suite.
 
 The names below load on first use (:mod:`rovd.lazy`): importing the package costs nothing.
 """
@@ -21,23 +25,29 @@ from rovd.lazy import lazy_exports
 if TYPE_CHECKING:
     from rovd.estimation.beliefs import Belief
     from rovd.estimation.butterworth import Butterworth2, DepthFilter, butter2_lowpass
+    from rovd.estimation.dvl_usbl import DvlUsblEstimator
     from rovd.estimation.estimator import Estimator, VehicleState
     from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
     from rovd.estimation.gyro_reset import GyroDriftReset
+    from rovd.estimation.horizontal import HorizontalFilter
+    from rovd.estimation.suites import make_estimator
     from rovd.estimation.velocity import KalmanVelocity
 
 __all__ = [
     "Belief",
     "Butterworth2",
     "DepthFilter",
+    "DvlUsblEstimator",
     "Estimator",
     "Freshness",
     "FreshnessRule",
     "GyroDriftReset",
+    "HorizontalFilter",
     "KalmanVelocity",
     "VehicleState",
     "Verdict",
     "butter2_lowpass",
+    "make_estimator",
 ]
 
 __getattr__, __dir__ = lazy_exports(
@@ -45,9 +55,12 @@ __getattr__, __dir__ = lazy_exports(
     {
         "rovd.estimation.beliefs": ("Belief",),
         "rovd.estimation.butterworth": ("Butterworth2", "DepthFilter", "butter2_lowpass"),
+        "rovd.estimation.dvl_usbl": ("DvlUsblEstimator",),
         "rovd.estimation.estimator": ("Estimator", "VehicleState"),
         "rovd.estimation.freshness": ("Freshness", "FreshnessRule", "Verdict"),
         "rovd.estimation.gyro_reset": ("GyroDriftReset",),
+        "rovd.estimation.horizontal": ("HorizontalFilter",),
+        "rovd.estimation.suites": ("make_estimator",),
         "rovd.estimation.velocity": ("KalmanVelocity",),
     },
 )

@@ -15,6 +15,10 @@ direct form II, with its two state values kept per filter object.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rovd.estimation.velocity import KalmanVelocity
 
 
 def butter2_lowpass(
@@ -113,3 +117,22 @@ class DepthFilter:
         self.t = t
         self.value = self.filter.step(depth)
         return self.value
+
+    def advanced(self, now: float, velocity: float) -> float | None:
+        """The filtered depth carried from its sample's time over its lag to ``now`` with the
+        velocity estimate ``velocity`` [m/s], ``value + velocity · (lag_s + now − t)``: the
+        position of ``depth_position = "butterworth"`` (None before the first sample)."""
+        if self.value is None or self.t is None:
+            return None
+        return self.value + velocity * (self.lag_s + (now - self.t))
+
+    def take(self, kf: KalmanVelocity, t: float, depth: float, restart: bool = False) -> bool:
+        """A raw depth sample [m] at ``t`` [s]: into the velocity filter ``kf`` first (its gate
+        keeps an outlier out of both), then, accepted, into this filter. False: refused or not
+        finite."""
+        if not math.isfinite(depth):
+            return False
+        if kf.update_or_restart(t, depth, restart):
+            self.update(t, depth)
+            return True
+        return False

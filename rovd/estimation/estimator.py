@@ -82,7 +82,10 @@ class VehicleState:
     x: world positions ``[x1, x2, x3, ψ]`` [m, m, m, rad]; v: body velocities ``[u, v, w, r]``
     [m/s, m/s, m/s, rad/s]; x_dot: world rates; valid: per-DOF usable for control; age: per DOF,
     seconds since the newest measurement behind it (inf if none); pitch, roll [rad] from the
-    KVH (NaN if never seen); heading_offset: the gyro-reset offset [rad] included in x4.
+    KVH (NaN if never seen); heading_offset: the gyro-reset offset [rad] included in x4;
+    sigma: per DOF the position's standard deviation [m, m, m, rad] (NaN where the suite does not
+    estimate it); degraded: DOF → why it is degraded but still valid; why_invalid: DOF → why it
+    is not valid when the reason is the estimator's own (a σ above its bound), not a sensor's.
     """
 
     t: float
@@ -94,6 +97,9 @@ class VehicleState:
     pitch: float = math.nan
     roll: float = math.nan
     heading_offset: float = 0.0
+    sigma: NDArray[np.float64] = field(default_factory=lambda: np.full(4, math.nan))
+    degraded: Mapping[str, str] = field(default_factory=dict)
+    why_invalid: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def all_valid(self) -> bool:
@@ -135,9 +141,7 @@ class Estimator:
         self.kf: dict[str, KalmanVelocity] = {}
         for dof, unit in zip(_DOFS, _UNITS, strict=True):
             k = cfg.kalman[dof]
-            sigma = k.meas_sigma
-            if dof == "x4" and cfg.heading_source == "kvh":
-                sigma = max(sigma, cfg.kvh_heading_sigma)
+            sigma = cfg.meas_sigma(dof)
             self.kf[dof] = KalmanVelocity(
                 k.jerk_psd,
                 sigma,
@@ -181,6 +185,7 @@ class Estimator:
         self._kvh_heading: float | None = None  # unwrapped compass heading [rad]
         self.pitch = math.nan
         self.roll = math.nan
+        self.last_state: VehicleState | None = None  # the latest ``state()``, for status
 
     @classmethod
     def from_config(cls, cfg: RovdConfig) -> Estimator:
@@ -257,12 +262,7 @@ class Estimator:
 
     def _update(self, dof: str, t: float, z: float) -> bool:
         """The fix into ``dof``'s filter; after a stale spell of its sensor it restarts there."""
-        kf = self.kf[dof]
-        if self._after_stale and math.isfinite(z) and kf.initialized and t >= kf.t:
-            kf.reset(t, z)
-            kf.accepted += 1
-            return True
-        return kf.update(t, z)
+        return self.kf[dof].update_or_restart(t, z, self._after_stale)
 
     def _ingest_sharps(self, m: Measurement) -> None:
         t = m.t - self.config.sharps_latency_s
@@ -277,11 +277,7 @@ class Estimator:
     def _ingest_paro(self, m: Measurement) -> None:
         if self.config.depth_source != "paro" or "depth" not in m.values:
             return
-        depth = m.values["depth"]
-        if not math.isfinite(depth):
-            return
-        if self._update("x3", m.t, depth):  # gated first: an outlier never enters the filter
-            self.depth_filter.update(m.t, depth)
+        self.depth_filter.take(self.kf["x3"], m.t, m.values["depth"], self._after_stale)
 
     def _ingest_kvh(self, m: Measurement) -> None:
         vals = m.values
@@ -355,14 +351,10 @@ class Estimator:
                 valid[i] = valid[i] and not any(
                     self.kf[_DOFS[j]].suspect for j in self._dof_feeds[i]
                 )
-        if (
-            self.config.depth_source == "paro"
-            and self.config.depth_position == "butterworth"
-            and self.depth_filter.value is not None
-            and self.depth_filter.t is not None
-        ):
-            advance = self.depth_filter.lag_s + (now - self.depth_filter.t)
-            x[2] = self.depth_filter.value + xd[2] * advance
+        if self.config.depth_source == "paro" and self.config.depth_position == "butterworth":
+            depth = self.depth_filter.advanced(now, xd[2])
+            if depth is not None:
+                x[2] = depth
         offset = 0.0
         if self.gyro_reset is not None:
             offset = self.gyro_reset.offset(now)
@@ -374,7 +366,7 @@ class Estimator:
         valid = [valid[i] and fin(x[i]) and fin(vb[i]) for i in range(4)]
         valid[0] = valid[0] and valid[3]
         valid[1] = valid[1] and valid[3]
-        return VehicleState(
+        self.last_state = VehicleState(
             t=now,
             x=np.array(x, dtype=float),
             v=np.array(vb, dtype=float),
@@ -385,6 +377,7 @@ class Estimator:
             roll=self.roll,
             heading_offset=offset,
         )
+        return self.last_state
 
 
 def accel_bounds(cfg: RovdConfig) -> dict[str, float]:

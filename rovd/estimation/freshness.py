@@ -29,6 +29,14 @@ Per sensor (the watched values and why a live one always changes):
   walk move the summed Δθ_z by more than one 2⁻¹⁹ rad count in almost every 50 ms frame; a
   heading that does not advance for several frames is a stuck IMU behind a live converter. (A
   converter repeating its last frame is refused by the driver, ``repeat``, and goes silent.)
+* DVL ``vx, vy, vz``: written to 1 mm/s with about 1 cm/s of noise, three components repeating
+  is a stuck unit or a repeating line. Without bottom lock they are NaN, which is never
+  "unchanged": a DVL that has lost the bottom is live (the estimator says "no bottom lock"),
+  not frozen; a silent one is stale.
+* USBL ``x, y``: a GGA position is written to ~1 cm (1e-5 arc minutes) with 0.1 m of noise; a
+  topside that repeats its last fix while no acoustic reply comes is frozen after a few.
+* AHRS ``heading, pitch, roll, rate``: three angles at 0.001° and a gyro rate at 1e-4 rad/s, with
+  the gyro's noise in every frame; all four standing still is a stuck unit.
 """
 
 from __future__ import annotations
@@ -44,6 +52,9 @@ WATCHED: dict[str, tuple[str, ...]] = {
     "paro": ("pressure",),
     "kvh": ("heading",),
     "ln200": ("heading",),
+    "dvl": ("vx", "vy", "vz"),
+    "usbl": ("x", "y"),
+    "ahrs": ("heading", "pitch", "roll", "rate"),
 }
 """Values whose standing still means a frozen sensor (others, e.g. accuracy, may repeat)."""
 
@@ -98,7 +109,9 @@ class SensorFreshness:
         should change it (the gyro heading for the KVH), or None."""
         was_frozen = self._frozen()
         sig = self._signature(m)
-        if sig != self._sig:  # NaN never equals itself: a NaN reading is never "unchanged"
+        # A NaN reading is never "unchanged": tuples compare items by identity first, and a
+        # driver's NaN may be the one object ``math.nan`` in every frame.
+        if sig != self._sig or any(v != v for v in sig):
             self._sig = sig
             self._since = m.t
             self._ref0 = reference

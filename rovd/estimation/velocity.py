@@ -201,6 +201,16 @@ class KalmanVelocity:
             return True
         return self._refuse(t, z, y)
 
+    def update_or_restart(self, t: float, z: float, restart: bool) -> bool:
+        """``update(t, z)``, or with ``restart`` (the fix follows a stale spell of its sensor:
+        the track across the spell is no track) a restart at the fix, counted as accepted.
+        A fix that cannot restart the filter (not finite, older than it, none yet) is updated."""
+        if restart and math.isfinite(z) and self.initialized and t >= self.t:
+            self.reset(t, z)
+            self.accepted += 1
+            return True
+        return self.update(t, z)
+
     def _refuse(self, t: float, z: float, y: float) -> bool:
         """Count a refused fix in the run; the run may make the filter suspect."""
         self.rejected += 1

@@ -32,7 +32,7 @@ from rovd.control.gain_region import dof_gains_problem
 from rovd.drivers import sensor_driver_class
 from rovd.drivers.can import StartupError
 from rovd.drivers.can.factory import make_backend
-from rovd.estimation import Estimator
+from rovd.estimation import make_estimator
 from rovd.ops.operations import NullOps, Operations
 from rovd.records.tick import TickRecord
 from rovd.runtime.clock import LockstepClock, Tick, TimerfdClock
@@ -76,7 +76,7 @@ class Daemon:
                         bound.name,
                         bound.message,
                     )
-        self.estimator = Estimator.from_config(cfg)
+        self.estimator = make_estimator(cfg)
         # Thrust-direction supervision: the estimator's state against the thrust sent.
         self.thrust_watch = ThrustWatch(cfg, self.allocator, self.estimator)
         self.commissioning = CommissionRun(cfg, self.core, self.allocator)  # ``rovd commission``
