@@ -136,8 +136,7 @@ class DvlUsblEstimator:
         self._euler_rate = math.nan  # ψ̇ from the latest AHRS gyro frame [rad/s]
         self._fix_key: tuple[float, float, float] | None = None  # the last fix (t, n, e)
         self.counts = {"usbl_repeats": 0, "usbl_age_out_of_range": 0, "dvl_no_heading": 0}
-        self._degraded: dict[str, str] = {}
-        self._why_invalid: dict[str, str] = {}
+        self.conditions = HorizontalConditions(self.horizontal, du.sigma_bound_m, self.events)
         self.last_state: VehicleState | None = None
 
     # ---- freshness and beliefs (the same rules as the sharps suite) ---------------------
@@ -301,18 +300,11 @@ class DvlUsblEstimator:
         vb = [u, v_body, xd[2], xd[3]]
         fin = math.isfinite
         valid = [valid[i] and fin(x[i]) and fin(vb[i]) for i in range(4)]
-        bound = self.settings.sigma_bound_m
-        degraded = self._degradation(dvl, usbl) if hf.initialized else ""
-        why: dict[str, str] = {}
-        for i in (0, 1):
-            if not hf.initialized:
-                why[_DOFS[i]] = "usbl: no fix yet (dead reckoning needs a first position)"
-            elif not sigma[i] <= bound:
-                why[_DOFS[i]] = f"position σ {sigma[i]:.2f} m above the bound {bound:.2f} m" + (
-                    f" ({degraded})" if degraded else ""
-                )
-            valid[i] = valid[i] and valid[3] and _DOFS[i] not in why
-        self._track(degraded, why, sigma)
+        cond = self.conditions
+        degraded, why = cond.assess(dvl, usbl, sigma)
+        valid[0] = valid[0] and valid[3] and "x1" not in why
+        valid[1] = valid[1] and valid[3] and "x2" not in why
+        cond.track(degraded, why, sigma)
         self.last_state = VehicleState(
             t=now,
             x=np.array(x, dtype=float),
@@ -323,10 +315,46 @@ class DvlUsblEstimator:
             pitch=self.pitch,
             roll=self.roll,
             sigma=np.array(sigma, dtype=float),
-            degraded=dict(self._degraded),
-            why_invalid=dict(self._why_invalid),
+            degraded=dict(cond.degraded),
+            why_invalid=dict(cond.why_invalid),
         )
         return self.last_state
+
+
+class HorizontalConditions:
+    """Whether x1, x2 are degraded or invalid, why, and the events when that changes.
+
+    Args:
+        horizontal: the suite's horizontal filter (its lock and refused run).
+        sigma_bound: the position σ [m] above which a DOF is not valid.
+        events: where the events go, (logging level, line).
+    """
+
+    def __init__(
+        self, horizontal: HorizontalFilter, sigma_bound: float, events: list[tuple[int, str]]
+    ) -> None:
+        self.horizontal = horizontal
+        self.sigma_bound = sigma_bound
+        self.events = events
+        self.degraded: dict[str, str] = {}  # DOF -> why, as of the last ``track``
+        self.why_invalid: dict[str, str] = {}
+
+    def assess(self, dvl: Verdict, usbl: Verdict, sigma: list[float]) -> tuple[str, dict[str, str]]:
+        """(why x1, x2 are degraded or "", DOF -> why it is invalid) from the sensors' verdicts
+        and the position σ per DOF."""
+        hf = self.horizontal
+        if not hf.initialized:
+            first = "usbl: no fix yet (dead reckoning needs a first position)"
+            return "", {"x1": first, "x2": first}
+        degraded = self._degradation(dvl, usbl)
+        why: dict[str, str] = {}
+        bound = self.sigma_bound
+        for i, dof in ((0, "x1"), (1, "x2")):
+            if not sigma[i] <= bound:
+                why[dof] = f"position σ {sigma[i]:.2f} m above the bound {bound:.2f} m" + (
+                    f" ({degraded})" if degraded else ""
+                )
+        return degraded, why
 
     def _degradation(self, dvl: Verdict, usbl: Verdict) -> str:
         """Why x1, x2 are degraded ("" when they are not): the DVL's and the USBL's part."""
@@ -345,25 +373,25 @@ class DvlUsblEstimator:
             return f"{d}, position from USBL fixes alone"
         return f"{f}, position by dead reckoning alone, σ growing" if f else ""
 
-    def _track(self, degraded: str, why: Mapping[str, str], sigma: list[float]) -> None:
+    def track(self, degraded: str, why: Mapping[str, str], sigma: list[float]) -> None:
         """Events for the changes of x1, x2's degradation and σ validity (not before a fix)."""
-        was = self._degraded.get("x1", "")
+        was = self.degraded.get("x1", "")
         if degraded != was:
             if degraded:
                 self.events.append((logging.WARNING, f"x1, x2 degraded: {degraded}"))
             else:
                 self.events.append((logging.INFO, f"x1, x2 no longer degraded (was: {was})"))
-            self._degraded = {"x1": degraded, "x2": degraded} if degraded else {}
+            self.degraded = {"x1": degraded, "x2": degraded} if degraded else {}
         for dof, i in (("x1", 0), ("x2", 1)):
-            old, new = self._why_invalid.get(dof), why.get(dof)
+            old, new = self.why_invalid.get(dof), why.get(dof)
             if (old is None) == (new is None):
                 continue
             if new is not None:
-                self._why_invalid[dof] = new
+                self.why_invalid[dof] = new
                 if self.horizontal.initialized:
                     self.events.append((logging.WARNING, f"{dof} not valid: {new}"))
             else:
-                first = self._why_invalid.pop(dof).startswith("usbl: no fix yet")
+                first = self.why_invalid.pop(dof).startswith("usbl: no fix yet")
                 how = "valid at the first USBL fix" if first else "valid again"
                 self.events.append((logging.INFO, f"{dof} {how}: position σ {sigma[i]:.2f} m"))
 
