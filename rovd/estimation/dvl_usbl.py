@@ -6,7 +6,11 @@ Sources per DOF (``EstimationConfig.dvl_usbl``):
   bottom-locked velocity rotated into the world by the AHRS heading (and pitch, roll; the DVL's
   mount yaw), integrated between USBL fixes and corrected by each fix at its time of validity
   (arrival − the GGA's ``age``, or − ``usbl_latency_s``; the DVL's report at arrival − its
-  ``latency``). The equations are in that module's text.
+  ``latency``). The equations are in that module's text; the report's conversion and its
+  physical test (a speed the vehicle cannot have: the DVL suspect after a run) in :mod:`.dvl`.
+  A fix whose age is outside [−0.1 s, ``history_s``] (the topside's clock is not ours) is
+  taken at the configured latency instead (counted); a fix repeated by the topside (same time,
+  same position) is no new information and is skipped (counted).
 * x3: the Paroscientific depth exactly as the ``sharps`` suite takes it (one code path:
   :meth:`.butterworth.DepthFilter.take` and :meth:`~.butterworth.DepthFilter.advanced`): the x3
   Kalman filter with its gate, the §IV-A Butterworth, the lag compensated by the velocity.
@@ -21,11 +25,11 @@ Validity. x3 and x4 as in the ``sharps`` suite: the filter started, the sensor f
 freshness rule (:mod:`.freshness`), not suspect (:mod:`.beliefs`). x1 and x2: the filter started
 (a first USBL fix), the heading valid, and the axis' position σ at most ``sigma_bound_m``; above
 it the DOF is not valid with the reason in ``VehicleState.why_invalid`` (the supervisor's
-reason), valid again once fixes bring σ back. A DVL without bottom lock, silent or frozen, a
-silent USBL or one whose fixes the gate refuses, make x1 and x2 **degraded** (still valid, the
-reason in ``VehicleState.degraded``), with σ growing. Each change is an event (WARNING when a DOF
-degrades or becomes invalid, or the gate re-initialises on the fixes; INFO when it returns) for
-the daemon's log.
+reason), valid again once fixes bring σ back. A DVL without bottom lock, silent, frozen or
+suspect, a silent USBL or one whose fixes the gate refuses, make x1 and x2 **degraded** (still
+valid, the reason in ``VehicleState.degraded``), with σ growing. Each change is an event
+(WARNING when a DOF degrades or becomes invalid, the DVL becomes suspect or the gate
+re-initialises on the fixes; INFO when it returns) for the daemon's log.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from rovd.config.sensors import SensorsConfig
 from rovd.drivers.measurement import Measurement
 from rovd.estimation.beliefs import Belief, Beliefs
 from rovd.estimation.butterworth import DepthFilter
+from rovd.estimation.dvl import DvlVelocity
 from rovd.estimation.estimator import VehicleState
 from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
 from rovd.estimation.gyro_reset import wrap
@@ -54,6 +59,11 @@ if TYPE_CHECKING:
     from rovd.estimation.horizontal import FixResult
 
 _DOFS = ("x1", "x2", "x3", "x4")
+_DVL_WHY = {
+    "no_lock": "no bottom lock",
+    "no_heading": "no heading yet to turn its velocity",
+    "impossible": "velocity beyond the vehicle's, refused",
+}
 _AGE_SLACK_S = 0.1  # a fix's age this far below 0 is clock jitter between topside and vehicle
 
 
@@ -135,7 +145,13 @@ class DvlUsblEstimator:
         self.roll = math.nan
         self._euler_rate = math.nan  # ψ̇ from the latest AHRS gyro frame [rad/s]
         self._fix_key: tuple[float, float, float] | None = None  # the last fix (t, n, e)
-        self.counts = {"usbl_repeats": 0, "usbl_age_out_of_range": 0, "dvl_no_heading": 0}
+        self.counts = {"usbl_repeats": 0, "usbl_age_out_of_range": 0}
+        self.dvl = DvlVelocity(
+            du, (speed_max or {}).get("x1"), du.gate_sigma, cfg.kalman["x1"].max_rejects
+        )
+        self.dvl_state = (
+            "no report yet"  # why the latest DVL report gave no velocity ("" if it did)
+        )
         self.conditions = HorizontalConditions(self.horizontal, du.sigma_bound_m, self.events)
         self.last_state: VehicleState | None = None
 
@@ -151,11 +167,18 @@ class DvlUsblEstimator:
 
     def suspect_sensors(self, names: Iterable[str], now: float) -> dict[str, str]:
         """The sensors among ``names`` whose output is physically impossible, with the reason."""
-        return self.beliefs.suspect_sensors(names)
+        names = tuple(names)
+        out = self.beliefs.suspect_sensors(names)
+        if self.dvl.suspect and "dvl" in names:
+            out = {**out, "dvl": self.dvl.suspect_reason}
+        return out
 
     def belief(self) -> Belief:
         """Gate refusals, restarts (re-initialisations for x1, x2) and suspect sensors."""
-        return self.beliefs.belief()
+        b = self.beliefs.belief()
+        if self.dvl.suspect:
+            b.suspect["dvl"] = self.dvl.suspect_reason
+        return b
 
     # ---- input --------------------------------------------------------------------------
 
@@ -208,29 +231,21 @@ class DvlUsblEstimator:
         self._kv4.update_or_restart(m.t, self._heading, self._after_stale)
 
     def _ingest_dvl(self, m: Measurement) -> None:
-        du, vals = self.settings, m.values
-        latency = vals.get("latency", math.nan)
-        t = m.t - (latency if math.isfinite(latency) and latency >= 0.0 else du.dvl_latency_s)
-        vx, vy, vz = (vals.get(k, math.nan) for k in ("vx", "vy", "vz"))
-        if vals.get("valid", 1.0) != 1.0 or not (math.isfinite(vx) and math.isfinite(vy)):
-            self.horizontal.no_lock(t)  # never a zero velocity
-            return
-        if not self._kv4.initialized:
-            self.counts["dvl_no_heading"] += 1
-            self.horizontal.no_lock(t)
-            return
-        psi = self._kv4.predict(t)[0]
-        vn, ve = _to_world(vx, vy, vz if math.isfinite(vz) else 0.0, psi, self, du.dvl_mount_yaw)
-        floor2 = du.dvl_sigma_floor**2
-        var_x, var_y = (vals.get(k, math.nan) for k in ("var_vx", "var_vy"))
-        var_x = var_x if var_x > floor2 else floor2  # NaN compares False: the floor
-        var_y = var_y if var_y > floor2 else floor2
-        c, s = math.cos(psi + du.dvl_mount_yaw), math.sin(psi + du.dvl_mount_yaw)
-        rot = np.array([[c, -s], [s, c]])
-        cov = rot @ np.diag([var_x, var_y]) @ rot.T
-        across = np.array([-ve, vn])  # J z: the heading's error turns the velocity across it
-        cov += du.heading_sigma**2 * np.outer(across, across)
-        self.horizontal.dvl(t, (vn, ve), cov)
+        kv4, was = self._kv4, self.dvl.suspect_reason
+        heading = (lambda t: kv4.predict(t)[0]) if kv4.initialized else None
+        r = self.dvl.read(m.t, m.values, heading, self.pitch, self.roll)
+        self.dvl_state = _DVL_WHY.get(r.why, "")
+        if r.velocity is None or r.cov is None:
+            self.horizontal.no_lock(r.t)  # never a zero velocity
+        else:
+            self.horizontal.dvl(r.t, r.velocity, r.cov)
+        now = self.dvl.suspect_reason
+        if now and not was:
+            self.events.append(
+                (logging.WARNING, f"dvl suspect ({now}): x1, x2 without its velocity")
+            )
+        elif was and not now:
+            self.events.append((logging.INFO, f"dvl consistent again (was: {was})"))
 
     def _ingest_usbl(self, m: Measurement) -> None:
         du, vals = self.settings, m.values
@@ -301,7 +316,7 @@ class DvlUsblEstimator:
         fin = math.isfinite
         valid = [valid[i] and fin(x[i]) and fin(vb[i]) for i in range(4)]
         cond = self.conditions
-        degraded, why = cond.assess(dvl, usbl, sigma)
+        degraded, why = cond.assess(dvl, self.dvl_state, usbl, sigma)
         valid[0] = valid[0] and valid[3] and "x1" not in why
         valid[1] = valid[1] and valid[3] and "x2" not in why
         cond.track(degraded, why, sigma)
@@ -339,14 +354,17 @@ class HorizontalConditions:
         self.degraded: dict[str, str] = {}  # DOF -> why, as of the last ``track``
         self.why_invalid: dict[str, str] = {}
 
-    def assess(self, dvl: Verdict, usbl: Verdict, sigma: list[float]) -> tuple[str, dict[str, str]]:
-        """(why x1, x2 are degraded or "", DOF -> why it is invalid) from the sensors' verdicts
-        and the position σ per DOF."""
+    def assess(
+        self, dvl: Verdict, dvl_state: str, usbl: Verdict, sigma: list[float]
+    ) -> tuple[str, dict[str, str]]:
+        """(why x1, x2 are degraded or "", DOF -> why it is invalid) from the sensors' verdicts,
+        why the latest DVL report gave no velocity (``dvl_state``, "" if it did) and the
+        position σ per DOF."""
         hf = self.horizontal
         if not hf.initialized:
             first = "usbl: no fix yet (dead reckoning needs a first position)"
             return "", {"x1": first, "x2": first}
-        degraded = self._degradation(dvl, usbl)
+        degraded = self._degradation(dvl, dvl_state, usbl)
         why: dict[str, str] = {}
         bound = self.sigma_bound
         for i, dof in ((0, "x1"), (1, "x2")):
@@ -356,13 +374,13 @@ class HorizontalConditions:
                 )
         return degraded, why
 
-    def _degradation(self, dvl: Verdict, usbl: Verdict) -> str:
+    def _degradation(self, dvl: Verdict, dvl_state: str, usbl: Verdict) -> str:
         """Why x1, x2 are degraded ("" when they are not): the DVL's and the USBL's part."""
         hf = self.horizontal
         if dvl.stale:
             d = "dvl: no report yet" if dvl.reason == "never" else f"dvl {dvl.reason}"
         else:
-            d = "" if hf.lock else "dvl: no bottom lock"
+            d = f"dvl: {dvl_state}" if dvl_state else ""
         if usbl.stale:
             f = f"usbl {usbl.reason}"
         else:
@@ -394,20 +412,3 @@ class HorizontalConditions:
                 first = self.why_invalid.pop(dof).startswith("usbl: no fix yet")
                 how = "valid at the first USBL fix" if first else "valid again"
                 self.events.append((logging.INFO, f"{dof} {how}: position σ {sigma[i]:.2f} m"))
-
-
-def _to_world(
-    vx: float, vy: float, vz: float, psi: float, est: DvlUsblEstimator, mount_yaw: float
-) -> tuple[float, float]:
-    """The DVL's velocity (its frame) → world north, east [m/s]: the mount's yaw, then the
-    vehicle's roll φ, pitch θ and heading ψ (Z-Y-X Euler angles; φ, θ = 0 when unknown)."""
-    cm, sm = math.cos(mount_yaw), math.sin(mount_yaw)
-    bx, by, bz = cm * vx - sm * vy, sm * vx + cm * vy, vz
-    th = est.pitch if math.isfinite(est.pitch) else 0.0
-    ph = est.roll if math.isfinite(est.roll) else 0.0
-    cp, sp = math.cos(psi), math.sin(psi)
-    ct, st = math.cos(th), math.sin(th)
-    cf, sf = math.cos(ph), math.sin(ph)
-    n = cp * ct * bx + (cp * st * sf - sp * cf) * by + (cp * st * cf + sp * sf) * bz
-    e = sp * ct * bx + (sp * st * sf + cp * cf) * by + (sp * st * cf - cp * sf) * bz
-    return n, e

@@ -12,8 +12,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from rovd.estimation import DvlUsblEstimator
 from rovd.estimation.horizontal import HorizontalFilter
-from tests.estimation.dvl_usbl_sim import Sim, circling, make, run, settings, station
+from tests.estimation.dvl_usbl_sim import ACCEL_MAX, Sim, circling, make, run, settings, station
 
 
 def _rms(r, after: float = 20.0) -> float:
@@ -179,3 +180,25 @@ def test_a_dvl_frame_without_lock_is_never_a_zero_velocity():
     assert abs(est.horizontal.hist[-1].x[2] - 0.3) < 0.02  # still cruising at 0.3 m/s
     assert np.abs(r.est - r.truth)[r.t > 40.0].max() < 0.1  # zeros would be 1.8 m behind
     assert r.degraded[-1].startswith("dvl: no bottom lock and usbl")
+
+
+def test_a_dvl_velocity_the_vehicle_cannot_have_is_refused_and_makes_it_suspect():
+    class Wild(Sim):  # from t = 30 s the DVL reports 4 m/s, twice what the vehicle can do
+        def measurements(self, k: int, dt: float):
+            out = super().measurements(k, dt)
+            if not 30.0 <= k * dt < 33.0:
+                return out
+            fast = {"vx": 4.0 + 1e-4 * k, "vy": 0.0, "vz": 0.0, "valid": 1.0}  # live, not frozen
+            return [replace(m, values=fast) if m.sensor == "dvl" else m for m in out]
+
+    est = DvlUsblEstimator(settings(), accel_max=ACCEL_MAX, speed_max={"x1": 2.0})
+    r = run(est, Wild(truth=station), 40.0)
+    assert est.dvl.impossible == 30 and not est.dvl.suspect  # possible again after 33 s
+    i = np.searchsorted(r.t, 32.95)
+    err = np.abs(r.est[i] - r.truth[i])
+    assert (err < 3.0 * r.sigma[i]).all() and err.max() < 0.5  # 4 m/s for 3 s would be 12 m
+    assert r.degraded[i].startswith("dvl: velocity beyond the vehicle's, refused, position from")
+    warn = [e for lvl, e in est.events if e.startswith("dvl suspect")]
+    assert len(warn) == 1 and "5 reports in a row faster than the vehicle can move" in warn[0]
+    assert any(e.startswith("dvl consistent again") for _, e in est.events)
+    assert not r.degraded[-1]
