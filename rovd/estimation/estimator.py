@@ -340,10 +340,12 @@ class Estimator:
         xd = [0.0] * 4
         valid = [False] * 4
         age = [math.inf] * 4
+        sigma = [math.nan] * 4
         for i, dof in enumerate(_DOFS):
             kf = self.kf[dof]
             if kf.initialized:
                 x[i], xd[i] = kf.predict(now)
+                sigma[i] = kf.sigma[0]  # at its last fix (a tick or two ago)
             v = self.freshness.verdict(self._source(dof), now)
             age[i] = v.age_s
             valid[i] = kf.initialized and not v.stale
@@ -376,6 +378,7 @@ class Estimator:
             pitch=self.pitch,
             roll=self.roll,
             heading_offset=offset,
+            sigma=np.array(sigma, dtype=float),
         )
         return self.last_state
 

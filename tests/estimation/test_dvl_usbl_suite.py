@@ -43,7 +43,8 @@ def test_the_default_suite_is_the_jhurovs_and_its_estimator_is_unchanged(jhurov)
     a, b = est.state(0.35), ref.state(0.35)
     for name in ("x", "v", "valid", "age", "x_dot"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-    assert np.isnan(a.sigma).all() and a.degraded == {} and a.why_invalid == {}
+    assert a.degraded == {} and a.why_invalid == {}
+    assert 0.0 < a.sigma[0] < 0.005 and a.sigma[3] > 0.0 and np.isnan(a.sigma[2])  # no depth
 
 
 def test_the_dvl_usbl_suite_builds_its_estimator_with_the_vehicles_bounds(jhurov):
