@@ -81,6 +81,10 @@ class DvlUsblConfig(StrictModel):
     * ``dvl_mount_yaw`` [rad]: the DVL's x axis from the body's forward axis, positive clockwise
       seen from above (NED). 0: the A50's mounting mark forward, as the usual BlueROV2 mount
       places it; a unit turned 45° sets 0.785.
+    * ``dvl_offset_m`` [m]: where the DVL is in the body frame (x forward, y starboard) from the
+      point whose position x1, x2 are: a turning vehicle moves the DVL by ``ω × r`` (0.3 m at
+      0.5 rad/s is 0.15 m/s), which is taken off its velocity with the AHRS yaw rate. (0, 0):
+      the reference point is the DVL's.
     * ``dvl_sigma_floor`` [m/s]: the smallest σ taken for a DVL velocity component, whatever the
       reported covariance says: the A50's ±1.01 % long-term accuracy at up to 1 m/s and its
       short-term noise are about 1 cm/s; the reported covariance is often far smaller, and a
@@ -126,6 +130,7 @@ class DvlUsblConfig(StrictModel):
     """
 
     dvl_mount_yaw: Annotated[Finite, Field(ge=-math.pi, le=math.pi)] = 0.0
+    dvl_offset_m: tuple[Finite, Finite] = (0.0, 0.0)
     dvl_sigma_floor: Positive = 0.01
     dvl_latency_s: NonNegative = 0.0
     heading_sigma: NonNegative = 0.035

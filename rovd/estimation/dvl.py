@@ -4,9 +4,11 @@
 * Time of validity: arrival − the report's ``latency`` (the device's own stamps), or − the
   configured ``dvl_latency_s`` when it has none.
 * No bottom lock (``valid`` 0) or a NaN velocity is no velocity, never a zero one.
-* Rotation: the DVL's frame → body by the mount's yaw ψ_m, body → world by the AHRS roll φ,
-  pitch θ and heading ψ at the report's time (Z-Y-X Euler angles; φ, θ = 0 until the AHRS gives
-  them); the horizontal part is the measurement.
+* Rotation: the DVL's frame → body by the mount's yaw ψ_m, less the turn's velocity at the
+  DVL's place r_d = (x_d, y_d) (``dvl_offset_m``), ``ω × r_d = (−r y_d, r x_d)`` with the AHRS
+  yaw rate r; body → world by the AHRS roll φ, pitch θ and heading ψ at the report's time
+  (Z-Y-X Euler angles; φ, θ = 0 until the AHRS gives them); the horizontal part is the
+  measurement.
 * Covariance: the reported variances with ``dvl_sigma_floor`` as their floor, rotated by
   ψ + ψ_m, plus the heading's error across the track, ``σ_ψ² (J z)(J z)ᵀ``.
 * Physics: a horizontal speed beyond what the vehicle can reach (``motion.py``: the speed
@@ -72,9 +74,11 @@ class DvlVelocity:
         heading_at: Callable[[float], float] | None,
         pitch: float,
         roll: float,
+        yaw_rate: float = 0.0,
     ) -> DvlReading:
         """The report ``values`` that arrived at ``t_arrival`` [s]; ``heading_at(t)`` the
-        heading [rad] at a time (None: none yet); ``pitch``, ``roll`` [rad] (NaN: unknown)."""
+        heading [rad] at a time (None: none yet); ``pitch``, ``roll`` [rad] (NaN: unknown);
+        ``yaw_rate`` [rad/s] the body's (NaN: 0)."""
         du = self.settings
         latency = values.get("latency", math.nan)
         late = latency if math.isfinite(latency) and latency >= 0.0 else du.dvl_latency_s
@@ -86,7 +90,8 @@ class DvlVelocity:
             self.no_heading += 1
             return DvlReading(t, None, why="no_heading")
         psi = heading_at(t)
-        vn, ve = to_world(vx, vy, vz if math.isfinite(vz) else 0.0, psi, pitch, roll, du)
+        r = yaw_rate if math.isfinite(yaw_rate) else 0.0
+        vn, ve = to_world(vx, vy, vz if math.isfinite(vz) else 0.0, psi, pitch, roll, du, r)
         floor2 = du.dvl_sigma_floor**2
         var_x, var_y = (values.get(k, math.nan) for k in ("var_vx", "var_vy"))
         var_x = var_x if var_x > floor2 else floor2  # NaN compares False: the floor
@@ -127,10 +132,15 @@ def to_world(
     pitch: float,
     roll: float,
     settings: DvlUsblConfig,
+    yaw_rate: float = 0.0,
 ) -> tuple[float, float]:
-    """The DVL's velocity (its frame) → world north, east [m/s] (module text)."""
+    """The DVL's velocity (its frame) → world north, east [m/s] of the reference point
+    (module text)."""
     cm, sm = math.cos(settings.dvl_mount_yaw), math.sin(settings.dvl_mount_yaw)
-    bx, by, bz = cm * vx - sm * vy, sm * vx + cm * vy, vz
+    xd, yd = settings.dvl_offset_m
+    bx = cm * vx - sm * vy + yaw_rate * yd
+    by = sm * vx + cm * vy - yaw_rate * xd
+    bz = vz
     th = pitch if math.isfinite(pitch) else 0.0
     ph = roll if math.isfinite(roll) else 0.0
     cp, sp = math.cos(psi), math.sin(psi)

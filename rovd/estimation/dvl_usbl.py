@@ -144,6 +144,7 @@ class DvlUsblEstimator:
         self.pitch = math.nan
         self.roll = math.nan
         self._euler_rate = math.nan  # ψ̇ from the latest AHRS gyro frame [rad/s]
+        self._yaw_rate = math.nan  # the body's yaw rate r, the gyro's z [rad/s]
         self._fix_key: tuple[float, float, float] | None = None  # the last fix (t, n, e)
         self.counts = {"usbl_repeats": 0, "usbl_age_out_of_range": 0}
         self.dvl = DvlVelocity(
@@ -218,6 +219,7 @@ class DvlUsblEstimator:
         self.pitch = vals.get("pitch", self.pitch)
         self.roll = vals.get("roll", self.roll)
         q, r = vals.get("q", math.nan), vals.get("rate", math.nan)
+        self._yaw_rate = r
         th, ph = self.pitch, self.roll
         if math.isfinite(th) and math.isfinite(ph) and math.isfinite(q):
             self._euler_rate = (q * math.sin(ph) + r * math.cos(ph)) / math.cos(th)
@@ -233,7 +235,7 @@ class DvlUsblEstimator:
     def _ingest_dvl(self, m: Measurement) -> None:
         kv4, was = self._kv4, self.dvl.suspect_reason
         heading = (lambda t: kv4.predict(t)[0]) if kv4.initialized else None
-        r = self.dvl.read(m.t, m.values, heading, self.pitch, self.roll)
+        r = self.dvl.read(m.t, m.values, heading, self.pitch, self.roll, self._yaw_rate)
         self.dvl_state = _DVL_WHY.get(r.why, "")
         if r.velocity is None or r.cov is None:
             self.horizontal.no_lock(r.t)  # never a zero velocity

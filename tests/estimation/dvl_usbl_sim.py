@@ -55,6 +55,7 @@ class Sim:
     usbl_on: Callable[[float], bool] = lambda t: True
     usbl_offset: Callable[[float], tuple[float, float]] = lambda t: (0.0, 0.0)
     dvl_sigma: float = 0.01
+    dvl_offset: tuple[float, float] = (0.0, 0.0)  # where the DVL is on the body [m]
     rng: np.random.Generator = field(init=False)
     pending: list[Measurement] = field(default_factory=list)
 
@@ -69,6 +70,7 @@ class Sim:
         g = self.rng.normal
         if k % 10 == 0:  # DVL 10 Hz
             u, v = math.cos(psi) * vn + math.sin(psi) * ve, -math.sin(psi) * vn + math.cos(psi) * ve
+            u, v = u - r * self.dvl_offset[1], v + r * self.dvl_offset[0]  # the turn, at the DVL
             c, s = math.cos(MOUNT), math.sin(MOUNT)  # body → the DVL's frame
             dx, dy = c * u + s * v, -s * u + c * v
             if self.lock(t):

@@ -202,3 +202,18 @@ def test_a_dvl_velocity_the_vehicle_cannot_have_is_refused_and_makes_it_suspect(
     assert len(warn) == 1 and "5 reports in a row faster than the vehicle can move" in warn[0]
     assert any(e.startswith("dvl consistent again") for _, e in est.events)
     assert not r.degraded[-1]
+
+
+def test_the_dvls_place_on_the_body_is_taken_out_of_its_velocity_in_a_turn():
+    def turning(t: float) -> tuple[float, float, float, float, float, float]:
+        return 1.0, 2.0, 0.8 * math.sin(0.5 * t), 0.0, 0.0, 0.4 * math.cos(0.5 * t)
+
+    place = (0.3, 0.1)  # the DVL 0.3 m forward, 0.1 m to starboard of the reference point
+    errs = {}
+    for told in (place, (0.0, 0.0)):
+        sim = Sim(truth=turning, dvl_offset=place, usbl_on=lambda t: t < 10.0)
+        r = run(make(settings(dvl_offset_m=told)), sim, 40.0)
+        err = r.est - r.truth  # from the last fix on, what dead reckoning adds to its error
+        drift = err[r.t > 10.0] - err[np.searchsorted(r.t, 10.0)]
+        errs[told] = float(np.hypot(*drift.T).max())
+    assert errs[place] < 0.08 < 0.3 < errs[(0.0, 0.0)], errs  # a turn is no motion
