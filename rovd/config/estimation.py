@@ -121,6 +121,9 @@ class DvlUsblConfig(StrictModel):
     * ``accel_psd`` [m²/s³]: spectral density q of the white acceleration of the
       constant-velocity model. 0.01: a vehicle on station changes its speed by ~0.1 m/s² within
       ~1 s (q ≈ a² τ); it sets how fast σ grows without bottom lock.
+    * ``declination`` [rad]: added to the AHRS heading (true = magnetic + declination, east
+      positive), so that x4 and the dead reckoning are in the USBL's true-north frame; 0: the
+      AHRS already reports true heading (or the site's declination is negligible).
     * ``ahrs_heading_sigma`` [rad]: σ of one AHRS heading sample for the x4 filter (its floor:
       ``kalman.x4.meas_sigma`` when larger). 0.0017 (0.1°): the VN-100's heading noise, not its
       (slowly varying) accuracy.
@@ -144,6 +147,7 @@ class DvlUsblConfig(StrictModel):
     max_refusals: Annotated[int, Field(ge=1)] = 10
     sigma_bound_m: Positive = 0.5
     accel_psd: Positive = 0.01
+    declination: Annotated[Finite, Field(ge=-math.pi, le=math.pi)] = 0.0
     ahrs_heading_sigma: Positive = 0.0017
     heading_rate: Literal["gyro", "kalman"] = "gyro"
 

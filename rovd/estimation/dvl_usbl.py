@@ -14,7 +14,8 @@ Sources per DOF (``EstimationConfig.dvl_usbl``):
 * x3: the Paroscientific depth exactly as the ``sharps`` suite takes it (one code path:
   :meth:`.butterworth.DepthFilter.take` and :meth:`~.butterworth.DepthFilter.advanced`): the x3
   Kalman filter with its gate, the §IV-A Butterworth, the lag compensated by the velocity.
-* x4: the AHRS heading, unwrapped, through the x4 :class:`~.velocity.KalmanVelocity` (its gate
+* x4: the AHRS heading (plus the site's ``declination``: the USBL's frame is true north),
+  unwrapped, through the x4 :class:`~.velocity.KalmanVelocity` (its gate
   and suspect rule as for any heading); its rate, with ``heading_rate = "gyro"``, is the AHRS
   gyro's Euler yaw rate ``ψ̇ = (q sin φ + r cos φ) / cos θ`` of the latest frame: measured, not
   differentiated, so without the filter's lag (the rate is the kd term's input), with ~0.003
@@ -225,7 +226,7 @@ class DvlUsblEstimator:
             self._euler_rate = (q * math.sin(ph) + r * math.cos(ph)) / math.cos(th)
         else:  # level: the body yaw rate is the heading's
             self._euler_rate = r
-        h = vals.get("heading", math.nan)
+        h = vals.get("heading", math.nan) + self.settings.declination  # into true north
         if not math.isfinite(h):
             return
         prev = self._heading

@@ -217,3 +217,25 @@ def test_the_dvls_place_on_the_body_is_taken_out_of_its_velocity_in_a_turn():
         drift = err[r.t > 10.0] - err[np.searchsorted(r.t, 10.0)]
         errs[told] = float(np.hypot(*drift.T).max())
     assert errs[place] < 0.08 < 0.3 < errs[(0.0, 0.0)], errs  # a turn is no motion
+
+
+def test_a_magnetic_heading_is_turned_to_true_north_by_the_declination():
+    decl = math.radians(12.0)
+
+    class Magnetic(Sim):  # the AHRS reports magnetic heading, 12° west of true
+        def measurements(self, k: int, dt: float):
+            out = []
+            for m in super().measurements(k, dt):
+                if m.sensor == "ahrs":
+                    h = (m.values["heading"] - decl) % (2 * math.pi)
+                    m = replace(m, values={**m.values, "heading": h})
+                out.append(m)
+            return out
+
+    for told, ok in ((decl, True), (0.0, False)):
+        est = make(settings(declination=told))
+        r = run(est, Magnetic(truth=fast, usbl_on=lambda t: t < 20.0), 30.0)
+        psi = est.state(30.0).x[3]
+        assert bool(abs(psi - fast(30.0)[2]) < 0.01) is ok
+        err = r.est - r.truth  # 10 s of dead reckoning at 0.6 m/s: 12° is 1.2 m
+        assert bool(np.hypot(*(err[-1] - err[np.searchsorted(r.t, 20.0)])) < 0.2) is ok
