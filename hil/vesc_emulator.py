@@ -1,8 +1,13 @@
 """Emulated VESC motor controllers for the bench (the far end of rovd.drivers.can.vesc).
 
-Each controller takes SET_CURRENT (1) as its applied current, zeroes it after its own command
-timeout (``APPCONF_TIMEOUT_MSEC``, 1 s by default; shorter here by choice) and broadcasts STATUS
-(9) every ``status_period``. :meth:`VescEmulator.set_lost` silences and deafens one controller.
+Each controller takes SET_CURRENT (1) as its applied current or SET_DUTY (0) as its applied
+duty cycle (the last command decides the control mode, as in the firmware: a current command
+ends duty control and the reverse), zeroes both after its own command timeout
+(``APPCONF_TIMEOUT_MSEC``, 1 s by default; shorter here by choice) and broadcasts STATUS (9)
+every ``status_period`` with the applied current and duty. There is no motor here: in duty mode
+the current in STATUS is 0, and the bench's truth model turns :meth:`VescEmulator.applied_duty`
+into thrust (a thrust curve of the throttle). :meth:`VescEmulator.set_lost` silences and deafens
+one controller.
 """
 
 from __future__ import annotations
@@ -13,7 +18,13 @@ from collections.abc import Callable, Iterable
 
 import can
 from rovd.drivers.can.bus import make_bus
-from rovd.drivers.can.vesc import CMD_SET_CURRENT, CMD_STATUS, vesc_id
+from rovd.drivers.can.vesc import (
+    CMD_SET_CURRENT,
+    CMD_SET_DUTY,
+    CMD_STATUS,
+    decode_set_duty,
+    vesc_id,
+)
 
 
 class VescEmulator:
@@ -36,10 +47,12 @@ class VescEmulator:
         self.timeout = timeout
         self._clock = clock
         self._applied = dict.fromkeys(self.ids, 0.0)
+        self._duty = dict.fromkeys(self.ids, 0.0)
         self._last_cmd = dict.fromkeys(self.ids, -float("inf"))
         self._lost: set[int] = set()
         self._timeouts = dict.fromkeys(self.ids, 0)
         self._set_ids = {vesc_id(CMD_SET_CURRENT, i): i for i in self.ids}
+        self._duty_ids = {vesc_id(CMD_SET_DUTY, i): i for i in self.ids}
         self._bus: can.BusABC | None = None
         self._notifier: can.Notifier | None = None
         self._thread: threading.Thread | None = None
@@ -67,6 +80,10 @@ class VescEmulator:
         """The current [A] the controller applies now."""
         return self._applied[controller]
 
+    def applied_duty(self, controller: int) -> float:
+        """The duty cycle (fraction, −1..1) the controller applies now (0 under current control)."""
+        return self._duty[controller]
+
     def timeouts(self, controller: int) -> int:
         """How often the command timeout zeroed this controller."""
         return self._timeouts[controller]
@@ -77,13 +94,21 @@ class VescEmulator:
             (self._lost.add if lost else self._lost.discard)(controller)
 
     def _on_message(self, msg: can.Message) -> None:
-        i = self._set_ids.get(msg.arbitration_id) if msg.is_extended_id else None
-        if i is None or len(msg.data) < 4:
+        if not msg.is_extended_id or len(msg.data) < 4:
+            return
+        arb = msg.arbitration_id
+        i = self._set_ids.get(arb, self._duty_ids.get(arb))
+        if i is None:
             return
         with self._lock:
             if i in self._lost:
                 return
-            self._applied[i] = int.from_bytes(msg.data[:4], "big", signed=True) / 1000.0
+            if arb in self._duty_ids:
+                self._duty[i] = decode_set_duty(bytes(msg.data))
+                self._applied[i] = 0.0
+            else:
+                self._applied[i] = int.from_bytes(msg.data[:4], "big", signed=True) / 1000.0
+                self._duty[i] = 0.0
             self._last_cmd[i] = self._clock()
 
     def _run(self) -> None:
@@ -92,8 +117,9 @@ class VescEmulator:
             now = self._clock()
             with self._lock:
                 for i in self.ids:
-                    if self._applied[i] != 0.0 and now - self._last_cmd[i] > self.timeout:
-                        self._applied[i] = 0.0
+                    running = self._applied[i] != 0.0 or self._duty[i] != 0.0
+                    if running and now - self._last_cmd[i] > self.timeout:
+                        self._applied[i] = self._duty[i] = 0.0
                         self._timeouts[i] += 1
                 due = now >= next_status
                 frames = []
@@ -102,8 +128,13 @@ class VescEmulator:
                     for i in self.ids:
                         if i not in self._lost:
                             current = round(self._applied[i] * 10)
-                            data = (0).to_bytes(4, "big") + current.to_bytes(2, "big", signed=True)
-                            frames.append((vesc_id(CMD_STATUS, i), data + b"\x00\x00"))
+                            duty = round(self._duty[i] * 1000)
+                            data = (
+                                (0).to_bytes(4, "big")
+                                + current.to_bytes(2, "big", signed=True)
+                                + duty.to_bytes(2, "big", signed=True)
+                            )
+                            frames.append((vesc_id(CMD_STATUS, i), data))
             for arb, data in frames:
                 try:
                     self._bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=True))

@@ -36,7 +36,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import ClassVar, Protocol
+from typing import Any, ClassVar, Protocol
 
 import can
 
@@ -173,6 +173,13 @@ class ThrusterBackend(ABC):
         self._closed = False
         self._lock = threading.Lock()  # one close() wins against a concurrent one
         self.transmit_ns = 0  # time spent in bus.send since start [ns]
+
+    @classmethod
+    def from_config(cls, cfg: BackendParams, **kwargs: Any) -> ThrusterBackend:
+        """The backend for a whole configuration (rovd's ThrustersConfig fits): by default
+        ``cfg.unit`` on ``cfg.can``; a backend whose link or options live elsewhere in the
+        config (``pwm``, ``vesc``) picks them here. ``kwargs`` go to the constructor."""
+        return cls(cfg.unit, cfg.can, **kwargs)
 
     def count(self, kind: str) -> None:
         """Count one error of ``kind``."""

@@ -1,9 +1,13 @@
-"""Pick a thruster backend by its config name (lazy: a backend's module loads only if asked)."""
+"""Pick a thruster backend by its config name (lazy: a backend's module loads only if asked).
+
+Not only CAN: ``pwm`` is the sysfs PWM backend of :mod:`rovd.drivers.pwm` (ESCs), behind the
+same :class:`~.base.ThrusterBackend` seam; each class builds itself from the whole thrusters
+config (:meth:`~.base.ThrusterBackend.from_config`), taking the link it needs.
+"""
 
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
 from typing import Any
 
 from .base import BackendParams, ThrusterBackend
@@ -13,11 +17,11 @@ BACKENDS: dict[str, tuple[str, str]] = {
     "loopback": ("rovd.drivers.can.loopback", "LoopbackBackend"),
     "vesc": ("rovd.drivers.can.vesc", "VescBackend"),
 }
-"""Backend name → (module, class); each class takes ``(units, bus, **kwargs)``."""
+"""Backend name → (module, class); each class has ``from_config(cfg, **kwargs)``."""
 
 
 def make_backend(cfg: BackendParams, **kwargs: Any) -> ThrusterBackend:
-    """The backend ``cfg.backend`` for ``cfg.unit`` on ``cfg.can`` (rovd's ThrustersConfig fits).
+    """The backend ``cfg.backend`` for ``cfg.unit`` on its link (rovd's ThrustersConfig fits).
 
     ``kwargs`` go to the backend (e.g. ``clock=``). Raises ValueError for an unknown name.
     """
@@ -27,5 +31,5 @@ def make_backend(cfg: BackendParams, **kwargs: Any) -> ThrusterBackend:
         raise ValueError(
             f"unknown thruster backend {cfg.backend!r}; available: {sorted(BACKENDS)}"
         ) from None
-    cls: Callable[..., ThrusterBackend] = getattr(importlib.import_module(module), name)
-    return cls(cfg.unit, cfg.can, **kwargs)
+    cls: type[ThrusterBackend] = getattr(importlib.import_module(module), name)
+    return cls.from_config(cfg, **kwargs)

@@ -2,7 +2,11 @@
 
 VESC frames use 29-bit ids: bits 15–8 the command, bits 7–0 the controller id. Commands used:
 
-- SET_CURRENT (1): int32 big-endian, current [A] × 1000, sent by the loop every tick;
+- SET_CURRENT (1): int32 big-endian, current [A] × 1000, sent by the loop every tick (the
+  default, ``command = "current"``: a current-mode amplifier, the paper's §IV model);
+- SET_DUTY (0): int32 big-endian, duty cycle (a fraction in [−1, 1]) × 100000, sent instead when
+  ``command = "duty"``: the setpoint is a throttle, as an ESC takes it (a thrust-curve thruster
+  whose command is in [−1, 1]); the VESC firmware clamps it to its ``l_max_duty``;
 - STATUS (9), broadcast by each VESC (enable it in VESC Tool): ERPM int32, current int16 [A × 10],
   duty int16 [× 1000].
 
@@ -10,7 +14,8 @@ There is no state machine, no SDO and no heartbeat: :meth:`VescBackend.start` wa
 from every controller; a controller is lost when its last STATUS is older than three periods
 (``heartbeat_period`` is taken as the STATUS period). The VESC's own command timeout
 (``APPCONF_TIMEOUT_MSEC``, 1 s by default) zeroes it if the loop stops; set it shorter in VESC
-Tool. On udp_multicast our own SET_CURRENT frames come back: they are ignored by command id.
+Tool. On udp_multicast our own SET_CURRENT/SET_DUTY frames come back: they are ignored by
+command id. Zero in duty mode is SET_DUTY 0 (the ESC's neutral), in current mode SET_CURRENT 0.
 """
 
 from __future__ import annotations
@@ -19,13 +24,25 @@ import asyncio
 import struct
 import time
 from collections.abc import Callable, Sequence
+from typing import Any, Literal
 
 import can
 
-from .base import AmplifierParams, AmplifierStatus, BusParams, StartupError, ThrusterBackend
+from .base import (
+    AmplifierParams,
+    AmplifierStatus,
+    BackendParams,
+    BusParams,
+    StartupError,
+    ThrusterBackend,
+)
 
+CMD_SET_DUTY = 0
 CMD_SET_CURRENT = 1
 CMD_STATUS = 9
+
+VescCommand = Literal["current", "duty"]
+"""What the setpoint is: a current [A] (SET_CURRENT) or a duty cycle in [−1, 1] (SET_DUTY)."""
 
 _SET = struct.Struct(">i")
 _STATUS = struct.Struct(">ihh")
@@ -36,9 +53,24 @@ def vesc_id(command: int, controller: int) -> int:
     return (command & 0xFF) << 8 | (controller & 0xFF)
 
 
+def _int32(value: float, scale: float) -> bytes:
+    """``value`` × ``scale`` as int32 big-endian, saturated at the int32 range."""
+    return _SET.pack(max(-(2**31), min(2**31 - 1, round(value * scale))))
+
+
 def encode_set_current(current: float) -> bytes:
     """SET_CURRENT payload for ``current`` [A] (int32 big-endian, mA)."""
-    return _SET.pack(max(-(2**31), min(2**31 - 1, round(current * 1000.0))))
+    return _int32(current, 1000.0)
+
+
+def encode_set_duty(duty: float) -> bytes:
+    """SET_DUTY payload for ``duty`` (fraction, −1..1; int32 big-endian, duty × 100000)."""
+    return _int32(duty, 100000.0)
+
+
+def decode_set_duty(data: bytes) -> float:
+    """SET_DUTY payload → duty (fraction)."""
+    return _SET.unpack_from(data)[0] / 100000.0
 
 
 def decode_status(data: bytes) -> tuple[int, float, float]:
@@ -51,7 +83,12 @@ class VescBackend(ThrusterBackend):
     """VESC controllers (``node_id`` = VESC controller id) on one CAN bus.
 
     The base owns the lifecycle, the setpoint checks and clip and the loss bookkeeping; here is
-    the VESC protocol: SET_CURRENT out, STATUS in (a STATUS counts as a heartbeat).
+    the VESC protocol: SET_CURRENT (or SET_DUTY, ``command = "duty"``) out, STATUS in (a STATUS
+    counts as a heartbeat). In duty mode every setpoint is a duty cycle, so every unit's
+    ``current_limit`` (the largest |setpoint|) must be at most 1.
+
+    Raises:
+        ValueError: an unknown ``command``, or a duty limit above 1.
     """
 
     unit_noun = "controller"
@@ -62,12 +99,26 @@ class VescBackend(ThrusterBackend):
         bus: BusParams,
         *,
         clock: Callable[[], float] = time.monotonic,
+        command: VescCommand = "current",
     ):
+        if command not in ("current", "duty"):
+            raise ValueError(f"VESC command must be 'current' or 'duty', not {command!r}")
         super().__init__(units, bus, clock=clock)
+        if command == "duty":
+            over = [u.node_id for u in units if u.current_limit > 1.0]
+            if over:
+                raise ValueError(
+                    f"VESC {over}: a duty command is a fraction in [-1, 1]; current_limit "
+                    "(the largest |setpoint|) must be at most 1"
+                )
+        self.command: VescCommand = command
+        self._encode = encode_set_duty if command == "duty" else encode_set_current
         self._notifier: can.Notifier | None = None
         self._seen: dict[int, float] = {}
         self._current: dict[int, float] = {}
-        self._ids = {n: vesc_id(CMD_SET_CURRENT, n) for n in self.nodes}
+        self._duty: dict[int, float] = {}
+        cmd = CMD_SET_DUTY if command == "duty" else CMD_SET_CURRENT
+        self._ids = {n: vesc_id(cmd, n) for n in self.nodes}
         self._status_ids = {vesc_id(CMD_STATUS, n): n for n in self.nodes}
 
     async def _start(self) -> None:
@@ -87,10 +138,18 @@ class VescBackend(ThrusterBackend):
             await asyncio.sleep(0.005)
         self.zero()
 
+    @classmethod
+    def from_config(cls, cfg: BackendParams, **kwargs: Any) -> VescBackend:
+        """The backend for ``cfg`` (rovd's ThrustersConfig): ``cfg.vesc.command`` picks the
+        setpoint's kind (``current`` where the config has no ``vesc`` table)."""
+        vesc = getattr(cfg, "vesc", None)
+        command = kwargs.pop("command", getattr(vesc, "command", "current"))
+        return cls(cfg.unit, cfg.can, command=command, **kwargs)
+
     def _send_checked(self, currents: Sequence[float], enable: bool) -> Sequence[float]:
-        """One SET_CURRENT per controller [A], clipped; zeros for all if one is lost or the
-        loop commands nothing (``enable`` false: a VESC has no disabled state to put it in, so
-        zero current every tick is what keeps it still). Returns the currents sent."""
+        """One SET_CURRENT [A] (or SET_DUTY) per controller, clipped; zeros for all if one is
+        lost or the loop commands nothing (``enable`` false: a VESC has no disabled state to
+        put it in, so zero every tick is what keeps it still). Returns the setpoints sent."""
         if not enable:
             currents = self._zeros
         elif self.lost(self._clock()):
@@ -104,7 +163,8 @@ class VescBackend(ThrusterBackend):
         return out
 
     def zero(self) -> None:
-        """SET_CURRENT 0 to every controller now; no-op before start."""
+        """SET_CURRENT 0 (SET_DUTY 0 in duty mode) to every controller now; no-op before
+        start."""
         for n in self.nodes:
             self._send(n, 0.0)
 
@@ -142,8 +202,16 @@ class VescBackend(ThrusterBackend):
             self._bus.shutdown()
         self._notifier = None
 
-    def _send(self, n: int, current: float) -> None:
-        self._transmit(self._ids[n], encode_set_current(current), extended=True)
+    def diagnostics(self) -> dict[str, object]:
+        """The error counters, the command kind and each controller's last reported duty."""
+        return {
+            **super().diagnostics(),
+            "command": self.command,
+            "duty": {n: self._duty.get(n) for n in self.nodes},
+        }
+
+    def _send(self, n: int, setpoint: float) -> None:
+        self._transmit(self._ids[n], self._encode(setpoint), extended=True)
 
     def _on_message(self, msg: can.Message) -> None:
         if msg.is_error_frame:
@@ -151,7 +219,8 @@ class VescBackend(ThrusterBackend):
             return
         n = self._status_ids.get(msg.arbitration_id) if msg.is_extended_id else None
         if n is None or len(msg.data) < _STATUS.size:
-            return  # including our own SET_CURRENT echoed by udp_multicast
-        _erpm, current, _duty = decode_status(bytes(msg.data))
+            return  # including our own SET_CURRENT/SET_DUTY echoed by udp_multicast
+        _erpm, current, duty = decode_status(bytes(msg.data))
         self._current[n] = current
+        self._duty[n] = duty
         self._seen[n] = self._clock()

@@ -20,7 +20,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from rovd.config.base import Finite, Positive, StrictModel
+from rovd.config.pwm import PwmConfig, check_command_path
 from rovd.config.vehicle import DofName
+from rovd.config.vesc import VescConfig
 
 Vector3 = tuple[Finite, Finite, Finite]
 NodeId = Annotated[int, Field(ge=1, le=127, description="CANopen node id 1..127")]
@@ -125,6 +127,8 @@ class ThrustersConfig(StrictModel):
     priority: list[DofName] = ["x3", "x4", "x1", "x2"]
     weights: list[Positive] | None = None
     can: CanBusConfig = CanBusConfig()
+    pwm: PwmConfig = PwmConfig()
+    vesc: VescConfig = VescConfig()
     unit: list[ThrusterConfig] = Field(default_factory=list)
 
     @model_validator(mode="after")
@@ -138,6 +142,7 @@ class ThrustersConfig(StrictModel):
             raise ValueError("priority must list each of x1, x2, x3, x4 exactly once")
         if self.weights is not None and len(self.weights) != len(self.unit):
             raise ValueError(f"weights needs one entry per thruster ({len(self.unit)})")
+        check_command_path(self)
         if self.unit:
             rows = [configuration_column(t) for t in self.unit]
             if np.linalg.matrix_rank(np.array(rows).T, tol=1e-9) < 4:
