@@ -15,6 +15,7 @@ from .base import BackendParams, ThrusterBackend
 BACKENDS: dict[str, tuple[str, str]] = {
     "cia402": ("rovd.drivers.can.cia402", "Cia402Backend"),
     "loopback": ("rovd.drivers.can.loopback", "LoopbackBackend"),
+    "pwm": ("rovd.drivers.pwm.backend", "PwmBackend"),
     "vesc": ("rovd.drivers.can.vesc", "VescBackend"),
 }
 """Backend name → (module, class); each class has ``from_config(cfg, **kwargs)``."""

@@ -119,10 +119,11 @@ class ThrustersConfig(StrictModel):
     ``priority`` serves the DOFs in the order of ``priority`` (first = most important), each DOF
     scaled only as much as the thrust left over demands. weights: per-thruster weights of the
     weighted pseudo-inverse (larger = used less), default all 1. backend: ``cia402`` or ``vesc``
-    (``loopback``: no bus, for lock-step runs).
+    (``loopback``: no bus, for lock-step runs; ``pwm``: ESCs on sysfs PWM, ``[thrusters.pwm]``);
+    ``[thrusters.vesc]``: the VESC's command, ``current`` or ``duty`` (a throttle).
     """
 
-    backend: Literal["cia402", "vesc", "loopback"] = "cia402"
+    backend: Literal["cia402", "vesc", "loopback", "pwm"] = "cia402"
     saturation: Literal["scale", "priority"] = "scale"
     priority: list[DofName] = ["x3", "x4", "x1", "x2"]
     weights: list[Positive] | None = None
