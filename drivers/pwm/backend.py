@@ -30,9 +30,7 @@ from __future__ import annotations
 
 import asyncio
 import atexit
-import errno
 import math
-import os
 import subprocess
 import sys
 import time
@@ -49,6 +47,7 @@ from rovd.drivers.can.base import (
 
 from . import guard
 from .pulse import PulseShape
+from .setup import configure_channel, describe, free_period
 from .sysfs import PwmChip, SysfsFiles
 
 FEEDBACK = (
@@ -154,7 +153,7 @@ class PwmBackend(ThrusterBackend):
                     f"{self.params.startup_timeout:g} s (permissions: a udev rule for its group?)"
                 )
             await asyncio.sleep(0.005)
-        self._free_period()
+        free_period(self.chip, self.channel.values(), self.shape.period_ns)
         for node in self.nodes:
             why = self._configure(node)
             if why is not None:
@@ -208,13 +207,13 @@ class PwmBackend(ThrusterBackend):
         try:
             self.chip.write(ch, "duty_cycle", pulse_ns)
         except OSError as e:
-            self._fault(node, f"writing duty_cycle {pulse_ns} ns failed: {_why(e)}", e)
+            self._fault(node, f"writing duty_cycle {pulse_ns} ns failed: {describe(e)}", e)
             return
         try:
             back = self.chip.read_int(ch, "duty_cycle")
             on = self.chip.read(ch, "enable")
         except OSError as e:
-            self._fault(node, f"read-back failed: {_why(e)}", e)
+            self._fault(node, f"read-back failed: {describe(e)}", e)
             return
         self._enabled[node] = on == "1"
         if abs(back - pulse_ns) > self.tolerance_ns:
@@ -244,7 +243,7 @@ class PwmBackend(ThrusterBackend):
         if not self._io:
             return
         self._faults.clear()
-        self._free_period()
+        free_period(self.chip, self.channel.values(), self.shape.period_ns)
         for node in self.nodes:
             why = self._configure(node)
             if why is not None:
@@ -302,52 +301,15 @@ class PwmBackend(ThrusterBackend):
 
     # -- configuration ----------------------------------------------------------------------
 
-    def _free_period(self) -> None:
-        """Disable our channels whose period differs from ours: a PCA9685 has one period for
-        all its channels and refuses (EBUSY) a new one while another channel runs on the old."""
-        for ch in self.channel.values():
-            try:
-                if self.chip.read_int(ch, "period") != self.shape.period_ns:
-                    self.chip.write(ch, "enable", 0)
-            except OSError:
-                continue  # _configure reports it, naming the channel
-
     def _configure(self, node: int) -> str | None:
-        """Period, polarity, neutral, enable on the node's channel, read back; None when all
-        went through, else what failed (the channel's files must exist: exported)."""
-        ch, chip, shape = self.channel[node], self.chip, self.shape
+        """Bring the node's channel to our period, polarity, neutral and enabled, and check it;
+        None when all went through, else what failed."""
         try:
-            if not chip.exported(ch):
-                chip.export(ch)
-            pol = chip.attr(ch, "polarity")
-            if os.path.exists(pol) and chip.read(ch, "polarity") != self.params.polarity:
-                chip.write(ch, "enable", 0)  # the polarity changes only while disabled
-                chip.write(ch, "polarity", self.params.polarity)
-            period = chip.read_int(ch, "period")
-            if period != shape.period_ns:
-                # duty_cycle <= period at every step, whichever way the period moves
-                if shape.neutral_ns <= period:
-                    chip.write(ch, "duty_cycle", shape.neutral_ns)
-                    chip.write(ch, "period", shape.period_ns)
-                else:
-                    chip.write(ch, "period", shape.period_ns)
-                    chip.write(ch, "duty_cycle", shape.neutral_ns)
-            else:
-                chip.write(ch, "duty_cycle", shape.neutral_ns)
-            chip.write(ch, "enable", 1)
-            back = chip.read_int(ch, "period")
+            configure_channel(self.chip, self.channel[node], self.shape, self.params.polarity)
         except OSError as e:
             self._error_code[node] = e.errno or 0
-            if e.errno == errno.EBUSY:
-                return (
-                    f"configuring failed: {_why(e)} (a PCA9685 has one period for all its "
-                    "channels: another enabled channel runs at a different one)"
-                )
-            return f"configuring failed: {_why(e)}"
-        if back != shape.period_ns:
-            return f"period reads back {back} ns, {shape.period_ns} ns written"
-        self._pulse[node] = shape.neutral_ns
-        self._put(node, shape.neutral_ns)
+            return f"configuring failed: {describe(e)}"
+        self._put(node, self.shape.neutral_ns)
         return self._faults.get(node)
 
     def _start_guard(self) -> None:
@@ -366,10 +328,3 @@ class PwmBackend(ThrusterBackend):
 
     def _name(self, node: int, why: str) -> str:
         return f"ESC {node} (PWM channel {self.channel[node]} of {self.chip.path}): {why}"
-
-
-def _why(e: OSError) -> str:
-    """An OSError in a few words, with a hint when the chip itself is gone."""
-    gone = e.errno in (errno.ENOENT, errno.ENODEV, errno.EIO, errno.EREMOTEIO, errno.ENXIO)
-    text = f"{e.strerror or e} ({errno.errorcode.get(e.errno or 0, 'no errno')})"
-    return text + (" - the chip is gone (driver unbound or an I2C error?)" if gone else "")
