@@ -14,7 +14,7 @@ neutral guard (:mod:`.guard`), a separate process, writes neutral when rovd's pr
 way no code of it survives (SIGKILL, a crash). Outputs stay enabled at neutral after stop: a
 T200's ESC with no pulse also stops, but it disarms, and neutral is what keeps it armed and
 still. A PWM output keeps its pulse if the loop stalls (an ESC has no command timeout): the
-daemon's overrun limit bounds that, when the late tick runs.
+guard stands in for one, writing neutral when no setpoint came for ``command_timeout``.
 
 Supervision, as far as the hardware allows: a PWM output reports nothing back, no current, no
 speed, no heartbeat. What can be checked is checked every tick: each write, then a read-back of
@@ -31,6 +31,7 @@ from __future__ import annotations
 import asyncio
 import atexit
 import math
+import os
 import subprocess
 import sys
 import time
@@ -67,6 +68,7 @@ class PwmParams(Protocol):
     range_us: float
     polarity: str
     startup_timeout: float
+    command_timeout: float  # [s], 0: none
 
     @property
     def tolerance_ns(self) -> int: ...
@@ -186,6 +188,7 @@ class PwmBackend(ThrusterBackend):
             self.count("unhealthy_zeroed")
         if not enable or self._faults:
             currents = self._zeros
+        self._feed_guard()
         out = []
         for node, u in zip(self.nodes, currents, strict=True):
             u = max(-1.0, min(1.0, self.clip(node, u)))
@@ -314,11 +317,25 @@ class PwmBackend(ThrusterBackend):
 
     def _start_guard(self) -> None:
         paths = [self.chip.attr(ch, "duty_cycle") for ch in self.channel.values()]
-        cmd = [sys.executable, "-I", "-S", guard.__file__, str(self.shape.neutral_ns), *paths]
+        timeout = float(self.params.command_timeout)
+        neutral = str(self.shape.neutral_ns)
+        cmd = [sys.executable, "-I", "-S", guard.__file__, repr(timeout), neutral, *paths]
         try:
             self._guard = subprocess.Popen(cmd, stdin=subprocess.PIPE, start_new_session=True)
         except OSError as e:
             raise StartupError(f"PWM neutral guard did not start: {e}") from e
+        assert self._guard.stdin is not None
+        os.set_blocking(self._guard.stdin.fileno(), False)  # the loop never waits on it
+
+    def _feed_guard(self) -> None:
+        """One byte to the guard: a setpoint came (its command timeout starts over)."""
+        g = self._guard
+        if g is None or g.stdin is None:
+            return
+        try:
+            os.write(g.stdin.fileno(), b".")
+        except OSError:  # full (the guard is not reading) or broken (gone): faults() says so
+            self.count("guard_pipe")
 
     def _fault(self, node: int, why: str, exc: OSError | None = None) -> None:
         self.count("io_error" if exc is not None else "readback_mismatch")

@@ -1,21 +1,26 @@
-"""The neutral guard: a tiny process that writes neutral pulses when rovd's process ends.
+"""The neutral guard: a tiny process that writes neutral pulses when rovd's process ends or its
+setpoints stop coming.
 
 A PWM output keeps its last pulse for as long as the chip is powered: an ESC has no command
-timeout of its own to fall back on (a CAN drive has one). rovd writes neutral on every way out
-it sees (stop, an exception, ``atexit``), but not when it is killed (SIGKILL, the OOM killer, a
-crash in C). This process is the way out for those: started by the backend with a pipe on its
-standard input, it blocks reading it; the kernel closes the pipe whenever rovd's process ends,
-however it ends, and the guard then writes the neutral pulse to every channel and exits.
+timeout of its own to fall back on (a CAN drive has one, ``thrusters.can.command_timeout``).
+rovd writes neutral on every way out it sees (stop, an exception, ``atexit``), but not when it
+is killed (SIGKILL, the OOM killer, a crash in C) or hangs. This process is the way out for
+those: started by the backend with a pipe on its standard input, it reads it. The backend
+writes a byte to the pipe with every setpoint vector; when none came for ``TIMEOUT`` seconds
+(a stalled or hung loop) the guard writes neutral once, as a drive's command timeout zeroes
+its current, and the next setpoint takes over again. The kernel closes the pipe whenever
+rovd's process ends, however it ends, and the guard then writes neutral and exits.
 
-Standard library only, run by path (``python -I -S guard.py NEUTRAL_NS DUTY_PATH...``) so that
-it starts in a few tens of milliseconds and imports nothing of rovd. It ignores SIGINT, SIGTERM
-and SIGHUP (its own session, too): a terminal's Ctrl-C or systemd's stop reach rovd, whose end
-the guard follows.
+Standard library only, run by path (``python -I -S guard.py TIMEOUT NEUTRAL_NS DUTY_PATH...``,
+``TIMEOUT`` ≤ 0: only at the end) so that it starts in a few tens of milliseconds and imports
+nothing of rovd. It ignores SIGINT, SIGTERM and SIGHUP (its own session, too): a terminal's
+Ctrl-C or systemd's stop reach rovd, whose end the guard follows.
 """
 
 from __future__ import annotations
 
 import os
+import select
 import signal
 import sys
 
@@ -37,14 +42,23 @@ def neutral_all(neutral_ns: int, paths: list[str]) -> int:
 
 
 def main(argv: list[str]) -> int:
-    """Block until standard input ends, then neutral on every path; 0, or 1 if a write failed."""
+    """Neutral on every path after a silence of ``TIMEOUT`` once setpoints came, and when
+    standard input ends (then exit); 0, or 1 if the last writes failed."""
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_IGN)
-    neutral_ns, paths = int(argv[0]), argv[1:]
+    timeout, neutral_ns, paths = float(argv[0]), int(argv[1]), argv[2:]
+    wait = timeout if timeout > 0 else None
+    commanding = False  # a setpoint came since the last neutral written here
     while True:
         try:
+            ready, _, _ = select.select([0], [], [], wait if commanding else None)
+            if not ready:
+                neutral_all(neutral_ns, paths)  # the setpoints stopped: the loop stalled
+                commanding = False
+                continue
             if not os.read(0, 4096):
                 break
+            commanding = wait is not None
         except InterruptedError:
             continue
         except OSError:

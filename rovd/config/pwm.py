@@ -15,7 +15,10 @@ the offset of full throttle; polarity: the chip's output polarity (``normal`` fo
 readback_tolerance_ns [ns]: how far a read-back duty cycle may differ from what was written
 (default: one step of a 12-bit counter over the period; the kernel's sysfs reports what it
 accepted, a driver that reads its registers back rounds to its steps); startup_timeout [s]: how
-long an exported channel's files may take to appear (udev sets their permissions).
+long an exported channel's files may take to appear (udev sets their permissions);
+command_timeout [s]: the neutral guard process writes neutral when no setpoint came for this
+long (a stalled or hung loop), as a CAN drive's ``thrusters.can.command_timeout`` zeroes its
+current (an ESC has no timeout of its own); 0: only when rovd's process ends.
 
 The dead band around neutral belongs to the thrust curve (the allocator's inverse jumps it);
 this table maps a throttle to a pulse and nothing more.
@@ -27,7 +30,7 @@ from typing import Annotated, Literal, Protocol
 
 from pydantic import Field, model_validator
 
-from rovd.config.base import Positive, StrictModel
+from rovd.config.base import NonNegative, Positive, StrictModel
 
 Channel = Annotated[int, Field(ge=0, le=255, description="PWM channel of the chip")]
 
@@ -43,6 +46,7 @@ class PwmConfig(StrictModel):
     polarity: Literal["normal", "inversed"] = "normal"
     readback_tolerance_ns: Annotated[int, Field(ge=0)] | None = None
     startup_timeout: Positive = 2.0
+    command_timeout: NonNegative = 0.1
 
     @model_validator(mode="after")
     def _check(self) -> PwmConfig:

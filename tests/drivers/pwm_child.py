@@ -22,7 +22,9 @@ CHANNELS = [3, 0, 7, 12, 5]
 def main(chip: str, mode: str) -> None:
     units = [SimpleNamespace(node_id=i + 1, current_limit=1.0, rated_current=1.0) for i in range(5)]
     guard = mode != "atexit"
-    backend = PwmBackend(units, PwmConfig(chip=chip, channels=CHANNELS), guard=guard)
+    backend = PwmBackend(
+        units, PwmConfig(chip=chip, channels=CHANNELS, command_timeout=0.0), guard=guard
+    )
     asyncio.run(backend.start())
     backend.send([0.5] * 5)
     print("commanding", backend._guard.pid if guard else 0, flush=True)

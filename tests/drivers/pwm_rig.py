@@ -14,10 +14,12 @@ CHANNELS = [3, 0, 7, 12, 5]
 
 
 def pwm_thrusters(thr_cfg: ThrustersConfig, chip: Path, **pwm: object) -> ThrustersConfig:
-    """``thr_cfg`` with backend ``pwm`` on ``chip``, every limit a throttle of 1."""
+    """``thr_cfg`` with backend ``pwm`` on ``chip``, every limit a throttle of 1. No command
+    timeout unless given: a test reading the files after a send may take longer than 0.1 s on
+    a loaded host, and the guard would have written neutral meanwhile."""
     data = thr_cfg.model_dump()
     data["backend"] = "pwm"
-    data["pwm"] = {"chip": str(chip), "channels": CHANNELS, **pwm}
+    data["pwm"] = {"chip": str(chip), "channels": CHANNELS, "command_timeout": 0.0, **pwm}
     for u in data["unit"]:
         u["current_limit"] = 1.0
     return ThrustersConfig.model_validate(data)

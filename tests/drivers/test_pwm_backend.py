@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import errno
 import math
+import time
 
 import pytest
 from rovd.drivers.can import StartupError, ThrusterError, make_backend
@@ -13,6 +14,7 @@ from rovd.drivers.pwm.backend import PwmBackend
 from rovd.drivers.pwm.emulator import EmulatedPwmChip
 from rovd.drivers.pwm.pulse import PulseShape
 
+from .can.harness import wait_until
 from .pwm_rig import CHANNELS, pulses, pwm_thrusters
 
 NEUTRAL = [1500.0] * 5
@@ -291,3 +293,28 @@ def test_the_emulated_kernel_keeps_its_rules(tmp_path):
     assert e.value.errno == errno.EBUSY
     f.write(str(p / "unexport"), "1")
     assert not (p / "pwm1").exists()
+
+
+def test_the_guard_stands_in_for_a_command_timeout(tmp_path, thr_cfg):
+    chip = EmulatedPwmChip(tmp_path)
+    cfg = pwm_thrusters(thr_cfg, chip.path, command_timeout=0.2)
+    backend = make_backend(cfg, files=chip.files)
+    asyncio.run(backend.start())
+    try:
+        t0 = time.monotonic()
+        backend.send([0.5] * 5)
+        assert wait_until(lambda: _all_neutral(chip), timeout=10)  # the loop went quiet
+        assert time.monotonic() - t0 >= 0.2
+        backend.send([0.5] * 5)  # the next setpoint takes over again
+        assert pulses(chip) == [1700.0] * 5 and backend.faults(0.0) == []
+        assert backend.diagnostics()["guard"] == "running"
+    finally:
+        backend.close()
+    assert pulses(chip) == NEUTRAL
+
+
+def _all_neutral(chip: EmulatedPwmChip) -> bool:
+    try:
+        return pulses(chip) == NEUTRAL
+    except ValueError:  # a torn read of a plain file the guard is writing
+        return False

@@ -21,6 +21,7 @@ def test_defaults_are_a_t200_at_400_hz():
     )
     assert p.tolerance_ns == 611  # one step of a 12-bit counter over 2.5 ms, rounded up
     assert PwmConfig(readback_tolerance_ns=0).tolerance_ns == 0
+    assert p.command_timeout == 0.1  # as thrusters.can.command_timeout: the guard stands in
 
 
 @pytest.mark.parametrize(
@@ -34,6 +35,7 @@ def test_defaults_are_a_t200_at_400_hz():
         ({"polarity": "upside-down"}, "normal"),
         ({"period_ns": 20_000_000, "range_us": 2000.0}, "inside the period"),
         ({"chip_path": "/x"}, "Extra inputs"),
+        ({"command_timeout": -0.1}, "greater than or equal to 0"),
     ],
 )
 def test_bad_pwm_tables_are_refused(fields, match):
