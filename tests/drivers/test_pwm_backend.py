@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import errno
 import math
+import random
 import time
 
 import pytest
@@ -318,3 +319,24 @@ def _all_neutral(chip: EmulatedPwmChip) -> bool:
         return pulses(chip) == NEUTRAL
     except ValueError:  # a torn read of a plain file the guard is writing
         return False
+
+
+def test_random_commands_only_ever_write_pulses_of_the_range(rig):
+    chip, backend = rig
+    asyncio.run(backend.start())
+    rng = random.Random(7)
+    seen = set()
+    for _ in range(300):
+        u = [rng.choice([rng.uniform(-3, 3), rng.uniform(-1, 1), 0.0, 1e300]) for _ in range(5)]
+        if rng.random() < 0.2:
+            u[rng.randrange(5)] = rng.choice([math.nan, math.inf, -math.inf])
+            with pytest.raises(ValueError):
+                backend.send(u)
+        else:
+            backend.send(u, enable=rng.random() < 0.8)
+        for c in CHANNELS:
+            text = chip.value(c, "duty_cycle")
+            assert text.isdigit() and 1_100_000 <= int(text) <= 1_900_000, text
+            seen.add(int(text))
+    assert len(seen) > 100 and {1_100_000, 1_500_000, 1_900_000} <= seen
+    assert backend.faults(0.0) == []

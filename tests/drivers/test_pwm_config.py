@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from pydantic import ValidationError
 
-from rovd.config import ThrustersConfig
+from rovd.config import ConfigError, ThrustersConfig, load_config
 from rovd.config.pwm import PwmConfig
 
 from .pwm_rig import CHANNELS, pwm_thrusters
@@ -58,3 +58,17 @@ def test_the_backend_needs_a_channel_per_thruster_and_throttle_limits(tmp_path, 
 
 def test_other_backends_ignore_the_pwm_table(thr_cfg):
     assert thr_cfg.backend == "cia402" and thr_cfg.pwm.channels == []  # the JHUROV: unchanged
+
+
+def test_the_tables_load_from_toml(jhurov_path, tmp_path):
+    vesc = tmp_path / "vesc.toml"
+    vesc.write_text('[thrusters]\nbackend = "vesc"\n[thrusters.vesc]\ncommand = "current"\n')
+    assert load_config(jhurov_path, [vesc]).thrusters.vesc.command == "current"
+    pwm = tmp_path / "pwm.toml"
+    pwm.write_text(
+        '[thrusters]\nbackend = "pwm"\n[thrusters.pwm]\nchip = "/sys/class/pwm/pwmchip2"\n'
+        "channels = [0, 1, 2, 3, 4]\nperiod_ns = 20_000_000\n"
+    )
+    # the JHUROV's thrusters take amperes: a throttle backend refuses them, naming the file
+    with pytest.raises(ConfigError, match=r"pwm\.toml.*at most 1"):
+        load_config(jhurov_path, [pwm])
