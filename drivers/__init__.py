@@ -18,6 +18,9 @@ SENSORS: dict[str, tuple[str, str]] = {
     "paro": ("rovd.drivers.paro", "ParoDriver"),
     "kvh": ("rovd.drivers.kvh", "KvhDriver"),
     "ln200": ("rovd.drivers.ln200", "Ln200Driver"),
+    "dvl": ("rovd.drivers.dvl", "DvlDriver"),
+    "usbl": ("rovd.drivers.usbl", "UsblDriver"),
+    "ahrs": ("rovd.drivers.ahrs", "AhrsDriver"),
 }
 """Sensor name → (module, driver class)."""
 

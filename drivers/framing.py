@@ -3,11 +3,13 @@
 * :class:`LineFramer`: hunt a start byte, cut at CR/LF, cap the length (NMEA, Paroscientific,
   KVH ``%``);
 * :func:`split_nmea` / :func:`nmea_checksum`: the NMEA 0183 XOR checksum and fields;
-* :class:`RateGate`: the plausibility check of protocols without a checksum.
+* :class:`RateGate`: the plausibility check of protocols without a checksum;
+* :func:`decimal`: a strict ASCII number field (no ``inf``/``nan`` text, no ``1_000``).
 """
 
 from __future__ import annotations
 
+import math
 import re
 from typing import Generic, TypeVar
 
@@ -202,3 +204,21 @@ def split_nmea(frame: bytes, *, require_checksum: bool = True) -> tuple[list[str
     if not body or any(c < 0x20 or c > 0x7E or c == 0x2A for c in body):
         return None, "framing"
     return body.decode("ascii").split(","), ""
+
+
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
+_SCIENTIFIC = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d{1,3})?")
+
+
+def decimal(s: str, *, exponent: bool = False, max_len: int = 32) -> float | None:
+    """The finite number written in field ``s``, or None.
+
+    ``float`` alone would also take ``"inf"``, ``"nan"``, ``" 1"``, ``"1_000"`` and a
+    4000-digit string; a field is a plain decimal (with ``exponent``: optionally ``e±ddd``, as
+    the Water Linked DVL writes its covariance) of at most ``max_len`` characters, and its value
+    must be finite (``1e999`` is not).
+    """
+    if len(s) > max_len or not (_SCIENTIFIC if exponent else _DECIMAL).fullmatch(s):
+        return None
+    v = float(s)
+    return v if math.isfinite(v) else None

@@ -17,10 +17,11 @@ class Measurement:
     """One accepted frame, in SI units and radians.
 
     t: ``time.monotonic()`` at the arrival of the frame's first byte [s].
-    sensor: ``"sharps" | "paro" | "kvh" | "ln200"``.
+    sensor: the driver's name (``rovd.drivers.SENSORS``).
     values: sharps ``x, y, z`` [m] (world, z = depth positive down); paro ``depth`` [m] and
         ``pressure`` [Pa]; kvh ``heading`` [rad] and, from attitude frames, ``pitch``, ``roll``
-        [rad]; ln200 ``heading`` [rad] (integrated, continuous, not wrapped) and ``rate`` [rad/s].
+        [rad]; ln200 ``heading`` [rad] (integrated, continuous, not wrapped) and ``rate`` [rad/s];
+        dvl, usbl, ahrs: see their modules (``rovd.drivers.dvl`` documents the NaNs it reports).
     """
 
     t: float

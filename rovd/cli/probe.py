@@ -4,8 +4,8 @@ For bringing a vehicle up one sensor at a time: readings are printed as they arr
 degrees for people), then the rate, frames accepted and rejected by reason, and the last values.
 ``--json`` prints one object instead: ``sensor, port, duration_s, accepted, rejected,
 reconnects, skipped_bytes, rate_hz, last`` (``last``: the last measurement's values in SI units
-and radians, or null), ``stale`` and ``last_error``. Exit status 0 when at least one frame was
-accepted, 1 when none was, 2 on a configuration error.
+and radians, NaN written null, or null), ``stale`` and ``last_error``. Exit status 0 when at
+least one frame was accepted, 1 when none was, 2 on a configuration error.
 """
 
 from __future__ import annotations
@@ -25,7 +25,25 @@ from rovd.config.locate import VEHICLE
 from rovd.drivers import SENSORS, Measurement, sensor_driver_class
 from rovd.estimation.freshness import FreshnessRule, SensorFreshness
 
-_ANGLES = ("heading", "pitch", "roll", "rate", "dtheta_z")
+_ANGLES = ("heading", "pitch", "roll", "dtheta_z", "dr_roll", "dr_pitch", "dr_yaw")
+_RATES = ("rate", "p", "q")
+_UNITS = {
+    "pressure": ("Pa", ".1f"),
+    "vx": ("m/s", ".4f"),
+    "vy": ("m/s", ".4f"),
+    "vz": ("m/s", ".4f"),
+    "fom": ("m/s", ".4f"),
+    "var_vx": ("m2/s2", ".3g"),
+    "var_vy": ("m2/s2", ".3g"),
+    "var_vz": ("m2/s2", ".3g"),
+    "latency": ("s", ".4f"),
+    "age": ("s", ".3f"),
+    "valid": ("", "g"),
+    "status": ("", "g"),
+    "quality": ("", "g"),
+    "hdop": ("", "g"),
+}
+"""Display unit and format of the values that are not lengths [m] or angles."""
 
 
 def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -39,7 +57,11 @@ def add_probe_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
         formatter_class=HelpFormatter,
     )
     p.add_argument("sensor", choices=sorted(SENSORS), help="which sensor driver")
-    p.add_argument("--port", help="pyserial URL (device, /dev/pts/N, loop://); default: config")
+    p.add_argument(
+        "--port",
+        help="pyserial URL (device, /dev/pts/N, loop://; the DVL also tcp://host:port); "
+        "default: config",
+    )
     p.add_argument("--baudrate", type=int_range(1), help="line speed [baud]; default: config")
     p.add_argument(
         "--config",
@@ -58,14 +80,19 @@ def _sensors_config(path: str | None) -> SensorsConfig:
 def _fmt(values: dict[str, float]) -> str:
     parts = []
     for k, v in values.items():
-        if k in _ANGLES:
-            unit = "deg/s" if k == "rate" else "deg"
+        if k in _ANGLES or k in _RATES:
+            unit = "deg/s" if k in _RATES else "deg"
             parts.append(f"{k}={math.degrees(v):.3f} {unit}")
-        elif k == "pressure":
-            parts.append(f"{k}={v:.1f} Pa")
         else:
-            parts.append(f"{k}={v:.4f} m")
+            unit, spec = _UNITS.get(k, ("m", ".4f"))
+            parts.append(f"{k}={v:{spec}} {unit}".rstrip())
     return "  ".join(parts)
+
+
+def _json_values(values: dict[str, float]) -> dict[str, float | None]:
+    """``values`` with NaN (a DVL without bottom lock, an absent field) as null: JSON has no
+    NaN."""
+    return {k: (v if math.isfinite(v) else None) for k, v in values.items()}
 
 
 async def _listen(driver: Any, duration: float, on_measurement: Any) -> None:
@@ -122,7 +149,7 @@ def run_probe(args: argparse.Namespace) -> int:
         "reconnects": h.reconnects,
         "skipped_bytes": driver.skipped_bytes,
         "rate_hz": rate,
-        "last": dict(last.values) if last is not None else None,
+        "last": _json_values(last.values) if last is not None else None,
         "stale": fresh.verdict(time.monotonic()).stale,
         "last_error": driver.last_error,
     }

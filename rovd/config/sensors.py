@@ -9,6 +9,7 @@ list and its status. The defaults here are the one default table.
 
 from __future__ import annotations
 
+import re
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
@@ -138,37 +139,75 @@ class Ln200Sensor(SensorPort):
     max_bridge_frames: Annotated[int, Field(ge=0, le=100)] = 5
 
 
+_TCP = re.compile(r"tcp://([^:/\s]+)(?::(\d{1,5}))?/?")
+
+
 class DvlSensor(SensorPort):
-    """Water Linked DVL-A50/A125 (``drivers/dvl.py``): a pyserial URL (115200 8N1) or
-    ``tcp://host:16171`` (the JSON stream). Off unless the vehicle carries one."""
+    """Water Linked DVL-A50/A125 (``drivers/dvl.py``): ``port`` a pyserial URL (the serial
+    protocol, 115200 8N1) or ``tcp://host[:port]`` (the JSON stream, port 16171 by default);
+    ``max_speed_m_s`` [m/s] (a valid velocity component beyond it is refused),
+    ``max_altitude_m`` [m], ``check_version`` (ask ``wcv`` at start-up on a serial line; a
+    protocol other than 2.x is refused), ``version_timeout_s`` [s] to wait for the reply. Off
+    unless the vehicle carries one."""
 
     port: str = "tcp://192.168.194.95:16171"
     baudrate: Baud = 115200
     stale_after_s: Positive = 1.0  # the A50 reports at 2-26 Hz by altitude: 2 missed at 2 Hz
     frozen_after_s: Positive | None = 2.0
     enabled: bool = False
+    max_speed_m_s: Annotated[Finite, Field(gt=0.0, le=50.0)] = 5.0
+    max_altitude_m: Annotated[Finite, Field(gt=0.0, le=10_000.0)] = 1000.0
+    check_version: bool = True
+    version_timeout_s: Annotated[Finite, Field(gt=0.0, le=30.0)] = 1.0
+
+    @model_validator(mode="after")
+    def _check(self) -> DvlSensor:
+        if self.port.startswith("tcp://"):
+            m = _TCP.fullmatch(self.port)
+            if m is None or (m.group(2) is not None and not 0 < int(m.group(2)) < 65536):
+                raise ValueError(f"port: {self.port!r} is not tcp://host[:port]")
+        return self
 
 
 class UsblSensor(SensorPort):
-    """USBL position as NMEA ``GGA`` from the topside (``drivers/usbl.py``). Off unless the
-    vehicle carries one."""
+    """USBL position as NMEA ``GGA`` from the topside (``drivers/usbl.py``): ``origin_lat``,
+    ``origin_lon`` [deg] (WGS-84) and ``origin_alt`` [m] of the local NED frame the fixes are
+    converted to (required when the sensor is enabled), ``max_range_m`` [m] (a fix farther from
+    the origin is refused), ``require_checksum``. Off unless the vehicle carries one."""
 
     port: str = "/dev/ttyUSB1"
     baudrate: Baud = 4800
     stale_after_s: Positive = 5.0  # 1 Hz fixes, acoustic: several may be lost in a row
     frozen_after_s: Positive | None = 5.0
     enabled: bool = False
+    origin_lat: Annotated[Finite, Field(ge=-90.0, le=90.0)] | None = None
+    origin_lon: Annotated[Finite, Field(ge=-180.0, le=360.0)] | None = None
+    origin_alt: Annotated[Finite, Field(ge=-11_000.0, le=10_000.0)] = 0.0
+    max_range_m: Annotated[Finite, Field(gt=0.0, le=100_000.0)] = 10_000.0
+    require_checksum: bool = True
+
+    @model_validator(mode="after")
+    def _check(self) -> UsblSensor:
+        for name in ("origin_lat", "origin_lon"):
+            if self.enabled and getattr(self, name) is None:
+                raise ValueError(f"{name}: required when the USBL is enabled (the local origin)")
+        if (self.origin_lat is None) != (self.origin_lon is None):
+            missing = "origin_lat" if self.origin_lat is None else "origin_lon"
+            raise ValueError(f"{missing}: origin_lat and origin_lon are set together")
+        return self
 
 
 class AhrsSensor(SensorPort):
-    """VectorNav VN-100 ``$VNYMR`` (``drivers/ahrs.py``): heading and yaw rate. Off unless the
-    vehicle carries one."""
+    """VectorNav VN-100 ``$VNYMR`` (``drivers/ahrs.py``): heading, attitude and body rates;
+    ``max_rate`` [rad/s] (a body rate beyond it is refused; the gyros measure ±2000 °/s). Off
+    unless the vehicle carries one."""
 
     port: str = "/dev/ttyUSB2"
     baudrate: Baud = 115200
     stale_after_s: Positive = 0.125  # 5 missed 40 Hz frames
     frozen_after_s: Positive | None = 0.5
     enabled: bool = False
+    max_rate: Annotated[Finite, Field(gt=0.0, le=100.0)] = 34.9  # 2000 deg/s
 
 
 class PowerSensor(SensorPort):
