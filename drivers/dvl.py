@@ -69,6 +69,7 @@ MAX_JSON = 4096
 
 _HEX2 = re.compile(rb"[0-9A-Fa-f]{2}")
 _STAMP = re.compile(r"\d{1,19}")
+_VERSION_REPLY = re.compile(rb"wrv,[^\r\n]*\r?\n")
 _REPLIES = {"wra": "ack", "wrv": "version", "wrw": "product", "wrc": "config"}
 _ERRORS = {"wr?": "malformed", "wr!": "checksum"}
 
@@ -394,7 +395,7 @@ class DvlDriver(LineSensorDriver):
         deadline = time.monotonic() + self.version_timeout_s
         while time.monotonic() < deadline:
             buf += port.read(max(1, port.in_waiting))
-            m = re.search(rb"wrv,[^\r\n]*\n", buf)
+            m = _VERSION_REPLY.search(buf)
             if m is None:
                 continue
             fields, _ = split_packet(m.group().rstrip(b"\r\n"))
