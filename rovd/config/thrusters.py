@@ -5,6 +5,12 @@ proportional to the current commanded to its current-mode amplifier. Here each t
 a different ``k_t`` forwards and in reverse (propellers are less efficient backwards), so the
 model is ``f = k_t_fwd * i`` for ``i >= 0`` and ``f = k_t_rev * i`` for ``i < 0``.
 
+A thruster driven by an ESC instead has a measured thrust curve (``[thrusters.unit.curve]``, a
+table of thrust against command at one supply voltage, as Blue Robotics publishes for the T200);
+what a valid table is, is decided here (:func:`check_curve_table`), what it means (interpolation,
+inverse, voltage compensation) in ``rovd.control.thrust_curve``. The linear model is the special
+case of the table ``command = [-L, 0, L]``, ``thrust = [-k_t_reverse L, 0, k_t L]``.
+
 Body frame (paper §I-A, Table I): x forward (surge, x1), y starboard (sway, x2), z down (heave,
 x3), yaw (x4) positive clockwise seen from above, i.e. about +z. Positions [m] are measured from
 the body-frame origin; only the x-y lever arm matters for the four controlled DOFs.
@@ -19,11 +25,84 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from rovd.config.base import Finite, Positive, StrictModel
+from rovd.config.base import Finite, NonNegative, Positive, StrictModel
 from rovd.config.vehicle import DofName
 
 Vector3 = tuple[Finite, Finite, Finite]
 NodeId = Annotated[int, Field(ge=1, le=127, description="CANopen node id 1..127")]
+
+# The T200's thrust at a fixed command against supply voltage, from Blue Robotics' published
+# maxima at 12 V and 16 V (HARDWARE_PROTOCOLS.md §9.4): gamma = ln(F16 / F12) / ln(16 / 12),
+# forwards and in reverse, averaged in the logarithm (derivation in rovd.control.thrust_curve).
+T200_VOLTAGE_EXPONENT = (math.log(5.25 / 3.7) + math.log(4.1 / 2.9)) / (2.0 * math.log(16.0 / 12.0))
+
+
+def check_curve_table(command: Sequence[float], thrust: Sequence[float]) -> None:
+    """The rule of a thrust table: ``command`` strictly increasing; ``thrust`` [N]
+    non-decreasing, negative at the first point and positive at the last (the allocator needs
+    both directions), 0 at command 0 (neutral: a table point ``(0, 0)`` or zero-thrust points on
+    both sides of it), flat only where it is 0 (the dead band) and strictly increasing outside
+    it (else its inverse is not a function).
+
+    Raises:
+        ValueError: the table breaks one of these, named with the offending points.
+    """
+    c, f = [float(v) for v in command], [float(v) for v in thrust]
+    if len(c) != len(f):
+        raise ValueError(f"command has {len(c)} points, thrust {len(f)}: one thrust per command")
+    if len(c) < 3:
+        raise ValueError("a thrust table needs at least 3 points (reverse, neutral, forward)")
+    if not all(math.isfinite(v) for v in c + f):
+        raise ValueError("the table's commands and thrusts must be finite")
+    for k in range(1, len(c)):
+        if c[k] <= c[k - 1]:
+            raise ValueError(
+                f"command must increase: {c[k - 1]:g} then {c[k]:g} (points {k - 1}, {k})"
+            )
+        if f[k] < f[k - 1]:
+            raise ValueError(
+                f"thrust must not decrease with the command: {f[k - 1]:g} N at {c[k - 1]:g}, "
+                f"then {f[k]:g} N at {c[k]:g}"
+            )
+        if f[k] == f[k - 1] and f[k] != 0.0:
+            raise ValueError(
+                f"thrust is flat at {f[k]:g} N between commands {c[k - 1]:g} and {c[k]:g}: only "
+                "the dead band (thrust 0) may be flat, elsewhere the curve must be invertible"
+            )
+    if not f[0] < 0.0 < f[-1]:
+        raise ValueError(
+            f"the table must reach reverse and forward thrust (first {f[0]:g} N < 0 < last "
+            f"{f[-1]:g} N)"
+        )
+    below = max((k for k in range(len(c)) if c[k] <= 0.0), default=None)
+    above = min((k for k in range(len(c)) if c[k] >= 0.0), default=None)
+    if below is None or above is None or f[below] != 0.0 or f[above] != 0.0:
+        raise ValueError(
+            "thrust must be 0 at command 0 (neutral): put the point (0, 0) in the table, or "
+            "zero-thrust points on both sides of 0 (the dead band)"
+        )
+
+
+class ThrustCurveConfig(StrictModel):
+    """A thrust table ``[thrusters.unit.curve]``: ``voltage`` [V] the table was measured at;
+    ``command`` (increasing; an ESC's throttle in [-1, 1], or amperes for a current amplifier);
+    ``thrust`` [N] at each command (:func:`check_curve_table`); ``voltage_exponent`` gamma:
+    thrust at a fixed command scales as ``(V / voltage)^gamma`` (default: the T200's, 1.21)."""
+
+    voltage: Positive
+    command: list[Finite]
+    thrust: list[Finite]
+    voltage_exponent: NonNegative = T200_VOLTAGE_EXPONENT
+
+    @model_validator(mode="after")
+    def _check(self) -> ThrustCurveConfig:
+        check_curve_table(self.command, self.thrust)
+        return self
+
+    @property
+    def command_limit(self) -> float:
+        """The largest |command| of the table (1.0 for a throttle table over [-1, 1])."""
+        return max(-self.command[0], self.command[-1])
 
 
 class ThrusterConfig(StrictModel):
@@ -35,16 +114,23 @@ class ThrusterConfig(StrictModel):
     k_t_reverse [N/A] for negative current (defaults to k_t, i.e. symmetric); current_limit [A]:
     the largest |i_c| ever commanded; rated_current [A]: the amplifier's rated current (CiA 402
     object 0x6075), the 1000 per-mille reference of the target torque 0x6071.
+
+    With a ``curve`` the command is the curve's (an ESC's throttle): ``k_t`` and
+    ``k_t_reverse`` are not given but set to the curve's secants ``f_max / current_limit`` and
+    ``-f_min / current_limit`` (the linear approximation, for code that needs one);
+    ``current_limit`` is the table's largest |command| (given, it must equal it);
+    ``rated_current`` defaults to ``current_limit`` (full command = 1000 per mille).
     """
 
     name: str
     node_id: NodeId
     position: Vector3
     direction: Vector3
-    k_t: Positive
+    k_t: Positive | None = None
     k_t_reverse: Positive | None = None
-    current_limit: Positive
-    rated_current: Positive
+    current_limit: Positive | None = None
+    rated_current: Positive | None = None
+    curve: ThrustCurveConfig | None = None
 
     @model_validator(mode="after")
     def _check(self) -> ThrusterConfig:
@@ -52,8 +138,14 @@ class ThrusterConfig(StrictModel):
         if norm < 1e-9:
             raise ValueError("direction must not be the zero vector")
         object.__setattr__(self, "direction", tuple(c / norm for c in self.direction))
-        if self.k_t_reverse is None:
-            object.__setattr__(self, "k_t_reverse", self.k_t)
+        if self.curve is None:
+            for key in ("k_t", "current_limit", "rated_current"):
+                if getattr(self, key) is None:
+                    raise ValueError(f"{key} is required for a thruster without a curve")
+            if self.k_t_reverse is None:
+                object.__setattr__(self, "k_t_reverse", self.k_t)
+        else:
+            self._from_curve(self.curve)
         # 0x6071 is INTEGER16 per mille of the rated current: |target| <= 32767.
         if self.current_limit > self.rated_current * 32.767:
             raise ValueError(
@@ -62,14 +154,39 @@ class ThrusterConfig(StrictModel):
             )
         return self
 
+    def _from_curve(self, curve: ThrustCurveConfig) -> None:
+        if self.k_t is not None or self.k_t_reverse is not None:
+            raise ValueError(
+                "k_t / k_t_reverse come from the curve for a thruster with one (its secants "
+                "f_max / current_limit): leave them out"
+            )
+        limit = curve.command_limit
+        if self.current_limit is not None and self.current_limit != limit:
+            raise ValueError(
+                f"current_limit {self.current_limit:g} differs from the curve's largest "
+                f"|command| {limit:g}: for a curve thruster it is the table's (leave it out)"
+            )
+        object.__setattr__(self, "current_limit", limit)
+        if self.rated_current is None:
+            object.__setattr__(self, "rated_current", limit)
+        # The secants through the table's ends: the linear model with the same limits.
+        object.__setattr__(self, "k_t", curve.thrust[-1] / limit)
+        object.__setattr__(self, "k_t_reverse", -curve.thrust[0] / limit)
+
     @property
     def f_max(self) -> float:
-        """Largest forward thrust [N] = k_t * current_limit."""
-        return self.k_t * self.current_limit
+        """Largest forward thrust [N] = k_t * current_limit (a curve's last thrust, at the
+        table's voltage)."""
+        if self.curve is not None:
+            return self.curve.thrust[-1]
+        return self.k_t * self.current_limit  # type: ignore[operator]
 
     @property
     def f_min(self) -> float:
-        """Largest reverse thrust [N] as a negative number = -k_t_reverse * current_limit."""
+        """Largest reverse thrust [N] as a negative number = -k_t_reverse * current_limit (a
+        curve's first thrust, at the table's voltage)."""
+        if self.curve is not None:
+            return self.curve.thrust[0]
         return -self.k_t_reverse * self.current_limit  # type: ignore[operator]
 
 
