@@ -8,7 +8,14 @@ weighted minimum-norm solution
     f = W⁻¹ Bᵀ (B W⁻¹ Bᵀ)⁻¹ τ = B⁺_W τ,
 
 then maps each force to a current with the static thrust model of §IV, ``i_c = f / k_t`` (with
-``k_t`` forward or reverse by the sign of ``f``), clipped to the amplifier's current limit.
+``k_t`` forward or reverse by the sign of ``f``), clipped to the amplifier's current limit. A
+thruster with a thrust curve (an ESC) gets the curve's inverse instead, ``u = F⁻¹(f, V)`` at
+the supply voltage ``V`` (``rovd.control.thrust_curve``), its command in the curve's unit where
+the others carry amperes.
+
+Supply voltage (:meth:`Allocator.set_supply`): a curve thruster's limits are the curve's at the
+measured voltage, ``f_max(V) = F_max (V / V_ref)^γ``, so the saturation below, its flags and the
+freeze of adaptation they drive see the authority the battery leaves, not the table's.
 
 Saturation (§V-F: the stability proofs assume the thrusters deliver what the law asks; when
 they cannot, the loop must know). Each thruster can push ``f_min ≤ f ≤ f_max`` (asymmetric).
@@ -36,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rovd.config.thrusters import ThrustersConfig, configuration_matrix
+from rovd.control.thrust_curve import ThrustCurve
 
 Array = NDArray[np.float64]
 
@@ -46,7 +54,8 @@ DOF_INDEX = {"x1": 0, "x2": 1, "x3": 2, "x4": 3}
 class Allocation:
     """The result of one allocation.
 
-    currents (n,) [A]: command to each amplifier, ``|i| ≤ current_limit``; forces (n,) [N]:
+    currents (n,) [A]: command to each amplifier, ``|i| ≤ current_limit`` (a curve thruster's
+    in the curve's unit, an ESC's throttle); forces (n,) [N]:
     thrust each thruster is expected to deliver; tau_delivered (4,) [N | N m]: ``B · forces``;
     saturated (4,) bool: DOF got less than commanded; scale (4,): per-DOF factor
     ``τ_delivered / τ`` in [0, 1] (1 where τ_k = 0); valid: False when τ was not finite (then
@@ -119,6 +128,11 @@ class Allocator:
         self._f_min_l, self._f_max_l = self.f_min.tolist(), self.f_max.tolist()
         self._k_t_l, self._k_t_rev_l = self.k_t.tolist(), self.k_t_rev.tolist()
         self._i_limit_l = self.i_limit.tolist()
+        # Thrust curves (None: the linear k_t model) and their (V / V_ref)^γ at the supply.
+        self.curves = [None if t.curve is None else ThrustCurve.of(t.curve) for t in cfg.unit]
+        self._curved = [j for j, c in enumerate(self.curves) if c is not None]
+        self._gain_l = [1.0] * n
+        self.supply: float | None = None
         self._zero = Allocation(
             currents=np.zeros(n),
             forces=np.zeros(n),
@@ -133,16 +147,43 @@ class Allocator:
         """Number of thrusters."""
         return len(self.names)
 
+    def set_supply(self, volts: float | None) -> None:
+        """The supply voltage [V] the curve thrusters run on (None: each curve's table voltage):
+        their limits and commands follow it from the next allocation. Nothing changes for a
+        thruster without a curve.
+
+        Raises:
+            ValueError: ``volts`` is not positive and finite (nothing is changed).
+        """
+        if volts is not None and not (math.isfinite(volts) and volts > 0.0):
+            raise ValueError(f"supply voltage must be positive and finite, got {volts!r}")
+        if volts == self.supply:
+            return
+        self.supply = None if volts is None else float(volts)
+        for j in self._curved:
+            curve = self.curves[j]
+            assert curve is not None
+            g = self._gain_l[j] = curve.gain(self.supply)
+            self._f_max_l[j] = self.f_max[j] = curve.f_max(None) * g
+            self._f_min_l[j] = self.f_min[j] = curve.f_min(None) * g
+
     def currents_for(self, forces: ArrayLike) -> Array:
-        """``i_c = f / k_t`` (§IV), forward or reverse ``k_t`` by sign, clipped to the limit [A]."""
+        """``i_c = f / k_t`` (§IV), forward or reverse ``k_t`` by sign, clipped to the limit [A];
+        a curve thruster's command through its curve's inverse at the supply voltage."""
         f = np.asarray(forces, dtype=float)
         i = np.where(f >= 0.0, f / self.k_t, f / self.k_t_rev)
+        for j in self._curved:
+            i[j] = self.curves[j].command(float(f[j]), self.supply)  # type: ignore[union-attr]
         return np.clip(i, -self.i_limit, self.i_limit)
 
     def forces_for(self, currents: ArrayLike) -> Array:
-        """The inverse thrust model ``f = k_t · i_c`` [N] (what the bench plant applies)."""
+        """The inverse thrust model ``f = k_t · i_c`` [N] (what the bench plant applies); a
+        curve thruster's thrust from its curve at the supply voltage."""
         i = np.asarray(currents, dtype=float)
-        return np.where(i >= 0.0, i * self.k_t, i * self.k_t_rev)
+        f = np.where(i >= 0.0, i * self.k_t, i * self.k_t_rev)
+        for j in self._curved:
+            f[j] = self.curves[j].thrust(float(i[j]), self.supply)  # type: ignore[union-attr]
+        return f
 
     def allocate(self, tau: ArrayLike) -> Allocation:
         """Allocate ``tau`` (4,) [N, N, N, N m] to the thrusters.
@@ -182,13 +223,18 @@ class Allocator:
                 scale[k] = s
         # Round-off can leave f a hair outside its box; the current clip below is the hard limit.
         cur = []
+        curves = self.curves
         for j in range(n):
             fj = f[j]
             if fj < f_min[j]:
                 fj = f[j] = f_min[j]
             elif fj > f_max[j]:
                 fj = f[j] = f_max[j]
-            i = fj / self._k_t_l[j] if fj >= 0.0 else fj / self._k_t_rev_l[j]
+            curve = curves[j]
+            if curve is None:
+                i = fj / self._k_t_l[j] if fj >= 0.0 else fj / self._k_t_rev_l[j]
+            else:
+                i = curve.command_ref(fj / self._gain_l[j])
             lim = self._i_limit_l[j]
             cur.append(-lim if i < -lim else (lim if i > lim else i))
         forces = np.array(f)
