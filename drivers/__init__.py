@@ -18,6 +18,7 @@ SENSORS: dict[str, tuple[str, str]] = {
     "paro": ("rovd.drivers.paro", "ParoDriver"),
     "kvh": ("rovd.drivers.kvh", "KvhDriver"),
     "ln200": ("rovd.drivers.ln200", "Ln200Driver"),
+    "power": ("rovd.drivers.power", "PowerDriver"),
 }
 """Sensor name → (module, driver class)."""
 

@@ -173,13 +173,46 @@ class AhrsSensor(SensorPort):
 
 class PowerSensor(SensorPort):
     """The supply (battery) voltage (``drivers/power.py``), for the thrust curves' voltage
-    compensation. Off unless the vehicle's thrusters have curves."""
+    compensation. Off unless the vehicle's thrusters have curves.
+
+    ``port``: the IIO channel's ``in_voltageN_raw`` file; ``divider`` [V/V] of the power-sense
+    board (Blue Robotics' Power Sense Module: 11.0); ``scale_mv`` [mV per code] (none: the
+    ``in_voltageN_scale`` file beside the raw one); ``rate_hz`` polls per second;
+    ``min_volts``/``max_volts`` [V]: the plausible range, a reading outside is refused;
+    ``fallback_volts`` [V]: the supply the allocator assumes while no fresh reading arrives
+    (none: each curve's table voltage). Set it to the battery's end-of-discharge voltage: below
+    the true supply the allocator understates its authority (saturation flagged early, the
+    adaptation frozen, up to ``(V / fallback)^γ`` more thrust than asked), the safe side; the
+    table's voltage overstates it once the battery has drained below it.
+    """
 
     port: str = "/sys/bus/iio/devices/iio:device0/in_voltage0_raw"
     baudrate: Baud = 9600  # unused: the ADC is read through sysfs
-    stale_after_s: Positive = 1.0
+    stale_after_s: Positive = 1.0  # 10 missed polls at 10 Hz
     frozen_after_s: Positive | None = None  # a resting battery's voltage may well stand still
     enabled: bool = False
+    divider: Positive = 11.0
+    scale_mv: Positive | None = None
+    rate_hz: Annotated[Positive, Field(le=1000.0)] = 10.0
+    # a T200 runs on 6-20 V; below 5 V the sense line is open, 36 V is about a 3.3 V ADC x 11
+    min_volts: Positive = 5.0
+    max_volts: Positive = 36.0
+    fallback_volts: Positive | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> PowerSensor:
+        _ordered_range((self.min_volts, self.max_volts), "(min_volts, max_volts)")
+        if self.fallback_volts is not None and not (
+            self.min_volts <= self.fallback_volts <= self.max_volts
+        ):
+            raise ValueError("fallback_volts must lie within [min_volts, max_volts]")
+        return self
+
+    def driver_kwargs(self) -> dict[str, Any]:
+        """The driver's options: the port's, without the allocator's fallback voltage."""
+        kwargs = super().driver_kwargs()
+        del kwargs["fallback_volts"]
+        return kwargs
 
 
 class SensorsConfig(StrictModel):
