@@ -42,6 +42,7 @@ from rovd.runtime.runlogs import RunLogs, open_run_logs
 from rovd.runtime.signals import SignalPlan, exit_status, signal_name
 from rovd.runtime.stages import StageTimes, format_summary
 from rovd.runtime.status import belief_status, sensor_status
+from rovd.runtime.supply import SupplyFeed
 from rovd.runtime.thrustwatch import ThrustWatch
 
 log = logging.getLogger("rovd")
@@ -80,6 +81,8 @@ class Daemon:
         # Thrust-direction supervision: the estimator's state against the thrust sent.
         self.thrust_watch = ThrustWatch(cfg, self.allocator, self.estimator)
         self.commissioning = CommissionRun(cfg, self.core, self.allocator)  # ``rovd commission``
+        # The supply voltage into the thrust curves (None: no curve thrusters, nothing to feed).
+        self.supply = SupplyFeed.for_vehicle(cfg, self.allocator)
         self.drivers = {}
         for name in SENSOR_NAMES:
             sensor = cfg.sensors.get(name)
@@ -175,6 +178,7 @@ class Daemon:
             "tick_stages": self.stages.status(),
             "signals": dict(self.signals_seen),
             "thrust_check": self.thrust_status(),
+            "supply": None if self.supply is None else self.supply.status(),
         }
 
     async def run(self) -> int:
@@ -333,6 +337,8 @@ class Daemon:
         state = self.estimator.update(latest, now)
         stale = self.estimator.stale_sensors(self.drivers, now)  # the one freshness rule
         suspect = self.estimator.suspect_sensors(self.drivers, now)  # physically impossible
+        if self.supply is not None:  # curve thrusters: this tick's voltage, before allocation
+            self.supply.update(self.estimator, latest.get("power"), now)
         marks[2] = ns()
         if self._enable_pending and self.core.mode is not Mode.FAULT:
             self._try_enable(state, now)
