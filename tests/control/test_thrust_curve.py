@@ -202,3 +202,55 @@ def test_a_thruster_without_a_curve_needs_the_linear_model(missing):
     del unit[missing]
     with pytest.raises(ValidationError, match=f"{missing} is required"):
         ThrusterConfig(**unit)
+
+
+gaps = st.lists(st.floats(0.01, 0.5), min_size=1, max_size=6)
+steps = st.lists(st.floats(0.01, 50.0), min_size=1, max_size=6)
+
+
+@st.composite
+def tables(draw) -> ThrustCurve:
+    """Any valid table: a dead band [lo, hi] around 0 (possibly the single point 0), then
+    strictly increasing thrust outside it on either side."""
+    lo, hi = -draw(st.floats(0.0, 0.2)), draw(st.floats(0.0, 0.2))
+    neg_u, neg_f, pos_u, pos_f = draw(gaps), draw(steps), draw(gaps), draw(steps)
+    k = min(len(neg_u), len(neg_f))
+    m = min(len(pos_u), len(pos_f))
+    command = [lo - sum(neg_u[:i]) for i in range(k, 0, -1)] + [lo]
+    thrust = [-sum(neg_f[:i]) for i in range(k, 0, -1)] + [0.0]
+    if hi > lo:
+        command.append(hi)
+        thrust.append(0.0)
+    command += [hi + sum(pos_u[: i + 1]) for i in range(m)]
+    thrust += [sum(pos_f[: i + 1]) for i in range(m)]
+    return ThrustCurve(command, thrust, draw(st.floats(10.0, 50.0)), draw(st.floats(0.0, 2.5)))
+
+
+@given(tables(), volts)
+def test_any_table_is_exact_at_its_points(curve, v):
+    for u, f in zip(curve.commands, curve.thrusts, strict=True):
+        assert curve.thrust(u) == f
+        assert curve.thrust(u, v) == f * curve.gain(v)
+        if f != 0.0:
+            assert curve.command(f) == u
+
+
+@given(tables(), st.floats(0.0, 1.0), volts)
+def test_any_table_is_inverted_outside_its_dead_band(curve, w, v):
+    u = curve.commands
+    lo = max(c for c, f in zip(u, curve.thrusts, strict=True) if f == 0.0 and c <= 0.0)
+    hi = min(c for c, f in zip(u, curve.thrusts, strict=True) if f == 0.0 and c >= 0.0)
+    for c in (lo + w * (u[0] - lo), hi + w * (u[-1] - hi)):
+        if c not in (lo, hi):
+            back = curve.command(curve.thrust(c, v), v)
+            assert back == pytest.approx(c, rel=1e-9, abs=1e-9)
+
+
+@given(tables(), st.lists(st.floats(-3.0, 3.0), min_size=2, max_size=20), volts)
+def test_any_table_is_monotone_both_ways(curve, xs, v):
+    xs = sorted(xs)
+    f = [curve.thrust(x, v) for x in xs]
+    assert f == sorted(f)
+    span = max(abs(curve.f_min(v)), curve.f_max(v))
+    g = [curve.command(x * span, v) for x in xs]
+    assert g == sorted(g)
