@@ -118,7 +118,8 @@ class ThrusterConfig(StrictModel):
     With a ``curve`` the command is the curve's (an ESC's throttle): ``k_t`` and
     ``k_t_reverse`` are not given but set to the curve's secants ``f_max / current_limit`` and
     ``-f_min / current_limit`` (the linear approximation, for code that needs one);
-    ``current_limit`` is the table's largest |command| (given, it must equal it);
+    ``current_limit`` is the table's largest |command| (any of the three given must equal the
+    curve's);
     ``rated_current`` defaults to ``current_limit`` (full command = 1000 per mille).
     """
 
@@ -155,23 +156,25 @@ class ThrusterConfig(StrictModel):
         return self
 
     def _from_curve(self, curve: ThrustCurveConfig) -> None:
-        if self.k_t is not None or self.k_t_reverse is not None:
-            raise ValueError(
-                "k_t / k_t_reverse come from the curve for a thruster with one (its secants "
-                "f_max / current_limit): leave them out"
-            )
         limit = curve.command_limit
-        if self.current_limit is not None and self.current_limit != limit:
-            raise ValueError(
-                f"current_limit {self.current_limit:g} differs from the curve's largest "
-                f"|command| {limit:g}: for a curve thruster it is the table's (leave it out)"
-            )
-        object.__setattr__(self, "current_limit", limit)
+        # The secants through the table's ends: the linear model with the same limits.
+        derived = {
+            "current_limit": limit,
+            "k_t": curve.thrust[-1] / limit,
+            "k_t_reverse": -curve.thrust[0] / limit,
+        }
+        for key, value in derived.items():
+            given = getattr(self, key)
+            # A dumped config comes back with the derived values: those are the curve's own.
+            if given is not None and not math.isclose(given, value, rel_tol=1e-12):
+                raise ValueError(
+                    f"{key} = {given:g} contradicts the curve ({value:g}): for a thruster with "
+                    "a curve it is the curve's (k_t, k_t_reverse its secants f_max / "
+                    "current_limit, current_limit its largest |command|); leave it out"
+                )
+            object.__setattr__(self, key, value)
         if self.rated_current is None:
             object.__setattr__(self, "rated_current", limit)
-        # The secants through the table's ends: the linear model with the same limits.
-        object.__setattr__(self, "k_t", curve.thrust[-1] / limit)
-        object.__setattr__(self, "k_t_reverse", -curve.thrust[0] / limit)
 
     @property
     def f_max(self) -> float:

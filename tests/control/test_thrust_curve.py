@@ -184,9 +184,9 @@ def test_a_linear_curve_is_the_k_t_model():
 @pytest.mark.parametrize(
     "extra, match",
     [
-        ({"k_t": 10.0}, "come from the curve"),
-        ({"k_t_reverse": 7.0}, "come from the curve"),
-        ({"current_limit": 0.8}, "largest"),
+        ({"k_t": 10.0}, "k_t = 10 contradicts the curve"),
+        ({"k_t_reverse": 7.0}, "k_t_reverse = 7 contradicts the curve"),
+        ({"current_limit": 0.8}, "current_limit = 0.8 contradicts the curve"),
     ],
 )
 def test_a_curve_thruster_refuses_a_second_model(extra, match):
@@ -194,6 +194,13 @@ def test_a_curve_thruster_refuses_a_second_model(extra, match):
         ThrusterConfig(
             **UNIT, **extra, curve={"voltage": 16.0, "command": COMMAND, "thrust": THRUST}
         )
+
+
+def test_a_curve_thruster_config_survives_a_dump_and_reload():
+    # what every config overlay does (deep_merge of model_dump): the derived values come back
+    t = ThrusterConfig(**UNIT, curve={"voltage": 16.0, "command": COMMAND, "thrust": THRUST})
+    again = ThrusterConfig.model_validate(t.model_dump())
+    assert again == t and again.k_t == t.k_t and again.curve == t.curve
 
 
 @pytest.mark.parametrize("missing", ["k_t", "current_limit", "rated_current"])
@@ -238,8 +245,8 @@ def test_any_table_is_exact_at_its_points(curve, v):
 @given(tables(), st.floats(0.0, 1.0), volts)
 def test_any_table_is_inverted_outside_its_dead_band(curve, w, v):
     u = curve.commands
-    lo = max(c for c, f in zip(u, curve.thrusts, strict=True) if f == 0.0 and c <= 0.0)
-    hi = min(c for c, f in zip(u, curve.thrusts, strict=True) if f == 0.0 and c >= 0.0)
+    band = [c for c, f in zip(u, curve.thrusts, strict=True) if f == 0.0]
+    lo, hi = min(band), max(band)  # the dead band's edges
     for c in (lo + w * (u[0] - lo), hi + w * (u[-1] - hi)):
         if c not in (lo, hi):
             back = curve.command(curve.thrust(c, v), v)

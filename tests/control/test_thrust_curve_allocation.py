@@ -5,15 +5,17 @@ saturation flags) follow the voltage."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rovd.config import ThrustersConfig
+from rovd.config import ConfigError, ThrustersConfig, load_config
 from rovd.config.thrusters import T200_VOLTAGE_EXPONENT
 from rovd.control.allocation import Allocator
+from tests.conftest import ROOT
 from tests.control.test_thrust_curve import DEAD, KGF, t200_like
 
 COMMAND, THRUST = t200_like()
@@ -138,3 +140,33 @@ def test_the_linear_vehicle_ignores_the_supply(thr_cfg):
     for field in ("currents", "forces", "tau_delivered", "saturated", "scale"):
         np.testing.assert_array_equal(getattr(x, field), getattr(y, field))
     np.testing.assert_array_equal(a.f_max, b.f_max)
+
+
+LINEAR_UNIT = "k_t = 10.0\nk_t_reverse = 7.5\ncurrent_limit = 10.0\nrated_current = 10.0\n"
+
+
+def _jhurov_with_curves(tmp_path, thrust: str) -> Path:
+    """The shipped vehicle with each thruster's k_t model written as a three-point curve."""
+    text = (ROOT / "config" / "jhurov.toml").read_text()
+    assert text.count(LINEAR_UNIT) == 5
+    curve = f"curve = {{ voltage = 16.0, command = [-10.0, 0.0, 10.0], thrust = {thrust} }}\n"
+    src = tmp_path / "curves.toml"
+    src.write_text(text.replace(LINEAR_UNIT, curve))
+    return src
+
+
+def test_the_k_t_model_as_curves_in_toml_allocates_the_same(tmp_path, thr_cfg):
+    cfg = load_config(_jhurov_with_curves(tmp_path, "[-75.0, 0.0, 100.0]")).thrusters
+    linear, curved = Allocator(thr_cfg), Allocator(cfg)
+    assert all(c is not None for c in curved.curves)
+    np.testing.assert_array_equal(curved.f_max, linear.f_max)
+    np.testing.assert_array_equal(curved.f_min, linear.f_min)
+    for tau in ([20.0, 0, -10.0, 0], [400.0, 30.0, 20.0, -5.0], [-3.0, 1.0, 0.5, 0.2]):
+        a, b = linear.allocate(np.array(tau)), curved.allocate(np.array(tau))
+        np.testing.assert_allclose(b.currents, a.currents, rtol=1e-14, atol=1e-14)
+        np.testing.assert_array_equal(b.saturated, a.saturated)
+
+
+def test_a_bad_curve_in_toml_names_its_field(tmp_path):
+    with pytest.raises(ConfigError, match=r"thrusters\.unit\.0\.curve.*decrease"):
+        load_config(_jhurov_with_curves(tmp_path, "[-75.0, 0.0, -100.0]"))
