@@ -12,10 +12,10 @@ IIO driver of that ADC exposes each channel as text files (Linux ABI,
 * ``in_voltageN_offset`` (optional, absent when 0): codes added before scaling.
 
 So the voltage at the ADC pin is ``(raw + offset) · scale`` [mV], and the supply is that times
-the board's divider ratio. Blue Robotics' Power Sense Module divides by 11.0 V/V: the scale
-factor Blue Robotics publishes for it and ArduSub's ``BATT_VOLT_MULT`` for it are 11.0. That
-value is taken from those published settings, not measured here; another board sets
-``divider``.
+the board's divider ratio. Blue Robotics' Power Sense Module divides by 11.0 V/V: the voltage
+scale factor Blue Robotics gives for it, and the ``BATT_VOLT_MULT = 11.0`` that ArduSub setups
+use with it. The value is taken from those published settings, not measured here (an
+assumption to check against a multimeter on the vehicle); another board sets ``divider``.
 
 Reading: each poll opens the raw file, reads it whole and closes it (a sysfs attribute is
 produced afresh on each read from offset 0), in a worker thread (``asyncio.to_thread``): a
@@ -26,9 +26,11 @@ surfacing as ``EIO``) is a lost port: ``last_error`` says why, the driver keeps 
 scale, which a re-bound driver may report anew).
 
 Bytes in (:meth:`PowerDriver.feed`) are the raw file's text; :func:`encode_raw` makes that text
-for a voltage, for the bench's emulator. Rejected (counted in ``health``): not an integer
-(``framing``), empty (``field``), a voltage outside ``[min_volts, max_volts]`` (``range``: a
-disconnected sense line reads near 0 V). ``values``: ``voltage`` [V].
+for a voltage, for the bench's emulator. Bytes fed without :meth:`PowerDriver.run` (the
+lock-step bench) have no scale file behind them: such a driver needs ``scale_mv``. Rejected
+(counted in ``health``): not an integer (``framing``), empty or with no scale known yet
+(``field``), a voltage outside ``[min_volts, max_volts]`` (``range``: a disconnected sense line
+reads near 0 V). ``values``: ``voltage`` [V].
 """
 
 from __future__ import annotations
@@ -123,6 +125,12 @@ class PowerDriver(SerialSensorDriver):
             self.health.reject("framing")
             return []
         if self.scale_mv is None:  # no scale known yet: the reading cannot be converted
+            if not self.health.rejected.get("field"):
+                log.warning(
+                    "%s: no ADC scale known (run() reads the scale file; bytes fed without it "
+                    "need scale_mv): readings refused",
+                    self.name,
+                )
             self.health.reject("field")
             return []
         volts = (int(text) + self.offset) * self.scale_mv * 1e-3 * self.divider
