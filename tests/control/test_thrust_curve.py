@@ -184,9 +184,9 @@ def test_a_linear_curve_is_the_k_t_model():
 @pytest.mark.parametrize(
     "extra, match",
     [
-        ({"k_t": 10.0}, "come from the curve"),
-        ({"k_t_reverse": 7.0}, "come from the curve"),
-        ({"current_limit": 0.8}, "largest"),
+        ({"k_t": 10.0}, "k_t = 10 contradicts the curve"),
+        ({"k_t_reverse": 7.0}, "k_t_reverse = 7 contradicts the curve"),
+        ({"current_limit": 0.8}, "current_limit = 0.8 contradicts the curve"),
     ],
 )
 def test_a_curve_thruster_refuses_a_second_model(extra, match):
@@ -196,9 +196,68 @@ def test_a_curve_thruster_refuses_a_second_model(extra, match):
         )
 
 
+def test_a_curve_thruster_config_survives_a_dump_and_reload():
+    # what every config overlay does (deep_merge of model_dump): the derived values come back
+    t = ThrusterConfig(**UNIT, curve={"voltage": 16.0, "command": COMMAND, "thrust": THRUST})
+    again = ThrusterConfig.model_validate(t.model_dump())
+    assert again == t and again.k_t == t.k_t and again.curve == t.curve
+
+
 @pytest.mark.parametrize("missing", ["k_t", "current_limit", "rated_current"])
 def test_a_thruster_without_a_curve_needs_the_linear_model(missing):
     unit = {**UNIT, "k_t": 10.0, "current_limit": 10.0, "rated_current": 10.0}
     del unit[missing]
     with pytest.raises(ValidationError, match=f"{missing} is required"):
         ThrusterConfig(**unit)
+
+
+gaps = st.lists(st.floats(0.01, 0.5), min_size=1, max_size=6)
+steps = st.lists(st.floats(0.01, 50.0), min_size=1, max_size=6)
+
+
+@st.composite
+def tables(draw) -> ThrustCurve:
+    """Any valid table: a dead band [lo, hi] around 0 (possibly the single point 0), then
+    strictly increasing thrust outside it on either side."""
+    lo, hi = -draw(st.floats(0.0, 0.2)), draw(st.floats(0.0, 0.2))
+    neg_u, neg_f, pos_u, pos_f = draw(gaps), draw(steps), draw(gaps), draw(steps)
+    k = min(len(neg_u), len(neg_f))
+    m = min(len(pos_u), len(pos_f))
+    command = [lo - sum(neg_u[:i]) for i in range(k, 0, -1)] + [lo]
+    thrust = [-sum(neg_f[:i]) for i in range(k, 0, -1)] + [0.0]
+    if hi > lo:
+        command.append(hi)
+        thrust.append(0.0)
+    command += [hi + sum(pos_u[: i + 1]) for i in range(m)]
+    thrust += [sum(pos_f[: i + 1]) for i in range(m)]
+    return ThrustCurve(command, thrust, draw(st.floats(10.0, 50.0)), draw(st.floats(0.0, 2.5)))
+
+
+@given(tables(), volts)
+def test_any_table_is_exact_at_its_points(curve, v):
+    for u, f in zip(curve.commands, curve.thrusts, strict=True):
+        assert curve.thrust(u) == f
+        assert curve.thrust(u, v) == f * curve.gain(v)
+        if f != 0.0:
+            assert curve.command(f) == u
+
+
+@given(tables(), st.floats(0.0, 1.0), volts)
+def test_any_table_is_inverted_outside_its_dead_band(curve, w, v):
+    u = curve.commands
+    band = [c for c, f in zip(u, curve.thrusts, strict=True) if f == 0.0]
+    lo, hi = min(band), max(band)  # the dead band's edges
+    for c in (lo + w * (u[0] - lo), hi + w * (u[-1] - hi)):
+        if c not in (lo, hi):
+            back = curve.command(curve.thrust(c, v), v)
+            assert back == pytest.approx(c, rel=1e-9, abs=1e-9)
+
+
+@given(tables(), st.lists(st.floats(-3.0, 3.0), min_size=2, max_size=20), volts)
+def test_any_table_is_monotone_both_ways(curve, xs, v):
+    xs = sorted(xs)
+    f = [curve.thrust(x, v) for x in xs]
+    assert f == sorted(f)
+    span = max(abs(curve.f_min(v)), curve.f_max(v))
+    g = [curve.command(x * span, v) for x in xs]
+    assert g == sorted(g)
