@@ -236,9 +236,14 @@ class CommissionConfig(StrictModel):
     depth filter's σ_v ≈ 0.014 m/s) is below the noise at this impulse: the vertical
     thrusters come out "unclear", never "ok" by chance. ``min_gain`` / ``max_gain``: the
     range of ĝ (measured / expected) that passes.
+
+    ``command``: the pulse in the thrusters' own command unit, instead of ``current_a``.
+    Required when the thrusters have thrust curves (``thrusters.unit.curve``): their command
+    is an ESC's throttle in [-1, 1], where 5 "A" would be clipped to full throttle.
     """
 
     current_a: Annotated[Positive, Field(le=50.0)] = 5.0
+    command: Annotated[Positive, Field(le=50.0)] | None = None
     pulse_s: Annotated[Positive, Field(le=10.0)] = 0.5
     settle_s: Annotated[NonNegative, Field(le=60.0)] = 3.0
     tail_s: Annotated[NonNegative, Field(le=10.0)] = 0.3

@@ -59,6 +59,13 @@ class RovdConfig(StrictModel):
             self._check_bounds(dof)
         self._check_identify_envelope()
         self._check_failsafe()
+        curved = [t.name for t in self.thrusters.unit if t.curve is not None]
+        if curved and self.daemon.commission.command is None:
+            raise ValueError(
+                f"daemon.commission.command is required: thrusters {', '.join(curved)} have "
+                "thrust curves, whose command is not a current (current_a would be clipped to "
+                "the full command)"
+            )
         period = 1.0 / self.control.rate_hz
         if not self.daemon.realtime.wake_early(period) < period / 2:
             raise ValueError(

@@ -77,7 +77,8 @@ class Commissioning:
         self.n = len(self.names)
         self.cfg = cfg
         self.t0 = t0
-        self.current = [min(cfg.current_a, float(lim)) for lim in i_limit]
+        pulse = cfg.current_a if cfg.command is None else cfg.command
+        self.current = [min(pulse, float(lim)) for lim in i_limit]
         self.impulses = Impulses(self.b, model, 0.0)
         self.period = cfg.settle_s + cfg.pulse_s + cfg.tail_s
         self.results: list[PulseResult] = []

@@ -63,8 +63,9 @@ class CommissionRun:
         )
         pulse = cfg.daemon.commission
         log.info(
-            "commissioning: station held; each thruster +%.2g A for %.2g s in turn (%.0f s)",
-            pulse.current_a,
+            "commissioning: station held; each thruster +%.2g %s for %.2g s in turn (%.0f s)",
+            pulse.current_a if pulse.command is None else pulse.command,
+            "A" if pulse.command is None else "(command)",
             pulse.pulse_s,
             self.test.period * self.allocator.n,
         )

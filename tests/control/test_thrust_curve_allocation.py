@@ -151,7 +151,8 @@ def _jhurov_with_curves(tmp_path, thrust: str) -> Path:
     assert text.count(LINEAR_UNIT) == 5
     curve = f"curve = {{ voltage = 16.0, command = [-10.0, 0.0, 10.0], thrust = {thrust} }}\n"
     src = tmp_path / "curves.toml"
-    src.write_text(text.replace(LINEAR_UNIT, curve))
+    # a curve's command is not a current: the commissioning pulse must say its size
+    src.write_text(text.replace(LINEAR_UNIT, curve) + "\n[daemon.commission]\ncommand = 5.0\n")
     return src
 
 
@@ -170,3 +171,22 @@ def test_the_k_t_model_as_curves_in_toml_allocates_the_same(tmp_path, thr_cfg):
 def test_a_bad_curve_in_toml_names_its_field(tmp_path):
     with pytest.raises(ConfigError, match=r"thrusters\.unit\.0\.curve.*decrease"):
         load_config(_jhurov_with_curves(tmp_path, "[-75.0, 0.0, -100.0]"))
+
+
+def test_a_curve_vehicle_must_size_its_commissioning_pulse_in_its_command(tmp_path):
+    src = _jhurov_with_curves(tmp_path, "[-75.0, 0.0, 100.0]")
+    src.write_text(src.read_text().replace("[daemon.commission]\ncommand = 5.0\n", ""))
+    with pytest.raises(ConfigError, match=r"daemon\.commission\.command is required"):
+        load_config(src)
+
+
+def test_the_commissioning_pulse_is_the_command_when_given():
+    from rovd.config.daemon import CommissionConfig
+    from rovd.control.commission import Commissioning
+
+    b = [[1.0], [0.0], [0.0], [0.0]]
+    model = [[100.0, 10.0, 0.0, 0.0]] * 4
+    amps = Commissioning(b, ["t"], model, [1.0], CommissionConfig(), 0.0)
+    throttle = Commissioning(b, ["t"], model, [1.0], CommissionConfig(command=0.2), 0.0)
+    assert amps.current == [1.0]  # 5 A clipped to the limit: why curves must give command
+    assert throttle.current == [0.2]
