@@ -9,6 +9,7 @@ list and its status. The defaults here are the one default table.
 
 from __future__ import annotations
 
+import re
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
@@ -138,48 +139,119 @@ class Ln200Sensor(SensorPort):
     max_bridge_frames: Annotated[int, Field(ge=0, le=100)] = 5
 
 
+_TCP = re.compile(r"tcp://([^:/\s]+)(?::(\d{1,5}))?/?")
+
+
 class DvlSensor(SensorPort):
-    """Water Linked DVL-A50/A125 (``drivers/dvl.py``): a pyserial URL (115200 8N1) or
-    ``tcp://host:16171`` (the JSON stream). Off unless the vehicle carries one."""
+    """Water Linked DVL-A50/A125 (``drivers/dvl.py``): ``port`` a pyserial URL (the serial
+    protocol, 115200 8N1) or ``tcp://host[:port]`` (the JSON stream, port 16171 by default);
+    ``max_speed_m_s`` [m/s] (a valid velocity component beyond it is refused),
+    ``max_altitude_m`` [m], ``check_version`` (ask ``wcv`` at start-up on a serial line; a
+    protocol other than 2.x is refused), ``version_timeout_s`` [s] to wait for the reply. Off
+    unless the vehicle carries one."""
 
     port: str = "tcp://192.168.194.95:16171"
     baudrate: Baud = 115200
     stale_after_s: Positive = 1.0  # the A50 reports at 2-26 Hz by altitude: 2 missed at 2 Hz
     frozen_after_s: Positive | None = 2.0
     enabled: bool = False
+    max_speed_m_s: Annotated[Finite, Field(gt=0.0, le=50.0)] = 5.0
+    max_altitude_m: Annotated[Finite, Field(gt=0.0, le=10_000.0)] = 1000.0
+    check_version: bool = True
+    version_timeout_s: Annotated[Finite, Field(gt=0.0, le=30.0)] = 1.0
+
+    @model_validator(mode="after")
+    def _check(self) -> DvlSensor:
+        if self.port.startswith("tcp://"):
+            m = _TCP.fullmatch(self.port)
+            if m is None or (m.group(2) is not None and not 0 < int(m.group(2)) < 65536):
+                raise ValueError(f"port: {self.port!r} is not tcp://host[:port]")
+        return self
 
 
 class UsblSensor(SensorPort):
-    """USBL position as NMEA ``GGA`` from the topside (``drivers/usbl.py``). Off unless the
-    vehicle carries one."""
+    """USBL position as NMEA ``GGA`` from the topside (``drivers/usbl.py``): ``origin_lat``,
+    ``origin_lon`` [deg] (WGS-84) and ``origin_alt`` [m] of the local NED frame the fixes are
+    converted to (required when the sensor is enabled), ``max_range_m`` [m] (a fix farther from
+    the origin is refused), ``require_checksum``. Off unless the vehicle carries one."""
 
     port: str = "/dev/ttyUSB1"
     baudrate: Baud = 4800
     stale_after_s: Positive = 5.0  # 1 Hz fixes, acoustic: several may be lost in a row
     frozen_after_s: Positive | None = 5.0
     enabled: bool = False
+    origin_lat: Annotated[Finite, Field(ge=-90.0, le=90.0)] | None = None
+    origin_lon: Annotated[Finite, Field(ge=-180.0, le=360.0)] | None = None
+    origin_alt: Annotated[Finite, Field(ge=-11_000.0, le=10_000.0)] = 0.0
+    max_range_m: Annotated[Finite, Field(gt=0.0, le=100_000.0)] = 10_000.0
+    require_checksum: bool = True
+
+    @model_validator(mode="after")
+    def _check(self) -> UsblSensor:
+        for name in ("origin_lat", "origin_lon"):
+            if self.enabled and getattr(self, name) is None:
+                raise ValueError(f"{name}: required when the USBL is enabled (the local origin)")
+        if (self.origin_lat is None) != (self.origin_lon is None):
+            missing = "origin_lat" if self.origin_lat is None else "origin_lon"
+            raise ValueError(f"{missing}: origin_lat and origin_lon are set together")
+        return self
 
 
 class AhrsSensor(SensorPort):
-    """VectorNav VN-100 ``$VNYMR`` (``drivers/ahrs.py``): heading and yaw rate. Off unless the
-    vehicle carries one."""
+    """VectorNav VN-100 ``$VNYMR`` (``drivers/ahrs.py``): heading, attitude and body rates;
+    ``max_rate`` [rad/s] (a body rate beyond it is refused; the gyros measure ±2000 °/s). Off
+    unless the vehicle carries one."""
 
     port: str = "/dev/ttyUSB2"
     baudrate: Baud = 115200
     stale_after_s: Positive = 0.125  # 5 missed 40 Hz frames
     frozen_after_s: Positive | None = 0.5
     enabled: bool = False
+    max_rate: Annotated[Finite, Field(gt=0.0, le=100.0)] = 34.9  # 2000 deg/s
 
 
 class PowerSensor(SensorPort):
     """The supply (battery) voltage (``drivers/power.py``), for the thrust curves' voltage
-    compensation. Off unless the vehicle's thrusters have curves."""
+    compensation. Off unless the vehicle's thrusters have curves.
+
+    ``port``: the IIO channel's ``in_voltageN_raw`` file; ``divider`` [V/V] of the power-sense
+    board (Blue Robotics' Power Sense Module: 11.0); ``scale_mv`` [mV per code] (none: the
+    ``in_voltageN_scale`` file beside the raw one); ``rate_hz`` polls per second;
+    ``min_volts``/``max_volts`` [V]: the plausible range, a reading outside is refused;
+    ``fallback_volts`` [V]: the supply the allocator assumes while no fresh reading arrives
+    (none: each curve's table voltage). Set it to the battery's end-of-discharge voltage: below
+    the true supply the allocator understates its authority (saturation flagged early, the
+    adaptation frozen, up to ``(V / fallback)^γ`` more thrust than asked), the safe side; the
+    table's voltage overstates it once the battery has drained below it.
+    """
 
     port: str = "/sys/bus/iio/devices/iio:device0/in_voltage0_raw"
     baudrate: Baud = 9600  # unused: the ADC is read through sysfs
-    stale_after_s: Positive = 1.0
+    stale_after_s: Positive = 1.0  # 10 missed polls at 10 Hz
     frozen_after_s: Positive | None = None  # a resting battery's voltage may well stand still
     enabled: bool = False
+    divider: Positive = 11.0
+    scale_mv: Positive | None = None
+    rate_hz: Annotated[Positive, Field(le=1000.0)] = 10.0
+    # a T200 runs on 6-20 V; below 5 V the sense line is open, 36 V is about a 3.3 V ADC x 11
+    min_volts: Positive = 5.0
+    max_volts: Positive = 36.0
+    fallback_volts: Positive | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> PowerSensor:
+        _ordered_range((self.min_volts, self.max_volts), "(min_volts, max_volts)")
+        if self.fallback_volts is not None and not (
+            self.min_volts <= self.fallback_volts <= self.max_volts
+        ):
+            raise ValueError("fallback_volts must lie within [min_volts, max_volts]")
+        return self
+
+    def driver_kwargs(self) -> dict[str, Any]:
+        """The driver's options: the port's, without the allocator's fallback voltage."""
+        kwargs = super().driver_kwargs()
+        del kwargs["fallback_volts"]
+        return kwargs
 
 
 class SensorsConfig(StrictModel):

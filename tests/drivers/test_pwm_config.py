@@ -72,3 +72,29 @@ def test_the_tables_load_from_toml(jhurov_path, tmp_path):
     # the JHUROV's thrusters take amperes: a throttle backend refuses them, naming the file
     with pytest.raises(ConfigError, match=r"pwm\.toml.*at most 1"):
         load_config(jhurov_path, [pwm])
+
+
+T200 = {  # a throttle table: dead band ±0.1 (1460..1540 µs), at 16 V
+    "voltage": 16.0,
+    "command": [-1.0, -0.1, 0.1, 1.0],
+    "thrust": [-40.0, 0.0, 0.0, 51.0],
+}
+
+
+def _curve_thrusters(thr_cfg, **top):
+    data = thr_cfg.model_dump()
+    for u in data["unit"]:
+        for key in ("k_t", "k_t_reverse", "current_limit", "rated_current"):
+            u.pop(key)
+        u["curve"] = T200
+    data.update(top)
+    return ThrustersConfig.model_validate(data)
+
+
+def test_throttle_curve_thrusters_fit_both_throttle_backends(tmp_path, thr_cfg):
+    pwm = _curve_thrusters(
+        thr_cfg, backend="pwm", pwm={"chip": str(tmp_path), "channels": CHANNELS}
+    )
+    assert [u.current_limit for u in pwm.unit] == [1.0] * 5  # the table's largest |command|
+    duty = _curve_thrusters(thr_cfg, backend="vesc", vesc={"command": "duty"})
+    assert duty.vesc.command == "duty"
