@@ -273,6 +273,15 @@ class ThrustersConfig(StrictModel):
                 )
         return self
 
+    @property
+    def command_timeout(self) -> float | None:
+        """How long [s] the thrusters keep a command without a new one before they stop: the
+        CAN drives' RPDO deadline (the lock-step loopback stands in for them), or the PWM
+        neutral guard's (None: the guard is turned off)."""
+        if self.backend == "pwm":
+            return self.pwm.command_timeout or None
+        return self.can.command_timeout
+
 
 def configuration_column(t: ThrusterConfig) -> tuple[float, float, float, float]:
     """Column of the configuration matrix: body wrench [x1 x2 x3 x4] of 1 N of thrust.

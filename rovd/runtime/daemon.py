@@ -394,7 +394,8 @@ class Daemon:
         if tick.missed or tick.lateness > self.period:
             self.late_ticks += 1
             self.missed_ticks += tick.missed
-            if res.mode.thrusting and lateness > self.cfg.thrusters.can.command_timeout:
+            timeout = self.cfg.thrusters.command_timeout
+            if res.mode.thrusting and timeout is not None and lateness > timeout:
                 # Below the overrun limit no failsafe trips, but the drives' own command
                 # timeout did: thrust was off meanwhile, and the operator is told.
                 log.warning(
@@ -402,8 +403,8 @@ class Daemon:
                     "command timeout (%.0f ms): they held zero current for up to %.0f ms",
                     lateness * 1e3,
                     tick.missed,
-                    self.cfg.thrusters.can.command_timeout * 1e3,
-                    (lateness - self.cfg.thrusters.can.command_timeout + self.period) * 1e3,
+                    timeout * 1e3,
+                    (lateness - timeout + self.period) * 1e3,
                 )
         for events in (self.estimator.events, self.core.events):  # the estimator's come first
             for level, event in events:

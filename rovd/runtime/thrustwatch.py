@@ -30,6 +30,12 @@ class ThrustWatch:
         self.estimator = estimator
         check_cfg = cfg.daemon.thrust_check
         self.check: ThrustCheck | None = None
+        if not check_cfg.enabled and cfg.thrusters.backend == "pwm":
+            # ESCs on PWM report nothing back: this check is the only sign of thrust there is.
+            log.warning(
+                "daemon.thrust_check is off and the PWM ESCs give no feedback: nothing will "
+                "notice a thruster that does not push"
+            )
         if check_cfg.enabled:
             amax = accel_bounds(cfg)
             self.check = ThrustCheck(
