@@ -1,0 +1,370 @@
+"""Fuzz the navigation parsers (DVL, USBL GGA, VN-100) through their drivers' ``feed``.
+
+``python -m bench.fuzz_parsers [--n 100000] [--seed 1] [--only dvl,usbl,ahrs] [--json]``
+
+For each driver ``n`` inputs, an equal share of each kind:
+
+* ``random``: random bytes with the protocol's tokens (start bytes, ``*``, ``,``, ``;``, JSON
+  punctuation, line ends) sprinkled in;
+* ``mutated``: valid frames with bytes flipped, inserted, deleted or duplicated (the checksum
+  then refuses almost all of them);
+* ``resealed``: the same mutations, then the checksum recomputed, so that the field parsers,
+  not the checksum, must refuse them;
+* ``truncated``: valid frames cut at a random byte, then followed by more input;
+* ``endless``: a start token then 1-20 kB without a line end;
+* ``huge``: one number of a valid frame replaced by a huge one (400 digits, ``1e309``,
+  ``-1e999``, a 30-digit integer, ``9.9e307``), resealed;
+* ``nantext``: one field replaced by ``nan``, ``inf``, ``-inf``, ``NaN``, ``Infinity``, empty
+  or a letter, resealed.
+
+Inputs go into long-lived drivers as one stream cut into random chunks (state carries over, as
+on a noisy line); every 100 inputs the stream must recover: a line end and valid frames decode
+again. Counted as a crash: an exception out of ``feed``, the decoder's catch-all firing
+(``internal``), a buffer beyond its cap, no recovery, or an emitted measurement that breaks the
+driver's contract: a value that is not finite where the contract allows no NaN (the documented
+NaNs: the DVL's velocities when ``valid`` is 0, its ``altitude``, ``latency`` and, from ``wrx``,
+variances; the USBL's ``age`` and ``hdop``), an infinity anywhere, a key set other than the
+contract's, or a heading outside [0, 2π). ``tests/drivers/test_fuzz_parsers.py`` runs a short
+version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import random
+import re
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from rovd.drivers import ahrs, dvl, usbl
+from rovd.drivers.framing import nmea_checksum
+from rovd.drivers.measurement import Measurement
+from rovd.drivers.serial_base import SerialSensorDriver
+
+KINDS = ("random", "mutated", "resealed", "truncated", "endless", "huge", "nantext")
+HUGE = (b"9" * 400, b"1e309", b"-1e999", b"123456789012345678901234567890", b"9.9e307", b"1e-400")
+NANTEXT = (b"nan", b"inf", b"-inf", b"NaN", b"Infinity", b"", b"y", b"-", b".", b"+")
+_NUMBER = re.compile(rb"[+-]?\d+(?:\.\d+)?(?:e[+-]?\d+)?")
+_DAY0 = 1_766_361_600.0  # a Unix midnight: the USBL's clock in the fuzz runs
+
+
+@dataclass
+class Target:
+    """A driver factory, a valid-frame generator, the checksum sealer and the contract check."""
+
+    name: str
+    make: Callable[[], SerialSensorDriver]
+    frame: Callable[[random.Random, int], bytes]
+    seal: Callable[[bytes], bytes]  # recompute the checksum of a (mutated) frame
+    check: Callable[[Measurement], str | None]  # a contract violation, or None
+    tokens: tuple[bytes, ...]
+    cap: int  # the decoder's buffer cap [bytes]
+
+
+# ---- DVL -------------------------------------------------------------------------------------
+
+_DVL_VEL = {"vx", "vy", "vz", "valid", "altitude", "fom", "var_vx", "var_vy", "var_vz"}
+_DVL_VEL |= {"latency", "status"}
+_DVL_DR = {"dr_x", "dr_y", "dr_z", "dr_std", "dr_roll", "dr_pitch", "dr_yaw", "status"}
+
+
+def _dvl_frame(r: random.Random, k: int) -> bytes:
+    v = [r.uniform(-3, 3) for _ in range(3)]
+    valid = r.random() < 0.8
+    alt, fom = r.uniform(-1, 100), r.uniform(0, 1)
+    cov = [r.uniform(0, 1e-3) for _ in range(9)]
+    tov = r.randrange(1, 2**52)
+    tot, st = tov + r.randrange(0, 300_000), r.choice((0, 0, 0, 1))
+    kind = k % 5
+    if kind == 0:
+        return dvl.encode_wrz(*v, valid, alt, fom, cov, tov, tot, 100.0, st)
+    if kind == 1:
+        return dvl.encode_json_velocity(*v, valid, alt, fom, cov, tov, tot, 100.0, st)
+    if kind == 2:
+        return dvl.encode_wrx(*v, valid, alt, fom, 100.0, st)
+    pos = [r.uniform(-500, 500) for _ in range(3)]
+    ang = [r.uniform(-180, 180) for _ in range(3)]
+    if kind == 3:
+        return dvl.encode_wrp(r.uniform(0, 1e5), *pos, r.uniform(0, 5), *ang, st)
+    return dvl.encode_json_position(r.uniform(0, 1e5), *pos, r.uniform(0, 5), *ang, st)
+
+
+def _dvl_seal(frame: bytes) -> bytes:
+    body = frame.rstrip(b"\r\n")
+    if body.startswith(b"{"):
+        return body + b"\n"
+    star = body.rfind(b"*")
+    body = body if star == -1 else body[:star]
+    return body + f"*{dvl.crc8(body):02x}\n".encode()
+
+
+def _dvl_check(m: Measurement) -> str | None:
+    v = m.values
+    if set(v) not in (_DVL_VEL, _DVL_DR):
+        return f"keys {sorted(v)}"
+    nan_ok = {"altitude", "latency", "var_vx", "var_vy", "var_vz"}
+    if "valid" in v:
+        if v["valid"] not in (0.0, 1.0):
+            return f"valid {v['valid']}"
+        if v["valid"] == 0.0:
+            nan_ok |= {"vx", "vy", "vz"}
+            if not all(math.isnan(v[k]) for k in ("vx", "vy", "vz")):
+                return "a velocity without bottom lock that is not NaN"
+    if v["status"] not in (0.0, 1.0):
+        return f"status {v['status']}"
+    return _finite(v, nan_ok)
+
+
+# ---- USBL ------------------------------------------------------------------------------------
+
+_ORIGIN = (59.9, 10.7)
+
+
+def _usbl_frame(r: random.Random, k: int) -> bytes:
+    lat = _ORIGIN[0] + r.uniform(-0.02, 0.02)
+    lon = _ORIGIN[1] + r.uniform(-0.04, 0.04)
+    utc = r.uniform(0, 86_400) if k % 4 else None
+    alt = -r.uniform(0, 500) if k % 3 else None
+    hdop = r.uniform(0.5, 5) if k % 2 else None
+    sats = r.randrange(0, 13) if k % 5 else None
+    talker = r.choice(("GP", "GN", "IN"))
+    q = r.choice((1, 1, 2, 4, 5, 6))
+    return usbl.encode_gga(lat, lon, utc, q, sats, hdop, alt, talker)
+
+
+def _nmea_seal(frame: bytes) -> bytes:
+    body = frame.rstrip(b"\r\n")
+    star = body.rfind(b"*")
+    body = (body if star == -1 else body[:star])[1:]
+    return b"$" + body + f"*{nmea_checksum(body):02X}\r\n".encode()
+
+
+def _usbl_check(m: Measurement) -> str | None:
+    keys = set(m.values)
+    if keys - {"z"} != {"x", "y", "age", "quality", "hdop"}:
+        return f"keys {sorted(keys)}"
+    if not 1.0 <= m.values["quality"] <= 9.0:
+        return f"quality {m.values['quality']}"
+    return _finite(m.values, {"age", "hdop"})
+
+
+# ---- AHRS ------------------------------------------------------------------------------------
+
+_AHRS = {"heading", "pitch", "roll", "rate", "p", "q"}
+
+
+def _ahrs_frame(r: random.Random, k: int) -> bytes:
+    ang = (r.uniform(-180, 180), r.uniform(-90, 90), r.uniform(-180, 180))
+    mag = tuple(r.uniform(-1, 1) for _ in range(3))
+    acc = tuple(r.uniform(-20, 20) for _ in range(3))
+    gyro = tuple(r.uniform(-5, 5) for _ in range(3))
+    return ahrs.encode_vnymr(*ang, mag, acc, gyro, crc=k % 4 == 0)
+
+
+def _ahrs_seal(frame: bytes) -> bytes:
+    body = frame.rstrip(b"\r\n")
+    star = body.rfind(b"*")
+    crc = star != -1 and len(body) - star == 5
+    body = (body if star == -1 else body[:star])[1:]
+    tail = f"*{ahrs.crc16(body):04X}" if crc else f"*{nmea_checksum(body):02X}"
+    return b"$" + body + tail.encode() + b"\r\n"
+
+
+def _ahrs_check(m: Measurement) -> str | None:
+    if set(m.values) != _AHRS:
+        return f"keys {sorted(m.values)}"
+    if not 0.0 <= m.values["heading"] < 2 * math.pi:
+        return f"heading {m.values['heading']}"
+    return _finite(m.values, set())
+
+
+def _finite(values: dict[str, float], nan_ok: set[str]) -> str | None:
+    for k, x in values.items():
+        if math.isinf(x) or (math.isnan(x) and k not in nan_ok):
+            return f"{k} = {x}"
+    return None
+
+
+def _make_usbl() -> usbl.UsblDriver:
+    d = usbl.UsblDriver("loop://", origin_lat=_ORIGIN[0], origin_lon=_ORIGIN[1])
+    d.utc_of = lambda t: _DAY0 + t
+    return d
+
+
+TARGETS = [
+    Target("dvl", lambda: dvl.DvlDriver("loop://"), _dvl_frame, _dvl_seal, _dvl_check,
+           (b"w", b"wrz,", b"wrp,", b"{", b"}", b"*", b",", b";", b'"', b":"), dvl.MAX_JSON),
+    Target("usbl", _make_usbl, _usbl_frame, _nmea_seal, _usbl_check,
+           (b"$", b"$GPGGA,", b"*", b","), usbl.MAX_SENTENCE),
+    Target("ahrs", lambda: ahrs.AhrsDriver("loop://"), _ahrs_frame, _ahrs_seal, _ahrs_check,
+           (b"$", b"$VNYMR,", b"*", b","), ahrs.MAX_SENTENCE),
+]  # fmt: skip
+
+
+# ---- the campaign ----------------------------------------------------------------------------
+
+
+def _mutate(r: random.Random, frame: bytearray) -> bytearray:
+    for _ in range(r.randint(1, 4)):
+        op = r.randrange(4)
+        i = r.randrange(len(frame))
+        if op == 0:
+            frame[i] ^= 1 << r.randrange(8)
+        elif op == 1:
+            frame.insert(i, r.randrange(256))
+        elif op == 2 and len(frame) > 1:
+            del frame[i]
+        else:
+            frame[i:i] = frame[i : i + r.randint(1, 8)]
+    return frame
+
+
+def _replace_field(r: random.Random, frame: bytes, choices: tuple[bytes, ...]) -> bytes:
+    """``frame`` with one of its numbers (or, failing that, one field) replaced."""
+    numbers = list(_NUMBER.finditer(frame))
+    if not numbers:
+        return frame
+    m = r.choice(numbers)
+    return frame[: m.start()] + r.choice(choices) + frame[m.end() :]
+
+
+def _input(t: Target, kind: str, r: random.Random, k: int) -> bytes:
+    ends = (b"\r", b"\n", b"\r\n")
+    if kind == "random":
+        parts = [r.randbytes(r.randint(0, 60)) for _ in range(r.randint(1, 5))]
+        parts += [r.choice(t.tokens + ends) for _ in range(r.randint(0, 6))]
+        r.shuffle(parts)
+        return b"".join(parts)
+    if kind == "endless":
+        body = r.randbytes(r.randint(1000, 20000)).replace(b"\r", b"0").replace(b"\n", b"0")
+        return t.tokens[0] + body
+    frame = t.frame(r, k)
+    if kind == "mutated":
+        return bytes(_mutate(r, bytearray(frame)))
+    if kind == "resealed":
+        return t.seal(bytes(_mutate(r, bytearray(frame.rstrip(b"\r\n")))))
+    if kind == "truncated":
+        return frame[: r.randrange(1, len(frame))]
+    body = frame.rstrip(b"\r\n")
+    star = body.rfind(b"*") if not body.startswith(b"{") else -1
+    head, tail = (body, b"") if star == -1 else (body[:star], body[star:])
+    return t.seal(_replace_field(r, head, HUGE if kind == "huge" else NANTEXT) + tail)
+
+
+@dataclass
+class Result:
+    inputs: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
+    crashes: int = 0
+    crash_examples: list[str] = field(default_factory=list)
+    accepted: int = 0
+    with_nan: int = 0  # accepted measurements carrying a documented NaN
+    rejected: dict[str, int] = field(default_factory=dict)
+    recoveries: int = 0
+    seconds: float = 0.0
+
+
+def _buffer_len(d: SerialSensorDriver) -> int:
+    return len(d._framer._buf)  # type: ignore[attr-defined]
+
+
+def _recovers(t: Target, d: SerialSensorDriver, r: random.Random, k: int, now: float) -> bool:
+    before = d.health.accepted
+    d.feed(b"\r\n" + b"".join(t.frame(r, k + i) for i in range(4)), now)
+    return d.health.accepted - before == 4
+
+
+def fuzz(t: Target, n: int, seed: int = 1) -> Result:
+    """Run ``n`` inputs (an equal share of each kind) through ``t``'s driver."""
+    r = random.Random(f"{seed}:{t.name}")
+    res = Result()
+    d = t.make()
+    t0 = time.perf_counter()
+    now = 0.0
+    seq = 1
+
+    def crash(what: str) -> None:
+        res.crashes += 1
+        if len(res.crash_examples) < 10:
+            res.crash_examples.append(what)
+
+    for k in range(n):
+        kind = KINDS[k % len(KINDS)]
+        res.inputs[kind] += 1
+        data = _input(t, kind, r, seq)
+        seq += 1
+        out: list[Measurement] = []
+        try:
+            cuts = sorted(r.randrange(len(data) + 1) for _ in range(r.randint(0, 3)))
+            prev = 0
+            for c in [*cuts, len(data)]:
+                now += 0.001
+                out += d.feed(data[prev:c], now)
+                prev = c
+        except Exception as e:  # feed must never raise
+            crash(f"{kind}: {e!r}")
+            d = t.make()
+            continue
+        for m in out:
+            why = t.check(m)
+            if why is not None:
+                crash(f"{kind}: {why} from {data[:80]!r}")
+            res.with_nan += any(math.isnan(x) for x in m.values.values())
+        if d.health.rejected.get("internal", 0) or _buffer_len(d) > t.cap:
+            crash(f"{kind}: internal error or buffer beyond its cap after {data[:40]!r}")
+        if k % 100 == 99:
+            res.recoveries += 1
+            if not _recovers(t, d, r, seq, now):
+                crash(f"no recovery after {kind}: {data[:40]!r}")
+            seq += 8
+            _collect(res, d)
+            d = t.make()
+    _collect(res, d)
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def _collect(res: Result, d: SerialSensorDriver) -> None:
+    res.accepted += d.health.accepted
+    for k, v in d.health.rejected.items():
+        res.rejected[k] = res.rejected.get(k, 0) + v
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m bench.fuzz_parsers", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--n", type=int, default=100_000, help="inputs per parser")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--only", help="comma-separated parsers (default: all)")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    logging.getLogger("rovd.drivers").setLevel(logging.ERROR)  # a high-temperature warning each
+    names = [t.name for t in TARGETS]
+    only = args.only.split(",") if args.only else names
+    unknown = sorted(set(only) - set(names))
+    if unknown or args.n < 1:
+        p.error(f"unknown parser {unknown}; known: {names}" if unknown else "--n must be >= 1")
+    results = {t.name: fuzz(t, args.n, args.seed) for t in TARGETS if t.name in only}
+    if args.json:
+        print(json.dumps({k: v.__dict__ for k, v in results.items()}, indent=2))
+    else:
+        print(f"{'parser':6} {'inputs':>8} {'crashes':>8} {'accepted':>9} {'with NaN':>9} "
+              f"{'recovered':>9} {'time [s]':>8}  rejected by reason")  # fmt: skip
+        for name, v in results.items():
+            rej = ", ".join(f"{k} {c}" for k, c in sorted(v.rejected.items()))
+            print(
+                f"{name:6} {sum(v.inputs.values()):8d} {v.crashes:8d} {v.accepted:9d} "
+                f"{v.with_nan:9d} {v.recoveries:9d} {v.seconds:8.1f}  {rej}"
+            )
+            for ex in v.crash_examples:
+                print(f"    crash: {ex}")
+    return 1 if any(v.crashes for v in results.values()) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
