@@ -273,9 +273,9 @@ def _buffer_len(d: SerialSensorDriver) -> int:
 
 
 def _recovers(t: Target, d: SerialSensorDriver, r: random.Random, k: int, now: float) -> bool:
-    before = d.health.accepted
-    d.feed(b"\r\n" + b"".join(t.frame(r, k + i) for i in range(4)), now)
-    return d.health.accepted - before == 4
+    out = d.feed(b"\r\n" + b"".join(t.frame(r, k + i) for i in range(4)), now)
+    # a truncation that cut only the line end is completed by the leading CR LF: 5 then
+    return len(out) >= 4 and all(t.check(m) is None for m in out)
 
 
 def fuzz(t: Target, n: int, seed: int = 1) -> Result:

@@ -8,7 +8,7 @@ One driver, two transports, chosen by the URL:
   every byte before the ``*`` as two hex digits, required on everything the DVL sends;
 * ``tcp://host[:port]`` (port 16171 by default): the newline-delimited JSON stream, read through
   pyserial's ``socket://``, so the base class's reconnect loop reopens a dropped link (a DVL in
-  thermal shutdown drops it).
+  thermal shutdown drops it), and one silent for ``silence_reconnect_s`` (half-open).
 
 Either kind of line is decoded whichever transport carried it (a ``w`` starts a packet, ``{`` a
 JSON object), so bytes handed to :meth:`~rovd.drivers.serial_base.SerialSensorDriver.feed` by
@@ -45,18 +45,20 @@ waiting are dropped (their arrival stamps would be late) except those after the 
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import json
 import logging
 import math
 import re
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Unpack
 
 from .framing import decimal
 from .measurement import Measurement, SensorHealth
-from .serial_base import LineSensorDriver, PortOptions
+from .serial_base import LineSensorDriver, PortLost, PortOptions
 
 log = logging.getLogger(__name__)
 
@@ -172,7 +174,10 @@ class DvlDriver(LineSensorDriver):
 
     Options: ``max_speed_m_s`` [m/s] (a valid velocity component beyond it is refused
     ``range``), ``max_altitude_m`` [m], ``check_version`` (send ``wcv`` at start-up on a serial
-    line), ``version_timeout_s`` [s].
+    line), ``version_timeout_s`` [s], ``silence_reconnect_s`` [s] (over TCP: no byte for this
+    long and the link is taken as lost and reopened, because a DVL that loses power leaves a
+    half-open connection that never reports its end; the DVL reports at ≥ 2 Hz with or without
+    bottom lock; None: wait forever).
 
     Attributes (besides the base's): ``high_temperature`` (the last report's status was 1),
     ``high_temperature_reports`` (how many reports said so), ``replies`` (answers to commands
@@ -191,6 +196,7 @@ class DvlDriver(LineSensorDriver):
         max_altitude_m: float = 1000.0,
         check_version: bool = True,
         version_timeout_s: float = 1.0,
+        silence_reconnect_s: float | None = 5.0,
         **port: Unpack[PortOptions],
     ) -> None:
         super().__init__(url, **port)
@@ -200,6 +206,10 @@ class DvlDriver(LineSensorDriver):
         self.max_altitude_m = float(max_altitude_m)
         self.check_version = bool(check_version)
         self.version_timeout_s = float(version_timeout_s)
+        self.silence_reconnect_s = (
+            None if silence_reconnect_s is None else float(silence_reconnect_s)
+        )
+        self._last_bytes = 0.0
         self.high_temperature = False
         self.high_temperature_reports = 0
         self.replies: Counter[str] = Counter()
@@ -384,6 +394,36 @@ class DvlDriver(LineSensorDriver):
         import serial  # a dependency of the daemon; the decoders import without it
 
         return serial.serial_for_url(self.socket_url, timeout=0.1)
+
+    def _deliver(
+        self, data: bytes, t: float, on_measurement: Callable[[Measurement], None]
+    ) -> None:
+        self._last_bytes = t
+        super()._deliver(data, t, on_measurement)
+
+    async def _read_until_lost(
+        self,
+        loop: asyncio.AbstractEventLoop,
+        port: Any,
+        on_measurement: Callable[[Measurement], None],
+    ) -> None:
+        limit = self.silence_reconnect_s
+        if self.socket_url is None or limit is None:
+            return await super()._read_until_lost(loop, port, on_measurement)
+        self._last_bytes = time.monotonic()
+        reading = asyncio.ensure_future(super()._read_until_lost(loop, port, on_measurement))
+        try:
+            while True:
+                done, _ = await asyncio.wait({reading}, timeout=min(0.25, limit / 4))
+                if done:
+                    return reading.result()
+                if time.monotonic() - self._last_bytes > limit:
+                    raise PortLost(f"no bytes for {limit:g} s (a half-open link?)")
+        finally:
+            if not reading.done():
+                reading.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await reading
 
     def startup(self, port: Any) -> bytes:
         """On a serial line with ``check_version``: ``wcv``, then the ``wrv`` reply (blocking,

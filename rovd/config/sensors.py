@@ -147,8 +147,9 @@ class DvlSensor(SensorPort):
     protocol, 115200 8N1) or ``tcp://host[:port]`` (the JSON stream, port 16171 by default);
     ``max_speed_m_s`` [m/s] (a valid velocity component beyond it is refused),
     ``max_altitude_m`` [m], ``check_version`` (ask ``wcv`` at start-up on a serial line; a
-    protocol other than 2.x is refused), ``version_timeout_s`` [s] to wait for the reply. Off
-    unless the vehicle carries one."""
+    protocol other than 2.x is refused), ``version_timeout_s`` [s] to wait for the reply,
+    ``silence_reconnect_s`` [s] (over TCP, a link silent this long is reopened; none = never).
+    Off unless the vehicle carries one."""
 
     port: str = "tcp://192.168.194.95:16171"
     baudrate: Baud = 115200
@@ -159,6 +160,7 @@ class DvlSensor(SensorPort):
     max_altitude_m: Annotated[Finite, Field(gt=0.0, le=10_000.0)] = 1000.0
     check_version: bool = True
     version_timeout_s: Annotated[Finite, Field(gt=0.0, le=30.0)] = 1.0
+    silence_reconnect_s: Annotated[Finite, Field(gt=0.0, le=600.0)] | None = 5.0
 
     @model_validator(mode="after")
     def _check(self) -> DvlSensor:

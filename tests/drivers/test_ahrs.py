@@ -7,6 +7,7 @@ import asyncio
 import contextlib
 import math
 import os
+import threading
 from functools import reduce
 from pathlib import Path
 
@@ -164,3 +165,28 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
             pty.close()
 
     asyncio.run(main())
+
+
+def test_rovd_probe_ahrs(capsys: pytest.CaptureFixture[str]) -> None:
+    from rovd.cli import main
+
+    pty = Pty()
+    stop = threading.Event()
+
+    def feed() -> None:
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError, OSError):
+                pty.write(_xor(BODY) + b"$VNYMR,garbage*00\r\n", 0.5)
+            stop.wait(0.05)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        rc = main(["probe", "ahrs", "--port", pty.path, "--duration", "1.5"])
+    finally:
+        stop.set()
+        th.join()
+        pty.close()
+    text = capsys.readouterr().out
+    assert rc == 0 and "heading=349.929 deg" in text and "rate=30.000 deg/s" in text
+    assert "rejected: checksum" in text

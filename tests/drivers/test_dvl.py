@@ -417,3 +417,63 @@ def test_tcp_json_stream_reconnects_after_the_link_drops() -> None:
             server.drop()
 
     asyncio.run(main())
+
+
+def test_rovd_probe_dvl_over_tcp(capsys: pytest.CaptureFixture[str]) -> None:
+    from rovd.cli import main
+
+    server = _JsonServer()
+    server.start()
+    stop = threading.Event()
+
+    def feed() -> None:
+        lost = encode_json_velocity(0, 0, 0, False, -1.0, 0.0, COV, 1, 2, 50.0)
+        while not stop.is_set():
+            if server.poll_accept():
+                server.send(encode_json_velocity(0.1, 0, 0, True, 2.0, 0.01, COV, 1, 2, 50.0))
+                server.send(lost)  # the last report: no bottom lock
+            stop.wait(0.05)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        url = f"tcp://127.0.0.1:{server.port}"
+        rc = main(["probe", "dvl", "--port", url, "--duration", "1.5", "--json"])
+    finally:
+        stop.set()
+        th.join()
+        server.drop()
+    out = json.loads(capsys.readouterr().out)  # valid JSON: the NaNs are written null
+    assert rc == 0 and out["sensor"] == "dvl" and out["accepted"] >= 2
+    assert out["last"]["valid"] == 0.0 and out["last"]["vx"] is None
+
+
+def test_a_silent_tcp_link_is_reopened() -> None:
+    # a DVL that lost power leaves the connection half-open: no end of file ever comes
+    async def main() -> None:
+        listen = socket.create_server(("127.0.0.1", 0))
+        listen.setblocking(False)
+        port = listen.getsockname()[1]
+        conns: list[socket.socket] = []
+        driver = DvlDriver(
+            f"tcp://127.0.0.1:{port}", silence_reconnect_s=0.3, reconnect_delay_s=0.05
+        )
+        got: list[Measurement] = []
+        task = asyncio.create_task(driver.run(got.append))
+        frame = encode_json_velocity(0.1, 0, 0, True, 2.0, 0.01, COV, 1, 2, 50.0)
+        try:
+            while len(conns) < 2:
+                with contextlib.suppress(BlockingIOError):
+                    conn, _ = listen.accept()
+                    conn.sendall(frame)  # one report on each connection, then silence
+                    conns.append(conn)
+                await asyncio.sleep(0.01)
+            await wait_for(lambda: len(got) == 2)
+            assert driver.health.reconnects == 1
+            assert "no bytes for 0.3 s" in (driver.last_error or "")
+        finally:
+            await _stop(driver, task)
+            for s in (*conns, listen):
+                s.close()
+
+    asyncio.run(main())

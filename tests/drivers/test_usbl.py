@@ -7,6 +7,7 @@ import asyncio
 import contextlib
 import math
 import os
+import threading
 import time
 from functools import reduce
 from pathlib import Path
@@ -204,3 +205,30 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
             pty.close()
 
     asyncio.run(main())
+
+
+def test_rovd_probe_usbl_without_an_origin(capsys: pytest.CaptureFixture[str]) -> None:
+    from rovd.cli import main
+
+    pty = Pty()
+    stop = threading.Event()
+
+    def feed() -> None:
+        k = 0
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError, OSError):
+                pty.write(encode_gga(LAT0 + 0.001 * k, LON0, 3600.0 + k, altitude_m=-5.0), 0.5)
+            k += 1
+            stop.wait(0.05)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        rc = main(["probe", "usbl", "--port", pty.path, "--duration", "1.5"])
+    finally:
+        stop.set()
+        th.join()
+        pty.close()
+    text = capsys.readouterr().out
+    assert rc == 0 and "x=0.0000 m  y=0.0000 m  z=5.0000 m" in text  # the first fix: origin
+    assert "quality=1" in text and "rejected: none" in text
