@@ -190,3 +190,19 @@ def test_rovd_probe_ahrs(capsys: pytest.CaptureFixture[str]) -> None:
     text = capsys.readouterr().out
     assert rc == 0 and "heading=349.929 deg" in text and "rate=30.000 deg/s" in text
     assert "rejected: checksum" in text
+
+
+def test_config_options_reach_the_driver(tmp_path: Path) -> None:
+    from rovd.drivers import sensor_driver_class
+
+    from rovd.config import ConfigError, load_config
+
+    root = Path(__file__).resolve().parents[2]
+    overlay = tmp_path / "ahrs.toml"
+    overlay.write_text("[sensors.ahrs]\nmax_rate = 0.0\n")
+    with pytest.raises(ConfigError, match=r"sensors\.ahrs\.max_rate"):
+        load_config(root / "config" / "jhurov.toml", [overlay])
+    overlay.write_text("[sensors.ahrs]\nmax_rate = 0.5\n")
+    s = load_config(root / "config" / "jhurov.toml", [overlay]).sensors.ahrs
+    d = sensor_driver_class("ahrs")(s.port, **s.driver_kwargs())
+    assert isinstance(d, AhrsDriver) and d.max_rate == 0.5 and d.baudrate == 115200

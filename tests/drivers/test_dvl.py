@@ -477,3 +477,32 @@ def test_a_silent_tcp_link_is_reopened() -> None:
                 s.close()
 
     asyncio.run(main())
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_config_options_reach_the_driver(tmp_path: Path) -> None:
+    from rovd.drivers import sensor_driver_class
+
+    from rovd.config import ConfigError, load_config
+
+    overlay = tmp_path / "dvl.toml"
+    overlay.write_text('[sensors.dvl]\nport = "tcp://dvl:99999"\n')
+    with pytest.raises(ConfigError, match=r"sensors\.dvl.*port: 'tcp://dvl:99999'"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text("[sensors.dvl]\nmax_speed_m_s = -1.0\n")
+    with pytest.raises(ConfigError, match=r"sensors\.dvl\.max_speed_m_s"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text(
+        '[sensors.dvl]\nport = "/dev/ttyUSB0"\nmax_speed_m_s = 2.0\ncheck_version = false\n'
+        "silence_reconnect_s = 2.5\n"
+    )
+    s = load_config(ROOT / "config" / "jhurov.toml", [overlay]).sensors.dvl
+    d = sensor_driver_class("dvl")(s.port, **s.driver_kwargs())
+    assert isinstance(d, DvlDriver) and d.baudrate == 115200 and not d.check_version
+    assert d.silence_reconnect_s == 2.5 and d.socket_url is None
+    assert d.feed(encode_wrz(2.5, 0, 0, True, 1, 0, COV, 1, 2, 1), 0.0) == []  # beyond 2 m/s
+    assert d.health.rejected == {"range": 1}
+    default = load_config(ROOT / "config" / "jhurov.toml").sensors.dvl
+    assert sensor_driver_class("dvl")(default.port, **default.driver_kwargs()).socket_url

@@ -232,3 +232,28 @@ def test_rovd_probe_usbl_without_an_origin(capsys: pytest.CaptureFixture[str]) -
     text = capsys.readouterr().out
     assert rc == 0 and "x=0.0000 m  y=0.0000 m  z=5.0000 m" in text  # the first fix: origin
     assert "quality=1" in text and "rejected: none" in text
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_config_requires_the_origin_and_builds_the_driver(tmp_path: Path) -> None:
+    from rovd.drivers import sensor_driver_class
+
+    from rovd.config import ConfigError, load_config
+
+    overlay = tmp_path / "usbl.toml"
+    overlay.write_text("[sensors.usbl]\nenabled = true\norigin_lon = 11.5\n")
+    with pytest.raises(ConfigError, match=r"sensors\.usbl.*origin_lat: required"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text("[sensors.usbl]\nenabled = true\norigin_lat = 95.0\norigin_lon = 11.5\n")
+    with pytest.raises(ConfigError, match=r"sensors\.usbl\.origin_lat"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text(
+        "[sensors.usbl]\nenabled = true\norigin_lat = 48.1\norigin_lon = 11.5\n"
+        "origin_alt = 520.0\nmax_range_m = 2000.0\n"
+    )
+    s = load_config(ROOT / "config" / "jhurov.toml", [overlay]).sensors.usbl
+    d = sensor_driver_class("usbl")(s.port, **s.driver_kwargs())
+    assert isinstance(d, UsblDriver) and d.max_range_m == 2000.0 and d.origin_alt == 520.0
+    assert d.plane is not None and (d.plane.lat0_deg, d.plane.lon0_deg) == (48.1, 11.5)
