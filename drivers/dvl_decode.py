@@ -156,9 +156,11 @@ class DvlDecoder:
             )
         if kind == "wrx" and len(fields) >= 9:  # time,vx,vy,vz,fom,altitude,valid,status
             return self._velocity(
-                fields[2:5], fields[7], fields[6], fields[5], None, "", "", "", fields[8]
+                fields[2:5], fields[7], fields[6], fields[5], None, "", "", fields[1], fields[8]
             )
         if kind == "wrp" and len(fields) >= 10:
+            if decimal(fields[1]) is None:  # the time stamp: not reported, but a number
+                return Decoded(None, "field")
             return self._dead_reckoning(fields[2:6], fields[6:9], fields[9])
         return Decoded(None, "framing")
 
@@ -171,11 +173,11 @@ class DvlDecoder:
         cov: Sequence[str] | None,
         tov: str,
         tot: str,
-        _dt_ms: str,
+        dt_ms: str,
         status: str,
     ) -> Decoded:
-        if valid not in ("y", "n"):
-            return Decoded(None, "field")
+        if valid not in ("y", "n") or decimal(dt_ms) is None:  # the time since the last report
+            return Decoded(None, "field")  # is not reported, but it must be a number
         ok = valid == "y"
         alt, merit, st = decimal(altitude), decimal(fom), _status(status)
         variances = [math.nan] * 3

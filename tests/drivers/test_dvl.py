@@ -163,6 +163,9 @@ def _pkt(body: bytes) -> bytes:
         (_pkt(b"wrz,0,0,0,maybe,1,0,0;0;0;0;0;0;0;0;0,1,2,1,0"), "field"),
         (_pkt(b"wrz,0,0,0,y,1,0,0;0;0,1,2,1,0"), "field"),  # 3 covariance numbers, not 9
         (_pkt(b"wrz,0,0,0,y,1,0,0;0;0;0;0;0;0;0;0,x,2,1,0"), "field"),  # a stamp
+        (_pkt(b"wrz,0,0,0,y,1,0,0;0;0;0;0;0;0;0;0,1,2,soon,0"), "field"),  # ms since last
+        (_pkt(b"wrp,abc,0,0,0,0.1,0,0,0,0"), "field"),  # its time stamp
+        (_pkt(b"wrx,1,0,0,0,0,1,y,2"), "field"),  # status
         (_pkt(b"wrz,0,0,0,y,1,0"), "framing"),
         (_pkt(b"wrq,1,2,3"), "framing"),
         (_pkt(b"wrz,0,0,0,y,1,0,0;0;0;0;0;0;0;0;0,1,2,1,0\x01"), "framing"),
