@@ -181,6 +181,11 @@ class DvlDriver(LineSensorDriver):
 
         return serial.serial_for_url(self.socket_url, timeout=0.1)
 
+    def held_elsewhere(self) -> str | None:
+        """A serial line as the base class checks it; a TCP stream is never "held" (the DVL
+        serves several clients, and connecting to an absent one could take seconds)."""
+        return None if self.socket_url is not None else super().held_elsewhere()
+
     def _deliver(
         self, data: bytes, t: float, on_measurement: Callable[[Measurement], None]
     ) -> None:

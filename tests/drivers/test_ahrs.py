@@ -38,9 +38,28 @@ def _one(d: AhrsDriver, data: bytes) -> dict[str, float]:
     return out[0].values
 
 
+def _crc16_byteswap(data: bytes) -> int:
+    """The byte-wise (shift-free) form of CRC-16-CCITT with init 0 that VectorNav's
+    programming library computes, written out here from the algebra."""
+    c = 0
+    for b in data:
+        c = ((c >> 8) | (c << 8)) & 0xFFFF
+        c ^= b
+        c ^= (c & 0xFF) >> 4
+        c ^= (c << 12) & 0xFFFF
+        c ^= ((c & 0xFF) << 5) & 0xFFFF
+    return c
+
+
 def test_crc16_check_value() -> None:
     assert crc16(b"123456789") == 0x31C3  # CRC-16/XMODEM: poly 0x1021, init 0
     assert crc16(b"") == 0
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.binary(max_size=200))
+def test_crc16_is_the_vectornav_formulation(data: bytes) -> None:
+    assert crc16(data) == _crc16_byteswap(data)
 
 
 def test_a_literal_sentence() -> None:

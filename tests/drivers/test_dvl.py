@@ -509,3 +509,15 @@ def test_config_options_reach_the_driver(tmp_path: Path) -> None:
     assert d.health.rejected == {"range": 1}
     default = load_config(ROOT / "config" / "jhurov.toml").sensors.dvl
     assert sensor_driver_class("dvl")(default.port, **default.driver_kwargs()).socket_url
+
+
+def test_a_tcp_stream_is_never_held_and_nothing_connects_to_ask() -> None:
+    listen = socket.create_server(("127.0.0.1", 0))
+    listen.setblocking(False)
+    try:
+        d = DvlDriver(f"tcp://127.0.0.1:{listen.getsockname()[1]}")
+        assert d.held_elsewhere() is None
+        with pytest.raises(BlockingIOError):
+            listen.accept()  # no connection was made to find that out
+    finally:
+        listen.close()
