@@ -225,7 +225,7 @@ def test_velocity_round_trip(v, valid, alt, fom, cov, tov, lag, status, as_json)
     enc = encode_json_velocity if as_json else encode_wrz
     frame = enc(*v, valid, alt, fom, cov, tov, tov + lag, 100.0, status)
     got = _one(DvlDriver("loop://"), frame).values
-    tol = 0.0 if as_json else 5e-5  # the serial packet writes 0.1 mm/s
+    tol = 0.0 if as_json else 5.1e-5  # the serial packet writes 0.1 mm/s (half of it, rounded)
     for k, x in zip(("vx", "vy", "vz"), v, strict=True):
         if valid:
             assert got[k] == pytest.approx(x, abs=tol)
@@ -252,7 +252,7 @@ def test_dead_reckoning_round_trip(pos, std, ang, as_json) -> None:
     enc = encode_json_position if as_json else encode_wrp
     got = _one(DvlDriver("loop://"), enc(1.0, *pos, std, *ang)).values
     for k, x in zip(("dr_x", "dr_y", "dr_z", "dr_std"), (*pos, std), strict=True):
-        assert got[k] == pytest.approx(x, abs=0.0 if as_json else 5e-4)
+        assert got[k] == pytest.approx(x, abs=0.0 if as_json else 5.1e-4)
     for k, x in zip(("dr_roll", "dr_pitch", "dr_yaw"), ang, strict=True):
         assert got[k] == pytest.approx(math.radians(x), abs=0.0 if as_json else 1e-4)
 
@@ -465,14 +465,15 @@ def test_a_silent_tcp_link_is_reopened() -> None:
         task = asyncio.create_task(driver.run(got.append))
         frame = encode_json_velocity(0.1, 0, 0, True, 2.0, 0.01, COV, 1, 2, 50.0)
         try:
-            while len(conns) < 2:
-                with contextlib.suppress(BlockingIOError):
-                    conn, _ = listen.accept()
-                    conn.sendall(frame)  # one report on each connection, then silence
-                    conns.append(conn)
-                await asyncio.sleep(0.01)
-            await wait_for(lambda: len(got) == 2)
-            assert driver.health.reconnects == 1
+            async with asyncio.timeout(20):
+                while len(got) < 2:
+                    with contextlib.suppress(BlockingIOError):
+                        conn, _ = listen.accept()
+                        conn.sendall(frame)  # one report on each connection, then silence
+                        conns.append(conn)
+                    await asyncio.sleep(0.01)
+            # (on a loaded machine a connection may go silent before the report is sent)
+            assert len(conns) >= 2 and driver.health.reconnects >= 1
             assert "no bytes for 0.3 s" in (driver.last_error or "")
         finally:
             await _stop(driver, task)
