@@ -230,7 +230,8 @@ class DvlDriver(LineSensorDriver):
             if m is None:
                 continue
             fields, _ = split_packet(m.group().rstrip(b"\r\n"))
-            if fields is None or len(fields) < 2:
+            if fields is None or len(fields) < 2:  # corrupted: look for the next reply
+                del buf[: m.end()]
                 continue
             self.replies["version"] += 1
             self.protocol_version = fields[1]

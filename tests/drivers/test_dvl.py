@@ -308,16 +308,18 @@ def test_version_check_and_reconnect_over_a_pty(tmp_path: Path) -> None:
         task = asyncio.create_task(driver.run(got.append))
         try:
 
-            async def answer_wcv(p: Pty, version: bytes) -> None:
+            async def answer_wcv(p: Pty, version: bytes, corrupt_first: bool = False) -> None:
                 asked = b""
                 while b"wcv" not in asked:
                     asked += p.read()
                     await asyncio.sleep(0.01)
                 assert asked.startswith(b"wcv*") and int(asked[4:6], 16) == crc8(b"wcv")
                 reply = b"wrv," + version
+                if corrupt_first:  # a reply with a bad CRC, then the good one
+                    p.write(reply + f"*{crc8(reply) ^ 1:02x}\r\n".encode())
                 p.write(reply + f"*{crc8(reply):02x}\r\n".encode())
 
-            await answer_wcv(pty, b"2.3.0")
+            await answer_wcv(pty, b"2.3.0", corrupt_first=True)
             await wait_for(lambda: driver.protocol_version == "2.3.0")
             while not got:
                 pty.write(encode_wrz(0.1, 0, 0, True, 1, 0, COV, 1, 2, 1))
