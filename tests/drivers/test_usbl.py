@@ -7,6 +7,7 @@ import asyncio
 import contextlib
 import math
 import os
+import re
 import threading
 import time
 from functools import reduce
@@ -230,7 +231,9 @@ def test_rovd_probe_usbl_without_an_origin(capsys: pytest.CaptureFixture[str]) -
         th.join()
         pty.close()
     text = capsys.readouterr().out
-    assert rc == 0 and "x=0.0000 m  y=0.0000 m  z=5.0000 m" in text  # the first fix: origin
+    first = re.search(r"\d s  x=(\S+) m  y=(\S+) m  z=5.0000 m", text)
+    assert rc == 0 and first is not None
+    assert float(first[1]) == 0.0 and float(first[2]) == 0.0  # the first fix is the origin
     assert "quality=1" in text and "rejected: none" in text
 
 
