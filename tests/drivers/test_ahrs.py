@@ -7,6 +7,7 @@ import asyncio
 import contextlib
 import math
 import os
+import threading
 from functools import reduce
 from pathlib import Path
 
@@ -37,9 +38,28 @@ def _one(d: AhrsDriver, data: bytes) -> dict[str, float]:
     return out[0].values
 
 
+def _crc16_byteswap(data: bytes) -> int:
+    """The byte-wise (shift-free) form of CRC-16-CCITT with init 0 that VectorNav's
+    programming library computes, written out here from the algebra."""
+    c = 0
+    for b in data:
+        c = ((c >> 8) | (c << 8)) & 0xFFFF
+        c ^= b
+        c ^= (c & 0xFF) >> 4
+        c ^= (c << 12) & 0xFFFF
+        c ^= ((c & 0xFF) << 5) & 0xFFFF
+    return c
+
+
 def test_crc16_check_value() -> None:
     assert crc16(b"123456789") == 0x31C3  # CRC-16/XMODEM: poly 0x1021, init 0
     assert crc16(b"") == 0
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.binary(max_size=200))
+def test_crc16_is_the_vectornav_formulation(data: bytes) -> None:
+    assert crc16(data) == _crc16_byteswap(data)
 
 
 def test_a_literal_sentence() -> None:
@@ -164,3 +184,44 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
             pty.close()
 
     asyncio.run(main())
+
+
+def test_rovd_probe_ahrs(capsys: pytest.CaptureFixture[str]) -> None:
+    from rovd.cli import main
+
+    pty = Pty()
+    stop = threading.Event()
+
+    def feed() -> None:
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError, OSError):
+                pty.write(_xor(BODY) + b"$VNYMR,garbage*00\r\n", 0.5)
+            stop.wait(0.05)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        rc = main(["probe", "ahrs", "--port", pty.path, "--duration", "1.5"])
+    finally:
+        stop.set()
+        th.join()
+        pty.close()
+    text = capsys.readouterr().out
+    assert rc == 0 and "heading=349.929 deg" in text and "rate=30.000 deg/s" in text
+    assert "rejected: checksum" in text
+
+
+def test_config_options_reach_the_driver(tmp_path: Path) -> None:
+    from rovd.drivers import sensor_driver_class
+
+    from rovd.config import ConfigError, load_config
+
+    root = Path(__file__).resolve().parents[2]
+    overlay = tmp_path / "ahrs.toml"
+    overlay.write_text("[sensors.ahrs]\nmax_rate = 0.0\n")
+    with pytest.raises(ConfigError, match=r"sensors\.ahrs\.max_rate"):
+        load_config(root / "config" / "jhurov.toml", [overlay])
+    overlay.write_text("[sensors.ahrs]\nmax_rate = 0.5\n")
+    s = load_config(root / "config" / "jhurov.toml", [overlay]).sensors.ahrs
+    d = sensor_driver_class("ahrs")(s.port, **s.driver_kwargs())
+    assert isinstance(d, AhrsDriver) and d.max_rate == 0.5 and d.baudrate == 115200

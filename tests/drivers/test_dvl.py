@@ -163,6 +163,9 @@ def _pkt(body: bytes) -> bytes:
         (_pkt(b"wrz,0,0,0,maybe,1,0,0;0;0;0;0;0;0;0;0,1,2,1,0"), "field"),
         (_pkt(b"wrz,0,0,0,y,1,0,0;0;0,1,2,1,0"), "field"),  # 3 covariance numbers, not 9
         (_pkt(b"wrz,0,0,0,y,1,0,0;0;0;0;0;0;0;0;0,x,2,1,0"), "field"),  # a stamp
+        (_pkt(b"wrz,0,0,0,y,1,0,0;0;0;0;0;0;0;0;0,1,2,soon,0"), "field"),  # ms since last
+        (_pkt(b"wrp,abc,0,0,0,0.1,0,0,0,0"), "field"),  # its time stamp
+        (_pkt(b"wrx,1,0,0,0,0,1,y,2"), "field"),  # status
         (_pkt(b"wrz,0,0,0,y,1,0"), "framing"),
         (_pkt(b"wrq,1,2,3"), "framing"),
         (_pkt(b"wrz,0,0,0,y,1,0,0;0;0;0;0;0;0;0;0,1,2,1,0\x01"), "framing"),
@@ -222,7 +225,7 @@ def test_velocity_round_trip(v, valid, alt, fom, cov, tov, lag, status, as_json)
     enc = encode_json_velocity if as_json else encode_wrz
     frame = enc(*v, valid, alt, fom, cov, tov, tov + lag, 100.0, status)
     got = _one(DvlDriver("loop://"), frame).values
-    tol = 0.0 if as_json else 5e-5  # the serial packet writes 0.1 mm/s
+    tol = 0.0 if as_json else 5.1e-5  # the serial packet writes 0.1 mm/s (half of it, rounded)
     for k, x in zip(("vx", "vy", "vz"), v, strict=True):
         if valid:
             assert got[k] == pytest.approx(x, abs=tol)
@@ -249,7 +252,7 @@ def test_dead_reckoning_round_trip(pos, std, ang, as_json) -> None:
     enc = encode_json_position if as_json else encode_wrp
     got = _one(DvlDriver("loop://"), enc(1.0, *pos, std, *ang)).values
     for k, x in zip(("dr_x", "dr_y", "dr_z", "dr_std"), (*pos, std), strict=True):
-        assert got[k] == pytest.approx(x, abs=0.0 if as_json else 5e-4)
+        assert got[k] == pytest.approx(x, abs=0.0 if as_json else 5.1e-4)
     for k, x in zip(("dr_roll", "dr_pitch", "dr_yaw"), ang, strict=True):
         assert got[k] == pytest.approx(math.radians(x), abs=0.0 if as_json else 1e-4)
 
@@ -305,16 +308,18 @@ def test_version_check_and_reconnect_over_a_pty(tmp_path: Path) -> None:
         task = asyncio.create_task(driver.run(got.append))
         try:
 
-            async def answer_wcv(p: Pty, version: bytes) -> None:
+            async def answer_wcv(p: Pty, version: bytes, corrupt_first: bool = False) -> None:
                 asked = b""
                 while b"wcv" not in asked:
                     asked += p.read()
                     await asyncio.sleep(0.01)
                 assert asked.startswith(b"wcv*") and int(asked[4:6], 16) == crc8(b"wcv")
                 reply = b"wrv," + version
+                if corrupt_first:  # a reply with a bad CRC, then the good one
+                    p.write(reply + f"*{crc8(reply) ^ 1:02x}\r\n".encode())
                 p.write(reply + f"*{crc8(reply):02x}\r\n".encode())
 
-            await answer_wcv(pty, b"2.3.0")
+            await answer_wcv(pty, b"2.3.0", corrupt_first=True)
             await wait_for(lambda: driver.protocol_version == "2.3.0")
             while not got:
                 pty.write(encode_wrz(0.1, 0, 0, True, 1, 0, COV, 1, 2, 1))
@@ -417,3 +422,105 @@ def test_tcp_json_stream_reconnects_after_the_link_drops() -> None:
             server.drop()
 
     asyncio.run(main())
+
+
+def test_rovd_probe_dvl_over_tcp(capsys: pytest.CaptureFixture[str]) -> None:
+    from rovd.cli import main
+
+    server = _JsonServer()
+    server.start()
+    stop = threading.Event()
+
+    def feed() -> None:
+        lost = encode_json_velocity(0, 0, 0, False, -1.0, 0.0, COV, 1, 2, 50.0)
+        while not stop.is_set():
+            if server.poll_accept():
+                server.send(encode_json_velocity(0.1, 0, 0, True, 2.0, 0.01, COV, 1, 2, 50.0))
+                server.send(lost)  # the last report: no bottom lock
+            stop.wait(0.05)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        url = f"tcp://127.0.0.1:{server.port}"
+        rc = main(["probe", "dvl", "--port", url, "--duration", "1.5", "--json"])
+    finally:
+        stop.set()
+        th.join()
+        server.drop()
+    out = json.loads(capsys.readouterr().out)  # valid JSON: the NaNs are written null
+    assert rc == 0 and out["sensor"] == "dvl" and out["accepted"] >= 2
+    assert out["last"]["valid"] == 0.0 and out["last"]["vx"] is None
+
+
+def test_a_silent_tcp_link_is_reopened() -> None:
+    # a DVL that lost power leaves the connection half-open: no end of file ever comes
+    async def main() -> None:
+        listen = socket.create_server(("127.0.0.1", 0))
+        listen.setblocking(False)
+        port = listen.getsockname()[1]
+        conns: list[socket.socket] = []
+        driver = DvlDriver(
+            f"tcp://127.0.0.1:{port}", silence_reconnect_s=0.3, reconnect_delay_s=0.05
+        )
+        got: list[Measurement] = []
+        task = asyncio.create_task(driver.run(got.append))
+        frame = encode_json_velocity(0.1, 0, 0, True, 2.0, 0.01, COV, 1, 2, 50.0)
+        try:
+            async with asyncio.timeout(20):
+                while len(got) < 2:
+                    with contextlib.suppress(BlockingIOError):
+                        conn, _ = listen.accept()
+                        conn.sendall(frame)  # one report on each connection, then silence
+                        conns.append(conn)
+                    await asyncio.sleep(0.01)
+            # (on a loaded machine a connection may go silent before the report is sent)
+            assert len(conns) >= 2 and driver.health.reconnects >= 1
+            assert "no bytes for 0.3 s" in (driver.last_error or "")
+        finally:
+            await _stop(driver, task)
+            for s in (*conns, listen):
+                s.close()
+
+    asyncio.run(main())
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_config_options_reach_the_driver(tmp_path: Path) -> None:
+    from rovd.drivers import sensor_driver_class
+
+    from rovd.config import ConfigError, load_config
+
+    overlay = tmp_path / "dvl.toml"
+    overlay.write_text('[sensors.dvl]\nport = "tcp://dvl:99999"\n')
+    with pytest.raises(ConfigError, match=r"sensors\.dvl.*port: 'tcp://dvl:99999'"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text("[sensors.dvl]\nmax_speed_m_s = -1.0\n")
+    with pytest.raises(ConfigError, match=r"sensors\.dvl\.max_speed_m_s"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text(
+        '[sensors.dvl]\nport = "/dev/ttyUSB0"\nmax_speed_m_s = 2.0\ncheck_version = false\n'
+        "silence_reconnect_s = 2.5\n"
+    )
+    s = load_config(ROOT / "config" / "jhurov.toml", [overlay]).sensors.dvl
+    d = sensor_driver_class("dvl")(s.port, **s.driver_kwargs())
+    assert isinstance(d, DvlDriver) and d.baudrate == 115200 and not d.check_version
+    assert d.silence_reconnect_s == 2.5 and d.socket_url is None
+    assert d.feed(encode_wrz(2.5, 0, 0, True, 1, 0, COV, 1, 2, 1), 0.0) == []  # beyond 2 m/s
+    assert d.health.rejected == {"range": 1}
+    default = load_config(ROOT / "config" / "jhurov.toml").sensors.dvl
+    assert sensor_driver_class("dvl")(default.port, **default.driver_kwargs()).socket_url
+
+
+def test_a_tcp_stream_is_never_held_and_nothing_connects_to_ask() -> None:
+    listen = socket.create_server(("127.0.0.1", 0))
+    listen.setblocking(False)
+    try:
+        d = DvlDriver(f"tcp://127.0.0.1:{listen.getsockname()[1]}")
+        assert d.held_elsewhere() is None
+        with pytest.raises(BlockingIOError):
+            listen.accept()  # no connection was made to find that out
+    finally:
+        listen.close()

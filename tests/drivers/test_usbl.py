@@ -7,6 +7,8 @@ import asyncio
 import contextlib
 import math
 import os
+import re
+import threading
 import time
 from functools import reduce
 from pathlib import Path
@@ -204,3 +206,57 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
             pty.close()
 
     asyncio.run(main())
+
+
+def test_rovd_probe_usbl_without_an_origin(capsys: pytest.CaptureFixture[str]) -> None:
+    from rovd.cli import main
+
+    pty = Pty()
+    stop = threading.Event()
+
+    def feed() -> None:
+        k = 0
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError, OSError):
+                pty.write(encode_gga(LAT0 + 0.001 * k, LON0, 3600.0 + k, altitude_m=-5.0), 0.5)
+            k += 1
+            stop.wait(0.05)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        rc = main(["probe", "usbl", "--port", pty.path, "--duration", "1.5"])
+    finally:
+        stop.set()
+        th.join()
+        pty.close()
+    text = capsys.readouterr().out
+    first = re.search(r"\d s  x=(\S+) m  y=(\S+) m  z=5.0000 m", text)
+    assert rc == 0 and first is not None
+    assert float(first[1]) == 0.0 and float(first[2]) == 0.0  # the first fix is the origin
+    assert "quality=1" in text and "rejected: none" in text
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_config_requires_the_origin_and_builds_the_driver(tmp_path: Path) -> None:
+    from rovd.drivers import sensor_driver_class
+
+    from rovd.config import ConfigError, load_config
+
+    overlay = tmp_path / "usbl.toml"
+    overlay.write_text("[sensors.usbl]\nenabled = true\norigin_lon = 11.5\n")
+    with pytest.raises(ConfigError, match=r"sensors\.usbl.*origin_lat: required"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text("[sensors.usbl]\nenabled = true\norigin_lat = 95.0\norigin_lon = 11.5\n")
+    with pytest.raises(ConfigError, match=r"sensors\.usbl\.origin_lat"):
+        load_config(ROOT / "config" / "jhurov.toml", [overlay])
+    overlay.write_text(
+        "[sensors.usbl]\nenabled = true\norigin_lat = 48.1\norigin_lon = 11.5\n"
+        "origin_alt = 520.0\nmax_range_m = 2000.0\n"
+    )
+    s = load_config(ROOT / "config" / "jhurov.toml", [overlay]).sensors.usbl
+    d = sensor_driver_class("usbl")(s.port, **s.driver_kwargs())
+    assert isinstance(d, UsblDriver) and d.max_range_m == 2000.0 and d.origin_alt == 520.0
+    assert d.plane is not None and (d.plane.lat0_deg, d.plane.lon0_deg) == (48.1, 11.5)
