@@ -234,6 +234,8 @@ class DvlUsblEstimator:
         self._kv4.update_or_restart(m.t, self._heading, self._after_stale)
 
     def _ingest_dvl(self, m: Measurement) -> None:
+        if "vx" not in m.values:  # its dead-reckoning report: this filter keeps its own
+            return
         kv4, was = self._kv4, self.dvl.suspect_reason
         heading = (lambda t: kv4.predict(t)[0]) if kv4.initialized else None
         r = self.dvl.read(m.t, m.values, heading, self.pitch, self.roll, self._yaw_rate)

@@ -13,12 +13,14 @@ density q [m²/s³]::
 
 DVL velocity report (bottom lock) at its time of validity t = arrival − ``latency``::
 
-    z_v = R_z(ψ) R_y(θ) R_x(φ) R_z(ψ_m) [v_x, v_y, v_z]ᵀ  (its horizontal part),  H_v = [0 I],
-    R_v = C diag(σ_x², σ_y²) Cᵀ + σ_ψ² (J z_v)(J z_v)ᵀ,   J = [[0, −1], [1, 0]]
+    z_v = R_z(ψ) R_y(θ) R_x(φ) (R_z(ψ_m) [v_x, v_y, v_z]ᵀ − ω × r_d)  (horizontal part),
+    H_v = [0 I],   R_v = C diag(σ_x², σ_y²) Cᵀ + σ_ψ² (J z_v)(J z_v)ᵀ,   J = [[0, −1], [1, 0]]
 
-with ψ the AHRS heading at t (the x4 filter's), θ, φ the AHRS pitch and roll, ψ_m the DVL's
-mount yaw, C the 2-D rotation by ψ + ψ_m, σ² = max(reported variance, floor²), and the last
-term the heading's error σ_ψ turning the velocity across the track (∂(R v)/∂ψ = J R v).
+with ψ the AHRS heading at t (the x4 filter's, declination added), θ, φ the AHRS pitch and
+roll, ψ_m the DVL's mount yaw, ω × r_d the turn's velocity at the DVL's place on the body (yaw
+rate from the AHRS gyro), C the 2-D rotation by ψ + ψ_m, σ² = max(reported variance, floor²),
+and the last term the heading's error σ_ψ turning the velocity across the track
+(∂(R v)/∂ψ = J R v). The conversion is :mod:`.dvl`'s.
 USBL fix at its time of validity t = arrival − ``age`` (the GGA time) or − the configured
 latency::
 
