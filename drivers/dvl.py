@@ -146,6 +146,10 @@ class DvlDriver(LineSensorDriver):
 
     # ---- lines ----------------------------------------------------------------------------
 
+    def _is_state(self, m: Measurement) -> bool:
+        """Velocity reports are the state; dead-reckoning reports go to ``side_report``."""
+        return "dr_x" not in m.values
+
     def parse(self, frame: bytes, t: float) -> list[Measurement]:
         """Decode one line without CR/LF (a serial packet or a JSON object)."""
         values, reason, reply = self._decoder.decode(frame)

@@ -83,7 +83,8 @@ class SerialSensorDriver:
 
     Attributes:
         health: counters (frames accepted/rejected by reason, reconnects, last good time).
-        latest: the last accepted measurement, or None.
+        latest: the last accepted measurement of the device's state, or None.
+        side_report: the last accepted report of a second kind (see ``_is_state``), or None.
         skipped_bytes: bytes outside any frame (line noise, other talkers), not counting CR/LF.
         port: the open pyserial object while ``run`` is connected, else None.
     """
@@ -103,6 +104,7 @@ class SerialSensorDriver:
         self.reconnect_delay_s = float(reconnect_delay_s)
         self.health = SensorHealth()
         self.latest: Measurement | None = None
+        self.side_report: Measurement | None = None
         self.skipped_bytes = 0
         self.port: Any = None
         self.last_error: str | None = None
@@ -132,8 +134,18 @@ class SerialSensorDriver:
             return []
         for m in out:
             self.health.accept(m.t)
-            self.latest = m
+            if self._is_state(m):
+                self.latest = m
+            else:
+                self.side_report = m
         return out
+
+    def _is_state(self, m: Measurement) -> bool:
+        """Whether ``m`` is the kind of report the estimator reads from ``latest``. A device that
+        interleaves a second kind (the DVL's dead-reckoning report beside its velocity report)
+        keeps that one in ``side_report``: the loop reads one measurement per sensor a tick, and
+        a side report arriving last must not hide the state report before it."""
+        return True
 
     def _decode(self, data: bytes, t: float) -> list[Measurement]:
         raise NotImplementedError

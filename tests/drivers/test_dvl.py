@@ -109,6 +109,18 @@ def test_dead_reckoning_serial_and_json() -> None:
         assert v["status"] == 0.0 and "vx" not in v
 
 
+def test_a_dead_reckoning_report_never_hides_the_velocity_before_it() -> None:
+    # The loop reads one measurement per sensor a tick: a wrp arriving right after a wrz in
+    # the same tick must leave the velocity as the DVL's state.
+    d = DvlDriver("loop://")
+    wrz = encode_wrz(0.1, -0.2, 0.0, True, 2.0, 0.01, COV, 10, 20, 100.0)
+    wrp = encode_wrp(49056.809, 12.43, -64.22, 1.03, 0.4, 0.2, -0.1, 183.0)
+    out = d.feed(wrz + wrp, 1.0)
+    assert len(out) == 2 and d.health.accepted == 2
+    assert d.latest is not None and d.latest.values["vx"] == 0.1
+    assert d.side_report is not None and d.side_report.values["dr_x"] == 12.43
+
+
 def test_json_as_the_dvl_writes_it() -> None:
     # a report in the shape of the DVL's TCP stream, transducers and all
     obj = {
