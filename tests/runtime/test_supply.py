@@ -39,6 +39,7 @@ def _curve_vehicle(jhurov_path, tmp_path, power: dict):
         },
         "thrusters": {"backend": "loopback"},
         "ops": {"command_endpoint": None, "telemetry_endpoint": None},
+        "daemon": {"commission": {"command": 0.3}},
     }
     return type(base).model_validate(deep_merge(raw, over))
 
@@ -97,6 +98,7 @@ def test_the_linear_vehicle_has_no_supply_feed(jhurov_path):
         "sensors": {n: {"enabled": False} for n in ("sharps", "paro", "kvh", "ln200")},
         "thrusters": {"backend": "loopback"},
         "ops": {"command_endpoint": None, "telemetry_endpoint": None},
+        "daemon": {"commission": {"command": 0.3}},
     }
     d = _daemon(type(base).model_validate(deep_merge(base.model_dump(), over)))
     _tick(d, 0, 10.0)
