@@ -1,8 +1,10 @@
 """The bench's real-time loop: CAN currents -> thrust -> plant -> sensor bytes on ptys.
 
 One asyncio loop on an absolute timerfd grid at ``rate_hz``: read the current each emulated
-amplifier applies, turn it into thrust (``f = k_t i_c``, optional lag), body wrench ``tau = B f``,
-integrate the plant over the elapsed period, and let every sensor emulator emit what is due.
+amplifier applies (or the throttle each emulated ESC, a VESC on CAN, runs at), turn it into
+thrust (``f = k_t i_c``, or the bench's T200 curve at the battery's voltage; optional lag),
+body wrench ``tau = B f``, integrate the plant over the elapsed period, and let every sensor
+emulator emit what is due (on a pty each; the supply voltage into a file, as sysfs shows it).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from rovd.runtime.clock import TimerfdClock
 
 from .amplifier import AmplifierEmulator
 from .config import HilConfig
-from .plant import ThrusterTruth, plant_from_config
+from .plant import plant_from_config, thruster_truth
 from .sensors import PtyPort, Truth, make_emulators
 
 
@@ -41,17 +43,11 @@ class Bench:
         self.vehicle = vehicle
         self.allocator = Allocator(vehicle.thrusters)
         self.plant = plant_from_config(cfg, vehicle)
-        self.thrust = ThrusterTruth.of(self.allocator, cfg.actuators)
+        self.thrust = thruster_truth(self.allocator, vehicle, cfg.actuators)
         self.emulators = make_emulators(cfg)
-        self.ports = {name: PtyPort() for name in self.emulators}
+        self.ports = {name: _port_for(emu) for name, emu in self.emulators.items()}
         self.nodes = self.allocator.node_ids
-        self.amps = AmplifierEmulator(
-            self.nodes,
-            rated_current={t.node_id: t.rated_current for t in vehicle.thrusters.unit},
-            interface=cfg.can.interface,
-            channel=cfg.can.channel,
-            tick=cfg.can.tick_s,
-        )
+        self.amps = _drives_for(cfg, vehicle, self.nodes)
         self.tau = np.zeros(4)
         self.currents = np.zeros(self.allocator.n)
         self._stop = asyncio.Event()
@@ -74,6 +70,11 @@ class Bench:
     def stop(self) -> None:
         self._stop.set()
 
+    @property
+    def volts(self) -> float:
+        """The supply's true voltage [V] (NaN: current-mode thrusters, no battery)."""
+        return getattr(self.thrust, "volts", float("nan"))
+
     def _apply_faults(self, t: float) -> None:
         for f in self.cfg.faults:
             if f.kind == "amplifier_loss" and f.node is not None:
@@ -87,7 +88,8 @@ class Bench:
         try:
             for name, emu in self.emulators.items():
                 port = self.ports[name]
-                loop.add_reader(port.master, lambda p=port, e=emu: p.write(e.service(p.read())))
+                if port.master is not None:  # a file port has nothing to read back
+                    loop.add_reader(port.master, lambda p=port, e=emu: p.write(e.service(p.read())))
             if overlay_out is not None:
                 overlay_out.write_text(self.overlay_toml())
             # The start-up heap (object dictionaries, numpy) is never scanned again: a full
@@ -106,7 +108,8 @@ class Bench:
             await self._loop(duration)
         finally:
             for port in self.ports.values():
-                loop.remove_reader(port.master)
+                if port.master is not None:
+                    loop.remove_reader(port.master)
             self.amps.stop()
             for port in self.ports.values():
                 port.close()
@@ -115,6 +118,10 @@ class Bench:
         period = 1.0 / self.cfg.rate_hz
         clock = TimerfdClock(period)
         t0 = clock.start
+        epoch = time.time() - (time.monotonic() - t0)  # the Unix time of bench time 0
+        for emu in self.emulators.values():
+            if hasattr(emu, "epoch"):  # stamps in UTC, as the daemon's drivers read them
+                emu.epoch = epoch
         b = self.allocator.b
         log = None
         writer = None
@@ -146,7 +153,7 @@ class Bench:
                 self.plant.step(self.tau, h)
                 self.ticks += 1
                 self.missed += tick.missed
-                truth = Truth(t, self.plant.eta, self.plant.nu)
+                truth = Truth(t, self.plant.eta, self.plant.nu, self.volts)
                 for name, emu in self.emulators.items():
                     self.ports[name].write(emu.poll(truth))
                 if writer is not None and self.ticks % 4 == 0:
@@ -167,6 +174,31 @@ class Bench:
             clock.close()
             if log is not None:
                 log.close()
+
+
+def _port_for(emu):
+    """Where an emulator's bytes go: a pty, or a file for the supply voltage (sysfs)."""
+    if getattr(emu, "port_kind", "pty") == "file":
+        from .emulators.power import FilePort
+
+        return FilePort()
+    return PtyPort()
+
+
+def _drives_for(cfg: HilConfig, vehicle: RovdConfig, nodes: list[int]):
+    """The emulated drives on the bench's bus: CiA 402 amplifiers, or VESCs (ESC thrusters,
+    the throttle as the duty cycle) for a ``vesc`` backend."""
+    if vehicle.thrusters.backend == "vesc":
+        from .vesc_drives import VescDrives
+
+        return VescDrives(nodes, interface=cfg.can.interface, channel=cfg.can.channel)
+    return AmplifierEmulator(
+        nodes,
+        rated_current={t.node_id: t.rated_current for t in vehicle.thrusters.unit},
+        interface=cfg.can.interface,
+        channel=cfg.can.channel,
+        tick=cfg.can.tick_s,
+    )
 
 
 async def run_bench(bench: Bench, duration: float | None, overlay_out: Path | None) -> int:

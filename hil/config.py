@@ -11,7 +11,7 @@ import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_validator
 
 from rovd.config import ConfigError, DofModel, DofName, read_toml
 from rovd.config.base import Finite, NonNegative, Positive, StrictModel, validation_problems
@@ -19,10 +19,57 @@ from rovd.config.base import Finite, NonNegative, Positive, StrictModel, validat
 
 class PlantConfig(StrictModel):
     """Truth. model: per-DOF parameters overriding the vehicle config's (eq. 3); x0: initial
-    world position [x, y, z, psi] [m, m, m, rad]; z is depth, positive down."""
+    world position [x, y, z, psi] [m, m, m, rad]; z is depth, positive down; seabed_depth_m
+    [m, positive down]: a flat seabed, the DVL's altitude is its depth minus the vehicle's
+    (none: no seabed in reach, a DVL never locks)."""
 
     model: dict[DofName, DofModel] = {}
     x0: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 2.0, 0.0)
+    seabed_depth_m: Positive | None = None
+
+
+class T200Truth(StrictModel):
+    """The true thrust of an ESC thruster (``hil.plant.CurveThrusterTruth``): a table built as
+    ``f = F s^shape_exponent``, ``s = (|u| - dead_band) / (1 - dead_band)`` for a throttle
+    ``u`` in [-1, 1] (F = ``forward_kgf`` or ``reverse_kgf`` x g at ``voltage`` [V]), zero
+    inside the dead band, ``points_per_side`` points each way, scaled with the supply as
+    ``(V / voltage)^voltage_exponent``; ``max_current_a`` [A]: the current at full forward
+    thrust at ``voltage`` (a thruster's current grows as its thrust^1.5, momentum theory)."""
+
+    forward_kgf: Positive = 5.25
+    reverse_kgf: Positive = 4.1
+    dead_band: Annotated[float, Field(ge=0.0, lt=0.5)] = 0.0625
+    shape_exponent: Annotated[float, Field(ge=1.0, le=3.0)] = 2.0
+    voltage: Positive = 16.0
+    voltage_exponent: Annotated[float, Field(ge=0.0, le=3.0)] = 1.216
+    points_per_side: Annotated[int, Field(ge=2, le=1000)] = 40
+    max_current_a: Positive = 24.0
+
+
+class BatteryConfig(StrictModel):
+    """The vehicle's battery (``hil.battery.Battery``): ``cells`` in series, each with the open
+    circuit voltage ``ocv_per_cell`` [V] at the states of charge ``soc_points`` (increasing,
+    0..1); ``capacity_ah`` [A h]; ``r_internal_ohm`` [ohm] of the pack and its wiring;
+    ``hotel_current_a`` [A] drawn by the electronics whatever the thrusters do; ``soc0`` the
+    charge at the bench's start."""
+
+    cells: Annotated[int, Field(ge=1, le=20)] = 4
+    soc_points: list[Annotated[float, Field(ge=0.0, le=1.0)]] = [0.0, 0.1, 0.2, 0.5, 0.9, 1.0]
+    ocv_per_cell: list[Positive] = [3.0, 3.6, 3.7, 3.82, 4.06, 4.2]
+    capacity_ah: Positive = 18.0
+    r_internal_ohm: NonNegative = 0.04
+    hotel_current_a: NonNegative = 1.5
+    soc0: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+
+    @model_validator(mode="after")
+    def _table(self) -> BatteryConfig:
+        if len(self.soc_points) != len(self.ocv_per_cell) or len(self.soc_points) < 2:
+            raise ValueError("soc_points and ocv_per_cell need the same length, at least 2")
+        if any(b <= a for a, b in zip(self.soc_points, self.soc_points[1:], strict=False)):
+            raise ValueError("soc_points must increase")
+        if any(b < a for a, b in zip(self.ocv_per_cell, self.ocv_per_cell[1:], strict=False)):
+            raise ValueError("ocv_per_cell must not fall as the charge rises")
+        return self
 
 
 class ActuatorConfig(StrictModel):
@@ -31,11 +78,17 @@ class ActuatorConfig(StrictModel):
     ``i_e = sign(i) max(|i| - dead_band_a, 0)`` (the current below which the propeller does not
     turn: shaft-seal and bearing friction); ``lag_s`` [s] a first-order lag of the thrust (the
     propeller's spin-up; 0 = none). With the defaults the truth is the static thrust model of
-    §IV, exactly what the daemon allocates with."""
+    §IV, exactly what the daemon allocates with.
+
+    ``t200``: ESC thrusters (a vehicle whose thrusters have curves): the throttle through the
+    bench's own T200 table at the battery's true voltage (``battery``: none = the table's
+    voltage, constant); ``dead_band_a`` and ``reverse_ratio`` are the current-mode model's."""
 
     lag_s: NonNegative = 0.0
     dead_band_a: NonNegative = 0.0
     reverse_ratio: Positive = 1.0
+    t200: T200Truth | None = None
+    battery: BatteryConfig | None = None
 
 
 class CanConfig(StrictModel):
@@ -86,11 +139,88 @@ class KvhEmu(StrictModel):
     attitude_sigma_deg: NonNegative = 0.1
 
 
+class DvlEmu(StrictModel):
+    """Water Linked DVL-A50 ``wrz`` velocity reports (``hil.emulators.dvl``): body velocity
+    over the seabed with noise ``sigma_m_s`` [m/s] per axis, at a rate falling linearly from
+    ``rate_near_hz`` at ``near_altitude_m`` to ``rate_far_hz`` at ``far_altitude_m`` [m];
+    bottom lock (``valid = y``) up to ``max_altitude_m``; each report sent ``latency_s`` [s]
+    after its time of validity; ``altitude_sigma_m`` [m] on the altitude."""
+
+    rate_near_hz: Positive = 15.0
+    rate_far_hz: Positive = 5.0
+    near_altitude_m: Positive = 1.0
+    far_altitude_m: Positive = 20.0
+    max_altitude_m: Positive = 50.0
+    sigma_m_s: NonNegative = 0.01
+    altitude_sigma_m: NonNegative = 0.01
+    latency_s: NonNegative = 0.03
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DvlEmu:
+        if not self.near_altitude_m < self.far_altitude_m:
+            raise ValueError("near_altitude_m must be below far_altitude_m")
+        return self
+
+
+class UsblEmu(StrictModel):
+    """USBL fixes as NMEA GGA (``hil.emulators.usbl``) at ``rate_hz`` [Hz]: the position of the
+    fix's moment with noise ``sigma_m + range_fraction x slant range`` [m] per axis (the range
+    from the transceiver at ``transceiver_depth_m`` [m] below the origin), sent a latency
+    drawn uniformly in [``latency_min_s``, ``latency_max_s``] [s] later; latitude/longitude
+    about the origin ``origin_lat_deg``, ``origin_lon_deg`` (the vehicle config's USBL origin,
+    the local tangent plane of ``rovd.drivers.geodesy``); the depth as GGA altitude when
+    ``report_depth``."""
+
+    rate_hz: Positive = 1.0
+    sigma_m: NonNegative = 0.1
+    range_fraction: Annotated[float, Field(ge=0.0, le=0.2)] = 0.01
+    latency_min_s: NonNegative = 0.3
+    latency_max_s: NonNegative = 0.8
+    transceiver_depth_m: NonNegative = 1.0
+    origin_lat_deg: Annotated[float, Field(ge=-89.0, le=89.0)] = 57.05
+    origin_lon_deg: Annotated[float, Field(ge=-180.0, le=180.0)] = 9.92
+    report_depth: bool = True
+
+    @model_validator(mode="after")
+    def _ordered(self) -> UsblEmu:
+        if not self.latency_min_s <= self.latency_max_s:
+            raise ValueError("latency_min_s must not exceed latency_max_s")
+        if self.latency_max_s >= 1.0 / self.rate_hz:
+            raise ValueError("latency_max_s must be below one fix period (fixes stay in order)")
+        return self
+
+
+class AhrsEmu(StrictModel):
+    """VectorNav VN-100 ``$VNYMR`` (``hil.emulators.ahrs``) at ``rate_hz`` [Hz]: heading noise
+    ``heading_sigma_deg``, pitch/roll ``attitude_sigma_deg`` [deg], gyro noise
+    ``gyro_sigma_rad_s`` [rad/s] per frame."""
+
+    rate_hz: Positive = 40.0
+    heading_sigma_deg: NonNegative = 0.5
+    attitude_sigma_deg: NonNegative = 0.05
+    gyro_sigma_rad_s: NonNegative = 2.7e-4
+
+
+class PowerEmu(StrictModel):
+    """The supply voltage as the ADC's sysfs file (``hil.emulators.power``), rewritten at
+    ``rate_hz`` [Hz] with the battery's terminal voltage plus noise ``sigma_v`` [V]."""
+
+    rate_hz: Positive = 10.0
+    sigma_v: NonNegative = 0.01
+
+
 class SensorEmus(StrictModel):
     sharps: SharpsEmu = SharpsEmu()
     paro: ParoEmu = ParoEmu()
     ln200: Ln200Emu = Ln200Emu()
     kvh: KvhEmu = KvhEmu()
+    dvl: DvlEmu = DvlEmu()
+    usbl: UsblEmu = UsblEmu()
+    ahrs: AhrsEmu = AhrsEmu()
+    power: PowerEmu = PowerEmu()
+
+
+EmulatedSensor = Literal["sharps", "paro", "ln200", "kvh", "dvl", "usbl", "ahrs", "power"]
 
 
 class Fault(StrictModel):
@@ -106,7 +236,11 @@ class Fault(StrictModel):
     path; the instrument is otherwise healthy), ``amplifier_loss`` (node ``node`` silent and
     deaf), ``thruster_reversed`` (node ``node``'s rotor turns against its current, motor phases
     swapped: the amplifier drives and reports the commanded current, the thrust has the
-    opposite sign; ``ThrusterTruth.set_reversed``).
+    opposite sign; ``ThrusterTruth.set_reversed``), ``bottom_lock`` (the DVL loses the seabed:
+    it goes on reporting, ``valid = n``, as the A50 does over a drop-off or in a sediment
+    cloud). On the USBL an ``outlier`` fix is off by ``magnitude`` [m] in a random horizontal
+    direction (a multipath reply); an ``offset`` of the AHRS is its heading [deg], of the
+    USBL its coordinate ``axis`` [m].
     """
 
     kind: Literal[
@@ -116,10 +250,11 @@ class Fault(StrictModel):
         "stall",
         "outlier",
         "offset",
+        "bottom_lock",
         "amplifier_loss",
         "thruster_reversed",
     ]
-    sensor: Literal["sharps", "paro", "ln200", "kvh"] | None = None
+    sensor: EmulatedSensor | None = None
     node: int | None = None
     start_s: NonNegative = 0.0
     duration_s: Positive | None = None
@@ -134,7 +269,8 @@ class Fault(StrictModel):
 
 
 _FAULT = re.compile(
-    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|offset|amplifier_loss|thruster_reversed)"
+    r"^(?P<kind>dropout|garbage|frozen|stall|outlier|offset|bottom_lock|amplifier_loss"
+    r"|thruster_reversed)"
     r":(?P<target>\w+)(?:\.(?P<axis>[xyz]))?@(?P<start>[0-9.]+)(?:\+(?P<dur>[0-9.]+))?"
     r"(?:=(?P<value>[-+]?[0-9.]+(?:e[-+]?[0-9]+)?))?$"
 )
@@ -142,13 +278,15 @@ _FAULT = re.compile(
 
 def parse_fault(spec: str) -> dict[str, Any]:
     """``KIND:TARGET[.AXIS]@START[+DURATION][=OFFSET]``, e.g. ``dropout:sharps@10+5``,
-    ``amplifier_loss:3@20``, ``thruster_reversed:3@10`` (node 3's thrust against its current
-    from 10 s on), ``offset:kvh@20+10=30`` (deg), ``offset:sharps.x@20+3=0.8`` (m)."""
+    ``amplifier_loss:3@20``, ``bottom_lock:dvl@30+10``, ``thruster_reversed:3@10`` (node 3's
+    thrust against its current from 10 s on), ``offset:kvh@20+10=30`` (deg),
+    ``offset:sharps.x@20+3=0.8`` (m)."""
     m = _FAULT.match(spec.strip())
     if m is None or (m["kind"] == "offset") != (m["value"] is not None):
         raise ValueError(
             f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
-            "garbage, frozen, stall, outlier, amplifier_loss, thruster_reversed; TARGET a sensor "
+            "garbage, frozen, stall, outlier, bottom_lock, amplifier_loss, thruster_reversed; "
+            "TARGET a sensor "
             "or an amplifier node id; or offset:SENSOR[.AXIS]@START[+DURATION]=OFFSET (deg for a "
             "heading, m)"
         )
@@ -168,7 +306,8 @@ def parse_fault(spec: str) -> dict[str, Any]:
 
 class HilConfig(StrictModel):
     """Root of ``config/hil.toml``. ``rate_hz``: plant integration and emulator grid [Hz];
-    ``seed``: noise seed; ``truth_log``: CSV of the true state (none = off)."""
+    ``seed``: noise seed; ``truth_log``: CSV of the true state (none = off); ``emulate``: the
+    sensors the bench emulates, in this order (the order their noise is drawn in)."""
 
     vehicle_config: str = "jhurov.toml"
     rate_hz: Annotated[Positive, Field(le=2000)] = 200.0
@@ -178,7 +317,23 @@ class HilConfig(StrictModel):
     actuators: ActuatorConfig = ActuatorConfig()
     can: CanConfig = CanConfig()
     sensors: SensorEmus = SensorEmus()
+    emulate: list[EmulatedSensor] = ["sharps", "paro", "ln200", "kvh"]
     faults: list[Fault] = []
+
+    @model_validator(mode="after")
+    def _check(self) -> HilConfig:
+        if len(set(self.emulate)) != len(self.emulate):
+            raise ValueError(f"emulate lists a sensor twice: {self.emulate}")
+        for f in self.faults:
+            if f.sensor is not None and f.sensor not in self.emulate:
+                raise ValueError(
+                    f"a {f.kind} fault on {f.sensor!r}, which the bench does not emulate"
+                )
+            if f.kind == "bottom_lock" and f.sensor != "dvl":
+                raise ValueError(
+                    "a bottom_lock fault is the DVL's (bottom_lock:dvl@START+DURATION)"
+                )
+        return self
 
 
 def load_hil_config(path: str | Path | None, extra: dict | None = None) -> tuple[HilConfig, Path]:

@@ -32,8 +32,9 @@ from rovd.runtime.clock import LockstepClock
 from rovd.runtime.daemon import Daemon
 
 from .config import HilConfig, load_hil_config
+from .emulators import EPOCH
 from .metrics import norms_table
-from .plant import ThrusterTruth, plant_from_config
+from .plant import plant_from_config, thruster_truth
 from .sensors import Truth, make_emulators
 
 
@@ -53,15 +54,23 @@ class LockstepRun:
         asyncio.run(backend.start())
         self.backend = backend
         self.plant = plant_from_config(bench, vehicle)
-        self.thrust = ThrusterTruth.of(self.daemon.allocator, bench.actuators)
+        self.thrust = thruster_truth(self.daemon.allocator, vehicle, bench.actuators)
         self.emulators = make_emulators(bench)
         for emu in self.emulators.values():
             emu.start_streaming()  # no serial start-up exchange here
+        usbl = self.daemon.drivers.get("usbl")
+        if usbl is not None:  # a fix's age: its GGA time against the simulated arrival
+            usbl.utc_of = lambda t: EPOCH + t
         self.substeps = max(1, round(bench.rate_hz / vehicle.control.rate_hz))
         # The bench's thruster faults (physics of the truth); sensor faults belong to the
         # emulators, which apply their own.
         self.faults = [f for f in bench.faults if f.kind == "thruster_reversed"]
         self.nodes = self.daemon.allocator.node_ids
+
+    @property
+    def volts(self) -> float:
+        """The supply's true voltage [V] (NaN: current-mode thrusters, no battery)."""
+        return getattr(self.thrust, "volts", float("nan"))
 
     def run(self, duration: float) -> dict[str, np.ndarray]:
         """Step for ``duration`` simulated seconds; returns per-tick arrays (t, x_d, v_d, truth
@@ -100,7 +109,7 @@ class LockstepRun:
             tau = b @ self.thrust.step(currents, h)
             self.plant.step(tau, h)
             t_bench += h
-            truth = Truth(t_bench, self.plant.eta, self.plant.nu)
+            truth = Truth(t_bench, self.plant.eta, self.plant.nu, self.volts)
             for name, emu in self.emulators.items():
                 data = emu.poll(truth)
                 if data and name in d.drivers:

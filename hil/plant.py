@@ -19,7 +19,10 @@ from rovd.config import RovdConfig
 from rovd.control.model import PlantParams, acceleration
 from rovd.frames import body_to_world_rates
 
-from .config import ActuatorConfig, HilConfig
+from .battery import Battery
+from .config import ActuatorConfig, HilConfig, T200Truth
+
+G0 = 9.80665  # [m/s^2] standard gravity: kilogram-force to newton
 
 Array = NDArray[np.float64]
 
@@ -116,3 +119,75 @@ class ThrusterTruth:
         if self.dead_band > 0:
             i = np.sign(i) * np.maximum(np.abs(i) - self.dead_band, 0.0)
         return self.lag.step(np.where(i >= 0.0, i * self.k_t, i * self.k_t_rev), h)
+
+
+def t200_table(t: T200Truth) -> tuple[list[float], list[float]]:
+    """The bench's T200 table ``(throttle, thrust [N])`` at ``t.voltage``, from the published
+    maxima and dead band (``T200Truth``): zero inside the dead band, ``F s^shape`` outside."""
+    s = np.linspace(0.0, 1.0, t.points_per_side)
+    u = t.dead_band + (1.0 - t.dead_band) * s
+    shape = s**t.shape_exponent
+    command = [*(-u[::-1]), 0.0, *u] if t.dead_band > 0 else [*(-u[::-1]), *u[1:]]
+    rev, fwd = -t.reverse_kgf * G0 * shape[::-1], t.forward_kgf * G0 * shape
+    thrust = [*rev, 0.0, *fwd] if t.dead_band > 0 else [*rev, *fwd[1:]]
+    return [float(c) for c in command], [float(f) for f in thrust]
+
+
+def t200_curve(t: T200Truth):
+    """The truth's ``ThrustCurve`` (the daemon's class, the bench's own table)."""
+    from rovd.control.thrust_curve import ThrustCurve
+
+    command, thrust = t200_table(t)
+    return ThrustCurve(
+        command=command, thrust=thrust, voltage=t.voltage, voltage_exponent=t.voltage_exponent
+    )
+
+
+class CurveThrusterTruth(ThrusterTruth):
+    """ESC thrusters as the bench applies them: each throttle in [-1, 1] through the bench's
+    T200 curve at the battery's true terminal voltage (``Battery``; none: the table's voltage),
+    then the spin-up ``ThrustLag``; the thrust drains the battery. A reversed thruster runs as
+    under ``-u`` (``ThrusterTruth``)."""
+
+    def __init__(self, n: int, act: ActuatorConfig):
+        if act.t200 is None:  # pragma: no cover - thruster_truth checks it
+            raise ValueError("CurveThrusterTruth needs [actuators.t200]")
+        self.curve = t200_curve(act.t200)
+        self.lag = ThrustLag(n, act.lag_s)
+        self.spin = np.ones(n)
+        self.battery = None
+        if act.battery is not None:
+            self.battery = Battery(act.battery, act.t200.forward_kgf * G0, act.t200.max_current_a)
+        self.nominal_v = act.t200.voltage
+
+    @property
+    def volts(self) -> float:
+        """The supply's true voltage [V] now."""
+        return self.battery.voltage if self.battery is not None else self.nominal_v
+
+    def step(self, currents: ArrayLike, h: float) -> Array:
+        """The forces [N] after ``h`` [s] more of the throttles ``currents`` (the backend's
+        commands, in the curve's unit)."""
+        u = np.clip(np.nan_to_num(np.asarray(currents, dtype=float)), -1.0, 1.0) * self.spin
+        v = self.volts
+        f = self.lag.step(np.array([self.curve.thrust(float(x), v) for x in u]), h)
+        if self.battery is not None:
+            self.battery.step(f, h)
+        return f
+
+
+def thruster_truth(allocator, vehicle: RovdConfig, act: ActuatorConfig) -> ThrusterTruth:
+    """The truth for ``vehicle``'s thrusters: ``CurveThrusterTruth`` when they have thrust
+    curves (ESCs), else the current-mode ``ThrusterTruth``.
+
+    Raises:
+        ValueError: curve thrusters without ``[actuators.t200]`` in the bench config.
+    """
+    if any(getattr(u, "curve", None) is not None for u in vehicle.thrusters.unit):
+        if act.t200 is None:
+            raise ValueError(
+                "the vehicle's thrusters have thrust curves: the bench config needs "
+                "[actuators.t200] (their true thrust)"
+            )
+        return CurveThrusterTruth(len(vehicle.thrusters.unit), act)
+    return ThrusterTruth.of(allocator, act)

@@ -70,6 +70,7 @@ class Truth:
     t: float
     eta: np.ndarray  # x, y, z (depth), psi
     nu: np.ndarray
+    volts: float = math.nan  # the supply's true voltage [V] (NaN: the bench has no battery)
 
 
 class Emulator:
@@ -258,11 +259,21 @@ class KvhEmulator(Emulator):
         return kvh.encode_hdt(heading) + kvh.encode_attitude(pitch, roll, heading)
 
 
+_TABLE_V = {
+    "sharps": SharpsEmulator,
+    "paro": ParoEmulatorPort,
+    "ln200": Ln200EmulatorPort,
+    "kvh": KvhEmulator,
+}
+
+
 def make_emulators(cfg: HilConfig) -> dict[str, Emulator]:
+    """The emulators of ``cfg.emulate``, in its order, drawing noise from one generator of
+    ``cfg.seed`` (the JHUROV's four here; the second vehicle's in ``rovd.hil.emulators``)."""
+    from . import emulators
+
     rng = np.random.default_rng(cfg.seed)
     return {
-        "sharps": SharpsEmulator(cfg, rng),
-        "paro": ParoEmulatorPort(cfg, rng),
-        "ln200": Ln200EmulatorPort(cfg, rng),
-        "kvh": KvhEmulator(cfg, rng),
+        name: _TABLE_V[name](cfg, rng) if name in _TABLE_V else emulators.make(name, cfg, rng)
+        for name in cfg.emulate
     }
