@@ -196,17 +196,21 @@ class AhrsEmu(StrictModel):
     ``gyro_sigma_rad_s`` [rad/s] per frame."""
 
     rate_hz: Positive = 40.0
-    heading_sigma_deg: NonNegative = 0.5
+    heading_sigma_deg: NonNegative = 0.1
     attitude_sigma_deg: NonNegative = 0.05
     gyro_sigma_rad_s: NonNegative = 2.7e-4
 
 
 class PowerEmu(StrictModel):
     """The supply voltage as the ADC's sysfs file (``hil.emulators.power``), rewritten at
-    ``rate_hz`` [Hz] with the battery's terminal voltage plus noise ``sigma_v`` [V]."""
+    ``rate_hz`` [Hz] with the battery's terminal voltage plus noise ``sigma_v`` [V], as the
+    code of an ADC of ``scale_mv`` [mV per code] behind a ``divider`` [V/V] (the vehicle
+    config's power sensor must say the same)."""
 
     rate_hz: Positive = 10.0
     sigma_v: NonNegative = 0.01
+    scale_mv: Positive = 0.125
+    divider: Positive = 11.0
 
 
 class SensorEmus(StrictModel):

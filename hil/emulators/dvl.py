@@ -51,6 +51,13 @@ class DvlEmulator(DelayedEmulator):
         )
         return c.rate_near_hz + k * (c.rate_far_hz - c.rate_near_hz)
 
+    def service(self, data: bytes) -> bytes:
+        """The A50's reply to ``wcv`` (the driver's start-up check): protocol version 2.3.0."""
+        if b"wcv" not in data:
+            return b""
+        body = b"wrv,2.3.0"
+        return body + b"*%02x\n" % dvl.crc8(body)
+
     def encode(self, truth: Truth) -> bytes:
         c, t = self.cfg, truth.t
         alt = self.altitude(float(truth.eta[2]))

@@ -14,7 +14,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from rovd.drivers import power
 
 from ..config import HilConfig
 from ..sensors import Emulator, Truth
@@ -29,13 +28,16 @@ class PowerEmulator(Emulator):
     def __init__(self, cfg: HilConfig, rng: np.random.Generator):
         c = cfg.sensors.power
         super().__init__(c.rate_hz, cfg.faults, rng)
-        self.sigma = c.sigma_v
+        self.cfg = c
 
     def encode(self, truth: Truth) -> bytes:
-        noise = self.sigma * float(self.rng.normal())
+        from rovd.drivers import power  # the supply driver's own encoder
+
+        c = self.cfg
+        noise = c.sigma_v * float(self.rng.normal())
         if not math.isfinite(truth.volts):
             return b""
-        return power.encode_raw(truth.volts + noise)
+        return power.encode_raw(truth.volts + noise, scale_mv=c.scale_mv, divider=c.divider)
 
 
 class FilePort:
