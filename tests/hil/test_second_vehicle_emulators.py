@@ -9,7 +9,6 @@ import pytest
 from rovd.drivers.ahrs import AhrsDriver
 from rovd.drivers.dvl import DvlDriver
 from rovd.drivers.usbl import UsblDriver
-
 from rovd.hil.battery import Battery
 from rovd.hil.config import HilConfig, load_hil_config
 from rovd.hil.emulators import EPOCH
