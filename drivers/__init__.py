@@ -21,6 +21,7 @@ SENSORS: dict[str, tuple[str, str]] = {
     "dvl": ("rovd.drivers.dvl", "DvlDriver"),
     "usbl": ("rovd.drivers.usbl", "UsblDriver"),
     "ahrs": ("rovd.drivers.ahrs", "AhrsDriver"),
+    "power": ("rovd.drivers.power", "PowerDriver"),
 }
 """Sensor name → (module, driver class)."""
 
