@@ -191,7 +191,8 @@ def _drives_for(cfg: HilConfig, vehicle: RovdConfig, nodes: list[int]):
     if vehicle.thrusters.backend == "vesc":
         from .vesc_drives import VescDrives
 
-        return VescDrives(nodes, interface=cfg.can.interface, channel=cfg.can.channel)
+        duty = vehicle.thrusters.vesc.command == "duty"
+        return VescDrives(nodes, interface=cfg.can.interface, channel=cfg.can.channel, duty=duty)
     return AmplifierEmulator(
         nodes,
         rated_current={t.node_id: t.rated_current for t in vehicle.thrusters.unit},

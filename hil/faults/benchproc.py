@@ -50,7 +50,7 @@ from ..config import Fault, HilConfig, load_hil_config
 from ..sensors import PtyPort
 
 _NO_FD = os.open(os.devnull, os.O_RDONLY)
-_NATIVE = ("garbage", "dropout", "frozen", "outlier", "offset")
+_NATIVE = ("garbage", "dropout", "frozen", "outlier", "offset", "stall", "bottom_lock")
 _MANGLE = ("badsum", "truncate", "range", "nan", "endless", "hold", "unplug")
 
 
@@ -146,10 +146,12 @@ class FaultBench(Bench):
     def __init__(self, cfg: HilConfig, vehicle: Any, links: Path, control: Path):
         super().__init__(cfg, vehicle)
         links.mkdir(parents=True, exist_ok=True)
-        for p in self.ports.values():
-            p.close()
-        self.ports = {name: SwitchPort(links / name) for name in self.emulators}  # type: ignore[misc]
-        self.ports["sharps"].truth_frame = self._sharps_frame  # type: ignore[attr-defined]
+        for name, p in list(self.ports.items()):
+            if p.master is not None:  # a serial line (a file port, the voltage, stays)
+                p.close()
+                self.ports[name] = SwitchPort(links / name)  # type: ignore[assignment]
+        if "sharps" in self.ports:
+            self.ports["sharps"].truth_frame = self._sharps_frame  # type: ignore[attr-defined]
         self.control = control
         self.t = 0.0
         self.injected: list[dict[str, Any]] = []
@@ -165,7 +167,9 @@ class FaultBench(Bench):
         super()._apply_faults(t)
         loop = asyncio.get_running_loop()
         for port in self.ports.values():
-            sp: SwitchPort = port  # type: ignore[assignment]
+            if not isinstance(port, SwitchPort):
+                continue
+            sp: SwitchPort = port
             if sp.mode is not None and t >= sp.until:
                 mode, sp.mode = sp.mode, None
                 if mode == "hold" and sp.pty is not None:
@@ -230,7 +234,7 @@ class FaultBench(Bench):
             extra = {k: req[k] for k in keys if k in req}
             f = Fault(kind=kind, sensor=name, start_s=self.t, duration_s=dur, **extra)
             self.emulators[name].faults.append(f)
-        elif kind in _MANGLE:
+        elif kind in _MANGLE and isinstance(self.ports[name], SwitchPort):
             port: SwitchPort = self.ports[name]  # type: ignore[assignment]
             port.mode, port.until = kind, self.t + dur
             if kind == "unplug":

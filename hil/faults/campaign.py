@@ -29,7 +29,8 @@ from rovd.config.locate import BENCH
 
 from .. import netns
 from ..config import load_hil_config
-from .cases import Case, FifoReader, all_cases
+from .cases import Case, FifoReader
+from .cases_nav import cases_for
 from .measure import Row, measure, table, verdict
 from .session import Session
 
@@ -82,8 +83,8 @@ def thrust_check(s: Session, settle: float = 1.0) -> str:
     moving = any(any(a != 0.0 for a in r.applied) for r in recent)
     oe = sum(1 for a in amps.values() if a["state"] == "OPERATION ENABLED")
     if not moving:
-        return f"ACTIVE AT 0 A (amps OE {oe}/5)"
-    return "" if oe == 5 else f"amps OE {oe}/5"
+        return f"ACTIVE AT 0 A (amps OE {oe}/{len(amps)})"
+    return "" if oe == len(amps) else f"amps OE {oe}/{len(amps)}"
 
 
 def recover(s: Session, case: Case | None = None) -> str:
@@ -300,8 +301,8 @@ def run_campaign(
 ) -> dict[str, Any]:
     """Every case selected (``quick``, ``names``) and then ``soak_minutes`` of soak, on the
     bench of ``config`` (None: the one lookup, ``rovd.config.locate``)."""
-    cases = select(all_cases(), quick, names or [])
     hil_cfg, vehicle_path = load_hil_config(config)
+    cases = select(cases_for(hil_cfg.emulate), quick, names or [])
     from rovd.config import load_config
 
     period = 1.0 / load_config(vehicle_path).control.rate_hz

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,3 +134,20 @@ def test_t200_truth_gives_the_published_thrust_at_the_batterys_voltage():
     assert f[2] == 0.0  # inside the dead band
     assert f[4] == pytest.approx(5.25 * G0 * gain * ((0.5 - 0.0625) / 0.9375) ** 2, rel=2e-3)
     assert truth.battery.current > 1.5 + 24.0  # the thrust drew current
+
+
+def test_power_file_holds_the_batterys_voltage_as_the_driver_reads_it():
+    from rovd.drivers.power import PowerDriver
+    from rovd.hil.emulators.power import FilePort
+
+    emu = make_emulators(_bench())["power"]
+    drv = PowerDriver("loop://", divider=11.0, scale_mv=0.125)
+    got = _run(emu, drv, 2.0)
+    assert len(got) == pytest.approx(20, abs=1)
+    assert np.mean([m.values["voltage"] for _, m in got]) == pytest.approx(16.0, abs=0.01)
+    port = FilePort()
+    try:
+        port.write(b"11636\n")
+        assert Path(port.name).read_bytes() == b"11636\n" and port.master is None
+    finally:
+        port.close()
