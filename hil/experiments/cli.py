@@ -63,6 +63,12 @@ def _duration(case: Case, given: float | None) -> float:
 
 def _one(args: tuple[Case, str | None, float, int | None, bool, Path]) -> Outcome:
     case, config, duration, seed, realtime, out = args
+    config = config if config is not None else case.bench  # a case may name its own bench
+    if case.scenario is not None:
+        from .second_vehicle import COLUMNS, run_scenario
+
+        row, series = run_scenario(case, config, duration, seed)
+        return Outcome(row, series, COLUMNS)
     if realtime:
         from .realtime import run_case_realtime
 
@@ -98,9 +104,8 @@ def write_outputs(outcomes: list[Outcome], out: Path) -> None:
         folder = out / o.row["experiment"]
         folder.mkdir(parents=True, exist_ok=True)
         key = f"{o.row['case']}_{o.row['label']}_{o.row['dof']}".replace(" ", "-")
-        np.savetxt(
-            folder / f"{key}.csv", o.series, delimiter=",", header=",".join(SERIES), comments=""
-        )
+        header = ",".join(o.columns or SERIES)
+        np.savetxt(folder / f"{key}.csv", o.series, delimiter=",", header=header, comments="")
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps([o.row for o in outcomes], indent=1) + "\n")
 

@@ -54,10 +54,11 @@ UNPROJECTED = {k: (-1.0e12, 1.0e12) for k in ("m", "d_q", "d_l", "b")}
 
 @dataclass
 class Outcome:
-    """One case's result: the JSON row and its time series (``SERIES`` columns)."""
+    """One case's result: the JSON row and its time series (``columns``, none = ``SERIES``)."""
 
     row: dict[str, Any]
     series: np.ndarray
+    columns: list[str] | None = None
 
 
 def vehicle_for(case: Case, base: RovdConfig) -> RovdConfig:

@@ -61,6 +61,9 @@ class Case:
     project, bumpless: rovd's safeguards on ``dof`` (adaptation frozen on saturation, estimates
     projected onto their physical ranges, bumpless enable), all on unless a case measures one;
     adapt_hold_s: the freeze's hold after a saturated tick (none: the config's, 2 m/kd);
+    bench: the bench config the case runs on (none: the command's; the second vehicle's cases
+    name theirs, ``config/hil-bluerov2-heavy.toml``); scenario: not a sinusoid but one of the
+    second vehicle's station-keeping runs (``second_vehicle.SCENARIOS``, every DOF holding);
     probe_region: the gains may lie outside the DOF's stability region
     (``control.dof.<dof>.gain_region = "warn"``): §V-D probes the edge on purpose (the paper's
     EL went unstable at sets C and D), and the bench's ``StabilityWatch`` stops a diverging run.
@@ -83,6 +86,8 @@ class Case:
     project: bool = True
     bumpless: bool = True
     probe_region: bool = False
+    bench: str | None = None
+    scenario: str | None = None
 
     @property
     def key(self) -> str:
@@ -197,6 +202,14 @@ def safeguards() -> list[Case]:
     return out
 
 
+def second_vehicle() -> list[Case]:
+    """The BlueROV2 Heavy on its own bench (``second_vehicle``): the six laws on x1-x4, station
+    keeping, a USBL outlier burst and a bottom-lock loss."""
+    from .second_vehicle import cases as second_vehicle_cases
+
+    return second_vehicle_cases()
+
+
 # Default tracked seconds per experiment: whole periods of the reference where the paper's
 # figures show steady tracking, longer where they show the estimates converging.
 EXPERIMENTS = {
@@ -207,6 +220,7 @@ EXPERIMENTS = {
     "adaptation": (adaptation, 96.0),
     "saturation": (saturation, 48.0),
     "safeguards": (safeguards, 48.0),
+    "second-vehicle": (second_vehicle, 48.0),
 }
 
 
