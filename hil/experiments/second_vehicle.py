@@ -220,7 +220,8 @@ def run_scenario(
         "seconds": float(len(s) * run.clock.period),
         "seed": bench.seed,
         "wall_s": wall,
-        "faulted": bool(np.any(_col(np.vstack([settle, s]), "mode") != 0.0)),
+        # safe state or fault (1, 2) at any tick; before the enable the mode is neither
+        "faulted": bool(np.any(np.isin(_col(np.vstack([settle, s]), "mode"), (1.0, 2.0)))),
     }
     row["stable"] = not row["faulted"]
     row["reason"] = "the daemon left active" if row["faulted"] else None
@@ -254,8 +255,9 @@ def run_scenario(
     row |= _bottom_lock(s, t, t_fault, commands, run.degraded_why)  # type: ignore[attr-defined]
     row["met"] = bool(
         not row["faulted"]
-        and row["within_2sigma_fraction"] >= 0.95
-        and row["command_step_after"] <= row["bumpless_bound"]
+        and row["drift_within_2sigma_fraction"] == 1.0
+        and row["tau_step_after"] <= row["bumpless_bound_tau"]
+        and row["command_step_after"] <= row["bumpless_bound_command"]
     )
     return row, s
 
@@ -270,30 +272,42 @@ def _baseline_move(s: np.ndarray, t: np.ndarray, t_fault: float) -> float:
 def _bottom_lock(
     s: np.ndarray, t: np.ndarray, t_fault: float, commands: np.ndarray, why: dict[str, str]
 ) -> dict[str, Any]:
-    out_ = (t >= t_fault) & (t < t_fault + 10.0)
-    back = (t >= t_fault + 10.0) & (t < t_fault + 15.0)  # the lock's first 5 s back
+    """The bottom-lock loss's measures: the truth's drift from the hold point against 2 σ of the
+    estimator's own horizontal covariance tick by tick (what the covariance predicted), the
+    estimate's error against 2 σ per axis (the filter's consistency), the return, and the
+    largest per-tick steps of the commanded force per DOF and of the thruster commands (the
+    curve's throttle) in the lock's first 5 s back against the steady hold's before the fault
+    (the bumpless bound)."""
+    dt = float(t[1] - t[0])
+    lost = (t >= t_fault) & (t < t_fault + 10.0)
     steady = t < t_fault
     err = [np.abs(_col(s, f"x_est{i}") - _col(s, f"x_true{i}")) for i in (1, 2)]
     sig = [_col(s, f"sigma{i}") for i in (1, 2)]
-    within = np.logical_and(err[0] <= 2 * sig[0], err[1] <= 2 * sig[1])[out_]
+    sig_h = np.hypot(sig[0], sig[1])
     drift = np.hypot(*(_col(s, f"x_d{i}") - _col(s, f"x_true{i}") for i in (1, 2)))
-    steps = np.abs(np.diff(commands, axis=0)) if len(commands) > 1 else np.zeros((1, 1))
-    step_t = t[1 : len(commands)]
+    consistent = np.logical_and(err[0] <= 2 * sig[0], err[1] <= 2 * sig[1])[lost]
+    tau = np.stack([_col(s, f"tau{i}") for i in range(1, 5)], axis=1)
+    tau_steps = np.abs(np.diff(tau, axis=0)).max(axis=1)
+    cmd_steps = np.abs(np.diff(commands, axis=0)).max(axis=1)
+    ts = t[1:]
+    back = (ts >= t_fault + 10.0) & (ts < t_fault + 15.0)
     end = t >= t_fault + 25.0
     return {
         "degraded": {d: why[d] for d in sorted(why)},
-        "degraded_s": float(np.sum(_col(s, "degraded_x1")[out_ | back]) * (t[1] - t[0])),
-        "within_2sigma_fraction": float(within.mean()) if within.size else math.nan,
-        "max_error_over_sigma": float(
-            np.nanmax(np.maximum(err[0] / sig[0], err[1] / sig[1])[out_])
+        "degraded_s": float(np.sum(_col(s, "degraded_x1")) * dt),
+        "drift_within_2sigma_fraction": float(np.mean(drift[lost] <= 2 * sig_h[lost])),
+        "max_drift_m": float(drift[lost].max()),
+        "max_drift_over_sigma": float(np.max(drift[lost] / sig_h[lost])),
+        "sigma_end_m": float(sig_h[lost][-1]),
+        "estimate_within_2sigma_fraction": float(consistent.mean()),
+        "max_estimate_error_over_sigma": float(
+            np.max(np.maximum(err[0] / sig[0], err[1] / sig[1])[lost])
         ),
-        "sigma_end_m": float(np.hypot(sig[0], sig[1])[out_][-1]),
-        "max_drift_m": float(drift[out_].max()),
-        "drift_after_return_m": float(drift[end].max()) if end.any() else math.nan,
         "baseline_drift_m": float(drift[steady].max()),
-        "bumpless_bound": float(steps[step_t < t_fault].max()),
-        "command_step_after": float(
-            steps[(step_t >= t_fault + 10.0) & (step_t < t_fault + 15.0)].max()
-        ),
-        "x_err_truth": float(drift[out_].max()),
+        "drift_after_return_m": float(drift[end].max()) if end.any() else math.nan,
+        "bumpless_bound_tau": float(tau_steps[ts < t_fault].max()),
+        "tau_step_after": float(tau_steps[back].max()),
+        "bumpless_bound_command": float(cmd_steps[ts < t_fault].max()),
+        "command_step_after": float(cmd_steps[back].max()),
+        "x_err_truth": float(drift[lost].max()),
     }
