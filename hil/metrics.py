@@ -109,3 +109,28 @@ def norms_table(norms: dict[str, dict], label: str = "") -> list[str]:
             f"{n['seconds']:>8.1f} s"
         )
     return lines
+
+
+def station_rms(
+    run: dict[str, np.ndarray], truth: dict[str, np.ndarray], after_s: float = 0.0
+) -> dict[str, float]:
+    """Station keeping against the truth: RMS of the horizontal distance (x1, x2), the depth
+    (x3) and the heading (x4, wrapped) between the hold point of the run log and the bench's
+    truth at the same instants, over the ticks where every DOF is active and tracking, from
+    ``after_s`` [s] after the first such tick (the approach and the filters' settling left
+    out); ``seconds`` counted. Empty if no tick qualifies."""
+    eta, _ = truth_at(truth, run["t"])
+    on = (run["mode"] == "active") & np.all([run[f"{d}_trk"] > 0 for d in DOFS], axis=0)
+    if not on.any():
+        return {}
+    on &= run["t"] >= run["t"][on][0] + after_s
+    if not on.any():
+        return {}
+    dx = [run[f"{d}_x_d"][on] - eta[i][on] for i, d in enumerate(DOFS)]
+    dx[3] = wrap_angle(dx[3])
+    return {
+        "horizontal": float(np.sqrt(np.mean(dx[0] ** 2 + dx[1] ** 2))),
+        "depth": float(np.sqrt(np.mean(dx[2] ** 2))),
+        "heading": float(np.sqrt(np.mean(dx[3] ** 2))),
+        "seconds": float(run["t"][on][-1] - run["t"][on][0]),
+    }

@@ -27,7 +27,7 @@ from rovd.config.locate import BENCH
 
 from .. import netns
 from ..config import config_paths, load_hil_config, parse_fault
-from ..metrics import norms_table, read_csv, tracking_norms
+from ..metrics import norms_table, read_csv, station_rms, tracking_norms
 
 PY = sys.executable
 
@@ -233,6 +233,8 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         "rovd_rc": rc,
         "bench_rc": bench_rc,
         "norms": tracking_norms(run, truth),
+        # every DOF holding (``--traj none``): the hold's RMS after 10 s of settling
+        "station_rms": station_rms(run, truth, after_s=10.0) if not trial.traj else {},
         "out": str(out),
         "final_truth_currents": [float(truth[k][-1]) for k in truth if k.startswith("i")],
         "bench": bench_summary(out / "hil.log"),
@@ -271,12 +273,25 @@ def result_table(res: dict) -> str:
         f"CPU: rovd {cpu['rovd']:.1f} s, bench {cpu['bench']:.1f} s"
         + "".join(f"; steady {k} {v:.0f} %" for k, v in steady.items()),
         *norms_table(res["norms"]),
+        *(
+            [
+                "station keeping, RMS against the truth: "
+                + ", ".join(f"{k} {v:.4f}" for k, v in res["station_rms"].items())
+            ]
+            if res.get("station_rms")
+            else []
+        ),
         f"logs and result.json in {res['out']}",
     ]
     return "\n".join(lines)
 
 
 PROG = "python -m rovd.hil.experiments.trial"
+
+
+def _traj(text: str) -> list[str]:
+    """``--traj``: a DOF list as ``dof_list``, or ``none`` (station keeping on every DOF)."""
+    return [] if text.strip().lower() == "none" else dof_list(text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -296,9 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--traj",
-        type=dof_list,
+        type=_traj,
         default="x1",
-        help="DOFs on their Table VI sinusoid, a comma list or all; the others hold",
+        help="DOFs on their Table VI sinusoid, a comma list or all; the others hold; none: "
+        "every DOF holds station (the result adds the hold's RMS against the truth)",
     )
     p.add_argument(
         "--duration",
