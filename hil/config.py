@@ -59,7 +59,7 @@ class BatteryConfig(StrictModel):
     capacity_ah: Positive = 18.0
     r_internal_ohm: NonNegative = 0.04
     hotel_current_a: NonNegative = 1.5
-    soc0: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+    soc0: Annotated[float, Field(gt=0.0, le=1.0)] = 0.9
 
     @model_validator(mode="after")
     def _table(self) -> BatteryConfig:
@@ -218,10 +218,12 @@ class SensorEmus(StrictModel):
     paro: ParoEmu = ParoEmu()
     ln200: Ln200Emu = Ln200Emu()
     kvh: KvhEmu = KvhEmu()
-    dvl: DvlEmu = DvlEmu()
-    usbl: UsblEmu = UsblEmu()
-    ahrs: AhrsEmu = AhrsEmu()
-    power: PowerEmu = PowerEmu()
+    # The second vehicle's: none unless its bench emulates them (``HilConfig.emulate``); the
+    # defaults of each are config/hil-bluerov2-heavy.toml's values.
+    dvl: DvlEmu | None = None
+    usbl: UsblEmu | None = None
+    ahrs: AhrsEmu | None = None
+    power: PowerEmu | None = None
 
 
 EmulatedSensor = Literal["sharps", "paro", "ln200", "kvh", "dvl", "usbl", "ahrs", "power"]
@@ -328,6 +330,9 @@ class HilConfig(StrictModel):
     def _check(self) -> HilConfig:
         if len(set(self.emulate)) != len(self.emulate):
             raise ValueError(f"emulate lists a sensor twice: {self.emulate}")
+        for name in self.emulate:
+            if getattr(self.sensors, name) is None:
+                raise ValueError(f"emulate lists {name!r}: its [sensors.{name}] is missing")
         for f in self.faults:
             if f.sensor is not None and f.sensor not in self.emulate:
                 raise ValueError(

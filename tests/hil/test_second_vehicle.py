@@ -111,3 +111,29 @@ def test_station_keeping_meets_the_targets_in_lock_step():
     assert not row["faulted"] and len(series) == 3000
     for k, bound in TARGETS.items():
         assert row["rms_truth"][k] < bound, (k, row["rms_truth"])
+
+
+def test_the_second_bench_file_writes_its_models_defaults_each_with_a_source():
+    """config/hil-bluerov2-heavy.toml and the emulator, truth and battery models' defaults
+    (hil/config.py) are the same numbers, as config/hil.toml and the JHUROV's are."""
+    import tomllib
+    from pathlib import Path
+
+    from rovd.hil import config as hc
+
+    path = Path(__file__).resolve().parents[2] / "config" / "hil-bluerov2-heavy.toml"
+    raw = tomllib.loads(path.read_text())
+    for section, model in (
+        (raw["sensors"]["dvl"], hc.DvlEmu),
+        (raw["sensors"]["usbl"], hc.UsblEmu),
+        (raw["sensors"]["ahrs"], hc.AhrsEmu),
+        (raw["sensors"]["power"], hc.PowerEmu),
+        (raw["actuators"]["t200"], hc.T200Truth),
+        (raw["actuators"]["battery"], hc.BatteryConfig),
+    ):
+        assert section == model().model_dump(), model.__name__
+    for n, line in enumerate(path.read_text().splitlines()):
+        s = line.strip()
+        names = ("vehicle_config", "interface", "channel")  # names, not physical values
+        if s and not s.startswith(("#", "[", *names)):
+            assert "#" in s, f"line {n + 1}: {s.split('=')[0].strip()} has no source beside it"
