@@ -286,20 +286,31 @@ def parse_fault(spec: str) -> dict[str, Any]:
     """``KIND:TARGET[.AXIS]@START[+DURATION][=OFFSET]``, e.g. ``dropout:sharps@10+5``,
     ``amplifier_loss:3@20``, ``bottom_lock:dvl@30+10``, ``thruster_reversed:3@10`` (node 3's
     thrust against its current from 10 s on), ``offset:kvh@20+10=30`` (deg),
-    ``offset:sharps.x@20+3=0.8`` (m)."""
+    ``offset:sharps.x@20+3=0.8`` (m), ``outlier:usbl@45+5=5`` (a burst: every fix 5 m off
+    for 5 s; without ``=`` an outlier fault is the default ``magnitude`` at the default
+    ``probability``)."""
     m = _FAULT.match(spec.strip())
-    if m is None or (m["kind"] == "offset") != (m["value"] is not None):
+    takes_value = m is not None and m["kind"] in ("offset", "outlier")
+    if (
+        m is None
+        or (m["kind"] == "offset" and m["value"] is None)
+        or (m["value"] is not None and not takes_value)
+    ):
         raise ValueError(
             f"bad --fault {spec!r}: use KIND:TARGET@START[+DURATION], KIND one of dropout, "
             "garbage, frozen, stall, outlier, bottom_lock, amplifier_loss, thruster_reversed; "
             "TARGET a sensor "
             "or an amplifier node id; or offset:SENSOR[.AXIS]@START[+DURATION]=OFFSET (deg for a "
-            "heading, m)"
+            "heading, m); outlier:SENSOR@START+DURATION=MAGNITUDE (m, every fix)"
         )
     fault: dict[str, Any] = {"kind": m["kind"], "start_s": float(m["start"])}
     if m["dur"]:
         fault["duration_s"] = float(m["dur"])
-    if m["value"] is not None:
+    if m["value"] is not None and m["kind"] == "outlier":
+        if float(m["value"]) <= 0.0:
+            raise ValueError(f"bad --fault {spec!r}: an outlier's magnitude must be > 0 m")
+        fault |= {"magnitude": float(m["value"]), "probability": 1.0}
+    elif m["value"] is not None:
         fault["offset"] = float(m["value"])
     if m["axis"]:
         fault["axis"] = m["axis"]

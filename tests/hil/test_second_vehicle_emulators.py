@@ -151,3 +151,23 @@ def test_power_file_holds_the_batterys_voltage_as_the_driver_reads_it():
         assert Path(port.name).read_bytes() == b"11636\n" and port.master is None
     finally:
         port.close()
+
+
+def test_fault_specs_of_the_new_kinds():
+    from rovd.hil.config import parse_fault
+
+    assert parse_fault("bottom_lock:dvl@30+10") == {
+        "kind": "bottom_lock",
+        "start_s": 30.0,
+        "duration_s": 10.0,
+        "sensor": "dvl",
+    }
+    burst = parse_fault("outlier:usbl@45+5=5")
+    assert burst["magnitude"] == 5.0 and burst["probability"] == 1.0
+    for bad in ("dropout:dvl@3=4", "outlier:usbl@1+2=-1", "bottom_lock:dvl"):
+        with pytest.raises(ValueError):
+            parse_fault(bad)
+    with pytest.raises(ValueError, match="DVL's"):
+        _bench(faults=[{"kind": "bottom_lock", "sensor": "usbl", "start_s": 1.0}])
+    with pytest.raises(ValueError, match="does not emulate"):
+        _bench(faults=[{"kind": "dropout", "sensor": "sharps", "start_s": 1.0}])
