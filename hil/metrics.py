@@ -134,3 +134,14 @@ def station_rms(
         "heading": float(np.sqrt(np.mean(dx[3] ** 2))),
         "seconds": float(run["t"][on][-1] - run["t"][on][0]),
     }
+
+
+def horizontal_move(truth: dict[str, np.ndarray], t0: float, span: float) -> float:
+    """The farthest the true vehicle gets, horizontally [m], from where it was at bench time
+    ``t0`` [s] over the ``span`` [s] after it (NaN if the truth log does not cover it)."""
+    t = truth["t"]
+    on = (t >= t0) & (t <= t0 + span)
+    if not on.any():
+        return float("nan")
+    x0, y0 = np.interp(t0, t, truth["eta0"]), np.interp(t0, t, truth["eta1"])
+    return float(np.max(np.hypot(truth["eta0"][on] - x0, truth["eta1"][on] - y0)))

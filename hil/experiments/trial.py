@@ -27,7 +27,7 @@ from rovd.config.locate import BENCH
 
 from .. import netns
 from ..config import config_paths, load_hil_config, parse_fault
-from ..metrics import norms_table, read_csv, station_rms, tracking_norms
+from ..metrics import horizontal_move, norms_table, read_csv, station_rms, tracking_norms
 
 PY = sys.executable
 
@@ -235,9 +235,25 @@ def run_trial(trial: Trial, approach_s: float = 15.0) -> dict:
         "norms": tracking_norms(run, truth),
         # every DOF holding (``--traj none``): the hold's RMS after 10 s of settling
         "station_rms": station_rms(run, truth, after_s=10.0) if not trial.traj else {},
+        "fault_moves": [_fault_move(f, truth) for f in trial.faults],
         "out": str(out),
         "final_truth_currents": [float(truth[k][-1]) for k in truth if k.startswith("i")],
         "bench": bench_summary(out / "hil.log"),
+    }
+
+
+def _fault_move(spec: str, truth: dict) -> dict:
+    """How far the true vehicle moved horizontally over a fault and the 15 s after it, from
+    where it was when the fault began, beside the same span just before it (the hold's own
+    wander): what a sensor fault cost the vehicle."""
+    f = parse_fault(spec)
+    span = (f.get("duration_s") or 0.0) + 15.0
+    t0 = f["start_s"]
+    return {
+        "fault": spec,
+        "span_s": span,
+        "move_m": horizontal_move(truth, t0, span),
+        "before_m": horizontal_move(truth, t0 - span, span),
     }
 
 
@@ -280,6 +296,11 @@ def result_table(res: dict) -> str:
             ]
             if res.get("station_rms")
             else []
+        ),
+        *(
+            f"{m['fault']}: the truth moved {m['move_m']:.4f} m in {m['span_s']:g} s "
+            f"({m['before_m']:.4f} m in the {m['span_s']:g} s before)"
+            for m in res.get("fault_moves", [])
         ),
         f"logs and result.json in {res['out']}",
     ]
