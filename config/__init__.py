@@ -1,5 +1,6 @@
 """The example configurations shipped with rovd (installed as ``rovd.examples``): the JHUROV of the
-paper's tables (``jhurov.toml``), the bench (``hil.toml``) and the CAN frames (``jhurov.dbc``).
+paper's tables (``jhurov.toml``), its bench (``hil.toml``) and CAN frames (``jhurov.dbc``); the
+BlueROV2 Heavy (``bluerov2-heavy.toml``) and its bench (``hil-bluerov2-heavy.toml``).
 
 Data files only: ``rovd.config.example(name)`` gives a file's path.
 """

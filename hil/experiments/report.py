@@ -26,6 +26,12 @@ def markdown(rows: list[dict]) -> str:
         if exp == "safeguards":
             out += _safeguards(rs)
             continue
+        scenarios = [r for r in rs if r.get("dof") == "x1-x4"]
+        rs = [r for r in rs if r.get("dof") != "x1-x4"]
+        if scenarios:
+            out += _scenarios(exp, scenarios)
+        if not rs:
+            continue
         out += [
             f"#### {exp}",
             "",
@@ -45,6 +51,50 @@ def markdown(rows: list[dict]) -> str:
             )
         out += ["", "Units: m, m/s (x1-x3); rad, rad/s (x4). sat.: tracked ticks saturated.", ""]
     return "\n".join(out)
+
+
+def _scenarios(exp: str, rs: list[dict]) -> list[str]:
+    """The second vehicle's station-keeping runs: what each measured against its target."""
+    out = [f"#### {exp}: station keeping and navigation faults (NL, x1-x4)", ""]
+    out += ["| run | measured | target | met |", "|---|---|---|---|"]
+    for r in rs:
+        met = (
+            "yes"
+            if r.get("met") is True or (isinstance(r.get("met"), dict) and all(r["met"].values()))
+            else "**no**"
+        )
+        if r["case"] == "station":
+            t, e = r["rms_truth"], r["rms_estimate"]
+            got = (
+                f"RMS truth: horizontal {t['horizontal']:.4f} m, depth {t['depth']:.4f} m, "
+                f"heading {t['heading']:.4f} rad (estimate: {e['horizontal']:.4f}, "
+                f"{e['depth']:.4f}, {e['heading']:.4f})"
+            )
+            want = "< 0.05 m, 0.02 m, 0.02 rad"
+        elif r["case"] == "usbl-outliers":
+            got = (
+                f"truth moved {r['max_move_m']:.4f} m in 20 s from the burst's start "
+                f"({r['baseline_move_m']:.4f} m in the 20 s of steady hold before)"
+            )
+            want = f"< {r['bound_m']:g} m"
+        else:
+            got = (
+                f"{'faulted' if r['faulted'] else 'no fault'}; degraded "
+                f"{', '.join(r['degraded']) or 'none'} for {r['degraded_s']:.1f} s "
+                f"({next(iter(r['degraded'].values()), '')}); drift ≤ 2σ on "
+                f"{r['drift_within_2sigma_fraction']:.0%} of ticks (max {r['max_drift_m']:.3f} m"
+                f" = {r['max_drift_over_sigma']:.2f} σ); estimate within 2σ "
+                f"{r['estimate_within_2sigma_fraction']:.0%} (max "
+                f"{r['max_estimate_error_over_sigma']:.2f} σ); back within "
+                f"{r['drift_after_return_m']:.3f} m; largest step after the return: τ "
+                f"{r['tau_step_after']:.2f} N, throttle {r['command_step_after']:.3f}"
+            )
+            want = (
+                f"no fault, drift ≤ 2σ, steps ≤ the bumpless bound (τ "
+                f"{r['bumpless_bound_tau']:.2f} N, throttle {r['bumpless_bound_command']:.3f})"
+            )
+        out.append(f"| {r['case']} | {got} | {want} | {met} |")
+    return [*out, ""]
 
 
 def _on(v: bool) -> str:

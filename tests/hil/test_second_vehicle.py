@@ -137,3 +137,21 @@ def test_the_second_bench_file_writes_its_models_defaults_each_with_a_source():
         names = ("vehicle_config", "interface", "channel")  # names, not physical values
         if s and not s.startswith(("#", "[", *names)):
             assert "#" in s, f"line {n + 1}: {s.split('=')[0].strip()} has no source beside it"
+
+
+def test_the_experiment_lists_the_six_laws_per_dof_and_its_scenarios_and_reports_them():
+    from rovd.hil.experiments import cli, report, specs
+
+    todo = specs.cases("second-vehicle")
+    assert len(todo) == 4 * 6 + 3
+    bench = load_config(load_hil_config(todo[0].bench)[1])
+    x1 = [c for c in todo if c.dof == "x1"]
+    assert {c.controller for c in x1} == set(CONTROLLERS)
+    assert all((c.kp, c.kd) == (bench.control.dof["x1"].kp, bench.control.dof["x1"].kd) for c in x1)
+    assert {c.scenario for c in todo if c.scenario} == {"station", "usbl-outliers", "bottom-lock"}
+    nl = next(c for c in x1 if c.controller == "NL")
+    out = cli._one((nl, None, 2.0, None, False, None))  # the case's own bench: the BlueROV2
+    assert out.row["stable"] and out.row["controller_model"] == list(nl.model)
+    assert out.row["x_err_truth"] < 0.05
+    text = report.markdown([out.row])
+    assert "| x1 | NL | x1 |" in text
