@@ -225,13 +225,14 @@ EXPERIMENTS = {
 
 
 def cases(name: str) -> list[Case]:
-    """The cases of experiment ``name`` (``all``: every experiment's, in the paper's order).
+    """The cases of experiment ``name`` (``all``: every experiment on the JHUROV, in the
+    paper's order; the second vehicle's is its own).
 
     Raises:
         KeyError: an unknown name.
     """
     if name == "all":
-        return [c for f, _ in EXPERIMENTS.values() for c in f()]
+        return [c for k, (f, _) in EXPERIMENTS.items() if k != "second-vehicle" for c in f()]
     if name not in EXPERIMENTS:
         raise KeyError(name)
     return EXPERIMENTS[name][0]()
