@@ -12,10 +12,11 @@ from rovd.lazy import lazy_exports
 if TYPE_CHECKING:
     from .bench import Bench
     from .config import HilConfig, load_hil_config
+    from .emulator_base import Truth
     from .lockstep import LockstepRun
     from .metrics import paper_norms, tracking_norms
     from .plant import Plant, ThrusterTruth, ThrustLag, plant_from_config
-    from .sensors import Truth, make_emulators
+    from .sensors import make_emulators
 
 __all__ = [
     "Bench",
@@ -40,6 +41,7 @@ __getattr__, __dir__ = lazy_exports(
         "rovd.hil.lockstep": ("LockstepRun",),
         "rovd.hil.metrics": ("paper_norms", "tracking_norms"),
         "rovd.hil.plant": ("Plant", "ThrustLag", "ThrusterTruth", "plant_from_config"),
-        "rovd.hil.sensors": ("Truth", "make_emulators"),
+        "rovd.hil.emulator_base": ("Truth",),
+        "rovd.hil.sensors": ("make_emulators",),
     },
 )

@@ -1,7 +1,7 @@
 """Emulators of the second vehicle's sensors: DVL, USBL, AHRS and the supply voltage.
 
-Each is a ``rovd.hil.sensors.Emulator`` (rate, faults, frozen and stalled frames) encoding with
-the encoder beside the daemon's decoder in ``drivers/`` (``rovd.drivers.dvl.encode_wrz``,
+Each is a ``rovd.hil.emulator_base.Emulator`` (rate, faults, frozen and stalled frames) encoding
+with the encoder beside the daemon's decoder in ``drivers/`` (``rovd.drivers.dvl.encode_wrz``,
 ``rovd.drivers.usbl.encode_gga``, ``rovd.drivers.ahrs.encode_vnymr``,
 ``rovd.drivers.power.encode_raw``). ``make`` builds one by name.
 """
@@ -10,20 +10,18 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from .epoch import EPOCH
+
 if TYPE_CHECKING:
-    import numpy as np
+    from numpy.random import Generator
 
     from ..config import HilConfig
-    from ..sensors import Emulator
+    from ..emulator_base import Emulator
 
-EPOCH = 1_766_361_600.0
-"""[s] Unix time of bench time 0 in a lock-step run (2025-12-22 00:00 UTC): the DVL's
-microsecond stamps and the USBL's GGA time are Unix UTC, and the lock-step runner maps its
-simulated stamps back with the same constant (``UsblDriver.utc_of``). The real-time bench sets
-each emulator's ``epoch`` to the wall clock of its own t = 0 instead."""
+__all__ = ["EPOCH", "make"]
 
 
-def make(name: str, cfg: HilConfig, rng: np.random.Generator) -> Emulator:
+def make(name: str, cfg: HilConfig, rng: Generator) -> Emulator:
     """The emulator of sensor ``name`` (dvl, usbl, ahrs, power)."""
     if name == "dvl":
         from .dvl import DvlEmulator

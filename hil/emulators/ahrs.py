@@ -13,7 +13,7 @@ import numpy as np
 from rovd.drivers import ahrs
 
 from ..config import HilConfig
-from ..sensors import Emulator, Truth
+from ..emulator_base import Emulator, Truth
 
 
 class AhrsEmulator(Emulator):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import collections
 
-from ..sensors import Emulator, Truth
-from . import EPOCH
+from ..emulator_base import Emulator, Truth
+from .epoch import EPOCH
 
 
 class DelayedEmulator(Emulator):

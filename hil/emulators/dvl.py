@@ -18,7 +18,7 @@ import numpy as np
 from rovd.drivers import dvl
 
 from ..config import HilConfig
-from ..sensors import Truth
+from ..emulator_base import Truth
 from .delayed import DelayedEmulator
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import HilConfig
-from ..sensors import Emulator, Truth
+from ..emulator_base import Emulator, Truth
 
 
 class PowerEmulator(Emulator):

@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING
 from rovd.lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from .case import Case
     from .runner import Outcome, run_case
-    from .specs import Case, cases
+    from .specs import cases
 
 __all__ = ["Case", "Outcome", "cases", "run_case"]
 
@@ -19,6 +20,7 @@ __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         "rovd.hil.experiments.runner": ("Outcome", "run_case"),
-        "rovd.hil.experiments.specs": ("Case", "cases"),
+        "rovd.hil.experiments.case": ("Case",),
+        "rovd.hil.experiments.specs": ("cases",),
     },
 )

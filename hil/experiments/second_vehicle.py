@@ -38,7 +38,7 @@ from rovd.control.core import Mode
 
 from ..config import load_hil_config
 from ..lockstep import LockstepRun
-from .specs import ADAPTIVE, CONTROLLERS, Case
+from .case import ADAPTIVE, CONTROLLERS, Case
 
 BENCH_FILE = "hil-bluerov2-heavy.toml"
 SETTLE_S = 30.0  # [s] before a station or fault window: enable, filter convergence
