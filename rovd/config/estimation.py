@@ -81,6 +81,10 @@ class DvlUsblConfig(StrictModel):
     * ``dvl_mount_yaw`` [rad]: the DVL's x axis from the body's forward axis, positive clockwise
       seen from above (NED). 0: the A50's mounting mark forward, as the usual BlueROV2 mount
       places it; a unit turned 45° sets 0.785.
+    * ``dvl_offset_m`` [m]: where the DVL is in the body frame (x forward, y starboard) from the
+      point whose position x1, x2 are: a turning vehicle moves the DVL by ``ω × r`` (0.3 m at
+      0.5 rad/s is 0.15 m/s), which is taken off its velocity with the AHRS yaw rate. (0, 0):
+      the reference point is the DVL's.
     * ``dvl_sigma_floor`` [m/s]: the smallest σ taken for a DVL velocity component, whatever the
       reported covariance says: the A50's ±1.01 % long-term accuracy at up to 1 m/s and its
       short-term noise are about 1 cm/s; the reported covariance is often far smaller, and a
@@ -117,6 +121,9 @@ class DvlUsblConfig(StrictModel):
     * ``accel_psd`` [m²/s³]: spectral density q of the white acceleration of the
       constant-velocity model. 0.01: a vehicle on station changes its speed by ~0.1 m/s² within
       ~1 s (q ≈ a² τ); it sets how fast σ grows without bottom lock.
+    * ``declination`` [rad]: added to the AHRS heading (true = magnetic + declination, east
+      positive), so that x4 and the dead reckoning are in the USBL's true-north frame; 0: the
+      AHRS already reports true heading (or the site's declination is negligible).
     * ``ahrs_heading_sigma`` [rad]: σ of one AHRS heading sample for the x4 filter (its floor:
       ``kalman.x4.meas_sigma`` when larger). 0.0017 (0.1°): the VN-100's heading noise, not its
       (slowly varying) accuracy.
@@ -126,6 +133,7 @@ class DvlUsblConfig(StrictModel):
     """
 
     dvl_mount_yaw: Annotated[Finite, Field(ge=-math.pi, le=math.pi)] = 0.0
+    dvl_offset_m: tuple[Finite, Finite] = (0.0, 0.0)
     dvl_sigma_floor: Positive = 0.01
     dvl_latency_s: NonNegative = 0.0
     heading_sigma: NonNegative = 0.035
@@ -139,6 +147,7 @@ class DvlUsblConfig(StrictModel):
     max_refusals: Annotated[int, Field(ge=1)] = 10
     sigma_bound_m: Positive = 0.5
     accel_psd: Positive = 0.01
+    declination: Annotated[Finite, Field(ge=-math.pi, le=math.pi)] = 0.0
     ahrs_heading_sigma: Positive = 0.0017
     heading_rate: Literal["gyro", "kalman"] = "gyro"
 
