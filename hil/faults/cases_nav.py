@@ -8,8 +8,9 @@ daemon must end in (``cases.Case.expect``):
 - the DVL losing the seabed (``bottom_lock``, 10 s) or its line (dropout): x1/x2 degrade
   (dead reckoning stops, the USBL fixes alone hold them), no fault (``continue``);
 - a burst of USBL outliers (5 m, every fix for 5 s): the gate refuses them, control goes on;
-- the USBL silent past its staleness (6 s > 5 s): x1/x2 lose their absolute reference, the
-  ``position_lost`` safe state (``safe``);
+- the USBL silent for 8 s (past its 5 s ``stale_after_s``): x1/x2 degrade to DVL dead
+  reckoning, whose σ stays far under ``sigma_bound_m`` that long, so they stay valid and
+  control goes on (``continue``; the suite decides validity by σ, not by the USBL's age);
 - a USBL backlog (``stall``: fixes held, then sent at once): old fixes are applied at their
   time of validity or refused as too old, control goes on;
 - the AHRS frozen or silent: heading lost, reported (``detect``) / its safe state;
@@ -18,7 +19,7 @@ daemon must end in (``cases.Case.expect``):
 
 from __future__ import annotations
 
-from .cases import SINK_BOUND, Case, sensor_case
+from .cases import Case, sensor_case
 
 
 def nav_cases() -> list[Case]:
@@ -46,14 +47,7 @@ def nav_cases() -> list[Case]:
             True,
         ),
         C("nav/usbl-backlog", "nav", sensor_case("usbl", "stall", 3, 5), "continue"),
-        C(
-            "nav/usbl-silence",
-            "nav",
-            sensor_case("usbl", "dropout", 6, 8),
-            "safe",
-            True,
-            max_sink_m=SINK_BOUND,
-        ),
+        C("nav/usbl-silence", "nav", sensor_case("usbl", "dropout", 8, 10), "continue", True),
         C("nav/ahrs-frozen", "nav", sensor_case("ahrs", "frozen", 3, 4), "detect"),
         C("nav/ahrs-silence", "nav", sensor_case("ahrs", "dropout", 2, 3), "safe", True),
     ]
