@@ -41,7 +41,8 @@ def test_all_experiments_short(tmp_path, capsys):
     rows = json.loads(capsys.readouterr().out)
     assert json.loads((tmp_path / "results.json").read_text()) == rows
     want = {c.experiment for c in specs.cases("all")}
-    assert {r["experiment"] for r in rows} == want == set(specs.EXPERIMENTS)
+    # every experiment but the second vehicle's, which runs on its own bench (second-vehicle)
+    assert {r["experiment"] for r in rows} == want == set(specs.EXPERIMENTS) - {"second-vehicle"}
     assert len(rows) == len(specs.cases("all"))
     for r in rows:
         for k, t in SCHEMA.items():
