@@ -121,6 +121,13 @@ class DvlUsblConfig(StrictModel):
     * ``accel_psd`` [m²/s³]: spectral density q of the white acceleration of the
       constant-velocity model. 0.01: a vehicle on station changes its speed by ~0.1 m/s² within
       ~1 s (q ≈ a² τ); it sets how fast σ grows without bottom lock.
+    * ``dvl_rejoin_s`` [s]: when the DVL's velocity returns after a loss of bottom lock (or a
+      gap longer than its ``stale_after_s``), its information enters over this time, not in
+      one report (``horizontal.py``'s rejoin: its variance inflated, the gain on the velocity
+      growing linearly from 1 % to all over this time), so the velocity the kd term acts on
+      glides to the DVL's instead of stepping. 3 s: 15 reports at the A50's slowest usual 5 Hz,
+      which spreads the return's correction so its largest single step is ~0.15 of it and
+      leaves e^-7 of it after the 3 s; short beside the 10 s a loss lasts. 0: at once.
     * ``declination`` [rad]: added to the AHRS heading (true = magnetic + declination, east
       positive), so that x4 and the dead reckoning are in the USBL's true-north frame; 0: the
       AHRS already reports true heading (or the site's declination is negligible).
@@ -147,6 +154,7 @@ class DvlUsblConfig(StrictModel):
     max_refusals: Annotated[int, Field(ge=1)] = 10
     sigma_bound_m: Positive = 0.5
     accel_psd: Positive = 0.01
+    dvl_rejoin_s: Annotated[NonNegative, Field(le=60.0)] = 3.0
     declination: Annotated[Finite, Field(ge=-math.pi, le=math.pi)] = 0.0
     ahrs_heading_sigma: Positive = 0.0017
     heading_rate: Literal["gyro", "kalman"] = "gyro"

@@ -6,8 +6,10 @@ Sources per DOF (``EstimationConfig.dvl_usbl``):
   bottom-locked velocity rotated into the world by the AHRS heading (and pitch, roll; the DVL's
   mount yaw), integrated between USBL fixes and corrected by each fix at its time of validity
   (arrival − the GGA's ``age``, or − ``usbl_latency_s``; the DVL's report at arrival − its
-  ``latency``). The equations are in that module's text; the report's conversion and its
-  physical test (a speed the vehicle cannot have: the DVL suspect after a run) in :mod:`.dvl`.
+  ``latency``); a velocity back after a loss of bottom lock enters over ``dvl_rejoin_s``
+  (that module's rejoin), not in one report. The equations are in that module's text; the
+  report's conversion and its physical test (a speed the vehicle cannot have: the DVL suspect
+  after a run) in :mod:`.dvl`.
   A fix whose age is outside [−0.1 s, ``history_s``] (the topside's clock is not ours) is
   taken at the configured latency instead (counted); a fix repeated by the topside (same time,
   same position) is no new information and is skipped (counted).
@@ -106,6 +108,7 @@ class DvlUsblEstimator:
             velocity_gap_s=self.freshness.sensors["dvl"].rule.stale_after_s
             if "dvl" in self.freshness.sensors
             else 1.0,
+            rejoin_s=du.dvl_rejoin_s,
         )
         self.kf: dict[str, AxisView | KalmanVelocity] = {
             "x1": AxisView(self.horizontal, 0),

@@ -27,7 +27,26 @@ latency::
     z_p = [x, y]ᵀ,  H_p = [I 0],  R_p = σ_f² I,  σ_f = σ_0 + k · slant range
 
 Each measurement is the usual update ``S = H P Hᵀ + R, K = P Hᵀ S⁻¹, x += K (z − H x),
-P −= K S Kᵀ``. Between measurements nothing is integrated but the model: without bottom lock
+P −= K S Kᵀ``.
+
+**Rejoin** (the DVL's velocity back after a loss of bottom lock, or after a gap longer than
+``velocity_gap_s``): its information enters gradually, not in one report. The k-th report of
+the new spell, τ_k after its first, is applied with its variance inflated by the velocity's
+own predicted covariance::
+
+    R_k = R_v + c_k P⁻_vv,   c_k = (1 − g_k) / g_k,   g_k = min(1, max(τ_k / T, g_min))
+
+(T = ``rejoin_s``, g_min = 0.01). Then ``S = (1 + c_k) P⁻_vv + R_v`` and the velocity's gain
+``K_v = P⁻_vv S⁻¹`` is similar to ``((1 + c_k) I + P^-½ R_v P^-½)⁻¹``: its eigenvalues are at
+most g_k, so one report moves the velocity by at most the fraction g_k of its innovation, the
+fraction growing linearly to 1 (nominal ``R_v``) over T. With N = T · rate reports the largest
+single step is about ``0.6 e₀ / √N`` of the velocity's error e₀ at the return (one report
+would take all of it), and the error left after T is ``∏(1 − g_k) ≈ e^(−N/2)``. An inflated R
+makes the update conservative (``P −= K S Kᵀ`` is Joseph's form with R_k ≥ R_v), so the
+covariance stays an upper bound and the estimate converges as without it, only later.
+T = 0: no rejoin. The filter's first velocity (none before it) enters at once, as it always did.
+
+Between measurements nothing is integrated but the model: without bottom lock
 (DVL ``valid`` 0, NaN velocities, or a silent DVL) no velocity update comes, the state moves on
 at the last velocity and P grows as ``P_pp(h) = P_pp + 2h P_pv + h² P_vv + q h³/3``. Constant
 velocity rather than a decaying one: the filter does not know the thrust, a vehicle flying a
@@ -79,7 +98,9 @@ class _Snap:
     ``"dvl"``, ``"nolock"``, ``"usbl"`` or ``"init"``: z, R) and the gate's bookkeeping: distance
     integrated with bottom lock ``dist`` [m] and unseen-motion bound ``unseen`` [m], both
     cumulative from the filter's start, the time of the last velocity ``t_vel`` [s], and
-    whether the DVL has bottom lock from here on (``lock``)."""
+    whether the DVL has bottom lock from here on (``lock``), and when the current spell of DVL
+    velocities began (``t_join``: NaN before the first, −inf for one that began before the
+    filter did) for the rejoin."""
 
     t: float
     x: NDArray[np.float64]
@@ -91,6 +112,7 @@ class _Snap:
     unseen: float
     t_vel: float
     lock: bool
+    t_join: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,7 +140,10 @@ class HorizontalFilter:
         velocity_gap_s: a velocity older than this [s] (a silent DVL) counts as none for the
             physical bound, as a report without bottom lock does.
         v0_sigma: σ of the velocity [m/s] when the filter starts without a DVL velocity.
+        rejoin_s: T of the rejoin (module text) [s]; 0: a returning velocity enters at once.
     """
+
+    REJOIN_GAIN_MIN = 0.01  # g_min: the first report back moves the velocity by ≤ 1 %
 
     def __init__(
         self,
@@ -130,7 +155,9 @@ class HorizontalFilter:
         accel_max: float | None = None,
         velocity_gap_s: float = 1.0,
         v0_sigma: float = 0.5,
+        rejoin_s: float = 0.0,
     ) -> None:
+        self.rejoin_s = float(rejoin_s)
         self.velocity_gap_s = float(velocity_gap_s)
         self.q = float(accel_psd)
         self.history_s = float(history_s)
@@ -202,9 +229,13 @@ class HorizontalFilter:
     def _apply(self, prev: _Snap, t: float, kind: str, z: NDArray, r: NDArray) -> _Snap:
         """``prev`` carried to ``t`` and updated with one measurement."""
         x, p, dist, unseen = self._predict(prev, t)
-        t_vel, lock = prev.t_vel, prev.lock
+        t_vel, lock, t_join = prev.t_vel, prev.lock, prev.t_join
         if kind == "dvl":
-            x, p = self._update(x, p, z, r, pos=False)
+            if math.isnan(t_join):  # the first velocity: nothing to rejoin
+                t_join = -math.inf
+            elif not lock or t - t_vel > self.velocity_gap_s:
+                t_join = t  # back after a loss or a gap: a new spell
+            x, p = self._update(x, p, z, self._rejoin_r(r, p, t - t_join), pos=False)
             t_vel, lock = t, True
         elif kind == "nolock":
             lock = False
@@ -216,7 +247,14 @@ class HorizontalFilter:
             p[:2, :] = 0.0
             p[:, :2] = 0.0
             p[:2, :2] = r
-        return _Snap(t, x, p, kind, z, r, dist, unseen, t_vel, lock)
+        return _Snap(t, x, p, kind, z, r, dist, unseen, t_vel, lock, t_join)
+
+    def _rejoin_r(self, r: NDArray, p: NDArray, since: float) -> NDArray:
+        """R_k of the rejoin (module text) for a report ``since`` [s] into its spell."""
+        if self.rejoin_s <= 0.0 or since >= self.rejoin_s:
+            return r
+        g = max(since / self.rejoin_s, self.REJOIN_GAIN_MIN)
+        return r + (1.0 - g) / g * p[2:4, 2:4]
 
     def _insert(self, t: float, kind: str, z: NDArray, r: NDArray) -> bool:
         """Apply a measurement at its time ``t``: at the end, or rewound into the history and
@@ -277,7 +315,8 @@ class HorizontalFilter:
             v = self.velocity
             x = np.array([n, e, *(v if v is not None else (0.0, 0.0))], dtype=float)
             p = np.diag([sigma * sigma, sigma * sigma, self.v0_var, self.v0_var])
-            self._push(_Snap(t, x, p, "init", z, r, 0.0, 0.0, t, self.lock))
+            t_join = -math.inf if v is not None else math.nan
+            self._push(_Snap(t, x, p, "init", z, r, 0.0, 0.0, t, self.lock, t_join))
             self.accepted += 1
             self._anchor = (0.0, 0.0)
             return FixResult(True)
