@@ -29,6 +29,26 @@ ControllerName = Annotated[
 Gamma = tuple[NonNegative, NonNegative, NonNegative, NonNegative]
 
 
+class DegradedGains(StrictModel):
+    """The gains a DOF flies while the estimator reports it degraded (``VehicleState.degraded``:
+    valid, but fed by fewer sensors, e.g. x1, x2 on USBL fixes alone without bottom lock).
+
+    kp, kd as in ``DofControl``; they must lie in the stability region of the loop the DOF is
+    left with: fixes at ``fix_rate_hz`` [Hz] (1: a USBL's usual rate) of σ ``meas_sigma`` [m |
+    rad] (none: the ``dvl_usbl`` suite's ``usbl_sigma_m`` for x1, x2, else the DOF's
+    ``kalman.meas_sigma``), and in the DOF's normal region too (the lost sensor may return
+    while they fly), the ramp from the normal gains to them included
+    (``rovd.control.gain_region.require_inside``). The core ramps kp, kd to them over
+    ``ramp_s`` [s] when the DOF degrades and back when it no longer is
+    (``rovd.control.gain_schedule``)."""
+
+    kp: Positive
+    kd: Positive
+    fix_rate_hz: Annotated[Positive, Field(le=1000)] = 1.0
+    meas_sigma: Positive | None = None
+    ramp_s: Annotated[NonNegative, Field(le=60.0)] = 2.0
+
+
 class DofControl(StrictModel):
     """The controller of one DOF and its gains.
 
@@ -63,6 +83,7 @@ class DofControl(StrictModel):
     freeze_on_saturation: bool = True
     bumpless_enable: bool = True
     gain_region: Literal["enforce", "warn"] = "enforce"
+    degraded: DegradedGains | None = None
 
 
 class ControlConfig(StrictModel):

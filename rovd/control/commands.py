@@ -64,6 +64,7 @@ class DofSettings:
     psi: list[float]  # Ψ̂ = [m, d_q, d_l, b]
     adaptive: bool
     ramping: bool  # kp, kd still moving to the values last set
+    gain_set: str = "normal"  # or "degraded" (``rovd.control.gain_schedule``)
 
 
 @dataclass(frozen=True, slots=True)
@@ -354,6 +355,18 @@ class Commands:
         self.controller.psi[DOFS.index(dof)] = np.asarray(psi, dtype=float)
 
     # ---- the tick -------------------------------------------------------------------------
+
+    def ramp_gains(self, i: int, kp: float, kd: float, ramp_s: float) -> None:
+        """kp, kd of DOF ``i`` to these over ``ramp_s`` [s] as ``set_gains`` moves them (at once
+        in a disabled DOF or with ``ramp_s = 0``), the config unchanged: the degraded-gain
+        schedule's, whose sets the config's check held to the region."""
+        controller = self.controller
+        if self.enabled[i] and ramp_s > 0:
+            kp0, kd0 = float(controller.kp[i]), float(controller.kd[i])
+            self._ramps[i] = GainRamp(None, ramp_s, kp0, kp, kd0, kd)
+        else:
+            self._ramps.pop(i, None)
+            controller.set_gains(i, kp=kp, kd=kd)
 
     def advance_ramps(self, now: float) -> None:
         """kp and kd of a ramping DOF at ``now`` (τ moves continuously to the new gains)."""

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from operator import attrgetter
 from typing import Any
 
@@ -47,6 +47,7 @@ from rovd.control.controllers import ControlOutput, Law
 from rovd.control.excitation import Trial
 from rovd.control.forces import ForceAllocation
 from rovd.control.gain_region import require_inside
+from rovd.control.gain_schedule import GainSchedule
 from rovd.control.identification import Identification, with_open_loop_thrust
 from rovd.control.saturation import SaturationWatch
 from rovd.control.supervisor import Mode, Supervisor, as_floats
@@ -137,6 +138,7 @@ class ControlCore:
         self.events: list[tuple[int, str]] = []
         self.allocator = allocator
         self.commands = Commands(cfg, allocator)
+        self.schedule = GainSchedule(self.commands, self.events)
         self.saturation = SaturationWatch(cfg)
         self.identification = Identification(self.commands, self.events)
         self.supervisor = Supervisor(
@@ -167,8 +169,8 @@ class ControlCore:
         self.supervisor.dof_faults = faults
 
     def settings(self, dof: str) -> DofSettings:
-        """The law, gains and estimates ``dof`` runs with now."""
-        return self.commands.settings(dof)
+        """The law, gains and estimates ``dof`` runs with now, and which gain set."""
+        return replace(self.commands.settings(dof), gain_set=self.schedule.gain_set(dof))
 
     # ---- operator actions -----------------------------------------------------------------
 
@@ -310,6 +312,7 @@ class ControlCore:
             "actions": self.supervisor.actions,
             "saturation": self.saturation,
             "identification": self.identification,
+            "schedule": self.schedule,
         }
 
     # ---- the tick -------------------------------------------------------------------------
@@ -354,10 +357,11 @@ class ControlCore:
         suspect_sensors: Mapping[str, str] = _NONE,
         dof_faults: Mapping[str, str] = _NONE,
     ) -> TickFrame:
-        """The tick's first stage (arguments as ``step``): the gain ramps, failsafes 1-3 on the
-        inputs, the trial's rules, the references sampled and the errors to the body frame,
-        and which DOFs may adapt."""
+        """The tick's first stage (arguments as ``step``): the degraded-gain schedule and the
+        gain ramps, failsafes 1-3 on the inputs, the trial's rules, the references sampled and
+        the errors to the body frame, and which DOFs may adapt."""
         commands, supervisor = self.commands, self.supervisor
+        self.schedule.step(state)  # a DOF degraded or back: its gains ramp to the other set
         commands.advance_ramps(now)  # gains on their way to new values
         supervisor.check_inputs(
             now, state, stale_sensors, amplifier_faults, lateness, suspect_sensors, dof_faults

@@ -4,7 +4,9 @@ loop from the config, its trajectory's phases, and the refusal of a config outsi
 ``ControlCore`` runs ``require_inside`` on every config it is built with (nothing flies one
 outside the region unless the DOF says ``gain_region = "warn"``); ``set_gains`` asks
 ``dof_gains_problem`` of every new set and ramp; the operator's ``limits`` are
-``config_limits``.
+``config_limits``. A DOF's degraded gains (``control.dof.<dof>.degraded``) are checked in the
+loop of its degraded mode (``degraded_loop_config``: the fixes it is left with) and in its
+normal loop, with the ramp between the two sets.
 """
 
 from __future__ import annotations
@@ -51,9 +53,45 @@ def dof_gains_problem(cfg: RovdConfig, dof: str, ctl: DofControl | None = None) 
     return config_problem(cfg, dof, c.kp, c.kd, *adaptation_of(c))
 
 
+def degraded_loop_config(cfg: RovdConfig, dof: str) -> RovdConfig:
+    """``cfg`` as the region sees ``dof`` in its degraded mode: its Kalman filter fed at
+    ``degraded.fix_rate_hz`` with fixes of σ ``degraded.meas_sigma`` (none: the ``dvl_usbl``
+    suite's USBL σ for x1, x2, else the DOF's own)."""
+    g = cfg.control.dof[dof].degraded  # type: ignore[index]
+    assert g is not None, f"{dof} has no degraded gains"
+    sigma = g.meas_sigma
+    if sigma is None:
+        est = cfg.estimation
+        usbl = est.suite == "dvl_usbl" and dof in ("x1", "x2")
+        sigma = est.dvl_usbl.usbl_sigma_m if usbl else est.kalman[dof].meas_sigma  # type: ignore[index]
+    over = {"estimation": {"kalman": {dof: {"fix_rate_hz": g.fix_rate_hz, "meas_sigma": sigma}}}}
+    return cfg.merged(over, f"{dof}'s degraded mode")
+
+
+def degraded_gains_problem(cfg: RovdConfig, dof: str) -> tuple[str, Bound] | None:
+    """Where ``dof``'s degraded gains break the region, or None: ``("degraded mode", bound)``
+    in the degraded mode's loop, ``("normal loop", bound)`` for them or a quarter point of the
+    ramp from the normal gains to them in the DOF's normal loop. None without degraded gains."""
+    c = cfg.control.dof[dof]  # type: ignore[index]
+    g = c.degraded
+    if g is None:
+        return None
+    gamma, eps = adaptation_of(c)
+    bound = config_problem(degraded_loop_config(cfg, dof), dof, g.kp, g.kd, gamma, eps)
+    if bound is not None:
+        return "degraded mode", bound
+    for f in (1.0, 0.25, 0.5, 0.75):  # the region need not be convex: the ramp's points
+        kp, kd = (1 - f) * c.kp + f * g.kp, (1 - f) * c.kd + f * g.kd
+        bound = config_problem(cfg, dof, kp, kd, gamma, eps)
+        if bound is not None:
+            return "normal loop", bound
+    return None
+
+
 def require_inside(cfg: RovdConfig) -> None:
     """Refuse ``cfg`` if a DOF's gains leave its stability region, unless that DOF says
-    ``gain_region = "warn"`` (a probe of the region, run knowingly).
+    ``gain_region = "warn"`` (a probe of the region, run knowingly); its degraded gains too
+    (``degraded_gains_problem``).
 
     Raises:
         ConfigError: naming the config's file and, per DOF, the field and the bound broken.
@@ -71,6 +109,16 @@ def require_inside(cfg: RovdConfig) -> None:
                     f"control.dof.{dof}",
                     f"gains outside the stability region ({bound.name}): {bound.message}; "
                     "lower them, or see docs/operations.md (gain limits)",
+                )
+            )
+        degraded = degraded_gains_problem(cfg, dof)
+        if degraded is not None:
+            where, bound = degraded
+            problems.append(
+                (
+                    f"control.dof.{dof}.degraded",
+                    f"degraded gains outside the stability region of the {where} "
+                    f"({bound.name}): {bound.message}; lower them",
                 )
             )
     if problems:

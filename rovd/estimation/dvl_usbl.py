@@ -324,7 +324,7 @@ class DvlUsblEstimator:
         fin = math.isfinite
         valid = [valid[i] and fin(x[i]) and fin(vb[i]) for i in range(4)]
         cond = self.conditions
-        degraded, why = cond.assess(dvl, self.dvl_state, usbl, sigma)
+        degraded, why = cond.assess(dvl, self.dvl_state, usbl, sigma, hf.rejoining(now))
         valid[0] = valid[0] and valid[3] and "x1" not in why
         valid[1] = valid[1] and valid[3] and "x2" not in why
         cond.track(degraded, why, sigma)
@@ -363,16 +363,22 @@ class HorizontalConditions:
         self.why_invalid: dict[str, str] = {}
 
     def assess(
-        self, dvl: Verdict, dvl_state: str, usbl: Verdict, sigma: list[float]
+        self,
+        dvl: Verdict,
+        dvl_state: str,
+        usbl: Verdict,
+        sigma: list[float],
+        rejoining: bool = False,
     ) -> tuple[str, dict[str, str]]:
         """(why x1, x2 are degraded or "", DOF -> why it is invalid) from the sensors' verdicts,
-        why the latest DVL report gave no velocity (``dvl_state``, "" if it did) and the
-        position σ per DOF."""
+        why the latest DVL report gave no velocity (``dvl_state``, "" if it did), the
+        position σ per DOF and whether the DVL's velocity is still rejoining after a loss
+        (degraded until it has: the velocity is not yet the DVL's)."""
         hf = self.horizontal
         if not hf.initialized:
             first = "usbl: no fix yet (dead reckoning needs a first position)"
             return "", {"x1": first, "x2": first}
-        degraded = self._degradation(dvl, dvl_state, usbl)
+        degraded = self._degradation(dvl, dvl_state, usbl, rejoining)
         why: dict[str, str] = {}
         bound = self.sigma_bound
         for i, dof in ((0, "x1"), (1, "x2")):
@@ -382,13 +388,17 @@ class HorizontalConditions:
                 )
         return degraded, why
 
-    def _degradation(self, dvl: Verdict, dvl_state: str, usbl: Verdict) -> str:
+    def _degradation(
+        self, dvl: Verdict, dvl_state: str, usbl: Verdict, rejoining: bool = False
+    ) -> str:
         """Why x1, x2 are degraded ("" when they are not): the DVL's and the USBL's part."""
         hf = self.horizontal
         if dvl.stale:
             d = "dvl: no report yet" if dvl.reason == "never" else f"dvl {dvl.reason}"
         else:
             d = f"dvl: {dvl_state}" if dvl_state else ""
+        if not d and rejoining:
+            return "dvl: bottom lock back, its velocity entering the estimate gradually"
         if usbl.stale:
             f = f"usbl {usbl.reason}"
         else:

@@ -386,6 +386,14 @@ class HorizontalFilter:
             math.sqrt(max(float(var_e), 0.0)),
         )
 
+    def rejoining(self, now: float) -> bool:
+        """Whether the DVL's velocity is still entering after a loss at ``now`` [s] (within
+        ``rejoin_s`` of its spell's first report; the module text's rejoin)."""
+        if not self.hist or self.rejoin_s <= 0.0:
+            return False
+        s = self.hist[-1]
+        return s.lock and math.isfinite(s.t_join) and now - s.t_join < self.rejoin_s
+
     def velocity_sigma(self, axis: int) -> float:
         """σ of the velocity [m/s] of ``axis`` (0 north, 1 east) at the newest snapshot."""
         if not self.hist:

@@ -165,6 +165,7 @@ class CommandHandler:
                 "psi": settings.psi,
                 "trajectory": _spec_dump(core, d),
                 "ramping": settings.ramping,
+                "gains": settings.gain_set,  # "normal" or "degraded"
             }
         return {
             "mode": core.mode.value,
