@@ -30,7 +30,11 @@ freshness rule (:mod:`.freshness`), not suspect (:mod:`.beliefs`). x1 and x2: th
 it the DOF is not valid with the reason in ``VehicleState.why_invalid`` (the supervisor's
 reason), valid again once fixes bring σ back. A DVL without bottom lock, silent, frozen or
 suspect, a silent USBL or one whose fixes the gate refuses, make x1 and x2 **degraded** (still
-valid, the reason in ``VehicleState.degraded``), with σ growing. Each change is an event
+valid, the reason in ``VehicleState.degraded``), with σ growing; after the DVL's velocity
+returns they stay degraded while the estimate recovers (``HorizontalFilter.recovering``: the
+velocity rejoining, the position σ not yet back near its value at the loss), so that a
+schedule of degraded gains (``rovd.control.gain_schedule``) returns to the normal ones on an
+estimate as good as before. Each change is an event
 (WARNING when a DOF degrades or becomes invalid, the DVL becomes suspect or the gate
 re-initialises on the fixes; INFO when it returns) for the daemon's log.
 """
@@ -324,7 +328,7 @@ class DvlUsblEstimator:
         fin = math.isfinite
         valid = [valid[i] and fin(x[i]) and fin(vb[i]) for i in range(4)]
         cond = self.conditions
-        degraded, why = cond.assess(dvl, self.dvl_state, usbl, sigma, hf.rejoining(now))
+        degraded, why = cond.assess(dvl, self.dvl_state, usbl, sigma, hf.recovering(now))
         valid[0] = valid[0] and valid[3] and "x1" not in why
         valid[1] = valid[1] and valid[3] and "x2" not in why
         cond.track(degraded, why, sigma)
@@ -398,7 +402,7 @@ class HorizontalConditions:
         else:
             d = f"dvl: {dvl_state}" if dvl_state else ""
         if not d and rejoining:
-            return "dvl: bottom lock back, its velocity entering the estimate gradually"
+            return "dvl: velocity back, the estimate recovering (its velocity rejoining, σ)"
         if usbl.stale:
             f = f"usbl {usbl.reason}"
         else:

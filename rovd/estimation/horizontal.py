@@ -144,6 +144,7 @@ class HorizontalFilter:
     """
 
     REJOIN_GAIN_MIN = 0.01  # g_min: the first report back moves the velocity by ≤ 1 %
+    RECOVERED_SIGMA_RATIO = 1.5  # recovered: position σ within this of its value at the loss
 
     def __init__(
         self,
@@ -170,6 +171,7 @@ class HorizontalFilter:
         self.hist: list[_Snap] = []
         self._times: list[float] = []
         self.velocity: tuple[float, float] | None = None  # the latest DVL world velocity
+        self.sigma_at_loss: float | None = None  # position σ [m] when bottom lock was lost
         self.lock = False  # the latest DVL report had bottom lock
         self.accepted = 0
         self.rejected = 0  # refused by the gate
@@ -304,6 +306,8 @@ class HorizontalFilter:
         was = self.lock
         self.lock = False
         self.velocity = None
+        if was and self.hist and self.sigma_at_loss is None:
+            self.sigma_at_loss = self._sigma_pos()
         if was and self.hist:
             self._insert(t, "nolock", np.zeros(2), np.zeros((2, 2)))
 
@@ -393,6 +397,25 @@ class HorizontalFilter:
             return False
         s = self.hist[-1]
         return s.lock and math.isfinite(s.t_join) and now - s.t_join < self.rejoin_s
+
+    def recovering(self, now: float) -> bool:
+        """Whether x1, x2 are still recovering from a loss of bottom lock at ``now`` [s]: the
+        DVL's velocity rejoining (``rejoining``), or the position σ not yet back within
+        ``RECOVERED_SIGMA_RATIO`` of its value when the lock was lost (the fixes still pull
+        the position by more than they did before the loss)."""
+        if self.rejoining(now):
+            return True
+        if self.sigma_at_loss is None or not (self.hist and self.hist[-1].lock):
+            return False
+        if self._sigma_pos() <= self.RECOVERED_SIGMA_RATIO * self.sigma_at_loss:
+            self.sigma_at_loss = None
+            return False
+        return True
+
+    def _sigma_pos(self) -> float:
+        """The larger axis' position σ [m] at the newest snapshot."""
+        p = self.hist[-1].p
+        return math.sqrt(max(float(p[0, 0]), float(p[1, 1]), 0.0))
 
     def velocity_sigma(self, axis: int) -> float:
         """σ of the velocity [m/s] of ``axis`` (0 north, 1 east) at the newest snapshot."""

@@ -10,6 +10,7 @@ import numpy as np
 
 from rovd.config.estimation import DvlUsblConfig
 from rovd.estimation.horizontal import HorizontalFilter
+from tests.estimation.dvl_usbl_sim import Sim, make, run, station
 
 LOSS = (20.0, 30.0)  # bottom lock lost [s]
 
@@ -78,3 +79,18 @@ def test_a_report_within_its_spell_is_not_rejoined():
                 f.usbl(0.1 * k, 0.03 * k, 0.0, 0.2)
     np.testing.assert_array_equal(fa.hist[-1].x, fb.hist[-1].x)  # unbroken lock: as before
     np.testing.assert_array_equal(fa.hist[-1].p, fb.hist[-1].p)
+
+
+def test_x1_x2_stay_degraded_until_the_estimate_has_recovered():
+    est = make()
+    lost = lambda t: not 30.0 <= t < 40.0  # noqa: E731
+    r = run(est, Sim(truth=station, lock=lost), 90.0)
+    deg = np.array([bool(d) for d in r.degraded])
+    assert deg[(r.t > 30.5) & (r.t < 40.0)].all()  # the loss
+    back = (r.t >= 40.2) & (r.t < 40.0 + est.settings.dvl_rejoin_s)
+    assert deg[back].all()  # lock back: the velocity still rejoining
+    assert all("recovering" in d for d in np.array(r.degraded)[back])
+    assert not deg[r.t > 80.0].any()  # recovered: σ back near its value at the loss
+    i = np.searchsorted(r.t, 30.0)
+    end = np.flatnonzero(deg)[-1]
+    assert r.sigma[end + 1, 0] <= HorizontalFilter.RECOVERED_SIGMA_RATIO * r.sigma[i, 0] * 1.05

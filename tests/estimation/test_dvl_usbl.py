@@ -201,7 +201,7 @@ def test_a_dvl_velocity_the_vehicle_cannot_have_is_refused_and_makes_it_suspect(
     warn = [e for lvl, e in est.events if e.startswith("dvl suspect")]
     assert len(warn) == 1 and "5 reports in a row faster than the vehicle can move" in warn[0]
     assert any(e.startswith("dvl consistent again") for _, e in est.events)
-    assert not r.degraded[-1]
+    assert r.degraded[-1].startswith("dvl: velocity back, the estimate recovering")
 
 
 def test_the_dvls_place_on_the_body_is_taken_out_of_its_velocity_in_a_turn():

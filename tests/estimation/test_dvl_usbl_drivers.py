@@ -69,7 +69,9 @@ def test_the_drivers_output_runs_the_suite():
             assert s.valid[:2].all() and abs(s.v[0] - speed) < 0.05
     assert est.counts["usbl_age_out_of_range"] == 0  # every age came from the GGA time
     assert abs(est.horizontal.hist[-1].t - (44.9 - 0.1)) < 0.2
-    assert np.hypot(s.x[0] - n, s.x[1] - e) < 0.15 and not s.degraded
+    assert np.hypot(s.x[0] - n, s.x[1] - e) < 0.15  # degraded at most as recovering
+    assert s.degraded.get("x1", "dvl: velocity back").startswith("dvl: velocity back")
     assert est.horizontal.rejected == 0
     degraded = [e for _, e in est.events if e.startswith("x1, x2 degraded")]
-    assert degraded == ["x1, x2 degraded: dvl: no bottom lock, position from USBL fixes alone"]
+    assert degraded[0] == "x1, x2 degraded: dvl: no bottom lock, position from USBL fixes alone"
+    assert all("recovering" in e for e in degraded[1:])  # then, lock back, recovering
