@@ -97,11 +97,14 @@ def test_degraded_ramps_down_and_back_with_tau_continuous(cfg):
     )
     jump = np.abs(np.diff(_fly(at_once, ControlCore(at_once, Allocator(at_once.thrusters))), 0))
     assert jump.max() > 5 * steady.max()  # switched at once, the gains' change is a jump
-    assert steps <= 1.05 * steady.max()  # ramped, no step beyond the hold's own
+    # ramped: the hold's own steps plus the ramp's share per tick of the gains' change
+    c, g = cfg.control.dof["x1"], cfg.control.dof["x1"].degraded
+    share = ((c.kp - g.kp) * 0.3 + (c.kd - g.kd) * 0.21) / (ramp * cfg.control.rate_hz)
+    assert steps <= steady.max() + 1.1 * share < 0.2 * jump.max()
     assert np.abs(np.diff(kps)).max() < normal["x1"][0] / (ramp * 100) * 1.01  # linear ramp
     lines = [(lvl, line) for lvl, line in core.events if "gains" in line]
     assert [lvl for lvl, _ in lines] == [logging.WARNING] * 2 + [logging.INFO] * 2
-    assert "x1: degraded gains kp 2.5" in lines[0][1] and WHY in lines[0][1]
+    assert f"x1: degraded gains kp {g.kp:g}, kd {g.kd:g}" in lines[0][1] and WHY in lines[0][1]
     # the config keeps the operator's gains: what the schedule flies is not a change of them
     assert core.cfg.control.dof["x1"].kp == normal["x1"][0]
 
