@@ -113,6 +113,20 @@ def test_station_keeping_meets_the_targets_in_lock_step():
         assert row["rms_truth"][k] < bound, (k, row["rms_truth"])
 
 
+def test_bottom_lock_lost_degrades_and_returns_within_the_bumpless_bound_in_lock_step():
+    """10 s without bottom lock: no fault, x1, x2 degraded (their degraded gains flown), the
+    true drift within 2 σ, and when lock returns no step of the force or of a throttle beyond
+    the steady hold's largest (the DVL's velocity rejoining, the gains ramping back)."""
+    case = next(c for c in scenario_cases() if c.scenario == "bottom-lock")
+    row, _ = run_scenario(case, None, 30.0)
+    assert not row["faulted"] and row["drift_within_2sigma_fraction"] == 1.0
+    assert "no bottom lock" in row["degraded"]["x1"] and row["degraded_s"] >= 10.0
+    assert row["max_drift_m"] < 0.1  # the USBL-only loop flown within its region: no ringing
+    assert row["tau_step_after"] <= row["bumpless_bound_tau"]
+    assert row["command_step_after"] <= row["bumpless_bound_command"]
+    assert row["met"]
+
+
 def test_the_second_bench_file_writes_its_models_defaults_each_with_a_source():
     """config/hil-bluerov2-heavy.toml and the emulator, truth and battery models' defaults
     (hil/config.py) are the same numbers, as config/hil.toml and the JHUROV's are."""
