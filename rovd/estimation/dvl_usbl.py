@@ -6,8 +6,10 @@ Sources per DOF (``EstimationConfig.dvl_usbl``):
   bottom-locked velocity rotated into the world by the AHRS heading (and pitch, roll; the DVL's
   mount yaw), integrated between USBL fixes and corrected by each fix at its time of validity
   (arrival − the GGA's ``age``, or − ``usbl_latency_s``; the DVL's report at arrival − its
-  ``latency``). The equations are in that module's text; the report's conversion and its
-  physical test (a speed the vehicle cannot have: the DVL suspect after a run) in :mod:`.dvl`.
+  ``latency``); a velocity back after a loss of bottom lock enters over ``dvl_rejoin_s``
+  (that module's rejoin), not in one report. The equations are in that module's text; the
+  report's conversion and its physical test (a speed the vehicle cannot have: the DVL suspect
+  after a run) in :mod:`.dvl`.
   A fix whose age is outside [−0.1 s, ``history_s``] (the topside's clock is not ours) is
   taken at the configured latency instead (counted); a fix repeated by the topside (same time,
   same position) is no new information and is skipped (counted).
@@ -28,7 +30,11 @@ freshness rule (:mod:`.freshness`), not suspect (:mod:`.beliefs`). x1 and x2: th
 it the DOF is not valid with the reason in ``VehicleState.why_invalid`` (the supervisor's
 reason), valid again once fixes bring σ back. A DVL without bottom lock, silent, frozen or
 suspect, a silent USBL or one whose fixes the gate refuses, make x1 and x2 **degraded** (still
-valid, the reason in ``VehicleState.degraded``), with σ growing. Each change is an event
+valid, the reason in ``VehicleState.degraded``), with σ growing; after the DVL's velocity
+returns they stay degraded while the estimate recovers (``HorizontalFilter.recovering``: the
+velocity rejoining, the position σ not yet back near its value at the loss), so that a
+schedule of degraded gains (``rovd.control.gain_schedule``) returns to the normal ones on an
+estimate as good as before. Each change is an event
 (WARNING when a DOF degrades or becomes invalid, the DVL becomes suspect or the gate
 re-initialises on the fixes; INFO when it returns) for the daemon's log.
 """
@@ -106,6 +112,7 @@ class DvlUsblEstimator:
             velocity_gap_s=self.freshness.sensors["dvl"].rule.stale_after_s
             if "dvl" in self.freshness.sensors
             else 1.0,
+            rejoin_s=du.dvl_rejoin_s,
         )
         self.kf: dict[str, AxisView | KalmanVelocity] = {
             "x1": AxisView(self.horizontal, 0),
@@ -321,7 +328,7 @@ class DvlUsblEstimator:
         fin = math.isfinite
         valid = [valid[i] and fin(x[i]) and fin(vb[i]) for i in range(4)]
         cond = self.conditions
-        degraded, why = cond.assess(dvl, self.dvl_state, usbl, sigma)
+        degraded, why = cond.assess(dvl, self.dvl_state, usbl, sigma, hf.recovering(now))
         valid[0] = valid[0] and valid[3] and "x1" not in why
         valid[1] = valid[1] and valid[3] and "x2" not in why
         cond.track(degraded, why, sigma)
@@ -360,16 +367,22 @@ class HorizontalConditions:
         self.why_invalid: dict[str, str] = {}
 
     def assess(
-        self, dvl: Verdict, dvl_state: str, usbl: Verdict, sigma: list[float]
+        self,
+        dvl: Verdict,
+        dvl_state: str,
+        usbl: Verdict,
+        sigma: list[float],
+        rejoining: bool = False,
     ) -> tuple[str, dict[str, str]]:
         """(why x1, x2 are degraded or "", DOF -> why it is invalid) from the sensors' verdicts,
-        why the latest DVL report gave no velocity (``dvl_state``, "" if it did) and the
-        position σ per DOF."""
+        why the latest DVL report gave no velocity (``dvl_state``, "" if it did), the
+        position σ per DOF and whether the DVL's velocity is still rejoining after a loss
+        (degraded until it has: the velocity is not yet the DVL's)."""
         hf = self.horizontal
         if not hf.initialized:
             first = "usbl: no fix yet (dead reckoning needs a first position)"
             return "", {"x1": first, "x2": first}
-        degraded = self._degradation(dvl, dvl_state, usbl)
+        degraded = self._degradation(dvl, dvl_state, usbl, rejoining)
         why: dict[str, str] = {}
         bound = self.sigma_bound
         for i, dof in ((0, "x1"), (1, "x2")):
@@ -379,13 +392,17 @@ class HorizontalConditions:
                 )
         return degraded, why
 
-    def _degradation(self, dvl: Verdict, dvl_state: str, usbl: Verdict) -> str:
+    def _degradation(
+        self, dvl: Verdict, dvl_state: str, usbl: Verdict, rejoining: bool = False
+    ) -> str:
         """Why x1, x2 are degraded ("" when they are not): the DVL's and the USBL's part."""
         hf = self.horizontal
         if dvl.stale:
             d = "dvl: no report yet" if dvl.reason == "never" else f"dvl {dvl.reason}"
         else:
             d = f"dvl: {dvl_state}" if dvl_state else ""
+        if not d and rejoining:
+            return "dvl: velocity back, the estimate recovering (its velocity rejoining, σ)"
         if usbl.stale:
             f = f"usbl {usbl.reason}"
         else:
