@@ -30,21 +30,24 @@ version.
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import math
 import random
 import re
 import sys
-import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rovd.drivers import ahrs, dvl, usbl
 from rovd.drivers.framing import nmea_checksum
 from rovd.drivers.measurement import Measurement
 from rovd.drivers.serial_base import SerialSensorDriver
+
+from bench import fuzz_campaign as fc
+from bench.fuzz_campaign import Result
 
 KINDS = ("random", "mutated", "resealed", "truncated", "endless", "huge", "nantext")
 HUGE = (b"9" * 400, b"1e309", b"-1e999", b"123456789012345678901234567890", b"9.9e307", b"1e-400")
@@ -54,16 +57,11 @@ _DAY0 = 1_766_361_600.0  # a Unix midnight: the USBL's clock in the fuzz runs
 
 
 @dataclass
-class Target:
-    """A driver factory, a valid-frame generator, the checksum sealer and the contract check."""
+class Target(fc.Target):
+    """A campaign target with the checksum sealer and the contract check."""
 
-    name: str
-    make: Callable[[], SerialSensorDriver]
-    frame: Callable[[random.Random, int], bytes]
     seal: Callable[[bytes], bytes]  # recompute the checksum of a (mutated) frame
     check: Callable[[Measurement], str | None]  # a contract violation, or None
-    tokens: tuple[bytes, ...]
-    cap: int  # the decoder's buffer cap [bytes]
 
 
 # ---- DVL -------------------------------------------------------------------------------------
@@ -197,31 +195,17 @@ def _make_usbl() -> usbl.UsblDriver:
 
 
 TARGETS = [
-    Target("dvl", lambda: dvl.DvlDriver("loop://"), _dvl_frame, _dvl_seal, _dvl_check,
-           (b"w", b"wrz,", b"wrp,", b"{", b"}", b"*", b",", b";", b'"', b":"), dvl.MAX_JSON),
-    Target("usbl", _make_usbl, _usbl_frame, _nmea_seal, _usbl_check,
-           (b"$", b"$GPGGA,", b"*", b","), usbl.MAX_SENTENCE),
-    Target("ahrs", lambda: ahrs.AhrsDriver("loop://"), _ahrs_frame, _ahrs_seal, _ahrs_check,
-           (b"$", b"$VNYMR,", b"*", b","), ahrs.MAX_SENTENCE),
+    Target("dvl", lambda: dvl.DvlDriver("loop://"), _dvl_frame,
+           (b"w", b"wrz,", b"wrp,", b"{", b"}", b"*", b",", b";", b'"', b":"), dvl.MAX_JSON,
+           _dvl_seal, _dvl_check),
+    Target("usbl", _make_usbl, _usbl_frame, (b"$", b"$GPGGA,", b"*", b","), usbl.MAX_SENTENCE,
+           _nmea_seal, _usbl_check),
+    Target("ahrs", lambda: ahrs.AhrsDriver("loop://"), _ahrs_frame,
+           (b"$", b"$VNYMR,", b"*", b","), ahrs.MAX_SENTENCE, _ahrs_seal, _ahrs_check),
 ]  # fmt: skip
 
 
 # ---- the campaign ----------------------------------------------------------------------------
-
-
-def _mutate(r: random.Random, frame: bytearray) -> bytearray:
-    for _ in range(r.randint(1, 4)):
-        op = r.randrange(4)
-        i = r.randrange(len(frame))
-        if op == 0:
-            frame[i] ^= 1 << r.randrange(8)
-        elif op == 1:
-            frame.insert(i, r.randrange(256))
-        elif op == 2 and len(frame) > 1:
-            del frame[i]
-        else:
-            frame[i:i] = frame[i : i + r.randint(1, 8)]
-    return frame
 
 
 def _replace_field(r: random.Random, frame: bytes, choices: tuple[bytes, ...]) -> bytes:
@@ -234,20 +218,15 @@ def _replace_field(r: random.Random, frame: bytes, choices: tuple[bytes, ...]) -
 
 
 def _input(t: Target, kind: str, r: random.Random, k: int) -> bytes:
-    ends = (b"\r", b"\n", b"\r\n")
     if kind == "random":
-        parts = [r.randbytes(r.randint(0, 60)) for _ in range(r.randint(1, 5))]
-        parts += [r.choice(t.tokens + ends) for _ in range(r.randint(0, 6))]
-        r.shuffle(parts)
-        return b"".join(parts)
+        return fc.random_bytes(r, t.tokens, 6)
     if kind == "endless":
-        body = r.randbytes(r.randint(1000, 20000)).replace(b"\r", b"0").replace(b"\n", b"0")
-        return t.tokens[0] + body
+        return fc.endless(r, t.tokens[0])
     frame = t.frame(r, k)
     if kind == "mutated":
-        return bytes(_mutate(r, bytearray(frame)))
+        return bytes(fc.mutate(r, bytearray(frame)))
     if kind == "resealed":
-        return t.seal(bytes(_mutate(r, bytearray(frame.rstrip(b"\r\n")))))
+        return t.seal(bytes(fc.mutate(r, bytearray(frame.rstrip(b"\r\n")))))
     if kind == "truncated":
         return frame[: r.randrange(1, len(frame))]
     body = frame.rstrip(b"\r\n")
@@ -256,114 +235,49 @@ def _input(t: Target, kind: str, r: random.Random, k: int) -> bytes:
     return t.seal(_replace_field(r, head, HUGE if kind == "huge" else NANTEXT) + tail)
 
 
-@dataclass
-class Result:
-    inputs: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
-    crashes: int = 0
-    crash_examples: list[str] = field(default_factory=list)
-    accepted: int = 0
-    with_nan: int = 0  # accepted measurements carrying a documented NaN
-    rejected: dict[str, int] = field(default_factory=dict)
-    recoveries: int = 0
-    seconds: float = 0.0
-
-
-def _buffer_len(d: SerialSensorDriver) -> int:
-    return len(d._framer._buf)  # type: ignore[attr-defined]
-
-
 def _recovers(t: Target, d: SerialSensorDriver, r: random.Random, k: int, now: float) -> bool:
     out = d.feed(b"\r\n" + b"".join(t.frame(r, k + i) for i in range(4)), now)
     # a truncation that cut only the line end is completed by the leading CR LF: 5 then
     return len(out) >= 4 and all(t.check(m) is None for m in out)
 
 
+def _inspect(
+    t: Target, d: SerialSensorDriver, out: list[Measurement], kind: str, data: bytes, res: Result
+) -> None:
+    for m in out:
+        why = t.check(m)
+        if why is not None:
+            res.crash(f"{kind}: {why} from {data[:80]!r}")
+        res.with_nan += any(math.isnan(x) for x in m.values.values())
+    if d.health.rejected.get("internal", 0) or fc.buffer_len(d) > t.cap:
+        res.crash(f"{kind}: internal error or buffer beyond its cap after {data[:40]!r}")
+
+
 def fuzz(t: Target, n: int, seed: int = 1) -> Result:
     """Run ``n`` inputs (an equal share of each kind) through ``t``'s driver."""
-    r = random.Random(f"{seed}:{t.name}")
-    res = Result()
-    d = t.make()
-    t0 = time.perf_counter()
-    now = 0.0
-    seq = 1
-
-    def crash(what: str) -> None:
-        res.crashes += 1
-        if len(res.crash_examples) < 10:
-            res.crash_examples.append(what)
-
-    for k in range(n):
-        kind = KINDS[k % len(KINDS)]
-        res.inputs[kind] += 1
-        data = _input(t, kind, r, seq)
-        seq += 1
-        out: list[Measurement] = []
-        try:
-            cuts = sorted(r.randrange(len(data) + 1) for _ in range(r.randint(0, 3)))
-            prev = 0
-            for c in [*cuts, len(data)]:
-                now += 0.001
-                out += d.feed(data[prev:c], now)
-                prev = c
-        except Exception as e:  # feed must never raise
-            crash(f"{kind}: {e!r}")
-            d = t.make()
-            continue
-        for m in out:
-            why = t.check(m)
-            if why is not None:
-                crash(f"{kind}: {why} from {data[:80]!r}")
-            res.with_nan += any(math.isnan(x) for x in m.values.values())
-        if d.health.rejected.get("internal", 0) or _buffer_len(d) > t.cap:
-            crash(f"{kind}: internal error or buffer beyond its cap after {data[:40]!r}")
-        if k % 100 == 99:
-            res.recoveries += 1
-            if not _recovers(t, d, r, seq, now):
-                crash(f"no recovery after {kind}: {data[:40]!r}")
-            seq += 8
-            _collect(res, d)
-            d = t.make()
-    _collect(res, d)
-    res.seconds = time.perf_counter() - t0
-    return res
-
-
-def _collect(res: Result, d: SerialSensorDriver) -> None:
-    res.accepted += d.health.accepted
-    for k, v in d.health.rejected.items():
-        res.rejected[k] = res.rejected.get(k, 0) + v
+    return fc.campaign(
+        t,
+        n,
+        seed,
+        KINDS,
+        lambda kind, r, k: _input(t, kind, r, k),
+        lambda d, out, kind, data, res: _inspect(t, d, out, kind, data, res),
+        lambda d, r, k, now: _recovers(t, d, r, k, now),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m bench.fuzz_parsers", description=__doc__.split("\n")[0]
-    )
-    p.add_argument("--n", type=int, default=100_000, help="inputs per parser")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--only", help="comma-separated parsers (default: all)")
-    p.add_argument("--json", action="store_true")
-    args = p.parse_args(argv)
     logging.getLogger("rovd.drivers").setLevel(logging.ERROR)  # a high-temperature warning each
-    names = [t.name for t in TARGETS]
-    only = args.only.split(",") if args.only else names
-    unknown = sorted(set(only) - set(names))
-    if unknown or args.n < 1:
-        p.error(f"unknown parser {unknown}; known: {names}" if unknown else "--n must be >= 1")
-    results = {t.name: fuzz(t, args.n, args.seed) for t in TARGETS if t.name in only}
-    if args.json:
-        print(json.dumps({k: v.__dict__ for k, v in results.items()}, indent=2))
-    else:
-        print(f"{'parser':6} {'inputs':>8} {'crashes':>8} {'accepted':>9} {'with NaN':>9} "
-              f"{'recovered':>9} {'time [s]':>8}  rejected by reason")  # fmt: skip
-        for name, v in results.items():
-            rej = ", ".join(f"{k} {c}" for k, c in sorted(v.rejected.items()))
-            print(
-                f"{name:6} {sum(v.inputs.values()):8d} {v.crashes:8d} {v.accepted:9d} "
-                f"{v.with_nan:9d} {v.recoveries:9d} {v.seconds:8.1f}  {rej}"
-            )
-            for ex in v.crash_examples:
-                print(f"    crash: {ex}")
-    return 1 if any(v.crashes for v in results.values()) else 0
+    return fc.main(
+        argv,
+        prog="python -m bench.fuzz_parsers",
+        description=__doc__.split("\n")[0],
+        targets=TARGETS,
+        fuzz=fuzz,
+        width=6,
+        with_nan=True,
+        select=True,
+    )
 
 
 if __name__ == "__main__":

@@ -18,30 +18,21 @@ cap, or no recovery. The pytest version is ``tests/drivers/test_fuzz_serial.py``
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import random
 import sys
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rovd.drivers import kvh, ln200, paro, sharps
+from rovd.drivers.measurement import Measurement
 from rovd.drivers.serial_base import SerialSensorDriver
 
+from bench import fuzz_campaign as fc
+from bench.fuzz_campaign import Result, Target
+
 KINDS = ("random", "mutated", "endless", "truncated")
-
-
-@dataclass
-class Target:
-    """A driver factory, a valid-frame generator and the protocol's tokens."""
-
-    name: str
-    make: Callable[[], SerialSensorDriver]
-    frame: Callable[[random.Random, int], bytes]
-    tokens: tuple[bytes, ...]
-    cap: int  # the decoder's buffer cap [bytes]
 
 
 def _sharps(r: random.Random, k: int) -> bytes:
@@ -61,13 +52,6 @@ def _ln200(r: random.Random, k: int) -> bytes:
     return ln200.encode_frame((0.0, 0.0, r.uniform(-0.01, 0.01)), seq=k)
 
 
-def _buffer_len(d: SerialSensorDriver) -> int:
-    framer = getattr(d, "_framer", None)
-    if framer is not None:
-        return len(framer._buf)
-    return len(getattr(d, "_buf", b""))
-
-
 TARGETS = [
     Target("sharps", lambda: sharps.SharpsDriver("loop://"), _sharps, (b"$", b"*", b","),
            sharps.MAX_SENTENCE),
@@ -80,44 +64,22 @@ TARGETS = [
 
 
 def _input(t: Target, kind: str, r: random.Random, k: int) -> bytes:
-    ends = (b"\r", b"\n", b"\r\n")
     if kind == "random":
-        parts = [r.randbytes(r.randint(0, 60)) for _ in range(r.randint(1, 5))]
-        sprinkle = [r.choice(t.tokens + ends) for _ in range(r.randint(0, 4))]
-        mixed = parts + sprinkle
-        r.shuffle(mixed)
-        return b"".join(mixed)
+        return fc.random_bytes(r, t.tokens, 4)
     frame = bytearray(t.frame(r, k))
     if kind == "mutated":
-        for _ in range(r.randint(1, 4)):
-            op = r.randrange(4)
-            i = r.randrange(len(frame))
-            if op == 0:
-                frame[i] ^= 1 << r.randrange(8)
-            elif op == 1:
-                frame.insert(i, r.randrange(256))
-            elif op == 2 and len(frame) > 1:
-                del frame[i]
-            else:
-                frame[i:i] = frame[i : i + r.randint(1, 8)]
-        return bytes(frame)
+        return bytes(fc.mutate(r, frame))
     if kind == "endless":
-        body = r.randbytes(r.randint(1000, 20000))
-        if t.name != "ln200":  # a line protocol: no terminator anywhere
-            body = body.replace(b"\r", b"0").replace(b"\n", b"0")
-        return t.tokens[0] + body
+        return fc.endless(r, t.tokens[0], lines=t.name != "ln200")
     return bytes(frame[: r.randrange(1, len(frame))])  # truncated
 
 
-@dataclass
-class Result:
-    inputs: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
-    crashes: int = 0
-    crash_examples: list[str] = field(default_factory=list)
-    accepted: int = 0
-    rejected: dict[str, int] = field(default_factory=dict)
-    recoveries: int = 0
-    seconds: float = 0.0
+def _inspect(
+    t: Target, d: SerialSensorDriver, out: list[Measurement], kind: str, data: bytes, res: Result
+) -> None:
+    bad = [m for m in out if not fc.finite(m.values)]
+    if bad or d.health.rejected.get("internal", 0) or fc.buffer_len(d) > t.cap:
+        res.crash(f"{kind}: {data[:40]!r}")
 
 
 def _recovers(t: Target, d: SerialSensorDriver, r: random.Random, k: int, now: float) -> bool:
@@ -133,77 +95,26 @@ def _recovers(t: Target, d: SerialSensorDriver, r: random.Random, k: int, now: f
 
 def fuzz(t: Target, n: int, seed: int = 1) -> Result:
     """Run ``n`` inputs (a quarter of each kind) through ``t``'s driver."""
-    r = random.Random(f"{seed}:{t.name}")
-    res = Result()
-    d = t.make()
-    t0 = time.perf_counter()
-    now = 0.0
-    seq = 1
-    for k in range(n):
-        kind = KINDS[k % len(KINDS)]
-        res.inputs[kind] += 1
-        data = _input(t, kind, r, seq)
-        seq += 1
-        try:
-            cut = sorted(r.randrange(len(data) + 1) for _ in range(r.randint(0, 3)))
-            prev = 0
-            out = []
-            for c in [*cut, len(data)]:
-                now += 0.001
-                out += d.feed(data[prev:c], now)
-                prev = c
-        except Exception as e:  # feed must never raise
-            res.crashes += 1
-            res.crash_examples.append(f"{kind}: {e!r}")
-            d = t.make()
-            continue
-        bad = [m for m in out if not all(math.isfinite(v) for v in m.values.values())]
-        if bad or d.health.rejected.get("internal", 0) or _buffer_len(d) > t.cap:
-            res.crashes += 1
-            res.crash_examples.append(f"{kind}: {data[:40]!r}")
-        if k % 100 == 99:
-            res.recoveries += 1
-            if not _recovers(t, d, r, seq, now):
-                res.crashes += 1
-                res.crash_examples.append(f"no recovery after {kind}: {data[:40]!r}")
-            seq += 8
-            _collect(res, d)
-            d = t.make()
-    _collect(res, d)
-    res.seconds = time.perf_counter() - t0
-    del res.crash_examples[10:]
-    return res
-
-
-def _collect(res: Result, d: SerialSensorDriver) -> None:
-    res.accepted += d.health.accepted
-    for k, v in d.health.rejected.items():
-        res.rejected[k] = res.rejected.get(k, 0) + v
+    return fc.campaign(
+        t,
+        n,
+        seed,
+        KINDS,
+        lambda kind, r, k: _input(t, kind, r, k),
+        lambda d, out, kind, data, res: _inspect(t, d, out, kind, data, res),
+        lambda d, r, k, now: _recovers(t, d, r, k, now),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m bench.fuzz_serial", description=__doc__.split("\n")[0]
+    return fc.main(
+        argv,
+        prog="python -m bench.fuzz_serial",
+        description=__doc__.split("\n")[0],
+        targets=TARGETS,
+        fuzz=fuzz,
+        width=8,
     )
-    p.add_argument("--n", type=int, default=100_000, help="inputs per parser")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--json", action="store_true")
-    args = p.parse_args(argv)
-    results = {t.name: fuzz(t, args.n, args.seed) for t in TARGETS}
-    if args.json:
-        print(json.dumps({k: v.__dict__ for k, v in results.items()}, indent=2))
-    else:
-        print(f"{'parser':8} {'inputs':>8} {'crashes':>8} {'accepted':>9} {'recovered':>9} "
-              f"{'time [s]':>8}  rejected by reason")  # fmt: skip
-        for name, v in results.items():
-            rej = ", ".join(f"{k} {c}" for k, c in sorted(v.rejected.items()))
-            print(
-                f"{name:8} {sum(v.inputs.values()):8d} {v.crashes:8d} {v.accepted:9d} "
-                f"{v.recoveries:9d} {v.seconds:8.1f}  {rej}"
-            )
-            for ex in v.crash_examples:
-                print(f"    crash: {ex}")
-    return 1 if any(v.crashes for v in results.values()) else 0
 
 
 if __name__ == "__main__":
