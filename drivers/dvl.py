@@ -130,7 +130,7 @@ class DvlDriver(LineSensorDriver):
         **port: Unpack[PortOptions],
     ) -> None:
         super().__init__(url, **port)
-        self._framer = DvlFramer(self.health)  # type: ignore[assignment]
+        self._framer = DvlFramer(self.health)
         self.socket_url = _socket_url(url)
         self._decoder = DvlDecoder(max_speed_m_s, max_altitude_m)
         self.check_version = bool(check_version)

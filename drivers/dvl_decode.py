@@ -14,7 +14,7 @@ import re
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
-from .framing import decimal
+from .framing import LineFramer, decimal
 from .measurement import SensorHealth
 
 TCP_PORT = 16171
@@ -62,64 +62,14 @@ def split_packet(frame: bytes) -> tuple[list[str] | None, str]:
     return body.decode("ascii").split(","), ""
 
 
-class DvlFramer:
+class DvlFramer(LineFramer):
     """Cut the DVL's bytes into lines: a serial packet starts at ``w`` (a ``w`` or ``{`` inside
     one cuts it short: counted ``framing``) and a JSON object at ``{`` (braces nest inside it,
     so only CR/LF ends it). Over-long lines are dropped (``overflow``); each line carries the
     arrival time of the chunk in which its first byte came."""
 
-    _HUNT = re.compile(rb"[w{]")
-    _STOPS = {ord("w"): re.compile(rb"[w{\r\n]"), ord("{"): re.compile(rb"[\r\n]")}
-    _CAPS = {ord("w"): MAX_PACKET, ord("{"): MAX_JSON}
-
     def __init__(self, health: SensorHealth) -> None:
-        self._health = health
-        self._buf = bytearray()
-        self._kind: int | None = None
-        self._t = 0.0
-        self.skipped = 0
-
-    def reset(self) -> None:
-        self._buf.clear()
-        self._kind = None
-
-    def _skip(self, segment: bytes) -> None:
-        self.skipped += len(segment) - segment.count(b"\r") - segment.count(b"\n")
-
-    def push(self, data: bytes, t: float) -> list[tuple[bytes, float]]:
-        frames: list[tuple[bytes, float]] = []
-        i, n = 0, len(data)
-        while i < n:
-            if self._kind is None:
-                m = self._HUNT.search(data, i)
-                if m is None:
-                    self._skip(data[i:])
-                    break
-                self._skip(data[i : m.start()])
-                self._kind = data[m.start()]
-                self._buf = bytearray(data[m.start() : m.start() + 1])
-                self._t = t
-                i = m.start() + 1
-                continue
-            m = self._STOPS[self._kind].search(data, i)
-            end = n if m is None else m.start()
-            if len(self._buf) + (end - i) > self._CAPS[self._kind]:
-                self._health.reject("overflow")
-                self.reset()
-                i = n if m is None else end
-                continue
-            self._buf += data[i:end]
-            if m is None:
-                break
-            if data[end] not in (13, 10):  # a new start byte: the packet was cut short
-                self._health.reject("framing")
-                self._kind = None
-                i = end
-                continue
-            frames.append((bytes(self._buf), self._t))
-            self._kind = None
-            i = end + 1
-        return frames
+        super().__init__(b"w{", MAX_PACKET, health, opaque={ord("{"): MAX_JSON})
 
 
 class Decoded(NamedTuple):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from typing import Generic, TypeVar
 
 from .measurement import SensorHealth
@@ -25,22 +26,34 @@ class LineFramer:
     off (counted ``framing``); a frame longer than ``max_len`` is dropped (counted
     ``overflow``) and the framer hunts for the next start byte. Each frame carries the arrival
     time of the chunk in which its start byte arrived.
+
+    ``opaque`` maps start bytes whose frame only a line end closes (start bytes inside it are
+    data, as a JSON object's braces) to their own length cap.
     """
 
-    def __init__(self, starts: bytes, max_len: int, health: SensorHealth) -> None:
+    def __init__(
+        self,
+        starts: bytes,
+        max_len: int,
+        health: SensorHealth,
+        opaque: Mapping[int, int] | None = None,
+    ) -> None:
+        opaque = opaque or {}
         esc = re.escape(starts.decode("latin-1"))
         self._hunt = re.compile(f"[{esc}]".encode("latin-1"))
-        self._stop = re.compile(f"[{esc}\r\n]".encode("latin-1"))
-        self._max = max_len
+        stop = re.compile(f"[{esc}\r\n]".encode("latin-1"))
+        line_end = re.compile(rb"[\r\n]")
+        self._stops = {c: line_end if c in opaque else stop for c in starts}
+        self._caps = {c: opaque.get(c, max_len) for c in starts}
         self._health = health
         self._buf = bytearray()
         self._t = 0.0
-        self._in_frame = False
+        self._start: int | None = None  # the start byte of the frame in progress
         self.skipped = 0
 
     def reset(self) -> None:
         self._buf.clear()
-        self._in_frame = False
+        self._start = None
 
     def _skip(self, segment: bytes) -> None:
         self.skipped += len(segment) - segment.count(b"\r") - segment.count(b"\n")
@@ -49,20 +62,20 @@ class LineFramer:
         frames: list[tuple[bytes, float]] = []
         i, n = 0, len(data)
         while i < n:
-            if not self._in_frame:
+            if self._start is None:
                 m = self._hunt.search(data, i)
                 if m is None:
                     self._skip(data[i:])
                     break
                 self._skip(data[i : m.start()])
+                self._start = data[m.start()]
                 self._buf = bytearray(data[m.start() : m.start() + 1])
                 self._t = t
-                self._in_frame = True
                 i = m.start() + 1
                 continue
-            m = self._stop.search(data, i)
+            m = self._stops[self._start].search(data, i)
             end = n if m is None else m.start()
-            if len(self._buf) + (end - i) > self._max:
+            if len(self._buf) + (end - i) > self._caps[self._start]:
                 self._health.reject("overflow")
                 self.reset()
                 i = end if m is not None else n
@@ -72,11 +85,11 @@ class LineFramer:
                 break
             if data[end] in (13, 10):
                 frames.append((bytes(self._buf), self._t))
-                self._in_frame = False
+                self._start = None
                 i = end + 1
             else:  # a new start byte: the frame in progress was cut short
                 self._health.reject("framing")
-                self._in_frame = False
+                self._start = None
                 i = end
         return frames
 
