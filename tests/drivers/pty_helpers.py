@@ -5,9 +5,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import threading
 import time
 import tty
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
 
 
 class Pty:
@@ -49,3 +52,49 @@ async def wait_for(cond: Callable[[], bool], timeout: float = 20.0) -> None:
     async with asyncio.timeout(timeout):
         while not cond():
             await asyncio.sleep(0.01)
+
+
+async def stop(driver: Any, task: asyncio.Task[Any]) -> None:
+    """Close ``driver`` and end its ``run`` task."""
+    driver.close()
+    task.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await task
+
+
+async def replug(driver: Any, pty: Pty, link: Path) -> Pty:
+    """Unplug: close ``pty`` and wait until ``driver`` has let go of its port; then a new pty
+    comes back under the same name ``link`` (a symlink, swapped atomically). Returns it."""
+    pty.close()
+    await wait_for(lambda: driver.port is None)
+    new = Pty()
+    tmp = link.with_name(link.name + ".new")
+    os.symlink(new.path, tmp)
+    os.replace(tmp, link)
+    return new
+
+
+@contextlib.contextmanager
+def fed(frame: Callable[[int], bytes], period: float = 0.05) -> Iterator[Pty]:
+    """A pty written ``frame(k)`` (k = 0, 1, ...) every ``period`` [s] by a thread, for a
+    probe to read; closed at the end."""
+    pty = Pty()
+    done = threading.Event()
+
+    def feed() -> None:
+        k = 0
+        while not done.is_set():
+            # once the probe has finished nobody reads: drop instead of blocking
+            with contextlib.suppress(TimeoutError, OSError):
+                pty.write(frame(k), 0.5)
+            k += 1
+            done.wait(period)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    try:
+        yield pty
+    finally:
+        done.set()
+        th.join()
+        pty.close()

@@ -4,10 +4,8 @@ in [0, 2π), refusals counted, encode→decode round trips, a reconnect over a p
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 import os
-import threading
 from functools import reduce
 from pathlib import Path
 
@@ -17,7 +15,7 @@ from hypothesis import strategies as st
 from rovd.drivers.ahrs import AhrsDriver, crc16, encode_vnymr
 from rovd.drivers.measurement import Measurement
 
-from tests.drivers.pty_helpers import Pty, wait_for
+from tests.drivers.pty_helpers import Pty, fed, replug, stop, wait_for
 
 BODY = (
     b"VNYMR,-010.071,-000.278,-001.106,+01.0648,-00.2227,+03.1918,-00.198,+00.005,-09.789,"
@@ -165,11 +163,7 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
             await wait_for(lambda: driver.port is not None)
             pty.write(b"noise" + encode_vnymr(10.0, 0, 0))
             await wait_for(lambda: len(got) == 1)
-            pty.close()
-            await wait_for(lambda: driver.port is None)
-            pty = Pty()
-            os.symlink(pty.path, tmp_path / "new")
-            os.replace(tmp_path / "new", link)
+            pty = await replug(driver, pty, link)
             await wait_for(lambda: driver.port is not None)
             while len(got) < 2:
                 pty.write(encode_vnymr(20.0, 0, 0))
@@ -177,10 +171,7 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
             assert driver.health.reconnects == 1
             assert got[-1].values["heading"] == pytest.approx(math.radians(20.0))
         finally:
-            driver.close()
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+            await stop(driver, task)
             pty.close()
 
     asyncio.run(main())
@@ -189,23 +180,8 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
 def test_rovd_probe_ahrs(capsys: pytest.CaptureFixture[str]) -> None:
     from rovd.cli import main
 
-    pty = Pty()
-    stop = threading.Event()
-
-    def feed() -> None:
-        while not stop.is_set():
-            with contextlib.suppress(TimeoutError, OSError):
-                pty.write(_xor(BODY) + b"$VNYMR,garbage*00\r\n", 0.5)
-            stop.wait(0.05)
-
-    th = threading.Thread(target=feed, daemon=True)
-    th.start()
-    try:
+    with fed(lambda k: _xor(BODY) + b"$VNYMR,garbage*00\r\n") as pty:
         rc = main(["probe", "ahrs", "--port", pty.path, "--duration", "1.5"])
-    finally:
-        stop.set()
-        th.join()
-        pty.close()
     text = capsys.readouterr().out
     assert rc == 0 and "heading=349.929 deg" in text and "rate=30.000 deg/s" in text
     assert "rejected: checksum" in text

@@ -27,7 +27,7 @@ from rovd.drivers.dvl import (
 )
 from rovd.drivers.measurement import Measurement
 
-from tests.drivers.pty_helpers import Pty, wait_for
+from tests.drivers.pty_helpers import Pty, replug, stop, wait_for
 
 # HARDWARE_PROTOCOLS.md §9.1, verbatim: its CRC-8 over everything before '*' is 0x50
 WRZ_EXAMPLE = (
@@ -303,13 +303,6 @@ def test_tcp_url_maps_to_a_socket_and_bad_ones_are_refused() -> None:
 # ---- transports -------------------------------------------------------------------------------
 
 
-async def _stop(driver: DvlDriver, task: asyncio.Task[None]) -> None:
-    driver.close()
-    task.cancel()
-    with contextlib.suppress(asyncio.CancelledError):
-        await task
-
-
 def test_version_check_and_reconnect_over_a_pty(tmp_path: Path) -> None:
     async def main() -> None:
         link = tmp_path / "dvl"
@@ -336,12 +329,7 @@ def test_version_check_and_reconnect_over_a_pty(tmp_path: Path) -> None:
             while not got:
                 pty.write(encode_wrz(0.1, 0, 0, True, 1, 0, COV, 1, 2, 1))
                 await asyncio.sleep(0.02)
-            pty.close()  # unplugged
-            await wait_for(lambda: driver.port is None)
-            pty = Pty()  # ... and back under the same name, now with an unknown protocol
-            tmp = tmp_path / "new"
-            os.symlink(pty.path, tmp)
-            os.replace(tmp, link)
+            pty = await replug(driver, pty, link)  # ... now with an unknown protocol
             await answer_wcv(pty, b"3.0.0")
             await wait_for(lambda: driver.last_error is not None and "3.0.0" in driver.last_error)
             await answer_wcv(pty, b"2.4.1")
@@ -353,7 +341,7 @@ def test_version_check_and_reconnect_over_a_pty(tmp_path: Path) -> None:
             assert got[-1].values["vx"] == 0.2
             assert driver.health.reconnects >= 1
         finally:
-            await _stop(driver, task)
+            await stop(driver, task)
             pty.close()
 
     asyncio.run(main())
@@ -430,7 +418,7 @@ def test_tcp_json_stream_reconnects_after_the_link_drops() -> None:
             assert driver.health.rejected.get("framing", 0) >= 1  # the cut lines, counted
             assert not task.done()
         finally:
-            await _stop(driver, task)
+            await stop(driver, task)
             server.drop()
 
     asyncio.run(main())
@@ -441,15 +429,15 @@ def test_rovd_probe_dvl_over_tcp(capsys: pytest.CaptureFixture[str]) -> None:
 
     server = _JsonServer()
     server.start()
-    stop = threading.Event()
+    done = threading.Event()
 
     def feed() -> None:
         lost = encode_json_velocity(0, 0, 0, False, -1.0, 0.0, COV, 1, 2, 50.0)
-        while not stop.is_set():
+        while not done.is_set():
             if server.poll_accept():
                 server.send(encode_json_velocity(0.1, 0, 0, True, 2.0, 0.01, COV, 1, 2, 50.0))
                 server.send(lost)  # the last report: no bottom lock
-            stop.wait(0.05)
+            done.wait(0.05)
 
     th = threading.Thread(target=feed, daemon=True)
     th.start()
@@ -457,7 +445,7 @@ def test_rovd_probe_dvl_over_tcp(capsys: pytest.CaptureFixture[str]) -> None:
         url = f"tcp://127.0.0.1:{server.port}"
         rc = main(["probe", "dvl", "--port", url, "--duration", "1.5", "--json"])
     finally:
-        stop.set()
+        done.set()
         th.join()
         server.drop()
     out = json.loads(capsys.readouterr().out)  # valid JSON: the NaNs are written null
@@ -490,7 +478,7 @@ def test_a_silent_tcp_link_is_reopened() -> None:
             assert len(conns) >= 2 and driver.health.reconnects >= 1
             assert "no bytes for 0.3 s" in (driver.last_error or "")
         finally:
-            await _stop(driver, task)
+            await stop(driver, task)
             for s in (*conns, listen):
                 s.close()
 

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
 
 from rovd.cli import main
-from tests.drivers.pty_helpers import Pty
+from tests.drivers.pty_helpers import fed
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD = b"$HCHDT,123.4,T*2D\r\n"
@@ -22,31 +19,11 @@ BAD = b"$HCHDT,123.4,T*2C\r\n"
 PSIMSSB = b"$PSIMSSB,180554.432,M44,A,,C,N,M,-61.300,39.017,34.026,0.072,T,0.050576,*47\r\n"
 
 
-def _feeder(pty: Pty, frames: bytes, stop: threading.Event) -> threading.Thread:
-    def run() -> None:
-        while not stop.is_set():
-            # once the probe has finished nobody reads: drop instead of blocking
-            with contextlib.suppress(TimeoutError, OSError):
-                pty.write(frames, timeout=0.5)
-            time.sleep(0.05)
-
-    th = threading.Thread(target=run, daemon=True)
-    th.start()
-    return th
-
-
 def test_probe_json_on_pty() -> None:
-    pty = Pty()
-    stop = threading.Event()
-    feeder = _feeder(pty, BAD + GOOD, stop)
-    try:
+    with fed(lambda k: BAD + GOOD) as pty:
         cmd = [sys.executable, "-m", "rovd.cli", "probe", "kvh", "--port", pty.path]
         cmd += ["--duration", "3", "--json", "--config", str(ROOT / "config" / "jhurov.toml")]
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
-    finally:
-        stop.set()
-        feeder.join()
-        pty.close()
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert set(out) >= {"accepted", "rejected", "rate_hz", "last"}
@@ -58,15 +35,8 @@ def test_probe_json_on_pty() -> None:
 
 
 def test_probe_text_in_process(capsys: pytest.CaptureFixture[str]) -> None:
-    pty = Pty()
-    stop = threading.Event()
-    feeder = _feeder(pty, PSIMSSB, stop)
-    try:
+    with fed(lambda k: PSIMSSB) as pty:
         rc = main(["probe", "sharps", "--port", pty.path, "--duration", "1.5"])
-    finally:
-        stop.set()
-        feeder.join()
-        pty.close()
     text = capsys.readouterr().out
     assert rc == 0
     assert f"probing sharps on {pty.path}" in text

@@ -8,7 +8,6 @@ hang; nothing asserts on timing.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 import os
 from pathlib import Path
@@ -20,7 +19,7 @@ from rovd.drivers.measurement import Measurement
 from rovd.drivers.paro import UNIT_PA, ParoDriver, ParoEmulator
 from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
-from tests.drivers.pty_helpers import Pty, wait_for
+from tests.drivers.pty_helpers import Pty, replug, stop, wait_for
 
 PSIMSSB = b"$PSIMSSB,180554.432,M44,A,,C,N,M,-61.300,39.017,34.026,0.072,T,0.050576,*47\r\n"
 
@@ -29,13 +28,6 @@ async def _run_with(driver, got: list[Measurement]):
     task = asyncio.create_task(driver.run(got.append))
     await wait_for(lambda: driver.port is not None)
     return task
-
-
-async def _stop(driver, task) -> None:
-    driver.close()
-    task.cancel()
-    with contextlib.suppress(asyncio.CancelledError):
-        await task
 
 
 def test_line_drivers_over_pty() -> None:
@@ -62,7 +54,7 @@ def test_line_drivers_over_pty() -> None:
                         assert m.values[k] == pytest.approx(v, abs=1e-4)
                 assert driver.health.age(got[-1].t) == 0.0
             finally:
-                await _stop(driver, task)
+                await stop(driver, task)
                 pty.close()
 
     asyncio.run(main())
@@ -83,7 +75,7 @@ def test_ln200_over_pty_integrates_heading() -> None:
             assert got[-1].values["heading"] == 40 * step
             assert driver.health.rejected == {}
         finally:
-            await _stop(driver, task)
+            await stop(driver, task)
             pty.close()
 
     asyncio.run(main())
@@ -133,7 +125,7 @@ def test_paro_startup_stops_stream_sets_unit_and_streams() -> None:
         finally:
             loop.remove_reader(pty.master)
             streamer.cancel()
-            await _stop(driver, task)
+            await stop(driver, task)
             pty.close()
 
     asyncio.run(main())
@@ -151,12 +143,7 @@ def test_reconnects_when_port_disappears_and_returns(tmp_path: Path) -> None:
         try:
             pty.write(encode_psimssb(1.0, 2.0, 3.0))
             await wait_for(lambda: len(got) == 1)
-            pty.close()  # the far end hangs up: the port disappears
-            await wait_for(lambda: driver.port is None)
-            pty = Pty()  # ... and comes back under the same name
-            tmp = tmp_path / "new"
-            os.symlink(pty.path, tmp)
-            os.replace(tmp, link)
+            pty = await replug(driver, pty, link)  # the far end hangs up, then comes back
             await wait_for(lambda: driver.port is not None)
             while len(got) < 2:
                 pty.write(encode_psimssb(4.0, 5.0, 6.0))
@@ -164,7 +151,7 @@ def test_reconnects_when_port_disappears_and_returns(tmp_path: Path) -> None:
             assert driver.health.reconnects == 1
             assert got[-1].values["x"] == 4.0
         finally:
-            await _stop(driver, task)
+            await stop(driver, task)
             pty.close()
 
     asyncio.run(main())
@@ -177,7 +164,7 @@ def test_absent_port_is_retried_not_fatal(tmp_path: Path) -> None:
         await wait_for(lambda: driver.last_error is not None)
         assert not task.done()
         assert math.isinf(driver.health.age(0.0))
-        await _stop(driver, task)
+        await stop(driver, task)
 
     asyncio.run(main())
 
@@ -193,7 +180,7 @@ def test_loop_url_uses_reader_thread() -> None:
             await wait_for(lambda: len(got) == 2)
             assert got[0].values["pitch"] == pytest.approx(math.radians(1.2))
         finally:
-            await _stop(driver, task)
+            await stop(driver, task)
 
     asyncio.run(main())
 

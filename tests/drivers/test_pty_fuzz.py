@@ -8,7 +8,6 @@ in test_fuzz.py); the waits only guard against a hang.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 import random
 
@@ -19,7 +18,7 @@ from rovd.drivers.measurement import Measurement
 from rovd.drivers.paro import ParoDriver, encode_reply
 from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
-from tests.drivers.pty_helpers import Pty, wait_for
+from tests.drivers.pty_helpers import Pty, stop, wait_for
 
 N = 150
 
@@ -98,10 +97,7 @@ def test_fuzzed_stream_over_pty(name: str) -> None:
             assert driver.health.rejected.get("internal", 0) == 0
             return got
         finally:
-            driver.close()
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+            await stop(driver, task)
             pty.close()
 
     got = asyncio.run(main())

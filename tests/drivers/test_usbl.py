@@ -4,11 +4,9 @@ midnight), refusals counted, encode→decode round trips, and a reconnect over a
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 import os
 import re
-import threading
 import time
 from functools import reduce
 from pathlib import Path
@@ -20,7 +18,7 @@ from rovd.drivers.geodesy import LocalTangentPlane
 from rovd.drivers.measurement import Measurement
 from rovd.drivers.usbl import UsblDriver, encode_gga
 
-from tests.drivers.pty_helpers import Pty, wait_for
+from tests.drivers.pty_helpers import Pty, fed, replug, stop, wait_for
 
 # the textbook GGA sentence (checksum 47): 48°07.038' N, 11°31.000' E, 545.4 m, 12:35:19 UTC
 GGA = b"$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n"
@@ -188,21 +186,14 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
             await wait_for(lambda: driver.port is not None)
             pty.write(b"noise" + GGA)
             await wait_for(lambda: len(got) == 1)
-            pty.close()
-            await wait_for(lambda: driver.port is None)
-            pty = Pty()
-            os.symlink(pty.path, tmp_path / "new")
-            os.replace(tmp_path / "new", link)
+            pty = await replug(driver, pty, link)
             await wait_for(lambda: driver.port is not None)
             while len(got) < 2:
                 pty.write(encode_gga(LAT0 + 0.001, LON0, 3600.0))
                 await asyncio.sleep(0.02)
             assert driver.health.reconnects == 1 and got[-1].values["x"] > 100.0
         finally:
-            driver.close()
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+            await stop(driver, task)
             pty.close()
 
     asyncio.run(main())
@@ -211,25 +202,8 @@ def test_reconnects_after_unplug(tmp_path: Path) -> None:
 def test_rovd_probe_usbl_without_an_origin(capsys: pytest.CaptureFixture[str]) -> None:
     from rovd.cli import main
 
-    pty = Pty()
-    stop = threading.Event()
-
-    def feed() -> None:
-        k = 0
-        while not stop.is_set():
-            with contextlib.suppress(TimeoutError, OSError):
-                pty.write(encode_gga(LAT0 + 0.001 * k, LON0, 3600.0 + k, altitude_m=-5.0), 0.5)
-            k += 1
-            stop.wait(0.05)
-
-    th = threading.Thread(target=feed, daemon=True)
-    th.start()
-    try:
+    with fed(lambda k: encode_gga(LAT0 + 0.001 * k, LON0, 3600.0 + k, altitude_m=-5.0)) as pty:
         rc = main(["probe", "usbl", "--port", pty.path, "--duration", "1.5"])
-    finally:
-        stop.set()
-        th.join()
-        pty.close()
     text = capsys.readouterr().out
     first = re.search(r"\d s  x=(\S+) m  y=(\S+) m  z=5.0000 m", text)
     assert rc == 0 and first is not None
