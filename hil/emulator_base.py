@@ -99,6 +99,10 @@ class Emulator:
             if f.kind == "offset" and f.active(t) and (axis is None or f.axis == axis)
         )
 
+    def shifted(self, t: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+        """A position [m] moved by the ``offset`` faults active at ``t`` on each axis."""
+        return x + self.offset(t, "x"), y + self.offset(t, "y"), z + self.offset(t, "z")
+
     def encode(self, truth: Truth) -> bytes:  # pragma: no cover - abstract
         raise NotImplementedError
 

@@ -13,7 +13,6 @@ blocked USB adapter or bridge flushing its backlog).
 
 from __future__ import annotations
 
-import collections
 import math
 
 import numpy as np
@@ -21,6 +20,7 @@ from rovd.drivers import kvh, ln200, paro, sharps
 
 from .config import HilConfig
 from .emulator_base import Emulator, PtyPort, Truth
+from .emulators.delayed import DelayedEmulator
 
 __all__ = [
     "Emulator",
@@ -34,32 +34,20 @@ __all__ = [
 ]
 
 
-class SharpsEmulator(Emulator):
+class SharpsEmulator(DelayedEmulator):
+    """``$PSIMSSB`` fixes, each held back ``latency_s`` after the moment it measures."""
+
     name = "sharps"
 
     def __init__(self, cfg: HilConfig, rng: np.random.Generator):
         super().__init__(cfg.sensors.sharps.rate_hz, cfg.faults, rng)
         self.sigma = cfg.sensors.sharps.sigma_m
         self.latency = cfg.sensors.sharps.latency_s
-        self._late: collections.deque[tuple[float, bytes]] = collections.deque()
-
-    def poll(self, truth: Truth) -> bytes:
-        """As ``Emulator.poll``, each frame held back ``latency_s`` after the moment it measures."""
-        data = super().poll(truth)
-        if self.latency <= 0:
-            return data
-        if data:
-            self._late.append((truth.t + self.latency, data))
-        out = b""
-        while self._late and self._late[0][0] <= truth.t + 1e-9:
-            out += self._late.popleft()[1]
-        return out
 
     def encode(self, truth: Truth) -> bytes:
         x, y, z = truth.eta[:3] + self.rng.normal(0.0, self.sigma, 3)
         if self.faults:
-            t = truth.t
-            x, y, z = x + self.offset(t, "x"), y + self.offset(t, "y"), z + self.offset(t, "z")
+            x, y, z = self.shifted(truth.t, x, y, z)
         out = self._active("outlier", truth.t)
         if out is not None and self.rng.random() < out.probability:
             x += out.magnitude * self.rng.choice((-1.0, 1.0))

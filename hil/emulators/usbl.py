@@ -46,7 +46,7 @@ class UsblEmulator(DelayedEmulator):
         self.latency = float(self.rng.uniform(c.latency_min_s, c.latency_max_s))
         x, y, z = (truth.eta[:3] + self.sigma(truth.eta) * n).tolist()
         if self.faults:
-            x, y, z = x + self.offset(t, "x"), y + self.offset(t, "y"), z + self.offset(t, "z")
+            x, y, z = self.shifted(t, x, y, z)
             out = self._active("outlier", t)
             if out is not None and self.rng.random() < out.probability:
                 a = self.rng.uniform(0.0, 2.0 * math.pi)
