@@ -3,7 +3,6 @@ reaches the mode with the channel named, status says what feedback there is, exi
 
 from __future__ import annotations
 
-import asyncio
 import math
 
 from rovd.drivers.can import make_backend
@@ -14,7 +13,7 @@ from rovd.config.base import deep_merge
 from rovd.control.core import Mode
 from rovd.runtime.daemon import Daemon
 
-from .can.test_daemon_can import daemon_cfg, until
+from .can.test_daemon_can import daemon_cfg, run_through, until
 from .pwm_rig import CHANNELS, pulses
 
 
@@ -47,15 +46,7 @@ def test_the_daemon_drives_escs_through_sysfs_pwm(jhurov_path, tmp_path):
         seen["reason"] = daemon.core.reason
         seen["fault"] = pulses(chip)
 
-    async def main():
-        task = asyncio.create_task(daemon.run())
-        try:
-            await scenario()
-        finally:
-            daemon.request_stop("test over")
-        return await task
-
-    assert asyncio.run(main()) == 0
+    assert run_through(daemon, scenario) == 0
     assert seen["off"] == [1500.0] * 5
     assert {a["state"] for a in seen["amps"]} == {"NEUTRAL"}
     assert all(math.isnan(a["current"]) and a["heartbeat_age"] == math.inf for a in seen["amps"])

@@ -17,18 +17,15 @@ from rovd.drivers.can.vesc import (
     encode_set_duty,
     vesc_id,
 )
-from rovd.hil.vesc_emulator import VescEmulator
 
 from rovd.config import ThrustersConfig
 
-from .can.harness import fresh_channel, virtual_cfg, wait_until
+from .can.harness import wait_until
+from .can.test_vesc import IDS, vesc_rig
 
-IDS = [1, 2, 3, 4, 5]
 
-
-def _duty_cfg(thr_cfg: ThrustersConfig, channel: str) -> ThrustersConfig:
-    """The JHUROV's thrusters on a virtual bus, VESC backend, duty command, limit 0.95."""
-    cfg = virtual_cfg(thr_cfg, channel, heartbeat_period=0.02, startup_timeout=2.0)
+def _duty_cfg(cfg: ThrustersConfig) -> ThrustersConfig:
+    """The JHUROV's thrusters on a virtual bus: VESC backend, duty command, limit 0.95."""
     units = [u.model_copy(update={"current_limit": 0.95}) for u in cfg.unit]
     data = cfg.model_dump()
     data.update(backend="vesc", vesc={"command": "duty"})
@@ -48,14 +45,7 @@ def test_duty_encoding_is_int32_big_endian_times_1e5():
 
 @pytest.fixture
 def duty_rig(thr_cfg):
-    channel = fresh_channel()
-    cfg = _duty_cfg(thr_cfg, channel)
-    emu = VescEmulator(IDS, channel=channel, status_period=0.02, timeout=0.1)
-    rec = can.Bus(interface="virtual", channel=channel)
-    emu.start()
-    yield cfg, emu, rec
-    emu.stop()
-    rec.shutdown()
+    yield from vesc_rig(thr_cfg, _duty_cfg)
 
 
 def _frames(rec: can.BusABC) -> list[can.Message]:

@@ -41,6 +41,21 @@ async def until(cond, timeout=5.0):
         await asyncio.sleep(0.01)
 
 
+def run_through(daemon, scenario) -> int:
+    """Run ``daemon`` while the coroutine function ``scenario`` plays, then stop it: its exit
+    code."""
+
+    async def main():
+        task = asyncio.create_task(daemon.run())
+        try:
+            await scenario()
+        finally:
+            daemon.request_stop("test over")
+        return await task
+
+    return asyncio.run(main())
+
+
 def test_rogue_frames_fault_the_daemon_status_counts_them_and_reset_reinitialises(
     jhurov_path, tmp_path
 ):
@@ -73,16 +88,8 @@ def test_rogue_frames_fault_the_daemon_status_counts_them_and_reset_reinitialise
         await until(lambda: reinits)
         await until(lambda: daemon.core.mode is Mode.OFF)
 
-    async def main():
-        task = asyncio.create_task(daemon.run())
-        try:
-            await scenario()
-        finally:
-            daemon.request_stop("test over")
-        return await task
-
     try:
-        assert asyncio.run(main()) == 0
+        assert run_through(daemon, scenario) == 0
     finally:
         bad.shutdown()
         emu.stop()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Callable
 
 import can
 import pytest
@@ -15,6 +16,8 @@ from rovd.drivers.can.vesc import (
     vesc_id,
 )
 from rovd.hil.vesc_emulator import VescEmulator
+
+from rovd.config import ThrustersConfig
 
 from .harness import FakeClock, fresh_channel, virtual_cfg, wait_until
 
@@ -29,17 +32,22 @@ def test_encoding_matches_the_reference_example():
     assert decode_status(bytes.fromhex("000003E8FF9C01F4")) == (1000, -10.0, 0.5)
 
 
-@pytest.fixture
-def vrig(thr_cfg):
+def vesc_rig(thr_cfg, configure: Callable[[ThrustersConfig], ThrustersConfig]):
+    """A fixture's body: ``configure`` of the thrusters on a fresh virtual bus, emulated VESCs
+    ``IDS`` on it and a recorder bus; yields (config, emulator, recorder), stops them after."""
     channel = fresh_channel()
-    cfg = virtual_cfg(thr_cfg, channel, heartbeat_period=0.02, startup_timeout=2.0)
-    cfg = cfg.model_copy(update={"backend": "vesc"})
+    cfg = configure(virtual_cfg(thr_cfg, channel, heartbeat_period=0.02, startup_timeout=2.0))
     emu = VescEmulator(IDS, channel=channel, status_period=0.02, timeout=0.1)
     rec = can.Bus(interface="virtual", channel=channel)
     emu.start()
     yield cfg, emu, rec
     emu.stop()
     rec.shutdown()
+
+
+@pytest.fixture
+def vrig(thr_cfg):
+    yield from vesc_rig(thr_cfg, lambda cfg: cfg.model_copy(update={"backend": "vesc"}))
 
 
 def last_setpoints(rec) -> dict[int, int]:
