@@ -14,6 +14,7 @@ import random
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from rovd.drivers.measurement import Measurement
 from rovd.drivers.serial_base import SerialSensorDriver
@@ -31,6 +32,9 @@ class Target:
     frame: Callable[[random.Random, int], bytes]
     tokens: tuple[bytes, ...]
     cap: int  # the decoder's buffer cap [bytes]
+
+
+T = TypeVar("T", bound=Target)
 
 
 @dataclass
@@ -93,22 +97,20 @@ def buffer_len(d: SerialSensorDriver) -> int:
     return len(getattr(d, "_buf", b""))
 
 
-Inspect = Callable[[SerialSensorDriver, list[Measurement], str, bytes, Result], None]
-
-
 def campaign(
-    t: Target,
+    t: T,
     n: int,
     seed: int,
     kinds: Sequence[str],
-    make_input: Callable[[str, random.Random, int], bytes],
-    inspect: Inspect,
-    recovers: Callable[[SerialSensorDriver, random.Random, int, float], bool],
+    make_input: Callable[[T, str, random.Random, int], bytes],
+    inspect: Callable[[T, SerialSensorDriver, list[Measurement], str, bytes, Result], None],
+    recovers: Callable[[T, SerialSensorDriver, random.Random, int, float], bool],
 ) -> Result:
     """Feed ``n`` inputs (kinds in turn) into ``t``'s driver as one stream cut into chunks.
 
-    ``inspect`` counts the crashes in what one input made the driver emit; every 100 inputs
-    ``recovers`` must see valid frames decode again, and a fresh driver takes over.
+    Each callback gets ``t`` first: ``make_input`` writes one input of a kind, ``inspect``
+    counts the crashes in what it made the driver emit; every 100 inputs ``recovers`` must see
+    valid frames decode again, and a fresh driver takes over.
     """
     r = random.Random(f"{seed}:{t.name}")
     res = Result(inputs=dict.fromkeys(kinds, 0))
@@ -119,7 +121,7 @@ def campaign(
     for k in range(n):
         kind = kinds[k % len(kinds)]
         res.inputs[kind] += 1
-        data = make_input(kind, r, seq)
+        data = make_input(t, kind, r, seq)
         seq += 1
         out: list[Measurement] = []
         try:
@@ -133,10 +135,10 @@ def campaign(
             res.crash(f"{kind}: {e!r}")
             d = t.make()
             continue
-        inspect(d, out, kind, data, res)
+        inspect(t, d, out, kind, data, res)
         if k % 100 == 99:
             res.recoveries += 1
-            if not recovers(d, r, seq, now):
+            if not recovers(t, d, r, seq, now):
                 res.crash(f"no recovery after {kind}: {data[:40]!r}")
             seq += 8
             _collect(res, d)

@@ -255,15 +255,7 @@ def _inspect(
 
 def fuzz(t: Target, n: int, seed: int = 1) -> Result:
     """Run ``n`` inputs (an equal share of each kind) through ``t``'s driver."""
-    return fc.campaign(
-        t,
-        n,
-        seed,
-        KINDS,
-        lambda kind, r, k: _input(t, kind, r, k),
-        lambda d, out, kind, data, res: _inspect(t, d, out, kind, data, res),
-        lambda d, r, k, now: _recovers(t, d, r, k, now),
-    )
+    return fc.campaign(t, n, seed, KINDS, _input, _inspect, _recovers)
 
 
 def main(argv: list[str] | None = None) -> int:
