@@ -64,14 +64,20 @@ async def stop(driver: Any, task: asyncio.Task[Any]) -> None:
 
 async def replug(driver: Any, pty: Pty, link: Path) -> Pty:
     """Unplug: close ``pty`` and wait until ``driver`` has let go of its port; then a new pty
-    comes back under the same name ``link`` (a symlink, swapped atomically). Returns it."""
+    comes back under the same name ``link``. Returns it."""
     pty.close()
     await wait_for(lambda: driver.port is None)
-    new = Pty()
+    return linked(link)
+
+
+def linked(link: Path) -> Pty:
+    """A new pty, named by the symlink ``link`` (swapped atomically if it exists: a device
+    node that comes back under the same name)."""
+    pty = Pty()
     tmp = link.with_name(link.name + ".new")
-    os.symlink(new.path, tmp)
+    os.symlink(pty.path, tmp)
     os.replace(tmp, link)
-    return new
+    return pty
 
 
 @contextlib.contextmanager

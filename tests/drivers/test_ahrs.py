@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import os
 from functools import reduce
 from pathlib import Path
 
@@ -15,7 +14,7 @@ from hypothesis import strategies as st
 from rovd.drivers.ahrs import AhrsDriver, crc16, encode_vnymr
 from rovd.drivers.measurement import Measurement
 
-from tests.drivers.pty_helpers import Pty, fed, replug, stop, wait_for
+from tests.drivers.pty_helpers import fed, linked, replug, stop, wait_for
 
 BODY = (
     b"VNYMR,-010.071,-000.278,-001.106,+01.0648,-00.2227,+03.1918,-00.198,+00.005,-09.789,"
@@ -154,8 +153,7 @@ def test_round_trip(yaw, pitch, roll, gyro, crc) -> None:
 def test_reconnects_after_unplug(tmp_path: Path) -> None:
     async def main() -> None:
         link = tmp_path / "ahrs"
-        pty = Pty()
-        os.symlink(pty.path, link)
+        pty = linked(link)
         driver = AhrsDriver(str(link), reconnect_delay_s=0.05)
         got: list[Measurement] = []
         task = asyncio.create_task(driver.run(got.append))

@@ -8,7 +8,6 @@ import asyncio
 import contextlib
 import json
 import math
-import os
 import socket
 import threading
 from pathlib import Path
@@ -27,7 +26,7 @@ from rovd.drivers.dvl import (
 )
 from rovd.drivers.measurement import Measurement
 
-from tests.drivers.pty_helpers import Pty, replug, stop, wait_for
+from tests.drivers.pty_helpers import Pty, linked, replug, stop, wait_for
 
 # HARDWARE_PROTOCOLS.md §9.1, verbatim: its CRC-8 over everything before '*' is 0x50
 WRZ_EXAMPLE = (
@@ -306,8 +305,7 @@ def test_tcp_url_maps_to_a_socket_and_bad_ones_are_refused() -> None:
 def test_version_check_and_reconnect_over_a_pty(tmp_path: Path) -> None:
     async def main() -> None:
         link = tmp_path / "dvl"
-        pty = Pty()
-        os.symlink(pty.path, link)
+        pty = linked(link)
         driver = DvlDriver(str(link), reconnect_delay_s=0.05, version_timeout_s=5.0)
         got: list[Measurement] = []
         task = asyncio.create_task(driver.run(got.append))

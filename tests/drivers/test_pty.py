@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import os
 from pathlib import Path
 
 import pytest
@@ -19,7 +18,7 @@ from rovd.drivers.measurement import Measurement
 from rovd.drivers.paro import UNIT_PA, ParoDriver, ParoEmulator
 from rovd.drivers.sharps import SharpsDriver, encode_psimssb
 
-from tests.drivers.pty_helpers import Pty, replug, stop, wait_for
+from tests.drivers.pty_helpers import Pty, linked, replug, stop, wait_for
 
 PSIMSSB = b"$PSIMSSB,180554.432,M44,A,,C,N,M,-61.300,39.017,34.026,0.072,T,0.050576,*47\r\n"
 
@@ -135,8 +134,7 @@ def test_paro_startup_stops_stream_sets_unit_and_streams() -> None:
 def test_reconnects_when_port_disappears_and_returns(tmp_path: Path) -> None:
     async def main() -> None:
         link = tmp_path / "sharps"
-        pty = Pty()
-        os.symlink(pty.path, link)
+        pty = linked(link)
         driver = SharpsDriver(str(link), reconnect_delay_s=0.05)
         got: list[Measurement] = []
         task = await _run_with(driver, got)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import os
 import re
 import time
 from functools import reduce
@@ -18,7 +17,7 @@ from rovd.drivers.geodesy import LocalTangentPlane
 from rovd.drivers.measurement import Measurement
 from rovd.drivers.usbl import UsblDriver, encode_gga
 
-from tests.drivers.pty_helpers import Pty, fed, replug, stop, wait_for
+from tests.drivers.pty_helpers import fed, linked, replug, stop, wait_for
 
 # the textbook GGA sentence (checksum 47): 48°07.038' N, 11°31.000' E, 545.4 m, 12:35:19 UTC
 GGA = b"$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n"
@@ -177,8 +176,7 @@ def test_round_trip(n, e, depth, utc, lag, talker, quality, lat0, lon0) -> None:
 def test_reconnects_after_unplug(tmp_path: Path) -> None:
     async def main() -> None:
         link = tmp_path / "usbl"
-        pty = Pty()
-        os.symlink(pty.path, link)
+        pty = linked(link)
         driver = UsblDriver(str(link), origin_lat=LAT0, origin_lon=LON0, reconnect_delay_s=0.05)
         got: list[Measurement] = []
         task = asyncio.create_task(driver.run(got.append))
