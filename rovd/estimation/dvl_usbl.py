@@ -59,6 +59,7 @@ from rovd.estimation.estimator import VehicleState
 from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
 from rovd.estimation.gyro_reset import wrap
 from rovd.estimation.horizontal import AxisView, HorizontalFilter
+from rovd.estimation.suite_base import SuiteEstimator
 from rovd.estimation.velocity import KalmanVelocity
 from rovd.frames import world_to_body
 
@@ -74,7 +75,7 @@ _DVL_WHY = {
 _AGE_SLACK_S = 0.1  # a fix's age this far below 0 is clock jitter between topside and vehicle
 
 
-class DvlUsblEstimator:
+class DvlUsblEstimator(SuiteEstimator):
     """Turns DVL, USBL, AHRS and depth measurements into a :class:`VehicleState`.
 
     Args:
@@ -164,15 +165,7 @@ class DvlUsblEstimator:
         self.conditions = HorizontalConditions(self.horizontal, du.sigma_bound_m, self.events)
         self.last_state: VehicleState | None = None
 
-    # ---- freshness and beliefs (the same rules as the sharps suite) ---------------------
-
-    def verdict(self, sensor: str, now: float) -> Verdict:
-        """Freshness of ``sensor`` at ``now``: stale or not, why, ages."""
-        return self.freshness.verdict(sensor, now)
-
-    def stale_sensors(self, names: Iterable[str], now: float) -> list[str]:
-        """The sensors among ``names`` that are stale (silent or frozen) at ``now``."""
-        return self.freshness.stale(names, now)
+    # ---- beliefs (the suspect rule, and the DVL's own: speeds it cannot have) ------------
 
     def suspect_sensors(self, names: Iterable[str], now: float) -> dict[str, str]:
         """The sensors among ``names`` whose output is physically impossible, with the reason."""
@@ -190,16 +183,6 @@ class DvlUsblEstimator:
         return b
 
     # ---- input --------------------------------------------------------------------------
-
-    def update(self, measurements: Mapping[str, Measurement | None], now: float) -> VehicleState:
-        """Take each sensor's latest measurement (new ones only) and return the state at ``now``."""
-        for name, m in measurements.items():
-            if m is None:
-                continue
-            last = self._last_t.get(name)
-            if last is None or m.t > last:
-                self.ingest(m)
-        return self.state(now)
 
     def ingest(self, m: Measurement) -> None:
         """Process one measurement (each exactly once, in arrival order per sensor)."""

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -54,9 +54,9 @@ from rovd import SENSORS
 from rovd.config.estimation import EstimationConfig
 from rovd.config.sensors import SensorsConfig
 from rovd.drivers.measurement import Measurement
-from rovd.estimation.beliefs import Belief, Beliefs
+from rovd.estimation.beliefs import Beliefs
 from rovd.estimation.butterworth import DepthFilter
-from rovd.estimation.freshness import Freshness, FreshnessRule, Verdict
+from rovd.estimation.freshness import Freshness, FreshnessRule
 from rovd.estimation.gyro_reset import GyroDriftReset, wrap
 from rovd.estimation.motion import (
     DofLimits,
@@ -65,6 +65,7 @@ from rovd.estimation.motion import (
     world_accel_bounds,
     world_speed_bounds,
 )
+from rovd.estimation.suite_base import SuiteEstimator
 from rovd.estimation.velocity import KalmanVelocity
 from rovd.frames import world_to_body
 
@@ -107,7 +108,7 @@ class VehicleState:
         return bool(self.valid.all())
 
 
-class Estimator:
+class Estimator(SuiteEstimator):
     """Turns the latest measurement of each sensor into a :class:`VehicleState`.
 
     Args:
@@ -199,38 +200,7 @@ class Estimator:
             world_speed_bounds(limits),
         )
 
-    # ---- freshness (the one rule, :mod:`.freshness`) -------------------------------------
-
-    def verdict(self, sensor: str, now: float) -> Verdict:
-        """Freshness of ``sensor`` at ``now``: stale or not, why, ages."""
-        return self.freshness.verdict(sensor, now)
-
-    def stale_sensors(self, names: Iterable[str], now: float) -> list[str]:
-        """The sensors among ``names`` that are stale (silent or frozen) at ``now``."""
-        return self.freshness.stale(names, now)
-
-    # ---- beliefs (the suspect rule: .velocity and .gyro_reset; :mod:`.beliefs`) ---------
-
-    def suspect_sensors(self, names: Iterable[str], now: float) -> dict[str, str]:
-        """The sensors among ``names`` whose output is physically impossible as of their latest
-        measurement (before ``now``), each with the reason."""
-        return self.beliefs.suspect_sensors(names)
-
-    def belief(self) -> Belief:
-        """Heading offset, gate refusals, restarts and suspect sensors (see :class:`Belief`)."""
-        return self.beliefs.belief()
-
     # ---- input --------------------------------------------------------------------------
-
-    def update(self, measurements: Mapping[str, Measurement | None], now: float) -> VehicleState:
-        """Take each sensor's latest measurement (new ones only) and return the state at ``now``."""
-        for name, m in measurements.items():
-            if m is None:
-                continue
-            last = self._last_t.get(name)
-            if last is None or m.t > last:
-                self.ingest(m)
-        return self.state(now)
 
     def ingest(self, m: Measurement) -> None:
         """Process one measurement (each exactly once, in arrival order per sensor)."""
