@@ -90,6 +90,8 @@ def _action(rows: list[RunRow], base: RunRow | None, run: DaemonRun, t1: float) 
         lost = {DOFS[i] for r in rows for i in range(4) if base.enabled[i] and not r.enabled[i]}
         if lost and not acts:
             acts.append("disabled " + ",".join(sorted(lost)))
+    if "safe" in modes and not acts and (base is None or base.mode != "safe"):
+        acts.append("safe state")  # a failsafe holding with every DOF still enabled
     if run.ended is not None and run.ended <= t1 + 0.5:
         acts.append(f"exit {run.rc}")
     return "; ".join(acts) or "none"
@@ -228,6 +230,10 @@ def verdict(row: Row) -> str:
     if row.expect == "continue":
         if "fault" in row.action or "exit" in row.action:
             return f"FAIL: control stopped ({row.action})"
+        # Control goes on means under the operator's references: a failsafe that took a DOF
+        # out or held the vehicle is not "continue", however safely it ended.
+        if "disabled" in row.action or "safe state" in row.action:
+            return f"FAIL: a failsafe took over ({row.action})"
         if estop_bad:
             return f"FAIL: e-stop not accepted ({n.get('estop_reply', '')[:60]})"
     if row.expect == "detect" and not row.detected:

@@ -40,6 +40,11 @@ def test_verdicts_follow_the_expectation():
     assert "after 3400 ms" in verdict(r)
     r = Row("c", "process", "continue", recovery="reset+enable: ACTIVE AT 0 A (amps OE 0/5)")
     assert "apply nothing" in verdict(r)
+    # a failsafe is not "control goes on", however safely it ended
+    for action in ("disabled x2", "safe state"):
+        r = Row("c", "nav", "continue", action=action)
+        assert verdict(r) == f"FAIL: a failsafe took over ({action})"
+    assert verdict(Row("c", "nav", "detect", detected=True, action="disabled x2")) == "ok"
 
 
 def test_warning_lines_in_both_log_formats():
